@@ -1,0 +1,12 @@
+//! One module per subcommand group. Each defines its clap arguments and a `run` function.
+
+pub mod bench;
+pub mod calibrate;
+pub mod eval;
+pub mod leader;
+pub mod model;
+pub mod record;
+pub mod sim;
+pub mod teleop;
+pub mod vr;
+pub mod xarm;

@@ -1,0 +1,85 @@
+//! `unibidex`: bimanual teleoperation from VR controllers or leader arms to two xArm-7 followers.
+//!
+//! The binary is glue: it parses the command line and calls into the library crates.
+
+mod cmd;
+
+use clap::{Parser, Subcommand};
+
+/// Bimanual teleoperation (VR or leader arms → two xArm-7), with a built-in simulated cell.
+#[derive(Debug, Parser)]
+#[command(name = "unibidex", version, about, long_about = None)]
+struct Cli {
+    /// Log filter (e.g. `info`, `unibidex_runtime=debug`); also read from `RUST_LOG`.
+    #[arg(long, global = true, default_value = "warn")]
+    log: String,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Query the robot model: kinematics and dynamics.
+    #[command(subcommand)]
+    Model(cmd::model::ModelCmd),
+    /// Run a bimanual session in the simulated cell (the main job).
+    Sim(cmd::sim::SimArgs),
+    /// Benchmark the full bimanual control step per controller.
+    Bench(cmd::bench::BenchArgs),
+    /// Record a Q_ref file of reference configuration pairs from the input device.
+    Calibrate(cmd::calibrate::CalibrateArgs),
+    /// Teleoperate real (or emulated) followers.
+    Teleop(cmd::teleop::TeleopArgs),
+    /// xArm controller tools.
+    #[command(subcommand)]
+    Xarm(cmd::xarm::XarmCmd),
+    /// Run an xArm controller emulator backed by a simulated arm.
+    XarmEmulator(cmd::xarm::EmulatorArgs),
+    /// VR tools.
+    #[command(subcommand)]
+    Vr(cmd::vr::VrCmd),
+    /// GELLO leader-arm tools.
+    #[command(subcommand)]
+    Leader(cmd::leader::LeaderCmd),
+    /// Run a virtual Dynamixel servo bus on a pseudo-terminal.
+    DxlEmulator(cmd::leader::DxlEmulatorArgs),
+    /// Replay a recorded raw log through the control stack.
+    Replay(cmd::record::ReplayArgs),
+    /// Dataset tools.
+    #[command(subcommand)]
+    Dataset(cmd::record::DatasetCmd),
+    /// Run the evaluation suite (the paper's Table I in the simulated cell).
+    Eval(cmd::eval::EvalArgs),
+}
+
+fn main() -> std::process::ExitCode {
+    let cli = Cli::parse();
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(&cli.log));
+    tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .init();
+    let result = match cli.command {
+        Command::Model(c) => cmd::model::run(c),
+        Command::Sim(a) => cmd::sim::run(a),
+        Command::Bench(a) => cmd::bench::run(a),
+        Command::Calibrate(a) => cmd::calibrate::run(a),
+        Command::Teleop(a) => cmd::teleop::run(a),
+        Command::Xarm(c) => cmd::xarm::run(c),
+        Command::XarmEmulator(a) => cmd::xarm::run_emulator(a),
+        Command::Vr(c) => cmd::vr::run(c),
+        Command::Leader(c) => cmd::leader::run(c),
+        Command::DxlEmulator(a) => cmd::leader::run_emulator(a),
+        Command::Replay(a) => cmd::record::run_replay(a),
+        Command::Dataset(c) => cmd::record::run_dataset(c),
+        Command::Eval(a) => cmd::eval::run(a),
+    };
+    match result {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}

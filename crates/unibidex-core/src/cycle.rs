@@ -1,0 +1,80 @@
+//! One record per control cycle: what came in, what the pipeline computed, what went out.
+//!
+//! The recorder and the trace writer consume these, so they never need the pipeline itself.
+
+use crate::{Bimanual, FollowerState, HapticCue, JointCommand, Nanos, Pose, Sample};
+use serde::{Deserialize, Serialize};
+
+/// One arm's part of a cycle record.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ArmRecord {
+    /// The follower state the tick started from.
+    pub state: FollowerState,
+    /// The command sent this tick.
+    pub command: JointCommand,
+    /// Tool pose from FK of the measured joints (robot base frame).
+    pub tool: Pose,
+    /// Desired tool pose (robot base frame).
+    pub target: Pose,
+    /// Whether this arm was engaged (following its target).
+    pub engaged: bool,
+    /// Residual `|J dq - e|` of the IK step.
+    pub ik_residual: f64,
+    /// Tracking error of the tool vs. target: position (m).
+    pub tracking_error_m: f64,
+    /// Tracking error of the tool vs. target: rotation (rad).
+    pub tracking_error_rad: f64,
+    /// Yoshikawa manipulability `sqrt(det(J Jᵀ))` at the measured configuration.
+    pub manipulability: f64,
+    /// Number of joints clamped at a position limit this tick.
+    pub joint_limit_hits: u32,
+    /// Number of joints clamped at a velocity or acceleration limit this tick.
+    pub velocity_limit_hits: u32,
+    /// Haptic cue computed this tick.
+    pub haptic: HapticCue,
+}
+
+impl Default for ArmRecord {
+    fn default() -> Self {
+        Self {
+            state: FollowerState::default(),
+            command: JointCommand::default(),
+            tool: Pose::identity(),
+            target: Pose::identity(),
+            engaged: false,
+            ik_residual: 0.0,
+            tracking_error_m: 0.0,
+            tracking_error_rad: 0.0,
+            manipulability: 0.0,
+            joint_limit_hits: 0,
+            velocity_limit_hits: 0,
+            haptic: HapticCue::default(),
+        }
+    }
+}
+
+/// One control cycle.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct CycleRecord {
+    /// Cycle counter.
+    pub tick: u64,
+    /// Control-loop time at the start of the tick.
+    pub stamp: Nanos,
+    /// The (preprocessed) device sample used this tick.
+    pub sample: Sample,
+    /// Whether the device sample was fresh this tick.
+    pub input_fresh: bool,
+    /// Per-arm records.
+    pub arms: Bimanual<ArmRecord>,
+    /// Index into Q_ref of the reference pair chosen this tick (`None` when the controller does not
+    /// use Q_ref).
+    pub qref_index: Option<u16>,
+    /// `true` while the watchdog holds the arms.
+    pub watchdog: bool,
+    /// Total watchdog trips so far.
+    pub watchdog_trips: u32,
+    /// Minimum distance between the two arms' link capsules this tick, m.
+    pub inter_arm_distance_m: f64,
+    /// Time the control step took, ns.
+    pub step_ns: u64,
+}

@@ -1,0 +1,1 @@
+//! Evaluation suite: the paper's Table I reproduced in the simulated cell.

@@ -1,0 +1,94 @@
+//! The edge traits of unibidex.
+//!
+//! Everything that talks to the outside world plugs in behind one of three traits: an
+//! [`InputDevice`] (VR page, leader arms, scripted operator, replayed log), a [`BimanualFollower`]
+//! (the simulated cell, a pair of xArm drivers, emulators) and a [`HapticOutput`] (leader goal
+//! currents, VR vibration). The control loop only ever calls these non-blocking methods; drivers do
+//! their I/O on their own threads and meet the loop through latest-value slots.
+
+use unibidex_core::{Bimanual, FollowerState, HapticCue, JointCommand, Modality, Nanos, Sample};
+
+/// Errors a device can report to the control loop. `Copy` with static text so that reporting
+/// never allocates.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum DeviceError {
+    /// The device is not connected (yet, or any more).
+    #[error("device disconnected: {0}")]
+    Disconnected(&'static str),
+    /// The device reported a fault; the code is device-specific.
+    #[error("device fault {code}: {what}")]
+    Fault {
+        /// Device-specific fault code.
+        code: u32,
+        /// What the code means.
+        what: &'static str,
+    },
+    /// The device rejected a command.
+    #[error("command rejected: {0}")]
+    Rejected(&'static str),
+}
+
+/// What [`InputDevice::poll`] found.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Poll {
+    /// A new sample was written.
+    Fresh,
+    /// No new sample since the last poll; the output holds the last one.
+    Stale,
+    /// The device is gone; the output is unchanged.
+    Disconnected,
+    /// The input has ended (a scripted operator or a replayed log ran out).
+    Ended,
+}
+
+/// An operator input device.
+pub trait InputDevice: Send {
+    /// Which modality this device provides.
+    fn modality(&self) -> Modality;
+
+    /// Writes the newest sample at or before `now` into `out`. Never blocks.
+    fn poll(&mut self, now: Nanos, out: &mut Sample) -> Poll;
+
+    /// Observes the follower state (used by simulated operators that close the loop on the tool).
+    /// The default ignores it.
+    fn observe(&mut self, _now: Nanos, _state: &Bimanual<FollowerState>) {}
+}
+
+/// A bimanual follower: two arms that take joint commands and report their state.
+pub trait BimanualFollower: Send {
+    /// Writes the latest state of both arms into `out`. Never blocks.
+    fn read(&mut self, out: &mut Bimanual<FollowerState>) -> Result<(), DeviceError>;
+
+    /// Sends one command per arm (latest-value semantics). Never blocks.
+    fn command(&mut self, cmd: &Bimanual<JointCommand>) -> Result<(), DeviceError>;
+
+    /// Advances simulated time by `dt` seconds. Hardware ignores it (time passes by itself).
+    fn advance(&mut self, _dt: f64) {}
+
+    /// Stops both arms (hold position). Must be safe to call at any time.
+    fn hold(&mut self);
+
+    /// Emergency stop of both arms.
+    fn estop(&mut self) {
+        self.hold();
+    }
+}
+
+/// A haptic output on the operator side.
+pub trait HapticOutput: Send {
+    /// Renders one tick's cues. Never blocks.
+    fn render(&mut self, cue: &Bimanual<HapticCue>);
+
+    /// Stops all haptic output.
+    fn silence(&mut self);
+}
+
+/// A haptic output that does nothing.
+#[derive(Debug, Default, Clone, Copy)]
+pub struct NoHaptics;
+
+impl HapticOutput for NoHaptics {
+    fn render(&mut self, _cue: &Bimanual<HapticCue>) {}
+    fn silence(&mut self) {}
+}

@@ -1,0 +1,1 @@
+//! The four modules of the UniBiDex method: input preprocessing, motion retargeting, bimanual motion control, haptic feedback.

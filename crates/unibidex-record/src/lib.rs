@@ -1,0 +1,1 @@
+//! Demonstration recording: LeRobot v3 datasets, MCAP raw logs, readers for replay.

@@ -1,0 +1,1 @@
+//! The control loop of unibidex: ticks, scripted operator, replay input, statistics.

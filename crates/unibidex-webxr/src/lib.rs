@@ -1,0 +1,1 @@
+//! WebXR input: HTTPS/WebSocket server, embedded page, pairing, haptics channel.

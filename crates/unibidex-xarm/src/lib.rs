@@ -1,0 +1,1 @@
+//! UFACTORY xArm driver (TCP command and report sockets) and a protocol-faithful controller emulator.
