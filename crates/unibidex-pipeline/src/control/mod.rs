@@ -1,0 +1,421 @@
+//! Module 3, bimanual motion control.
+//!
+//! Per arm and tick, one of three control laws produces a joint increment `Δq` toward the target;
+//! a PD law turns it into a joint velocity command; the same safety limits then clamp every
+//! controller alike (joint position limits with a margin and braking distance, joint velocity and
+//! acceleration limits, the inter-arm capsule distance), and an independent watchdog check can hold
+//! both arms.
+//!
+//! The laws:
+//! - **unibidex**: Eq. (1) (Cartesian tracking + joint matching + damping, see [`dls`]), then the
+//!   null-space pull. Realisation of the paper's argmin: the nearest pair `(q_L*, q_R*)` is the
+//!   exact joint-space argmin over `Q_ref` each tick ([`qref::QRefSet::nearest`]); the minimiser of
+//!   `|q_i + Δq_null − q_i*|` over the null space of `J_i` is the orthogonal projection
+//!   `N_i (q_i* − q_i)` with `N_i = I − J_i⁺ J_i`; we take the step `k_n · N_i (q_i* − q_i)` per tick
+//!   (`k_n` ≤ 1, a fraction of the way, so the pull is smooth). Applying `N` to `Δq_task` as the
+//!   paper writes would give (nearly) zero, since the damped least-squares solution lies in the row
+//!   space of `J`.
+//! - **naive-vr**: damped least squares to the target only (same damping, same error clipping):
+//!   no joint matching, no null space, no `Q_ref`.
+//! - **naive-lf**: 1:1 copy of the (lightly smoothed) leader joints; no IK. Without leader joints
+//!   (a VR device) it holds.
+
+pub mod dls;
+pub mod inter_arm;
+pub mod qref;
+
+use crate::config::{ControlConfig, ControllerKind, JointMatching, SafetyConfig, WatchdogConfig};
+use crate::preprocess::PreprocessedArm;
+use dls::{Factor, Jacobian, Q};
+use inter_arm::ArmCapsules;
+use nalgebra::{Matrix6, Vector3, Vector6};
+use qref::QRefSet;
+use unibidex_core::{Arm, ArmLimits, Bimanual, CommandMode, JointCommand, JointVec, Pose};
+
+/// What the controller needs to know about one arm this tick.
+#[derive(Debug, Clone, Copy)]
+pub struct ArmKinematics {
+    /// Measured joints.
+    pub q: JointVec,
+    /// Measured joint velocities.
+    pub dq: JointVec,
+    /// Tool pose (arm base frame).
+    pub tool: Pose,
+    /// Geometric Jacobian of the tool (base axes, linear rows first).
+    pub jacobian: Jacobian,
+    /// Capsules of the links (world frame).
+    pub capsules: ArmCapsules,
+}
+
+/// Per-arm results of the control step besides the command.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct ArmOutput {
+    /// `|J Δq − e|` of the least-squares step (0 for naive-lf).
+    pub ik_residual: f64,
+    /// Position error of the tool vs. the target, m.
+    pub error_m: f64,
+    /// Rotation error of the tool vs. the target, rad.
+    pub error_rad: f64,
+    /// Manipulability `sqrt(det(JJᵀ))`.
+    pub manipulability: f64,
+    /// Joints clamped at a position limit this tick.
+    pub joint_limit_hits: u32,
+    /// Joints clamped at a velocity or acceleration limit this tick.
+    pub velocity_limit_hits: u32,
+}
+
+/// Results of one bimanual control step.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct ControlOutput {
+    /// The commands.
+    pub commands: Bimanual<JointCommand>,
+    /// Per-arm details.
+    pub arms: Bimanual<ArmOutput>,
+    /// Index of the nearest Q_ref pair (unibidex only).
+    pub qref_index: Option<u16>,
+    /// Capsule distance between the arms, m.
+    pub inter_arm_distance: f64,
+    /// The watchdog holds the arms.
+    pub watchdog: bool,
+    /// The watchdog tripped this tick.
+    pub watchdog_tripped: bool,
+    /// The watchdog hold ended this tick: the retargeting must re-anchor.
+    pub resume: bool,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct ArmState {
+    hold_q: Option<JointVec>,
+    dq_prev: JointVec,
+    v_prev: JointVec,
+    q_prev: Option<JointVec>,
+    lf_smoothed: Option<JointVec>,
+}
+
+impl Default for ArmState {
+    fn default() -> Self {
+        Self {
+            hold_q: None,
+            dq_prev: JointVec::zeros(),
+            v_prev: JointVec::zeros(),
+            q_prev: None,
+            lf_smoothed: None,
+        }
+    }
+}
+
+/// The bimanual controller: configuration, limits, Q_ref, and per-arm state.
+#[derive(Debug, Clone)]
+pub struct BimanualController {
+    kind: ControllerKind,
+    c: ControlConfig,
+    s: SafetyConfig,
+    w: WatchdogConfig,
+    dt: f64,
+    limits: Bimanual<ArmLimits>,
+    qref: QRefSet,
+    state: Bimanual<ArmState>,
+    hold_until: f64,
+    time: f64,
+    trips: u32,
+    out: ControlOutput,
+}
+
+/// The SE(3) error of `tool` toward `target` in base axes: `[p_des − p; log(R_des Rᵀ)]`.
+pub fn pose_error(tool: &Pose, target: &Pose) -> Vector6<f64> {
+    let ep = target.translation.vector - tool.translation.vector;
+    let er = (target.rotation * tool.rotation.inverse()).scaled_axis();
+    Vector6::new(ep.x, ep.y, ep.z, er.x, er.y, er.z)
+}
+
+fn clip_norm(v: Vector3<f64>, max: f64) -> Vector3<f64> {
+    let n = v.norm();
+    if n > max && n > 0.0 { v * (max / n) } else { v }
+}
+
+impl BimanualController {
+    /// A controller of the given kind.
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        kind: ControllerKind,
+        control: &ControlConfig,
+        safety: &SafetyConfig,
+        watchdog: &WatchdogConfig,
+        dt: f64,
+        limits: Bimanual<ArmLimits>,
+        qref: QRefSet,
+    ) -> Self {
+        Self {
+            kind,
+            c: control.clone(),
+            s: safety.clone(),
+            w: watchdog.clone(),
+            dt,
+            limits,
+            qref,
+            state: Bimanual::default(),
+            hold_until: 0.0,
+            time: 0.0,
+            trips: 0,
+            out: ControlOutput::default(),
+        }
+    }
+
+    /// The control law in use.
+    pub fn kind(&self) -> ControllerKind {
+        self.kind
+    }
+
+    /// The Q_ref set.
+    pub fn qref(&self) -> &QRefSet {
+        &self.qref
+    }
+
+    /// Watchdog trips so far.
+    pub fn watchdog_trips(&self) -> u32 {
+        self.trips
+    }
+
+    /// One control step for both arms.
+    pub fn step(
+        &mut self,
+        kin: &Bimanual<ArmKinematics>,
+        input: &Bimanual<PreprocessedArm>,
+        targets: &Bimanual<Pose>,
+    ) -> &ControlOutput {
+        self.time += self.dt;
+        let qref_index = match self.kind {
+            ControllerKind::Unibidex => Some(self.qref.nearest(&kin.left.q, &kin.right.q)),
+            _ => None,
+        };
+        self.out.qref_index = qref_index.map(|k| k as u16);
+        let mut ik_step_max: f64 = 0.0;
+        let mut v = Bimanual::splat(JointVec::zeros());
+        for arm in Arm::BOTH {
+            let (vel, o, step) =
+                self.arm_law(arm, &kin[arm], &input[arm], &targets[arm], qref_index);
+            v[arm] = vel;
+            self.out.arms[arm] = o;
+            ik_step_max = ik_step_max.max(step);
+        }
+        // Inter-arm distance: slow, then stop, motion that brings the arms closer.
+        let closest = inter_arm::closest(
+            &kin.left.capsules,
+            &kin.right.capsules,
+            self.s.link_radius_m,
+        );
+        self.out.inter_arm_distance = closest.distance;
+        if closest.distance < self.s.inter_arm_slow_m {
+            let vl: [f64; 7] = v.left.into();
+            let vr: [f64; 7] = v.right.into();
+            let rate = inter_arm::distance_rate(
+                &closest,
+                &kin.left.capsules,
+                &kin.right.capsules,
+                &vl,
+                &vr,
+            );
+            if rate < 0.0 {
+                let k = inter_arm::approach_scale(
+                    closest.distance,
+                    self.s.inter_arm_slow_m,
+                    self.s.inter_arm_stop_m,
+                );
+                v.left *= k;
+                v.right *= k;
+            }
+        }
+        // Independent watchdog check on what is about to be sent and on what was measured.
+        self.out.watchdog_tripped = false;
+        self.out.resume = false;
+        if self.w.enabled {
+            let mut trip = ik_step_max > self.w.max_ik_step_rad;
+            for arm in Arm::BOTH {
+                let st = &self.state[arm];
+                if let Some(qp) = st.q_prev {
+                    trip |= (kin[arm].q - qp).amax() > self.w.max_measured_jump_rad;
+                }
+                let lim = &self.limits[arm];
+                for i in 0..7 {
+                    trip |= v[arm][i].abs()
+                        > lim.velocity[i] * self.s.velocity_scale * self.w.command_tolerance;
+                }
+                trip |= !v[arm].iter().all(|x| x.is_finite());
+            }
+            let holding = self.time < self.hold_until;
+            if trip && !holding {
+                self.trips += 1;
+                self.out.watchdog_tripped = true;
+                self.hold_until = self.time + self.w.hold_s;
+                tracing::warn!(trips = self.trips, "watchdog tripped: holding both arms");
+            }
+            let was = self.out.watchdog;
+            self.out.watchdog = self.time < self.hold_until;
+            if was && !self.out.watchdog {
+                self.out.resume = true;
+            }
+        }
+        for arm in Arm::BOTH {
+            let st = &mut self.state[arm];
+            st.q_prev = Some(kin[arm].q);
+            let cmd = &mut self.out.commands[arm];
+            cmd.gripper = input[arm].gripper;
+            if self.out.watchdog || self.out.resume {
+                // Hold where the arm is; forget the history so resuming is smooth.
+                st.hold_q = Some(kin[arm].q);
+                st.v_prev = JointVec::zeros();
+                st.dq_prev = JointVec::zeros();
+                st.lf_smoothed = None;
+                cmd.mode = CommandMode::Hold;
+                cmd.velocity = JointVec::zeros();
+                cmd.position = kin[arm].q;
+            } else {
+                st.v_prev = v[arm];
+                cmd.mode = CommandMode::JointVelocity;
+                cmd.velocity = v[arm];
+                cmd.position = kin[arm].q + v[arm] * self.dt;
+            }
+        }
+        &self.out
+    }
+
+    /// One arm's control law and limits: returns the velocity, the details, and the largest IK
+    /// joint increment (for the watchdog).
+    fn arm_law(
+        &mut self,
+        arm: Arm,
+        k: &ArmKinematics,
+        input: &PreprocessedArm,
+        target: &Pose,
+        qref_index: Option<usize>,
+    ) -> (JointVec, ArmOutput, f64) {
+        let c = &self.c;
+        let mut o = ArmOutput::default();
+        let j = &k.jacobian;
+        let jjt: Matrix6<f64> = j * j.transpose();
+        o.manipulability = dls::manipulability(&jjt);
+        let e_full = pose_error(&k.tool, target);
+        o.error_m = e_full.fixed_rows::<3>(0).norm();
+        o.error_rad = e_full.fixed_rows::<3>(3).norm();
+        let st = &mut self.state[arm];
+        let following = input.engaged && !input.dropout;
+        if following {
+            st.hold_q = None;
+        } else if st.hold_q.is_none() {
+            st.hold_q = Some(k.q);
+        }
+        let mut ik_step = 0.0;
+        let dq: Q = match (self.kind, st.hold_q) {
+            (_, Some(hq)) => hq - k.q,
+            (ControllerKind::NaiveLf, None) => match input.joints {
+                Some(lj) => {
+                    let a = self.dt / (c.naive_lf_smoothing_s + self.dt);
+                    let s = st.lf_smoothed.get_or_insert(k.q);
+                    *s += (lj - *s) * a;
+                    *s - k.q
+                }
+                None => JointVec::zeros(),
+            },
+            (kind, None) => {
+                // Weighted, clipped Cartesian error.
+                let ep = clip_norm(e_full.fixed_rows::<3>(0).into(), c.max_position_error_m);
+                let er = clip_norm(e_full.fixed_rows::<3>(3).into(), c.max_rotation_error_rad);
+                let wr = c.rotation_weight;
+                let e = Vector6::new(ep.x, ep.y, ep.z, er.x * wr, er.y * wr, er.z * wr);
+                let mut jw = *j;
+                for r in 3..6 {
+                    for col in 0..7 {
+                        jw[(r, col)] *= wr;
+                    }
+                }
+                let jwjt: Matrix6<f64> = jw * jw.transpose();
+                // Damping μ², raised near singularities.
+                let mut lambda = c.damping * c.damping;
+                if o.manipulability < c.manipulability_threshold && c.manipulability_threshold > 0.0
+                {
+                    let r = 1.0 - o.manipulability / c.manipulability_threshold;
+                    lambda += c.singular_damping * r * r;
+                }
+                let lambda = lambda.max(1e-9);
+                let unibidex = kind == ControllerKind::Unibidex;
+                let (w_q, dq_c) = match (unibidex, input.joints) {
+                    (true, Some(lj)) => (
+                        c.joint_matching_weight,
+                        match c.joint_matching {
+                            JointMatching::Increment => input.joint_increment,
+                            JointMatching::Absolute => lj - k.q,
+                        },
+                    ),
+                    _ => (0.0, JointVec::zeros()),
+                };
+                let Some(f_n) = Factor::new(&jwjt, lambda) else {
+                    return (JointVec::zeros(), o, f64::INFINITY);
+                };
+                let f_task = if w_q > 0.0 {
+                    match Factor::new(&jwjt, lambda + w_q) {
+                        Some(f) => f,
+                        None => return (JointVec::zeros(), o, f64::INFINITY),
+                    }
+                } else {
+                    f_n
+                };
+                let mut dq = dls::solve_eq1(&jw, &e, &dq_c, w_q, &f_task);
+                o.ik_residual = (jw * dq - e).norm();
+                if let (true, Some(kidx)) = (unibidex, qref_index) {
+                    let (ql, qr) = self.qref.pair(kidx);
+                    let q_star = if arm == Arm::Left { ql } else { qr };
+                    let pull = (q_star - k.q) * c.nullspace_gain;
+                    dq += dls::nullspace_apply(&jw, &f_n, &pull);
+                }
+                ik_step = dq.amax();
+                dq
+            }
+        };
+        // PD law on the joint increment.
+        let mut v = dq * c.kp + (dq - st.dq_prev) * (c.kd / self.dt);
+        st.dq_prev = dq;
+        // Safety limits, the same for every law.
+        let lim = &self.limits[arm];
+        let s = &self.s;
+        let mut vel_hits = 0;
+        let mut pos_hits = 0;
+        for i in 0..7 {
+            let vmax = lim.velocity[i] * s.velocity_scale;
+            if !v[i].is_finite() {
+                v[i] = 0.0;
+            }
+            // Acceleration.
+            let dv_max = s.acceleration_limit.min(lim.acceleration[i]) * self.dt;
+            let dv = v[i] - st.v_prev[i];
+            if dv.abs() > dv_max {
+                v[i] = st.v_prev[i] + dv.signum() * dv_max;
+                vel_hits += 1;
+            }
+            // Velocity.
+            if v[i].abs() > vmax {
+                v[i] = vmax * v[i].signum();
+                vel_hits += 1;
+            }
+            // Position, with room to brake at the acceleration limit.
+            let lo = lim.lower[i] + s.joint_margin_rad;
+            let hi = lim.upper[i] - s.joint_margin_rad;
+            let a = s.acceleration_limit.min(lim.acceleration[i]);
+            let room_hi = hi - k.q[i];
+            let room_lo = k.q[i] - lo;
+            let v_hi = (room_hi / self.dt).min((2.0 * a * room_hi.max(0.0)).sqrt());
+            let v_lo = -(room_lo / self.dt).min((2.0 * a * room_lo.max(0.0)).sqrt());
+            let v_hi = v_hi.max(-vmax);
+            let v_lo = v_lo.min(vmax);
+            if v[i] > v_hi {
+                v[i] = v_hi;
+                pos_hits += 1;
+            } else if v[i] < v_lo {
+                v[i] = v_lo;
+                pos_hits += 1;
+            }
+        }
+        o.joint_limit_hits = pos_hits;
+        o.velocity_limit_hits = vel_hits;
+        (v, o, ik_step)
+    }
+}

@@ -1,0 +1,151 @@
+//! The reference configuration set `Q_ref` and the nearest-pair query of the paper.
+
+use serde::{Deserialize, Serialize};
+use unibidex_core::JointVec;
+
+/// One named pair of reference configurations (left, right), rad.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct QRefPair {
+    /// A name (e.g. "reach", "handover").
+    pub name: String,
+    /// Left arm joints, rad.
+    pub left: [f64; 7],
+    /// Right arm joints, rad.
+    pub right: [f64; 7],
+}
+
+/// The TOML file form: `[[pair]]` tables.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct QRefFile {
+    /// The pairs.
+    #[serde(rename = "pair", default)]
+    pub pairs: Vec<QRefPair>,
+}
+
+/// A loaded, fixed `Q_ref` set ready for per-tick queries (no allocation per query).
+#[derive(Debug, Clone, PartialEq)]
+pub struct QRefSet {
+    names: Vec<String>,
+    left: Vec<JointVec>,
+    right: Vec<JointVec>,
+}
+
+/// The default Q_ref set for the built-in dual-xArm7 cell.
+pub const DEFAULT_QREF_TOML: &str = include_str!("../../../../config/qref-xarm7-bimanual.toml");
+
+impl QRefSet {
+    /// Builds a set from its file form; every value must be finite and the set non-empty.
+    pub fn from_file(f: &QRefFile) -> Result<Self, crate::PipelineError> {
+        if f.pairs.is_empty() {
+            return Err(crate::PipelineError::Config("Q_ref has no pairs"));
+        }
+        if f.pairs
+            .iter()
+            .any(|p| p.left.iter().chain(&p.right).any(|v| !v.is_finite()))
+        {
+            return Err(crate::PipelineError::Config("Q_ref has a non-finite value"));
+        }
+        Ok(Self {
+            names: f.pairs.iter().map(|p| p.name.clone()).collect(),
+            left: f.pairs.iter().map(|p| JointVec::from(p.left)).collect(),
+            right: f.pairs.iter().map(|p| JointVec::from(p.right)).collect(),
+        })
+    }
+
+    /// Parses a TOML file's text.
+    pub fn from_toml(text: &str) -> Result<Self, crate::PipelineError> {
+        let f: QRefFile =
+            toml::from_str(text).map_err(|e| crate::PipelineError::QRef(e.to_string()))?;
+        Self::from_file(&f)
+    }
+
+    /// The default set shipped with the project.
+    pub fn default_xarm7() -> Self {
+        // The shipped file is checked by a test; a broken build of it is a programming error.
+        Self::from_toml(DEFAULT_QREF_TOML).unwrap_or_else(|e| panic!("shipped Q_ref: {e}"))
+    }
+
+    /// Number of pairs.
+    pub fn len(&self) -> usize {
+        self.left.len()
+    }
+
+    /// Whether the set is empty (never, once built).
+    pub fn is_empty(&self) -> bool {
+        self.left.is_empty()
+    }
+
+    /// Name of pair `k`.
+    pub fn name(&self, k: usize) -> &str {
+        &self.names[k]
+    }
+
+    /// Pair `k`.
+    pub fn pair(&self, k: usize) -> (&JointVec, &JointVec) {
+        (&self.left[k], &self.right[k])
+    }
+
+    /// The paper's argmin: the pair minimising `|q_L^k − q_L|² + |q_R^k − q_R|²` (first on ties).
+    pub fn nearest(&self, q_l: &JointVec, q_r: &JointVec) -> usize {
+        let mut best = 0;
+        let mut best_d = f64::INFINITY;
+        for k in 0..self.left.len() {
+            let d = (self.left[k] - q_l).norm_squared() + (self.right[k] - q_r).norm_squared();
+            if d < best_d {
+                best_d = d;
+                best = k;
+            }
+        }
+        best
+    }
+
+    /// The file form of this set.
+    pub fn to_file(&self) -> QRefFile {
+        QRefFile {
+            pairs: (0..self.len())
+                .map(|k| QRefPair {
+                    name: self.names[k].clone(),
+                    left: self.left[k].into(),
+                    right: self.right[k].into(),
+                })
+                .collect(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_shipped_set_loads_with_8_to_12_pairs() {
+        let s = QRefSet::default_xarm7();
+        assert!((8..=12).contains(&s.len()), "{}", s.len());
+    }
+
+    #[test]
+    fn nearest_is_the_joint_space_argmin_over_both_arms() {
+        let s = QRefSet::default_xarm7();
+        for k in 0..s.len() {
+            let (l, r) = s.pair(k);
+            let l2 = l + JointVec::repeat(0.01);
+            assert_eq!(s.nearest(&l2, r), k);
+        }
+    }
+
+    #[test]
+    fn bad_files_are_refused() {
+        assert!(QRefSet::from_toml("").is_err());
+        assert!(
+            QRefSet::from_toml("[[pair]]\nname='a'\nleft=[0,0,0]\nright=[0,0,0,0,0,0,0]").is_err()
+        );
+        assert!(
+            QRefSet::from_toml(
+                "[[pair]]\nname='a'\nleft=[0,0,0,0,0,0,0]\nright=[0,0,0,0,0,0,0]\nextra=1"
+            )
+            .is_err()
+        );
+    }
+}

@@ -1,0 +1,235 @@
+//! The whole per-tick pipeline: preprocess → retarget → control → haptics.
+
+use crate::PipelineError;
+use crate::config::PipelineConfig;
+use crate::control::inter_arm::ArmCapsules;
+use crate::control::qref::QRefSet;
+use crate::control::{ArmKinematics, BimanualController};
+use crate::haptics::Haptics;
+use crate::preprocess::{PreprocessStats, Preprocessor};
+use crate::retarget::Retargeter;
+use nalgebra::{Point3, Translation3, UnitQuaternion, Vector3};
+use unibidex_core::{
+    Arm, ArmLimits, Bimanual, CycleRecord, FollowerState, JointCommand, JointVec, Modality, Nanos,
+    Pose, Sample,
+};
+use unibidex_model::{Data, Model, fk_and_jacobian, gravity_torque};
+
+/// Where the two arms stand in the world.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CellGeometry {
+    /// World position of the left arm's base, m.
+    pub left_base_xyz: [f64; 3],
+    /// World yaw of the left arm's base, degrees.
+    pub left_base_yaw_deg: f64,
+    /// World position of the right arm's base, m.
+    pub right_base_xyz: [f64; 3],
+    /// World yaw of the right arm's base, degrees.
+    pub right_base_yaw_deg: f64,
+}
+
+impl Default for CellGeometry {
+    /// Side by side, 0.6 m apart, both facing +x (the table).
+    fn default() -> Self {
+        Self {
+            left_base_xyz: [0.0, 0.3, 0.0],
+            left_base_yaw_deg: 0.0,
+            right_base_xyz: [0.0, -0.3, 0.0],
+            right_base_yaw_deg: 0.0,
+        }
+    }
+}
+
+impl CellGeometry {
+    /// The world pose of each arm's base.
+    pub fn bases(&self) -> Bimanual<Pose> {
+        let p = |xyz: [f64; 3], yaw: f64| {
+            Pose::from_parts(
+                Translation3::new(xyz[0], xyz[1], xyz[2]),
+                UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw.to_radians()),
+            )
+        };
+        Bimanual::new(
+            p(self.left_base_xyz, self.left_base_yaw_deg),
+            p(self.right_base_xyz, self.right_base_yaw_deg),
+        )
+    }
+}
+
+/// The control pipeline for a bimanual cell. Built once; [`Pipeline::step`] allocates nothing.
+#[derive(Debug, Clone)]
+pub struct Pipeline {
+    config: PipelineConfig,
+    model: Model,
+    data: Bimanual<Data<7>>,
+    bases: Bimanual<Pose>,
+    pre: Preprocessor,
+    retarget: Retargeter,
+    control: BimanualController,
+    haptics: Bimanual<Haptics>,
+    last_good_q: Bimanual<Option<JointVec>>,
+    tick: u64,
+}
+
+/// Joint limits of a 7-DoF model, with the configured acceleration limit.
+pub fn arm_limits(model: &Model, acceleration: f64) -> Result<ArmLimits, PipelineError> {
+    if model.dof() != 7 {
+        return Err(PipelineError::Config(
+            "the follower model must have 7 joints",
+        ));
+    }
+    let j = model.joints();
+    let f = |g: &dyn Fn(usize) -> f64| JointVec::from_fn(|i, _| g(i));
+    Ok(ArmLimits {
+        lower: f(&|i| j[i].lower),
+        upper: f(&|i| j[i].upper),
+        velocity: f(&|i| j[i].velocity),
+        acceleration: JointVec::repeat(acceleration),
+        effort: f(&|i| j[i].effort),
+    })
+}
+
+impl Pipeline {
+    /// Builds the pipeline for two arms of `model` placed by `geometry`, fed by a device of the
+    /// given modality.
+    pub fn new(
+        config: &PipelineConfig,
+        model: Model,
+        qref: QRefSet,
+        geometry: &CellGeometry,
+        modality: Modality,
+    ) -> Result<Self, PipelineError> {
+        config.validate()?;
+        let limits = arm_limits(&model, config.safety.acceleration_limit)?;
+        let data = Bimanual::new(Data::<7>::new(&model)?, Data::<7>::new(&model)?);
+        let bases = geometry.bases();
+        let dt = config.dt();
+        Ok(Self {
+            config: config.clone(),
+            data,
+            bases,
+            pre: Preprocessor::new(&config.preprocess, modality),
+            retarget: Retargeter::new(&config.retarget, &bases),
+            control: BimanualController::new(
+                config.controller,
+                &config.control,
+                &config.safety,
+                &config.watchdog,
+                dt,
+                Bimanual::splat(limits),
+                qref,
+            ),
+            haptics: Bimanual::splat(Haptics::new(&config.haptics, dt)),
+            last_good_q: Bimanual::default(),
+            tick: 0,
+            model,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &PipelineConfig {
+        &self.config
+    }
+
+    /// The robot model.
+    pub fn model(&self) -> &Model {
+        &self.model
+    }
+
+    /// World poses of the arm bases.
+    pub fn bases(&self) -> &Bimanual<Pose> {
+        &self.bases
+    }
+
+    /// What the preprocessing rejected or held so far.
+    pub fn preprocess_stats(&self) -> PreprocessStats {
+        self.pre.stats()
+    }
+
+    /// The controller (for its Q_ref set and counters).
+    pub fn controller(&self) -> &BimanualController {
+        &self.control
+    }
+
+    /// One control tick: from the newest device sample (`fresh` when it is new this tick) and the
+    /// followers' state to the commands, written with everything else into `rec`.
+    pub fn step(
+        &mut self,
+        now: Nanos,
+        sample: &Sample,
+        fresh: bool,
+        state: &Bimanual<FollowerState>,
+        rec: &mut CycleRecord,
+    ) -> Bimanual<JointCommand> {
+        let dt = self.config.dt();
+        let pre = *self.pre.step(now, sample, fresh, dt);
+        let mut kin = Bimanual::splat(ArmKinematics {
+            q: JointVec::zeros(),
+            dq: JointVec::zeros(),
+            tool: Pose::identity(),
+            jacobian: Default::default(),
+            capsules: ArmCapsules::new([Point3::origin(); 7], [Vector3::z(); 7], Point3::origin()),
+        });
+        let mut tools = Bimanual::splat(Pose::identity());
+        for arm in Arm::BOTH {
+            // A non-finite measurement never reaches the solver: use the last good one.
+            let mut q = state[arm].q;
+            if q.iter().all(|v| v.is_finite()) {
+                self.last_good_q[arm] = Some(q);
+            } else {
+                q = self.last_good_q[arm].unwrap_or_else(JointVec::zeros);
+            }
+            let dq = state[arm].dq.map(|v| if v.is_finite() { v } else { 0.0 });
+            let d = &mut self.data[arm];
+            fk_and_jacobian(&self.model, d, &q);
+            let base = &self.bases[arm];
+            let axes = d.joint_axes();
+            let origin: [Point3<f64>; 7] =
+                std::array::from_fn(|i| base * Point3::from(d.joint_frames[i].translation.vector));
+            let axis: [Vector3<f64>; 7] = std::array::from_fn(|i| base.rotation * axes[i]);
+            let tip = base * Point3::from(d.tip.translation.vector);
+            kin[arm] = ArmKinematics {
+                q,
+                dq,
+                tool: d.tip,
+                jacobian: d.jacobian,
+                capsules: ArmCapsules::new(origin, axis, tip),
+            };
+            tools[arm] = d.tip;
+        }
+        let targets = *self.retarget.step(&pre, &tools);
+        let out = *self.control.step(&kin, &pre.arms, &targets);
+        if out.resume {
+            self.retarget.request_reanchor();
+        }
+        rec.tick = self.tick;
+        self.tick += 1;
+        rec.stamp = now;
+        rec.sample = *sample;
+        rec.input_fresh = pre.fresh;
+        rec.qref_index = out.qref_index;
+        rec.watchdog = out.watchdog;
+        rec.watchdog_trips = self.control.watchdog_trips();
+        rec.inter_arm_distance_m = out.inter_arm_distance;
+        for arm in Arm::BOTH {
+            let g = *gravity_torque(&self.model, &mut self.data[arm], &kin[arm].q);
+            let cue = self.haptics[arm].step(&state[arm].tau, &g);
+            let a = &mut rec.arms[arm];
+            let o = &out.arms[arm];
+            a.state = state[arm];
+            a.command = out.commands[arm];
+            a.tool = tools[arm];
+            a.target = targets[arm];
+            a.engaged = pre.arms[arm].engaged && !out.watchdog;
+            a.ik_residual = o.ik_residual;
+            a.tracking_error_m = o.error_m;
+            a.tracking_error_rad = o.error_rad;
+            a.manipulability = o.manipulability;
+            a.joint_limit_hits = o.joint_limit_hits;
+            a.velocity_limit_hits = o.velocity_limit_hits;
+            a.haptic = cue;
+        }
+        out.commands
+    }
+}

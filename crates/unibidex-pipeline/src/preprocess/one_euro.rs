@@ -1,0 +1,94 @@
+//! The One-Euro filter (Casiez et al., CHI 2012): a low-pass whose cutoff rises with speed, so
+//! slow motion is smoothed and fast motion is not delayed.
+
+use std::f64::consts::PI;
+
+/// A One-Euro filter over `N` channels.
+#[derive(Debug, Clone, Copy)]
+pub struct OneEuro<const N: usize> {
+    min_cutoff: f64,
+    beta: f64,
+    d_cutoff: f64,
+    x: [f64; N],
+    dx: [f64; N],
+    primed: bool,
+}
+
+fn alpha(cutoff_hz: f64, dt: f64) -> f64 {
+    let tau = 1.0 / (2.0 * PI * cutoff_hz);
+    1.0 / (1.0 + tau / dt)
+}
+
+impl<const N: usize> OneEuro<N> {
+    /// A filter with the given minimum cutoff (Hz), speed coefficient and derivative cutoff (Hz).
+    /// A non-positive minimum cutoff disables filtering.
+    pub fn new(min_cutoff: f64, beta: f64, d_cutoff: f64) -> Self {
+        Self {
+            min_cutoff,
+            beta,
+            d_cutoff,
+            x: [0.0; N],
+            dx: [0.0; N],
+            primed: false,
+        }
+    }
+
+    /// Forgets the history: the next sample passes through unchanged.
+    pub fn reset(&mut self) {
+        self.primed = false;
+    }
+
+    /// Filters one sample taken `dt` seconds after the previous one, in place.
+    pub fn filter(&mut self, v: &mut [f64; N], dt: f64) {
+        if !self.primed || self.min_cutoff <= 0.0 || dt <= 0.0 || !dt.is_finite() {
+            self.x = *v;
+            self.dx = [0.0; N];
+            self.primed = true;
+            return;
+        }
+        let a_d = alpha(self.d_cutoff, dt);
+        let mut speed2 = 0.0;
+        for i in 0..N {
+            let d = (v[i] - self.x[i]) / dt;
+            self.dx[i] += a_d * (d - self.dx[i]);
+            speed2 += self.dx[i] * self.dx[i];
+        }
+        // One cutoff for all channels (they describe one physical quantity), driven by its speed.
+        let cutoff = self.min_cutoff + self.beta * speed2.sqrt();
+        let a = alpha(cutoff, dt);
+        for i in 0..N {
+            self.x[i] += a * (v[i] - self.x[i]);
+            v[i] = self.x[i];
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn converges_to_a_constant_and_smooths_noise() {
+        let mut f = OneEuro::<1>::new(3.0, 0.5, 1.0);
+        let mut out = [0.0];
+        for i in 0..2000 {
+            let noise = if i % 2 == 0 { 0.001 } else { -0.001 };
+            out = [1.0 + noise];
+            f.filter(&mut out, 0.004);
+        }
+        assert!((out[0] - 1.0).abs() < 3e-4, "{out:?}");
+    }
+
+    #[test]
+    fn follows_fast_motion_with_little_lag() {
+        let mut f = OneEuro::<1>::new(3.0, 0.5, 1.0);
+        let mut last = 0.0;
+        for i in 0..500 {
+            let t = i as f64 * 0.004;
+            let mut v = [t]; // 1 m/s ramp
+            f.filter(&mut v, 0.004);
+            last = t - v[0];
+        }
+        assert!(last < 0.03, "lag {last}");
+    }
+}
