@@ -18,7 +18,7 @@ pub use cycle::{ArmRecord, CycleRecord};
 pub use haptic::HapticCue;
 pub use limits::ArmLimits;
 pub use sample::{ArmSample, Buttons, Modality, Sample};
-pub use time::Nanos;
+pub use time::{Nanos, monotonic_now};
 
 /// Degrees of freedom of one follower arm (UFACTORY xArm-7).
 pub const DOF: usize = 7;

@@ -39,3 +39,11 @@ impl std::ops::Add for Nanos {
         Nanos(self.0.saturating_add(o.0))
     }
 }
+
+/// The process-wide monotonic clock every live device and the real-time loop stamp with:
+/// nanoseconds since the first call in this process.
+pub fn monotonic_now() -> Nanos {
+    static EPOCH: std::sync::OnceLock<std::time::Instant> = std::sync::OnceLock::new();
+    let epoch = EPOCH.get_or_init(std::time::Instant::now);
+    Nanos(epoch.elapsed().as_nanos() as u64)
+}
