@@ -1,0 +1,211 @@
+//! The simulated cell's configuration (TOML/JSON via serde; every field has a default).
+
+use serde::{Deserialize, Serialize};
+use unibidex_core::{Bimanual, DOF};
+
+/// Where an arm's base sits in the world: position (m) and yaw about world z (rad).
+///
+/// The world frame has z up and gravity along −z; the table top is the plane `z = table.height`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MountConfig {
+    /// Base position in the world, m.
+    pub position: [f64; 3],
+    /// Base yaw about world z, rad (0 = the arm's x axis points along world +x, toward the table).
+    pub yaw: f64,
+}
+
+impl Default for MountConfig {
+    fn default() -> Self {
+        Self {
+            position: [0.0, 0.0, 0.0],
+            yaw: 0.0,
+        }
+    }
+}
+
+/// The work table: a fixed box whose top face is at `height`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TableConfig {
+    /// Whether the cell has a table at all.
+    pub enabled: bool,
+    /// World z of the table top, m.
+    pub height: f64,
+    /// Extent along world x: `[min, max]`, m.
+    pub x: [f64; 2],
+    /// Extent along world y: `[min, max]`, m.
+    pub y: [f64; 2],
+    /// Coulomb friction coefficient of the table top.
+    pub friction: f64,
+}
+
+impl Default for TableConfig {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            height: 0.0,
+            x: [0.12, 0.95],
+            y: [-0.8, 0.8],
+            friction: 0.8,
+        }
+    }
+}
+
+/// Gaussian measurement noise added to what [`crate::SimCell`] reports (standard deviations).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct NoiseConfig {
+    /// Joint position noise, rad.
+    pub q: f64,
+    /// Joint velocity noise, rad/s.
+    pub dq: f64,
+    /// Joint torque noise, N·m.
+    pub tau: f64,
+}
+
+impl Default for NoiseConfig {
+    fn default() -> Self {
+        Self {
+            q: 0.0,
+            dq: 0.0,
+            tau: 0.05,
+        }
+    }
+}
+
+/// Gains of the simulated joint controller: an implicit PD servo around the reference the
+/// command mode produces, plus gravity feed-forward from the arm model.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ServoConfig {
+    /// Position gain per joint, N·m/rad.
+    pub kp: [f64; DOF],
+    /// Velocity gain per joint, N·m·s/rad.
+    pub kd: [f64; DOF],
+    /// Joint speed limit per joint, rad/s (the xArm's servo speed is π rad/s).
+    pub max_velocity: [f64; DOF],
+    /// Add the model's gravity torque as a feed-forward (as the real controller does).
+    pub gravity_feedforward: bool,
+}
+
+impl Default for ServoConfig {
+    fn default() -> Self {
+        Self {
+            kp: [4000.0, 4000.0, 1500.0, 1500.0, 300.0, 300.0, 60.0],
+            kd: [120.0, 140.0, 40.0, 50.0, 6.0, 6.0, 1.0],
+            max_velocity: [std::f64::consts::PI; DOF],
+            gravity_feedforward: true,
+        }
+    }
+}
+
+/// The parallel-jaw gripper on each flange.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GripperConfig {
+    /// Whether a gripper is mounted.
+    pub enabled: bool,
+    /// Full stroke: the gap between the finger pads when open, m.
+    pub stroke: f64,
+    /// Maximum squeeze force per finger, N.
+    pub max_force: f64,
+    /// Finger speed limit, m/s.
+    pub max_speed: f64,
+    /// Friction coefficient of the finger pads.
+    pub friction: f64,
+    /// Mass of the gripper body (without fingers), kg.
+    pub body_mass: f64,
+    /// Mass of each finger, kg.
+    pub finger_mass: f64,
+    /// Distance from the flange to the TCP (between the finger tips) along flange z, m.
+    pub tcp_offset: f64,
+}
+
+impl Default for GripperConfig {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            stroke: 0.085,
+            max_force: 40.0,
+            max_speed: 0.15,
+            friction: 1.2,
+            body_mass: 0.54156,
+            finger_mass: 0.03,
+            tcp_offset: 0.172,
+        }
+    }
+}
+
+/// The physics integration.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PhysicsConfig {
+    /// Physics substep, s (each `advance(dt)` runs `ceil(dt / substep)` equal substeps).
+    pub substep: f64,
+    /// Solver iterations per substep.
+    pub solver_iterations: usize,
+    /// Contact natural frequency, Hz (stiffer contacts keep fingers from sinking into objects).
+    pub contact_frequency: f64,
+}
+
+impl Default for PhysicsConfig {
+    fn default() -> Self {
+        Self {
+            substep: 0.002,
+            solver_iterations: 4,
+            contact_frequency: 200.0,
+        }
+    }
+}
+
+/// Everything [`crate::SimCell::new`] needs.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SimConfig {
+    /// Base mounts of the two arms. Default: side by side at y = ±0.30 m on the table's back edge,
+    /// both facing +x.
+    pub mounts: Bimanual<MountConfig>,
+    /// The joint configuration both arms start in (and `reset` returns to), rad.
+    pub home: Bimanual<[f64; DOF]>,
+    /// The table.
+    pub table: TableConfig,
+    /// The grippers.
+    pub gripper: GripperConfig,
+    /// The joint servo.
+    pub servo: ServoConfig,
+    /// Measurement noise.
+    pub noise: NoiseConfig,
+    /// The physics integration.
+    pub physics: PhysicsConfig,
+    /// Seed of the measurement-noise generator.
+    pub seed: u64,
+}
+
+/// A comfortable starting pose: elbow up, tool pointing down about 0.3 m in front of the base and
+/// about 0.25 m above the table.
+pub const DEFAULT_HOME: [f64; DOF] = [0.0, -0.2, 0.0, 0.8, 0.0, 1.0, 0.0];
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        Self {
+            mounts: Bimanual::new(
+                MountConfig {
+                    position: [0.0, 0.30, 0.0],
+                    yaw: 0.0,
+                },
+                MountConfig {
+                    position: [0.0, -0.30, 0.0],
+                    yaw: 0.0,
+                },
+            ),
+            home: Bimanual::splat(DEFAULT_HOME),
+            table: TableConfig::default(),
+            gripper: GripperConfig::default(),
+            servo: ServoConfig::default(),
+            noise: NoiseConfig::default(),
+            physics: PhysicsConfig::default(),
+            seed: 0,
+        }
+    }
+}
