@@ -1,1 +1,15 @@
-//! UFACTORY xArm driver (TCP command and report sockets) and a protocol-faithful controller emulator.
+//! UFACTORY xArm driver (TCP command and report sockets) and a protocol-faithful controller
+//! emulator.
+//!
+//! * [`codec`]: the wire formats (command frames, typed registers, report frames, gripper RTU
+//!   frames), without I/O.
+//! * [`sim_arm`]: a compact simulated xArm-7 (joint integrator, limits, states, modes, error
+//!   codes) that backs the emulator.
+//! * [`emulator`]: a controller emulator serving the command socket and the four report sockets.
+//! * [`driver`]: a follower connection to one arm ([`XarmArm`]) and the bimanual pair
+//!   ([`XarmPair`], a [`unibidex_hal::BimanualFollower`]).
+
+pub mod codec;
+pub mod sim_arm;
+
+pub use codec::CodecError;
