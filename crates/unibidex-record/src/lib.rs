@@ -1,1 +1,30 @@
 //! Demonstration recording: LeRobot v3 datasets, MCAP raw logs, readers for replay.
+//!
+//! - [`Recorder`] takes one [`CycleRecord`](unibidex_core::CycleRecord) per control tick through a
+//!   bounded queue ([`CycleSink::push`] never blocks and never allocates) and does all the work on
+//!   its own writer thread: the MCAP raw log of every stream at full rate, and the LeRobot v3.0
+//!   dataset of the episodes, resampled onto the frame grid.
+//! - [`dataset`] writes, reopens, repairs and describes LeRobot v3.0 datasets.
+//! - [`rawlog`] writes and reads the MCAP raw log; [`McapInput`] replays its device samples as an
+//!   [`InputDevice`](unibidex_hal::InputDevice); [`export_log`] turns a raw log into a dataset.
+
+pub mod dataset;
+pub mod episode;
+pub mod error;
+pub mod export;
+pub mod features;
+pub mod rawlog;
+pub mod recorder;
+pub mod replay;
+pub mod resample;
+pub mod stats;
+pub mod storage;
+
+pub use dataset::{DatasetOptions, DatasetWriter};
+pub use episode::{EpisodeCmd, TaskId};
+pub use error::{RecordError, Result};
+pub use export::{ExportReport, export_log};
+pub use features::FeatureSet;
+pub use recorder::{CycleSink, Recorder, RecorderConfig, RecorderSink, RecorderStatus};
+pub use replay::McapInput;
+pub use storage::ByteBudget;

@@ -1,0 +1,465 @@
+//! [`DatasetWriter`]: creates, reopens (appends to) and recovers a LeRobot v3.0 dataset, and
+//! saves episodes into it crash-safely.
+
+use super::columns::{EpisodePlacement, data_schema, episode_batch};
+use super::frames::EpisodeFrames;
+use super::layout::{self, FileId, InfoTotals};
+use super::parquet_io::{self, EpisodeMeta};
+use super::txn::{Txn, restore_backups};
+use crate::error::{RecordError, Result};
+use crate::features::FeatureSet;
+use crate::stats::FeatureStats;
+use crate::storage::{ByteBudget, create_dir_all, write_bytes_atomic};
+use arrow_array::RecordBatch;
+use arrow_schema::SchemaRef;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+/// How a dataset is written.
+#[derive(Debug, Clone)]
+pub struct DatasetOptions {
+    /// Frames per second of the frame grid.
+    pub fps: u32,
+    /// The `robot_type` written to `meta/info.json`.
+    pub robot_type: String,
+    /// The recorded features.
+    pub features: FeatureSet,
+    /// Byte limit on everything written (a full-disk stand-in and a disk-usage cap).
+    pub budget: ByteBudget,
+    /// A data file is closed and a new one started once it holds this many bytes of (in-memory)
+    /// columns. Each save rewrites the current data file, so this bounds the save time.
+    pub max_data_file_bytes: usize,
+}
+
+impl Default for DatasetOptions {
+    fn default() -> Self {
+        Self {
+            fps: 30,
+            robot_type: "unibidex_bimanual_xarm7".to_string(),
+            features: FeatureSet::bimanual_xarm7(),
+            budget: ByteBudget::unlimited(),
+            max_data_file_bytes: 16 << 20,
+        }
+    }
+}
+
+/// What saving one episode did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SavedEpisode {
+    /// The new episode's index.
+    pub episode_index: i64,
+    /// Its frames.
+    pub frames: i64,
+    /// Its task index.
+    pub task_index: i64,
+    /// Wall time the save took.
+    pub save_time: Duration,
+}
+
+/// What opening an existing dataset found and repaired.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct OpenReport {
+    /// Episodes already in the dataset.
+    pub episodes: i64,
+    /// Frames already in the dataset.
+    pub frames: i64,
+    /// Files restored from an interrupted save.
+    pub restored_files: usize,
+    /// Episodes dropped because their data was incomplete.
+    pub dropped_episodes: usize,
+    /// Data rows dropped because no episode referenced them.
+    pub dropped_rows: u64,
+}
+
+/// Writes episodes into a LeRobot v3.0 dataset directory.
+#[derive(Debug)]
+pub struct DatasetWriter {
+    root: PathBuf,
+    opts: DatasetOptions,
+    schema: SchemaRef,
+    tasks: Vec<String>,
+    totals: InfoTotals,
+    stats: BTreeMap<String, FeatureStats>,
+    meta_file: FileId,
+    session_rows: Vec<EpisodeMeta>,
+    data_file: FileId,
+    data_batches: Vec<RecordBatch>,
+    data_bytes: usize,
+    report: OpenReport,
+}
+
+impl DatasetWriter {
+    /// Opens the dataset at `root`, creating it if there is none, or reopening it for appending.
+    /// An existing dataset of another format version, frame rate or feature set is refused. An
+    /// interrupted save is rolled back and inconsistent tails are repaired.
+    pub fn open(root: impl Into<PathBuf>, opts: DatasetOptions) -> Result<Self> {
+        let root = root.into();
+        if opts.fps == 0 {
+            return Err(RecordError::Config("fps must be at least 1".into()));
+        }
+        create_dir_all(&root)?;
+        let schema = data_schema(&opts.features);
+        let mut w = Self {
+            root,
+            schema,
+            tasks: Vec::new(),
+            totals: InfoTotals {
+                total_episodes: 0,
+                total_frames: 0,
+                total_tasks: 0,
+            },
+            stats: BTreeMap::new(),
+            meta_file: FileId::default(),
+            session_rows: Vec::new(),
+            data_file: FileId::default(),
+            data_batches: Vec::new(),
+            data_bytes: 0,
+            report: OpenReport::default(),
+            opts,
+        };
+        if layout::info_path(&w.root).exists() {
+            w.reopen()?;
+        } else {
+            w.write_info()?;
+        }
+        Ok(w)
+    }
+
+    /// The dataset root.
+    pub fn root(&self) -> &Path {
+        &self.root
+    }
+
+    /// What [`open`](Self::open) found.
+    pub fn open_report(&self) -> &OpenReport {
+        &self.report
+    }
+
+    /// Episodes in the dataset.
+    pub fn total_episodes(&self) -> i64 {
+        self.totals.total_episodes
+    }
+
+    /// Frames in the dataset.
+    pub fn total_frames(&self) -> i64 {
+        self.totals.total_frames
+    }
+
+    /// The options.
+    pub fn options(&self) -> &DatasetOptions {
+        &self.opts
+    }
+
+    fn reopen(&mut self) -> Result<()> {
+        let info = layout::read_info(&self.root)?;
+        layout::check_compatible(&self.root, &info, &self.opts.features, self.opts.fps)?;
+        self.report.restored_files =
+            restore_backups(&self.root.join("meta"))? + restore_backups(&self.root.join("data"))?;
+        let tp = layout::tasks_path(&self.root);
+        if tp.exists() {
+            self.tasks = parquet_io::read_tasks(&tp)?;
+        }
+        let mut rows = Vec::new();
+        let meta_files = layout::list_files(&self.root, "meta/episodes")?;
+        for id in &meta_files {
+            rows.extend(parquet_io::read_episodes(&layout::episodes_file(
+                &self.root, *id,
+            ))?);
+        }
+        rows.sort_by_key(|r| r.episode_index);
+        let before = rows.len();
+        let rows = self.valid_prefix(rows)?;
+        self.report.dropped_episodes = before - rows.len();
+        self.repair_data_files(&rows)?;
+        if self.report.dropped_episodes > 0 {
+            self.rewrite_meta_files(&meta_files, &rows)?;
+        }
+        for r in &rows {
+            self.totals.total_episodes += 1;
+            self.totals.total_frames += r.length;
+            merge_stats(&mut self.stats, &r.stats);
+        }
+        self.totals.total_tasks = self.tasks.len() as i64;
+        self.meta_file = meta_files.last().map_or(FileId::default(), |m| m.next());
+        self.data_file = layout::list_files(&self.root, "data")?
+            .last()
+            .map_or(FileId::default(), |d| d.next());
+        self.report.episodes = self.totals.total_episodes;
+        self.report.frames = self.totals.total_frames;
+        // Derived files are rewritten from the episodes, the source of truth.
+        self.write_stats()?;
+        self.write_info()?;
+        if self.report.dropped_episodes > 0 || self.report.dropped_rows > 0 {
+            tracing::warn!(
+                dropped_episodes = self.report.dropped_episodes,
+                dropped_rows = self.report.dropped_rows,
+                "repaired a dataset left by an interrupted save"
+            );
+        }
+        Ok(())
+    }
+
+    /// The longest prefix of episodes that is contiguous and whose data rows are all present.
+    fn valid_prefix(&self, rows: Vec<EpisodeMeta>) -> Result<Vec<EpisodeMeta>> {
+        let mut out: Vec<EpisodeMeta> = Vec::new();
+        let mut file_rows: BTreeMap<FileId, u64> = BTreeMap::new();
+        let mut used: BTreeMap<FileId, u64> = BTreeMap::new();
+        for r in rows {
+            let expect_from = out.last().map_or(0, |p| p.dataset_to_index);
+            let task_ok = r
+                .tasks
+                .iter()
+                .all(|t| self.tasks.iter().any(|known| known == t));
+            if r.episode_index != out.len() as i64
+                || r.dataset_from_index != expect_from
+                || r.dataset_to_index != r.dataset_from_index + r.length
+                || !task_ok
+            {
+                break;
+            }
+            let id = FileId {
+                chunk: r.data_chunk,
+                file: r.data_file,
+            };
+            let have = match file_rows.get(&id) {
+                Some(n) => *n,
+                None => {
+                    let p = layout::data_file(&self.root, id);
+                    let n = if p.exists() {
+                        parquet_io::num_rows(&p)?
+                    } else {
+                        0
+                    };
+                    file_rows.insert(id, n);
+                    n
+                }
+            };
+            let u = used.entry(id).or_insert(0);
+            if *u + r.length.max(0) as u64 > have {
+                break;
+            }
+            *u += r.length.max(0) as u64;
+            out.push(r);
+        }
+        Ok(out)
+    }
+
+    /// Truncates data files to the rows the episodes reference and removes unreferenced ones.
+    fn repair_data_files(&mut self, rows: &[EpisodeMeta]) -> Result<()> {
+        let mut used: BTreeMap<FileId, u64> = BTreeMap::new();
+        for r in rows {
+            *used
+                .entry(FileId {
+                    chunk: r.data_chunk,
+                    file: r.data_file,
+                })
+                .or_insert(0) += r.length.max(0) as u64;
+        }
+        for id in layout::list_files(&self.root, "data")? {
+            let p = layout::data_file(&self.root, id);
+            let keep = used.get(&id).copied().unwrap_or(0);
+            let have = parquet_io::num_rows(&p)?;
+            if keep == 0 {
+                std::fs::remove_file(&p).map_err(|e| RecordError::io("remove", &p, e))?;
+                self.report.dropped_rows += have;
+            } else if have > keep {
+                let batches = parquet_io::read_batches(&p)?;
+                let mut left = keep as usize;
+                let mut kept = Vec::new();
+                for b in batches {
+                    if left == 0 {
+                        break;
+                    }
+                    let n = b.num_rows().min(left);
+                    kept.push(b.slice(0, n));
+                    left -= n;
+                }
+                let schema = kept
+                    .first()
+                    .map_or_else(|| self.schema.clone(), |b| b.schema());
+                parquet_io::write_batches(&p, &self.opts.budget, &schema, &kept)?;
+                self.report.dropped_rows += have - keep;
+            }
+        }
+        Ok(())
+    }
+
+    fn rewrite_meta_files(&self, files: &[FileId], rows: &[EpisodeMeta]) -> Result<()> {
+        for id in files {
+            let p = layout::episodes_file(&self.root, *id);
+            let mine: Vec<EpisodeMeta> = rows
+                .iter()
+                .filter(|r| r.meta_chunk == id.chunk && r.meta_file == id.file)
+                .cloned()
+                .collect();
+            if mine.is_empty() {
+                std::fs::remove_file(&p).map_err(|e| RecordError::io("remove", &p, e))?;
+            } else {
+                parquet_io::write_episodes(&p, &self.opts.budget, &mine)?;
+            }
+        }
+        Ok(())
+    }
+
+    fn info_bytes(&self) -> Vec<u8> {
+        let v = layout::info_json(
+            &self.opts.features,
+            self.opts.fps,
+            &self.opts.robot_type,
+            &self.totals,
+        );
+        serde_json::to_vec_pretty(&v).unwrap_or_default()
+    }
+
+    fn stats_bytes(&self) -> Vec<u8> {
+        let m: serde_json::Map<String, serde_json::Value> = self
+            .stats
+            .iter()
+            .map(|(k, s)| (k.clone(), s.to_json()))
+            .collect();
+        serde_json::to_vec_pretty(&serde_json::Value::Object(m)).unwrap_or_default()
+    }
+
+    fn write_info(&self) -> Result<()> {
+        write_bytes_atomic(
+            &layout::info_path(&self.root),
+            &self.opts.budget,
+            &self.info_bytes(),
+        )
+    }
+
+    fn write_stats(&self) -> Result<()> {
+        if self.stats.is_empty() {
+            return Ok(());
+        }
+        write_bytes_atomic(
+            &layout::stats_path(&self.root),
+            &self.opts.budget,
+            &self.stats_bytes(),
+        )
+    }
+
+    /// Saves one episode. An empty episode is skipped (`Ok(None)`). On error nothing of the
+    /// episode remains on disk and the dataset is exactly as before.
+    pub fn save_episode(
+        &mut self,
+        task: &str,
+        frames: &EpisodeFrames,
+    ) -> Result<Option<SavedEpisode>> {
+        if frames.is_empty() {
+            return Ok(None);
+        }
+        let t0 = Instant::now();
+        let (task_index, new_task) = match self.tasks.iter().position(|t| t == task) {
+            Some(i) => (i as i64, false),
+            None => (self.tasks.len() as i64, true),
+        };
+        let at = EpisodePlacement {
+            episode_index: self.totals.total_episodes,
+            first_index: self.totals.total_frames,
+            task_index,
+            fps: self.opts.fps,
+        };
+        let (batch, stats) = episode_batch(&self.opts.features, &self.schema, frames, at)?;
+        let bytes = batch.get_array_memory_size();
+        let mut data_file = self.data_file;
+        let mut keep_batches = self.data_batches.len();
+        if keep_batches > 0 && self.data_bytes + bytes > self.opts.max_data_file_bytes {
+            data_file = data_file.next();
+            keep_batches = 0;
+        }
+        let mut all: Vec<RecordBatch> =
+            self.data_batches[self.data_batches.len() - keep_batches..].to_vec();
+        all.push(batch);
+        let row = EpisodeMeta {
+            episode_index: at.episode_index,
+            tasks: vec![task.to_string()],
+            length: frames.len() as i64,
+            data_chunk: data_file.chunk,
+            data_file: data_file.file,
+            dataset_from_index: at.first_index,
+            dataset_to_index: at.first_index + frames.len() as i64,
+            meta_chunk: self.meta_file.chunk,
+            meta_file: self.meta_file.file,
+            stats: stats.clone(),
+        };
+        let mut rows = self.session_rows.clone();
+        rows.push(row);
+        let mut new_stats = self.stats.clone();
+        merge_stats(&mut new_stats, &stats);
+        let mut tasks = self.tasks.clone();
+        if new_task {
+            tasks.push(task.to_string());
+        }
+        let new_totals = InfoTotals {
+            total_episodes: self.totals.total_episodes + 1,
+            total_frames: self.totals.total_frames + frames.len() as i64,
+            total_tasks: tasks.len() as i64,
+        };
+
+        let data_path = layout::data_file(&self.root, data_file);
+        let meta_path = layout::episodes_file(&self.root, self.meta_file);
+        let mut txn = Txn::default();
+        let result = (|| -> Result<()> {
+            if new_task {
+                let p = layout::tasks_path(&self.root);
+                txn.replace(&p)?;
+                parquet_io::write_tasks(&p, &self.opts.budget, &tasks)?;
+            }
+            create_dir_all(data_path.parent().unwrap_or(&self.root))?;
+            txn.replace(&data_path)?;
+            parquet_io::write_batches(&data_path, &self.opts.budget, &self.schema, &all)?;
+            create_dir_all(meta_path.parent().unwrap_or(&self.root))?;
+            txn.replace(&meta_path)?;
+            parquet_io::write_episodes(&meta_path, &self.opts.budget, &rows)?;
+            let sp = layout::stats_path(&self.root);
+            txn.replace(&sp)?;
+            let saved = std::mem::replace(&mut self.stats, new_stats.clone());
+            let r = write_bytes_atomic(&sp, &self.opts.budget, &self.stats_bytes());
+            self.stats = saved;
+            r?;
+            let ip = layout::info_path(&self.root);
+            txn.replace(&ip)?;
+            let saved = std::mem::replace(&mut self.totals, new_totals.clone());
+            let r = write_bytes_atomic(&ip, &self.opts.budget, &self.info_bytes());
+            self.totals = saved;
+            r
+        })();
+        if let Err(e) = result {
+            txn.rollback();
+            return Err(e);
+        }
+        txn.commit(&meta_path);
+
+        if data_file != self.data_file {
+            self.data_batches.clear();
+            self.data_bytes = 0;
+            self.data_file = data_file;
+        }
+        if let Some(b) = all.pop() {
+            self.data_batches.push(b);
+        }
+        self.data_bytes += bytes;
+        self.session_rows = rows;
+        self.stats = new_stats;
+        self.tasks = tasks;
+        self.totals = new_totals;
+        Ok(Some(SavedEpisode {
+            episode_index: at.episode_index,
+            frames: frames.len() as i64,
+            task_index,
+            save_time: t0.elapsed(),
+        }))
+    }
+}
+
+fn merge_stats(into: &mut BTreeMap<String, FeatureStats>, add: &BTreeMap<String, FeatureStats>) {
+    for (k, s) in add {
+        let merged = match into.get(k) {
+            Some(prev) => prev.merge(s),
+            None => s.clone(),
+        };
+        into.insert(k.clone(), merged);
+    }
+}

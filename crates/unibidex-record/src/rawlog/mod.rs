@@ -1,0 +1,35 @@
+//! The MCAP raw log: every stream of a session at full rate, as JSON messages with JSON Schemas.
+//!
+//! | topic | message | when |
+//! |---|---|---|
+//! | `/input/sample` | [`wire::WireSample`] | each tick whose device sample was fresh |
+//! | `/follower/state` | [`wire::WirePair`] of [`wire::WireFollower`] | each tick |
+//! | `/follower/command` | [`wire::WirePair`] of [`wire::WireCommand`] | each tick |
+//! | `/haptic` | [`wire::WirePair`] of [`wire::WireHaptic`] | each tick |
+//! | `/control/cycle` | [`wire::WireCycle`] | each tick, last |
+//! | `/recorder/episode` | [`wire::WireEpisode`] | each episode command |
+//!
+//! Message log times are the control loop's stamps (publish time of a sample is the device's
+//! stamp). Chunks are closed and flushed at least once per second, so after a crash a reader
+//! gets everything up to the last second ([`reader`] reads truncated files).
+
+pub mod reader;
+pub mod schema;
+pub mod wire;
+pub mod writer;
+
+/// Topic of device samples.
+pub const TOPIC_SAMPLE: &str = "/input/sample";
+/// Topic of follower states.
+pub const TOPIC_FOLLOWER: &str = "/follower/state";
+/// Topic of follower commands.
+pub const TOPIC_COMMAND: &str = "/follower/command";
+/// Topic of haptic cues.
+pub const TOPIC_HAPTIC: &str = "/haptic";
+/// Topic of controller internals.
+pub const TOPIC_CYCLE: &str = "/control/cycle";
+/// Topic of episode events.
+pub const TOPIC_EPISODE: &str = "/recorder/episode";
+
+pub use reader::{LogEvent, ReadReport, read_log};
+pub use writer::RawLogWriter;

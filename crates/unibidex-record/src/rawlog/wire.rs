@@ -1,0 +1,432 @@
+//! The JSON messages of the raw log, one struct per channel, and their conversions from and to
+//! the core types. Poses use the `{position: {x,y,z}, orientation: {x,y,z,w}}` layout Foxglove
+//! recognises. Non-finite numbers are written as `null` and read back as NaN.
+
+use nalgebra::{Quaternion, Translation3, UnitQuaternion};
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
+use unibidex_core::{
+    ArmRecord, ArmSample, Bimanual, Buttons, CommandMode, CycleRecord, FollowerState, HapticCue,
+    JointCommand, JointVec, Nanos, Pose, Sample,
+};
+
+/// A number that survives JSON even when it is NaN or infinite (written as `null`).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Num(pub f64);
+
+impl Serialize for Num {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        if self.0.is_finite() {
+            s.serialize_f64(self.0)
+        } else {
+            s.serialize_none()
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for Num {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        Ok(Num(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN)))
+    }
+}
+
+/// Seven joint values.
+pub type Joints = [Num; 7];
+
+fn joints(v: &JointVec) -> Joints {
+    let mut out = [Num(0.0); 7];
+    for (o, x) in out.iter_mut().zip(v.iter()) {
+        *o = Num(*x);
+    }
+    out
+}
+
+fn joint_vec(j: &Joints) -> JointVec {
+    JointVec::from_fn(|i, _| j[i].0)
+}
+
+/// A 3-vector.
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize)]
+pub struct Vec3 {
+    /// x.
+    pub x: Num,
+    /// y.
+    pub y: Num,
+    /// z.
+    pub z: Num,
+}
+
+/// A quaternion.
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize)]
+pub struct Quat {
+    /// x.
+    pub x: Num,
+    /// y.
+    pub y: Num,
+    /// z.
+    pub z: Num,
+    /// w.
+    pub w: Num,
+}
+
+/// A pose (metres, unit quaternion).
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize)]
+pub struct WirePose {
+    /// Translation.
+    pub position: Vec3,
+    /// Rotation.
+    pub orientation: Quat,
+}
+
+impl From<&Pose> for WirePose {
+    fn from(p: &Pose) -> Self {
+        let t = &p.translation.vector;
+        let q = p.rotation.quaternion();
+        Self {
+            position: Vec3 {
+                x: Num(t.x),
+                y: Num(t.y),
+                z: Num(t.z),
+            },
+            orientation: Quat {
+                x: Num(q.i),
+                y: Num(q.j),
+                z: Num(q.k),
+                w: Num(q.w),
+            },
+        }
+    }
+}
+
+impl WirePose {
+    /// Back to a pose (the quaternion is taken as stored, not renormalised).
+    pub fn to_pose(&self) -> Pose {
+        let o = &self.orientation;
+        let q = Quaternion::new(o.w.0, o.x.0, o.y.0, o.z.0);
+        Pose::from_parts(
+            Translation3::new(self.position.x.0, self.position.y.0, self.position.z.0),
+            UnitQuaternion::new_unchecked(q),
+        )
+    }
+}
+
+/// One arm of a device sample.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+pub struct WireArmSample {
+    /// Device-frame pose.
+    pub pose: WirePose,
+    /// Leader joints, when the device is a leader arm.
+    pub joints: Option<Joints>,
+    /// Gripper command 0..1.
+    pub gripper: Num,
+    /// Clutch.
+    pub engaged: bool,
+    /// Tracking valid.
+    pub tracked: bool,
+}
+
+/// Channel `/input/sample`: a fresh device sample.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+pub struct WireSample {
+    /// Control tick that consumed it.
+    pub tick: u64,
+    /// Device stamp, ns.
+    pub stamp_ns: u64,
+    /// Device sequence number.
+    pub seq: u64,
+    /// Left arm.
+    pub left: WireArmSample,
+    /// Right arm.
+    pub right: WireArmSample,
+    /// Operator buttons.
+    pub buttons: Buttons,
+}
+
+impl WireSample {
+    /// From a core sample.
+    pub fn new(tick: u64, s: &Sample) -> Self {
+        let arm = |a: &ArmSample| WireArmSample {
+            pose: WirePose::from(&a.pose),
+            joints: a.joints.as_ref().map(joints),
+            gripper: Num(a.gripper),
+            engaged: a.engaged,
+            tracked: a.tracked,
+        };
+        Self {
+            tick,
+            stamp_ns: s.stamp.0,
+            seq: s.seq,
+            left: arm(&s.arms.left),
+            right: arm(&s.arms.right),
+            buttons: s.buttons,
+        }
+    }
+
+    /// Back to a core sample.
+    pub fn to_sample(&self) -> Sample {
+        let arm = |a: &WireArmSample| ArmSample {
+            pose: a.pose.to_pose(),
+            joints: a.joints.as_ref().map(joint_vec),
+            gripper: a.gripper.0,
+            engaged: a.engaged,
+            tracked: a.tracked,
+        };
+        Sample {
+            stamp: Nanos(self.stamp_ns),
+            seq: self.seq,
+            arms: Bimanual::new(arm(&self.left), arm(&self.right)),
+            buttons: self.buttons,
+        }
+    }
+}
+
+/// One follower arm's state.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+pub struct WireFollower {
+    /// Measurement stamp, ns.
+    pub stamp_ns: u64,
+    /// Joint positions, rad.
+    pub q: Joints,
+    /// Joint velocities, rad/s.
+    pub dq: Joints,
+    /// Joint torques, N·m.
+    pub tau: Joints,
+    /// Gripper 0..1.
+    pub gripper: Num,
+    /// Error code.
+    pub error_code: u8,
+    /// Warning code.
+    pub warn_code: u8,
+    /// Online.
+    pub online: bool,
+}
+
+impl From<&FollowerState> for WireFollower {
+    fn from(s: &FollowerState) -> Self {
+        Self {
+            stamp_ns: s.stamp.0,
+            q: joints(&s.q),
+            dq: joints(&s.dq),
+            tau: joints(&s.tau),
+            gripper: Num(s.gripper),
+            error_code: s.error_code,
+            warn_code: s.warn_code,
+            online: s.online,
+        }
+    }
+}
+
+impl WireFollower {
+    /// Back to the core type.
+    pub fn to_state(&self) -> FollowerState {
+        FollowerState {
+            stamp: Nanos(self.stamp_ns),
+            q: joint_vec(&self.q),
+            dq: joint_vec(&self.dq),
+            tau: joint_vec(&self.tau),
+            gripper: self.gripper.0,
+            error_code: self.error_code,
+            warn_code: self.warn_code,
+            online: self.online,
+        }
+    }
+}
+
+/// One arm's command.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+pub struct WireCommand {
+    /// Command mode.
+    pub mode: CommandMode,
+    /// Joint velocities, rad/s.
+    pub velocity: Joints,
+    /// Joint positions, rad.
+    pub position: Joints,
+    /// Gripper 0..1.
+    pub gripper: Num,
+}
+
+impl From<&JointCommand> for WireCommand {
+    fn from(c: &JointCommand) -> Self {
+        Self {
+            mode: c.mode,
+            velocity: joints(&c.velocity),
+            position: joints(&c.position),
+            gripper: Num(c.gripper),
+        }
+    }
+}
+
+impl WireCommand {
+    /// Back to the core type.
+    pub fn to_command(&self) -> JointCommand {
+        JointCommand {
+            mode: self.mode,
+            velocity: joint_vec(&self.velocity),
+            position: joint_vec(&self.position),
+            gripper: self.gripper.0,
+        }
+    }
+}
+
+/// One arm's haptic cue.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+pub struct WireHaptic {
+    /// Estimated external torque, N·m.
+    pub tau_ext: Joints,
+    /// Leader torque, N·m.
+    pub leader_torque: Joints,
+    /// Vibration 0..1.
+    pub vibration: Num,
+    /// Vibration duration, s.
+    pub vibration_s: Num,
+}
+
+impl From<&HapticCue> for WireHaptic {
+    fn from(h: &HapticCue) -> Self {
+        Self {
+            tau_ext: joints(&h.tau_ext),
+            leader_torque: joints(&h.leader_torque),
+            vibration: Num(h.vibration),
+            vibration_s: Num(h.vibration_s),
+        }
+    }
+}
+
+impl WireHaptic {
+    /// Back to the core type.
+    pub fn to_cue(&self) -> HapticCue {
+        HapticCue {
+            tau_ext: joint_vec(&self.tau_ext),
+            leader_torque: joint_vec(&self.leader_torque),
+            vibration: self.vibration.0,
+            vibration_s: self.vibration_s.0,
+        }
+    }
+}
+
+/// A per-arm pair with the tick it belongs to (channels `/follower/state`, `/follower/command`,
+/// `/haptic`).
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+pub struct WirePair<T> {
+    /// Control tick.
+    pub tick: u64,
+    /// Left arm.
+    pub left: T,
+    /// Right arm.
+    pub right: T,
+}
+
+/// One arm's controller internals.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+pub struct WireArmInternals {
+    /// Engaged (following its target).
+    pub engaged: bool,
+    /// IK residual.
+    pub ik_residual: Num,
+    /// Tracking error, m.
+    pub tracking_error_m: Num,
+    /// Tracking error, rad.
+    pub tracking_error_rad: Num,
+    /// Manipulability.
+    pub manipulability: Num,
+    /// Joints clamped at a position limit.
+    pub joint_limit_hits: u32,
+    /// Joints clamped at a velocity/acceleration limit.
+    pub velocity_limit_hits: u32,
+    /// Measured tool pose.
+    pub tool: WirePose,
+    /// Desired tool pose.
+    pub target: WirePose,
+}
+
+/// Channel `/control/cycle`: the controller internals of one tick (written last of the tick).
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+pub struct WireCycle {
+    /// Control tick.
+    pub tick: u64,
+    /// Control-loop stamp, ns.
+    pub stamp_ns: u64,
+    /// Whether the device sample was fresh.
+    pub input_fresh: bool,
+    /// Chosen Q_ref index.
+    pub qref_index: Option<u16>,
+    /// Watchdog holding.
+    pub watchdog: bool,
+    /// Watchdog trips so far.
+    pub watchdog_trips: u32,
+    /// Inter-arm distance, m.
+    pub inter_arm_distance_m: Num,
+    /// Control step time, ns.
+    pub step_ns: u64,
+    /// Left arm.
+    pub left: WireArmInternals,
+    /// Right arm.
+    pub right: WireArmInternals,
+}
+
+impl WireCycle {
+    /// From a cycle record.
+    pub fn new(r: &CycleRecord) -> Self {
+        let arm = |a: &ArmRecord| WireArmInternals {
+            engaged: a.engaged,
+            ik_residual: Num(a.ik_residual),
+            tracking_error_m: Num(a.tracking_error_m),
+            tracking_error_rad: Num(a.tracking_error_rad),
+            manipulability: Num(a.manipulability),
+            joint_limit_hits: a.joint_limit_hits,
+            velocity_limit_hits: a.velocity_limit_hits,
+            tool: WirePose::from(&a.tool),
+            target: WirePose::from(&a.target),
+        };
+        Self {
+            tick: r.tick,
+            stamp_ns: r.stamp.0,
+            input_fresh: r.input_fresh,
+            qref_index: r.qref_index,
+            watchdog: r.watchdog,
+            watchdog_trips: r.watchdog_trips,
+            inter_arm_distance_m: Num(r.inter_arm_distance_m),
+            step_ns: r.step_ns,
+            left: arm(&r.arms.left),
+            right: arm(&r.arms.right),
+        }
+    }
+
+    /// Writes these fields into `r` (the other streams fill the rest).
+    pub fn apply(&self, r: &mut CycleRecord) {
+        r.tick = self.tick;
+        r.stamp = Nanos(self.stamp_ns);
+        r.input_fresh = self.input_fresh;
+        r.qref_index = self.qref_index;
+        r.watchdog = self.watchdog;
+        r.watchdog_trips = self.watchdog_trips;
+        r.inter_arm_distance_m = self.inter_arm_distance_m.0;
+        r.step_ns = self.step_ns;
+        for (w, a) in [
+            (&self.left, &mut r.arms.left),
+            (&self.right, &mut r.arms.right),
+        ] {
+            a.engaged = w.engaged;
+            a.ik_residual = w.ik_residual.0;
+            a.tracking_error_m = w.tracking_error_m.0;
+            a.tracking_error_rad = w.tracking_error_rad.0;
+            a.manipulability = w.manipulability.0;
+            a.joint_limit_hits = w.joint_limit_hits;
+            a.velocity_limit_hits = w.velocity_limit_hits;
+            a.tool = w.tool.to_pose();
+            a.target = w.target.to_pose();
+        }
+    }
+}
+
+/// Channel `/recorder/episode`: an episode command as the recorder executed it.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct WireEpisode {
+    /// Tick of the last record before the command.
+    pub tick: u64,
+    /// Its stamp, ns.
+    pub stamp_ns: u64,
+    /// `"start"`, `"stop"` or `"discard"`.
+    pub event: String,
+    /// The task, for `"start"`.
+    pub task: Option<String>,
+}

@@ -1,0 +1,185 @@
+//! [`RawLogWriter`]: writes the session's MCAP file.
+
+use super::wire::{
+    WireCommand, WireCycle, WireEpisode, WireFollower, WireHaptic, WirePair, WireSample,
+};
+use super::{
+    TOPIC_COMMAND, TOPIC_CYCLE, TOPIC_EPISODE, TOPIC_FOLLOWER, TOPIC_HAPTIC, TOPIC_SAMPLE, schema,
+};
+use crate::error::{RecordError, Result, is_storage_full};
+use crate::storage::{BudgetedWriter, ByteBudget, create_dir_all};
+use mcap::records::MessageHeader;
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+use unibidex_core::CycleRecord;
+
+type Sink = BudgetedWriter<BufWriter<File>>;
+
+/// Channel ids, in topic order.
+#[derive(Debug, Clone, Copy)]
+struct Channels {
+    sample: u16,
+    follower: u16,
+    command: u16,
+    haptic: u16,
+    cycle: u16,
+    episode: u16,
+}
+
+/// Writes one session's raw log.
+pub struct RawLogWriter {
+    path: PathBuf,
+    w: mcap::Writer<Sink>,
+    ch: Channels,
+    seq: u32,
+    buf: Vec<u8>,
+    messages: u64,
+}
+
+impl std::fmt::Debug for RawLogWriter {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RawLogWriter")
+            .field("path", &self.path)
+            .field("messages", &self.messages)
+            .finish()
+    }
+}
+
+impl RawLogWriter {
+    /// Creates the log file at `path` (its directory is created).
+    pub fn create(path: impl Into<PathBuf>, budget: &ByteBudget) -> Result<Self> {
+        let path = path.into();
+        if let Some(p) = path.parent() {
+            create_dir_all(p)?;
+        }
+        let file = File::create(&path).map_err(|e| RecordError::io("create", &path, e))?;
+        let sink = BudgetedWriter::new(BufWriter::with_capacity(1 << 16, file), budget.clone());
+        let opts = mcap::WriteOptions::new()
+            .compression(Some(mcap::Compression::Zstd))
+            .profile("")
+            .library(concat!("unibidex-record ", env!("CARGO_PKG_VERSION")))
+            .chunk_size(Some(1 << 20));
+        let mut w = opts.create(sink).map_err(|e| mcap_err(&path, e))?;
+        let mut add = |topic: &str, s: serde_json::Value| -> Result<u16> {
+            let name = s["title"].as_str().unwrap_or(topic).to_string();
+            let bytes = serde_json::to_vec(&s).unwrap_or_default();
+            let sid = w
+                .add_schema(&name, "jsonschema", &bytes)
+                .map_err(|e| mcap_err(&path, e))?;
+            w.add_channel(sid, topic, "json", &BTreeMap::new())
+                .map_err(|e| mcap_err(&path, e))
+        };
+        let ch = Channels {
+            sample: add(TOPIC_SAMPLE, schema::sample())?,
+            follower: add(TOPIC_FOLLOWER, schema::follower())?,
+            command: add(TOPIC_COMMAND, schema::command())?,
+            haptic: add(TOPIC_HAPTIC, schema::haptic())?,
+            cycle: add(TOPIC_CYCLE, schema::cycle())?,
+            episode: add(TOPIC_EPISODE, schema::episode())?,
+        };
+        Ok(Self {
+            path,
+            w,
+            ch,
+            seq: 0,
+            buf: Vec::with_capacity(4096),
+            messages: 0,
+        })
+    }
+
+    /// The log file.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Messages written so far.
+    pub fn messages(&self) -> u64 {
+        self.messages
+    }
+
+    fn put<T: serde::Serialize>(
+        &mut self,
+        channel: u16,
+        log_ns: u64,
+        pub_ns: u64,
+        msg: &T,
+    ) -> Result<()> {
+        self.buf.clear();
+        serde_json::to_writer(&mut self.buf, msg).map_err(|e| RecordError::Mcap {
+            path: self.path.clone(),
+            detail: e.to_string(),
+        })?;
+        self.seq = self.seq.wrapping_add(1);
+        let header = MessageHeader {
+            channel_id: channel,
+            sequence: self.seq,
+            log_time: log_ns,
+            publish_time: pub_ns,
+        };
+        self.w
+            .write_to_known_channel(&header, &self.buf)
+            .map_err(|e| mcap_err(&self.path, e))?;
+        self.messages += 1;
+        Ok(())
+    }
+
+    /// Writes every stream of one control cycle.
+    pub fn write_cycle(&mut self, r: &CycleRecord) -> Result<()> {
+        let t = r.stamp.0;
+        if r.input_fresh {
+            let s = WireSample::new(r.tick, &r.sample);
+            self.put(self.ch.sample, t, r.sample.stamp.0, &s)?;
+        }
+        let f = WirePair {
+            tick: r.tick,
+            left: WireFollower::from(&r.arms.left.state),
+            right: WireFollower::from(&r.arms.right.state),
+        };
+        self.put(self.ch.follower, t, t, &f)?;
+        let c = WirePair {
+            tick: r.tick,
+            left: WireCommand::from(&r.arms.left.command),
+            right: WireCommand::from(&r.arms.right.command),
+        };
+        self.put(self.ch.command, t, t, &c)?;
+        let h = WirePair {
+            tick: r.tick,
+            left: WireHaptic::from(&r.arms.left.haptic),
+            right: WireHaptic::from(&r.arms.right.haptic),
+        };
+        self.put(self.ch.haptic, t, t, &h)?;
+        self.put(self.ch.cycle, t, t, &WireCycle::new(r))
+    }
+
+    /// Writes an episode event.
+    pub fn write_episode(&mut self, ev: &WireEpisode) -> Result<()> {
+        self.put(self.ch.episode, ev.stamp_ns, ev.stamp_ns, ev)
+    }
+
+    /// Closes the current chunk and flushes it to the file, so a crash loses nothing before now.
+    pub fn flush(&mut self) -> Result<()> {
+        self.w.flush().map_err(|e| mcap_err(&self.path, e))
+    }
+
+    /// Writes the summary and footer and closes the file.
+    pub fn finish(mut self) -> Result<()> {
+        self.w.finish().map_err(|e| mcap_err(&self.path, e))?;
+        Ok(())
+    }
+}
+
+fn mcap_err(path: &Path, e: mcap::McapError) -> RecordError {
+    if let mcap::McapError::Io(io) = &e
+        && is_storage_full(io)
+    {
+        return RecordError::StorageFull {
+            path: path.to_path_buf(),
+        };
+    }
+    RecordError::Mcap {
+        path: path.to_path_buf(),
+        detail: e.to_string(),
+    }
+}

@@ -1,0 +1,550 @@
+//! [`Recorder`]: takes cycle records from the control thread without blocking or allocating, and
+//! writes the raw log and the dataset on its own thread.
+
+use crate::dataset::{DatasetOptions, DatasetWriter, OpenReport};
+use crate::episode::{EpisodeBuilder, EpisodeCmd, FinishedEpisode, TaskId};
+use crate::error::{RecordError, Result};
+use crate::rawlog::RawLogWriter;
+use crate::rawlog::wire::WireEpisode;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::mpsc::{Receiver, SyncSender, TryRecvError, TrySendError, sync_channel};
+use std::sync::{Arc, Mutex, RwLock};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+use unibidex_core::CycleRecord;
+
+/// Where the control loop hands its records and episode commands. Both calls must never block
+/// and never allocate: implementations queue and return.
+pub trait CycleSink {
+    /// Hands over one control cycle.
+    fn push(&mut self, rec: &CycleRecord);
+    /// Hands over an episode command.
+    fn episode(&mut self, cmd: EpisodeCmd);
+}
+
+/// A sink that drops everything (recording off).
+impl CycleSink for () {
+    fn push(&mut self, _rec: &CycleRecord) {}
+    fn episode(&mut self, _cmd: EpisodeCmd) {}
+}
+
+/// How a [`Recorder`] is set up.
+#[derive(Debug, Clone)]
+pub struct RecorderConfig {
+    /// The dataset directory (created, or appended to).
+    pub root: PathBuf,
+    /// Dataset settings (fps, robot type, features, byte budget).
+    pub dataset: DatasetOptions,
+    /// Write the MCAP raw log (`root/raw/session-….mcap`).
+    pub raw_log: bool,
+    /// Raw log file; default `root/raw/session-<unix seconds>-<pid>.mcap`.
+    pub raw_log_path: Option<PathBuf>,
+    /// Queue length between the control thread and the writer thread (records).
+    pub queue_capacity: usize,
+}
+
+impl RecorderConfig {
+    /// Defaults (30 fps, raw log on, 4096-record queue ≈ 16 s at 250 Hz) for `root`.
+    pub fn new(root: impl Into<PathBuf>) -> Self {
+        Self {
+            root: root.into(),
+            dataset: DatasetOptions::default(),
+            raw_log: true,
+            raw_log_path: None,
+            queue_capacity: 4096,
+        }
+    }
+}
+
+#[allow(clippy::large_enum_variant)] // records are moved by value: boxing would allocate per tick
+enum Msg {
+    Cycle(CycleRecord),
+    Episode(EpisodeCmd),
+    Shutdown,
+}
+
+#[derive(Debug, Default)]
+struct Shared {
+    pushed: AtomicU64,
+    dropped: AtomicU64,
+    lost_commands: AtomicU64,
+    episodes_saved: AtomicU64,
+    episodes_discarded: AtomicU64,
+    frames_saved: AtomicU64,
+    last_save_ns: AtomicU64,
+    max_save_ns: AtomicU64,
+    recording: AtomicBool,
+    failed: AtomicBool,
+    error: Mutex<Option<String>>,
+}
+
+/// A snapshot of the recorder's counters.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct RecorderStatus {
+    /// Records handed to the queue.
+    pub pushed: u64,
+    /// Records dropped because the queue was full (or the writer had stopped).
+    pub dropped: u64,
+    /// Episode commands that could not be queued.
+    pub lost_commands: u64,
+    /// Episodes saved this session.
+    pub episodes_saved: u64,
+    /// Episodes discarded this session.
+    pub episodes_discarded: u64,
+    /// Frames saved this session.
+    pub frames_saved: u64,
+    /// Duration of the last save.
+    pub last_save: Duration,
+    /// Longest save.
+    pub max_save: Duration,
+    /// An episode is being recorded.
+    pub recording: bool,
+    /// Why recording stopped, if it failed (e.g. the disk is full).
+    pub error: Option<String>,
+}
+
+impl Shared {
+    fn snapshot(&self) -> RecorderStatus {
+        RecorderStatus {
+            pushed: self.pushed.load(Ordering::Relaxed),
+            dropped: self.dropped.load(Ordering::Relaxed),
+            lost_commands: self.lost_commands.load(Ordering::Relaxed),
+            episodes_saved: self.episodes_saved.load(Ordering::Relaxed),
+            episodes_discarded: self.episodes_discarded.load(Ordering::Relaxed),
+            frames_saved: self.frames_saved.load(Ordering::Relaxed),
+            last_save: Duration::from_nanos(self.last_save_ns.load(Ordering::Relaxed)),
+            max_save: Duration::from_nanos(self.max_save_ns.load(Ordering::Relaxed)),
+            recording: self.recording.load(Ordering::Relaxed),
+            error: self.error.lock().ok().and_then(|e| e.clone()),
+        }
+    }
+}
+
+/// The control thread's end of the recorder queue. Cheap to clone; `push` and `episode` only
+/// move a `Copy` value into a preallocated bounded queue (`try_send`), counting what does not
+/// fit. An episode command that does not fit is kept and retried before the next record, so
+/// commands are never reordered or silently lost while the queue drains.
+#[derive(Debug, Clone)]
+pub struct RecorderSink {
+    tx: SyncSender<Msg>,
+    shared: Arc<Shared>,
+    pending: Option<EpisodeCmd>,
+}
+
+impl std::fmt::Debug for Msg {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Msg::Cycle(r) => write!(f, "Cycle({})", r.tick),
+            Msg::Episode(c) => write!(f, "Episode({c:?})"),
+            Msg::Shutdown => write!(f, "Shutdown"),
+        }
+    }
+}
+
+impl RecorderSink {
+    fn flush_pending(&mut self) -> bool {
+        if let Some(cmd) = self.pending {
+            match self.tx.try_send(Msg::Episode(cmd)) {
+                Ok(()) => self.pending = None,
+                Err(TrySendError::Full(_)) => return false,
+                Err(TrySendError::Disconnected(_)) => {
+                    self.pending = None;
+                    self.shared.lost_commands.fetch_add(1, Ordering::Relaxed);
+                }
+            }
+        }
+        true
+    }
+}
+
+impl CycleSink for RecorderSink {
+    fn push(&mut self, rec: &CycleRecord) {
+        if !self.flush_pending() {
+            self.shared.dropped.fetch_add(1, Ordering::Relaxed);
+            return;
+        }
+        match self.tx.try_send(Msg::Cycle(*rec)) {
+            Ok(()) => {
+                self.shared.pushed.fetch_add(1, Ordering::Relaxed);
+            }
+            Err(_) => {
+                self.shared.dropped.fetch_add(1, Ordering::Relaxed);
+            }
+        }
+    }
+
+    fn episode(&mut self, cmd: EpisodeCmd) {
+        if self.pending.is_some() && !self.flush_pending() {
+            // Still full: the newer command replaces the older one (the operator's latest wish).
+            self.shared.lost_commands.fetch_add(1, Ordering::Relaxed);
+            self.pending = Some(cmd);
+            return;
+        }
+        match self.tx.try_send(Msg::Episode(cmd)) {
+            Ok(()) => {}
+            Err(TrySendError::Full(_)) => self.pending = Some(cmd),
+            Err(TrySendError::Disconnected(_)) => {
+                self.shared.lost_commands.fetch_add(1, Ordering::Relaxed);
+            }
+        }
+    }
+}
+
+/// Records a session: the MCAP raw log of every stream and the LeRobot v3.0 dataset of its
+/// episodes. All file work happens on the recorder's writer thread.
+#[derive(Debug)]
+pub struct Recorder {
+    sink: RecorderSink,
+    tasks: Arc<RwLock<Vec<String>>>,
+    shared: Arc<Shared>,
+    thread: Option<JoinHandle<Result<()>>>,
+    raw_log: Option<PathBuf>,
+    root: PathBuf,
+    open_report: OpenReport,
+}
+
+impl Recorder {
+    /// Opens (or creates) the dataset and the raw log and starts the writer thread. A dataset of
+    /// another version or feature set is refused here, before anything is recorded.
+    pub fn start(cfg: RecorderConfig) -> Result<Self> {
+        if cfg.queue_capacity == 0 {
+            return Err(RecordError::Config(
+                "queue_capacity must be at least 1".into(),
+            ));
+        }
+        let dataset = DatasetWriter::open(&cfg.root, cfg.dataset.clone())?;
+        let open_report = dataset.open_report().clone();
+        let log = if cfg.raw_log {
+            let path = cfg.raw_log_path.clone().unwrap_or_else(|| {
+                let secs = std::time::SystemTime::now()
+                    .duration_since(std::time::UNIX_EPOCH)
+                    .map_or(0, |d| d.as_secs());
+                cfg.root
+                    .join("raw")
+                    .join(format!("session-{secs}-{}.mcap", std::process::id()))
+            });
+            Some(RawLogWriter::create(path, &cfg.dataset.budget)?)
+        } else {
+            None
+        };
+        let raw_log = log.as_ref().map(|l| l.path().to_path_buf());
+        let (tx, rx) = sync_channel(cfg.queue_capacity);
+        let shared = Arc::new(Shared::default());
+        let tasks = Arc::new(RwLock::new(Vec::new()));
+        let worker = Worker {
+            rx,
+            shared: shared.clone(),
+            tasks: tasks.clone(),
+            builder: EpisodeBuilder::new(cfg.dataset.features.clone(), cfg.dataset.fps),
+            dataset,
+            log,
+            last: (0, 0),
+        };
+        let thread = std::thread::Builder::new()
+            .name("unibidex-recorder".into())
+            .spawn(move || worker.run())
+            .map_err(|e| RecordError::io("spawn recorder thread", &cfg.root, e))?;
+        Ok(Self {
+            sink: RecorderSink {
+                tx,
+                shared: shared.clone(),
+                pending: None,
+            },
+            tasks,
+            shared,
+            thread: Some(thread),
+            raw_log,
+            root: cfg.root,
+            open_report,
+        })
+    }
+
+    /// The dataset directory.
+    pub fn root(&self) -> &Path {
+        &self.root
+    }
+
+    /// The raw log file, if one is written.
+    pub fn raw_log_path(&self) -> Option<&Path> {
+        self.raw_log.as_deref()
+    }
+
+    /// What opening the dataset found (episodes already there, repairs).
+    pub fn open_report(&self) -> &OpenReport {
+        &self.open_report
+    }
+
+    /// Interns a task string (allocates; call before the control loop needs it).
+    pub fn intern_task(&self, task: &str) -> TaskId {
+        let mut t = match self.tasks.write() {
+            Ok(t) => t,
+            Err(p) => p.into_inner(),
+        };
+        if let Some(i) = t.iter().position(|x| x == task) {
+            return TaskId(i as u32);
+        }
+        t.push(task.to_string());
+        TaskId(t.len() as u32 - 1)
+    }
+
+    /// A sink for the control thread.
+    pub fn sink(&self) -> RecorderSink {
+        RecorderSink {
+            tx: self.sink.tx.clone(),
+            shared: self.shared.clone(),
+            pending: None,
+        }
+    }
+
+    /// Starts an episode (from a non-real-time caller: may allocate to intern `task`).
+    pub fn start_episode(&mut self, task: &str) {
+        let id = self.intern_task(task);
+        self.send_blocking(EpisodeCmd::Start(id));
+    }
+
+    /// Stops and saves the running episode.
+    pub fn stop_episode(&mut self) {
+        self.send_blocking(EpisodeCmd::Stop);
+    }
+
+    /// Stops and discards the running episode.
+    pub fn discard_episode(&mut self) {
+        self.send_blocking(EpisodeCmd::Discard);
+    }
+
+    fn send_blocking(&mut self, cmd: EpisodeCmd) {
+        self.sink.flush_pending();
+        if self.sink.tx.send(Msg::Episode(cmd)).is_err() {
+            self.shared.lost_commands.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+
+    /// The counters now.
+    pub fn status(&self) -> RecorderStatus {
+        self.shared.snapshot()
+    }
+
+    /// Saves a running episode, closes the raw log and stops the writer thread. Returns the final
+    /// counters, or the error that stopped recording.
+    pub fn finish(mut self) -> Result<RecorderStatus> {
+        self.shutdown()?;
+        Ok(self.shared.snapshot())
+    }
+
+    fn shutdown(&mut self) -> Result<()> {
+        let Some(t) = self.thread.take() else {
+            return Ok(());
+        };
+        self.sink.flush_pending();
+        let _ = self.sink.tx.send(Msg::Shutdown);
+        match t.join() {
+            Ok(r) => r,
+            Err(_) => Err(RecordError::WriterGone),
+        }
+    }
+}
+
+impl CycleSink for Recorder {
+    fn push(&mut self, rec: &CycleRecord) {
+        self.sink.push(rec);
+    }
+    fn episode(&mut self, cmd: EpisodeCmd) {
+        self.sink.episode(cmd);
+    }
+}
+
+impl Drop for Recorder {
+    fn drop(&mut self) {
+        if let Err(e) = self.shutdown() {
+            tracing::error!("recorder: {e}");
+        }
+    }
+}
+
+struct Worker {
+    rx: Receiver<Msg>,
+    shared: Arc<Shared>,
+    tasks: Arc<RwLock<Vec<String>>>,
+    builder: EpisodeBuilder,
+    dataset: DatasetWriter,
+    log: Option<RawLogWriter>,
+    last: (u64, u64),
+}
+
+impl Worker {
+    fn run(mut self) -> Result<()> {
+        let mut last_flush = Instant::now();
+        let mut failure: Option<RecordError> = None;
+        loop {
+            let msg = match self.rx.try_recv() {
+                Ok(m) => m,
+                Err(TryRecvError::Empty) => {
+                    if failure.is_none() && last_flush.elapsed() >= Duration::from_secs(1) {
+                        last_flush = Instant::now();
+                        if let Some(log) = &mut self.log
+                            && let Err(e) = log.flush()
+                        {
+                            failure = Some(self.fail(e));
+                        }
+                    }
+                    // Polling (instead of a blocking receive) keeps the senders' path free of
+                    // wake-ups and locks.
+                    std::thread::sleep(Duration::from_millis(2));
+                    continue;
+                }
+                Err(TryRecvError::Disconnected) => break,
+            };
+            if failure.is_some() {
+                if matches!(msg, Msg::Shutdown) {
+                    break;
+                }
+                if matches!(msg, Msg::Cycle(_)) {
+                    self.shared.dropped.fetch_add(1, Ordering::Relaxed);
+                }
+                continue;
+            }
+            let r = match msg {
+                Msg::Cycle(rec) => self.on_cycle(&rec),
+                Msg::Episode(cmd) => self.on_command(cmd),
+                Msg::Shutdown => break,
+            };
+            if let Err(e) = r {
+                failure = Some(self.fail(e));
+            }
+        }
+        if failure.is_none()
+            && let Some(ep) = self.builder.stop()
+        {
+            tracing::info!("saving the running episode at shutdown");
+            if let Err(e) = self.log_event("stop", None).and_then(|()| self.save(ep)) {
+                failure = Some(self.fail(e));
+            }
+        }
+        if let Some(log) = self.log.take()
+            && failure.is_none()
+            && let Err(e) = log.finish()
+        {
+            failure = Some(self.fail(e));
+        }
+        failure.map_or(Ok(()), Err)
+    }
+
+    /// Stops recording after an error: the running episode is dropped, every saved one stays.
+    fn fail(&mut self, e: RecordError) -> RecordError {
+        let msg = if e.is_storage_full() {
+            format!("recording stopped, disk full: {e}")
+        } else {
+            format!("recording stopped: {e}")
+        };
+        tracing::error!(
+            episodes_saved = self.shared.episodes_saved.load(Ordering::Relaxed),
+            "{msg}"
+        );
+        if let Ok(mut slot) = self.shared.error.lock() {
+            *slot = Some(msg);
+        }
+        self.shared.failed.store(true, Ordering::Relaxed);
+        self.shared.recording.store(false, Ordering::Relaxed);
+        self.builder.discard();
+        // The raw log stays as written so far (readable up to its last flushed chunk).
+        if let Some(log) = self.log.take() {
+            std::mem::forget(log);
+        }
+        e
+    }
+
+    fn on_cycle(&mut self, rec: &CycleRecord) -> Result<()> {
+        self.last = (rec.tick, rec.stamp.0);
+        if let Some(log) = &mut self.log {
+            log.write_cycle(rec)?;
+        }
+        self.builder.push(rec);
+        Ok(())
+    }
+
+    fn task_name(&self, id: TaskId) -> String {
+        let t = match self.tasks.read() {
+            Ok(t) => t,
+            Err(p) => p.into_inner(),
+        };
+        t.get(id.0 as usize)
+            .cloned()
+            .unwrap_or_else(|| format!("task {}", id.0))
+    }
+
+    fn log_event(&mut self, event: &str, task: Option<&str>) -> Result<()> {
+        if let Some(log) = &mut self.log {
+            log.write_episode(&WireEpisode {
+                tick: self.last.0,
+                stamp_ns: self.last.1,
+                event: event.to_string(),
+                task: task.map(str::to_string),
+            })?;
+        }
+        Ok(())
+    }
+
+    fn on_command(&mut self, cmd: EpisodeCmd) -> Result<()> {
+        match cmd {
+            EpisodeCmd::Start(id) => {
+                let task = self.task_name(id);
+                if let Some(prev) = self.builder.stop() {
+                    self.log_event("stop", None)?;
+                    self.save(prev)?;
+                }
+                self.log_event("start", Some(&task))?;
+                tracing::info!(task = %task, "episode started");
+                self.builder.start(&task);
+                self.shared.recording.store(true, Ordering::Relaxed);
+            }
+            EpisodeCmd::Stop => {
+                self.shared.recording.store(false, Ordering::Relaxed);
+                match self.builder.stop() {
+                    Some(ep) => {
+                        self.log_event("stop", None)?;
+                        self.save(ep)?;
+                    }
+                    None => tracing::warn!("stop: no episode is being recorded"),
+                }
+            }
+            EpisodeCmd::Discard => {
+                self.shared.recording.store(false, Ordering::Relaxed);
+                if let Some(n) = self.builder.discard() {
+                    self.log_event("discard", None)?;
+                    self.shared
+                        .episodes_discarded
+                        .fetch_add(1, Ordering::Relaxed);
+                    tracing::info!(frames = n, "episode discarded");
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn save(&mut self, ep: FinishedEpisode) -> Result<()> {
+        // Flush the log first: the episode's raw data is on disk before the dataset claims it.
+        if let Some(log) = &mut self.log {
+            log.flush()?;
+        }
+        match self.dataset.save_episode(&ep.task, &ep.frames)? {
+            Some(s) => {
+                let ns = s.save_time.as_nanos().min(u128::from(u64::MAX)) as u64;
+                self.shared.episodes_saved.fetch_add(1, Ordering::Relaxed);
+                self.shared
+                    .frames_saved
+                    .fetch_add(s.frames as u64, Ordering::Relaxed);
+                self.shared.last_save_ns.store(ns, Ordering::Relaxed);
+                self.shared.max_save_ns.fetch_max(ns, Ordering::Relaxed);
+                tracing::info!(
+                    episode = s.episode_index,
+                    frames = s.frames,
+                    save_ms = s.save_time.as_secs_f64() * 1e3,
+                    "episode saved"
+                );
+            }
+            None => tracing::warn!("episode had no frames; nothing saved"),
+        }
+        Ok(())
+    }
+}

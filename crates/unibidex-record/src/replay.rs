@@ -1,0 +1,124 @@
+//! [`McapInput`]: replays the device samples of a raw log as an input device.
+
+use crate::error::Result;
+use crate::rawlog::{LogEvent, ReadReport, read_log};
+use std::path::Path;
+use unibidex_core::{Modality, Nanos, Sample};
+use unibidex_hal::{InputDevice, Poll};
+
+/// An [`InputDevice`] that yields the samples recorded in a raw log at their recorded times.
+///
+/// Time is aligned on the first poll: the recorded session's first control tick maps to the
+/// replay's first `now`, so every sample arrives at the same offset from the start of the
+/// control loop as it did when recorded; the yielded samples' stamps are shifted the same way.
+#[derive(Debug, Clone)]
+pub struct McapInput {
+    samples: Vec<Sample>,
+    modality: Modality,
+    start: Nanos,
+    offset: Option<i128>,
+    next: usize,
+    report: ReadReport,
+}
+
+impl McapInput {
+    /// Reads the samples of the log at `path` (a log cut short by a crash is read to the cut).
+    pub fn open(path: &Path) -> Result<Self> {
+        let mut samples = Vec::new();
+        let mut start: Option<u64> = None;
+        let report = read_log(path, |ev| match ev {
+            LogEvent::Sample(s) => samples.push(s.to_sample()),
+            LogEvent::Cycle(c) => {
+                start.get_or_insert(c.stamp_ns);
+            }
+            _ => {}
+        })?;
+        Ok(Self::from_samples(samples, start.map(Nanos), report))
+    }
+
+    /// A replay of `samples`, the recorded loop having started at `start` (default: the first
+    /// sample's stamp).
+    pub fn from_samples(
+        mut samples: Vec<Sample>,
+        start: Option<Nanos>,
+        report: ReadReport,
+    ) -> Self {
+        samples.sort_by_key(|s| s.stamp);
+        let modality = if samples
+            .iter()
+            .any(|s| s.arms.left.joints.is_some() || s.arms.right.joints.is_some())
+        {
+            Modality::Lf
+        } else {
+            Modality::Vr
+        };
+        let start = start
+            .or_else(|| samples.first().map(|s| s.stamp))
+            .unwrap_or(Nanos::ZERO);
+        Self {
+            samples,
+            modality,
+            start,
+            offset: None,
+            next: 0,
+            report,
+        }
+    }
+
+    /// Number of recorded samples.
+    pub fn len(&self) -> usize {
+        self.samples.len()
+    }
+
+    /// `true` when the log had no samples.
+    pub fn is_empty(&self) -> bool {
+        self.samples.is_empty()
+    }
+
+    /// What reading the log found.
+    pub fn read_report(&self) -> &ReadReport {
+        &self.report
+    }
+
+    /// The recorded samples, in stamp order.
+    pub fn samples(&self) -> &[Sample] {
+        &self.samples
+    }
+
+    fn shift(&self, t: Nanos) -> Nanos {
+        let off = self.offset.unwrap_or(0);
+        Nanos((i128::from(t.0) + off).clamp(0, i128::from(u64::MAX)) as u64)
+    }
+}
+
+impl InputDevice for McapInput {
+    fn modality(&self) -> Modality {
+        self.modality
+    }
+
+    fn poll(&mut self, now: Nanos, out: &mut Sample) -> Poll {
+        let off = *self
+            .offset
+            .get_or_insert(i128::from(now.0) - i128::from(self.start.0));
+        // The recorded time corresponding to `now`.
+        let rec_now = i128::from(now.0) - off;
+        let mut newest = None;
+        while let Some(s) = self.samples.get(self.next) {
+            if i128::from(s.stamp.0) > rec_now {
+                break;
+            }
+            newest = Some(self.next);
+            self.next += 1;
+        }
+        match newest {
+            Some(i) => {
+                let mut s = self.samples[i];
+                s.stamp = self.shift(s.stamp);
+                *out = s;
+                Poll::Fresh
+            }
+            None if self.next >= self.samples.len() => Poll::Ended,
+            None => Poll::Stale,
+        }
+    }
+}
