@@ -1,1 +1,52 @@
-//! The control loop of unibidex: ticks, scripted operator, replay input, statistics.
+//! The control loop of unibidex and its built-in inputs and followers.
+//!
+//! - [`session`]: the tick loop (off-line on simulated time, or real time with low jitter).
+//! - [`scripted`]: the built-in scripted operator (VR poses or leader joints).
+//! - [`replay`]: a JSON-lines input log as an input device.
+//! - [`kinematic`]: an ideal kinematic follower for tests and benchmarks.
+//! - [`trace`]: the per-tick JSON-lines trace.
+//! - [`stats`]: percentiles and the end-of-run summary.
+
+pub mod bench;
+pub mod kinematic;
+pub mod replay;
+pub mod scripted;
+pub mod session;
+pub mod stats;
+pub mod trace;
+
+pub use session::{LoopReport, Session, SessionOptions};
+pub use stats::Summary;
+
+use unibidex_core::CycleRecord;
+
+/// Sees every cycle record (trace writer, recorder, live view). Called on the control thread:
+/// implementations hand the record on without blocking (except where the caller allows it).
+pub trait CycleObserver {
+    /// One tick's record.
+    fn on_cycle(&mut self, rec: &CycleRecord);
+    /// The session ended: flush and report errors.
+    fn finish(&mut self) -> Result<(), RuntimeError> {
+        Ok(())
+    }
+}
+
+/// Errors of the runtime.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum RuntimeError {
+    /// An I/O operation failed.
+    #[error("{what}: {source}")]
+    Io {
+        /// What was being done.
+        what: &'static str,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// A background thread died.
+    #[error("the {0} thread panicked")]
+    Thread(&'static str),
+    /// Something else failed (e.g. a recorder).
+    #[error("{0}")]
+    Other(String),
+}

@@ -1,0 +1,160 @@
+//! The control loop: one tick reads the device and the followers, runs the pipeline, sends the
+//! commands and the haptic cues, and hands the cycle record to observers.
+//!
+//! Off-line (the default for the simulated cell) the loop runs as fast as possible on simulated
+//! time; in real time it keeps a fixed period with a sleep-then-spin wait (the last 200 µs are
+//! spun), and reports its tick jitter.
+
+use crate::stats::{Samples, StatsCollector, Summary, Timing};
+use crate::{CycleObserver, RuntimeError};
+use std::time::{Duration, Instant};
+use unibidex_core::{
+    Bimanual, CycleRecord, FollowerState, HapticCue, Nanos, Sample, monotonic_now,
+};
+use unibidex_hal::{BimanualFollower, HapticOutput, InputDevice, Poll};
+use unibidex_pipeline::Pipeline;
+
+/// How a session runs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SessionOptions {
+    /// Keep wall-clock time (needed with live devices); otherwise run on simulated time as fast as
+    /// possible.
+    pub realtime: bool,
+    /// Stop after this long, s (`None`: when the input ends).
+    pub duration_s: Option<f64>,
+}
+
+/// What the loop measured beyond the pipeline statistics.
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+pub struct LoopReport {
+    /// Lateness of tick starts vs. their deadlines in real time, ns.
+    pub tick_lateness_ns: Timing,
+    /// Ticks whose start was later than one period.
+    pub overruns: u64,
+    /// Whether the session ended on an e-stop request.
+    pub estopped: bool,
+    /// Follower errors reported during the session.
+    pub follower_errors: u64,
+}
+
+/// A control session.
+pub struct Session {
+    /// The pipeline.
+    pub pipeline: Pipeline,
+    /// The operator's device.
+    pub input: Box<dyn InputDevice>,
+    /// The followers.
+    pub follower: Box<dyn BimanualFollower>,
+    /// Haptic output on the operator side.
+    pub haptics: Box<dyn HapticOutput>,
+}
+
+impl Session {
+    /// Runs the session. `progress(t, total)` is called about 20 times a second of simulated time.
+    pub fn run(
+        &mut self,
+        opts: SessionOptions,
+        observers: &mut [&mut dyn CycleObserver],
+        progress: &mut dyn FnMut(f64),
+    ) -> Result<(Summary, LoopReport), RuntimeError> {
+        let dt = self.pipeline.config().dt();
+        let max_ticks = opts.duration_s.map(|d| (d / dt).round() as u64);
+        let expect = max_ticks.unwrap_or(60 * 250) as usize;
+        let joints = self.pipeline.model().joints();
+        let lower: [f64; 7] = std::array::from_fn(|i| joints[i].lower);
+        let upper: [f64; 7] = std::array::from_fn(|i| joints[i].upper);
+        let mut stats = StatsCollector::new(expect, lower, upper);
+        let mut lateness = Samples::with_capacity(if opts.realtime { expect } else { 0 });
+        let mut report = LoopReport::default();
+        let mut sample = Sample::default();
+        let mut state = Bimanual::<FollowerState>::default();
+        let mut rec = CycleRecord::default();
+        let start_wall = Instant::now();
+        let start_mono = monotonic_now();
+        let period = Duration::from_secs_f64(dt);
+        let mut tick: u64 = 0;
+        let progress_every = ((0.05 / dt).round() as u64).max(1);
+        loop {
+            if max_ticks.is_some_and(|m| tick >= m) {
+                break;
+            }
+            let now = if opts.realtime {
+                let deadline = start_wall + period * tick as u32;
+                wait_until(deadline);
+                let late = Instant::now().saturating_duration_since(deadline);
+                lateness.push(late.as_nanos() as f64);
+                if late > period {
+                    report.overruns += 1;
+                }
+                monotonic_now()
+            } else {
+                Nanos((tick as f64 * dt * 1e9).round() as u64)
+            };
+            if self.follower.read(&mut state).is_err() {
+                report.follower_errors += 1;
+            }
+            self.input.observe(now, &state);
+            let poll = self.input.poll(now, &mut sample);
+            if poll == Poll::Ended && max_ticks.is_none() {
+                break;
+            }
+            let fresh = poll == Poll::Fresh;
+            let t0 = Instant::now();
+            let cmd = self.pipeline.step(now, &sample, fresh, &state, &mut rec);
+            rec.step_ns = t0.elapsed().as_nanos() as u64;
+            if fresh && sample.buttons.estop {
+                self.follower.estop();
+                report.estopped = true;
+                tracing::warn!("e-stop requested by the operator");
+                break;
+            }
+            if self.follower.command(&cmd).is_err() {
+                report.follower_errors += 1;
+            }
+            let cues: Bimanual<HapticCue> = rec.arms.map(|a| a.haptic);
+            self.haptics.render(&cues);
+            for o in observers.iter_mut() {
+                o.on_cycle(&rec);
+            }
+            stats.push(&rec);
+            self.follower.advance(dt);
+            tick += 1;
+            if tick % progress_every == 0 {
+                progress(tick as f64 * dt);
+            }
+        }
+        self.follower.hold();
+        self.haptics.silence();
+        for o in observers.iter_mut() {
+            o.finish()?;
+        }
+        let _ = start_mono;
+        let mut summary = stats.summary();
+        summary.duration_s = tick as f64 * dt;
+        summary.controller = self.pipeline.config().controller.name().to_string();
+        summary.modality = self.input.modality().name().to_string();
+        let p = self.pipeline.preprocess_stats();
+        summary.rejected_samples =
+            p.rejected_non_finite + p.rejected_quaternion + p.spikes_held + p.out_of_order;
+        summary.dropout_ticks = p.dropout_ticks;
+        report.tick_lateness_ns = lateness.timing();
+        Ok((summary, report))
+    }
+}
+
+/// Sleeps until shortly before `deadline`, then spins.
+fn wait_until(deadline: Instant) {
+    let spin = Duration::from_micros(200);
+    loop {
+        let now = Instant::now();
+        if now >= deadline {
+            return;
+        }
+        let left = deadline - now;
+        if left > spin {
+            std::thread::sleep(left - spin);
+        } else {
+            std::hint::spin_loop();
+        }
+    }
+}

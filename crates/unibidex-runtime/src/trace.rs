@@ -1,0 +1,134 @@
+//! The per-tick JSON-lines trace (`unibidex sim --trace FILE`), written off the control thread.
+//!
+//! One line per tick: `t` (s), `q` (14 measured joint positions, left then right), `dq_cmd` (14
+//! commanded joint velocities), `tool` and `target` (per arm `{position, quaternion_wxyz}` in that
+//! arm's base frame), `engaged` (true while any arm follows its target), `engaged_arms`
+//! (`[left, right]`), `watchdog` (true while the watchdog holds the arms), `qref_index`, `gripper`
+//! (commanded, `[left, right]`), `inter_arm_distance_m`.
+
+use crate::{CycleObserver, RuntimeError};
+use serde_json::json;
+use std::io::Write;
+use std::sync::mpsc::{Receiver, SyncSender, TrySendError, sync_channel};
+use unibidex_core::{CycleRecord, Pose};
+
+fn pose_json(p: &Pose) -> serde_json::Value {
+    let q = p.rotation.quaternion();
+    let s = if q.w < 0.0 { -1.0 } else { 1.0 };
+    json!({
+        "position": [p.translation.x, p.translation.y, p.translation.z],
+        "quaternion_wxyz": [s * q.w, s * q.i, s * q.j, s * q.k],
+    })
+}
+
+/// One trace line for a record.
+pub fn trace_line(r: &CycleRecord) -> serde_json::Value {
+    let q: Vec<f64> = r
+        .arms
+        .left
+        .state
+        .q
+        .iter()
+        .chain(r.arms.right.state.q.iter())
+        .copied()
+        .collect();
+    let v: Vec<f64> = r
+        .arms
+        .left
+        .command
+        .velocity
+        .iter()
+        .chain(r.arms.right.command.velocity.iter())
+        .copied()
+        .collect();
+    json!({
+        "t": r.stamp.as_secs_f64(),
+        "q": q,
+        "dq_cmd": v,
+        "tool": {"left": pose_json(&r.arms.left.tool), "right": pose_json(&r.arms.right.tool)},
+        "target": {"left": pose_json(&r.arms.left.target), "right": pose_json(&r.arms.right.target)},
+        "engaged": r.arms.left.engaged || r.arms.right.engaged,
+        "engaged_arms": [r.arms.left.engaged, r.arms.right.engaged],
+        "watchdog": r.watchdog,
+        "qref_index": r.qref_index,
+        "gripper": [r.arms.left.command.gripper, r.arms.right.command.gripper],
+        "inter_arm_distance_m": r.inter_arm_distance_m,
+    })
+}
+
+/// Writes the trace from a background thread.
+pub struct TraceWriter {
+    tx: Option<SyncSender<CycleRecord>>,
+    thread: Option<std::thread::JoinHandle<std::io::Result<u64>>>,
+    lossless: bool,
+    dropped: u64,
+}
+
+impl TraceWriter {
+    /// Creates `path` and starts the writer. With `lossless`, a full queue makes the control loop
+    /// wait (fine when not in real time); otherwise records are dropped and counted.
+    pub fn create(path: &std::path::Path, lossless: bool) -> Result<Self, RuntimeError> {
+        let f = std::fs::File::create(path).map_err(|e| RuntimeError::Io {
+            what: "creating the trace file",
+            source: e,
+        })?;
+        let (tx, rx): (SyncSender<CycleRecord>, Receiver<CycleRecord>) = sync_channel(8192);
+        let thread = std::thread::Builder::new()
+            .name("unibidex-trace".into())
+            .spawn(move || {
+                let mut w = std::io::BufWriter::new(f);
+                let mut n = 0;
+                for r in rx {
+                    serde_json::to_writer(&mut w, &trace_line(&r))?;
+                    w.write_all(b"\n")?;
+                    n += 1;
+                }
+                w.flush()?;
+                Ok(n)
+            })
+            .map_err(|e| RuntimeError::Io {
+                what: "starting the trace writer",
+                source: e,
+            })?;
+        Ok(Self {
+            tx: Some(tx),
+            thread: Some(thread),
+            lossless,
+            dropped: 0,
+        })
+    }
+}
+
+impl CycleObserver for TraceWriter {
+    fn on_cycle(&mut self, rec: &CycleRecord) {
+        let Some(tx) = &self.tx else { return };
+        if self.lossless {
+            if tx.send(*rec).is_err() {
+                self.dropped += 1;
+            }
+        } else if let Err(TrySendError::Full(_) | TrySendError::Disconnected(_)) = tx.try_send(*rec)
+        {
+            self.dropped += 1;
+        }
+    }
+
+    fn finish(&mut self) -> Result<(), RuntimeError> {
+        self.tx = None;
+        if let Some(t) = self.thread.take() {
+            match t.join() {
+                Ok(Ok(_)) => {}
+                Ok(Err(e)) => {
+                    return Err(RuntimeError::Io {
+                        what: "writing the trace",
+                        source: e,
+                    });
+                }
+                Err(_) => return Err(RuntimeError::Thread("trace writer")),
+            }
+        }
+        if self.dropped > 0 {
+            tracing::warn!(dropped = self.dropped, "trace: records dropped");
+        }
+        Ok(())
+    }
+}

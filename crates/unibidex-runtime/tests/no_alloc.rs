@@ -1,0 +1,117 @@
+//! The control step allocates nothing: a counting global allocator around whole ticks of every
+//! controller, in both modalities, including spikes, NaNs and dropouts.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicU64, Ordering};
+use unibidex_core::{Bimanual, CycleRecord, JointVec, Modality, Nanos};
+use unibidex_model::{Model, Xarm7Options};
+use unibidex_pipeline::{CellGeometry, ControllerKind, Pipeline, PipelineConfig, QRefSet};
+use unibidex_runtime::bench::record_ticks;
+use unibidex_runtime::kinematic::KinematicCell;
+use unibidex_runtime::scripted::{ScriptedConfig, ScriptedOperator};
+
+struct Counting;
+static ALLOCS: AtomicU64 = AtomicU64::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        unsafe { System.alloc(l) }
+    }
+    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+        unsafe { System.dealloc(p, l) }
+    }
+    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        unsafe { System.realloc(p, l, n) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+fn home() -> Bimanual<JointVec> {
+    Bimanual::splat(JointVec::from([0.0, -0.2, 0.0, 0.8, 0.0, 1.0, 0.0]))
+}
+
+fn pipeline(kind: ControllerKind, m: Modality) -> Pipeline {
+    let cfg = PipelineConfig {
+        controller: kind,
+        ..PipelineConfig::default()
+    };
+    Pipeline::new(
+        &cfg,
+        Model::xarm7(&Xarm7Options::default()),
+        QRefSet::default_xarm7(),
+        &CellGeometry::default(),
+        m,
+    )
+    .unwrap()
+}
+
+#[test]
+fn the_control_step_does_not_allocate() {
+    let qref = QRefSet::default_xarm7();
+    let named: Vec<(String, Bimanual<JointVec>)> = (0..qref.len())
+        .map(|k| {
+            let (l, r) = qref.pair(k);
+            (qref.name(k).to_string(), Bimanual::new(*l, *r))
+        })
+        .collect();
+    for m in [Modality::Vr, Modality::Lf] {
+        let op = ScriptedOperator::new(
+            ScriptedConfig {
+                modality: m,
+                rate_hz: 90.0,
+                device_to_robot: unibidex_pipeline::preprocess::Preprocessor::new(
+                    &Default::default(),
+                    m,
+                )
+                .device_to_robot(),
+                noise_m: 0.001,
+                seed: 1,
+                repeats: 1,
+            },
+            Model::xarm7(&Xarm7Options::default()),
+            &named,
+            home(),
+        )
+        .unwrap();
+        let cell = KinematicCell::new(Model::xarm7(&Xarm7Options::default()), home()).unwrap();
+        let mut ticks = record_ticks(
+            pipeline(ControllerKind::Unibidex, m),
+            Box::new(op),
+            cell,
+            3000,
+        );
+        // Bad input in the middle: NaN pose, a 10 m spike, a dropout.
+        ticks[1000].sample.arms.left.pose.translation.x = f64::NAN;
+        ticks[1000].fresh = true;
+        ticks[1100].sample.arms.right.pose.translation.x += 10.0;
+        ticks[1100].fresh = true;
+        for t in &mut ticks[1200..1500] {
+            t.fresh = false;
+        }
+        for kind in ControllerKind::ALL {
+            let mut p = pipeline(kind, m);
+            let mut rec = CycleRecord::default();
+            // Warm-up outside the measurement (lazy statics in logging and the like).
+            for t in &ticks[..50] {
+                p.step(t.now, &t.sample, t.fresh, &t.state, &mut rec);
+            }
+            let before = ALLOCS.load(Ordering::Relaxed);
+            for t in &ticks[50..] {
+                let c = p.step(t.now, &t.sample, t.fresh, &t.state, &mut rec);
+                std::hint::black_box(c);
+            }
+            let after = ALLOCS.load(Ordering::Relaxed);
+            assert_eq!(
+                after - before,
+                0,
+                "{kind} / {m:?} allocated {} times",
+                after - before
+            );
+            let _ = Nanos::ZERO;
+        }
+    }
+}
