@@ -19,6 +19,7 @@ pub mod replay;
 pub mod resample;
 pub mod stats;
 pub mod storage;
+pub mod synth;
 
 pub use dataset::{DatasetOptions, DatasetWriter};
 pub use episode::{EpisodeCmd, TaskId};

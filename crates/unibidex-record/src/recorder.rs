@@ -67,6 +67,7 @@ enum Msg {
 #[derive(Debug, Default)]
 struct Shared {
     pushed: AtomicU64,
+    processed: AtomicU64,
     dropped: AtomicU64,
     lost_commands: AtomicU64,
     episodes_saved: AtomicU64,
@@ -84,6 +85,8 @@ struct Shared {
 pub struct RecorderStatus {
     /// Records handed to the queue.
     pub pushed: u64,
+    /// Records the writer thread has taken off the queue.
+    pub processed: u64,
     /// Records dropped because the queue was full (or the writer had stopped).
     pub dropped: u64,
     /// Episode commands that could not be queued.
@@ -108,6 +111,7 @@ impl Shared {
     fn snapshot(&self) -> RecorderStatus {
         RecorderStatus {
             pushed: self.pushed.load(Ordering::Relaxed),
+            processed: self.processed.load(Ordering::Relaxed),
             dropped: self.dropped.load(Ordering::Relaxed),
             lost_commands: self.lost_commands.load(Ordering::Relaxed),
             episodes_saved: self.episodes_saved.load(Ordering::Relaxed),
@@ -395,6 +399,9 @@ impl Worker {
                 }
                 Err(TryRecvError::Disconnected) => break,
             };
+            if matches!(msg, Msg::Cycle(_)) {
+                self.shared.processed.fetch_add(1, Ordering::Relaxed);
+            }
             if failure.is_some() {
                 if matches!(msg, Msg::Shutdown) {
                     break;
