@@ -326,7 +326,8 @@ impl<T: Transport> Bus<T> {
                 break;
             }
             let n = self.transport.read(&mut self.chunk, deadline - now)?;
-            self.rx.extend_from_slice(&self.chunk[..n.min(self.chunk.len())]);
+            self.rx
+                .extend_from_slice(&self.chunk[..n.min(self.chunk.len())]);
         }
         found.sort_by_key(|p| p.id);
         found.dedup_by_key(|p| p.id);
@@ -427,11 +428,7 @@ impl<T: Transport> Bus<T> {
         self.retry(|b| {
             params::sync_read(&mut b.params, addr, len, ids);
             b.send(packet::BROADCAST_ID, Instruction::SyncRead)?;
-            let timeout = b.timeout_for(
-                b.tx.len(),
-                packet::status_len(l) * ids.len(),
-                ids.len(),
-            );
+            let timeout = b.timeout_for(b.tx.len(), packet::status_len(l) * ids.len(), ids.len());
             let deadline = Instant::now() + timeout;
             for (k, &id) in ids.iter().enumerate() {
                 b.receive(id, Instruction::SyncRead, deadline, timeout)?;
@@ -472,7 +469,10 @@ impl<T: Transport> Bus<T> {
                         continue;
                     }
                     Scan::Packet {
-                        id, len: plen, crc_ok, ..
+                        id,
+                        len: plen,
+                        crc_ok,
+                        ..
                     } => {
                         if id != packet::BROADCAST_ID {
                             b.rx.drain(..plen);
@@ -568,10 +568,7 @@ impl<T: Transport> Bus<T> {
         self.retry(|b| {
             params::bulk_read(&mut b.params, items);
             b.send(packet::BROADCAST_ID, Instruction::BulkRead)?;
-            let rx: usize = items
-                .iter()
-                .map(|i| packet::status_len(i.2 as usize))
-                .sum();
+            let rx: usize = items.iter().map(|i| packet::status_len(i.2 as usize)).sum();
             let timeout = b.timeout_for(b.tx.len(), rx, items.len());
             let deadline = Instant::now() + timeout;
             let mut at = 0;

@@ -5,14 +5,27 @@
 //!   [`transport::Transport`], such as the emulator).
 //! * [`emulator`]: virtual servos (XL330-M288, XM430-W350) on a pty or in-process.
 
+// Joint loops index several fixed-size arrays at once; an index reads clearer there.
+#![allow(clippy::needless_range_loop)]
+
 pub mod bus;
+pub mod calib;
 pub mod control_table;
 pub mod crc;
+pub mod emulator;
+pub mod engage;
 pub mod error;
+pub mod haptic;
+pub mod leader;
 pub mod packet;
 pub mod serial;
+pub mod slot;
 pub mod transport;
 
 pub use bus::{Bus, BusConfig, PingInfo};
+pub use calib::{Calibration, CalibrationFile};
+pub use engage::{EngageGate, GateOutput};
 pub use error::DxlError;
+pub use haptic::LeaderHaptics;
+pub use leader::{HapticMode, LeaderInput, LeaderOptions};
 pub use transport::Transport;

@@ -423,7 +423,9 @@ pub fn decode_status<'a>(
         return Err(PacketError::Malformed("not a status packet"));
     }
     let Some((&err, data)) = d.params.split_first() else {
-        return Err(PacketError::Malformed("status packet without an error byte"));
+        return Err(PacketError::Malformed(
+            "status packet without an error byte",
+        ));
     };
     Ok(Status {
         id: d.id,

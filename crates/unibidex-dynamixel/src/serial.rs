@@ -86,7 +86,10 @@ impl SerialTransport {
                 "USB latency timer is {ms} ms, not 1 ms: reads will be slow; fix with `echo 1 | sudo tee /sys/bus/usb-serial/devices/{}/latency_timer`",
                 tty_name(p).unwrap_or_default()
             ),
-            None => tracing::debug!(port = path, "no USB latency timer (not a USB-serial adapter)"),
+            None => tracing::debug!(
+                port = path,
+                "no USB latency timer (not a USB-serial adapter)"
+            ),
         }
         let adapter = usb_serial_number(p).unwrap_or_else(|| {
             std::fs::canonicalize(p)
@@ -124,10 +127,12 @@ impl Transport for SerialTransport {
     fn read(&mut self, buf: &mut [u8], timeout: Duration) -> Result<usize, DxlError> {
         use serialport::SerialPort;
         let t = timeout.max(Duration::from_micros(100));
-        self.port.set_timeout(t).map_err(|source| DxlError::Serial {
-            port: self.path.clone(),
-            source,
-        })?;
+        self.port
+            .set_timeout(t)
+            .map_err(|source| DxlError::Serial {
+                port: self.path.clone(),
+                source,
+            })?;
         match self.port.read(buf) {
             Ok(n) => Ok(n),
             Err(e)

@@ -44,7 +44,10 @@ fn read() {
     let mut s = Vec::new();
     let st = packet::decode_status(&hex("ff ff fd 00 01 08 00 55 00 00 08 00 00 1c 38"), &mut s)
         .expect("valid reply");
-    assert_eq!(i32::from_le_bytes(st.data.try_into().expect("4 bytes")), 2048);
+    assert_eq!(
+        i32::from_le_bytes(st.data.try_into().expect("4 bytes")),
+        2048
+    );
 
     params::read(&mut p, 126, 2);
     assert_eq!(
@@ -87,7 +90,9 @@ fn sync_write() {
     assert!(params::sync_write(&mut p, 102, 2, &ids, &cur));
     assert_eq!(
         inst(0xFE, Instruction::SyncWrite, &p),
-        hex("ff ff fd 00 fe 1c 00 83 66 00 02 00 01 32 00 02 ce ff 03 64 00 04 9c ff 05 c8 00 06 00 00 07 2c 01 67 6a")
+        hex(
+            "ff ff fd 00 fe 1c 00 83 66 00 02 00 01 32 00 02 ce ff 03 64 00 04 9c ff 05 c8 00 06 00 00 07 2c 01 67 6a"
+        )
     );
     let pos: Vec<u8> = [2048i32, 1024, 3072, 0, 4095, 2000, -4096]
         .iter()
@@ -96,7 +101,9 @@ fn sync_write() {
     assert!(params::sync_write(&mut p, 116, 4, &ids, &pos));
     assert_eq!(
         inst(0xFE, Instruction::SyncWrite, &p),
-        hex("ff ff fd 00 fe 2a 00 83 74 00 04 00 01 00 08 00 00 02 00 04 00 00 03 00 0c 00 00 04 00 00 00 00 05 ff 0f 00 00 06 d0 07 00 00 07 00 f0 ff ff b2 ab")
+        hex(
+            "ff ff fd 00 fe 2a 00 83 74 00 04 00 01 00 08 00 00 02 00 04 00 00 03 00 0c 00 00 04 00 00 00 00 05 ff 0f 00 00 06 d0 07 00 00 07 00 f0 ff ff b2 ab"
+        )
     );
     // C++ SDK with stuffing inside a sync write.
     let data: Vec<u8> = [0x00FD_FFFFi32, 2048]
@@ -132,8 +139,11 @@ fn write_that_needs_stuffing_follows_the_cpp_sdk() {
     let d = packet::decode(&py, &mut s).expect("valid");
     assert_eq!(d.params, &[0x74, 0x00, 0xff, 0xff, 0xfd, 0x00]);
     // A stuffed status carrying FF FF FD 00.
-    let st = packet::decode_status(&hex("ff ff fd 00 01 09 00 55 00 ff ff fd fd 00 d8 9c"), &mut s)
-        .expect("valid");
+    let st = packet::decode_status(
+        &hex("ff ff fd 00 01 09 00 55 00 ff ff fd fd 00 d8 9c"),
+        &mut s,
+    )
+    .expect("valid");
     assert_eq!(
         u32::from_le_bytes(st.data.try_into().expect("4 bytes")),
         0x00FD_FFFF
@@ -170,7 +180,10 @@ fn other_vectors() {
     );
     params::bulk_write(
         &mut p,
-        &[(1, 116, &2048i32.to_le_bytes()), (2, 102, &100i16.to_le_bytes())],
+        &[
+            (1, 116, &2048i32.to_le_bytes()),
+            (2, 102, &100i16.to_le_bytes()),
+        ],
     );
     assert_eq!(
         inst(0xFE, Instruction::BulkWrite, &p),
@@ -191,11 +204,23 @@ fn other_vectors() {
 fn status_encoder_matches_vectors() {
     let mut out = Vec::new();
     let mut s = Vec::new();
-    packet::encode_status(&mut out, 1, packet::StatusError(0), &[0xb0, 0x04, 0x2e], &mut s)
-        .expect("encodes");
+    packet::encode_status(
+        &mut out,
+        1,
+        packet::StatusError(0),
+        &[0xb0, 0x04, 0x2e],
+        &mut s,
+    )
+    .expect("encodes");
     assert_eq!(out, hex("ff ff fd 00 01 07 00 55 00 b0 04 2e ed 54"));
-    packet::encode_status(&mut out, 1, packet::StatusError(0), &0x00FD_FFFFu32.to_le_bytes(), &mut s)
-        .expect("encodes");
+    packet::encode_status(
+        &mut out,
+        1,
+        packet::StatusError(0),
+        &0x00FD_FFFFu32.to_le_bytes(),
+        &mut s,
+    )
+    .expect("encodes");
     assert_eq!(out, hex("ff ff fd 00 01 09 00 55 00 ff ff fd fd 00 d8 9c"));
 }
 
@@ -204,9 +229,20 @@ fn scan_resynchronises_after_garbage_and_flags_bad_crc() {
     let mut buf = hex("00 13 ff ff fd 00 01 04 00 55 00 a1 0c");
     assert_eq!(packet::scan(&buf), Scan::Skip(2));
     buf.drain(..2);
-    assert!(matches!(packet::scan(&buf), Scan::Packet { id: 1, len: 11, crc_ok: true, .. }));
+    assert!(matches!(
+        packet::scan(&buf),
+        Scan::Packet {
+            id: 1,
+            len: 11,
+            crc_ok: true,
+            ..
+        }
+    ));
     let last = buf.len() - 1;
     buf[last] ^= 1;
-    assert!(matches!(packet::scan(&buf), Scan::Packet { crc_ok: false, .. }));
+    assert!(matches!(
+        packet::scan(&buf),
+        Scan::Packet { crc_ok: false, .. }
+    ));
     assert_eq!(packet::scan(&hex("ff ff fd 00 01")), Scan::Incomplete);
 }
