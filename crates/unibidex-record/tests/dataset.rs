@@ -10,7 +10,7 @@ use unibidex_record::dataset::{
     DatasetOptions, DatasetWriter, EpisodeFrames, parquet_io, summarize,
 };
 use unibidex_record::rawlog::read_log;
-use unibidex_record::synth::{PERIOD_NS, START_NS, joint, record};
+use unibidex_record::synth::{PERIOD_NS, joint, record};
 use unibidex_record::{
     ByteBudget, CycleSink, EpisodeCmd, FeatureSet, McapInput, RecordError, Recorder,
     RecorderConfig, export_log,
@@ -403,7 +403,6 @@ fn replay_yields_the_recorded_samples_at_their_offsets_and_survives_truncation()
         tick += 1;
     }
     assert_eq!(fresh, input.len());
-    assert!(START_NS > 0);
 
     // A log cut off by a crash reads up to the cut.
     let bytes = std::fs::read(&log).unwrap();
