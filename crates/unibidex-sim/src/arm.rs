@@ -4,15 +4,17 @@ use crate::config::{GripperConfig, SimConfig};
 use crate::convert::{pose_to_rp, vec_to_rp};
 use crate::error::SimError;
 use crate::servo::{Servo, ServoLimits};
-use crate::spec::{ArmSpec, GRAVITY, XARM7};
+use crate::spec::{ArmSpec, GRAVITY};
 use crate::tags::{Tag, TagKind};
 use nalgebra::{Isometry3, Matrix3, Vector3};
 use rapier3d::math::{Pose as RPose, Rotation as RRot, Vector as RVec};
 use rapier3d::prelude::{
     ColliderBuilder, GenericJointBuilder, Group, InteractionGroups, InteractionTestMode,
-    JointAxesMask, MassProperties, MultibodyIndex, PhysicsWorld, RigidBodyBuilder, RigidBodyHandle,
+    JointAxesMask, JointAxis, MassProperties, MultibodyIndex, PhysicsWorld, RigidBodyBuilder,
+    RigidBodyHandle,
 };
 use unibidex_core::{Arm, DOF, JointVec};
+use unibidex_model::{Data, Model, Xarm7Options, Xarm7Tip};
 
 /// Collision group of the table.
 pub const GROUP_TABLE: Group = Group::GROUP_1;
@@ -35,11 +37,16 @@ const LINK_CAPSULES: [([f32; 3], [f32; 3], f32); 8] = [
     ([0.0, 0.0, -0.03], [0.0, 0.0, 0.0], 0.04),
 ];
 
+/// How far past a position limit the mechanical stop sits, rad.
+const STOP_MARGIN: f32 = 0.002;
+
 /// Gripper body box: centre z and half extents, link-7 frame.
 const GRIPPER_BODY_Z: f64 = 0.065;
 const GRIPPER_BODY_HALF: [f64; 3] = [0.035, 0.065, 0.05];
 /// Finger box half extents (x = width, y = pad thickness, z = length).
 const FINGER_HALF: [f64; 3] = [0.012, 0.006, 0.031];
+/// Mass used only to give the gripper body a rotational inertia (the model lumps it as a point).
+const GRIPPER_BODY_MASS: f64 = 0.54156;
 /// Stiffness of the finger position servo, N/m, and its damping, N·s/m.
 pub const FINGER_KP: f64 = 3000.0;
 /// Finger servo damping, N·s/m.
@@ -61,24 +68,18 @@ impl GripperGeometry {
     }
 }
 
-/// Mass and COM (link-7 frame) of the whole gripper: body plus both fingers (their combined COM
-/// stays on the axis whatever the opening).
-pub fn gripper_payload(cfg: &GripperConfig) -> (f64, Vector3<f64>) {
-    if !cfg.enabled {
-        return (0.0, Vector3::zeros());
-    }
-    let geo = GripperGeometry::new(cfg);
-    let body_com = Vector3::new(-0.00065489, -0.0018497, 0.048028);
-    let mf = 2.0 * cfg.finger_mass;
-    let m = cfg.body_mass + mf;
-    let com = (body_com * cfg.body_mass + Vector3::new(0.0, 0.0, geo.finger_z) * mf) / m;
-    (m, com)
+/// The robot model the cell simulates: the built-in xArm-7, with the xArm Gripper payload when
+/// a gripper is mounted (flange tip).
+pub fn arm_model(cfg: &SimConfig) -> Model {
+    Model::xarm7(&Xarm7Options {
+        tip: Xarm7Tip::Flange,
+        gripper_payload: cfg.gripper.enabled,
+    })
 }
 
-/// The kinematic/dynamic spec the cell simulates (and uses for gravity feed-forward).
-pub fn arm_spec(cfg: &SimConfig) -> ArmSpec {
-    let (m, c) = gripper_payload(&cfg.gripper);
-    ArmSpec::xarm7().with_payload(m, c)
+/// The kinematic/dynamic spec the cell simulates.
+pub fn arm_spec(cfg: &SimConfig) -> Result<ArmSpec, SimError> {
+    ArmSpec::from_model(&arm_model(cfg))
 }
 
 /// Rotation taking rapier's joint axis (local x) onto the URDF joint axis (local z).
@@ -116,6 +117,10 @@ pub struct ArmSim {
     pub links: [RigidBodyHandle; DOF],
     /// Finger bodies (`+y` side, `−y` side), when a gripper is mounted.
     pub fingers: Option<[RigidBodyHandle; 2]>,
+    /// The robot model (gravity expressed in this arm's base frame) used for feed-forward.
+    pub model: Model,
+    /// Scratch of the model's algorithms.
+    pub data: Data<DOF>,
     /// The multibody holding the arm.
     pub multibody: MultibodyIndex,
     /// Multibody link ids of links 1..7.
@@ -197,27 +202,32 @@ pub fn build_arm(
 
     let mut frames = [Isometry3::identity(); DOF];
     spec.link_frames(q0, &mut frames);
-    let (payload_m, _) = gripper_payload(&cfg.gripper);
     let geo = GripperGeometry::new(&cfg.gripper);
 
     let mut links = [base; DOF];
     let mut parent = base;
+    let finger_total = if cfg.gripper.enabled {
+        2.0 * cfg.gripper.finger_mass
+    } else {
+        0.0
+    };
     for i in 0..DOF {
-        let j = &XARM7[i];
-        let mut mprops = MassProperties::with_inertia_matrix(
-            RVec::new(j.com[0] as f32, j.com[1] as f32, j.com[2] as f32),
-            j.mass as f32,
-            mat3_to_rp(&j.inertia_matrix()),
-        );
-        if i == DOF - 1 && payload_m > 0.0 {
-            let body_com = Vector3::new(-0.00065489, -0.0018497, 0.048028);
-            let m = cfg.gripper.body_mass;
-            mprops += MassProperties::with_inertia_matrix(
-                vec_to_rp(&body_com),
-                m as f32,
-                mat3_to_rp(&box_inertia(m, GRIPPER_BODY_HALF)),
-            );
-        }
+        let l = &spec.links[i];
+        let (mass, com, inertia) = if i == DOF - 1 && finger_total > 0.0 {
+            // The fingers are their own bodies: take their mass out of link 7 so that link 7
+            // plus the fingers (whose combined COM stays on the axis) is the model's link 7.
+            let m = (l.mass - finger_total).max(1e-3);
+            let c = (l.com * l.mass - Vector3::new(0.0, 0.0, geo.finger_z) * finger_total) / m;
+            let body = cfg
+                .gripper
+                .enabled
+                .then(|| box_inertia(GRIPPER_BODY_MASS, GRIPPER_BODY_HALF));
+            (m, c, l.inertia + body.unwrap_or_else(Matrix3::zeros))
+        } else {
+            (l.mass, l.com, l.inertia)
+        };
+        let mprops =
+            MassProperties::with_inertia_matrix(vec_to_rp(&com), mass as f32, mat3_to_rp(&inertia));
         let world_pose = base_pose * frames[i];
         let body = world.insert_body(
             RigidBodyBuilder::dynamic()
@@ -228,11 +238,18 @@ pub fn build_arm(
         world
             .colliders
             .insert_with_parent(capsule(i + 1), body, &mut world.bodies);
-        let origin = pose_to_rp(&j.origin());
+        let origin = pose_to_rp(&spec.origins[i]);
         let joint = GenericJointBuilder::new(JointAxesMask::LOCKED_REVOLUTE_AXES)
             .local_frame1(origin * RPose::from_rotation(x_to_z()))
             .local_frame2(RPose::from_rotation(x_to_z()))
             .contacts_enabled(false)
+            .limits(
+                JointAxis::AngX,
+                [
+                    spec.lower[i] as f32 - STOP_MARGIN,
+                    spec.upper[i] as f32 + STOP_MARGIN,
+                ],
+            )
             .build();
         // Insertion only fails for cycles, which this chain cannot form.
         let _ = world.multibody_joints.insert(parent, body, joint, true);
@@ -321,10 +338,16 @@ pub fn build_arm(
         lower: spec.lower,
         upper: spec.upper,
         velocity: JointVec::from_fn(|i, _| cfg.servo.max_velocity[i]),
+        acceleration: JointVec::from_fn(|i, _| cfg.servo.max_acceleration[i]),
         max_lag: JointVec::from_fn(|i, _| spec.effort[i] / cfg.servo.kp[i].max(1e-9)),
     };
 
+    let mut model = arm_model(cfg);
+    model.set_gravity(gravity_in_base);
+    let data = Data::<DOF>::new(&model).map_err(|_| SimError::Physics("model is not 7-dof"))?;
     let mut sim = ArmSim {
+        model,
+        data,
         base_pose,
         gravity_in_base,
         base,
@@ -425,6 +448,11 @@ impl ArmSim {
         let gripper = self.servo.gripper;
         self.servo = Servo::holding(self.q);
         self.servo.gripper = gripper;
+    }
+
+    /// The model's gravity torque at `q` (what holding the arm still takes).
+    pub fn gravity_torque(&mut self, q: &JointVec) -> JointVec {
+        *unibidex_model::gravity_torque(&self.model, &mut self.data, q)
     }
 
     /// Reads joint positions and velocities from the multibody.

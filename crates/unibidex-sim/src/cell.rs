@@ -97,6 +97,9 @@ fn check_config(cfg: &SimConfig) -> Result<(), SimError> {
         if !(s.max_velocity[i].is_finite() && s.max_velocity[i] > 0.0) {
             return bad("servo.max_velocity must be positive");
         }
+        if !(s.max_acceleration[i].is_finite() && s.max_acceleration[i] > 0.0) {
+            return bad("servo.max_acceleration must be positive");
+        }
     }
     let g = &cfg.gripper;
     let pos = |v: f64| v.is_finite() && v > 0.0;
@@ -106,8 +109,8 @@ fn check_config(cfg: &SimConfig) -> Result<(), SimError> {
             && pos(g.max_speed)
             && g.friction.is_finite()
             && g.friction >= 0.0
-            && pos(g.body_mass)
             && pos(g.finger_mass)
+            && g.finger_mass < 0.1
             && pos(g.tcp_offset))
     {
         return bad("gripper dimensions, masses, force and speed must be positive");
@@ -164,7 +167,7 @@ impl SimCell {
     /// Builds the cell described by `cfg`, both arms at `cfg.home`.
     pub fn new(cfg: SimConfig) -> Result<Self, SimError> {
         check_config(&cfg)?;
-        let spec = arm_spec(&cfg);
+        let spec = arm_spec(&cfg)?;
         let home = cfg.home.map(JointVec::from);
         for (_, q) in home.iter() {
             check_joints(&spec, q)?;
@@ -237,9 +240,20 @@ impl SimCell {
         &self.cfg
     }
 
-    /// The arm model the cell simulates (the xArm-7 with the gripper payload on link 7).
+    /// The arm the cell simulates (the xArm-7 with the gripper payload on link 7).
     pub fn arm_spec(&self) -> &ArmSpec {
         &self.spec
+    }
+
+    /// The robot model of the simulated arms (`unibidex_model::Model::xarm7`, flange tip, gripper
+    /// payload when a gripper is mounted; gravity in the arm's base frame).
+    pub fn model(&self, arm: Arm) -> &unibidex_model::Model {
+        &self.arms[arm].model
+    }
+
+    /// The model's gravity torque g(q) of `arm` at `q` (base-frame gravity), N·m.
+    pub fn model_gravity(&mut self, arm: Arm, q: &JointVec) -> JointVec {
+        self.arms[arm].gravity_torque(q)
     }
 
     /// Simulated time since the cell was built, s.
@@ -343,7 +357,7 @@ impl SimCell {
         check_joints(&self.spec, q)?;
         let cfg = self.cfg;
         self.arms[arm].set_configuration(&mut self.world, q, &cfg);
-        self.arms[arm].tau = self.spec.gravity_torque(q, &self.arms[arm].gravity_in_base);
+        self.arms[arm].tau = self.arms[arm].gravity_torque(q);
         Ok(())
     }
 
@@ -495,7 +509,8 @@ impl SimCell {
             let rep = a.servo.substep(h, &a.q, &a.limits);
             self.counters.position_limit_hits[arm] += rep.position as u64;
             let g = if cfg.servo.gravity_feedforward {
-                self.spec.gravity_torque(&a.q, &a.gravity_in_base)
+                let q = a.q;
+                a.gravity_torque(&q)
             } else {
                 JointVec::zeros()
             };

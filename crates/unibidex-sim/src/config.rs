@@ -85,6 +85,8 @@ pub struct ServoConfig {
     pub kd: [f64; DOF],
     /// Joint speed limit per joint, rad/s (the xArm's servo speed is π rad/s).
     pub max_velocity: [f64; DOF],
+    /// Joint acceleration limit of the reference per joint, rad/s².
+    pub max_acceleration: [f64; DOF],
     /// Add the model's gravity torque as a feed-forward (as the real controller does).
     pub gravity_feedforward: bool,
 }
@@ -95,6 +97,7 @@ impl Default for ServoConfig {
             kp: [4000.0, 4000.0, 1500.0, 1500.0, 300.0, 300.0, 60.0],
             kd: [120.0, 140.0, 40.0, 50.0, 6.0, 6.0, 1.0],
             max_velocity: [std::f64::consts::PI; DOF],
+            max_acceleration: [20.0; DOF],
             gravity_feedforward: true,
         }
     }
@@ -114,9 +117,8 @@ pub struct GripperConfig {
     pub max_speed: f64,
     /// Friction coefficient of the finger pads.
     pub friction: f64,
-    /// Mass of the gripper body (without fingers), kg.
-    pub body_mass: f64,
-    /// Mass of each finger, kg.
+    /// Mass of each finger pad body, kg (split off the model's gripper payload: the gripper's
+    /// total mass and centre of mass are those of `unibidex_model`'s xArm Gripper payload).
     pub finger_mass: f64,
     /// Distance from the flange to the TCP (between the finger tips) along flange z, m.
     pub tcp_offset: f64,
@@ -130,9 +132,8 @@ impl Default for GripperConfig {
             max_force: 40.0,
             max_speed: 0.15,
             friction: 1.2,
-            body_mass: 0.54156,
             finger_mass: 0.03,
-            tcp_offset: 0.172,
+            tcp_offset: unibidex_model::TCP_OFFSET_Z,
         }
     }
 }

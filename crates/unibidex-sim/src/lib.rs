@@ -38,7 +38,7 @@ mod servo;
 pub mod spec;
 mod tags;
 
-pub use arm::gripper_payload;
+pub use arm::arm_model;
 pub use cell::{ContactReport, SimCell, SimCounters, at};
 pub use config::{
     DEFAULT_HOME, GripperConfig, MountConfig, NoiseConfig, PhysicsConfig, ServoConfig, SimConfig,

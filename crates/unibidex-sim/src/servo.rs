@@ -15,6 +15,8 @@ pub struct ServoLimits {
     pub upper: JointVec,
     /// Speed limit, rad/s.
     pub velocity: JointVec,
+    /// Acceleration limit of the reference, rad/s².
+    pub acceleration: JointVec,
     /// Largest allowed `|q_ref − q|` per joint, rad (effort / kp: the servo's torque authority).
     pub max_lag: JointVec,
 }
@@ -36,8 +38,18 @@ pub struct Servo {
     pub mode: CommandMode,
     /// Position reference, rad.
     pub q_ref: JointVec,
-    /// Velocity reference for the current tick, rad/s.
+    /// Velocity reference, rad/s.
     pub v_ref: JointVec,
+    /// Desired velocity of the current tick (mode 4), rad/s.
+    pub v_des: JointVec,
+    /// Length of the current tick, s.
+    pub tick: f64,
+    /// Velocity of the servo target over the last tick (mode 1), rad/s.
+    pub target_vel: JointVec,
+    /// The (clamped) servo target of the previous tick.
+    pub last_target: JointVec,
+    /// `true` when `last_target` belongs to an uninterrupted run of servo ticks.
+    pub last_target_valid: bool,
     /// Last accepted joint velocity command (mode 4), rad/s.
     pub velocity_cmd: JointVec,
     /// Last accepted servo target (mode 1), rad.
@@ -53,6 +65,11 @@ impl Servo {
             mode: CommandMode::Hold,
             q_ref: q,
             v_ref: JointVec::zeros(),
+            v_des: JointVec::zeros(),
+            tick: 0.004,
+            target_vel: JointVec::zeros(),
+            last_target: q,
+            last_target_valid: false,
             velocity_cmd: JointVec::zeros(),
             target: q,
             gripper: 0.0,
@@ -87,109 +104,180 @@ impl Servo {
     pub fn hold(&mut self) {
         self.mode = CommandMode::Hold;
         self.velocity_cmd = JointVec::zeros();
-        self.v_ref = JointVec::zeros();
+        self.v_des = JointVec::zeros();
     }
 
-    /// Starts a control tick of length `dt`: computes this tick's velocity reference from the
-    /// mode, clamped to the speed limit.
+    /// Starts a control tick of length `dt`: latches this tick's desired velocity (mode 4: the
+    /// command clamped to the speed limit; mode 1: toward the target, recomputed every substep).
     pub fn begin_tick(&mut self, dt: f64, limits: &ServoLimits) -> ClampReport {
         let mut report = ClampReport::default();
-        let desired = match self.mode {
-            CommandMode::JointVelocity => self.velocity_cmd,
+        self.tick = dt.max(1e-6);
+        self.last_target_valid &= self.mode == CommandMode::ServoJoint;
+        match self.mode {
+            CommandMode::JointVelocity => {
+                for i in 0..DOF {
+                    let vmax = limits.velocity[i];
+                    let v = self.velocity_cmd[i];
+                    if v.abs() > vmax * (1.0 + 1e-9) {
+                        report.velocity += 1;
+                    }
+                    self.v_des[i] = v.clamp(-vmax, vmax);
+                }
+            }
             CommandMode::ServoJoint => {
-                // The servo interpolates toward the (limit-clamped) target at up to full speed.
-                let mut v = JointVec::zeros();
-                if dt > 0.0 {
-                    for i in 0..DOF {
-                        let t = self.target[i].clamp(limits.lower[i], limits.upper[i]);
-                        if t != self.target[i] {
-                            report.position += 1;
-                        }
-                        v[i] = (t - self.q_ref[i]) / dt;
+                let fresh = self.last_target_valid;
+                for i in 0..DOF {
+                    let t = self.target[i].clamp(limits.lower[i], limits.upper[i]);
+                    self.target_vel[i] = if fresh {
+                        ((t - self.last_target[i]) / self.tick)
+                            .clamp(-limits.velocity[i], limits.velocity[i])
+                    } else {
+                        0.0
+                    };
+                    self.last_target[i] = t;
+                    if t != self.target[i] {
+                        report.position += 1;
+                    }
+                    if ((t - self.q_ref[i]) / self.tick).abs() > limits.velocity[i] * (1.0 + 1e-9) {
+                        report.velocity += 1;
                     }
                 }
-                v
             }
-            CommandMode::Hold => JointVec::zeros(),
-        };
-        for i in 0..DOF {
-            let vmax = limits.velocity[i];
-            let v = desired[i];
-            if v.abs() > vmax * (1.0 + 1e-9) {
-                report.velocity += 1;
-            }
-            self.v_ref[i] = v.clamp(-vmax, vmax);
+            CommandMode::Hold => self.v_des = JointVec::zeros(),
         }
+        self.last_target_valid = self.mode == CommandMode::ServoJoint;
         report
     }
 
     /// Advances the reference by one physics substep `h`, given the measured positions `q`.
-    /// Position limits stop the reference (and zero its velocity); the reference never runs
-    /// ahead of the arm by more than the servo's torque authority.
+    ///
+    /// The reference velocity slews toward the desired one at no more than the acceleration
+    /// limit, and brakes in time to stop at the position limits (and, in servo mode, at the
+    /// target); the reference never runs ahead of the arm by more than the servo's torque
+    /// authority.
     pub fn substep(&mut self, h: f64, q: &JointVec, limits: &ServoLimits) -> ClampReport {
         let mut report = ClampReport::default();
         for i in 0..DOF {
-            let mut r = self.q_ref[i] + self.v_ref[i] * h;
-            if r < limits.lower[i] {
-                r = limits.lower[i];
-                if self.v_ref[i] < 0.0 {
-                    self.v_ref[i] = 0.0;
-                    report.position += 1;
+            let a = limits.acceleration[i];
+            let vmax = limits.velocity[i];
+            let r = self.q_ref[i];
+            let mut v_des = match self.mode {
+                CommandMode::ServoJoint => {
+                    // Follow the target's own motion, and close the remaining gap no faster
+                    // than it can be braked to zero.
+                    let t = self.target[i].clamp(limits.lower[i], limits.upper[i]);
+                    let e = t - r;
+                    let brake = brake_speed(a, h, e.abs());
+                    let v = self.target_vel[i] + e.signum() * (e.abs() / self.tick).min(brake);
+                    v.clamp(-vmax, vmax)
                 }
-            } else if r > limits.upper[i] {
-                r = limits.upper[i];
-                if self.v_ref[i] > 0.0 {
-                    self.v_ref[i] = 0.0;
-                    report.position += 1;
-                }
+                _ => self.v_des[i],
+            };
+            // Brake for the position limits.
+            let up = brake_speed(a, h, (limits.upper[i] - r).max(0.0));
+            let down = brake_speed(a, h, (r - limits.lower[i]).max(0.0));
+            if v_des > up {
+                v_des = up;
+                report.position += 1;
+            } else if v_des < -down {
+                v_des = -down;
+                report.position += 1;
+            }
+            // Speeding up is limited to `a`; braking may use up to 4a so that a reference
+            // that meets its braking curve late still stops on time.
+            let dv = a * h;
+            let v0 = self.v_ref[i];
+            let braking = v_des.abs() < v0.abs() && v_des * v0 >= 0.0;
+            let allowed = if braking { 4.0 * dv } else { dv };
+            let v = v0 + (v_des - v0).clamp(-allowed, allowed);
+            let mut next = r + v * h;
+            let mut v = v;
+            if next > limits.upper[i] {
+                next = limits.upper[i];
+                v = 0.0;
+            } else if next < limits.lower[i] {
+                next = limits.lower[i];
+                v = 0.0;
             }
             let lag = limits.max_lag[i];
-            r = r.clamp(q[i] - lag, q[i] + lag);
-            self.q_ref[i] = r;
+            self.q_ref[i] = next.clamp(q[i] - lag, q[i] + lag);
+            self.v_ref[i] = v;
         }
         report
     }
+}
+
+/// The highest speed from which a reference stepping by `h` and decelerating at `a` stops within
+/// `d` (the discrete-time version of `sqrt(2 a d)`).
+fn brake_speed(a: f64, h: f64, d: f64) -> f64 {
+    let ah = a * h;
+    if ah <= 0.0 {
+        return 0.0;
+    }
+    ah * ((0.25 + 2.0 * d / (ah * h)).sqrt() - 0.5)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
+    const PI: f64 = std::f64::consts::PI;
+
     fn limits() -> ServoLimits {
         ServoLimits {
             lower: JointVec::repeat(-1.0),
             upper: JointVec::repeat(1.0),
-            velocity: JointVec::repeat(std::f64::consts::PI),
+            velocity: JointVec::repeat(PI),
+            acceleration: JointVec::repeat(20.0),
             max_lag: JointVec::repeat(10.0),
         }
     }
 
-    #[test]
-    fn velocity_is_clamped_to_the_speed_limit() {
-        let mut s = Servo::holding(JointVec::zeros());
-        let mut cmd = JointCommand::default();
-        cmd.velocity[0] = 10.0;
-        cmd.velocity[1] = -1.0;
-        assert!(s.accept(&cmd));
-        let r = s.begin_tick(0.004, &limits());
-        assert_eq!(r.velocity, 1);
-        assert!((s.v_ref[0] - std::f64::consts::PI).abs() < 1e-12);
-        assert_eq!(s.v_ref[1], -1.0);
+    fn run(s: &mut Servo, ticks: usize) {
+        let l = limits();
+        for _ in 0..ticks {
+            s.begin_tick(0.004, &l);
+            for _ in 0..2 {
+                let q = s.q_ref;
+                s.substep(0.002, &q, &l);
+            }
+        }
     }
 
     #[test]
-    fn reference_stops_at_position_limits() {
-        let mut s = Servo::holding(JointVec::repeat(0.99));
+    fn velocity_is_clamped_to_the_speed_limit_and_ramped() {
+        let mut s = Servo::holding(JointVec::repeat(-0.9));
+        let mut cmd = JointCommand::default();
+        cmd.velocity[0] = 10.0;
+        cmd.velocity[1] = 1.0;
+        assert!(s.accept(&cmd));
+        let r = s.begin_tick(0.004, &limits());
+        assert_eq!(r.velocity, 1);
+        // 20 rad/s² from rest: 0.04 rad/s after 2 ms.
+        let q = s.q_ref;
+        s.substep(0.002, &q, &limits());
+        assert!((s.v_ref[0] - 0.04).abs() < 1e-12);
+        run(&mut s, 50);
+        assert!((s.v_ref[0] - PI).abs() < 1e-9, "{}", s.v_ref[0]);
+        assert!((s.v_ref[1] - 1.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn reference_brakes_and_stops_at_position_limits() {
+        let mut s = Servo::holding(JointVec::zeros());
         let cmd = JointCommand {
-            velocity: JointVec::repeat(1.0),
+            velocity: JointVec::repeat(PI),
             ..JointCommand::default()
         };
         s.accept(&cmd);
-        s.begin_tick(0.1, &limits());
-        let q = s.q_ref;
-        let r = s.substep(0.1, &q, &limits());
-        assert_eq!(r.position, DOF as u32);
-        assert!(s.q_ref.iter().all(|&v| v == 1.0));
+        let mut peak = f64::MIN;
+        for _ in 0..200 {
+            run(&mut s, 1);
+            peak = peak.max(s.q_ref[0]);
+        }
+        assert!(peak <= 1.0, "{peak}");
+        assert!((s.q_ref[0] - 1.0).abs() < 1e-3, "{}", s.q_ref[0]);
+        assert!(s.v_ref[0].abs() < 0.05);
     }
 
     #[test]
@@ -206,18 +294,28 @@ mod tests {
     }
 
     #[test]
-    fn servo_moves_toward_the_target_at_most_at_full_speed() {
+    fn servo_reaches_the_clamped_target_without_overshoot() {
         let mut s = Servo::holding(JointVec::zeros());
+        let mut target = JointVec::repeat(0.5);
+        target[0] = 5.0; // beyond the limit: clamped to 1
         let cmd = JointCommand {
             mode: CommandMode::ServoJoint,
-            position: JointVec::repeat(5.0),
+            position: target,
             ..JointCommand::default()
         };
         s.accept(&cmd);
         let r = s.begin_tick(0.004, &limits());
-        assert_eq!(r.velocity, DOF as u32);
-        let q = s.q_ref;
-        s.substep(0.004, &q, &limits());
-        assert!((s.q_ref[0] - std::f64::consts::PI * 0.004).abs() < 1e-12);
+        assert_eq!(r.position, 1);
+        let mut peak: f64 = 0.0;
+        let mut vpeak: f64 = 0.0;
+        for _ in 0..300 {
+            run(&mut s, 1);
+            peak = peak.max(s.q_ref[1]);
+            vpeak = vpeak.max(s.v_ref[1].abs());
+        }
+        assert!(peak <= 0.5 + 1e-3, "{peak}");
+        assert!(vpeak <= PI + 1e-9);
+        assert!((s.q_ref[1] - 0.5).abs() < 1e-6);
+        assert!((s.q_ref[0] - 1.0).abs() < 1e-6);
     }
 }
