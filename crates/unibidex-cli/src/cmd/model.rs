@@ -1,15 +1,360 @@
 //! `unibidex model`: query the robot model.
 
-use clap::Subcommand;
+use std::io::{BufRead, Write};
+use std::path::PathBuf;
+
+use anyhow::Context;
+use clap::{Args, Subcommand, ValueEnum};
+use nalgebra::SVector;
+use serde_json::{Value, json};
+use unibidex_model::{
+    Data, JointKind, Model, Xarm7Options, Xarm7Tip, fk_and_jacobian, gravity_torque, mass_matrix,
+};
 
 /// Model subcommands.
 #[derive(Debug, Subcommand)]
 pub enum ModelCmd {
     /// Print joints, limits, masses and frames.
-    Info,
+    Info(InfoArgs),
+    /// Evaluate kinematics and dynamics for JSON lines `{"q":[...]}` read on stdin.
+    Eval(RobotArgs),
+    /// Print the model as URDF.
+    Urdf(RobotArgs),
+}
+
+/// Built-in robots.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Robot {
+    /// UFACTORY xArm-7.
+    Xarm7,
+}
+
+/// Which robot model to use.
+#[derive(Debug, Args)]
+pub struct RobotArgs {
+    /// Built-in robot model (ignored when `--urdf` is given).
+    #[arg(long, value_enum, default_value_t = Robot::Xarm7)]
+    pub robot: Robot,
+    /// Load the robot from this URDF file instead.
+    #[arg(long, value_name = "FILE")]
+    pub urdf: Option<PathBuf>,
+    /// Tip link: any link name; for the xArm-7 also `flange` (= link7) and `tcp`.
+    #[arg(long, value_name = "LINK")]
+    pub tip: Option<String>,
+    /// Mount the xArm Gripper as a payload on the flange (built-in xArm-7 only).
+    #[arg(long)]
+    pub gripper: bool,
+}
+
+/// Arguments of `unibidex model info`.
+#[derive(Debug, Args)]
+pub struct InfoArgs {
+    #[command(flatten)]
+    robot: RobotArgs,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    json: bool,
 }
 
 /// Runs a model subcommand.
-pub fn run(_cmd: ModelCmd) -> anyhow::Result<()> {
-    anyhow::bail!("`unibidex model` is not available yet")
+pub fn run(cmd: ModelCmd) -> anyhow::Result<()> {
+    match cmd {
+        ModelCmd::Info(a) => info(&load(&a.robot)?, a.json),
+        ModelCmd::Eval(a) => eval(&load(&a)?),
+        ModelCmd::Urdf(a) => {
+            let text = load(&a)?.to_urdf();
+            write_stdout(text.as_bytes())
+        }
+    }
+}
+
+/// Builds the model the arguments describe.
+pub fn load(args: &RobotArgs) -> anyhow::Result<Model> {
+    if let Some(path) = &args.urdf {
+        if args.gripper {
+            anyhow::bail!("--gripper applies to the built-in xArm-7 only");
+        }
+        return Model::from_urdf_file(path, args.tip.as_deref())
+            .with_context(|| format!("loading {}", path.display()));
+    }
+    match args.robot {
+        Robot::Xarm7 => {
+            let (tip, other) = match args.tip.as_deref() {
+                None | Some("link7") | Some("flange") => (Xarm7Tip::Flange, None),
+                Some("tcp") => (Xarm7Tip::Tcp, None),
+                Some(name) => (Xarm7Tip::Flange, Some(name)),
+            };
+            let model = Model::xarm7(&Xarm7Options {
+                tip,
+                gripper_payload: args.gripper,
+            });
+            match other {
+                None => Ok(model),
+                Some(name) => Ok(model.with_tip(name)?),
+            }
+        }
+    }
+}
+
+fn write_stdout(bytes: &[u8]) -> anyhow::Result<()> {
+    let mut out = std::io::stdout().lock();
+    match out.write_all(bytes).and_then(|()| out.flush()) {
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+        other => Ok(other?),
+    }
+}
+
+fn limit_json(v: f64) -> Value {
+    if v.is_finite() { json!(v) } else { Value::Null }
+}
+
+fn info_json(model: &Model) -> Value {
+    let joints: Vec<Value> = model
+        .joints()
+        .iter()
+        .zip(model.bodies())
+        .map(|(j, b)| {
+            json!({
+                "name": j.name,
+                "kind": j.kind.urdf_name(),
+                "axis": [j.axis.x, j.axis.y, j.axis.z],
+                "lower": limit_json(j.lower),
+                "upper": limit_json(j.upper),
+                "velocity": limit_json(j.velocity),
+                "effort": limit_json(j.effort),
+                "parent_link": j.parent_link,
+                "child_link": j.child_link,
+                "moved_mass": b.mass,
+                "moved_com": [b.com.x, b.com.y, b.com.z],
+            })
+        })
+        .collect();
+    let frames: Vec<Value> = model
+        .frames()
+        .iter()
+        .map(|f| {
+            let t = f.offset.translation.vector;
+            let r = f.offset.rotation.quaternion();
+            json!({
+                "name": f.name,
+                "parent_joint": f.parent_joint.and_then(|j| model.joints().get(j)).map(|j| j.name.clone()),
+                "offset_xyz": [t.x, t.y, t.z],
+                "offset_quaternion_wxyz": [r.w, r.i, r.j, r.k],
+                "mass": f.inertial.map(|i| i.mass),
+            })
+        })
+        .collect();
+    json!({
+        "name": model.name(),
+        "dof": model.dof(),
+        "tip": model.tip_name(),
+        "moving_mass": model.moving_mass(),
+        "gravity": [model.gravity().x, model.gravity().y, model.gravity().z],
+        "dynamics_ok": model.check_dynamics().is_ok(),
+        "joints": joints,
+        "frames": frames,
+    })
+}
+
+fn info(model: &Model, as_json: bool) -> anyhow::Result<()> {
+    if as_json {
+        let mut text = serde_json::to_string_pretty(&info_json(model))?;
+        text.push('\n');
+        return write_stdout(text.as_bytes());
+    }
+    use std::fmt::Write as _;
+    let mut s = String::new();
+    writeln!(
+        s,
+        "robot {}: {} dof, tip {}",
+        model.name(),
+        model.dof(),
+        model.tip_name()
+    )?;
+    writeln!(s, "moving mass {:.5} kg", model.moving_mass())?;
+    if let Err(e) = model.check_dynamics() {
+        writeln!(s, "warning: {e}")?;
+    }
+    writeln!(s, "\njoints:")?;
+    writeln!(
+        s,
+        "  {:<16} {:<10} {:>24} {:>10} {:>10} {:>8} {:>8} {:>9}",
+        "name", "kind", "axis", "lower", "upper", "vel", "effort", "mass kg"
+    )?;
+    for (j, b) in model.joints().iter().zip(model.bodies()) {
+        let unit = if j.kind == JointKind::Prismatic {
+            "m"
+        } else {
+            "rad"
+        };
+        let axis = format!("({:.3}, {:.3}, {:.3})", j.axis.x, j.axis.y, j.axis.z);
+        writeln!(
+            s,
+            "  {:<16} {:<10} {:>24} {:>10.5} {:>10.5} {:>8.3} {:>8.3} {:>9.5}  [{unit}]",
+            j.name,
+            j.kind.urdf_name(),
+            axis,
+            j.lower,
+            j.upper,
+            j.velocity,
+            j.effort,
+            b.mass
+        )?;
+    }
+    writeln!(s, "\nframes:")?;
+    for f in model.frames() {
+        let parent = f
+            .parent_joint
+            .and_then(|j| model.joints().get(j))
+            .map(|j| j.name.as_str())
+            .unwrap_or("base");
+        let t = f.offset.translation.vector;
+        let mass = f
+            .inertial
+            .map(|i| format!("{:.5} kg", i.mass))
+            .unwrap_or_else(|| "-".to_string());
+        writeln!(
+            s,
+            "  {:<24} on {:<12} at ({:.4}, {:.4}, {:.4})  {mass}",
+            f.name, parent, t.x, t.y, t.z
+        )?;
+    }
+    write_stdout(s.as_bytes())
+}
+
+/// Evaluation for one fixed number of joints.
+trait Evaluate {
+    fn evaluate(&mut self, model: &Model, q: &[f64]) -> Value;
+}
+
+struct Fixed<const N: usize> {
+    data: Data<N>,
+}
+
+fn rows<const R: usize, const C: usize>(m: &nalgebra::SMatrix<f64, R, C>) -> Vec<Vec<f64>> {
+    (0..R)
+        .map(|r| (0..C).map(|c| m[(r, c)]).collect())
+        .collect()
+}
+
+impl<const N: usize> Evaluate for Fixed<N> {
+    fn evaluate(&mut self, model: &Model, q: &[f64]) -> Value {
+        let q = SVector::<f64, N>::from_iterator(q.iter().copied());
+        fk_and_jacobian(model, &mut self.data, &q);
+        let tip = self.data.tip;
+        let jacobian = self.data.jacobian;
+        let gravity = *gravity_torque(model, &mut self.data, &q);
+        let mass = *mass_matrix(model, &mut self.data, &q);
+        let p = tip.translation.vector;
+        let mut quat = *tip.rotation.quaternion();
+        if quat.w < 0.0 {
+            quat = -quat;
+        }
+        let rot = tip.rotation.to_rotation_matrix().into_inner();
+        json!({
+            "position": [p.x, p.y, p.z],
+            "quaternion_wxyz": [quat.w, quat.i, quat.j, quat.k],
+            "rotation": rows(&rot),
+            "jacobian": rows(&jacobian),
+            "gravity": gravity.iter().copied().collect::<Vec<f64>>(),
+            "mass_matrix": rows(&mass),
+        })
+    }
+}
+
+macro_rules! evaluator {
+    ($model:expr, $($n:literal),*) => {
+        match $model.dof() {
+            $($n => Box::new(Fixed::<$n> { data: Data::<$n>::new($model)? }) as Box<dyn Evaluate>,)*
+            other => anyhow::bail!("`model eval` supports 1 to 12 joints, the model has {other}"),
+        }
+    };
+}
+
+fn parse_q(line: &str, dof: usize) -> Result<Vec<f64>, String> {
+    let value: Value = serde_json::from_str(line).map_err(|e| format!("not JSON: {e}"))?;
+    let q = value
+        .get("q")
+        .and_then(Value::as_array)
+        .ok_or("expected an object with an array \"q\"")?;
+    if q.len() != dof {
+        return Err(format!(
+            "q has {} entries, the model has {dof} joints",
+            q.len()
+        ));
+    }
+    q.iter()
+        .enumerate()
+        .map(|(i, v)| match v.as_f64() {
+            Some(x) if x.is_finite() => Ok(x),
+            _ => Err(format!("q[{i}] is not a finite number")),
+        })
+        .collect()
+}
+
+fn eval(model: &Model) -> anyhow::Result<()> {
+    if let Err(e) = model.check_dynamics() {
+        tracing::warn!("{e}");
+        eprintln!("warning: {e}");
+    }
+    let mut evaluator: Box<dyn Evaluate> = evaluator!(model, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12);
+    let stdin = std::io::stdin().lock();
+    let mut out = std::io::BufWriter::new(std::io::stdout().lock());
+    for (n, line) in stdin.lines().enumerate() {
+        let line = match line {
+            Ok(l) => l,
+            Err(e) if e.kind() == std::io::ErrorKind::InvalidData => {
+                // Not UTF-8: report it for this line and go on.
+                let v = json!({"error": format!("line {}: not UTF-8", n + 1), "line": n + 1});
+                if emit(&mut out, &v)? {
+                    return Ok(());
+                }
+                continue;
+            }
+            Err(e) => return Err(e).context("reading stdin"),
+        };
+        if line.trim().is_empty() {
+            continue;
+        }
+        let v = match parse_q(&line, model.dof()) {
+            Ok(q) => evaluator.evaluate(model, &q),
+            Err(msg) => json!({"error": format!("line {}: {msg}", n + 1), "line": n + 1}),
+        };
+        if emit(&mut out, &v)? {
+            return Ok(());
+        }
+    }
+    match out.flush() {
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+        other => Ok(other?),
+    }
+}
+
+/// Writes one JSON line; `Ok(true)` when the reader has gone away.
+fn emit(out: &mut impl Write, v: &Value) -> anyhow::Result<bool> {
+    let r = serde_json::to_writer(&mut *out, v)
+        .map_err(std::io::Error::from)
+        .and_then(|()| out.write_all(b"\n"))
+        .and_then(|()| out.flush());
+    match r {
+        Ok(()) => Ok(false),
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(true),
+        Err(e) => Err(e.into()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parse_q_rejects_bad_lines() {
+        assert!(parse_q("{\"q\":[1,2]}", 2).is_ok());
+        assert!(parse_q("{\"q\":[1]}", 2).is_err());
+        assert!(parse_q("{\"q\":[1,\"a\"]}", 2).is_err());
+        assert!(parse_q("{\"q\":[1,NaN]}", 2).is_err());
+        assert!(parse_q("[1,2]", 2).is_err());
+        assert!(parse_q("{\"q\":[1e999,0]}", 2).is_err());
+        assert!(parse_q("garbage", 2).is_err());
+    }
 }
