@@ -1,12 +1,88 @@
-//! `unibidex bench`.
+//! `unibidex bench`: the full bimanual control step per controller, median and p99.
 
+use super::common::{FileConfig, build_pipeline, follower_model, scripted_operator};
 use clap::Args;
+use std::path::PathBuf;
+use unibidex_core::Modality;
+use unibidex_pipeline::ControllerKind;
+use unibidex_runtime::bench::{record_ticks, time_steps, timer_overhead_ns};
+use unibidex_runtime::kinematic::KinematicCell;
 
 /// Arguments of `unibidex bench`.
 #[derive(Debug, Args)]
-pub struct BenchArgs {}
+pub struct BenchArgs {
+    /// Print `{"controllers": {name: {median_ns, p99_ns}}}`.
+    #[arg(long)]
+    pub json: bool,
+    /// Config file (as for `unibidex sim`).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Recorded ticks per controller.
+    #[arg(long, default_value_t = 5000)]
+    pub ticks: usize,
+    /// Timed passes over the recorded ticks.
+    #[arg(long, default_value_t = 4)]
+    pub rounds: usize,
+}
 
 /// Runs `unibidex bench`.
-pub fn run(_args: BenchArgs) -> anyhow::Result<()> {
-    anyhow::bail!("`unibidex bench` is not available yet")
+pub fn run(args: BenchArgs) -> anyhow::Result<()> {
+    let cfg = FileConfig::load(args.config.as_deref())?;
+    let mut out = serde_json::Map::new();
+    let overhead = timer_overhead_ns();
+    for kind in ControllerKind::ALL {
+        // Each controller gets the input of its own modality, as in the paper (naive-lf is a
+        // leader-arm law; the others are timed on VR input, where Eq. (1) has no joint term).
+        let modality = if kind == ControllerKind::NaiveLf {
+            Modality::Lf
+        } else {
+            Modality::Vr
+        };
+        let op = scripted_operator(&cfg, modality, 1, 1)?;
+        let cell = KinematicCell::new(follower_model(), cfg.home())?;
+        let ticks = record_ticks(
+            build_pipeline(&cfg, kind, modality)?,
+            Box::new(op),
+            cell,
+            args.ticks,
+        );
+        let mut p = build_pipeline(&cfg, kind, modality)?;
+        let t = time_steps(&mut p, &ticks, args.rounds);
+        if !args.json {
+            println!(
+                "{:<10} median {:>7.0} ns   p99 {:>7.0} ns   ({} steps, both arms)",
+                kind.name(),
+                t.median_ns,
+                t.p99_ns,
+                t.steps
+            );
+        }
+        out.insert(kind.name().into(), serde_json::to_value(t)?);
+    }
+    // The joint-matching term costs a second factorisation: time unibidex on leader input too.
+    let op = scripted_operator(&cfg, Modality::Lf, 1, 1)?;
+    let cell = KinematicCell::new(follower_model(), cfg.home())?;
+    let ticks = record_ticks(
+        build_pipeline(&cfg, ControllerKind::Unibidex, Modality::Lf)?,
+        Box::new(op),
+        cell,
+        args.ticks,
+    );
+    let mut p = build_pipeline(&cfg, ControllerKind::Unibidex, Modality::Lf)?;
+    let lf = time_steps(&mut p, &ticks, args.rounds);
+    if args.json {
+        let v = serde_json::json!({
+            "controllers": out,
+            "unibidex_lf": lf,
+            "timer_overhead_ns": overhead,
+        });
+        println!("{}", serde_json::to_string(&v)?);
+    } else {
+        println!(
+            "{:<10} median {:>7.0} ns   p99 {:>7.0} ns   (unibidex on leader input)",
+            "", lf.median_ns, lf.p99_ns
+        );
+        println!("timer overhead included in each figure: ~{overhead:.0} ns");
+    }
+    Ok(())
 }

@@ -1,12 +1,214 @@
-//! `unibidex sim`.
+//! `unibidex sim`: a bimanual session in the simulated cell (the main job).
 
-use clap::Args;
+use super::common::{FileConfig, InputSpec, build_pipeline, open_input};
+use anyhow::Context;
+use clap::{Args, ValueEnum};
+use std::path::PathBuf;
+use unibidex_core::Modality;
+use unibidex_hal::BimanualFollower;
+use unibidex_pipeline::ControllerKind;
+use unibidex_runtime::kinematic::KinematicCell;
+use unibidex_runtime::trace::TraceWriter;
+use unibidex_runtime::{CycleObserver, Session, SessionOptions, Summary};
+
+/// Which follower the session drives.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum FollowerKind {
+    /// The rapier3d physics cell (default).
+    Sim,
+    /// Ideal kinematic arms (no physics).
+    Kinematic,
+}
+
+/// Input modality of the scripted operator.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ModalityArg {
+    /// VR controller poses.
+    Vr,
+    /// Leader-arm joint angles.
+    Lf,
+}
 
 /// Arguments of `unibidex sim`.
 #[derive(Debug, Args)]
-pub struct SimArgs {}
+pub struct SimArgs {
+    /// Control law: unibidex, naive-vr or naive-lf.
+    #[arg(long, default_value = "unibidex", value_parser = parse_controller)]
+    pub controller: ControllerKind,
+    /// Config file (TOML; tables [pipeline], [cell], [sim], [vr], [scripted], key qref).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Input: scripted, replay:FILE, vr, leader:EMULATED or leader:LEFT_PORT,RIGHT_PORT.
+    #[arg(long, default_value = "scripted")]
+    pub input: InputSpec,
+    /// Modality of the scripted operator (default: lf for naive-lf, else vr).
+    #[arg(long, value_enum)]
+    pub modality: Option<ModalityArg>,
+    /// Session length, s (default: the length of the scripted or replayed input; live input
+    /// runs until Ctrl-C).
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Random seed (sensor noise, operator noise).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Run in real time instead of as fast as possible (implied by live input).
+    #[arg(long)]
+    pub realtime: bool,
+    /// Print the summary as one JSON object.
+    #[arg(long)]
+    pub json: bool,
+    /// Write one JSON line per tick to this file.
+    #[arg(long)]
+    pub trace: Option<PathBuf>,
+    /// The follower to drive.
+    #[arg(long, value_enum, default_value = "sim")]
+    pub follower: FollowerKind,
+}
+
+/// Parses a controller name.
+pub fn parse_controller(s: &str) -> Result<ControllerKind, String> {
+    ControllerKind::from_name(s)
+        .ok_or_else(|| format!("unknown controller `{s}`: use unibidex, naive-vr or naive-lf"))
+}
+
+/// The default scripted modality for a controller.
+pub fn default_modality(c: ControllerKind, m: Option<ModalityArg>) -> Modality {
+    match m {
+        Some(ModalityArg::Vr) => Modality::Vr,
+        Some(ModalityArg::Lf) => Modality::Lf,
+        None if c == ControllerKind::NaiveLf => Modality::Lf,
+        None => Modality::Vr,
+    }
+}
+
+/// Builds the follower for the simulated cell.
+pub fn build_follower(
+    kind: FollowerKind,
+    cfg: &FileConfig,
+    seed: u64,
+) -> anyhow::Result<Box<dyn BimanualFollower>> {
+    Ok(match kind {
+        FollowerKind::Sim => Box::new(
+            unibidex_sim::SimCell::new(cfg.sim_config(seed))
+                .context("building the simulated cell")?,
+        ),
+        FollowerKind::Kinematic => Box::new(KinematicCell::new(
+            super::common::follower_model(),
+            cfg.home(),
+        )?),
+    })
+}
 
 /// Runs `unibidex sim`.
-pub fn run(_args: SimArgs) -> anyhow::Result<()> {
-    anyhow::bail!("`unibidex sim` is not available yet")
+pub fn run(args: SimArgs) -> anyhow::Result<()> {
+    let cfg = FileConfig::load(args.config.as_deref())?;
+    let modality = default_modality(args.controller, args.modality);
+    let input = open_input(&args.input, &cfg, modality, args.seed)?;
+    let modality = input.device.modality();
+    let pipeline = build_pipeline(&cfg, args.controller, modality)?;
+    let follower = build_follower(args.follower, &cfg, args.seed)?;
+    let realtime = args.realtime || input.live;
+    let duration = args.duration.or(input.duration_s);
+    let mut session = Session {
+        pipeline,
+        input: input.device,
+        follower,
+        haptics: input.haptics,
+    };
+    let mut trace = match &args.trace {
+        Some(p) => Some(
+            TraceWriter::create(p, !realtime)
+                .with_context(|| format!("opening the trace file {}", p.display()))?,
+        ),
+        None => None,
+    };
+    let mut observers: Vec<&mut dyn CycleObserver> = vec![];
+    if let Some(t) = trace.as_mut() {
+        observers.push(t);
+    }
+    let bar = progress_bar(duration);
+    let (summary, report) = session.run(
+        SessionOptions {
+            realtime,
+            duration_s: duration,
+        },
+        &mut observers,
+        &mut |t| bar.set_position((t * 1000.0) as u64),
+    )?;
+    bar.finish_and_clear();
+    drop(input.keep);
+    if args.json {
+        let mut v = serde_json::to_value(&summary)?;
+        if realtime && let Some(o) = v.as_object_mut() {
+            o.insert("loop".into(), serde_json::to_value(report)?);
+        }
+        println!("{}", serde_json::to_string(&v)?);
+    } else {
+        print_summary(&summary);
+        if realtime {
+            println!(
+                "tick lateness          p50 {:.1} µs, p99 {:.1} µs ({} overruns)",
+                report.tick_lateness_ns.p50 / 1e3,
+                report.tick_lateness_ns.p99 / 1e3,
+                report.overruns
+            );
+        }
+    }
+    Ok(())
+}
+
+/// A progress bar over simulated seconds (hidden when stderr is not a terminal).
+pub fn progress_bar(duration: Option<f64>) -> indicatif::ProgressBar {
+    let bar = match duration {
+        Some(d) => indicatif::ProgressBar::new((d * 1000.0) as u64),
+        None => indicatif::ProgressBar::new_spinner(),
+    };
+    bar.set_draw_target(indicatif::ProgressDrawTarget::stderr());
+    if let Ok(style) = indicatif::ProgressStyle::with_template(
+        "{spinner} [{elapsed_precise}] {wide_bar} {pos}/{len} ms simulated",
+    ) {
+        bar.set_style(style);
+    }
+    bar
+}
+
+/// Prints the human-readable summary.
+pub fn print_summary(s: &Summary) {
+    println!(
+        "controller {} · modality {} · {} ticks · {:.2} s",
+        s.controller, s.modality, s.ticks, s.duration_s
+    );
+    println!(
+        "tracking error         p50 {:.2} mm, p95 {:.2} mm, max {:.2} mm",
+        s.tracking_error_m.p50 * 1e3,
+        s.tracking_error_m.p95 * 1e3,
+        s.tracking_error_m.max * 1e3
+    );
+    println!(
+        "rotation error         p50 {:.3}°, p95 {:.3}°, max {:.3}°",
+        s.tracking_error_rad.p50.to_degrees(),
+        s.tracking_error_rad.p95.to_degrees(),
+        s.tracking_error_rad.max.to_degrees()
+    );
+    println!(
+        "IK residual            p50 {:.2e}, p95 {:.2e}, max {:.2e}",
+        s.ik_residual.p50, s.ik_residual.p95, s.ik_residual.max
+    );
+    println!(
+        "limit hits             joint {} · velocity {} · watchdog trips {}",
+        s.joint_limit_hits, s.velocity_limit_hits, s.watchdog_trips
+    );
+    println!(
+        "min inter-arm distance {:.3} m · min manipulability {:.4}",
+        s.min_inter_arm_distance_m, s.min_manipulability
+    );
+    println!(
+        "control step           p50 {:.2} µs, p99 {:.2} µs",
+        s.step_time_ns.p50 / 1e3,
+        s.step_time_ns.p99 / 1e3
+    );
+    println!(
+        "input                  {} fresh samples · {} rejected/held · {} dropout arm-ticks",
+        s.fresh_samples, s.rejected_samples, s.dropout_ticks
+    );
 }

@@ -1,0 +1,260 @@
+//! What several subcommands share: the config file, building the pipeline, inputs and followers.
+
+use anyhow::{Context, bail};
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+use unibidex_core::{Bimanual, JointVec, Modality};
+use unibidex_hal::InputDevice;
+use unibidex_model::{Model, Xarm7Options};
+use unibidex_pipeline::{CellGeometry, ControllerKind, Pipeline, PipelineConfig, QRefSet};
+use unibidex_runtime::scripted::{ScriptedConfig, ScriptedOperator};
+
+/// The scripted operator's settings in the config file.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ScriptedSettings {
+    /// VR device rate, Hz.
+    pub vr_rate_hz: f64,
+    /// Leader-arm device rate, Hz.
+    pub lf_rate_hz: f64,
+    /// VR tracking noise, m (standard deviation).
+    pub noise_m: f64,
+}
+
+impl Default for ScriptedSettings {
+    fn default() -> Self {
+        Self {
+            vr_rate_hz: 90.0,
+            lf_rate_hz: 500.0,
+            noise_m: 0.0005,
+        }
+    }
+}
+
+/// The whole config file (`--config FILE`); every table is optional.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FileConfig {
+    /// The control pipeline.
+    pub pipeline: PipelineConfig,
+    /// Where the arms stand (also moves the simulated arms' mounts).
+    pub cell: CellGeometry,
+    /// The simulated cell.
+    pub sim: unibidex_sim::SimConfig,
+    /// The WebXR server.
+    pub vr: unibidex_webxr::VrConfig,
+    /// A Q_ref file (default: the shipped set for the dual-xArm7 cell).
+    pub qref: Option<PathBuf>,
+    /// The scripted operator.
+    pub scripted: ScriptedSettings,
+}
+
+impl FileConfig {
+    /// Reads a config file, or the defaults.
+    pub fn load(path: Option<&Path>) -> anyhow::Result<Self> {
+        let Some(path) = path else {
+            return Ok(Self::default());
+        };
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("reading the config file {}", path.display()))?;
+        let mut c: FileConfig = toml::from_str(&text)
+            .with_context(|| format!("in the config file {}", path.display()))?;
+        if let Some(q) = &c.qref
+            && q.is_relative()
+            && let Some(dir) = path.parent()
+        {
+            c.qref = Some(dir.join(q));
+        }
+        Ok(c)
+    }
+
+    /// The Q_ref set.
+    pub fn qref_set(&self) -> anyhow::Result<QRefSet> {
+        match &self.qref {
+            None => Ok(QRefSet::default_xarm7()),
+            Some(p) => {
+                let t = std::fs::read_to_string(p)
+                    .with_context(|| format!("reading the Q_ref file {}", p.display()))?;
+                QRefSet::from_toml(&t).with_context(|| format!("in {}", p.display()))
+            }
+        }
+    }
+
+    /// The simulated cell config with the mounts taken from `[cell]`.
+    pub fn sim_config(&self, seed: u64) -> unibidex_sim::SimConfig {
+        let mut s = self.sim;
+        s.mounts.left.position = self.cell.left_base_xyz;
+        s.mounts.left.yaw = self.cell.left_base_yaw_deg.to_radians();
+        s.mounts.right.position = self.cell.right_base_xyz;
+        s.mounts.right.yaw = self.cell.right_base_yaw_deg.to_radians();
+        s.seed = seed;
+        s
+    }
+
+    /// The configuration the arms start in.
+    pub fn home(&self) -> Bimanual<JointVec> {
+        self.sim.home.map(JointVec::from)
+    }
+}
+
+/// The follower model.
+pub fn follower_model() -> Model {
+    Model::xarm7(&Xarm7Options::default())
+}
+
+/// Builds the pipeline.
+pub fn build_pipeline(
+    cfg: &FileConfig,
+    controller: ControllerKind,
+    modality: Modality,
+) -> anyhow::Result<Pipeline> {
+    let mut p = cfg.pipeline.clone();
+    p.controller = controller;
+    Ok(Pipeline::new(
+        &p,
+        follower_model(),
+        cfg.qref_set()?,
+        &cfg.cell,
+        modality,
+    )?)
+}
+
+/// The input source named on the command line.
+#[derive(Debug, Clone, PartialEq)]
+pub enum InputSpec {
+    /// The built-in scripted operator.
+    Scripted,
+    /// A JSON-lines input log.
+    Replay(PathBuf),
+    /// The WebXR page (Meta Quest 3).
+    Vr,
+    /// GELLO leader arms: `EMULATED`, or `LEFT_PORT,RIGHT_PORT`.
+    Leader(String),
+}
+
+impl std::str::FromStr for InputSpec {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        Ok(match s {
+            "scripted" => InputSpec::Scripted,
+            "vr" => InputSpec::Vr,
+            _ => {
+                if let Some(f) = s.strip_prefix("replay:") {
+                    InputSpec::Replay(PathBuf::from(f))
+                } else if let Some(p) = s.strip_prefix("leader:") {
+                    InputSpec::Leader(p.to_string())
+                } else {
+                    return Err(format!(
+                        "unknown input `{s}`: use scripted, replay:FILE, vr or leader:EMULATED|LEFT,RIGHT"
+                    ));
+                }
+            }
+        })
+    }
+}
+
+/// The scripted operator for a modality.
+pub fn scripted_operator(
+    cfg: &FileConfig,
+    modality: Modality,
+    seed: u64,
+    repeats: u32,
+) -> anyhow::Result<ScriptedOperator> {
+    let qref = cfg.qref_set()?;
+    let named: Vec<(String, Bimanual<JointVec>)> = (0..qref.len())
+        .map(|k| {
+            let (l, r) = qref.pair(k);
+            (qref.name(k).to_string(), Bimanual::new(*l, *r))
+        })
+        .collect();
+    let pre = unibidex_pipeline::preprocess::Preprocessor::new(&cfg.pipeline.preprocess, modality);
+    let sc = ScriptedConfig {
+        modality,
+        rate_hz: match modality {
+            Modality::Vr => cfg.scripted.vr_rate_hz,
+            Modality::Lf => cfg.scripted.lf_rate_hz,
+        },
+        device_to_robot: pre.device_to_robot(),
+        noise_m: if modality == Modality::Vr {
+            cfg.scripted.noise_m
+        } else {
+            0.0
+        },
+        seed,
+        repeats,
+    };
+    Ok(ScriptedOperator::new(
+        sc,
+        follower_model(),
+        &named,
+        cfg.home(),
+    )?)
+}
+
+/// An input device that owns what keeps it alive (a server, reader threads).
+pub struct OpenInput {
+    /// The device.
+    pub device: Box<dyn InputDevice>,
+    /// Haptic output paired with the device, if any.
+    pub haptics: Box<dyn unibidex_hal::HapticOutput>,
+    /// Whatever must live as long as the device.
+    pub keep: Vec<Box<dyn std::any::Any>>,
+    /// Length of the input if it is finite (scripted, replayed), s.
+    pub duration_s: Option<f64>,
+    /// Whether the device needs wall-clock time.
+    pub live: bool,
+}
+
+/// Opens the named input for a modality (scripted input uses `modality`; others decide it).
+pub fn open_input(
+    spec: &InputSpec,
+    cfg: &FileConfig,
+    modality: Modality,
+    seed: u64,
+) -> anyhow::Result<OpenInput> {
+    match spec {
+        InputSpec::Scripted => {
+            let op = scripted_operator(cfg, modality, seed, 1)?;
+            let d = op.duration();
+            Ok(OpenInput {
+                device: Box::new(op),
+                haptics: Box::new(unibidex_hal::NoHaptics),
+                keep: vec![],
+                duration_s: Some(d),
+                live: false,
+            })
+        }
+        InputSpec::Replay(path) => {
+            let r = unibidex_runtime::replay::ReplayInput::open(path)
+                .with_context(|| format!("reading the input log {}", path.display()))?;
+            if r.is_empty() {
+                bail!("the input log {} has no usable sample", path.display());
+            }
+            if r.parse_errors() > 0 {
+                tracing::warn!(
+                    lines = r.parse_errors(),
+                    "input log: skipped lines that do not parse"
+                );
+            }
+            let d = r.duration();
+            Ok(OpenInput {
+                device: Box::new(r),
+                haptics: Box::new(unibidex_hal::NoHaptics),
+                keep: vec![],
+                duration_s: Some(d + 0.5),
+                live: false,
+            })
+        }
+        InputSpec::Vr => {
+            let (server, input, haptics) = unibidex_webxr::VrServer::start(&cfg.vr)?;
+            Ok(OpenInput {
+                device: Box::new(input),
+                haptics: Box::new(haptics),
+                keep: vec![Box::new(server)],
+                duration_s: None,
+                live: true,
+            })
+        }
+        InputSpec::Leader(_) => bail!("leader-arm input is not wired into this command yet"),
+    }
+}
