@@ -10,6 +10,9 @@
 //!   ([`XarmPair`], a [`unibidex_hal::BimanualFollower`]).
 
 pub mod codec;
+pub mod driver;
+pub mod emulator;
 pub mod sim_arm;
 
 pub use codec::CodecError;
+pub use driver::{XarmArm, XarmEndpoint, XarmError, XarmOptions, XarmPair};

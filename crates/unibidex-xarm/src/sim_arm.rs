@@ -43,19 +43,51 @@ pub const TORQUE_CONSTANT: f64 = 5.0;
 /// Emulator convention: gripper pulses per second per r/min of `speed`.
 pub const GRIPPER_PULSES_PER_S_PER_RPM: f64 = 0.3;
 
-/// Gravity-torque source for the simulated arm.
-pub trait GravityModel: Send {
-    /// Writes the gravity torque at `q` (N·m) into `tau`.
-    fn gravity(&mut self, q: &[f64; 7], tau: &mut [f64; 7]);
+/// Kinematics and gravity of the simulated arm.
+pub trait ArmModel: Send {
+    /// Writes the gravity torque at `q` (N·m) into `tau` and the TCP pose (x, y, z mm; roll,
+    /// pitch, yaw rad, as the controller reports it) into `tcp`.
+    fn evaluate(&mut self, q: &[f64; 7], tau: &mut [f64; 7], tcp: &mut [f64; 6]);
 }
 
-/// No gravity (all torques zero).
+/// No gravity and no kinematics (all torques and the pose zero), for unit tests.
 #[derive(Debug, Default, Clone, Copy)]
 pub struct NoGravity;
 
-impl GravityModel for NoGravity {
-    fn gravity(&mut self, _q: &[f64; 7], tau: &mut [f64; 7]) {
+impl ArmModel for NoGravity {
+    fn evaluate(&mut self, _q: &[f64; 7], tau: &mut [f64; 7], tcp: &mut [f64; 6]) {
         *tau = [0.0; 7];
+        *tcp = [0.0; 6];
+    }
+}
+
+/// The built-in xArm-7 model of `unibidex-model` (flange tip, gravity by RNEA).
+#[derive(Debug, Clone)]
+pub struct Xarm7Model {
+    model: unibidex_model::Model,
+    data: unibidex_model::Data<7>,
+}
+
+impl Xarm7Model {
+    /// The model of `Model::xarm7` with `opts`.
+    pub fn new(opts: &unibidex_model::Xarm7Options) -> Result<Self, unibidex_model::ModelError> {
+        let model = unibidex_model::Model::xarm7(opts);
+        let data = unibidex_model::Data::<7>::new(&model)?;
+        Ok(Self { model, data })
+    }
+}
+
+impl ArmModel for Xarm7Model {
+    fn evaluate(&mut self, q: &[f64; 7], tau: &mut [f64; 7], tcp: &mut [f64; 6]) {
+        let qv = unibidex_core::JointVec::from_column_slice(q);
+        let g = unibidex_model::gravity_torque(&self.model, &mut self.data, &qv);
+        for i in 0..7 {
+            tau[i] = g[i];
+        }
+        let tip = self.data.tip;
+        let t = tip.translation.vector * 1000.0;
+        let (roll, pitch, yaw) = tip.rotation.euler_angles();
+        *tcp = [t.x, t.y, t.z, roll, pitch, yaw];
     }
 }
 
@@ -243,6 +275,8 @@ pub struct ArmSnapshot {
     pub dq: [f64; 7],
     /// Joint torques, N·m (gravity + damping).
     pub tau: [f64; 7],
+    /// TCP pose: x, y, z mm; roll, pitch, yaw rad.
+    pub tcp: [f64; 6],
     /// Motion state.
     pub state: u8,
     /// Mode.
@@ -264,11 +298,12 @@ pub struct ArmSnapshot {
 /// The simulated arm.
 pub struct SimArm {
     cfg: SimArmConfig,
-    gravity: Box<dyn GravityModel>,
+    model: Box<dyn ArmModel>,
     time: f64,
     q: [f64; 7],
     dq: [f64; 7],
     tau: [f64; 7],
+    tcp: [f64; 6],
     servo_target: Option<[f64; 7]>,
     vel_cmd: [f64; 7],
     vel_deadline: Option<f64>,
@@ -295,14 +330,15 @@ impl std::fmt::Debug for SimArm {
 
 impl SimArm {
     /// A powered-on arm: motors disabled (state 5, not ready), mode 0, at `cfg.initial_q`.
-    pub fn new(cfg: SimArmConfig, gravity: Box<dyn GravityModel>) -> Self {
+    pub fn new(cfg: SimArmConfig, model: Box<dyn ArmModel>) -> Self {
         let mut arm = Self {
             cfg,
-            gravity,
+            model,
             time: 0.0,
             q: cfg.initial_q,
             dq: [0.0; 7],
             tau: [0.0; 7],
+            tcp: [0.0; 6],
             servo_target: None,
             vel_cmd: [0.0; 7],
             vel_deadline: None,
@@ -355,6 +391,7 @@ impl SimArm {
             q: self.q,
             dq: self.dq,
             tau: self.tau,
+            tcp: self.tcp,
             state: self.state,
             mode: self.mode,
             error_code: self.error_code,
@@ -507,7 +544,7 @@ impl SimArm {
 
     fn update_torque(&mut self) {
         let mut g = [0.0; 7];
-        self.gravity.gravity(&self.q, &mut g);
+        self.model.evaluate(&self.q, &mut g, &mut self.tcp);
         for (i, t) in self.tau.iter_mut().enumerate() {
             *t = g[i] + self.cfg.damping[i] * self.dq[i];
         }
@@ -573,6 +610,21 @@ mod tests {
         a.set_state(0);
         assert!(a.ready());
         a
+    }
+
+    #[test]
+    fn model_gives_gravity_and_the_zero_pose() {
+        let cfg = SimArmConfig {
+            initial_q: [0.0; 7],
+            ..SimArmConfig::default()
+        };
+        let m = Xarm7Model::new(&Default::default()).unwrap();
+        let a = SimArm::new(cfg, Box::new(m));
+        let s = a.snapshot();
+        assert!((s.tau[1] + 7.390).abs() < 1e-3, "{:?}", s.tau);
+        assert!((s.tau[3] - 4.298).abs() < 1e-3);
+        assert!((s.tcp[0] - 206.0).abs() < 0.1 && (s.tcp[2] - 120.5).abs() < 0.1);
+        assert!((s.tcp[3].abs() - PI).abs() < 1e-3, "roll 180°: {:?}", s.tcp);
     }
 
     #[test]

@@ -1,24 +1,196 @@
 //! `unibidex xarm` and `unibidex xarm-emulator`.
 
+use anyhow::Context;
 use clap::{Args, Subcommand};
+use std::net::{IpAddr, SocketAddr};
+use std::time::{Duration, Instant};
+use unibidex_xarm::codec::ReportKind;
+use unibidex_xarm::codec::codes::{error_meaning, warn_meaning};
+use unibidex_xarm::driver::XarmClient;
+use unibidex_xarm::emulator::{self, EmulatorConfig};
 
 /// xArm subcommands.
 #[derive(Debug, Subcommand)]
 pub enum XarmCmd {
     /// Print state, mode, errors and joints of a controller.
-    Status,
+    Status {
+        /// Controller IP address.
+        #[arg(long)]
+        ip: IpAddr,
+        /// Command port.
+        #[arg(long, default_value_t = 502)]
+        port: u16,
+        /// Print JSON instead of text.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Emergency stop: `set_state(4)` until the controller reports state 4.
+    Estop {
+        /// Controller IP address.
+        #[arg(long)]
+        ip: IpAddr,
+        /// Command port.
+        #[arg(long, default_value_t = 502)]
+        port: u16,
+    },
 }
 
 /// Arguments of `unibidex xarm-emulator`.
 #[derive(Debug, Args)]
-pub struct EmulatorArgs {}
+pub struct EmulatorArgs {
+    /// Address to bind every socket to (e.g. 127.0.0.2 for a second arm).
+    #[arg(long, default_value = "127.0.0.1")]
+    bind: IpAddr,
+    /// Command port (0 = any free port).
+    #[arg(long, default_value_t = 502)]
+    port: u16,
+    /// Real-time report port, 804-byte frames at 200 Hz (0 = any free port).
+    #[arg(long, default_value_t = 30000)]
+    rt_port: u16,
+    /// Normal report port, 145-byte frames at 5 Hz (0 = any free port).
+    #[arg(long, default_value_t = 30001)]
+    report_port: u16,
+    /// Rich report port, 587-byte frames at 5 Hz (0 = any free port).
+    #[arg(long, default_value_t = 30002)]
+    rich_port: u16,
+    /// Real report port, 135-byte frames at 100 Hz (0 = any free port).
+    #[arg(long, default_value_t = 30003)]
+    real_port: u16,
+    /// Joint angles at power-on, rad (7 comma-separated values).
+    #[arg(long, value_delimiter = ',', num_args = 7)]
+    initial_q: Option<Vec<f64>>,
+    /// Exit after this many seconds (default: run until killed).
+    #[arg(long)]
+    duration: Option<f64>,
+}
 
 /// Runs an xArm subcommand.
-pub fn run(_cmd: XarmCmd) -> anyhow::Result<()> {
-    anyhow::bail!("`unibidex xarm` is not available yet")
+pub fn run(cmd: XarmCmd) -> anyhow::Result<()> {
+    match cmd {
+        XarmCmd::Status { ip, port, json } => status(SocketAddr::new(ip, port), json),
+        XarmCmd::Estop { ip, port } => {
+            let addr = SocketAddr::new(ip, port);
+            let mut c = XarmClient::connect(addr, Duration::from_secs(2))
+                .with_context(|| format!("connecting to {addr}"))?;
+            c.emergency_stop(20).context("emergency stop")?;
+            println!("{addr}: stopped (state 4)");
+            Ok(())
+        }
+    }
+}
+
+fn status(addr: SocketAddr, json: bool) -> anyhow::Result<()> {
+    let mut c = XarmClient::connect(addr, Duration::from_secs(2))
+        .with_context(|| format!("connecting to {addr}"))?;
+    let version = c.version().context("get_version")?;
+    let state = c.state().context("get_state")?;
+    let (err, warn) = c.err_warn().context("get_err_warn_code")?;
+    let (q, dq, tau) = c.joint_states().context("get_joint_states")?;
+    let mode = mode_of(addr);
+    if json {
+        let v = serde_json::json!({
+            "addr": addr.to_string(),
+            "version": version,
+            "state": state,
+            "mode": mode,
+            "error_code": err,
+            "error": error_meaning(err),
+            "warn_code": warn,
+            "warning": warn_meaning(warn),
+            "q": q,
+            "dq": dq,
+            "tau": tau,
+        });
+        println!("{v}");
+    } else {
+        println!("controller {addr}: {version}");
+        println!("state      {state} ({})", state_name(state));
+        match mode {
+            Some(m) => println!("mode       {m}"),
+            None => println!("mode       (report socket unavailable)"),
+        }
+        println!("error      {err} ({})", error_meaning(err));
+        println!("warning    {warn} ({})", warn_meaning(warn));
+        println!("q [rad]    {}", fmt7(&q));
+        println!("dq [rad/s] {}", fmt7(&dq));
+        println!("tau [N·m]  {}", fmt7(&tau));
+    }
+    Ok(())
+}
+
+/// The mode is only in the report frames: read one 30003 frame.
+fn mode_of(addr: SocketAddr) -> Option<u8> {
+    let kind = ReportKind::Real;
+    let ra = SocketAddr::new(addr.ip(), kind.default_port());
+    unibidex_xarm::driver::read_one_report(ra, kind, Duration::from_millis(500))
+        .ok()
+        .map(|r| r.mode)
+}
+
+fn state_name(s: u8) -> &'static str {
+    match s {
+        0 => "ready",
+        1 => "moving",
+        2 => "sleeping",
+        3 => "paused",
+        4 => "stopped",
+        5 => "not ready",
+        _ => "unknown",
+    }
+}
+
+fn fmt7(v: &[f32; 7]) -> String {
+    v.iter()
+        .map(|x| format!("{x:+.4}"))
+        .collect::<Vec<_>>()
+        .join(" ")
 }
 
 /// Runs the xArm emulator.
-pub fn run_emulator(_args: EmulatorArgs) -> anyhow::Result<()> {
-    anyhow::bail!("`unibidex xarm-emulator` is not available yet")
+pub fn run_emulator(args: EmulatorArgs) -> anyhow::Result<()> {
+    let mut cfg = EmulatorConfig {
+        bind: args.bind,
+        command_port: args.port,
+        report_ports: vec![
+            (ReportKind::Realtime, args.rt_port),
+            (ReportKind::Normal, args.report_port),
+            (ReportKind::Rich, args.rich_port),
+            (ReportKind::Real, args.real_port),
+        ],
+        ..EmulatorConfig::default()
+    };
+    if let Some(q) = args.initial_q {
+        let q: [f64; 7] = q
+            .try_into()
+            .map_err(|_| anyhow::anyhow!("--initial-q needs 7 values"))?;
+        cfg.arm.initial_q = q;
+    }
+    let emu = emulator::start(cfg).context("starting the xArm emulator")?;
+    let a = emu.addrs();
+    let reports: serde_json::Map<String, serde_json::Value> = a
+        .reports
+        .iter()
+        .map(|(k, addr)| {
+            (
+                k.default_port().to_string(),
+                serde_json::Value::String(addr.to_string()),
+            )
+        })
+        .collect();
+    // One line on stdout that scripts can wait for (ports resolved when 0 was asked for).
+    println!(
+        "{}",
+        serde_json::json!({ "listening": { "command": a.command.to_string(), "reports": reports } })
+    );
+    let start = Instant::now();
+    loop {
+        std::thread::sleep(Duration::from_millis(100));
+        if let Some(d) = args.duration
+            && start.elapsed().as_secs_f64() >= d
+        {
+            break;
+        }
+    }
+    drop(emu);
+    Ok(())
 }

@@ -1,0 +1,25 @@
+//! The xArm follower driver.
+//!
+//! [`XarmArm`] is one controller connection: a command thread (latest-value commands, round-trip
+//! statistics, stall detection, status-byte fault detection, reconnection with backoff) and a
+//! report thread (joint states from the report socket). [`XarmPair`] joins a left and a right
+//! arm behind [`unibidex_hal::BimanualFollower`].
+
+mod arm;
+mod client;
+mod command_task;
+mod error;
+mod options;
+mod pair;
+mod report_task;
+mod slot;
+mod stats;
+
+pub use arm::XarmArm;
+pub use client::{Reply, XarmClient};
+pub use error::XarmError;
+pub use options::{XarmEndpoint, XarmOptions};
+pub use pair::XarmPair;
+pub use report_task::read_one_report;
+pub use slot::SeqSlot;
+pub use stats::{DriverStats, LatencyHistogram};

@@ -1,0 +1,84 @@
+//! Two xArm followers behind [`BimanualFollower`].
+
+use super::{XarmArm, XarmEndpoint, XarmError, XarmOptions};
+use unibidex_core::{Bimanual, FollowerState, JointCommand};
+use unibidex_hal::{BimanualFollower, DeviceError};
+
+/// A left and a right xArm.
+#[derive(Debug)]
+pub struct XarmPair {
+    /// The two arm connections.
+    pub arms: Bimanual<XarmArm>,
+}
+
+impl XarmPair {
+    /// Connects both arms (start-up sequence on each) with the same options.
+    pub fn connect(
+        left: impl Into<XarmEndpoint>,
+        right: impl Into<XarmEndpoint>,
+        opts: &XarmOptions,
+    ) -> Result<XarmPair, XarmError> {
+        let left = XarmArm::connect("left", left.into(), opts)?;
+        let right = XarmArm::connect("right", right.into(), opts)?;
+        Ok(XarmPair {
+            arms: Bimanual::new(left, right),
+        })
+    }
+
+    /// Waits up to `timeout` for both arms to report.
+    pub fn wait_online(&self, timeout: std::time::Duration) -> bool {
+        self.arms.left.wait_online(timeout) && self.arms.right.wait_online(timeout)
+    }
+
+    /// Clears faults and e-stops on both arms (explicit operator action).
+    pub fn clear_faults(&self) {
+        self.arms.left.clear_fault();
+        self.arms.right.clear_fault();
+    }
+}
+
+impl BimanualFollower for XarmPair {
+    fn read(&mut self, out: &mut Bimanual<FollowerState>) -> Result<(), DeviceError> {
+        self.arms.left.read(&mut out.left);
+        self.arms.right.read(&mut out.right);
+        for (arm, st) in [(&self.arms.left, &out.left), (&self.arms.right, &out.right)] {
+            if arm.faulted() {
+                let (e, w) = arm.codes();
+                let code = if e != 0 { e } else { w };
+                return Err(DeviceError::Fault {
+                    code: u32::from(code),
+                    what: if e != 0 {
+                        crate::codec::codes::error_meaning(e)
+                    } else if w != 0 {
+                        crate::codec::codes::warn_meaning(w)
+                    } else {
+                        "emergency stop"
+                    },
+                });
+            }
+            if !st.online {
+                return Err(DeviceError::Disconnected("xArm not reporting"));
+            }
+        }
+        Ok(())
+    }
+
+    fn command(&mut self, cmd: &Bimanual<JointCommand>) -> Result<(), DeviceError> {
+        self.arms.left.command(&cmd.left);
+        self.arms.right.command(&cmd.right);
+        if self.arms.left.faulted() || self.arms.right.faulted() {
+            return Err(DeviceError::Rejected("xArm faulted: clear the fault first"));
+        }
+        Ok(())
+    }
+
+    fn hold(&mut self) {
+        self.arms.left.hold();
+        self.arms.right.hold();
+    }
+
+    fn estop(&mut self) {
+        self.arms.left.estop();
+        self.arms.right.estop();
+    }
+}

@@ -1,0 +1,501 @@
+//! A protocol-faithful xArm controller emulator: the command socket (502) and the four report
+//! sockets (30000–30003) at their real rates and byte layouts, backed by a [`SimArm`].
+//!
+//! Every socket is served from its own thread; the arm is stepped by a physics thread. Any bind
+//! address works (two emulators on 127.0.0.1 and 127.0.0.2 at the real port numbers), and port 0
+//! picks a free port (see [`EmulatorHandle::addrs`]).
+
+pub mod controller;
+
+use crate::codec::{Report, ReportKind, RichStatic, decode_request, encode_report, frame_len};
+use crate::sim_arm::{ArmModel, ArmSnapshot, NoGravity, SimArm, SimArmConfig, Xarm7Model};
+pub use controller::Identity;
+use std::io::{ErrorKind, Read, Write};
+use std::net::{IpAddr, Ipv4Addr, SocketAddr, TcpListener, TcpStream};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+/// Errors starting the emulator.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum EmulatorError {
+    /// A socket could not be bound.
+    #[error("cannot bind {addr}")]
+    Bind {
+        /// The address.
+        addr: SocketAddr,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// The robot model could not be built.
+    #[error("robot model")]
+    Model(#[from] unibidex_model::ModelError),
+    /// A thread could not be spawned.
+    #[error("cannot spawn emulator thread: {0}")]
+    Spawn(std::io::Error),
+}
+
+/// Emulator configuration.
+#[derive(Debug, Clone)]
+pub struct EmulatorConfig {
+    /// Address every socket binds to.
+    pub bind: IpAddr,
+    /// Command port (502 on a real controller; 0 = any free port).
+    pub command_port: u16,
+    /// Report sockets to serve: kind and port (0 = any free port).
+    pub report_ports: Vec<(ReportKind, u16)>,
+    /// Physics rate, Hz.
+    pub physics_hz: f64,
+    /// The simulated arm.
+    pub arm: SimArmConfig,
+    /// Identity strings.
+    pub identity: Identity,
+    /// Use the built-in xArm-7 model for gravity torques and the TCP pose (otherwise zeros).
+    pub with_model: bool,
+}
+
+impl Default for EmulatorConfig {
+    /// All sockets at their real ports on 127.0.0.1.
+    fn default() -> Self {
+        Self {
+            bind: IpAddr::V4(Ipv4Addr::LOCALHOST),
+            command_port: 502,
+            report_ports: ReportKind::ALL
+                .into_iter()
+                .map(|k| (k, k.default_port()))
+                .collect(),
+            physics_hz: 500.0,
+            arm: SimArmConfig::default(),
+            identity: Identity::default(),
+            with_model: true,
+        }
+    }
+}
+
+impl EmulatorConfig {
+    /// Every socket on a free port of `bind` (for tests).
+    pub fn ephemeral(bind: IpAddr) -> Self {
+        Self {
+            bind,
+            command_port: 0,
+            report_ports: ReportKind::ALL.into_iter().map(|k| (k, 0)).collect(),
+            ..Self::default()
+        }
+    }
+}
+
+/// Where a running emulator listens.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct EmulatorAddrs {
+    /// The command socket.
+    pub command: SocketAddr,
+    /// The report sockets.
+    pub reports: Vec<(ReportKind, SocketAddr)>,
+}
+
+impl EmulatorAddrs {
+    /// The address of one report stream, if served.
+    pub fn report(&self, kind: ReportKind) -> Option<SocketAddr> {
+        self.reports
+            .iter()
+            .find(|(k, _)| *k == kind)
+            .map(|(_, a)| *a)
+    }
+}
+
+/// Counters of a running emulator.
+#[derive(Debug, Default)]
+struct Counters {
+    requests: AtomicU64,
+    report_frames: AtomicU64,
+    /// Bumped to close every open connection (simulated cable pull).
+    generation: AtomicU64,
+    /// Extra delay before each reply, µs (simulated stall).
+    reply_delay_us: AtomicU64,
+}
+
+struct Shared {
+    arm: Mutex<SimArm>,
+    identity: Identity,
+    stop: AtomicBool,
+    counters: Counters,
+}
+
+impl Shared {
+    fn arm(&self) -> MutexGuard<'_, SimArm> {
+        // A panic while holding the lock leaves a usable arm; keep serving.
+        self.arm.lock().unwrap_or_else(|p| p.into_inner())
+    }
+}
+
+/// A running emulator; dropping it stops every thread.
+pub struct EmulatorHandle {
+    shared: Arc<Shared>,
+    addrs: EmulatorAddrs,
+    threads: Vec<JoinHandle<()>>,
+}
+
+impl std::fmt::Debug for EmulatorHandle {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("EmulatorHandle")
+            .field("addrs", &self.addrs)
+            .finish_non_exhaustive()
+    }
+}
+
+fn bind(addr: SocketAddr) -> Result<TcpListener, EmulatorError> {
+    let l = TcpListener::bind(addr).map_err(|source| EmulatorError::Bind { addr, source })?;
+    l.set_nonblocking(true)
+        .map_err(|source| EmulatorError::Bind { addr, source })?;
+    Ok(l)
+}
+
+fn spawn(name: &str, f: impl FnOnce() + Send + 'static) -> Result<JoinHandle<()>, EmulatorError> {
+    std::thread::Builder::new()
+        .name(name.to_string())
+        .spawn(f)
+        .map_err(EmulatorError::Spawn)
+}
+
+/// Starts an emulator.
+pub fn start(cfg: EmulatorConfig) -> Result<EmulatorHandle, EmulatorError> {
+    let model: Box<dyn ArmModel> = if cfg.with_model {
+        Box::new(Xarm7Model::new(&Default::default())?)
+    } else {
+        Box::new(NoGravity)
+    };
+    let shared = Arc::new(Shared {
+        arm: Mutex::new(SimArm::new(cfg.arm, model)),
+        identity: cfg.identity.clone(),
+        stop: AtomicBool::new(false),
+        counters: Counters::default(),
+    });
+    let cmd_listener = bind(SocketAddr::new(cfg.bind, cfg.command_port))?;
+    let command = cmd_listener
+        .local_addr()
+        .map_err(|source| EmulatorError::Bind {
+            addr: SocketAddr::new(cfg.bind, cfg.command_port),
+            source,
+        })?;
+    let mut report_listeners = Vec::new();
+    let mut reports = Vec::new();
+    for &(kind, port) in &cfg.report_ports {
+        let addr = SocketAddr::new(cfg.bind, port);
+        let l = bind(addr)?;
+        let local = l
+            .local_addr()
+            .map_err(|source| EmulatorError::Bind { addr, source })?;
+        reports.push((kind, local));
+        report_listeners.push((kind, l));
+    }
+    let mut threads = Vec::new();
+    {
+        let sh = shared.clone();
+        let hz = if cfg.physics_hz.is_finite() && cfg.physics_hz > 0.0 {
+            cfg.physics_hz
+        } else {
+            500.0
+        };
+        threads.push(spawn("xarm-emu-physics", move || physics_loop(&sh, hz))?);
+    }
+    {
+        let sh = shared.clone();
+        threads.push(spawn("xarm-emu-cmd", move || {
+            accept_loop(&sh, &cmd_listener, "xarm-emu-cmd-conn", serve_command)
+        })?);
+    }
+    for (kind, l) in report_listeners {
+        let sh = shared.clone();
+        threads.push(spawn("xarm-emu-report", move || {
+            accept_loop(&sh, &l, "xarm-emu-report-conn", move |sh, s| {
+                serve_report(sh, s, kind)
+            })
+        })?);
+    }
+    tracing::info!(%command, ?reports, "xArm emulator listening");
+    Ok(EmulatorHandle {
+        shared,
+        addrs: EmulatorAddrs { command, reports },
+        threads,
+    })
+}
+
+impl EmulatorHandle {
+    /// Where the sockets listen.
+    pub fn addrs(&self) -> &EmulatorAddrs {
+        &self.addrs
+    }
+
+    /// A copy of the simulated arm's state.
+    pub fn snapshot(&self) -> ArmSnapshot {
+        self.shared.arm().snapshot()
+    }
+
+    /// Runs `f` on the simulated arm (fault injection in tests).
+    pub fn with_arm<R>(&self, f: impl FnOnce(&mut SimArm) -> R) -> R {
+        f(&mut self.shared.arm())
+    }
+
+    /// Requests served so far.
+    pub fn requests(&self) -> u64 {
+        self.shared.counters.requests.load(Ordering::Relaxed)
+    }
+
+    /// Report frames sent so far (all streams).
+    pub fn report_frames(&self) -> u64 {
+        self.shared.counters.report_frames.load(Ordering::Relaxed)
+    }
+
+    /// Closes every open command and report connection (a simulated cable pull); new
+    /// connections are accepted as before.
+    pub fn drop_connections(&self) {
+        self.shared
+            .counters
+            .generation
+            .fetch_add(1, Ordering::SeqCst);
+    }
+
+    /// Delays every reply by `d` (a simulated controller stall).
+    pub fn set_reply_delay(&self, d: Duration) {
+        self.shared.counters.reply_delay_us.store(
+            d.as_micros().min(u128::from(u64::MAX)) as u64,
+            Ordering::Relaxed,
+        );
+    }
+
+    /// `true` once [`EmulatorHandle::stop`] was called.
+    pub fn stopped(&self) -> bool {
+        self.shared.stop.load(Ordering::Relaxed)
+    }
+
+    /// Stops every thread and waits for them.
+    pub fn stop(&mut self) {
+        self.shared.stop.store(true, Ordering::SeqCst);
+        for t in self.threads.drain(..) {
+            let _ = t.join();
+        }
+    }
+}
+
+impl Drop for EmulatorHandle {
+    fn drop(&mut self) {
+        self.stop();
+    }
+}
+
+/// The TCP pose the controller reports (x, y, z mm; roll, pitch, yaw rad), as f32.
+pub(crate) fn tcp_pose_of(s: &ArmSnapshot) -> [f32; 6] {
+    s.tcp.map(|v| v as f32)
+}
+
+fn physics_loop(sh: &Shared, hz: f64) {
+    let period = Duration::from_secs_f64(1.0 / hz);
+    let mut last = Instant::now();
+    let mut next = last + period;
+    while !sh.stop.load(Ordering::Relaxed) {
+        let now = Instant::now();
+        if next > now {
+            std::thread::sleep(next - now);
+        }
+        let now = Instant::now();
+        let dt = (now - last).as_secs_f64().min(0.02);
+        last = now;
+        next += period;
+        if next < now {
+            next = now + period;
+        }
+        sh.arm().step(dt);
+    }
+}
+
+fn accept_loop(
+    sh: &Arc<Shared>,
+    l: &TcpListener,
+    name: &'static str,
+    serve: impl Fn(&Shared, TcpStream) + Send + Sync + Clone + 'static,
+) {
+    let mut conns: Vec<JoinHandle<()>> = Vec::new();
+    while !sh.stop.load(Ordering::Relaxed) {
+        match l.accept() {
+            Ok((s, peer)) => {
+                tracing::debug!(%peer, name, "emulator: client connected");
+                let _ = s.set_nonblocking(false);
+                let _ = s.set_nodelay(true);
+                let sh2 = sh.clone();
+                let serve = serve.clone();
+                match std::thread::Builder::new()
+                    .name(name.to_string())
+                    .spawn(move || serve(&sh2, s))
+                {
+                    Ok(h) => conns.push(h),
+                    Err(e) => tracing::warn!(error = %e, "emulator: cannot spawn connection"),
+                }
+                conns.retain(|h| !h.is_finished());
+            }
+            Err(e) if e.kind() == ErrorKind::WouldBlock => {
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            Err(e) => {
+                tracing::warn!(error = %e, "emulator: accept failed");
+                std::thread::sleep(Duration::from_millis(50));
+            }
+        }
+    }
+    for h in conns {
+        let _ = h.join();
+    }
+}
+
+fn serve_command(sh: &Shared, mut s: TcpStream) {
+    let generation = sh.counters.generation.load(Ordering::SeqCst);
+    let _ = s.set_read_timeout(Some(Duration::from_millis(20)));
+    let mut buf = vec![0u8; 4096];
+    let mut have = 0usize;
+    let mut out = vec![0u8; 512];
+    loop {
+        if sh.stop.load(Ordering::Relaxed)
+            || sh.counters.generation.load(Ordering::SeqCst) != generation
+        {
+            let _ = s.shutdown(std::net::Shutdown::Both);
+            return;
+        }
+        match s.read(&mut buf[have..]) {
+            Ok(0) => return,
+            Ok(n) => have += n,
+            Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => continue,
+            Err(_) => return,
+        }
+        // Serve every complete frame in the buffer.
+        loop {
+            let len = match frame_len(&buf[..have]) {
+                Ok(Some(len)) => len,
+                Ok(None) => {
+                    if have == buf.len() {
+                        // A frame larger than the buffer: grow it (LEN is a u16, so this is bounded).
+                        buf.resize((buf.len() * 2).min(crate::codec::command::MAX_FRAME_LEN), 0);
+                    }
+                    break;
+                }
+                Err(_) => {
+                    have = 0;
+                    break;
+                }
+            };
+            let reply = match decode_request(&buf[..len]) {
+                Ok(req) => {
+                    sh.counters.requests.fetch_add(1, Ordering::Relaxed);
+                    let mut arm = sh.arm();
+                    controller::handle_request(&mut arm, &sh.identity, &req, &mut out)
+                }
+                Err(e) => {
+                    tracing::debug!(error = %e, "emulator: undecodable request dropped");
+                    None
+                }
+            };
+            buf.copy_within(len..have, 0);
+            have -= len;
+            if let Some(n) = reply {
+                let delay = sh.counters.reply_delay_us.load(Ordering::Relaxed);
+                if delay > 0 {
+                    std::thread::sleep(Duration::from_micros(delay));
+                }
+                if s.write_all(&out[..n]).is_err() {
+                    return;
+                }
+            }
+        }
+    }
+}
+
+fn report_of(arm: &SimArm, start: Instant) -> Report {
+    let s = arm.snapshot();
+    let effort = arm.reported_effort();
+    let current = s.tau.map(|t| (t / crate::sim_arm::TORQUE_CONSTANT) as f32);
+    Report {
+        state: s.state,
+        mode: s.mode,
+        cmdnum: s.cmdnum,
+        q: s.q.map(|v| v as f32),
+        dq: Some(s.dq.map(|v| v as f32)),
+        tau: effort.map(|v| v as f32),
+        current: Some(current),
+        tcp_pose: tcp_pose_of(&s),
+        error_code: Some(s.error_code),
+        warn_code: Some(s.warn_code),
+        brake_bits: if s.enabled { 0x7f } else { 0 },
+        enable_bits: if s.enabled { 0x7f } else { 0 },
+        tcp_offset: [0.0; 6],
+        collision_sens: 3,
+        teach_sens: 3,
+        temperatures: Some([35; 7]),
+        voltages: Some([48.0; 7]),
+        timestamp_us: Some(start.elapsed().as_micros() as u64),
+        reports_current: Some(s.report_current),
+    }
+}
+
+fn serve_report(sh: &Shared, mut s: TcpStream, kind: ReportKind) {
+    let generation = sh.counters.generation.load(Ordering::SeqCst);
+    let _ = s.set_write_timeout(Some(Duration::from_millis(500)));
+    let period = Duration::from_secs_f64(1.0 / kind.rate_hz());
+    let start = Instant::now();
+    let mut next = Instant::now();
+    let mut buf = [0u8; 1024];
+    let firmware = sh
+        .identity
+        .version
+        .rsplit(',')
+        .next()
+        .unwrap_or("v2.6.0")
+        .to_string();
+    loop {
+        if sh.stop.load(Ordering::Relaxed)
+            || sh.counters.generation.load(Ordering::SeqCst) != generation
+        {
+            let _ = s.shutdown(std::net::Shutdown::Both);
+            return;
+        }
+        let (report, speed, acc) = {
+            let arm = sh.arm();
+            let c = arm.config();
+            (
+                report_of(&arm, start),
+                c.max_speed[0] as f32,
+                c.max_acc[0] as f32,
+            )
+        };
+        let rich = RichStatic {
+            device_type: 7,
+            axis: 7,
+            version: &firmware,
+            joint_max_speed: speed,
+            joint_max_acc: acc,
+            // `is_simulation_robot` = 1 would make the SDK skip every motion command: the
+            // emulator is a real controller as far as clients can tell.
+            simulated: false,
+        };
+        let Ok(n) = encode_report(kind, &report, &rich, &mut buf) else {
+            return;
+        };
+        if s.write_all(&buf[..n]).is_err() {
+            return;
+        }
+        sh.counters.report_frames.fetch_add(1, Ordering::Relaxed);
+        next += period;
+        let now = Instant::now();
+        if next > now {
+            // Sleep in short slices so that stop and connection drops are noticed quickly.
+            while Instant::now() < next {
+                if sh.stop.load(Ordering::Relaxed) {
+                    return;
+                }
+                let left = next.saturating_duration_since(Instant::now());
+                std::thread::sleep(left.min(Duration::from_millis(20)));
+            }
+        } else {
+            next = now;
+        }
+    }
+}
