@@ -28,8 +28,11 @@ pub struct ArmRecord {
     pub manipulability: f64,
     /// Number of joints clamped at a position limit this tick.
     pub joint_limit_hits: u32,
-    /// Number of joints clamped at a velocity or acceleration limit this tick.
+    /// Number of joints clamped at a velocity limit this tick.
     pub velocity_limit_hits: u32,
+    /// Number of joints clamped at an acceleration limit this tick.
+    #[serde(default)]
+    pub acceleration_limit_hits: u32,
     /// Haptic cue computed this tick.
     pub haptic: HapticCue,
 }
@@ -48,6 +51,7 @@ impl Default for ArmRecord {
             manipulability: 0.0,
             joint_limit_hits: 0,
             velocity_limit_hits: 0,
+            acceleration_limit_hits: 0,
             haptic: HapticCue::default(),
         }
     }

@@ -218,16 +218,26 @@ pub struct ControlConfig {
     pub joint_matching: JointMatching,
     /// Weight of the rotation rows of the Cartesian error, relative to the position rows (m/rad).
     pub rotation_weight: f64,
-    /// Largest Cartesian position error used per tick, m (larger errors are shortened).
+    /// Largest Cartesian position error the P term acts on, m (larger errors are shortened).
     pub max_position_error_m: f64,
-    /// Largest Cartesian rotation error used per tick, rad.
+    /// Largest Cartesian rotation error the P term acts on, rad.
     pub max_rotation_error_rad: f64,
-    /// k_n: gain of the null-space pull toward the nearest Q_ref pair (per tick).
+    /// k_n: gain of the null-space pull toward the nearest Q_ref pair (fraction of the posture
+    /// error removed per tick, within the null space).
     pub nullspace_gain: f64,
-    /// Proportional gain of the PD law, 1/s.
+    /// Proportional gain of the PD law on the pose (or joint) error, 1/s.
     pub kp: f64,
-    /// Derivative gain of the PD law (on the change of the joint increment), dimensionless·s.
+    /// Derivative gain of the PD law (on the low-passed rate of change of the joint velocity
+    /// command), s.
     pub kd: f64,
+    /// Time constant of the low-pass on the PD law's derivative, s.
+    pub kd_smoothing_s: f64,
+    /// Feed the target's own velocity forward (CLIK: `q̇ = J⁺(ẋ_des + k_p e)`), so the tool does
+    /// not lag a moving target by `v/k_p`.
+    pub feedforward: bool,
+    /// Time constant of the low-pass on the target velocity, s (device samples arrive at their own
+    /// rate, so the raw target velocity is a pulse train).
+    pub feedforward_smoothing_s: f64,
     /// Time constant of the leader-joint smoothing of the naive-lf baseline, s.
     pub naive_lf_smoothing_s: f64,
 }
@@ -243,9 +253,12 @@ impl Default for ControlConfig {
             rotation_weight: 0.5,
             max_position_error_m: 0.05,
             max_rotation_error_rad: 0.35,
-            nullspace_gain: 0.02,
+            nullspace_gain: 0.004,
             kp: 15.0,
-            kd: 0.02,
+            kd: 0.005,
+            kd_smoothing_s: 0.02,
+            feedforward: true,
+            feedforward_smoothing_s: 0.04,
             naive_lf_smoothing_s: 0.03,
         }
     }
@@ -290,7 +303,8 @@ pub struct WatchdogConfig {
     pub enabled: bool,
     /// Trip when a measured joint moves more than this in one tick, rad.
     pub max_measured_jump_rad: f64,
-    /// Trip when the IK asks for a joint increment larger than this in one tick, rad.
+    /// Trip when a control law asks for a joint increment larger than this in one tick, rad
+    /// (0.05 rad per tick is 12.5 rad/s at 250 Hz, four times the joint speed limit).
     pub max_ik_step_rad: f64,
     /// Trip when a final velocity command exceeds the limit by this factor.
     pub command_tolerance: f64,
@@ -303,7 +317,7 @@ impl Default for WatchdogConfig {
         Self {
             enabled: true,
             max_measured_jump_rad: 0.1,
-            max_ik_step_rad: 0.6,
+            max_ik_step_rad: 0.05,
             command_tolerance: 1.001,
             hold_s: 0.5,
         }

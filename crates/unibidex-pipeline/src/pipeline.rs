@@ -228,6 +228,7 @@ impl Pipeline {
             a.manipulability = o.manipulability;
             a.joint_limit_hits = o.joint_limit_hits;
             a.velocity_limit_hits = o.velocity_limit_hits;
+            a.acceleration_limit_hits = o.acceleration_limit_hits;
             a.haptic = cue;
         }
         out.commands

@@ -109,8 +109,10 @@ pub struct Summary {
     pub tracking_error_rad: Spread,
     /// Joint-ticks clamped at a position limit.
     pub joint_limit_hits: u64,
-    /// Joint-ticks clamped at a velocity or acceleration limit.
+    /// Joint-ticks clamped at a velocity limit.
     pub velocity_limit_hits: u64,
+    /// Joint-ticks clamped at an acceleration limit.
+    pub acceleration_limit_hits: u64,
     /// Watchdog trips.
     pub watchdog_trips: u64,
     /// Smallest capsule distance between the arms, m.
@@ -177,6 +179,7 @@ impl StatsCollector {
             let a = &rec.arms[arm];
             s.joint_limit_hits += a.joint_limit_hits as u64;
             s.velocity_limit_hits += a.velocity_limit_hits as u64;
+            s.acceleration_limit_hits += a.acceleration_limit_hits as u64;
             for i in 0..7 {
                 let q = a.state.q[i];
                 if q < self.lower[i] - 1e-6 || q > self.upper[i] + 1e-6 {

@@ -195,8 +195,8 @@ pub fn print_summary(s: &Summary) {
         s.ik_residual.p50, s.ik_residual.p95, s.ik_residual.max
     );
     println!(
-        "limit hits             joint {} · velocity {} · watchdog trips {}",
-        s.joint_limit_hits, s.velocity_limit_hits, s.watchdog_trips
+        "limit hits             joint {} · velocity {} · acceleration {} · watchdog trips {}",
+        s.joint_limit_hits, s.velocity_limit_hits, s.acceleration_limit_hits, s.watchdog_trips
     );
     println!(
         "min inter-arm distance {:.3} m · min manipulability {:.4}",

@@ -60,8 +60,10 @@ pub struct ArmOutput {
     pub manipulability: f64,
     /// Joints clamped at a position limit this tick.
     pub joint_limit_hits: u32,
-    /// Joints clamped at a velocity or acceleration limit this tick.
+    /// Joints clamped at a velocity limit this tick.
     pub velocity_limit_hits: u32,
+    /// Joints clamped at an acceleration limit this tick.
+    pub acceleration_limit_hits: u32,
 }
 
 /// Results of one bimanual control step.
@@ -90,6 +92,9 @@ struct ArmState {
     v_prev: JointVec,
     q_prev: Option<JointVec>,
     lf_smoothed: Option<JointVec>,
+    prev_target: Option<Pose>,
+    ff: Vector6<f64>,
+    ddq_f: JointVec,
 }
 
 impl Default for ArmState {
@@ -100,6 +105,9 @@ impl Default for ArmState {
             v_prev: JointVec::zeros(),
             q_prev: None,
             lf_smoothed: None,
+            prev_target: None,
+            ff: Vector6::zeros(),
+            ddq_f: JointVec::zeros(),
         }
     }
 }
@@ -266,6 +274,9 @@ impl BimanualController {
                 st.v_prev = JointVec::zeros();
                 st.dq_prev = JointVec::zeros();
                 st.lf_smoothed = None;
+                st.prev_target = None;
+                st.ff = Vector6::zeros();
+                st.ddq_f = JointVec::zeros();
                 cmd.mode = CommandMode::Hold;
                 cmd.velocity = JointVec::zeros();
                 cmd.position = kin[arm].q;
@@ -301,18 +312,34 @@ impl BimanualController {
         let following = input.engaged && !input.dropout;
         if following {
             st.hold_q = None;
-        } else if st.hold_q.is_none() {
-            st.hold_q = Some(k.q);
+            // Target velocity, low-passed (zero on the first tick after an anchor).
+            let raw = match st.prev_target {
+                Some(p) => pose_error(&p, target) / self.dt,
+                None => Vector6::zeros(),
+            };
+            let a = self.dt / (c.feedforward_smoothing_s + self.dt);
+            st.ff += (raw - st.ff) * a;
+            st.prev_target = Some(*target);
+        } else {
+            st.prev_target = None;
+            st.ff = Vector6::zeros();
+            if st.hold_q.is_none() {
+                st.hold_q = Some(k.q);
+            }
         }
         let mut ik_step = 0.0;
+        // Every law yields the joint increment for this tick, Δq (rad per tick).
+        let kp_dt = c.kp * self.dt;
         let dq: Q = match (self.kind, st.hold_q) {
-            (_, Some(hq)) => hq - k.q,
+            (_, Some(hq)) => (hq - k.q) * kp_dt,
             (ControllerKind::NaiveLf, None) => match input.joints {
                 Some(lj) => {
                     let a = self.dt / (c.naive_lf_smoothing_s + self.dt);
                     let s = st.lf_smoothed.get_or_insert(k.q);
+                    let prev = *s;
                     *s += (lj - *s) * a;
-                    *s - k.q
+                    // P on the joint error plus the smoothed leader's own increment.
+                    (*s - k.q) * kp_dt + (*s - prev)
                 }
                 None => JointVec::zeros(),
             },
@@ -321,7 +348,13 @@ impl BimanualController {
                 let ep = clip_norm(e_full.fixed_rows::<3>(0).into(), c.max_position_error_m);
                 let er = clip_norm(e_full.fixed_rows::<3>(3).into(), c.max_rotation_error_rad);
                 let wr = c.rotation_weight;
-                let e = Vector6::new(ep.x, ep.y, ep.z, er.x * wr, er.y * wr, er.z * wr);
+                // The Cartesian increment wanted this tick: P on the pose error plus the target's
+                // own motion (feed-forward).
+                let mut e = Vector6::new(ep.x, ep.y, ep.z, er.x * wr, er.y * wr, er.z * wr) * kp_dt;
+                if c.feedforward {
+                    let ff = st.ff * self.dt;
+                    e += Vector6::new(ff[0], ff[1], ff[2], ff[3] * wr, ff[4] * wr, ff[5] * wr);
+                }
                 let mut jw = *j;
                 for r in 3..6 {
                     for col in 0..7 {
@@ -371,13 +404,17 @@ impl BimanualController {
                 dq
             }
         };
-        // PD law on the joint increment.
-        let mut v = dq * c.kp + (dq - st.dq_prev) * (c.kd / self.dt);
-        st.dq_prev = dq;
+        // PD law: the increment as a velocity, plus a low-passed derivative term.
+        let a = self.dt / (c.kd_smoothing_s + self.dt);
+        let v_p = dq / self.dt;
+        st.ddq_f += ((v_p - st.dq_prev) / self.dt - st.ddq_f) * a;
+        let mut v = v_p + st.ddq_f * c.kd;
+        st.dq_prev = v_p;
         // Safety limits, the same for every law.
         let lim = &self.limits[arm];
         let s = &self.s;
         let mut vel_hits = 0;
+        let mut acc_hits = 0;
         let mut pos_hits = 0;
         for i in 0..7 {
             let vmax = lim.velocity[i] * s.velocity_scale;
@@ -389,7 +426,7 @@ impl BimanualController {
             let dv = v[i] - st.v_prev[i];
             if dv.abs() > dv_max {
                 v[i] = st.v_prev[i] + dv.signum() * dv_max;
-                vel_hits += 1;
+                acc_hits += 1;
             }
             // Velocity.
             if v[i].abs() > vmax {
@@ -416,6 +453,7 @@ impl BimanualController {
         }
         o.joint_limit_hits = pos_hits;
         o.velocity_limit_hits = vel_hits;
+        o.acceleration_limit_hits = acc_hits;
         (v, o, ik_step)
     }
 }

@@ -245,7 +245,6 @@ impl Preprocessor {
         let out = &mut self.out.arms[arm];
         out.reanchor = false;
         out.joint_increment = JointVec::zeros();
-        let mut accepted_now = false;
         let mut jump_accepted = false;
         if fresh && raw.tracked {
             if !finite_sample(raw) {
@@ -293,7 +292,6 @@ impl Preprocessor {
                     f.accepted = Some(pose);
                     f.accepted_joints = raw.joints;
                     f.accepted_stamp = stamp;
-                    accepted_now = true;
                     if raw.gripper.is_finite() {
                         f.gripper = raw.gripper.clamp(0.0, 1.0);
                     }
@@ -305,42 +303,42 @@ impl Preprocessor {
             self.stats.dropout_ticks += 1;
         }
         let recovering = f.was_dropout && !dropout;
-        if accepted_now {
-            if let Some(pose) = f.accepted {
-                if recovering || jump_accepted {
-                    f.pos_filter.reset();
-                    f.rot_filter.reset();
-                    f.joint_filter.reset();
+        // The filter runs every tick on the newest accepted sample, which resamples the device's
+        // own rate onto the control tick (a 72–120 Hz device otherwise moves the target in steps).
+        if !dropout && let Some(pose) = f.accepted {
+            if recovering || jump_accepted {
+                f.pos_filter.reset();
+                f.rot_filter.reset();
+                f.joint_filter.reset();
+            }
+            let mut p = [pose.translation.x, pose.translation.y, pose.translation.z];
+            f.pos_filter.filter(&mut p, dt);
+            let mut qv = *pose.rotation.quaternion();
+            // Keep the quaternion in the hemisphere of the filtered one (q and −q are the same
+            // rotation; a sign flip must not look like a jump to the filter).
+            if qv.dot(f.filtered.rotation.quaternion()) < 0.0 {
+                qv = -qv;
+            }
+            let mut r = [qv.w, qv.i, qv.j, qv.k];
+            f.rot_filter.filter(&mut r, dt);
+            let q = nalgebra::Quaternion::new(r[0], r[1], r[2], r[3]);
+            let rot = if q.norm() > 1e-9 {
+                UnitQuaternion::new_normalize(q)
+            } else {
+                pose.rotation
+            };
+            f.filtered = Pose::from_parts(Translation3::new(p[0], p[1], p[2]), rot);
+            if let Some(j) = f.accepted_joints {
+                let mut jv = [0.0; 7];
+                jv.copy_from_slice(j.as_slice());
+                f.joint_filter.filter(&mut jv, dt);
+                let jv = JointVec::from_column_slice(&jv);
+                if let Some(prev) = f.filtered_joints {
+                    out.joint_increment = jv - prev;
                 }
-                let mut p = [pose.translation.x, pose.translation.y, pose.translation.z];
-                f.pos_filter.filter(&mut p, dt);
-                let mut qv = *pose.rotation.quaternion();
-                // Keep the quaternion in the hemisphere of the filtered one (q and −q are the
-                // same rotation; a sign flip must not look like a jump to the filter).
-                if qv.dot(f.filtered.rotation.quaternion()) < 0.0 {
-                    qv = -qv;
-                }
-                let mut r = [qv.w, qv.i, qv.j, qv.k];
-                f.rot_filter.filter(&mut r, dt);
-                let q = nalgebra::Quaternion::new(r[0], r[1], r[2], r[3]);
-                let rot = if q.norm() > 1e-9 {
-                    UnitQuaternion::new_normalize(q)
-                } else {
-                    pose.rotation
-                };
-                f.filtered = Pose::from_parts(Translation3::new(p[0], p[1], p[2]), rot);
-                if let Some(j) = f.accepted_joints {
-                    let mut jv = [0.0; 7];
-                    jv.copy_from_slice(j.as_slice());
-                    f.joint_filter.filter(&mut jv, dt);
-                    let jv = JointVec::from_column_slice(&jv);
-                    if let Some(prev) = f.filtered_joints {
-                        out.joint_increment = jv - prev;
-                    }
-                    f.filtered_joints = Some(jv);
-                } else {
-                    f.filtered_joints = None;
-                }
+                f.filtered_joints = Some(jv);
+            } else {
+                f.filtered_joints = None;
             }
         }
         let engaged = raw.engaged && !dropout;
