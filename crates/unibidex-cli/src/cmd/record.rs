@@ -11,7 +11,8 @@ use unibidex_record::{McapInput, export_log};
 #[derive(Debug, Args)]
 pub struct ReplayArgs {
     /// The raw log (`…/raw/session-….mcap`) whose device samples are fed back.
-    pub log: PathBuf,
+    #[arg(value_name = "LOG.mcap")]
+    pub raw_log: PathBuf,
     /// Controller to replay through (default: the one of the configuration).
     #[arg(long)]
     pub controller: Option<String>,
@@ -37,7 +38,8 @@ pub enum DatasetCmd {
     /// Convert a raw log (MCAP) into a LeRobot v3.0 dataset (created, or appended to).
     Export {
         /// The raw log.
-        log: PathBuf,
+        #[arg(value_name = "LOG.mcap")]
+        raw_log: PathBuf,
         /// The dataset directory.
         dir: PathBuf,
         /// Frames per second of the dataset.
@@ -51,13 +53,13 @@ pub enum DatasetCmd {
 
 /// Runs `unibidex replay`.
 pub fn run_replay(args: ReplayArgs) -> anyhow::Result<()> {
-    let input =
-        McapInput::open(&args.log).with_context(|| format!("reading {}", args.log.display()))?;
+    let input = McapInput::open(&args.raw_log)
+        .with_context(|| format!("reading {}", args.raw_log.display()))?;
     anyhow::bail!(
         "`unibidex replay` needs the runtime's session API, which is not wired yet \
          ({} recorded samples read from {})",
         input.len(),
-        args.log.display()
+        args.raw_log.display()
     )
 }
 
@@ -66,11 +68,11 @@ pub fn run_dataset(cmd: DatasetCmd) -> anyhow::Result<()> {
     match cmd {
         DatasetCmd::Info { dir, json } => info(&dir, json),
         DatasetCmd::Export {
-            log,
+            raw_log,
             dir,
             fps,
             keep_partial,
-        } => export(&log, &dir, fps, keep_partial),
+        } => export(&raw_log, &dir, fps, keep_partial),
     }
 }
 

@@ -42,7 +42,11 @@ pub struct ReadReport {
 /// short (crash) is read up to the cut and reported as `truncated`.
 pub fn read_log(path: &Path, mut f: impl FnMut(LogEvent)) -> Result<ReadReport> {
     let bytes = std::fs::read(path).map_err(|e| RecordError::io("read", path, e))?;
-    let mut report = ReadReport::default();
+    let mut report = ReadReport {
+        // A finished log ends with the footer and the closing magic; a killed session's does not.
+        truncated: !bytes.ends_with(mcap::MAGIC),
+        ..ReadReport::default()
+    };
     let stream = mcap::MessageStream::new_with_options(
         &bytes,
         enumset::EnumSet::only(mcap::read::Options::IgnoreEndMagic),

@@ -60,7 +60,10 @@ impl RawLogWriter {
             .compression(Some(mcap::Compression::Zstd))
             .profile("")
             .library(concat!("unibidex-record ", env!("CARGO_PKG_VERSION")))
-            .chunk_size(Some(1 << 20));
+            .chunk_size(Some(1 << 20))
+            // Chunks are assembled in memory and written whole: a crash never leaves a
+            // half-written chunk with a placeholder length in the file.
+            .disable_seeking(true);
         let mut w = opts.create(sink).map_err(|e| mcap_err(&path, e))?;
         let mut add = |topic: &str, s: serde_json::Value| -> Result<u16> {
             let name = s["title"].as_str().unwrap_or(topic).to_string();
