@@ -157,9 +157,9 @@ function playBuzz(m) {
 
 // ---------------------------------------------------------------- frames
 
-function writeHand(off, present, tracked, pos, quat, buttons, trigger, squeeze, sx, sy) {
+function writeHand(off, present, tracked, emulated, pos, quat, buttons, trigger, squeeze, sx, sy) {
   const v = frameView;
-  v.setUint8(off, (present ? 1 : 0) | (present && tracked ? 2 : 0));
+  v.setUint8(off, (present ? 1 : 0) | (present && tracked ? 2 : 0) | (emulated ? 4 : 0));
   v.setUint8(off + 1, 0);
   v.setUint16(off + 2, buttons, true);
   for (let i = 0; i < 3; i++) v.setFloat32(off + 4 + 4 * i, tracked ? pos[i] : 0, true);
@@ -205,6 +205,7 @@ function axis(gp, i) {
 function onXRFrame(t, frame) {
   const session = frame.session;
   session.requestAnimationFrame(onXRFrame);
+  const viewer = frame.getViewerPose(state.refSpace);
   const pending = { left: null, right: null };
   for (const src of session.inputSources) {
     if (src.handedness === 'left' || src.handedness === 'right') pending[src.handedness] = src;
@@ -212,17 +213,20 @@ function onXRFrame(t, frame) {
   HANDS.forEach((hand, k) => {
     const src = pending[hand];
     const off = 16 + 48 * k;
-    if (!src) { writeHand(off, false, false, null, null, 0, 0, 0, 0, 0); return; }
+    if (!src) { writeHand(off, false, false, false, null, null, 0, 0, 0, 0, 0); return; }
     const pose = src.gripSpace ? frame.getPose(src.gripSpace, state.refSpace) : null;
-    const tracked = !!pose && !pose.emulatedPosition;
+    // `emulatedPosition` (IMU-only dead reckoning after optical tracking was lost) is sent as
+    // its own flag; the server decides whether it counts as a dropout.
+    const tracked = !!pose;
+    const emulated = !!pose && pose.emulatedPosition;
     const gp = src.gamepad;
     const p = pose && pose.transform.position;
     const o = pose && pose.transform.orientation;
-    writeHand(off, true, tracked, p ? [p.x, p.y, p.z] : null, o ? [o.x, o.y, o.z, o.w] : null,
+    writeHand(off, true, tracked, emulated, p ? [p.x, p.y, p.z] : null, o ? [o.x, o.y, o.z, o.w] : null,
       gamepadBits(gp), analog(gp, 0), analog(gp, 1), axis(gp, 2), axis(gp, 3));
   });
   sendFrame(t, false);
-  drawXR(frame);
+  drawXR(frame, viewer);
 }
 
 // ---------------------------------------------------------------- immersive session
@@ -353,13 +357,12 @@ function mul(out, a, b) {
   return out;
 }
 
-function drawXR(frame) {
+function drawXR(frame, pose) {
   const session = frame.session;
   const layer = session.renderState.baseLayer;
   const h = state.hud;
   if (!layer || !h) return;
   const gl = h.gl;
-  const pose = frame.getViewerPose(state.refSpace);
   gl.bindFramebuffer(gl.FRAMEBUFFER, layer.framebuffer);
   const ar = state.mode === 'immersive-ar';
   gl.clearColor(0.08, 0.09, 0.11, ar ? 0 : 1);
@@ -469,7 +472,7 @@ function desktopFrame(d, t) {
     if (k.KeyE) bits |= 1 << 3;
     hand.squeeze = !!squeeze;
     // Grip frame pointing forward (−z), palm inward: identity orientation.
-    writeHand(16 + 48 * i, true, true, hand.pos, [0, 0, 0, 1], bits, trigger, squeeze, 0, 0);
+    writeHand(16 + 48 * i, true, true, false, hand.pos, [0, 0, 0, 1], bits, trigger, squeeze, 0, 0);
   });
   sendFrame(t, true);
   const c = d.canvas.getContext('2d');

@@ -10,6 +10,11 @@
 //! | B (right `buttons[5]`) | press | discard the current episode |
 //! | both thumbsticks pressed (`buttons[3]` on both) | together | emergency stop |
 //!
+//! A controller whose position the browser marks as emulated (`XRPose.emulatedPosition`: optical
+//! tracking lost, IMU-only dead reckoning) is a dropout too, unless `emulated_position_is_lost`
+//! is off (needed for runtimes that flag every controller pose as emulated, such as Meta's IWER
+//! emulator).
+//!
 //! A controller that is absent or untracked becomes a dropout: `tracked = false`, not engaged, and
 //! its pose stays the last valid one (never zeros).
 
@@ -43,6 +48,8 @@ pub struct Controls {
     pub discard: ButtonRef,
     /// Buttons that, all held together, trigger the emergency stop.
     pub estop: [ButtonRef; 2],
+    /// Treat a controller pose with an emulated position as lost (a dropout).
+    pub emulated_position_is_lost: bool,
 }
 
 impl Default for Controls {
@@ -69,6 +76,7 @@ impl Default for Controls {
                     index: 3,
                 },
             ],
+            emulated_position_is_lost: true,
         }
     }
 }
@@ -137,7 +145,8 @@ impl Mapper {
             let h = frame.hands.get(arm);
             let s = out.arms.get_mut(arm);
             let e = &mut self.engaged[arm.index()];
-            match (h.present, h.pose) {
+            let usable = !(h.emulated && c.emulated_position_is_lost);
+            match (h.present && usable, h.pose) {
                 (true, Some(p)) => {
                     s.pose = p;
                     s.tracked = true;
@@ -196,6 +205,7 @@ mod tests {
     fn hand(x: f64, squeeze: f32, trigger: f32, buttons: u16) -> HandFrame {
         HandFrame {
             present: true,
+            emulated: false,
             pose: Some(Pose::from_parts(
                 Translation3::new(x, 1.0, -0.4),
                 Default::default(),
@@ -264,6 +274,21 @@ mod tests {
         m.apply(&frame(2, lost, hand(0.2, 1.0, 0.0, 0)), &mut s);
         assert!(!s.arms.left.tracked && !s.arms.left.engaged);
         assert_eq!(s.arms.left.pose.translation.vector.x, 0.3);
+        let mut emulated = hand(0.9, 1.0, 0.0, 0);
+        emulated.emulated = true;
+        m.apply(&frame(3, emulated, hand(0.2, 1.0, 0.0, 0)), &mut s);
+        assert!(
+            !s.arms.left.tracked,
+            "an emulated position is a dropout by default"
+        );
+        assert_eq!(s.arms.left.pose.translation.vector.x, 0.3);
+        let mut lenient = Mapper::new(Controls {
+            emulated_position_is_lost: false,
+            ..Controls::default()
+        });
+        lenient.apply(&frame(4, emulated, hand(0.2, 1.0, 0.0, 0)), &mut s);
+        assert!(s.arms.left.tracked);
+        assert_eq!(s.arms.left.pose.translation.vector.x, 0.9);
     }
 
     #[test]

@@ -18,7 +18,7 @@
 //!
 //! | offset | type | field |
 //! |---:|---|---|
-//! | 0 | u8 | bit 0 = controller present, bit 1 = pose tracked (not emulated) |
+//! | 0 | u8 | bit 0 = controller present, bit 1 = pose available, bit 2 = position emulated (`XRPose.emulatedPosition`) |
 //! | 1 | u8 | reserved (0) |
 //! | 2 | u16 | bit *i* = `gamepad.buttons[i].pressed` (xr-standard mapping) |
 //! | 4 | 3 × f32 | grip position x, y, z in the `local-floor` space, metres (y up) |
@@ -82,6 +82,8 @@ pub enum DecodeError {
 pub struct HandFrame {
     /// The controller is connected.
     pub present: bool,
+    /// The browser flagged the position as emulated (`XRPose.emulatedPosition`).
+    pub emulated: bool,
     /// The grip pose, when the controller is present and tracked.
     pub pose: Option<Pose>,
     /// Pressed state of `gamepad.buttons[0..16]`, bit *i* = button *i*.
@@ -98,6 +100,7 @@ impl Default for HandFrame {
     fn default() -> Self {
         Self {
             present: false,
+            emulated: false,
             pose: None,
             buttons: 0,
             trigger: 0.0,
@@ -169,6 +172,7 @@ fn decode_hand(b: &[u8]) -> Result<HandFrame, DecodeError> {
     };
     Ok(HandFrame {
         present,
+        emulated: tracked && flags & 4 != 0,
         pose,
         buttons,
         trigger: analog(f32_at(b, 32), 0.0)?,
@@ -218,7 +222,9 @@ pub fn encode_frame(f: &PoseFrame) -> [u8; FRAME_LEN] {
     for (arm, h) in f.hands.iter() {
         let o = 16 + 48 * arm.index();
         let hb = &mut b[o..o + 48];
-        hb[0] = (h.present as u8) | (((h.present && h.pose.is_some()) as u8) << 1);
+        hb[0] = (h.present as u8)
+            | (((h.present && h.pose.is_some()) as u8) << 1)
+            | (((h.present && h.pose.is_some() && h.emulated) as u8) << 2);
         hb[2..4].copy_from_slice(&h.buttons.to_le_bytes());
         if let Some(p) = &h.pose {
             let t = p.translation.vector;
@@ -337,6 +343,7 @@ mod tests {
             hands: Bimanual::new(
                 HandFrame {
                     present: true,
+                    emulated: false,
                     pose: Some(pose),
                     buttons: 0b10011,
                     trigger: 0.25,

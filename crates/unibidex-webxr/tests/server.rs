@@ -30,6 +30,7 @@ fn frame(seq: u32, x: f64, squeeze: f32) -> PoseFrame {
     );
     let hand = HandFrame {
         present: true,
+        emulated: false,
         pose: Some(pose),
         buttons: 0,
         trigger: 0.5,

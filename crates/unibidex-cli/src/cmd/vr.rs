@@ -63,6 +63,11 @@ pub struct ServerOpts {
     /// Use this pairing token instead of a random one (at least 8 letters or digits).
     #[arg(long)]
     pub token: Option<String>,
+    /// Accept controller poses the browser marks as emulated (`emulatedPosition`) instead of
+    /// treating them as tracking loss (for runtimes that mark every controller pose so, such as
+    /// the IWER emulator).
+    #[arg(long)]
+    pub accept_emulated_position: bool,
 }
 
 impl ServerOpts {
@@ -79,6 +84,10 @@ impl ServerOpts {
             control_port: (!self.no_control).then_some(self.control_port),
             config_dir: self.config_dir.clone(),
             token: self.token.clone(),
+            controls: unibidex_webxr::Controls {
+                emulated_position_is_lost: !self.accept_emulated_position,
+                ..unibidex_webxr::Controls::default()
+            },
             ..VrConfig::default()
         }
     }
