@@ -24,8 +24,9 @@ use unibidex_core::{Arm, Bimanual, JointVec, Modality, Nanos, Pose, Sample};
 use unibidex_hal::{InputDevice, Poll};
 use unibidex_model::{Data, Model, Xarm7Options, forward_kinematics};
 
-/// Words in a published arm reading: stamp, healthy, q[7], dq[7], gripper, reads, errors.
-const READING_WORDS: usize = 19;
+/// Words in a published arm reading: stamp, healthy, q[7], dq[7], gripper, reads, errors,
+/// current[7].
+const READING_WORDS: usize = 26;
 /// Words in a haptic command: mode, currents[8].
 const HAPTIC_WORDS: usize = 9;
 
@@ -46,6 +47,9 @@ pub struct ArmReading {
     pub reads: u64,
     /// Sync Reads failed.
     pub errors: u64,
+    /// Present Current of the joint servos, in the servo's current units (1 mA on XL330,
+    /// 2.69 mA on XM430).
+    pub current: [i16; 7],
 }
 
 impl ArmReading {
@@ -60,6 +64,9 @@ impl ArmReading {
         w[16] = self.gripper.to_bits();
         w[17] = self.reads;
         w[18] = self.errors;
+        for j in 0..7 {
+            w[19 + j] = self.current[j] as u16 as u64;
+        }
         w
     }
 
@@ -75,6 +82,7 @@ impl ArmReading {
         for j in 0..7 {
             r.q[j] = f64::from_bits(w[2 + j]);
             r.dq[j] = f64::from_bits(w[9 + j]);
+            r.current[j] = w[19 + j] as u16 as i16;
         }
         r
     }
@@ -209,7 +217,7 @@ fn worker<T: Transport>(
     opts: LeaderOptions,
 ) {
     let mut map = JointMap::new(&cal);
-    let mut buf = [0u8; 64];
+    let mut buf = [0u8; 80];
     let mut reading = ArmReading::default();
     let mut fails = 0u32;
     let mut haptic_version = 0u64;
@@ -218,17 +226,21 @@ fn worker<T: Transport>(
     let mut raw = [0.0; 7];
     while !stop.load(Ordering::Relaxed) {
         let t0 = Instant::now();
-        match bus.sync_read(ct::PRESENT_VELOCITY, 8, &ALL_IDS, &mut buf) {
+        // GELLO reads velocity + position (@128 ×8); two more bytes per servo bring Present
+        // Current (@126) for the haptic loop.
+        match bus.sync_read(ct::PRESENT_CURRENT, 10, &ALL_IDS, &mut buf) {
             Ok(()) => {
                 let mut vel = [0.0; 8];
                 let mut grip_raw = 0.0;
                 for k in 0..8 {
-                    let b = &buf[8 * k..8 * k + 8];
-                    let v = i32::from_le_bytes([b[0], b[1], b[2], b[3]]);
-                    let p = i32::from_le_bytes([b[4], b[5], b[6], b[7]]);
+                    let b = &buf[10 * k..10 * k + 10];
+                    let c = i16::from_le_bytes([b[0], b[1]]);
+                    let v = i32::from_le_bytes([b[2], b[3], b[4], b[5]]);
+                    let p = i32::from_le_bytes([b[6], b[7], b[8], b[9]]);
                     vel[k] = ct::velocity_to_rad_s(v);
                     if k < 7 {
                         raw[k] = ct::ticks_to_rad(p);
+                        reading.current[k] = c;
                     } else {
                         grip_raw = ct::ticks_to_rad(p);
                     }
@@ -353,6 +365,7 @@ impl Drop for ArmLink {
 /// Two GELLO leader arms as an input device.
 pub struct LeaderInput {
     arms: Bimanual<ArmLink>,
+    calibrations: Bimanual<Calibration>,
     seq: u64,
     emulators: Option<Bimanual<EmulatorHandle>>,
 }
@@ -377,10 +390,12 @@ impl LeaderInput {
     ) -> Result<Self, DxlError> {
         let model = Model::xarm7(&Xarm7Options::default());
         let (l, r) = (buses.left, buses.right);
+        let calibrations = Bimanual::new(l.1.clone(), r.1.clone());
         let left = Self::spawn(Arm::Left, l.0, l.1, &model, opts)?;
         let right = Self::spawn(Arm::Right, r.0, r.1, &model, opts)?;
         Ok(Self {
             arms: Bimanual::new(left, right),
+            calibrations,
             seq: 0,
             emulators: None,
         })
@@ -506,7 +521,8 @@ impl LeaderInput {
     /// Reads the current joints of both arms and checks them against the calibrations' check
     /// pose. The teleop start calls this (with the operator holding the check pose) and refuses
     /// to run on an error, whose message says what to do.
-    pub fn verify_check_pose(&self, cals: &Bimanual<Calibration>) -> Result<(), DxlError> {
+    pub fn verify_check_pose(&self) -> Result<(), DxlError> {
+        let cals = &self.calibrations;
         for arm in Arm::BOTH {
             let (r, v) = self.arms[arm].shared.reading();
             if v == 0 || !r.healthy {
@@ -518,6 +534,11 @@ impl LeaderInput {
             cals[arm].check(&r.q, r.gripper)?;
         }
         Ok(())
+    }
+
+    /// The calibrations in use.
+    pub fn calibrations(&self) -> &Bimanual<Calibration> {
+        &self.calibrations
     }
 
     /// Read cycles completed per arm (for rate measurements).
