@@ -230,7 +230,7 @@ fn gripper_step(
     }
     let min_dt = Duration::from_secs_f64(1.0 / sh.opts.gripper_rate_hz.clamp(0.1, 100.0));
     if closure.is_finite()
-        && (closure - lp.gripper_sent).abs() > 0.005
+        && (lp.gripper_sent.is_nan() || (closure - lp.gripper_sent).abs() > 0.005)
         && lp.last_gripper_cmd.elapsed() >= min_dt
     {
         let f = gripper::write_i32(
