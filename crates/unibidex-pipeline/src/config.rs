@@ -247,7 +247,7 @@ impl Default for ControlConfig {
         Self {
             damping: 0.02,
             singular_damping: 0.05,
-            manipulability_threshold: 0.02,
+            manipulability_threshold: 0.04,
             joint_matching_weight: 0.1,
             joint_matching: JointMatching::Increment,
             rotation_weight: 0.5,
@@ -274,6 +274,8 @@ pub struct SafetyConfig {
     pub velocity_scale: f64,
     /// Joint acceleration limit, rad/s².
     pub acceleration_limit: f64,
+    /// Largest tool (flange or TCP) linear speed, m/s (the xArm's own Cartesian limit is 1 m/s).
+    pub max_tool_speed_m_s: f64,
     /// Capsule radius of the arm links for the inter-arm distance, m.
     pub link_radius_m: f64,
     /// Below this capsule distance, motion that brings the arms closer is slowed, m.
@@ -288,6 +290,7 @@ impl Default for SafetyConfig {
             joint_margin_rad: 0.05,
             velocity_scale: 1.0,
             acceleration_limit: 10.0,
+            max_tool_speed_m_s: 1.0,
             link_radius_m: 0.05,
             inter_arm_slow_m: 0.10,
             inter_arm_stop_m: 0.02,

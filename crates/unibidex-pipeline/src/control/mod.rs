@@ -66,6 +66,19 @@ pub struct ArmOutput {
     pub acceleration_limit_hits: u32,
 }
 
+/// Why the watchdog tripped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TripReason {
+    /// A control law asked for a joint increment beyond the threshold.
+    IkStep,
+    /// A measured joint moved more than the threshold in one tick.
+    MeasuredJump,
+    /// A final command exceeded a velocity limit (a failure of the limits themselves).
+    Command,
+    /// A command was not finite.
+    NonFinite,
+}
+
 /// Results of one bimanual control step.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct ControlOutput {
@@ -83,6 +96,8 @@ pub struct ControlOutput {
     pub watchdog_tripped: bool,
     /// The watchdog hold ended this tick: the retargeting must re-anchor.
     pub resume: bool,
+    /// Why the watchdog last tripped.
+    pub last_trip: Option<TripReason>,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -184,6 +199,11 @@ impl BimanualController {
         self.trips
     }
 
+    /// Why the watchdog last tripped.
+    pub fn last_trip(&self) -> Option<TripReason> {
+        self.out.last_trip
+    }
+
     /// One control step for both arms.
     pub fn step(
         &mut self,
@@ -237,25 +257,36 @@ impl BimanualController {
         self.out.watchdog_tripped = false;
         self.out.resume = false;
         if self.w.enabled {
-            let mut trip = ik_step_max > self.w.max_ik_step_rad;
+            let mut reason = (ik_step_max > self.w.max_ik_step_rad).then_some(TripReason::IkStep);
             for arm in Arm::BOTH {
                 let st = &self.state[arm];
-                if let Some(qp) = st.q_prev {
-                    trip |= (kin[arm].q - qp).amax() > self.w.max_measured_jump_rad;
+                if let Some(qp) = st.q_prev
+                    && (kin[arm].q - qp).amax() > self.w.max_measured_jump_rad
+                {
+                    reason = Some(TripReason::MeasuredJump);
                 }
                 let lim = &self.limits[arm];
                 for i in 0..7 {
-                    trip |= v[arm][i].abs()
-                        > lim.velocity[i] * self.s.velocity_scale * self.w.command_tolerance;
+                    if v[arm][i].abs()
+                        > lim.velocity[i] * self.s.velocity_scale * self.w.command_tolerance
+                    {
+                        reason = Some(TripReason::Command);
+                    }
                 }
-                trip |= !v[arm].iter().all(|x| x.is_finite());
+                if !v[arm].iter().all(|x| x.is_finite()) {
+                    reason = Some(TripReason::NonFinite);
+                }
+            }
+            let trip = reason.is_some();
+            if trip {
+                self.out.last_trip = reason;
             }
             let holding = self.time < self.hold_until;
             if trip && !holding {
                 self.trips += 1;
                 self.out.watchdog_tripped = true;
                 self.hold_until = self.time + self.w.hold_s;
-                tracing::warn!(trips = self.trips, "watchdog tripped: holding both arms");
+                tracing::warn!(trips = self.trips, reason = ?reason, "watchdog tripped: holding both arms");
             }
             let was = self.out.watchdog;
             self.out.watchdog = self.time < self.hold_until;
@@ -450,6 +481,12 @@ impl BimanualController {
                 v[i] = v_lo;
                 pos_hits += 1;
             }
+        }
+        // Tool speed: scale the whole command (direction kept) to the Cartesian speed limit.
+        let tool_speed = (j.fixed_rows::<3>(0) * v).norm();
+        if tool_speed > s.max_tool_speed_m_s && tool_speed.is_finite() {
+            v *= s.max_tool_speed_m_s / tool_speed;
+            vel_hits += 1;
         }
         o.joint_limit_hits = pos_hits;
         o.velocity_limit_hits = vel_hits;

@@ -218,7 +218,11 @@ impl Preprocessor {
                 self.last_seq = Some(sample.seq);
             }
         }
-        let stale = now.saturating_sub(sample.stamp).as_secs_f64() > self.config.stale_timeout_s;
+        // Stale: no fresh sample for too long, or the newest one is itself old (a frozen device
+        // clock keeps delivering the same stamp).
+        let newest = self.last_stamp.unwrap_or(Nanos::ZERO);
+        let stale = now.saturating_sub(newest).as_secs_f64() > self.config.stale_timeout_s
+            || self.last_stamp.is_none();
         self.out.fresh = fresh;
         self.out.buttons = if fresh {
             sample.buttons
