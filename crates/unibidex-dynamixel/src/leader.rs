@@ -460,7 +460,21 @@ impl LeaderInput {
     /// Two emulated GELLO arms on in-process buses at 4 Mbps with real bus timing (Return Delay
     /// Time 0), calibrated with the real procedure (calibration pose, then check pose), then moved
     /// by the scripted operator seeded with `seed`.
+    ///
+    /// The reader threads pace themselves to at most one read per millisecond (the emulator's
+    /// timing is real, so free-running readers would spin a core each).
     pub fn emulated(seed: u64) -> Result<Self, DxlError> {
+        Self::emulated_with(
+            seed,
+            LeaderOptions {
+                min_period: Some(Duration::from_millis(1)),
+                ..LeaderOptions::default()
+            },
+        )
+    }
+
+    /// As [`LeaderInput::emulated`], with reader options.
+    pub fn emulated_with(seed: u64, opts: LeaderOptions) -> Result<Self, DxlError> {
         let mut handles = Vec::new();
         let mut buses = Vec::new();
         for (k, arm) in Arm::BOTH.iter().enumerate() {
@@ -481,7 +495,7 @@ impl LeaderInput {
         let (Some(l), Some(r)) = (l, r) else {
             return Err(DxlError::Config("emulated arms".into()));
         };
-        let mut me = Self::from_buses(Bimanual::new(l, r), LeaderOptions::default())?;
+        let mut me = Self::from_buses(Bimanual::new(l, r), opts)?;
         let hr = handles.pop();
         let hl = handles.pop();
         if let (Some(hl), Some(hr)) = (hl, hr) {
@@ -503,6 +517,18 @@ impl LeaderInput {
         link.model = model;
         link.data = data;
         Ok(())
+    }
+
+    /// Uses a leader URDF for one arm's tool pose (7 movable joints; `tip` defaults to the end of
+    /// the deepest chain).
+    pub fn set_leader_urdf(
+        &mut self,
+        arm: Arm,
+        path: &Path,
+        tip: Option<&str>,
+    ) -> Result<(), DxlError> {
+        let model = Model::from_urdf_file(path, tip).map_err(model_error)?;
+        self.set_leader_model(arm, model)
     }
 
     /// The shared state of one arm (readings, haptic commands).

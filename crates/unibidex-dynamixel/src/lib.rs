@@ -4,6 +4,9 @@
 //! * [`transport`], [`serial`], [`bus`]: talking to servos over a serial port (or any
 //!   [`transport::Transport`], such as the emulator).
 //! * [`emulator`]: virtual servos (XL330-M288, XM430-W350) on a pty or in-process.
+//! * [`calib`]: GELLO offsets and signs from two known poses, stored per adapter.
+//! * [`leader`]: two GELLO arms as an `InputDevice` (one reader thread per arm, lock-free
+//!   [`slot`]s), [`haptic`] goal currents as a `HapticOutput`, and the [`engage`] start gate.
 
 // Joint loops index several fixed-size arrays at once; an index reads clearer there.
 #![allow(clippy::needless_range_loop)]

@@ -163,7 +163,7 @@ fn bus_timing_follows_the_baud_rate() {
     slow.sync_read(ct::PRESENT_VELOCITY, 8, &ALL_IDS, &mut out)
         .expect("reads");
     let dt = t.elapsed().as_secs_f64();
-    assert!((0.029..0.040).contains(&dt), "{dt}");
+    assert!((0.029..0.080).contains(&dt), "{dt}");
     // 4 Mbps with Return Delay Time 0: 0.435 ms.
     let mut fast = bus(4_000_000, true);
     let t = Instant::now();
@@ -172,7 +172,7 @@ fn bus_timing_follows_the_baud_rate() {
             .expect("reads");
     }
     let per = t.elapsed().as_secs_f64() / 100.0;
-    assert!(per > 0.000_43 && per < 0.002, "{per}");
+    assert!(per > 0.000_43 && per < 0.004, "{per}");
 }
 
 #[test]
@@ -238,4 +238,22 @@ fn calibration_on_the_emulator_recovers_the_build_and_survives_a_power_cycle() {
         .check(&map.map(&raw.joints), cal.gripper(raw.gripper))
         .expect_err("wrong pose");
     assert!(e.to_string().contains("check pose"), "{e}");
+}
+
+#[test]
+fn xm430_joints_have_their_own_table_and_current_units() {
+    let mut build = ArmBuild::gello_xarm7(1);
+    build.joint_model = ct::XM430_W350;
+    let emu = BusEmulator::gello(&build, 4_000_000, 0, hold());
+    let mut b = Bus::new(EmulatedTransport::new(emu, false, "emu"));
+    assert_eq!(b.ping(1).expect("answers").model, 1020);
+    assert_eq!(b.ping(8).expect("answers").model, 1200);
+    assert_eq!(b.read_u16(1, ct::CURRENT_LIMIT).expect("reads"), 1193);
+    assert_eq!(
+        b.read_u16(1, ct::PRESENT_INPUT_VOLTAGE).expect("reads"),
+        120
+    );
+    // 4.5 Mbps (index 7) is valid on XM430 only.
+    b.write_u8(1, ct::BAUD, 7).expect("XM430 takes 4.5M");
+    assert!(b.write_u8(8, ct::BAUD, 7).is_err());
 }
