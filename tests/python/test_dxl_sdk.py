@@ -14,8 +14,7 @@ from pathlib import Path
 
 import pytest
 
-dynamixel_sdk = pytest.importorskip("dynamixel_sdk")
-from dynamixel_sdk import (  # noqa: E402
+from dynamixel_sdk import (
     COMM_SUCCESS,
     GroupBulkRead,
     GroupSyncRead,
