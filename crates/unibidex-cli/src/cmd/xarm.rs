@@ -56,8 +56,8 @@ pub struct EmulatorArgs {
     /// Real report port, 135-byte frames at 100 Hz (0 = any free port).
     #[arg(long, default_value_t = 30003)]
     real_port: u16,
-    /// Joint angles at power-on, rad (7 comma-separated values).
-    #[arg(long, value_delimiter = ',', num_args = 7)]
+    /// Joint angles at power-on, rad (7 comma-separated values, e.g. `--initial-q=0,-0.5,0,0.7,0,1.2,0`).
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
     initial_q: Option<Vec<f64>>,
     /// Exit after this many seconds (default: run until killed).
     #[arg(long)]

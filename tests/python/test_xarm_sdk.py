@@ -1,0 +1,241 @@
+"""The official xarm-python-sdk (PyPI) drives `unibidex xarm-emulator` as it would a real controller.
+
+The SDK hard-codes the controller ports (502, 30000-30003), so each emulator binds its own
+loopback address (127.0.0.x) at the real port numbers (this needs root, as in CI). Without root
+the SDK's port constants (`XCONF.SocketConf`) are pointed at free high ports instead.
+"""
+
+import json
+import math
+import os
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+from xarm.core.config.x_config import XCONF
+from xarm.wrapper import XArmAPI
+
+ROOT = Path(__file__).resolve().parents[2]
+BIN = Path(os.environ.get("UNIBIDEX_BIN", ROOT / "target" / "debug" / "unibidex"))
+
+# Gravity torque of the xArm-7 (humble URDF) at q = 0, N·m: the Pinocchio/MuJoCo cross-checked
+# value of the robot fact sheet, an independent reference for the emulator's model.
+G_AT_ZERO = [0.0, -7.390, 0.0, 4.298, -7.1e-6, -0.968, 0.0]
+REAL_PORTS = {"command": 502, "rt": 30000, "report": 30001, "rich": 30002, "real": 30003}
+
+
+def ensure_binary():
+    if not BIN.exists():
+        subprocess.run(["cargo", "build", "-p", "unibidex-cli"], cwd=ROOT, check=True)
+
+
+class Emulator:
+    """One `unibidex xarm-emulator` process."""
+
+    def __init__(self, initial_q=None):
+        ensure_binary()
+        self.proc = None
+        # UNIBIDEX_XARM_HIGH_PORTS=1 forces the high-port path even as root.
+        use_real = os.geteuid() == 0 and os.environ.get("UNIBIDEX_XARM_HIGH_PORTS") != "1"
+        base = 100 + os.getpid() % 100
+        for attempt in range(20):
+            ip = f"127.0.0.{base + attempt}"
+            ports = REAL_PORTS if use_real else {k: 0 for k in REAL_PORTS}
+            args = [
+                str(BIN), "xarm-emulator", "--bind", ip,
+                "--port", str(ports["command"]), "--rt-port", str(ports["rt"]),
+                "--report-port", str(ports["report"]), "--rich-port", str(ports["rich"]),
+                "--real-port", str(ports["real"]),
+            ]
+            if initial_q is not None:
+                args.append("--initial-q=" + ",".join(str(v) for v in initial_q))
+            proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            line = proc.stdout.readline()
+            if line.startswith("{"):
+                self.proc = proc
+                self.ip = ip
+                self.listening = json.loads(line)["listening"]
+                break
+            proc.wait(timeout=5)
+        assert self.proc is not None, "emulator did not start"
+        self.patched = {}
+        if not use_real:
+            port = lambda key: int(key.rsplit(":", 1)[1])
+            rep = self.listening["reports"]
+            self.patched = {
+                "TCP_CONTROL_PORT": port(self.listening["command"]),
+                "TCP_REPORT_RT_PORT": port(rep["30000"]),
+                "TCP_REPORT_NORM_PORT": port(rep["30001"]),
+                "TCP_REPORT_RICH_PORT": port(rep["30002"]),
+                "TCP_REPORT_REAL_PORT": port(rep["30003"]),
+            }
+
+    def api(self, **kwargs):
+        saved = {k: getattr(XCONF.SocketConf, k) for k in self.patched}
+        for k, v in self.patched.items():
+            setattr(XCONF.SocketConf, k, v)
+        try:
+            arm = XArmAPI(self.ip, is_radian=True, **kwargs)
+        finally:
+            for k, v in saved.items():
+                setattr(XCONF.SocketConf, k, v)
+        assert arm.connected
+        return arm
+
+    def status(self):
+        """The emulator's state read by our own CLI (`unibidex xarm status --json`)."""
+        port = self.listening["command"].rsplit(":", 1)[1]
+        out = subprocess.run(
+            [str(BIN), "xarm", "status", "--ip", self.ip, "--port", port, "--json"],
+            capture_output=True, text=True, check=True, timeout=10,
+        )
+        return json.loads(out.stdout)
+
+    def close(self):
+        self.proc.terminate()
+        self.proc.wait(timeout=5)
+
+
+@pytest.fixture(scope="module")
+def emulator():
+    e = Emulator()
+    yield e
+    e.close()
+
+
+@pytest.fixture()
+def arm(emulator):
+    a = emulator.api()
+    yield a
+    a.disconnect()
+
+
+def start_servo(arm, mode=1):
+    assert arm.clean_error() == 0
+    assert arm.clean_warn() == 0
+    assert arm.motion_enable(True) == 0
+    assert arm.set_mode(mode) == 0
+    assert arm.set_state(0) == 0
+    time.sleep(0.05)
+    code, state = arm.get_state()
+    assert code == 0 and state in (1, 2), state
+
+
+def test_identity_and_protocol(arm):
+    assert arm.version_number == (2, 6, 0)
+    assert arm.axis == 7 and arm.device_type == 7
+    # The SDK switched to protocol id 3 once its report thread ran (firmware >= 1.8.6).
+    time.sleep(0.1)
+    assert arm._arm.arm_cmd.get_protocol_identifier() == 3
+    code, (err, warn) = arm.get_err_warn_code()
+    assert code == 0
+
+
+def test_servo_stream_moves_the_arm_as_commanded(arm, emulator):
+    start_servo(arm, 1)
+    code, q0 = arm.get_servo_angle(is_radian=True)
+    assert code == 0
+    n, rate = 300, 200.0
+    target = list(q0)
+    t0 = time.monotonic()
+    for i in range(1, n + 1):
+        target = list(q0)
+        target[0] = q0[0] + 0.30 * i / n
+        target[1] = q0[1] - 0.20 * i / n
+        target[5] = q0[5] + 0.10 * math.sin(math.pi * i / n)
+        assert arm.set_servo_angle_j(target, is_radian=True) == 0
+        time.sleep(max(0.0, t0 + i / rate - time.monotonic()))
+    elapsed = time.monotonic() - t0
+    assert 100 <= n / elapsed <= 250, n / elapsed
+    time.sleep(0.2)
+    code, q = arm.get_servo_angle(is_radian=True)
+    assert code == 0
+    for a, b in zip(q, target):
+        assert abs(a - b) < 1e-4, (q, target)
+    # Our own status tool sees the same joints.
+    st = emulator.status()
+    for a, b in zip(st["q"], target):
+        assert abs(a - b) < 1e-4
+    # The report stream (30002, the SDK default) carries the same joints, state and mode.
+    time.sleep(0.3)
+    for a, b in zip(arm.angles, target):
+        assert abs(a - b) < 1e-4
+    assert arm.mode == 1
+
+
+def test_joint_torques_match_the_gravity_reference():
+    e = Emulator(initial_q=[0.0] * 7)
+    try:
+        a = e.api()
+        code, tau = a.get_joints_torque()
+        assert code == 0
+        for got, want in zip(tau, G_AT_ZERO):
+            assert abs(got - want) < 2e-3, (tau, G_AT_ZERO)
+        # Reported torque flips to current with set_report_tau_or_i(1).
+        assert a.set_report_tau_or_i(1) == 0
+        code, cur = a.get_joints_torque()
+        assert code == 0 and abs(cur[1]) < abs(tau[1])
+        a.disconnect()
+    finally:
+        e.close()
+
+
+def test_joint_velocity_with_duration_deadman(arm):
+    start_servo(arm, 4)
+    code, q0 = arm.get_servo_angle(is_radian=True)
+    speeds = [0.2, 0.0, -0.1, 0.0, 0.0, 0.0, 0.0]
+    assert arm.vc_set_joint_velocity(speeds, is_radian=True, duration=0.5) == 0
+    time.sleep(1.0)
+    code, q1 = arm.get_servo_angle(is_radian=True)
+    time.sleep(0.2)
+    code, q2 = arm.get_servo_angle(is_radian=True)
+    # 0.5 s at the commanded speed (minus the 20 rad/s² ramps), then the deadman stopped it.
+    assert abs((q1[0] - q0[0]) - 0.1) < 0.005, (q0, q1)
+    assert abs((q1[2] - q0[2]) + 0.05) < 0.005
+    assert q2 == q1
+
+
+def test_too_large_servo_step_is_a_controller_error(arm):
+    start_servo(arm, 1)
+    code, q = arm.get_servo_angle(is_radian=True)
+    far = list(q)
+    far[2] += 0.6
+    assert arm.set_servo_angle_j(far, is_radian=True) == 1  # status 0x40: controller error
+    code, (err, warn) = arm.get_err_warn_code()
+    assert err == 24
+    # The arm refuses to move until the error is cleared and the state restarted.
+    assert arm.set_servo_angle_j(q, is_radian=True) != 0
+    start_servo(arm, 1)
+    assert arm.get_err_warn_code()[1][0] == 0
+    assert arm.set_servo_angle_j(q, is_radian=True) == 0
+
+
+def test_gripper_through_the_rs485_proxy(arm):
+    start_servo(arm, 1)
+    assert arm.set_gripper_enable(True) == 0
+    assert arm.set_gripper_mode(0) == 0
+    assert arm.set_gripper_speed(3000) == 0
+    assert arm.set_gripper_position(300, wait=True, timeout=5) == 0
+    code, pos = arm.get_gripper_position()
+    assert code == 0 and abs(pos - 300) <= 1
+
+
+def test_real_and_normal_report_streams(emulator):
+    for report_type in ("real", "normal"):
+        a = emulator.api(report_type=report_type)
+        time.sleep(0.5)
+        code, q = a.get_servo_angle(is_radian=True)
+        for x, y in zip(a.angles, q):
+            assert abs(x - y) < 1e-4
+        assert a.state in (1, 2, 4, 5)
+        a.disconnect()
+
+
+def test_emergency_stop(arm):
+    start_servo(arm, 1)
+    arm.emergency_stop()
+    code, state = arm.get_state()
+    assert code == 0 and state == 4
+    code, q = arm.get_servo_angle(is_radian=True)
+    assert arm.set_servo_angle_j(q, is_radian=True) == 9  # not ready to move
