@@ -1,8 +1,8 @@
 """The official xarm-python-sdk (PyPI) drives `unibidex xarm-emulator` as it would a real controller.
 
-The SDK hard-codes the controller ports (502, 30000-30003), so each emulator binds its own
-loopback address (127.0.0.x) at the real port numbers (this needs root, as in CI). Without root
-the SDK's port constants (`XCONF.SocketConf`) are pointed at free high ports instead.
+The SDK hard-codes the controller ports (502, 30000-30003; its report parser even selects the
+frame layout by port number), so each emulator binds its own loopback address (127.0.0.x) at the
+real port numbers. Port 502 needs root (as in CI); without it these tests are skipped.
 """
 
 import json
@@ -36,12 +36,10 @@ class Emulator:
     def __init__(self, initial_q=None):
         ensure_binary()
         self.proc = None
-        # UNIBIDEX_XARM_HIGH_PORTS=1 forces the high-port path even as root.
-        use_real = os.geteuid() == 0 and os.environ.get("UNIBIDEX_XARM_HIGH_PORTS") != "1"
         base = 100 + os.getpid() % 100
+        ports = REAL_PORTS
         for attempt in range(20):
             ip = f"127.0.0.{base + attempt}"
-            ports = REAL_PORTS if use_real else {k: 0 for k in REAL_PORTS}
             args = [
                 str(BIN), "xarm-emulator", "--bind", ip,
                 "--port", str(ports["command"]), "--rt-port", str(ports["rt"]),
@@ -59,27 +57,10 @@ class Emulator:
                 break
             proc.wait(timeout=5)
         assert self.proc is not None, "emulator did not start"
-        self.patched = {}
-        if not use_real:
-            port = lambda key: int(key.rsplit(":", 1)[1])
-            rep = self.listening["reports"]
-            self.patched = {
-                "TCP_CONTROL_PORT": port(self.listening["command"]),
-                "TCP_REPORT_RT_PORT": port(rep["30000"]),
-                "TCP_REPORT_NORM_PORT": port(rep["30001"]),
-                "TCP_REPORT_RICH_PORT": port(rep["30002"]),
-                "TCP_REPORT_REAL_PORT": port(rep["30003"]),
-            }
+        assert XCONF.SocketConf.TCP_CONTROL_PORT == 502
 
     def api(self, **kwargs):
-        saved = {k: getattr(XCONF.SocketConf, k) for k in self.patched}
-        for k, v in self.patched.items():
-            setattr(XCONF.SocketConf, k, v)
-        try:
-            arm = XArmAPI(self.ip, is_radian=True, **kwargs)
-        finally:
-            for k, v in saved.items():
-                setattr(XCONF.SocketConf, k, v)
+        arm = XArmAPI(self.ip, is_radian=True, **kwargs)
         assert arm.connected
         return arm
 
@@ -95,6 +76,11 @@ class Emulator:
     def close(self):
         self.proc.terminate()
         self.proc.wait(timeout=5)
+
+
+pytestmark = pytest.mark.skipif(
+    os.geteuid() != 0, reason="the SDK only talks to port 502, which needs root to bind"
+)
 
 
 @pytest.fixture(scope="module")
