@@ -10,8 +10,8 @@ use crate::preprocess::{PreprocessStats, Preprocessor};
 use crate::retarget::Retargeter;
 use nalgebra::{Point3, Translation3, UnitQuaternion, Vector3};
 use unibidex_core::{
-    Arm, ArmLimits, Bimanual, CycleRecord, FollowerState, JointCommand, JointVec, Modality, Nanos,
-    Pose, Sample,
+    Arm, ArmLimits, Bimanual, CycleRecord, FollowerState, HapticCue, JointCommand, JointVec,
+    Modality, Nanos, Pose, Sample,
 };
 use unibidex_model::{Data, Model, fk_and_jacobian, gravity_torque};
 
@@ -69,6 +69,7 @@ pub struct Pipeline {
     control: BimanualController,
     haptics: Bimanual<Haptics>,
     last_good_q: Bimanual<Option<JointVec>>,
+    last_q: Bimanual<JointVec>,
     tick: u64,
 }
 
@@ -122,6 +123,7 @@ impl Pipeline {
             ),
             haptics: Bimanual::splat(Haptics::new(&config.haptics, dt)),
             last_good_q: Bimanual::default(),
+            last_q: Bimanual::default(),
             tick: 0,
             model,
         })
@@ -152,8 +154,9 @@ impl Pipeline {
         &self.control
     }
 
-    /// One control tick: from the newest device sample (`fresh` when it is new this tick) and the
-    /// followers' state to the commands, written with everything else into `rec`.
+    /// One control tick (Modules 1–3): from the newest device sample (`fresh` when it is new this
+    /// tick) and the followers' state to the commands, written with everything else into `rec`.
+    /// Call [`Pipeline::haptics_step`] after sending the commands for Module 4.
     pub fn step(
         &mut self,
         now: Nanos,
@@ -213,8 +216,6 @@ impl Pipeline {
         rec.watchdog_trips = self.control.watchdog_trips();
         rec.inter_arm_distance_m = out.inter_arm_distance;
         for arm in Arm::BOTH {
-            let g = *gravity_torque(&self.model, &mut self.data[arm], &kin[arm].q);
-            let cue = self.haptics[arm].step(&state[arm].tau, &g);
             let a = &mut rec.arms[arm];
             let o = &out.arms[arm];
             a.state = state[arm];
@@ -229,8 +230,22 @@ impl Pipeline {
             a.joint_limit_hits = o.joint_limit_hits;
             a.velocity_limit_hits = o.velocity_limit_hits;
             a.acceleration_limit_hits = o.acceleration_limit_hits;
-            a.haptic = cue;
         }
+        self.last_q = kin.map(|k| k.q);
         out.commands
+    }
+
+    /// Module 4 for the tick that [`Pipeline::step`] just ran: the external-torque estimate
+    /// `τ_meas − g(q)` and the haptic cues, written into `rec` and returned. Kept apart from
+    /// `step` so the commands leave before the haptics are computed.
+    pub fn haptics_step(&mut self, rec: &mut CycleRecord) -> Bimanual<HapticCue> {
+        let mut cues = Bimanual::<HapticCue>::default();
+        for arm in Arm::BOTH {
+            let q = self.last_q[arm];
+            let g = *gravity_torque(&self.model, &mut self.data[arm], &q);
+            cues[arm] = self.haptics[arm].step(&rec.arms[arm].state.tau, &g);
+            rec.arms[arm].haptic = cues[arm];
+        }
+        cues
     }
 }

@@ -96,3 +96,14 @@ fn naive_vr(b: divan::Bencher) {
 fn naive_lf(b: divan::Bencher) {
     bench_kind(b, ControllerKind::NaiveLf, Modality::Lf);
 }
+
+/// Module 4 alone (both arms): `τ_ext = τ_meas − g(q)` with RNEA gravity, and the cues.
+#[divan::bench(sample_count = 2000, sample_size = 20)]
+fn haptics(b: divan::Bencher) {
+    let ticks = ticks(ControllerKind::Unibidex, Modality::Vr);
+    let mut p = pipeline(ControllerKind::Unibidex, Modality::Vr);
+    let mut rec = CycleRecord::default();
+    let t = &ticks[500];
+    p.step(t.now, &t.sample, t.fresh, &t.state, &mut rec);
+    b.bench_local(|| divan::black_box(p.haptics_step(&mut rec)));
+}

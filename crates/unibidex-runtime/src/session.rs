@@ -111,7 +111,7 @@ impl Session {
             if self.follower.command(&cmd).is_err() {
                 report.follower_errors += 1;
             }
-            let cues: Bimanual<HapticCue> = rec.arms.map(|a| a.haptic);
+            let cues: Bimanual<HapticCue> = self.pipeline.haptics_step(&mut rec);
             self.haptics.render(&cues);
             for o in observers.iter_mut() {
                 o.on_cycle(&rec);

@@ -103,6 +103,7 @@ fn the_control_step_does_not_allocate() {
             for t in &ticks[50..] {
                 let c = p.step(t.now, &t.sample, t.fresh, &t.state, &mut rec);
                 std::hint::black_box(c);
+                std::hint::black_box(p.haptics_step(&mut rec));
             }
             let after = ALLOCS.load(Ordering::Relaxed);
             assert_eq!(
