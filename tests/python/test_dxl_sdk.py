@@ -71,10 +71,18 @@ def emulator():
     emu.close()
 
 
-def sdk_port(path):
+@pytest.fixture(params=[57_600, BAUD], ids=["57600", "1M"])
+def emulator_at(request):
+    emu = Emulator("--baud", str(request.param), "--motion", "hold-work", "--seed", "4")
+    emu.baud = request.param
+    yield emu
+    emu.close()
+
+
+def sdk_port(path, baud=BAUD):
     port = PortHandler(path)
     assert port.openPort()
-    assert port.setBaudRate(BAUD)
+    assert port.setBaudRate(baud)
     return port, PacketHandler(2.0)
 
 
@@ -91,8 +99,9 @@ def rust(*args, check=True):
     return r
 
 
-def test_sdk_ping_read_sync_read_match_rust_driver(emulator):
-    port, ph = sdk_port(emulator.path)
+def test_sdk_ping_read_sync_read_match_rust_driver(emulator_at):
+    emulator = emulator_at
+    port, ph = sdk_port(emulator.path, emulator.baud)
     try:
         sdk = {}
         for i in IDS:
@@ -138,14 +147,15 @@ def test_sdk_ping_read_sync_read_match_rust_driver(emulator):
         port.closePort()
 
     # The Rust driver reads the same servos through the same pty.
-    out = json.loads(rust("leader", "scan", "--port", emulator.path, "--baud", str(BAUD), "--json").stdout)
+    # Without --baud, scan finds the servos' baud rate itself.
+    out = json.loads(rust("leader", "scan", "--port", emulator.path, "--json").stdout)
     servos = {s["id"]: s for s in out["servos"]}
     assert sorted(servos) == IDS
     for i in IDS:
         assert servos[i]["model"] == sdk[i]["model"]
         assert servos[i]["firmware"] == sdk[i]["firmware"]
         assert servos[i]["present_position"] == sdk[i]["position"], i
-        assert servos[i]["baud"] == BAUD
+        assert servos[i]["baud"] == emulator.baud
 
 
 def test_sdk_writes_are_seen_by_the_servos(emulator):

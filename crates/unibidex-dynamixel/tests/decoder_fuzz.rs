@@ -48,3 +48,55 @@ proptest! {
         prop_assert_eq!(d.params, &params[..]);
     }
 }
+
+mod emulator_input {
+    use proptest::prelude::*;
+    use unibidex_dynamixel::emulator::{ArmBuild, BusEmulator, Motion, Reply};
+    use unibidex_dynamixel::packet;
+
+    fn emu() -> BusEmulator {
+        BusEmulator::gello(
+            &ArmBuild::gello_xarm7(1),
+            1_000_000,
+            0,
+            Motion::Script { seed: 1 },
+        )
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 500, ..ProptestConfig::default() })]
+
+        /// Arbitrary bytes from the host never panic the emulated servos.
+        #[test]
+        fn arbitrary_bytes(bytes in proptest::collection::vec(any::<u8>(), 0..400)) {
+            let mut e = emu();
+            let mut out: Vec<Reply> = Vec::new();
+            e.feed(&bytes, &mut out);
+        }
+
+        /// Well-formed packets with arbitrary instructions and parameters never panic either, and
+        /// every reply the servos send is a valid packet.
+        #[test]
+        fn arbitrary_instructions(
+            id in prop_oneof![Just(0xFEu8), 0u8..=9],
+            code in prop_oneof![Just(0x01u8), Just(0x02), Just(0x03), Just(0x08), Just(0x82), Just(0x83), Just(0x8A), Just(0x92), Just(0x93), any::<u8>()],
+            params in proptest::collection::vec(any::<u8>(), 0..64),
+        ) {
+            let mut e = emu();
+            let mut pkt = Vec::new();
+            packet::encode(&mut pkt, id, code, &params).expect("fits");
+            let mut out: Vec<Reply> = Vec::new();
+            e.feed(&pkt, &mut out);
+            let mut scratch = Vec::new();
+            for r in &out {
+                if code == 0x8A {
+                    let ok = matches!(packet::scan(&r.bytes), packet::Scan::Packet { crc_ok: true, .. });
+                    prop_assert!(ok, "fast sync reply is not a valid packet");
+                } else {
+                    let ok = packet::decode_status(&r.bytes, &mut scratch).is_ok();
+                    prop_assert!(ok, "reply is not a valid status packet");
+                }
+            }
+        }
+    }
+}
