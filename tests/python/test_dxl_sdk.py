@@ -260,6 +260,16 @@ def test_calibrate_check_and_refuse(tmp_path):
         emu.command("power-cycle")
         r = rust("leader", "check", "--port", emu.path, "--calib", str(cal_file), "--json")
         assert "matches the check pose" in r.stdout
+        # Streaming reads map the check pose (within the 2° assembly errors), with FK.
+        r = rust("leader", "read", "--port", emu.path, "--calib", str(cal_file), "--count", "3",
+                 "--period-ms", "10", "--json")
+        rows = [json.loads(l) for l in r.stdout.splitlines()]
+        assert len(rows) == 3
+        check = [1.5707963, 1.5707963, 1.5707963, 3.1415927, 1.5707963, 0.0, 1.5707963]
+        for row in rows:
+            assert all(abs(a - b) < 0.045 for a, b in zip(row["q"], check)), row
+            assert row["gripper"] > 0.95
+            assert len(row["tool_xyz"]) == 3
         # In the wrong pose, check refuses with what to do.
         emu.command("motion hold-calib")
         r = rust("leader", "check", "--port", emu.path, "--calib", str(cal_file), check=False)

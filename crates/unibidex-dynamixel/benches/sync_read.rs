@@ -92,3 +92,27 @@ fn encode_sync_write_goal_current(bencher: divan::Bencher) {
         divan::black_box(&out);
     });
 }
+
+/// Both emulated arms free-running (no pacing) on their own threads: time per fresh left-arm
+/// sample seen by `poll` (its inverse is the per-arm read rate with two arms read concurrently).
+#[divan::bench(sample_count = 50, sample_size = 20)]
+fn leader_two_arms_fresh_sample_period(bencher: divan::Bencher) {
+    use unibidex_core::{Nanos, Sample};
+    use unibidex_dynamixel::{LeaderInput, LeaderOptions};
+    use unibidex_hal::InputDevice;
+    let mut li = LeaderInput::emulated_with(3, LeaderOptions::default()).expect("emulated leaders");
+    let left = li.shared(unibidex_core::Arm::Left);
+    let mut out = Sample::default();
+    let mut last = left.reading().1;
+    bencher.bench_local(|| {
+        loop {
+            let v = left.reading().1;
+            if v != last {
+                last = v;
+                break;
+            }
+            std::hint::spin_loop();
+        }
+        divan::black_box(li.poll(Nanos::ZERO, &mut out));
+    });
+}

@@ -29,6 +29,28 @@ pub enum LeaderCmd {
     Calibrate(CalibrateArgs),
     /// Check a stored calibration with the arm held in the check pose.
     Check(CheckArgs),
+    /// Stream calibrated joint angles, gripper and tool pose (FK of the xArm-7 model).
+    Read(ReadArgs),
+}
+
+/// Arguments of `leader read`.
+#[derive(Debug, Args)]
+pub struct ReadArgs {
+    /// Serial port.
+    #[arg(long)]
+    pub port: String,
+    /// Calibration file.
+    #[arg(long, default_value_os_t = default_calib_file())]
+    pub calib: PathBuf,
+    /// Number of samples.
+    #[arg(long, default_value_t = 10)]
+    pub count: u32,
+    /// Period between samples, ms.
+    #[arg(long, default_value_t = 100)]
+    pub period_ms: u64,
+    /// Print JSON lines.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// Arguments of `leader scan`.
@@ -129,6 +151,7 @@ pub fn run(cmd: LeaderCmd) -> anyhow::Result<()> {
         LeaderCmd::Scan(a) => scan(a),
         LeaderCmd::Calibrate(a) => calibrate(a),
         LeaderCmd::Check(a) => check(a),
+        LeaderCmd::Read(a) => read(a),
     }
 }
 
@@ -324,6 +347,43 @@ fn check(a: CheckArgs) -> anyhow::Result<()> {
     }
     cal.check(&q, g)?;
     println!("calibration of adapter {adapter} matches the check pose");
+    Ok(())
+}
+
+fn read(a: ReadArgs) -> anyhow::Result<()> {
+    let file = CalibrationFile::load(&a.calib)?;
+    let adapter = adapter_id_for(&a.port);
+    let cal = file.get(&adapter, &a.port, &a.calib)?.clone();
+    let mut bus = open_arm(&a.port, cal.baud)?;
+    let mut map = JointMap::new(&cal);
+    let start = std::time::Instant::now();
+    for _ in 0..a.count {
+        let raw = read_raw_pose(&mut bus)?;
+        let q = map.map(&raw.joints);
+        let g = cal.gripper(raw.gripper);
+        let pose = unibidex_dynamixel::leader::xarm7_tool_pose(&q)?;
+        let p = pose.translation.vector;
+        let t = start.elapsed().as_secs_f64();
+        if a.json {
+            println!(
+                "{}",
+                serde_json::json!({"t": t, "q": q, "gripper": g, "tool_xyz": [p.x, p.y, p.z]})
+            );
+        } else {
+            let deg: Vec<String> = q
+                .iter()
+                .map(|v| format!("{:7.1}", v.to_degrees()))
+                .collect();
+            println!(
+                "{t:7.3}s  q° [{}]  gripper {g:.2}  tool ({:.3}, {:.3}, {:.3}) m",
+                deg.join(" "),
+                p.x,
+                p.y,
+                p.z
+            );
+        }
+        std::thread::sleep(Duration::from_millis(a.period_ms));
+    }
     Ok(())
 }
 
