@@ -9,6 +9,8 @@
 //! * [`driver`]: a follower connection to one arm ([`XarmArm`]) and the bimanual pair
 //!   ([`XarmPair`], a [`unibidex_hal::BimanualFollower`]).
 
+#![warn(missing_docs)]
+
 pub mod codec;
 pub mod driver;
 pub mod emulator;

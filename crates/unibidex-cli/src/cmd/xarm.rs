@@ -24,6 +24,24 @@ pub enum XarmCmd {
         #[arg(long)]
         json: bool,
     },
+    /// Measure command-socket round trips (`get_state`, which never moves the arm).
+    Rtt {
+        /// Controller IP address.
+        #[arg(long)]
+        ip: IpAddr,
+        /// Command port.
+        #[arg(long, default_value_t = 502)]
+        port: u16,
+        /// Number of requests.
+        #[arg(long, default_value_t = 1000)]
+        count: u32,
+        /// Request rate, Hz.
+        #[arg(long, default_value_t = 250.0)]
+        rate: f64,
+        /// A reply slower than this counts as a stall, ms.
+        #[arg(long, default_value_t = 50.0)]
+        stall_ms: f64,
+    },
     /// Emergency stop: `set_state(4)` until the controller reports state 4.
     Estop {
         /// Controller IP address.
@@ -68,12 +86,20 @@ pub struct EmulatorArgs {
 pub fn run(cmd: XarmCmd) -> anyhow::Result<()> {
     match cmd {
         XarmCmd::Status { ip, port, json } => status(SocketAddr::new(ip, port), json),
+        XarmCmd::Rtt {
+            ip,
+            port,
+            count,
+            rate,
+            stall_ms,
+        } => rtt(SocketAddr::new(ip, port), count, rate, stall_ms),
         XarmCmd::Estop { ip, port } => {
             let addr = SocketAddr::new(ip, port);
             let mut c = XarmClient::connect(addr, Duration::from_secs(2))
                 .with_context(|| format!("connecting to {addr}"))?;
             c.emergency_stop(20).context("emergency stop")?;
-            println!("{addr}: stopped (state 4)");
+            let state = c.state().context("get_state")?;
+            println!("{addr}: stopped (state {state} = {})", state_name(state));
             Ok(())
         }
     }
@@ -115,6 +141,43 @@ fn status(addr: SocketAddr, json: bool) -> anyhow::Result<()> {
         println!("dq [rad/s] {}", fmt7(&dq));
         println!("tau [N·m]  {}", fmt7(&tau));
     }
+    Ok(())
+}
+
+fn rtt(addr: SocketAddr, count: u32, rate: f64, stall_ms: f64) -> anyhow::Result<()> {
+    anyhow::ensure!(rate.is_finite() && rate > 0.0, "--rate must be positive");
+    let mut c = XarmClient::connect(addr, Duration::from_secs(2))
+        .with_context(|| format!("connecting to {addr}"))?;
+    c.version().context("get_version")?;
+    c.set_protocol(unibidex_xarm::codec::PROT_PRIVATE_V3);
+    let hist = unibidex_xarm::driver::LatencyHistogram::default();
+    let period = Duration::from_secs_f64(1.0 / rate);
+    let stall = Duration::from_secs_f64(stall_ms.max(0.0) / 1e3);
+    let mut stalls = 0;
+    let start = Instant::now();
+    let mut next = start;
+    for _ in 0..count {
+        let t0 = Instant::now();
+        c.state().context("get_state")?;
+        let dt = t0.elapsed();
+        hist.record(dt);
+        if dt > stall {
+            stalls += 1;
+        }
+        next += period;
+        if let Some(d) = next.checked_duration_since(Instant::now()) {
+            std::thread::sleep(d);
+        }
+    }
+    let ms = |d: Duration| d.as_secs_f64() * 1e3;
+    println!(
+        "{addr}: {count} round trips in {:.2} s: p50 {:.3} ms, p99 {:.3} ms, max {:.3} ms, mean {:.3} ms, stalls (> {stall_ms} ms) {stalls}",
+        start.elapsed().as_secs_f64(),
+        ms(hist.quantile(0.5)),
+        ms(hist.quantile(0.99)),
+        ms(hist.max()),
+        ms(hist.mean()),
+    );
     Ok(())
 }
 

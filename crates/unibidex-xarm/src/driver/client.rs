@@ -212,11 +212,11 @@ impl XarmClient {
     }
 
     /// `emergency_stop()`: `set_state(4)` repeated until `get_state` returns 4 (at most
-    /// `tries` times).
+    /// `tries` times). State 5 (motors disabled, not ready) also counts as stopped.
     pub fn emergency_stop(&mut self, tries: u32) -> Result<(), XarmError> {
         for _ in 0..tries.max(1) {
             self.send(&Command::SetState(4))?;
-            if self.state()? == 4 {
+            if matches!(self.state()?, 4 | 5) {
                 return Ok(());
             }
             std::thread::sleep(Duration::from_millis(10));
