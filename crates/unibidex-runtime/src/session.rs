@@ -69,8 +69,8 @@ impl Session {
         let mut sample = Sample::default();
         let mut state = Bimanual::<FollowerState>::default();
         let mut rec = CycleRecord::default();
-        let start_wall = Instant::now();
-        let start_mono = monotonic_now();
+        let mut schedule = Instant::now();
+        let mut schedule_tick: u64 = 0;
         let period = Duration::from_secs_f64(dt);
         let mut tick: u64 = 0;
         let progress_every = ((0.05 / dt).round() as u64).max(1);
@@ -79,12 +79,15 @@ impl Session {
                 break;
             }
             let now = if opts.realtime {
-                let deadline = start_wall + period * tick as u32;
+                let deadline = schedule + period * (tick - schedule_tick) as u32;
                 wait_until(deadline);
                 let late = Instant::now().saturating_duration_since(deadline);
                 lateness.push(late.as_nanos() as f64);
                 if late > period {
+                    // Overrun: count it and re-base the schedule instead of bursting to catch up.
                     report.overruns += 1;
+                    schedule = Instant::now();
+                    schedule_tick = tick;
                 }
                 monotonic_now()
             } else {
@@ -128,7 +131,6 @@ impl Session {
         for o in observers.iter_mut() {
             o.finish()?;
         }
-        let _ = start_mono;
         let mut summary = stats.summary();
         summary.duration_s = tick as f64 * dt;
         summary.controller = self.pipeline.config().controller.name().to_string();

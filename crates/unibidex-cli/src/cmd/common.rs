@@ -3,7 +3,7 @@
 use anyhow::{Context, bail};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
-use unibidex_core::{Bimanual, JointVec, Modality};
+use unibidex_core::{Bimanual, JointVec, Modality, Nanos};
 use unibidex_hal::InputDevice;
 use unibidex_model::{Model, Xarm7Options};
 use unibidex_pipeline::{CellGeometry, ControllerKind, Pipeline, PipelineConfig, QRefSet};
@@ -32,7 +32,7 @@ impl Default for ScriptedSettings {
 }
 
 /// The whole config file (`--config FILE`); every table is optional.
-#[derive(Debug, Clone, Default, Deserialize)]
+#[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct FileConfig {
     /// The control pipeline.
@@ -47,6 +47,25 @@ pub struct FileConfig {
     pub qref: Option<PathBuf>,
     /// The scripted operator.
     pub scripted: ScriptedSettings,
+    /// Leader-arm calibration file (default: `~/.config/unibidex/leader_calibration.toml`).
+    pub leader_calibration: Option<PathBuf>,
+    /// Leader arms engage only within this joint distance of the followers, rad.
+    pub engage_threshold_rad: f64,
+}
+
+impl Default for FileConfig {
+    fn default() -> Self {
+        Self {
+            pipeline: PipelineConfig::default(),
+            cell: CellGeometry::default(),
+            sim: unibidex_sim::SimConfig::default(),
+            vr: unibidex_webxr::VrConfig::default(),
+            qref: None,
+            scripted: ScriptedSettings::default(),
+            leader_calibration: None,
+            engage_threshold_rad: 0.2,
+        }
+    }
 }
 
 impl FileConfig {
@@ -255,6 +274,117 @@ pub fn open_input(
                 live: true,
             })
         }
-        InputSpec::Leader(_) => bail!("leader-arm input is not wired into this command yet"),
+        InputSpec::Leader(spec) => {
+            let leader = if spec == "EMULATED" {
+                unibidex_dynamixel::LeaderInput::emulated(seed)?
+            } else {
+                let Some((l, r)) = spec.split_once(',') else {
+                    bail!(
+                        "leader input wants leader:EMULATED or leader:LEFT_PORT,RIGHT_PORT, got `{spec}`"
+                    );
+                };
+                let calib = cfg
+                    .leader_calibration
+                    .clone()
+                    .unwrap_or_else(default_calibration_file);
+                let leader = unibidex_dynamixel::LeaderInput::open(l, r, &calib)
+                    .with_context(|| format!("opening the leader arms on {l} and {r}"))?;
+                leader.verify_check_pose().context(
+                    "the leader calibration does not match the arms: hold the arms in the check \
+                     pose, or run `unibidex leader calibrate --port PORT` again",
+                )?;
+                leader
+            };
+            let haptics = leader.haptics(unibidex_dynamixel::HapticMode::Current);
+            Ok(OpenInput {
+                device: Box::new(GatedLeader::new(leader, cfg.engage_threshold_rad)),
+                haptics: Box::new(haptics),
+                keep: vec![],
+                duration_s: None,
+                live: true,
+            })
+        }
+    }
+}
+
+/// Where leader calibrations are stored unless the config says otherwise.
+pub fn default_calibration_file() -> PathBuf {
+    let base = std::env::var_os("XDG_CONFIG_HOME")
+        .map(PathBuf::from)
+        .or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".config")))
+        .unwrap_or_else(|| PathBuf::from("."));
+    base.join("unibidex").join("leader_calibration.toml")
+}
+
+/// Start safety for leader arms: an arm does not engage while its leader and follower differ by
+/// more than a threshold, and ramps in once within it (the leader joints are blended from the
+/// follower's over the ramp).
+pub struct GatedLeader {
+    inner: unibidex_dynamixel::LeaderInput,
+    gates: Bimanual<unibidex_dynamixel::engage::EngageGate>,
+    follower: Bimanual<JointVec>,
+    seen_follower: bool,
+    last_report: Nanos,
+}
+
+impl GatedLeader {
+    /// Gates `inner` with the given threshold (rad).
+    pub fn new(inner: unibidex_dynamixel::LeaderInput, threshold_rad: f64) -> Self {
+        Self {
+            inner,
+            gates: Bimanual::splat(unibidex_dynamixel::engage::EngageGate::new(
+                threshold_rad,
+                1.0,
+            )),
+            follower: Bimanual::default(),
+            seen_follower: false,
+            last_report: Nanos::ZERO,
+        }
+    }
+}
+
+impl InputDevice for GatedLeader {
+    fn modality(&self) -> Modality {
+        Modality::Lf
+    }
+
+    fn observe(&mut self, now: Nanos, state: &Bimanual<unibidex_core::FollowerState>) {
+        self.follower = state.map(|s| s.q);
+        self.seen_follower = true;
+        self.inner.observe(now, state);
+    }
+
+    fn poll(&mut self, now: Nanos, out: &mut unibidex_core::Sample) -> unibidex_hal::Poll {
+        let p = self.inner.poll(now, out);
+        let report = now.saturating_sub(self.last_report).as_secs_f64() > 1.0;
+        for arm in unibidex_core::Arm::BOTH {
+            let a = &mut out.arms[arm];
+            let (Some(lq), true) = (a.joints, self.seen_follower) else {
+                a.engaged = false;
+                continue;
+            };
+            let g = self.gates[arm].update(now, &lq, &self.follower[arm]);
+            if !a.engaged || !a.tracked {
+                self.gates[arm].reset();
+            }
+            if !g.engaged {
+                a.engaged = false;
+                if report {
+                    tracing::warn!(
+                        arm = arm.name(),
+                        joint = g.worst_joint + 1,
+                        diff_deg = g.max_diff_rad.to_degrees(),
+                        "leader and follower differ: bring the leader to the follower's pose to engage"
+                    );
+                }
+            } else if g.blend < 1.0 {
+                let f = self.follower[arm];
+                a.joints = Some(f + (lq - f) * g.blend);
+            }
+        }
+        if report {
+            self.last_report = now;
+        }
+        p
     }
 }

@@ -103,7 +103,13 @@ pub fn build_follower(
 pub fn run(args: SimArgs) -> anyhow::Result<()> {
     let cfg = FileConfig::load(args.config.as_deref())?;
     let modality = default_modality(args.controller, args.modality);
-    let input = open_input(&args.input, &cfg, modality, args.seed)?;
+    let mut cfg = cfg;
+    let mut input = open_input(&args.input, &cfg, modality, args.seed)?;
+    if matches!(&args.input, InputSpec::Leader(s) if s == "EMULATED") {
+        // Emulated leaders start wherever their script does: place the simulated followers there
+        // (a real cell instead waits for the operator to match the poses).
+        cfg.sim.home = wait_for_leader_pose(input.device.as_mut())?;
+    }
     let modality = input.device.modality();
     let pipeline = build_pipeline(&cfg, args.controller, modality)?;
     let follower = build_follower(args.follower, &cfg, args.seed)?;
@@ -155,6 +161,22 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
         }
     }
     Ok(())
+}
+
+/// Waits (up to 2 s) for a first leader sample with joints on both arms and returns them.
+fn wait_for_leader_pose(
+    dev: &mut dyn unibidex_hal::InputDevice,
+) -> anyhow::Result<unibidex_core::Bimanual<[f64; 7]>> {
+    let t0 = std::time::Instant::now();
+    let mut s = unibidex_core::Sample::default();
+    while t0.elapsed() < std::time::Duration::from_secs(2) {
+        dev.poll(unibidex_core::monotonic_now(), &mut s);
+        if let (Some(l), Some(r)) = (s.arms.left.joints, s.arms.right.joints) {
+            return Ok(unibidex_core::Bimanual::new(l.into(), r.into()));
+        }
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    anyhow::bail!("the emulated leader arms sent no joint reading within 2 s")
 }
 
 /// A progress bar over simulated seconds (hidden when stderr is not a terminal).
