@@ -225,3 +225,22 @@ def test_emergency_stop(arm):
     assert code == 0 and state == 4
     code, q = arm.get_servo_angle(is_radian=True)
     assert arm.set_servo_angle_j(q, is_radian=True) == 9  # not ready to move
+
+
+def test_joint_limit_violation_in_velocity_mode(arm):
+    start_servo(arm, 4)
+    # J4 (index 3) runs into its lower limit (-0.19198 rad) at 1 rad/s.
+    speeds = [0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0]
+    assert arm.vc_set_joint_velocity(speeds, is_radian=True, duration=3.0) == 0
+    time.sleep(1.5)
+    code, (err, warn) = arm.get_err_warn_code()
+    assert err == 23, err
+    code, q = arm.get_servo_angle(is_radian=True)
+    assert abs(q[3] - (-0.19198)) < 1e-4
+    code, state = arm.get_state()
+    assert state == 4
+    # Recover and move away from the limit.
+    start_servo(arm, 4)
+    assert arm.vc_set_joint_velocity([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0], is_radian=True, duration=0.5) == 0
+    time.sleep(0.7)
+    assert arm.get_servo_angle(is_radian=True)[1][3] > 0.2

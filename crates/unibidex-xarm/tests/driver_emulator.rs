@@ -269,3 +269,43 @@ fn realtime_30000_stream_carries_velocities() {
     assert_eq!(r.mode, 4);
     assert_eq!(r.q.len(), JointVec::zeros().len());
 }
+
+#[test]
+fn report_streams_run_at_their_real_rates_and_sizes() {
+    use std::io::Read;
+    let e = emu(1);
+    let handles: Vec<_> = ReportKind::ALL
+        .into_iter()
+        .map(|kind| {
+            let addr = e.addrs().report(kind).expect("served");
+            std::thread::spawn(move || {
+                let mut s = std::net::TcpStream::connect(addr).expect("connect");
+                s.set_read_timeout(Some(Duration::from_secs(2)))
+                    .expect("timeout");
+                let mut buf = vec![0u8; kind.size()];
+                // Skip the first frame (sent on accept), then count for 2 s.
+                s.read_exact(&mut buf).expect("first frame");
+                let t0 = Instant::now();
+                let mut n = 0u32;
+                while t0.elapsed() < Duration::from_secs(2) {
+                    s.read_exact(&mut buf).expect("frame");
+                    assert_eq!(
+                        u32::from_be_bytes([buf[0], buf[1], buf[2], buf[3]]) as usize,
+                        kind.size()
+                    );
+                    unibidex_xarm::codec::decode_report(kind, &buf).expect("decodes");
+                    n += 1;
+                }
+                (kind, f64::from(n) / t0.elapsed().as_secs_f64())
+            })
+        })
+        .collect();
+    for h in handles {
+        let (kind, rate) = h.join().expect("reader");
+        eprintln!("{kind:?}: {rate:.1} Hz");
+        assert!(
+            (rate - kind.rate_hz()).abs() <= 0.1 * kind.rate_hz() + 0.5,
+            "{kind:?} at {rate} Hz"
+        );
+    }
+}
