@@ -167,6 +167,37 @@ impl Pipeline {
     ) -> Bimanual<JointCommand> {
         let dt = self.config.dt();
         let pre = *self.pre.step(now, sample, fresh, dt);
+        if !(state.left.online && state.right.online) {
+            // A follower is not reporting: hold both arms, forget the controller's history, and
+            // re-anchor once both are back.
+            self.control.reset();
+            self.retarget.request_reanchor();
+            let hold = Bimanual::splat(JointCommand::hold());
+            rec.tick = self.tick;
+            self.tick += 1;
+            rec.stamp = now;
+            rec.sample = *sample;
+            rec.input_fresh = pre.fresh;
+            rec.watchdog = false;
+            rec.watchdog_trips = self.control.watchdog_trips();
+            for arm in Arm::BOTH {
+                let a = &mut rec.arms[arm];
+                a.state = state[arm];
+                a.command = hold[arm];
+                a.engaged = false;
+                a.tracking_error_m = 0.0;
+                a.tracking_error_rad = 0.0;
+                a.ik_residual = 0.0;
+                a.joint_limit_hits = 0;
+                a.velocity_limit_hits = 0;
+                a.acceleration_limit_hits = 0;
+            }
+            self.last_q = Bimanual::new(
+                self.last_good_q.left.unwrap_or_else(JointVec::zeros),
+                self.last_good_q.right.unwrap_or_else(JointVec::zeros),
+            );
+            return hold;
+        }
         let mut kin = Bimanual::splat(ArmKinematics {
             q: JointVec::zeros(),
             dq: JointVec::zeros(),

@@ -14,6 +14,22 @@ use unibidex_core::{
 use unibidex_hal::{BimanualFollower, HapticOutput, InputDevice, Poll};
 use unibidex_pipeline::Pipeline;
 
+static STOP: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// Asks every running session to stop at its next tick (the arms are then held).
+pub fn request_stop() {
+    STOP.store(true, std::sync::atomic::Ordering::SeqCst);
+}
+
+/// Makes Ctrl-C stop the running session cleanly (a second Ctrl-C exits at once).
+pub fn install_ctrl_c() {
+    let _ = ctrlc::set_handler(|| {
+        if STOP.swap(true, std::sync::atomic::Ordering::SeqCst) {
+            std::process::exit(130);
+        }
+    });
+}
+
 /// How a session runs.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SessionOptions {
@@ -75,7 +91,9 @@ impl Session {
         let mut tick: u64 = 0;
         let progress_every = ((0.05 / dt).round() as u64).max(1);
         loop {
-            if max_ticks.is_some_and(|m| tick >= m) {
+            if max_ticks.is_some_and(|m| tick >= m)
+                || STOP.load(std::sync::atomic::Ordering::Relaxed)
+            {
                 break;
             }
             let now = if opts.realtime {

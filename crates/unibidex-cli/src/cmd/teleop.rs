@@ -1,12 +1,157 @@
-//! `unibidex teleop`.
+//! `unibidex teleop`: the full pipeline on real (or emulated) followers, in real time.
 
-use clap::Args;
+use super::common::{FileConfig, InputSpec, build_pipeline, open_input};
+use super::sim::{
+    FollowerKind, ModalityArg, build_follower, default_modality, parse_controller, print_summary,
+};
+use anyhow::Context;
+use clap::{Args, ValueEnum};
+use std::net::IpAddr;
+use std::path::PathBuf;
+use unibidex_core::CommandMode;
+use unibidex_hal::BimanualFollower;
+use unibidex_pipeline::ControllerKind;
+use unibidex_runtime::trace::TraceWriter;
+use unibidex_runtime::{CycleObserver, Session, SessionOptions};
+
+/// The followers to drive.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum TeleopFollower {
+    /// Two UFACTORY xArm controllers (or emulators) over TCP.
+    Xarm,
+    /// The simulated cell, in real time.
+    Sim,
+}
+
+/// How the xArms are commanded.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum XarmMode {
+    /// Joint velocity (xArm mode 4) with the controller's deadman duration.
+    Velocity,
+    /// Servo joint targets (xArm mode 1).
+    Servo,
+}
 
 /// Arguments of `unibidex teleop`.
 #[derive(Debug, Args)]
-pub struct TeleopArgs {}
+pub struct TeleopArgs {
+    /// The followers.
+    #[arg(long, value_enum, default_value = "xarm")]
+    pub follower: TeleopFollower,
+    /// Left xArm controller address.
+    #[arg(long, required_if_eq("follower", "xarm"))]
+    pub left_ip: Option<IpAddr>,
+    /// Right xArm controller address.
+    #[arg(long, required_if_eq("follower", "xarm"))]
+    pub right_ip: Option<IpAddr>,
+    /// Command port of both controllers.
+    #[arg(long, default_value_t = 502)]
+    pub port: u16,
+    /// Report port of both controllers (default: the driver's choice of real-time report).
+    #[arg(long)]
+    pub report_port: Option<u16>,
+    /// Command mode of the xArms.
+    #[arg(long, value_enum, default_value = "velocity")]
+    pub mode: XarmMode,
+    /// Input: vr, leader:LEFT_PORT,RIGHT_PORT, leader:EMULATED, scripted or replay:FILE.
+    #[arg(long, default_value = "vr")]
+    pub input: InputSpec,
+    /// Modality of a scripted operator.
+    #[arg(long, value_enum)]
+    pub modality: Option<ModalityArg>,
+    /// Control law: unibidex, naive-vr or naive-lf.
+    #[arg(long, default_value = "unibidex", value_parser = parse_controller)]
+    pub controller: ControllerKind,
+    /// Config file (as for `unibidex sim`).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Stop after this long, s (default: until Ctrl-C, an e-stop, or the end of a finite input).
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Print the summary as one JSON object.
+    #[arg(long)]
+    pub json: bool,
+    /// Write one JSON line per tick to this file.
+    #[arg(long)]
+    pub trace: Option<PathBuf>,
+}
 
 /// Runs `unibidex teleop`.
-pub fn run(_args: TeleopArgs) -> anyhow::Result<()> {
-    anyhow::bail!("`unibidex teleop` is not available yet")
+pub fn run(args: TeleopArgs) -> anyhow::Result<()> {
+    let cfg = FileConfig::load(args.config.as_deref())?;
+    let modality = default_modality(args.controller, args.modality);
+    let input = open_input(&args.input, &cfg, modality, 0)?;
+    let pipeline = build_pipeline(&cfg, args.controller, input.device.modality())?;
+    let follower: Box<dyn BimanualFollower> = match args.follower {
+        TeleopFollower::Sim => build_follower(FollowerKind::Sim, &cfg, 0)?,
+        TeleopFollower::Xarm => {
+            let (Some(l), Some(r)) = (args.left_ip, args.right_ip) else {
+                anyhow::bail!("--follower xarm needs --left-ip and --right-ip");
+            };
+            let opts = unibidex_xarm::XarmOptions {
+                mode: match args.mode {
+                    XarmMode::Velocity => CommandMode::JointVelocity,
+                    XarmMode::Servo => CommandMode::ServoJoint,
+                },
+                ..unibidex_xarm::XarmOptions::default()
+            };
+            let ep = |ip: IpAddr| {
+                let mut e = unibidex_xarm::XarmEndpoint::new(ip);
+                e.command_port = args.port;
+                e.report_port = args.report_port;
+                e
+            };
+            let pair = unibidex_xarm::XarmPair::connect(ep(l), ep(r), &opts)
+                .with_context(|| format!("connecting to the xArms at {l} and {r}"))?;
+            if !pair.wait_online(std::time::Duration::from_secs(5)) {
+                anyhow::bail!("the xArms at {l} and {r} sent no state report within 5 s");
+            }
+            Box::new(pair)
+        }
+    };
+    unibidex_runtime::session::install_ctrl_c();
+    let mut session = Session {
+        pipeline,
+        input: input.device,
+        follower,
+        haptics: input.haptics,
+    };
+    let mut trace = match &args.trace {
+        Some(p) => Some(TraceWriter::create(p, false)?),
+        None => None,
+    };
+    let mut observers: Vec<&mut dyn CycleObserver> = vec![];
+    if let Some(t) = trace.as_mut() {
+        observers.push(t);
+    }
+    let (summary, report) = session.run(
+        SessionOptions {
+            realtime: true,
+            duration_s: args.duration.or(input.duration_s),
+        },
+        &mut observers,
+        &mut |_| {},
+    )?;
+    drop(input.keep);
+    if args.json {
+        let mut v = serde_json::to_value(&summary)?;
+        if let Some(o) = v.as_object_mut() {
+            o.insert("loop".into(), serde_json::to_value(report)?);
+        }
+        println!("{}", serde_json::to_string(&v)?);
+    } else {
+        print_summary(&summary);
+        println!(
+            "tick lateness          p50 {:.1} µs, p99 {:.1} µs ({} overruns){}",
+            report.tick_lateness_ns.p50 / 1e3,
+            report.tick_lateness_ns.p99 / 1e3,
+            report.overruns,
+            if report.estopped {
+                " · ended by e-stop"
+            } else {
+                ""
+            }
+        );
+    }
+    Ok(())
 }

@@ -199,6 +199,12 @@ impl BimanualController {
         self.trips
     }
 
+    /// Forgets the per-arm history (after a follower dropped out): the next tick starts from the
+    /// measured state as if the session had just begun.
+    pub fn reset(&mut self) {
+        self.state = Bimanual::default();
+    }
+
     /// Why the watchdog last tripped.
     pub fn last_trip(&self) -> Option<TripReason> {
         self.out.last_trip
