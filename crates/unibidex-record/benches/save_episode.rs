@@ -1,1 +1,76 @@
-fn main() {}
+//! Time to save one episode (stop → episode on disk: data file, episodes metadata, tasks, stats,
+//! info, all written atomically), for 15 s and 5 min of 250 Hz records at 30 fps; and the cost
+//! of the control thread's `push`.
+
+use divan::Bencher;
+use unibidex_record::dataset::{DatasetOptions, DatasetWriter, EpisodeFrames};
+use unibidex_record::episode::EpisodeBuilder;
+use unibidex_record::synth::record;
+use unibidex_record::{CycleSink, FeatureSet, Recorder, RecorderConfig};
+
+fn main() {
+    divan::main();
+}
+
+/// The frames of an episode of `seconds` of 250 Hz records, resampled at 30 fps.
+fn episode(seconds: u64) -> EpisodeFrames {
+    let mut b = EpisodeBuilder::new(FeatureSet::bimanual_xarm7(), 30);
+    b.start("bench");
+    for t in 0..seconds * 250 {
+        b.push(&record(t));
+    }
+    b.stop()
+        .map(|e| e.frames)
+        .unwrap_or_else(|| EpisodeFrames::new(&FeatureSet::bimanual_xarm7()))
+}
+
+#[divan::bench(args = [15, 300], sample_count = 10)]
+fn save_episode(bencher: Bencher, seconds: u64) {
+    let frames = episode(seconds);
+    bencher
+        .with_inputs(|| {
+            let dir = tempfile::tempdir().unwrap();
+            let w = DatasetWriter::open(dir.path().join("ds"), DatasetOptions::default()).unwrap();
+            (dir, w)
+        })
+        .bench_local_refs(|(_dir, w)| w.save_episode("bench", &frames).unwrap());
+}
+
+/// Saving into a data file that already holds 10 five-minute episodes (the file is rewritten).
+#[divan::bench(sample_count = 5)]
+fn save_5min_episode_into_a_full_data_file(bencher: Bencher) {
+    let frames = episode(300);
+    bencher
+        .with_inputs(|| {
+            let dir = tempfile::tempdir().unwrap();
+            let opts = DatasetOptions {
+                max_data_file_bytes: usize::MAX,
+                ..DatasetOptions::default()
+            };
+            let mut w = DatasetWriter::open(dir.path().join("ds"), opts).unwrap();
+            for _ in 0..10 {
+                w.save_episode("bench", &frames).unwrap();
+            }
+            (dir, w)
+        })
+        .bench_local_refs(|(_dir, w)| w.save_episode("bench", &frames).unwrap());
+}
+
+/// Resampling and buffering 5 min of records (done as they arrive, on the writer thread).
+#[divan::bench(sample_count = 5)]
+fn build_5min_episode() -> EpisodeFrames {
+    episode(300)
+}
+
+/// One `push` from the control thread (queue never full here: the writer drains it).
+#[divan::bench(sample_count = 20, sample_size = 500)]
+fn control_thread_push(bencher: Bencher) {
+    let dir = tempfile::tempdir().unwrap();
+    let mut cfg = RecorderConfig::new(dir.path().join("ds"));
+    cfg.raw_log = false;
+    cfg.queue_capacity = 1 << 20;
+    let rec = Recorder::start(cfg).unwrap();
+    let mut sink = rec.sink();
+    let r = record(1);
+    bencher.bench_local(|| sink.push(divan::black_box(&r)));
+}

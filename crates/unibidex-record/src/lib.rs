@@ -27,5 +27,5 @@ pub use error::{RecordError, Result};
 pub use export::{ExportReport, export_log};
 pub use features::FeatureSet;
 pub use recorder::{CycleSink, Recorder, RecorderConfig, RecorderSink, RecorderStatus};
-pub use replay::McapInput;
+pub use replay::{McapInput, ReplayEvent};
 pub use storage::ByteBudget;

@@ -19,21 +19,46 @@ pub struct McapInput {
     offset: Option<i128>,
     next: usize,
     report: ReadReport,
+    events: Vec<ReplayEvent>,
+}
+
+/// An episode event of the recorded session, by control tick counted from the session's first
+/// tick, so a replayed session can start and stop its episodes at the same moments.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ReplayEvent {
+    /// Ticks after the first recorded tick; the event applies from the next tick on.
+    pub tick: u64,
+    /// `"start"`, `"stop"` or `"discard"`.
+    pub event: String,
+    /// The task of a `"start"`.
+    pub task: Option<String>,
 }
 
 impl McapInput {
     /// Reads the samples of the log at `path` (a log cut short by a crash is read to the cut).
     pub fn open(path: &Path) -> Result<Self> {
         let mut samples = Vec::new();
-        let mut start: Option<u64> = None;
+        let mut start: Option<(u64, u64)> = None;
+        let mut raw_events = Vec::new();
         let report = read_log(path, |ev| match ev {
             LogEvent::Sample(s) => samples.push(s.to_sample()),
             LogEvent::Cycle(c) => {
-                start.get_or_insert(c.stamp_ns);
+                start.get_or_insert((c.stamp_ns, c.tick));
             }
+            LogEvent::Episode(e) => raw_events.push(e),
             _ => {}
         })?;
-        Ok(Self::from_samples(samples, start.map(Nanos), report))
+        let first_tick = start.map_or(0, |s| s.1);
+        let mut me = Self::from_samples(samples, start.map(|s| Nanos(s.0)), report);
+        me.events = raw_events
+            .into_iter()
+            .map(|e| ReplayEvent {
+                tick: e.tick.saturating_sub(first_tick),
+                event: e.event,
+                task: e.task,
+            })
+            .collect();
+        Ok(me)
     }
 
     /// A replay of `samples`, the recorded loop having started at `start` (default: the first
@@ -62,7 +87,13 @@ impl McapInput {
             offset: None,
             next: 0,
             report,
+            events: Vec::new(),
         }
+    }
+
+    /// The recorded episode events.
+    pub fn episode_events(&self) -> &[ReplayEvent] {
+        &self.events
     }
 
     /// Number of recorded samples.

@@ -4,8 +4,18 @@ use anyhow::Context;
 use clap::{Args, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
+use unibidex_core::CycleRecord;
+use unibidex_hal::NoHaptics;
+use unibidex_pipeline::ControllerKind;
 use unibidex_record::dataset::{DatasetOptions, summarize};
-use unibidex_record::{McapInput, export_log};
+use unibidex_record::{
+    CycleSink, EpisodeCmd, McapInput, Recorder, RecorderConfig, RecorderSink, ReplayEvent,
+    export_log,
+};
+use unibidex_runtime::{CycleObserver, Session, SessionOptions};
+
+use super::common::{FileConfig, build_pipeline};
+use super::sim::{FollowerKind, build_follower, parse_controller, print_summary, progress_bar};
 
 /// Arguments of `unibidex replay`.
 #[derive(Debug, Args)]
@@ -13,15 +23,28 @@ pub struct ReplayArgs {
     /// The raw log (`…/raw/session-….mcap`) whose device samples are fed back.
     #[arg(value_name = "LOG.mcap")]
     pub raw_log: PathBuf,
-    /// Controller to replay through (default: the one of the configuration).
+    /// Control law to replay through: unibidex, naive-vr or naive-lf.
+    #[arg(long, default_value = "unibidex", value_parser = parse_controller)]
+    pub controller: ControllerKind,
+    /// The follower to drive.
+    #[arg(long, value_enum, default_value = "sim")]
+    pub follower: FollowerKind,
+    /// Config file (TOML), as for `unibidex sim`.
     #[arg(long)]
-    pub controller: Option<String>,
-    /// Follower to drive (`sim`).
-    #[arg(long, default_value = "sim")]
-    pub follower: String,
-    /// Record the replayed session into this dataset directory.
+    pub config: Option<PathBuf>,
+    /// Random seed of the simulated cell.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Record the replayed session (raw log and dataset, with the recorded episodes) into this
+    /// directory.
     #[arg(long)]
     pub record: Option<PathBuf>,
+    /// Frames per second of the recorded dataset.
+    #[arg(long, default_value_t = 30)]
+    pub fps: u32,
+    /// Print the summary as one JSON object.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// Dataset subcommands.
@@ -51,16 +74,121 @@ pub enum DatasetCmd {
     },
 }
 
-/// Runs `unibidex replay`.
+/// Hands the replayed cycles to a recorder, starting and stopping episodes at the ticks the
+/// recorded session did.
+struct ReplayRecorder {
+    sink: RecorderSink,
+    events: Vec<(u64, EpisodeCmd)>,
+    next: usize,
+    ticks: u64,
+}
+
+impl CycleObserver for ReplayRecorder {
+    fn on_cycle(&mut self, rec: &CycleRecord) {
+        while let Some((at, cmd)) = self.events.get(self.next) {
+            if *at >= self.ticks {
+                break;
+            }
+            self.sink.episode(*cmd);
+            self.next += 1;
+        }
+        self.sink.push(rec);
+        self.ticks += 1;
+    }
+}
+
+fn schedule(recorder: &Recorder, events: &[ReplayEvent]) -> Vec<(u64, EpisodeCmd)> {
+    events
+        .iter()
+        .filter_map(|e| {
+            let cmd = match e.event.as_str() {
+                "start" => EpisodeCmd::Start(recorder.intern_task(e.task.as_deref().unwrap_or(""))),
+                "stop" => EpisodeCmd::Stop,
+                "discard" => EpisodeCmd::Discard,
+                _ => return None,
+            };
+            Some((e.tick, cmd))
+        })
+        .collect()
+}
+
+/// Runs `unibidex replay`: the recorded device samples are fed through the full control stack
+/// (closed loop, on simulated time).
 pub fn run_replay(args: ReplayArgs) -> anyhow::Result<()> {
     let input = McapInput::open(&args.raw_log)
         .with_context(|| format!("reading {}", args.raw_log.display()))?;
-    anyhow::bail!(
-        "`unibidex replay` needs the runtime's session API, which is not wired yet \
-         ({} recorded samples read from {})",
-        input.len(),
-        args.raw_log.display()
-    )
+    if input.is_empty() {
+        anyhow::bail!("{} has no device samples", args.raw_log.display());
+    }
+    if input.read_report().truncated {
+        tracing::warn!("the raw log was cut short; replaying up to the cut");
+    }
+    let events = input.episode_events().to_vec();
+    let cfg = FileConfig::load(args.config.as_deref())?;
+    let modality = unibidex_hal::InputDevice::modality(&input);
+    let pipeline = build_pipeline(&cfg, args.controller, modality)?;
+    let follower = build_follower(args.follower, &cfg, args.seed)?;
+    let mut session = Session {
+        pipeline,
+        input: Box::new(input),
+        follower,
+        haptics: Box::new(NoHaptics),
+    };
+    let mut recorder = match &args.record {
+        Some(dir) => {
+            let mut rc = RecorderConfig::new(dir);
+            rc.dataset.fps = args.fps;
+            rc.queue_capacity = 1 << 16;
+            Some(Recorder::start(rc).with_context(|| format!("recording into {}", dir.display()))?)
+        }
+        None => None,
+    };
+    let mut observer = recorder.as_ref().map(|r| ReplayRecorder {
+        sink: r.sink(),
+        events: schedule(r, &events),
+        next: 0,
+        ticks: 0,
+    });
+    let mut observers: Vec<&mut dyn CycleObserver> = vec![];
+    if let Some(o) = observer.as_mut() {
+        observers.push(o);
+    }
+    let bar = progress_bar(None);
+    let (summary, _report) = session.run(
+        SessionOptions {
+            realtime: false,
+            duration_s: None,
+        },
+        &mut observers,
+        &mut |t| bar.set_position((t * 1000.0) as u64),
+    )?;
+    bar.finish_and_clear();
+    drop(observers);
+    drop(observer);
+    let rec_status = match recorder.take() {
+        Some(r) => Some(r.finish().context("finishing the recording")?),
+        None => None,
+    };
+    if args.json {
+        let mut v = serde_json::to_value(&summary)?;
+        if let (Some(o), Some(st)) = (v.as_object_mut(), &rec_status) {
+            o.insert(
+                "recording".into(),
+                serde_json::json!({"episodes_saved": st.episodes_saved,
+                    "frames_saved": st.frames_saved, "dropped": st.dropped}),
+            );
+        }
+        println!("{}", serde_json::to_string(&v)?);
+    } else {
+        print_summary(&summary);
+        if let Some(st) = rec_status {
+            println!(
+                "recorded               {} episodes, {} frames ({} records dropped)",
+                st.episodes_saved, st.frames_saved, st.dropped
+            );
+        }
+    }
+    Ok(())
 }
 
 /// Runs a dataset subcommand.
