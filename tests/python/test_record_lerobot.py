@@ -319,3 +319,21 @@ def test_other_feature_sets_and_versions_are_refused(synth, tmp_path):
     (root / "meta/info.json").write_text(json.dumps(info))
     out = run_synth(synth, root, "--episodes", 1, check=False)
     assert out.returncode != 0 and "v2.1" in out.stderr
+
+
+def test_a_real_full_tmpfs_stops_recording_and_keeps_saved_episodes(synth, tmp_path):
+    mnt = tmp_path / "tiny"
+    mnt.mkdir()
+    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=3m", "tmpfs", str(mnt)], capture_output=True)
+    if r.returncode != 0:
+        pytest.skip("cannot mount a tmpfs here (needs root)")
+    try:
+        out = run_synth(synth, mnt / "ds", "--episodes", 40, "--seconds", 1.0, check=False)
+        assert out.returncode == 3, out.stdout + out.stderr
+        assert "no space left" in out.stdout.lower()
+        info, eps, _ = check_lerobot_v3(mnt / "ds")
+        assert 1 <= info["total_episodes"] < 40
+        leftovers = [p for p in (mnt / "ds").rglob("*") if p.name.endswith((".tmp", ".bak"))]
+        assert leftovers == []
+    finally:
+        subprocess.run(["umount", str(mnt)], check=False)
