@@ -109,6 +109,9 @@ impl PipelineConfig {
         if !(c.damping >= 0.0 && c.joint_matching_weight >= 0.0 && c.nullspace_gain >= 0.0) {
             return bad("control weights and gains must be >= 0");
         }
+        if !(c.rotation_weight > 0.0 && c.rotation_weight.is_finite()) {
+            return bad("control.rotation_weight must be > 0");
+        }
         if !(c.kp > 0.0 && c.kd >= 0.0) {
             return bad("control.kp must be > 0 and control.kd >= 0");
         }

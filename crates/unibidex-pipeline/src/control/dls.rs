@@ -16,53 +16,63 @@ pub type Jacobian = SMatrix<f64, 6, 7>;
 /// A joint vector.
 pub type Q = SVector<f64, 7>;
 
-/// Cholesky of a 6×6 SPD matrix in place (lower triangle); returns `false` if not SPD.
+/// A 6×6 lower-triangular Cholesky factor in plain arrays (row-major), so the fixed loops unroll
+/// without bounds checks.
+type Lower = [[f64; 6]; 6];
+
+/// Cholesky of a 6×6 SPD matrix (`a` symmetric, read from its lower triangle); `None` if not SPD.
 #[inline]
-fn cholesky6(a: &mut Matrix6<f64>) -> bool {
+fn cholesky6(a: &Matrix6<f64>, lambda: f64) -> Option<Lower> {
+    let mut l = [[0.0; 6]; 6];
     for j in 0..6 {
-        let mut d = a[(j, j)];
-        for k in 0..j {
-            d -= a[(j, k)] * a[(j, k)];
+        let lj = l[j];
+        let mut d = a[(j, j)] + lambda;
+        for v in lj.iter().take(j) {
+            d -= v * v;
         }
         if d <= 0.0 || !d.is_finite() {
-            return false;
+            return None;
         }
         let d = d.sqrt();
-        a[(j, j)] = d;
+        l[j][j] = d;
+        let inv = 1.0 / d;
         for i in (j + 1)..6 {
+            let li = l[i];
             let mut s = a[(i, j)];
             for k in 0..j {
-                s -= a[(i, k)] * a[(j, k)];
+                s -= li[k] * lj[k];
             }
-            a[(i, j)] = s / d;
+            l[i][j] = s * inv;
         }
     }
-    true
+    Some(l)
 }
 
-/// Solves `L Lᵀ x = b` in place with the factor from [`cholesky6`].
+/// Solves `L Lᵀ x = b` with the factor from [`cholesky6`].
 #[inline]
-fn cholesky6_solve(l: &Matrix6<f64>, b: &mut Vector6<f64>) {
+fn cholesky6_solve(l: &Lower, b: &Vector6<f64>) -> Vector6<f64> {
+    let mut y = [0.0; 6];
     for i in 0..6 {
         let mut s = b[i];
         for k in 0..i {
-            s -= l[(i, k)] * b[k];
+            s -= l[i][k] * y[k];
         }
-        b[i] = s / l[(i, i)];
+        y[i] = s / l[i][i];
     }
     for i in (0..6).rev() {
-        let mut s = b[i];
+        let mut s = y[i];
         for k in (i + 1)..6 {
-            s -= l[(k, i)] * b[k];
+            s -= l[k][i] * y[k];
         }
-        b[i] = s / l[(i, i)];
+        y[i] = s / l[i][i];
     }
+    Vector6::from(y)
 }
 
 /// A factorised `JJᵀ + λI`.
 #[derive(Debug, Clone, Copy)]
 pub struct Factor {
-    l: Matrix6<f64>,
+    l: Lower,
     /// The damping λ.
     pub lambda: f64,
 }
@@ -71,29 +81,23 @@ impl Factor {
     /// Factorises `JJᵀ + λI` given the precomputed `JJᵀ`. Returns `None` if it is not SPD (only
     /// possible for λ ≤ 0 at a singularity, or non-finite input).
     pub fn new(jjt: &Matrix6<f64>, lambda: f64) -> Option<Self> {
-        let mut l = *jjt;
-        for i in 0..6 {
-            l[(i, i)] += lambda;
-        }
-        cholesky6(&mut l).then_some(Self { l, lambda })
+        cholesky6(jjt, lambda).map(|l| Self { l, lambda })
     }
 
     /// `(JJᵀ + λI)⁻¹ b`.
     pub fn solve(&self, b: &Vector6<f64>) -> Vector6<f64> {
-        let mut x = *b;
-        cholesky6_solve(&self.l, &mut x);
-        x
+        cholesky6_solve(&self.l, b)
+    }
+
+    /// `sqrt(det(JJᵀ + λI))`: the product of the factor's diagonal.
+    pub fn sqrt_det(&self) -> f64 {
+        (0..6).map(|i| self.l[i][i]).product()
     }
 }
 
-/// Yoshikawa manipulability `sqrt(det(JJᵀ))` from the Cholesky factor of `JJᵀ` (λ = 0 allowed to
-/// fail: then 0).
+/// Yoshikawa manipulability `sqrt(det(JJᵀ))` (0 at a singularity).
 pub fn manipulability(jjt: &Matrix6<f64>) -> f64 {
-    let mut l = *jjt;
-    if !cholesky6(&mut l) {
-        return 0.0;
-    }
-    (0..6).map(|i| l[(i, i)]).product()
+    Factor::new(jjt, 0.0).map_or(0.0, |f| f.sqrt_det())
 }
 
 /// Solves Eq. (1) for one arm with a factor of `JJᵀ + (w_q + μ²) I`. Returns `dq`.

@@ -191,6 +191,32 @@ mod tests {
     }
 
     #[test]
+    fn closest_is_the_minimum_over_all_segment_pairs() {
+        let mut seed = 7u64;
+        let mut rnd = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+        };
+        for _ in 0..200 {
+            let mut pts = || std::array::from_fn(|_| Point3::new(rnd(), rnd(), rnd()));
+            let (ol, or): ([Point3<f64>; 7], [Point3<f64>; 7]) = (pts(), pts());
+            let l = ArmCapsules::new(ol, [Vector3::z(); 7], Point3::new(rnd(), rnd(), rnd()));
+            let r = ArmCapsules::new(or, [Vector3::z(); 7], Point3::new(rnd(), rnd(), rnd()));
+            let fast = closest(&l, &r, 0.05).distance;
+            let mut brute = f64::INFINITY;
+            for a in &l.seg {
+                for b in &r.seg {
+                    let (p, q) = closest_points(&a.0, &a.1, &b.0, &b.1);
+                    brute = brute.min((p - q).norm() - 0.1);
+                }
+            }
+            assert!((fast - brute).abs() < 1e-12, "{fast} vs {brute}");
+        }
+    }
+
+    #[test]
     fn scale_ramps_from_slow_to_stop() {
         assert_eq!(approach_scale(0.2, 0.1, 0.02), 1.0);
         assert_eq!(approach_scale(0.02, 0.1, 0.02), 0.0);

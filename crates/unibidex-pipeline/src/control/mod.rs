@@ -340,8 +340,18 @@ impl BimanualController {
         let c = &self.c;
         let mut o = ArmOutput::default();
         let j = &k.jacobian;
-        let jjt: Matrix6<f64> = j * j.transpose();
-        o.manipulability = dls::manipulability(&jjt);
+        let wr = c.rotation_weight;
+        // JJᵀ of the rotation-weighted Jacobian, W J Jᵀ W with W = diag(1, 1, 1, wr, wr, wr); its
+        // determinant is wr⁶ det(JJᵀ), which gives the (unweighted) manipulability.
+        let mut jwjt: Matrix6<f64> = j * j.transpose();
+        for r in 0..6 {
+            for col in 0..6 {
+                let sr = if r >= 3 { wr } else { 1.0 };
+                let sc = if col >= 3 { wr } else { 1.0 };
+                jwjt[(r, col)] *= sr * sc;
+            }
+        }
+        o.manipulability = dls::manipulability(&jwjt) / (wr * wr * wr);
         let e_full = pose_error(&k.tool, target);
         o.error_m = e_full.fixed_rows::<3>(0).norm();
         o.error_rad = e_full.fixed_rows::<3>(3).norm();
@@ -384,7 +394,6 @@ impl BimanualController {
                 // Weighted, clipped Cartesian error.
                 let ep = clip_norm(e_full.fixed_rows::<3>(0).into(), c.max_position_error_m);
                 let er = clip_norm(e_full.fixed_rows::<3>(3).into(), c.max_rotation_error_rad);
-                let wr = c.rotation_weight;
                 // The Cartesian increment wanted this tick: P on the pose error plus the target's
                 // own motion (feed-forward).
                 let mut e = Vector6::new(ep.x, ep.y, ep.z, er.x * wr, er.y * wr, er.z * wr) * kp_dt;
@@ -398,7 +407,6 @@ impl BimanualController {
                         jw[(r, col)] *= wr;
                     }
                 }
-                let jwjt: Matrix6<f64> = jw * jw.transpose();
                 // Damping μ², raised near singularities.
                 let mut lambda = c.damping * c.damping;
                 if o.manipulability < c.manipulability_threshold && c.manipulability_threshold > 0.0

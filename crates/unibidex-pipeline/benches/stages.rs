@@ -1,0 +1,87 @@
+//! Cost of the pipeline's parts for one arm (or both, where the part is bimanual).
+
+use nalgebra::{Point3, Vector3};
+use unibidex_core::{JointVec, Modality, Nanos, Sample};
+use unibidex_model::{Data, Model, Xarm7Options, fk_and_jacobian};
+use unibidex_pipeline::control::{dls, inter_arm};
+use unibidex_pipeline::preprocess::Preprocessor;
+
+fn main() {
+    divan::main();
+}
+
+fn q() -> JointVec {
+    JointVec::from([0.1, -0.2, 0.3, 0.8, -0.1, 1.0, 0.2])
+}
+
+/// FK of every frame plus the tip Jacobian, one arm.
+#[divan::bench]
+fn fk_jacobian(b: divan::Bencher) {
+    let m = Model::xarm7(&Xarm7Options::default());
+    let mut d = Data::<7>::new(&m).unwrap();
+    let q = q();
+    b.bench_local(|| {
+        fk_and_jacobian(&m, &mut d, divan::black_box(&q));
+        divan::black_box(d.jacobian[(0, 0)])
+    });
+}
+
+/// Eq. (1) with the joint term (two 6×6 factorisations) plus the null-space step, one arm.
+#[divan::bench]
+fn eq1_and_nullspace(b: divan::Bencher) {
+    let m = Model::xarm7(&Xarm7Options::default());
+    let mut d = Data::<7>::new(&m).unwrap();
+    fk_and_jacobian(&m, &mut d, &q());
+    let j = d.jacobian;
+    let e = nalgebra::Vector6::new(0.001, 0.002, -0.001, 0.01, 0.0, 0.002);
+    let dqc = JointVec::repeat(0.001);
+    b.bench_local(|| {
+        let j = divan::black_box(&j);
+        let jjt = j * j.transpose();
+        let w = dls::manipulability(&jjt);
+        let f = dls::Factor::new(&jjt, 4e-4).unwrap();
+        let f2 = dls::Factor::new(&jjt, 0.1004).unwrap();
+        let dq = dls::solve_eq1(j, &e, &dqc, 0.1, &f2);
+        divan::black_box(dq + dls::nullspace_apply(j, &f, &dqc) * w)
+    });
+}
+
+/// The closest capsule pair of the two arms.
+#[divan::bench]
+fn inter_arm_distance(b: divan::Bencher) {
+    let pts = |y: f64| {
+        inter_arm::ArmCapsules::new(
+            std::array::from_fn(|i| Point3::new(0.05 * i as f64, y, 0.267 + 0.02 * i as f64)),
+            [Vector3::z(); 7],
+            Point3::new(0.4, y, 0.2),
+        )
+    };
+    let (l, r) = (pts(0.3), pts(-0.3));
+    b.bench_local(|| divan::black_box(inter_arm::closest(divan::black_box(&l), &r, 0.05)));
+}
+
+/// Input preprocessing of both arms (validation, spikes, One-Euro, virtual base frame).
+#[divan::bench]
+fn preprocess(b: divan::Bencher) {
+    let mut p = Preprocessor::new(&Default::default(), Modality::Vr);
+    let mut s = Sample::default();
+    s.arms.left.tracked = true;
+    s.arms.right.tracked = true;
+    s.arms.left.engaged = true;
+    s.arms.right.engaged = true;
+    let mut k = 0u64;
+    b.bench_local(|| {
+        k += 1;
+        s.stamp = Nanos(k * 4_000_000);
+        s.seq = k;
+        s.arms.left.pose.translation.x = (k as f64 * 1e-3).sin() * 0.01;
+        divan::black_box(
+            p.step(s.stamp, &s, true, 0.004)
+                .arms
+                .left
+                .pose
+                .translation
+                .x,
+        )
+    });
+}
