@@ -111,7 +111,7 @@ fn leader_two_arms_fresh_sample_period(bencher: divan::Bencher) {
                 last = v;
                 break;
             }
-            std::hint::spin_loop();
+            std::thread::sleep(std::time::Duration::from_micros(20));
         }
         divan::black_box(li.poll(Nanos::ZERO, &mut out));
     });

@@ -6,7 +6,8 @@ use crate::transport::Transport;
 use std::collections::VecDeque;
 use std::time::{Duration, Instant};
 
-/// Sleeps until `t`: a coarse sleep, then a short spin for the last 150 µs.
+/// Sleeps until `t`: a coarse sleep, then a short spin for the last ~60 µs (the usual timer
+/// slack), so emulated bus timing stays accurate without spinning a core.
 pub fn sleep_until(t: Instant) {
     loop {
         let now = Instant::now();
@@ -14,8 +15,8 @@ pub fn sleep_until(t: Instant) {
             return;
         }
         let left = t - now;
-        if left > Duration::from_micros(300) {
-            std::thread::sleep(left - Duration::from_micros(150));
+        if left > Duration::from_micros(120) {
+            std::thread::sleep(left - Duration::from_micros(60));
         } else {
             std::hint::spin_loop();
         }
