@@ -139,12 +139,19 @@ impl Default for GripperConfig {
 }
 
 /// The physics integration.
+///
+/// Each `advance(dt)` runs `ceil(dt / substep)` equal physics steps; the simulated controller
+/// (reference generator, gravity feed-forward) runs once per step, and rapier splits every step
+/// into `solver_iterations` internal substeps, in which the implicit PD servo, gravity, contacts
+/// and the multibody dynamics are integrated. The default integrates at 2 ms with one solver
+/// pass per step: rapier's internal substeps report joint velocities that disagree with the
+/// integrated motion by a few per cent at speed, so the default keeps them off.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PhysicsConfig {
-    /// Physics substep, s (each `advance(dt)` runs `ceil(dt / substep)` equal substeps).
+    /// Physics step, s.
     pub substep: f64,
-    /// Solver iterations per substep.
+    /// Internal substeps (rapier solver iterations) per physics step.
     pub solver_iterations: usize,
     /// Contact natural frequency, Hz (stiffer contacts keep fingers from sinking into objects).
     pub contact_frequency: f64,
@@ -154,7 +161,7 @@ impl Default for PhysicsConfig {
     fn default() -> Self {
         Self {
             substep: 0.002,
-            solver_iterations: 4,
+            solver_iterations: 1,
             contact_frequency: 200.0,
         }
     }

@@ -199,8 +199,11 @@ impl Servo {
                 next = limits.lower[i];
                 v = 0.0;
             }
+            // Lag is measured against where the arm will be at the end of the step if it moves
+            // with the reference.
             let lag = limits.max_lag[i];
-            self.q_ref[i] = next.clamp(q[i] - lag, q[i] + lag);
+            let ahead = q[i] + v * h;
+            self.q_ref[i] = next.clamp(ahead - lag, ahead + lag);
             self.v_ref[i] = v;
         }
         report
