@@ -2,7 +2,7 @@
 //! `config/qref-xarm7-bimanual.toml`).
 use nalgebra::{Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use unibidex_core::{JointVec, Pose};
-use unibidex_model::{Data, Model, Xarm7Options, fk_and_jacobian};
+use unibidex_model::{Data, Model, Xarm7Options, Xarm7Tip, fk_and_jacobian};
 use unibidex_pipeline::control::{dls, pose_error};
 
 fn rot(z: Vector3<f64>, x: Vector3<f64>) -> UnitQuaternion<f64> {
@@ -38,7 +38,10 @@ fn ik(model: &Model, d: &mut Data<7>, target: &Pose, seed: JointVec) -> Option<(
 }
 
 fn main() {
-    let model = Model::xarm7(&Xarm7Options::default());
+    let model = Model::xarm7(&Xarm7Options {
+        tip: Xarm7Tip::Tcp,
+        gripper_payload: true,
+    });
     let mut d = Data::<7>::new(&model).unwrap();
     let down = rot(-Vector3::z(), Vector3::x());
     let fwd = rot(Vector3::x(), -Vector3::z());
@@ -52,68 +55,68 @@ fn main() {
         [f64; 3],
         UnitQuaternion<f64>,
     )> = vec![
-        ("ready", [0.35, 0.30, 0.25], down, [0.35, -0.30, 0.25], down),
+        ("ready", [0.38, 0.30, 0.20], down, [0.38, -0.30, 0.20], down),
         (
             "reach-into-bag",
-            [0.45, 0.12, 0.08],
+            [0.48, 0.12, 0.08],
             down,
-            [0.45, -0.12, 0.08],
+            [0.48, -0.12, 0.08],
             down,
         ),
         (
             "table-far",
-            [0.62, 0.30, 0.12],
+            [0.62, 0.30, 0.06],
             down,
-            [0.62, -0.30, 0.12],
+            [0.62, -0.30, 0.06],
             down,
         ),
         (
             "shelf-middle",
-            [0.55, 0.25, 0.35],
+            [0.60, 0.25, 0.35],
             fwd,
-            [0.55, -0.25, 0.35],
+            [0.60, -0.25, 0.35],
             fwd,
         ),
         (
             "shelf-top-edge",
-            [0.50, 0.22, 0.62],
+            [0.58, 0.22, 0.60],
             fwd,
-            [0.50, -0.22, 0.62],
+            [0.58, -0.22, 0.60],
             fwd,
         ),
         (
             "handover",
-            [0.42, 0.07, 0.30],
+            [0.45, 0.09, 0.30],
             inward(1.0),
-            [0.42, -0.07, 0.30],
+            [0.45, -0.09, 0.30],
             inward(-1.0),
         ),
         (
             "fold-together",
-            [0.40, 0.09, 0.10],
+            [0.42, 0.09, 0.06],
             down,
-            [0.40, -0.09, 0.10],
+            [0.42, -0.09, 0.06],
             down,
         ),
         (
             "rack-high",
-            [0.45, 0.20, 0.55],
+            [0.50, 0.20, 0.55],
             fwd,
-            [0.45, -0.20, 0.55],
+            [0.50, -0.20, 0.55],
             fwd,
         ),
         (
             "clamp-wrist",
-            [0.52, 0.12, 0.42],
+            [0.55, 0.12, 0.42],
             fwd_rolled,
-            [0.52, -0.12, 0.42],
+            [0.55, -0.12, 0.42],
             fwd_rolled,
         ),
         (
             "wide-low",
-            [0.30, 0.52, 0.20],
+            [0.32, 0.52, 0.15],
             down,
-            [0.30, -0.52, 0.20],
+            [0.32, -0.52, 0.15],
             down,
         ),
     ];

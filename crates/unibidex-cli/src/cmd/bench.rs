@@ -1,6 +1,6 @@
 //! `unibidex bench`: the full bimanual control step per controller, median and p99.
 
-use super::common::{FileConfig, build_pipeline, follower_model, scripted_operator};
+use super::common::{FileConfig, build_pipeline, scripted_operator};
 use clap::Args;
 use std::path::PathBuf;
 use unibidex_core::Modality;
@@ -39,7 +39,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             Modality::Vr
         };
         let op = scripted_operator(&cfg, modality, 1, 1)?;
-        let cell = KinematicCell::new(follower_model(), cfg.home())?;
+        let cell = KinematicCell::new(cfg.follower_model(), cfg.home())?;
         let ticks = record_ticks(
             build_pipeline(&cfg, kind, modality)?,
             Box::new(op),
@@ -61,7 +61,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     }
     // The joint-matching term costs a second factorisation: time unibidex on leader input too.
     let op = scripted_operator(&cfg, Modality::Lf, 1, 1)?;
-    let cell = KinematicCell::new(follower_model(), cfg.home())?;
+    let cell = KinematicCell::new(cfg.follower_model(), cfg.home())?;
     let ticks = record_ticks(
         build_pipeline(&cfg, ControllerKind::Unibidex, Modality::Lf)?,
         Box::new(op),

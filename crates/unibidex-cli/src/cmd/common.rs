@@ -5,7 +5,7 @@ use serde::Deserialize;
 use std::path::{Path, PathBuf};
 use unibidex_core::{Bimanual, JointVec, Modality, Nanos};
 use unibidex_hal::InputDevice;
-use unibidex_model::{Model, Xarm7Options};
+use unibidex_model::{Model, Xarm7Options, Xarm7Tip};
 use unibidex_pipeline::{CellGeometry, ControllerKind, Pipeline, PipelineConfig, QRefSet};
 use unibidex_runtime::scripted::{ScriptedConfig, ScriptedOperator};
 
@@ -47,6 +47,8 @@ pub struct FileConfig {
     pub qref: Option<PathBuf>,
     /// The scripted operator.
     pub scripted: ScriptedSettings,
+    /// The followers carry the xArm Gripper: control its TCP and model its mass.
+    pub gripper: bool,
     /// Leader-arm calibration file (default: `~/.config/unibidex/leader_calibration.toml`).
     pub leader_calibration: Option<PathBuf>,
     /// Leader arms engage only within this joint distance of the followers, rad.
@@ -58,8 +60,18 @@ impl Default for FileConfig {
         Self {
             pipeline: PipelineConfig::default(),
             cell: CellGeometry::default(),
-            sim: unibidex_sim::SimConfig::default(),
+            sim: unibidex_sim::SimConfig {
+                // Start in the first Q_ref pair ("ready": grippers pointing down, 0.2 m above
+                // the table).
+                home: {
+                    let q = QRefSet::default_xarm7();
+                    let (l, r) = q.pair(0);
+                    Bimanual::new((*l).into(), (*r).into())
+                },
+                ..unibidex_sim::SimConfig::default()
+            },
             vr: unibidex_webxr::VrConfig::default(),
+            gripper: true,
             qref: None,
             scripted: ScriptedSettings::default(),
             leader_calibration: None,
@@ -116,9 +128,19 @@ impl FileConfig {
     }
 }
 
-/// The follower model.
-pub fn follower_model() -> Model {
-    Model::xarm7(&Xarm7Options::default())
+impl FileConfig {
+    /// The follower model: the xArm-7, with the gripper's TCP as the tool and its mass as a payload
+    /// when the gripper is mounted (the default), else the flange.
+    pub fn follower_model(&self) -> Model {
+        Model::xarm7(&Xarm7Options {
+            tip: if self.gripper {
+                Xarm7Tip::Tcp
+            } else {
+                Xarm7Tip::Flange
+            },
+            gripper_payload: self.gripper,
+        })
+    }
 }
 
 /// Builds the pipeline.
@@ -131,7 +153,7 @@ pub fn build_pipeline(
     p.controller = controller;
     Ok(Pipeline::new(
         &p,
-        follower_model(),
+        cfg.follower_model(),
         cfg.qref_set()?,
         &cfg.cell,
         modality,
@@ -204,7 +226,7 @@ pub fn scripted_operator(
     };
     Ok(ScriptedOperator::new(
         sc,
-        follower_model(),
+        cfg.follower_model(),
         &named,
         cfg.home(),
     )?)

@@ -92,10 +92,7 @@ pub fn build_follower(
             unibidex_sim::SimCell::new(cfg.sim_config(seed))
                 .context("building the simulated cell")?,
         ),
-        FollowerKind::Kinematic => Box::new(KinematicCell::new(
-            super::common::follower_model(),
-            cfg.home(),
-        )?),
+        FollowerKind::Kinematic => Box::new(KinematicCell::new(cfg.follower_model(), cfg.home())?),
     })
 }
 
