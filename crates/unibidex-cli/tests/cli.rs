@@ -257,3 +257,30 @@ fn teleop_drives_two_emulated_xarms_over_tcp_end_to_end() {
     assert_eq!(v["watchdog_trips"].as_u64(), Some(0), "{v}");
     assert!(v["ticks"].as_u64().unwrap() >= 990, "{v}");
 }
+
+#[test]
+fn the_example_config_parses_and_typos_are_refused() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/sim.toml");
+    let v = json_out(&[
+        "sim",
+        "--json",
+        "--duration",
+        "1",
+        "--follower",
+        "kinematic",
+        "--config",
+        root.to_str().unwrap(),
+    ]);
+    assert_eq!(v["ticks"].as_u64(), Some(250));
+    let dir = std::env::temp_dir().join(format!("unibidex-cfg-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let bad = dir.join("bad.toml");
+    std::fs::write(&bad, "[pipeline.control]\nkpp = 3.0\n").unwrap();
+    let out = bin()
+        .args(["sim", "--duration", "1", "--config", bad.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("kpp"));
+    std::fs::remove_dir_all(&dir).ok();
+}
