@@ -36,24 +36,24 @@ fn save_episode(bencher: Bencher, seconds: u64) {
         .bench_local_refs(|(_dir, w)| w.save_episode("bench", &frames).unwrap());
 }
 
-/// Saving into a data file that already holds 10 five-minute episodes (the file is rewritten).
+/// The worst case of the default data-file cap (16 MiB of columns): a 5 min episode saved into
+/// a data file that already holds 40 episodes of 15 s (≈ 10 MiB), so the whole file (≈ 15 MiB)
+/// is rewritten.
 #[divan::bench(sample_count = 5)]
-fn save_5min_episode_into_a_full_data_file(bencher: Bencher) {
-    let frames = episode(300);
+fn save_5min_episode_into_a_nearly_full_data_file(bencher: Bencher) {
+    let long = episode(300);
+    let short = episode(15);
     bencher
         .with_inputs(|| {
             let dir = tempfile::tempdir().unwrap();
-            let opts = DatasetOptions {
-                max_data_file_bytes: usize::MAX,
-                ..DatasetOptions::default()
-            };
-            let mut w = DatasetWriter::open(dir.path().join("ds"), opts).unwrap();
-            for _ in 0..10 {
-                w.save_episode("bench", &frames).unwrap();
+            let mut w =
+                DatasetWriter::open(dir.path().join("ds"), DatasetOptions::default()).unwrap();
+            for _ in 0..40 {
+                w.save_episode("bench", &short).unwrap();
             }
             (dir, w)
         })
-        .bench_local_refs(|(_dir, w)| w.save_episode("bench", &frames).unwrap());
+        .bench_local_refs(|(_dir, w)| w.save_episode("bench", &long).unwrap());
 }
 
 /// Resampling and buffering 5 min of records (done as they arrive, on the writer thread).

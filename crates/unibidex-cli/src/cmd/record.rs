@@ -42,6 +42,9 @@ pub struct ReplayArgs {
     /// Frames per second of the recorded dataset.
     #[arg(long, default_value_t = 30)]
     pub fps: u32,
+    /// Replay in real time (the recorded pace) instead of as fast as possible.
+    #[arg(long)]
+    pub realtime: bool,
     /// Print the summary as one JSON object.
     #[arg(long)]
     pub json: bool,
@@ -154,9 +157,9 @@ pub fn run_replay(args: ReplayArgs) -> anyhow::Result<()> {
         observers.push(o);
     }
     let bar = progress_bar(None);
-    let (summary, _report) = session.run(
+    let (summary, report) = session.run(
         SessionOptions {
-            realtime: false,
+            realtime: args.realtime,
             duration_s: None,
         },
         &mut observers,
@@ -171,6 +174,9 @@ pub fn run_replay(args: ReplayArgs) -> anyhow::Result<()> {
     };
     if args.json {
         let mut v = serde_json::to_value(&summary)?;
+        if let (Some(o), true) = (v.as_object_mut(), args.realtime) {
+            o.insert("loop".into(), serde_json::to_value(report)?);
+        }
         if let (Some(o), Some(st)) = (v.as_object_mut(), &rec_status) {
             o.insert(
                 "recording".into(),
@@ -181,6 +187,14 @@ pub fn run_replay(args: ReplayArgs) -> anyhow::Result<()> {
         println!("{}", serde_json::to_string(&v)?);
     } else {
         print_summary(&summary);
+        if args.realtime {
+            println!(
+                "tick lateness          p50 {:.1} µs, p99 {:.1} µs ({} overruns)",
+                report.tick_lateness_ns.p50 / 1e3,
+                report.tick_lateness_ns.p99 / 1e3,
+                report.overruns
+            );
+        }
         if let Some(st) = rec_status {
             println!(
                 "recorded               {} episodes, {} frames ({} records dropped)",
