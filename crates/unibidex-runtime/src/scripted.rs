@@ -294,6 +294,20 @@ impl ScriptedOperator {
         Some((i, self.motions[i % self.motions.len()].name))
     }
 
+    /// Every motion played: `(start s, end s, name)`, in order.
+    pub fn schedule(&self) -> Vec<(f64, f64, &'static str)> {
+        (0..self.starts.len())
+            .map(|i| {
+                let end = self.starts.get(i + 1).copied().unwrap_or(self.total);
+                (
+                    self.starts[i],
+                    end,
+                    self.motions[i % self.motions.len()].name,
+                )
+            })
+            .collect()
+    }
+
     /// Number of motions played (episodes, when recording).
     pub fn motion_count(&self) -> usize {
         self.starts.len()

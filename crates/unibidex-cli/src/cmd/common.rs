@@ -244,6 +244,9 @@ pub struct OpenInput {
     pub duration_s: Option<f64>,
     /// Whether the device needs wall-clock time.
     pub live: bool,
+    /// For a scripted operator: its motions as `(start s, end s, name)` (one episode each when
+    /// recording).
+    pub schedule: Vec<(f64, f64, &'static str)>,
 }
 
 /// Opens the named input for a modality (scripted input uses `modality`; others decide it).
@@ -257,12 +260,14 @@ pub fn open_input(
         InputSpec::Scripted => {
             let op = scripted_operator(cfg, modality, seed, 1)?;
             let d = op.duration();
+            let schedule = op.schedule();
             Ok(OpenInput {
                 device: Box::new(op),
                 haptics: Box::new(unibidex_hal::NoHaptics),
                 keep: vec![],
                 duration_s: Some(d),
                 live: false,
+                schedule,
             })
         }
         InputSpec::Replay(path) => {
@@ -284,6 +289,7 @@ pub fn open_input(
                 keep: vec![],
                 duration_s: Some(d + 0.5),
                 live: false,
+                schedule: vec![],
             })
         }
         InputSpec::Vr => {
@@ -294,6 +300,7 @@ pub fn open_input(
                 keep: vec![Box::new(server)],
                 duration_s: None,
                 live: true,
+                schedule: vec![],
             })
         }
         InputSpec::Leader(spec) => {
@@ -324,6 +331,7 @@ pub fn open_input(
                 keep: vec![],
                 duration_s: None,
                 live: true,
+                schedule: vec![],
             })
         }
     }
@@ -408,5 +416,64 @@ impl InputDevice for GatedLeader {
             self.last_report = now;
         }
         p
+    }
+}
+
+/// Hands every cycle to a recorder and drives its episodes: one episode per scripted motion, or
+/// start/stop/discard from the device's buttons.
+pub struct RecordObserver {
+    sink: unibidex_record::RecorderSink,
+    schedule: Vec<(f64, f64, unibidex_record::TaskId)>,
+    current: Option<usize>,
+    buttons: unibidex_record::episode::ButtonControl,
+}
+
+impl RecordObserver {
+    /// An observer feeding `recorder`; `schedule` (possibly empty) gives scripted episodes and
+    /// `task` the task of button-started ones.
+    pub fn new(
+        recorder: &unibidex_record::Recorder,
+        schedule: &[(f64, f64, &'static str)],
+        task: &str,
+    ) -> Self {
+        Self {
+            sink: recorder.sink(),
+            schedule: schedule
+                .iter()
+                .map(|(a, b, n)| (*a, *b, recorder.intern_task(n)))
+                .collect(),
+            current: None,
+            buttons: unibidex_record::episode::ButtonControl::new(recorder.intern_task(task)),
+        }
+    }
+}
+
+impl unibidex_runtime::CycleObserver for RecordObserver {
+    fn on_cycle(&mut self, rec: &unibidex_core::CycleRecord) {
+        use unibidex_record::{CycleSink, EpisodeCmd};
+        if !self.schedule.is_empty() {
+            let t = rec.stamp.as_secs_f64();
+            let idx = self.schedule.iter().position(|(a, b, _)| t >= *a && t < *b);
+            if idx != self.current {
+                match idx {
+                    Some(i) => self.sink.episode(EpisodeCmd::Start(self.schedule[i].2)),
+                    None => self.sink.episode(EpisodeCmd::Stop),
+                }
+                self.current = idx;
+            }
+        } else if rec.input_fresh
+            && let Some(cmd) = self.buttons.on_buttons(&rec.sample.buttons)
+        {
+            self.sink.episode(cmd);
+        }
+        self.sink.push(rec);
+    }
+
+    fn finish(&mut self) -> Result<(), unibidex_runtime::RuntimeError> {
+        use unibidex_record::{CycleSink, EpisodeCmd};
+        if self.current.is_some() || self.buttons.recording() {
+            self.sink.episode(EpisodeCmd::Stop);
+        }
+        Ok(())
     }
 }

@@ -63,6 +63,13 @@ pub struct SimArgs {
     /// The follower to drive.
     #[arg(long, value_enum, default_value = "sim")]
     pub follower: FollowerKind,
+    /// Record a LeRobot v3 dataset and an MCAP raw log into this directory (scripted input: one
+    /// episode per motion; other inputs: episodes from the device's record/discard buttons).
+    #[arg(long)]
+    pub record: Option<PathBuf>,
+    /// Task string of episodes started from the device's buttons.
+    #[arg(long, default_value = "bimanual teleoperation")]
+    pub task: String,
 }
 
 /// Parses a controller name.
@@ -125,9 +132,22 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
         ),
         None => None,
     };
+    let recorder = match &args.record {
+        Some(dir) => Some(
+            unibidex_record::Recorder::start(unibidex_record::RecorderConfig::new(dir))
+                .with_context(|| format!("opening the dataset {}", dir.display()))?,
+        ),
+        None => None,
+    };
+    let mut record_obs = recorder
+        .as_ref()
+        .map(|r| super::common::RecordObserver::new(r, &input.schedule, &args.task));
     let mut observers: Vec<&mut dyn CycleObserver> = vec![];
     if let Some(t) = trace.as_mut() {
         observers.push(t);
+    }
+    if let Some(r) = record_obs.as_mut() {
+        observers.push(r);
     }
     let bar = progress_bar(duration);
     let (summary, report) = session.run(
@@ -140,6 +160,20 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
     )?;
     bar.finish_and_clear();
     drop(input.keep);
+    drop(record_obs);
+    if let Some(r) = recorder {
+        let st = r.finish().context("finishing the recording")?;
+        eprintln!(
+            "recorded {} episodes ({} frames) · {} records dropped · longest save {:.1} ms",
+            st.episodes_saved,
+            st.frames_saved,
+            st.dropped,
+            st.max_save.as_secs_f64() * 1e3
+        );
+        if let Some(e) = st.error {
+            anyhow::bail!("recording stopped: {e}");
+        }
+    }
     if args.json {
         let mut v = serde_json::to_value(&summary)?;
         if realtime && let Some(o) = v.as_object_mut() {
