@@ -88,3 +88,37 @@ fn se3_log_exp(bencher: Bencher) {
         se3::exp(&se3::log(black_box(&poses[i])))
     });
 }
+
+/// Seven `sin_cos` calls, the trigonometric floor of a 7-joint FK.
+#[divan::bench]
+fn seven_sin_cos(bencher: Bencher) {
+    let qs = configs();
+    let mut i = 0usize;
+    bencher.bench_local(|| {
+        i = (i + 1) & 255;
+        let q = black_box(&qs[i]);
+        let mut acc = 0.0;
+        for k in 0..7 {
+            let (s, c) = (0.5 * q[k]).sin_cos();
+            acc += s * c;
+        }
+        acc
+    });
+}
+
+/// The same seven angles through the crate's own `trig::sin_cos`.
+#[divan::bench]
+fn seven_fast_sin_cos(bencher: Bencher) {
+    let qs = configs();
+    let mut i = 0usize;
+    bencher.bench_local(|| {
+        i = (i + 1) & 255;
+        let q = black_box(&qs[i]);
+        let mut acc = 0.0;
+        for k in 0..7 {
+            let (s, c) = unibidex_model::trig::sin_cos(0.5 * q[k]);
+            acc += s * c;
+        }
+        acc
+    });
+}

@@ -19,7 +19,7 @@ pub(crate) fn joint_pass<const N: usize>(model: &Model, data: &mut Data<N>, q: &
         if j.prismatic {
             pos += axis * q[i];
         } else {
-            let (s, c) = (0.5 * q[i]).sin_cos();
+            let (s, c) = crate::trig::sin_cos(0.5 * q[i]);
             let a = j.axis * s;
             rot *= UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(c, a.x, a.y, a.z));
         }

@@ -25,6 +25,7 @@ mod inertia;
 mod kinematics;
 mod model;
 pub mod se3;
+pub mod trig;
 mod urdf;
 mod xarm7;
 

@@ -1,0 +1,54 @@
+//! The control-path algorithms allocate nothing: a counting global allocator checks it.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use nalgebra::SVector;
+use unibidex_model::{
+    Data, Model, Xarm7Options, Xarm7Tip, fk_and_jacobian, forward_kinematics, gravity_torque,
+    mass_matrix, se3,
+};
+
+struct Counting;
+
+static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+#[test]
+fn algorithms_do_not_allocate() {
+    let model = Model::xarm7(&Xarm7Options {
+        tip: Xarm7Tip::Tcp,
+        gripper_payload: true,
+    });
+    let mut data = Data::<7>::new(&model).unwrap();
+    let mut q = SVector::<f64, 7>::from([0.1, -0.5, 0.3, 1.2, -0.7, 0.4, 2.0]);
+    let before = ALLOCATIONS.load(Ordering::SeqCst);
+    let mut acc = 0.0;
+    for k in 0..1000 {
+        q[k % 7] += 0.01;
+        forward_kinematics(&model, &mut data, &q);
+        fk_and_jacobian(&model, &mut data, &q);
+        acc += gravity_torque(&model, &mut data, &q)[1];
+        acc += mass_matrix(&model, &mut data, &q)[(0, 0)];
+        acc += se3::log(&se3::exp(&se3::log(&data.tip)))[0];
+    }
+    let after = ALLOCATIONS.load(Ordering::SeqCst);
+    assert!(acc.is_finite());
+    assert_eq!(after - before, 0, "allocations on the control path");
+}
