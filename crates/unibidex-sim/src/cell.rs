@@ -36,6 +36,9 @@ pub struct ContactReport {
     pub inter_arm_pairs: u32,
     /// Object held by each gripper: touched by both of its fingers.
     pub held: Bimanual<Option<ObjectHandle>>,
+    /// Touching collider pairs between each arm's links or gripper body (not its fingers) and
+    /// the table or an object: bumping into the environment.
+    pub environment_pairs: Bimanual<u32>,
 }
 
 /// Counters since the cell was built (or [`SimCell::reset_counters`]).
@@ -74,7 +77,6 @@ pub struct SimCell {
     time: f64,
     contacts: ContactReport,
     counters: SimCounters,
-    finger_touch: [[u8; 2]; 2],
 }
 
 fn check_config(cfg: &SimConfig) -> Result<(), SimError> {
@@ -231,7 +233,6 @@ impl SimCell {
             time: 0.0,
             contacts: ContactReport::default(),
             counters: SimCounters::default(),
-            finger_touch: [[0; 2]; 2],
         })
     }
 
@@ -605,9 +606,9 @@ impl SimCell {
     /// Scans the contact graph: inter-arm touches and what each gripper holds.
     fn scan_contacts(&mut self) {
         let mut inter = 0u32;
+        let mut env = [0u32; 2];
         let mut held: Bimanual<Option<ObjectHandle>> = Bimanual::default();
         // Objects touched by finger 0 / finger 1 of each arm (first one found).
-        self.finger_touch = [[0; 2]; 2];
         let mut touch: [[Option<u32>; 2]; 2] = [[None; 2]; 2];
         let mut both: [Option<u32>; 2] = [None; 2];
         for pair in self.world.narrow_phase.contact_pairs() {
@@ -624,9 +625,17 @@ impl SimCell {
             else {
                 continue;
             };
-            if t1.is_arm() && t2.is_arm() && t1.arm != t2.arm {
-                inter += 1;
+            if t1.is_arm() && t2.is_arm() {
+                if t1.arm != t2.arm {
+                    inter += 1;
+                }
                 continue;
+            }
+            for (a, b) in [(t1, t2), (t2, t1)] {
+                if a.kind == TagKind::ArmLink && matches!(b.kind, TagKind::Object | TagKind::Table)
+                {
+                    env[a.arm as usize & 1] += 1;
+                }
             }
             let (finger, obj) = match (t1.kind, t2.kind) {
                 (TagKind::Finger, TagKind::Object) => (t1, t2),
@@ -634,7 +643,6 @@ impl SimCell {
                 _ => continue,
             };
             let (ai, fi) = (finger.arm as usize & 1, finger.index as usize & 1);
-            self.finger_touch[ai][fi] = self.finger_touch[ai][fi].saturating_add(1);
             if both[ai].is_none() {
                 if touch[ai][1 - fi] == Some(obj.index) {
                     both[ai] = Some(obj.index);
@@ -650,6 +658,7 @@ impl SimCell {
         self.contacts = ContactReport {
             inter_arm_pairs: inter,
             held,
+            environment_pairs: Bimanual::new(env[0], env[1]),
         };
         if inter > 0 {
             self.counters.inter_arm_contact_ticks += 1;
@@ -735,9 +744,19 @@ impl BimanualFollower for SimCell {
         self.scan_contacts();
     }
 
+    /// Both arms decelerate (at the acceleration limit) and hold.
     fn hold(&mut self) {
         for arm in Arm::BOTH {
             self.arms[arm].servo.hold();
+        }
+    }
+
+    /// Both arms stop where they are, without a braking ramp.
+    fn estop(&mut self) {
+        for arm in Arm::BOTH {
+            let a = &mut self.arms[arm];
+            let q = a.q;
+            a.servo.stop_at(&q);
         }
     }
 }

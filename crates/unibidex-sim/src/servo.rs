@@ -100,6 +100,15 @@ impl Servo {
         true
     }
 
+    /// Emergency stop: the reference jumps to the measured position `q` with zero velocity (no
+    /// braking ramp).
+    pub fn stop_at(&mut self, q: &JointVec) {
+        self.hold();
+        self.q_ref = *q;
+        self.v_ref = JointVec::zeros();
+        self.last_target_valid = false;
+    }
+
     /// Stops: hold the current reference.
     pub fn hold(&mut self) {
         self.mode = CommandMode::Hold;
