@@ -543,6 +543,11 @@ impl BusEmulator {
     ) {
         // One packet from ID 0xFE: 55 [ERR ID DATA CRC]×n; each CRC is the running CRC of the
         // packet so far, the last one is the packet CRC. Every listed servo must answer.
+        let l = len as usize;
+        let total = packet::fast_sync_reply_len(ids.len(), l);
+        if ids.is_empty() || total > packet::MAX_PACKET_LEN {
+            return;
+        }
         let mut idx = Vec::with_capacity(ids.len());
         for &sid in ids {
             match self.answering(sid, &faults.silent) {
@@ -550,8 +555,6 @@ impl BusEmulator {
                 None => return,
             }
         }
-        let l = len as usize;
-        let total = packet::fast_sync_reply_len(ids.len(), l);
         let mut bytes = Vec::with_capacity(total);
         bytes.extend_from_slice(&packet::HEADER);
         bytes.push(BROADCAST_ID);

@@ -90,6 +90,7 @@ impl PtyPort {
     pub fn serve(mut self, mut bus: BusEmulator, stop: Arc<AtomicBool>) -> Result<(), DxlError> {
         let mut buf = [0u8; 4096];
         let mut replies: Vec<Reply> = Vec::with_capacity(16);
+        let mut out: Vec<u8> = Vec::with_capacity(4096);
         let fd = self.master.as_raw_fd();
         while !stop.load(Ordering::Relaxed) {
             let mut fds = [PollFd::new(fd, PollFlags::POLLIN)];
@@ -120,14 +121,18 @@ impl PtyPort {
             }
             replies.clear();
             bus.feed(&buf[..n], &mut replies);
-            for r in replies.drain(..) {
-                sleep_until(received + r.at);
-                self.master
-                    .write_all(&r.bytes)
-                    .map_err(|source| DxlError::Io {
-                        port: self.path.clone(),
-                        source,
-                    })?;
+            // Write the replies as one burst when the last one is on the wire (a USB adapter
+            // delivers in bursts too); the host's transaction ends at the same time.
+            if let Some(last) = replies.last() {
+                sleep_until(received + last.at);
+                out.clear();
+                for r in replies.drain(..) {
+                    out.extend_from_slice(&r.bytes);
+                }
+                self.master.write_all(&out).map_err(|source| DxlError::Io {
+                    port: self.path.clone(),
+                    source,
+                })?;
             }
         }
         Ok(())

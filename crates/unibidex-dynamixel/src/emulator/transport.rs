@@ -106,8 +106,17 @@ impl Transport for EmulatedTransport {
                 }
                 return Ok(n);
             }
-            match self.pending.front() {
-                Some((t, _)) if *t <= deadline => sleep_until(*t),
+            // Replies of one instruction arrive as a burst; like a USB adapter flushing its
+            // buffer, deliver the burst when its last byte is on the wire (the transaction ends
+            // at the same time, and the thread sleeps instead of spinning per reply).
+            let burst_end = self
+                .pending
+                .iter()
+                .map(|(t, _)| *t)
+                .take_while(|t| *t <= deadline)
+                .last();
+            match burst_end {
+                Some(t) => sleep_until(t),
                 _ => {
                     if self.realtime {
                         sleep_until(deadline);
