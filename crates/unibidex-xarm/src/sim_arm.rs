@@ -106,6 +106,9 @@ pub struct SimArmConfig {
     pub damping: [f64; 7],
     /// Joint angles at power-on, rad.
     pub initial_q: [f64; 7],
+    /// An xArm Gripper is mounted on the tool RS485 bus. Without one, tool-bus requests time
+    /// out on the controller and raise error 19 (end-effector communication).
+    pub gripper: bool,
 }
 
 impl Default for SimArmConfig {
@@ -119,6 +122,7 @@ impl Default for SimArmConfig {
             max_acc: [20.0; 7],
             damping: [10.0, 10.0, 5.0, 5.0, 5.0, 2.0, 2.0],
             initial_q: [0.0, -0.5, 0.0, 0.7, 0.0, 1.2, 0.0],
+            gripper: true,
         }
     }
 }
@@ -492,6 +496,18 @@ impl SimArm {
     /// `clean_warn()`.
     pub fn clean_warn(&mut self) {
         self.warn_code = 0;
+    }
+
+    /// Relays a Modbus-RTU request to the tool RS485 bus; writes the relayed reply into `out`
+    /// and returns its length.
+    pub fn tool_rtu(&mut self, req: &RtuFrame, out: &mut [u8; 80]) -> usize {
+        if self.cfg.gripper {
+            self.gripper.handle_rtu(req, out)
+        } else {
+            self.raise_error(19);
+            out[0] = req.host_id;
+            1
+        }
     }
 
     /// `set_report_tau_or_i(v)`.

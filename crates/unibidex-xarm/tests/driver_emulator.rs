@@ -309,3 +309,52 @@ fn report_streams_run_at_their_real_rates_and_sizes() {
         );
     }
 }
+
+#[test]
+fn arm_without_gripper_connects_and_moves() {
+    let mut cfg = EmulatorConfig::ephemeral(IpAddr::V4(Ipv4Addr::LOCALHOST));
+    cfg.arm.gripper = false;
+    let e = emulator::start(cfg).expect("emulator");
+    let arm = XarmArm::connect("t", endpoint(&e, ReportKind::Real), &XarmOptions::default())
+        .expect("connects without a gripper");
+    assert!(!arm.has_gripper());
+    assert!(
+        !arm.faulted(),
+        "the probe's error 19 was cleared: {:?}",
+        arm.codes()
+    );
+    assert_eq!(e.snapshot().error_code, 0);
+    let q0 = e.snapshot().q[0];
+    for _ in 0..100 {
+        let mut c = velocity(0.3);
+        c.gripper = 1.0;
+        arm.command(&c);
+        std::thread::sleep(Duration::from_millis(4));
+    }
+    assert!(e.snapshot().q[0] - q0 > 0.05);
+    assert!(!arm.faulted());
+}
+
+#[test]
+fn unsafe_options_are_rejected() {
+    let e = emu(1);
+    for opts in [
+        XarmOptions {
+            velocity_duration_s: 0.0,
+            ..XarmOptions::default()
+        },
+        XarmOptions {
+            velocity_duration_s: f32::NAN,
+            ..XarmOptions::default()
+        },
+        XarmOptions {
+            mode: CommandMode::Hold,
+            ..XarmOptions::default()
+        },
+    ] {
+        assert!(matches!(
+            XarmArm::connect("t", endpoint(&e, ReportKind::Real), &opts),
+            Err(unibidex_xarm::XarmError::BadOption(_))
+        ));
+    }
+}

@@ -54,6 +54,8 @@ pub(crate) struct ArmShared {
     pub command: SeqSlot<CMD_WORDS>,
     pub state: SeqSlot<STATE_WORDS>,
     pub gripper_closure: AtomicU64,
+    /// The gripper answered its set-up and its reads.
+    pub gripper_ok: AtomicBool,
     pub error_code: AtomicU8,
     pub warn_code: AtomicU8,
     pub controller_state: AtomicU8,
@@ -83,6 +85,7 @@ impl ArmShared {
             command: SeqSlot::default(),
             state: SeqSlot::default(),
             gripper_closure: AtomicU64::new(0f64.to_bits()),
+            gripper_ok: AtomicBool::new(false),
             error_code: AtomicU8::new(0),
             warn_code: AtomicU8::new(0),
             controller_state: AtomicU8::new(0),
@@ -195,6 +198,7 @@ impl XarmArm {
         endpoint: XarmEndpoint,
         opts: &XarmOptions,
     ) -> Result<XarmArm, XarmError> {
+        opts.validate()?;
         let mut client = XarmClient::connect(endpoint.command_addr(), opts.connect_timeout)?;
         client.set_timeout(opts.reply_timeout);
         let shared = Arc::new(ArmShared::new(name, opts.clone()));
@@ -242,6 +246,11 @@ impl XarmArm {
             }
             std::thread::sleep(Duration::from_millis(5));
         }
+    }
+
+    /// `true` when the xArm Gripper answered and is being driven.
+    pub fn has_gripper(&self) -> bool {
+        self.shared.gripper_ok.load(Ordering::Relaxed)
     }
 
     /// The controller's version string.

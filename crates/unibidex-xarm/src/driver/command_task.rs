@@ -107,11 +107,27 @@ pub(crate) fn startup(
         return Err(XarmError::NotReady("state stayed 4/5 after set_state(0)"));
     }
     sh.controller_mode.store(mode, Ordering::Relaxed);
-    if sh.opts.gripper
-        && let Err(e) = gripper_init(c, sh.opts.gripper_speed)
-    {
-        tracing::warn!(arm = sh.name, error = %e, "gripper did not answer; continuing without it");
+    let mut gripper_ok = false;
+    if sh.opts.gripper {
+        match gripper_init(c, sh.opts.gripper_speed) {
+            Ok(()) => gripper_ok = true,
+            Err(e) => {
+                tracing::warn!(arm = sh.name, error = %e, "gripper did not answer; continuing without it");
+                // A missing gripper can leave an end-effector communication error (19, 28):
+                // clear it and restart, since it was caused by this probe.
+                let (e, _) = c.err_warn()?;
+                if e == 19 || e == 28 {
+                    c.send(&Command::CleanError)?;
+                    c.send(&Command::MotionEnable {
+                        servo_id: 8,
+                        enable: true,
+                    })?;
+                    set_mode(sh, c, &mut link, mode)?;
+                }
+            }
+        }
     }
+    sh.gripper_ok.store(gripper_ok, Ordering::Relaxed);
     sh.fault.store(false, Ordering::SeqCst);
     sh.error_code.store(0, Ordering::Relaxed);
     sh.warn_code.store(0, Ordering::Relaxed);
@@ -139,7 +155,6 @@ struct Loop {
     last_gripper_cmd: Instant,
     last_gripper_read: Instant,
     gripper_sent: f64,
-    gripper_ok: bool,
 }
 
 /// Times one request and records stalls.
@@ -225,7 +240,7 @@ fn gripper_step(
     lp: &mut Loop,
     closure: f64,
 ) -> Result<(), XarmError> {
-    if !sh.opts.gripper || !lp.gripper_ok {
+    if !sh.gripper_ok.load(Ordering::Relaxed) {
         return Ok(());
     }
     let min_dt = Duration::from_secs_f64(1.0 / sh.opts.gripper_rate_hz.clamp(0.1, 100.0));
@@ -254,7 +269,7 @@ fn gripper_step(
                 .store(gripper::closure_from_pulses(p).to_bits(), Ordering::Relaxed),
             Err(e) => {
                 tracing::warn!(arm = sh.name, error = %e, "gripper read failed; gripper disabled");
-                lp.gripper_ok = false;
+                sh.gripper_ok.store(false, Ordering::Relaxed);
             }
         }
     }
@@ -334,7 +349,6 @@ pub(crate) fn run(sh: &ArmShared, endpoint: XarmEndpoint, client: XarmClient) {
         last_gripper_cmd: now,
         last_gripper_read: now,
         gripper_sent: f64::NAN,
-        gripper_ok: sh.opts.gripper,
     };
     if let Some(c) = &client {
         lp.link.mode_detection = c.protocol() == PROT_PRIVATE_V3;

@@ -58,6 +58,9 @@ pub enum XarmError {
     /// The address could not be parsed or resolved.
     #[error("bad address {0:?}")]
     BadAddress(String),
+    /// An option is out of range.
+    #[error("bad option: {0}")]
+    BadOption(&'static str),
     /// A driver thread could not be started.
     #[error("cannot start driver thread: {0}")]
     Spawn(std::io::Error),

@@ -60,6 +60,31 @@ impl Default for XarmOptions {
     }
 }
 
+impl XarmOptions {
+    /// Checks the options: a finite, positive velocity deadman (0 would let the arm run on
+    /// forever when the host dies), a start-up mode of 1 or 4, non-zero timeouts.
+    pub fn validate(&self) -> Result<(), XarmError> {
+        let d = self.velocity_duration_s;
+        if !(d.is_finite() && d > 0.0 && d <= 5.0) {
+            return Err(XarmError::BadOption(
+                "velocity_duration_s must be in (0, 5] s (the deadman)",
+            ));
+        }
+        if self.mode == CommandMode::Hold {
+            return Err(XarmError::BadOption(
+                "mode must be JointVelocity (4) or ServoJoint (1)",
+            ));
+        }
+        if self.reply_timeout.is_zero() || self.connect_timeout.is_zero() {
+            return Err(XarmError::BadOption("timeouts must be non-zero"));
+        }
+        if !(self.gripper_rate_hz.is_finite() && self.gripper_rate_hz > 0.0) {
+            return Err(XarmError::BadOption("gripper_rate_hz must be positive"));
+        }
+        Ok(())
+    }
+}
+
 /// Where one controller listens: its IP and the command and report ports.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct XarmEndpoint {

@@ -169,7 +169,7 @@ fn apply(arm: &mut SimArm, id: &Identity, cmd: &Command, w: &mut ParamWriter<'_>
         }
         Command::Rs485(frame) => {
             let mut reply = [0u8; 80];
-            let n = arm.gripper.handle_rtu(&frame, &mut reply);
+            let n = arm.tool_rtu(&frame, &mut reply);
             w.bytes(&reply[..n]);
         }
     }
