@@ -284,3 +284,35 @@ fn the_example_config_parses_and_typos_are_refused() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("kpp"));
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn calibrate_records_a_qref_file_that_sim_then_uses() {
+    let dir = std::env::temp_dir().join(format!("unibidex-cal-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let q = dir.join("qref.toml");
+    let out = bin()
+        .args(["calibrate", "-o", q.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(&q).unwrap();
+    assert_eq!(text.matches("[[pair]]").count(), 10, "{text}");
+    let cfg = dir.join("cfg.toml");
+    std::fs::write(&cfg, "qref = \"qref.toml\"\n").unwrap();
+    let v = json_out(&[
+        "sim",
+        "--json",
+        "--duration",
+        "2",
+        "--follower",
+        "kinematic",
+        "--config",
+        cfg.to_str().unwrap(),
+    ]);
+    assert_eq!(v["ticks"].as_u64(), Some(500));
+    std::fs::remove_dir_all(&dir).ok();
+}
