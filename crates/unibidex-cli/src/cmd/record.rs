@@ -77,16 +77,31 @@ pub enum DatasetCmd {
     },
 }
 
-/// Hands the replayed cycles to a recorder, starting and stopping episodes at the ticks the
-/// recorded session did.
-struct ReplayRecorder {
+/// A [`CycleObserver`] that hands every cycle to a [`Recorder`] (never blocking the control
+/// thread) and issues episode commands at given ticks (counted from the session's first cycle;
+/// a command at tick `n` applies from cycle `n + 1` on). Used by `unibidex replay --record` and
+/// usable by any session (`sim --record`: one scheduled start/stop pair per scripted motion).
+pub struct RecorderObserver {
     sink: RecorderSink,
     events: Vec<(u64, EpisodeCmd)>,
     next: usize,
     ticks: u64,
 }
 
-impl CycleObserver for ReplayRecorder {
+impl RecorderObserver {
+    /// An observer feeding `recorder`, with episode commands at the given ticks (sorted).
+    pub fn new(recorder: &Recorder, mut events: Vec<(u64, EpisodeCmd)>) -> Self {
+        events.sort_by_key(|e| e.0);
+        Self {
+            sink: recorder.sink(),
+            events,
+            next: 0,
+            ticks: 0,
+        }
+    }
+}
+
+impl CycleObserver for RecorderObserver {
     fn on_cycle(&mut self, rec: &CycleRecord) {
         while let Some((at, cmd)) = self.events.get(self.next) {
             if *at >= self.ticks {
@@ -146,12 +161,9 @@ pub fn run_replay(args: ReplayArgs) -> anyhow::Result<()> {
         }
         None => None,
     };
-    let mut observer = recorder.as_ref().map(|r| ReplayRecorder {
-        sink: r.sink(),
-        events: schedule(r, &events),
-        next: 0,
-        ticks: 0,
-    });
+    let mut observer = recorder
+        .as_ref()
+        .map(|r| RecorderObserver::new(r, schedule(r, &events)));
     let mut observers: Vec<&mut dyn CycleObserver> = vec![];
     if let Some(o) = observer.as_mut() {
         observers.push(o);

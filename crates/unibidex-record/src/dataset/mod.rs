@@ -16,7 +16,7 @@
 //! in the episodes metadata; `video_path` is already in `info.json`.
 //!
 //! Crash safety: every file is replaced atomically (temp file + rename), the files a save replaces
-//! form a [`txn::Txn`] that is rolled back on any error, and [`DatasetWriter::open`] restores
+//! form a transaction (`txn::Txn`) that is rolled back on any error, and [`DatasetWriter::open`] restores
 //! leftovers of an interrupted save and repairs the data files against the episodes metadata, the
 //! source of truth. Each session appends to new data and metadata files, as LeRobot does when it
 //! resumes recording, so earlier files are never rewritten.
