@@ -244,3 +244,21 @@ def test_joint_limit_violation_in_velocity_mode(arm):
     assert arm.vc_set_joint_velocity([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0], is_radian=True, duration=0.5) == 0
     time.sleep(0.7)
     assert arm.get_servo_angle(is_radian=True)[1][3] > 0.2
+
+
+def test_cli_estop_and_rtt_against_the_sdk_view(arm, emulator):
+    start_servo(arm, 1)
+    port = emulator.listening["command"].rsplit(":", 1)[1]
+    out = subprocess.run(
+        [str(BIN), "xarm", "rtt", "--ip", emulator.ip, "--port", port, "--count", "200"],
+        capture_output=True, text=True, check=True, timeout=30,
+    ).stdout
+    assert "200 round trips" in out and "p99" in out, out
+    subprocess.run(
+        [str(BIN), "xarm", "estop", "--ip", emulator.ip, "--port", port],
+        capture_output=True, text=True, check=True, timeout=10,
+    )
+    code, state = arm.get_state()
+    assert code == 0 and state == 4
+    st = emulator.status()
+    assert st["state"] == 4 and st["error_code"] == 0
