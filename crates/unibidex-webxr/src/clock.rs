@@ -1,17 +1,14 @@
-//! The monotonic clock that stamps VR samples.
+//! The monotonic clock that stamps VR samples: the process-wide clock of `unibidex-core`, so that
+//! the control loop and every device agree on what "now" is.
 
-use std::sync::OnceLock;
-use std::time::Instant;
 use unibidex_core::Nanos;
 
-static EPOCH: OnceLock<Instant> = OnceLock::new();
-
-/// The process-wide epoch of [`now`] (set on first use).
-pub fn epoch() -> Instant {
-    *EPOCH.get_or_init(Instant::now)
+/// Starts the process-wide clock if nothing has yet (harmless to call again).
+pub fn epoch() {
+    let _ = unibidex_core::monotonic_now();
 }
 
-/// Monotonic time since [`epoch`]. Allocation-free.
+/// Monotonic time on the process-wide clock. Allocation-free.
 pub fn now() -> Nanos {
-    Nanos(u64::try_from(epoch().elapsed().as_nanos()).unwrap_or(u64::MAX))
+    unibidex_core::monotonic_now()
 }

@@ -229,7 +229,7 @@ impl VrServer {
             }
             None => random_secret(12),
         };
-        let _ = clock::epoch();
+        clock::epoch();
         let listener = bind(cfg.listen_addr())?;
         let addr = listener.local_addr().map_err(|source| WebXrError::Bind {
             addr: cfg.listen_addr(),
