@@ -473,3 +473,63 @@ fn the_nullspace_term_pulls_toward_the_nearest_qref_pair_without_moving_the_tip(
         "the tip moved {tip_uni} m while the posture changed"
     );
 }
+
+/// Both hands drive the tools straight at each other, far past the middle.
+struct Clap;
+
+impl InputDevice for Clap {
+    fn modality(&self) -> Modality {
+        Modality::Vr
+    }
+    fn poll(&mut self, now: Nanos, out: &mut Sample) -> Poll {
+        let t = now.as_secs_f64();
+        let r = unibidex_pipeline::preprocess::Preprocessor::new(&Default::default(), Modality::Vr)
+            .device_to_robot();
+        let d = (0.15 * (t - 0.2)).clamp(0.0, 0.6);
+        let mut s = Sample {
+            stamp: now,
+            seq: (t / DT) as u64 + 1,
+            ..Sample::default()
+        };
+        for (arm, sign) in [(Arm::Left, -1.0), (Arm::Right, 1.0)] {
+            s.arms[arm].engaged = true;
+            s.arms[arm].tracked = true;
+            s.arms[arm].pose = nalgebra::Isometry3::from_parts(
+                Translation3::from(r.inverse() * Vector3::new(0.0, sign * d, 0.0)),
+                UnitQuaternion::identity(),
+            );
+        }
+        *out = s;
+        Poll::Fresh
+    }
+}
+
+#[test]
+fn arms_driven_at_each_other_slow_down_and_stop_short_of_contact() {
+    let cfg = PipelineConfig::default();
+    for kind in [ControllerKind::Unibidex, ControllerKind::NaiveVr] {
+        let recs = run(kind, Modality::Vr, 2500, &mut Clap, |_, _, _| {});
+        assert_safe(&recs, "clap");
+        let min = recs
+            .iter()
+            .map(|r| r.inter_arm_distance_m)
+            .fold(f64::INFINITY, f64::min);
+        assert!(
+            min > cfg.safety.inter_arm_stop_m * 0.5,
+            "{kind}: the arms came within {min} m (stop at {})",
+            cfg.safety.inter_arm_stop_m
+        );
+        // They did try to pass through: in the world (bases at y = ±0.3) the targets crossed.
+        let last = recs.last().unwrap();
+        let left_y = last.arms.left.target.translation.y + 0.3;
+        let right_y = last.arms.right.target.translation.y - 0.3;
+        assert!(
+            left_y < right_y,
+            "targets did not cross: {left_y} vs {right_y}"
+        );
+        assert!(
+            min < cfg.safety.inter_arm_slow_m,
+            "{kind}: the arms never got close ({min})"
+        );
+    }
+}
