@@ -39,6 +39,9 @@ pub struct ContactReport {
     /// Touching collider pairs between each arm's links or gripper body (not its fingers) and
     /// the table or an object: bumping into the environment.
     pub environment_pairs: Bimanual<u32>,
+    /// Total normal contact force the table and the objects exert on each arm (links, gripper
+    /// and fingers; world frame, N), over the last physics step. Friction is not included.
+    pub environment_normal_force: Bimanual<[f64; 3]>,
 }
 
 /// Counters since the cell was built (or [`SimCell::reset_counters`]).
@@ -607,6 +610,9 @@ impl SimCell {
     fn scan_contacts(&mut self) {
         let mut inter = 0u32;
         let mut env = [0u32; 2];
+        let mut env_force = [Vector3::zeros(); 2];
+        let h = f64::from(self.world.integration_parameters.dt);
+        let inv_h = if h > 0.0 { 1.0 / h } else { 0.0 };
         let mut held: Bimanual<Option<ObjectHandle>> = Bimanual::default();
         // Objects touched by finger 0 / finger 1 of each arm (first one found).
         let mut touch: [[Option<u32>; 2]; 2] = [[None; 2]; 2];
@@ -631,10 +637,15 @@ impl SimCell {
                 }
                 continue;
             }
-            for (a, b) in [(t1, t2), (t2, t1)] {
-                if a.kind == TagKind::ArmLink && matches!(b.kind, TagKind::Object | TagKind::Table)
-                {
-                    env[a.arm as usize & 1] += 1;
+            // The normal impulse pushes collider 2 along the normal and collider 1 against it.
+            let impulse = vec_from_rp(pair.total_impulse());
+            for (a, b, sign) in [(t1, t2, -1.0), (t2, t1, 1.0)] {
+                if a.is_arm() && matches!(b.kind, TagKind::Object | TagKind::Table) {
+                    let ai = a.arm as usize & 1;
+                    if a.kind == TagKind::ArmLink {
+                        env[ai] += 1;
+                    }
+                    env_force[ai] += impulse * (sign * inv_h);
                 }
             }
             let (finger, obj) = match (t1.kind, t2.kind) {
@@ -659,6 +670,7 @@ impl SimCell {
             inter_arm_pairs: inter,
             held,
             environment_pairs: Bimanual::new(env[0], env[1]),
+            environment_normal_force: Bimanual::new(env_force[0].into(), env_force[1].into()),
         };
         if inter > 0 {
             self.counters.inter_arm_contact_ticks += 1;

@@ -501,3 +501,48 @@ fn config_round_trips_and_rejects_unknown_fields() {
     bad.home.left[3] = 5.0; // beyond joint 4's upper limit
     assert!(SimCell::new(bad).is_err());
 }
+
+#[test]
+fn pressing_the_tool_on_the_table_shows_up_as_minus_j_transpose_f() {
+    let mut cfg = SimConfig::default();
+    cfg.noise.tau = 0.0;
+    let mut cell = SimCell::new(cfg).expect("cell");
+    let arm = Arm::Left;
+    let base = cell.base_pose(arm);
+    let tcp = tcp_model();
+    let pose_at = |z: f64| {
+        base.inverse() * Isometry3::from_parts(Translation3::new(0.45, 0.30, z), down(0.0))
+    };
+    let seed = cell.joint_positions(arm);
+    let above = ik(&tcp, &pose_at(0.05), &seed).expect("ik above");
+    // The finger tips reach 5 mm past the TCP: aim them 4 mm into the table.
+    let press = ik(&tcp, &pose_at(0.001), &above).expect("ik press");
+    servo_to(&mut cell, arm, &above, 1.0, 1.0, 0.2);
+    servo_to(&mut cell, arm, &press, 1.0, 0.5, 0.8);
+    let st = read(&mut cell);
+    let q = cell.joint_positions(arm);
+    let g = cell.model_gravity(arm, &q);
+    let mut data = Data::<7>::new(&tcp).expect("data");
+    fk_and_jacobian(&tcp, &mut data, &q);
+    // Least-squares wrench w at the TCP (base frame) with tau - g = -J^T w.
+    let j = data.jacobian;
+    let rhs = -(st.left.tau - g);
+    let jjt = j * j.transpose();
+    let w = jjt.try_inverse().expect("regular") * (j * rhs);
+    let residual = (j.transpose() * w - rhs).norm();
+    let f_contact = Vector3::from(cell.contacts().environment_normal_force[arm]);
+    let f_contact_base = base.rotation.inverse() * f_contact;
+    println!(
+        "wrench from torques {:?}, table normal force {:?}, residual {residual:.3} N·m",
+        w.transpose(),
+        f_contact_base.transpose()
+    );
+    assert!(f_contact_base.z > 5.0, "the tool must press on the table");
+    assert!(
+        (w[2] - f_contact_base.z).abs() < 0.05 * f_contact_base.z + 0.5,
+        "vertical force from torques {} vs contact {}",
+        w[2],
+        f_contact_base.z
+    );
+    assert!(residual < 0.05 * rhs.norm() + 0.05);
+}
