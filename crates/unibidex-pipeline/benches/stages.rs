@@ -85,3 +85,31 @@ fn preprocess(b: divan::Bencher) {
         )
     });
 }
+
+/// JJᵀ alone (nalgebra product), one arm.
+#[divan::bench]
+fn jjt_only(b: divan::Bencher) {
+    let m = Model::xarm7(&Xarm7Options::default());
+    let mut d = Data::<7>::new(&m).unwrap();
+    fk_and_jacobian(&m, &mut d, &q());
+    let j = d.jacobian;
+    b.bench_local(|| {
+        let j = divan::black_box(&j);
+        divan::black_box(j * j.transpose())
+    });
+}
+
+/// One 6×6 factorisation and solve.
+#[divan::bench]
+fn factor_and_solve(b: divan::Bencher) {
+    let m = Model::xarm7(&Xarm7Options::default());
+    let mut d = Data::<7>::new(&m).unwrap();
+    fk_and_jacobian(&m, &mut d, &q());
+    let j = d.jacobian;
+    let jjt = j * j.transpose();
+    let e = nalgebra::Vector6::new(0.001, 0.002, -0.001, 0.01, 0.0, 0.002);
+    b.bench_local(|| {
+        let f = dls::Factor::new(divan::black_box(&jjt), 4e-4).unwrap();
+        divan::black_box(f.solve(&e))
+    });
+}
