@@ -21,7 +21,9 @@ use unibidex_core::{
 use unibidex_hal::{BimanualFollower, DeviceError};
 
 /// The most substeps one `advance` call runs (longer calls are cut short and logged).
-const MAX_SUBSTEPS: usize = 10_000;
+const MAX_SUBSTEPS: usize = 2_500;
+/// Largest test force [`SimCell::set_flange_force`] applies, N.
+const MAX_FLANGE_FORCE: f64 = 500.0;
 
 #[derive(Debug, Clone)]
 struct ObjectEntry {
@@ -367,8 +369,11 @@ impl SimCell {
 
     /// Applies a constant force (world frame, N) at the flange origin of `arm` until cleared with
     /// `None`: the "known external force" for haptics tests and development.
+    /// Non-finite forces clear it; the magnitude is capped at 500 N.
     pub fn set_flange_force(&mut self, arm: Arm, force: Option<Vector3<f64>>) {
-        self.arms[arm].flange_force = force.filter(|f| f.iter().all(|v| v.is_finite()));
+        self.arms[arm].flange_force = force
+            .filter(|f| f.iter().all(|v| v.is_finite()))
+            .map(|f| f.cap_magnitude(MAX_FLANGE_FORCE));
     }
 
     /// Adds a rigid object to the world.
@@ -734,13 +739,16 @@ impl BimanualFollower for SimCell {
             return;
         }
         let sub = self.cfg.physics.substep;
-        let mut n = (dt / sub).ceil() as usize;
-        if n > MAX_SUBSTEPS {
+        let wanted = (dt / sub).ceil();
+        let (n, h) = if wanted > MAX_SUBSTEPS as f64 {
+            // Never integrate with a step longer than configured: simulate less time instead.
             tracing::warn!(dt, "advance: step too long, truncated");
-            n = MAX_SUBSTEPS;
-        }
-        let n = n.max(1);
-        let h = dt / n as f64;
+            (MAX_SUBSTEPS, sub)
+        } else {
+            let n = (wanted as usize).max(1);
+            (n, dt / n as f64)
+        };
+        let dt = h * n as f64;
         self.world.integration_parameters.dt = h as f32;
         for arm in Arm::BOTH {
             let a = &mut self.arms[arm];
@@ -751,7 +759,7 @@ impl BimanualFollower for SimCell {
         for _ in 0..n {
             self.substep(h);
         }
-        self.time += h * n as f64;
+        self.time += dt;
         self.counters.ticks += 1;
         self.scan_contacts();
     }

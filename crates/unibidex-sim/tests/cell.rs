@@ -479,6 +479,26 @@ fn non_finite_commands_are_rejected_and_the_arm_holds() {
     cell.advance(f64::NAN);
     cell.advance(-1.0);
     assert_eq!(cell.time(), t);
+    // A huge step is cut short (never integrated with a longer step than configured).
+    cell.advance(1e12);
+    assert!(
+        cell.time() - t <= 5.0 + 1e-9,
+        "advanced {}",
+        cell.time() - t
+    );
+    let st = read(&mut cell);
+    assert!(
+        st.left
+            .q
+            .iter()
+            .chain(st.right.tau.iter())
+            .all(|v| v.is_finite())
+    );
+    assert!((cell.joint_positions(Arm::Left) - q0).amax() < 1e-3);
+    // Absurd test forces are capped rather than blowing the simulation up.
+    cell.set_flange_force(Arm::Right, Some(Vector3::new(0.0, 0.0, 1e12)));
+    cell.advance(0.004);
+    assert!(read(&mut cell).right.q.iter().all(|v| v.is_finite()));
 }
 
 #[test]
