@@ -20,6 +20,9 @@ pub enum XarmCmd {
         /// Command port.
         #[arg(long, default_value_t = 502)]
         port: u16,
+        /// Real-time (30003 layout) report port, read once for the mode.
+        #[arg(long, default_value_t = 30003)]
+        report_port: u16,
         /// Print JSON instead of text.
         #[arg(long)]
         json: bool,
@@ -85,7 +88,12 @@ pub struct EmulatorArgs {
 /// Runs an xArm subcommand.
 pub fn run(cmd: XarmCmd) -> anyhow::Result<()> {
     match cmd {
-        XarmCmd::Status { ip, port, json } => status(SocketAddr::new(ip, port), json),
+        XarmCmd::Status {
+            ip,
+            port,
+            report_port,
+            json,
+        } => status(SocketAddr::new(ip, port), report_port, json),
         XarmCmd::Rtt {
             ip,
             port,
@@ -105,14 +113,14 @@ pub fn run(cmd: XarmCmd) -> anyhow::Result<()> {
     }
 }
 
-fn status(addr: SocketAddr, json: bool) -> anyhow::Result<()> {
+fn status(addr: SocketAddr, report_port: u16, json: bool) -> anyhow::Result<()> {
     let mut c = XarmClient::connect(addr, Duration::from_secs(2))
         .with_context(|| format!("connecting to {addr}"))?;
     let version = c.version().context("get_version")?;
     let state = c.state().context("get_state")?;
     let (err, warn) = c.err_warn().context("get_err_warn_code")?;
     let (q, dq, tau) = c.joint_states().context("get_joint_states")?;
-    let mode = mode_of(addr);
+    let mode = mode_of(SocketAddr::new(addr.ip(), report_port));
     if json {
         let v = serde_json::json!({
             "addr": addr.to_string(),
@@ -182,10 +190,8 @@ fn rtt(addr: SocketAddr, count: u32, rate: f64, stall_ms: f64) -> anyhow::Result
 }
 
 /// The mode is only in the report frames: read one 30003 frame.
-fn mode_of(addr: SocketAddr) -> Option<u8> {
-    let kind = ReportKind::Real;
-    let ra = SocketAddr::new(addr.ip(), kind.default_port());
-    unibidex_xarm::driver::read_one_report(ra, kind, Duration::from_millis(500))
+fn mode_of(report: SocketAddr) -> Option<u8> {
+    unibidex_xarm::driver::read_one_report(report, ReportKind::Real, Duration::from_millis(500))
         .ok()
         .map(|r| r.mode)
 }
