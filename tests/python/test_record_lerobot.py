@@ -279,6 +279,8 @@ def test_kill_9_during_an_episode_keeps_every_earlier_episode(synth, cli, tmp_pa
 
     info, eps, _ = check_lerobot_v3(root)
     assert info["total_episodes"] == 2
+    out = subprocess.run([str(cli), "dataset", "repair", str(root)], capture_output=True, text=True, check=True)
+    assert "2 episodes" in out.stdout and "0 episodes and 0 rows dropped" in out.stdout
     log = next((root / "raw").glob("*.mcap"))
     msgs = mcap_messages(log, truncated=True)
     events = [json.loads(m.data)["event"] for _, c, m in msgs if c.topic == "/recorder/episode"]

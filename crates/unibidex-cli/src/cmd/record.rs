@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use unibidex_core::CycleRecord;
 use unibidex_hal::NoHaptics;
 use unibidex_pipeline::ControllerKind;
-use unibidex_record::dataset::{DatasetOptions, summarize};
+use unibidex_record::dataset::{DatasetOptions, DatasetWriter, summarize};
 use unibidex_record::{
     CycleSink, EpisodeCmd, McapInput, Recorder, RecorderConfig, RecorderSink, ReplayEvent,
     export_log,
@@ -60,6 +60,12 @@ pub enum DatasetCmd {
         /// Print JSON instead of text.
         #[arg(long)]
         json: bool,
+    },
+    /// Roll back an interrupted save and repair the files against the episodes metadata (the
+    /// recorder does this itself when it reopens a dataset).
+    Repair {
+        /// The dataset directory.
+        dir: PathBuf,
     },
     /// Convert a raw log (MCAP) into a LeRobot v3.0 dataset (created, or appended to).
     Export {
@@ -221,6 +227,7 @@ pub fn run_replay(args: ReplayArgs) -> anyhow::Result<()> {
 pub fn run_dataset(cmd: DatasetCmd) -> anyhow::Result<()> {
     match cmd {
         DatasetCmd::Info { dir, json } => info(&dir, json),
+        DatasetCmd::Repair { dir } => repair(&dir),
         DatasetCmd::Export {
             raw_log,
             dir,
@@ -228,6 +235,27 @@ pub fn run_dataset(cmd: DatasetCmd) -> anyhow::Result<()> {
             keep_partial,
         } => export(&raw_log, &dir, fps, keep_partial),
     }
+}
+
+fn repair(dir: &std::path::Path) -> anyhow::Result<()> {
+    let s = summarize(dir).with_context(|| format!("reading dataset {}", dir.display()))?;
+    let opts = DatasetOptions {
+        fps: u32::try_from(s.fps).unwrap_or(30),
+        robot_type: s.robot_type,
+        ..DatasetOptions::default()
+    };
+    let w = DatasetWriter::open(dir, opts).with_context(|| format!("opening {}", dir.display()))?;
+    let r = w.open_report();
+    println!(
+        "{}: {} episodes, {} frames; {} files restored, {} episodes and {} rows dropped",
+        dir.display(),
+        r.episodes,
+        r.frames,
+        r.restored_files,
+        r.dropped_episodes,
+        r.dropped_rows
+    );
+    Ok(())
 }
 
 fn info(dir: &std::path::Path, json: bool) -> anyhow::Result<()> {
