@@ -525,6 +525,7 @@ function render() {
   $('status').textContent = text;
   $('controls').textContent = state.controls ? 'Controls: ' + state.controls : '';
   $('enter').disabled = !state.paired || !!state.xr || !state.xrMode;
+  $('desktop').disabled = !!state.refused || !!state.desktop;
 }
 
 async function init() {

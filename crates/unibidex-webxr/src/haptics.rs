@@ -12,8 +12,8 @@ const MIN_INTENSITY: f64 = 0.02;
 const CHANGE: f64 = 0.05;
 /// A pulse is renewed this long before it runs out, so a steady cue vibrates continuously.
 const RENEW: Duration = Duration::from_millis(30);
-/// Shortest pulse sent, ms.
-const MIN_PULSE_MS: u32 = 20;
+/// Shortest pulse sent for a cue, ms (a steady cue is renewed every ~70 ms).
+const MIN_PULSE_MS: u32 = 100;
 
 #[derive(Debug, Clone, Copy)]
 struct Playing {
@@ -76,7 +76,7 @@ impl HapticOutput for VrHaptics {
                 } else {
                     0.0
                 };
-                let ms = ((s * 1000.0) as u32).clamp(MIN_PULSE_MS.max(100), 10_000);
+                let ms = ((s * 1000.0) as u32).clamp(MIN_PULSE_MS, 10_000);
                 self.pulse(arm, v as f32, ms);
             }
         }

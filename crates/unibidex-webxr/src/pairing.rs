@@ -10,6 +10,8 @@ pub enum Refusal {
     Token,
     /// The token was already used by the operator in control.
     Used,
+    /// The token was already used; its operator is not connected right now.
+    UsedIdle,
     /// Another page of this operator is streaming.
     Busy,
 }
@@ -19,6 +21,7 @@ impl Refusal {
     pub fn code(self) -> &'static str {
         match self {
             Refusal::Token => "token",
+            Refusal::UsedIdle => "used",
             Refusal::Used | Refusal::Busy => "busy",
         }
     }
@@ -33,6 +36,11 @@ impl Refusal {
             Refusal::Used => {
                 "Another operator is in control: this pairing link was already used. Only one \
                  operator at a time; the server can hand over control with `unibidex vr takeover`."
+            }
+            Refusal::UsedIdle => {
+                "This pairing link was already used (a link pairs one page, once). The paired \
+                 operator's page reconnects by itself; for a new operator, hand over control on \
+                 the server with `unibidex vr takeover`."
             }
             Refusal::Busy => {
                 "Another page is already streaming for this operator. Close it first, or hand over \
@@ -118,7 +126,11 @@ impl Pairing {
             return Ok((self.activate(), key));
         }
         if matches(&c.token, &self.used_token) {
-            return Err(Refusal::Used);
+            return Err(if self.active.is_some() {
+                Refusal::Used
+            } else {
+                Refusal::UsedIdle
+            });
         }
         Err(Refusal::Token)
     }
@@ -176,6 +188,7 @@ mod tests {
         };
         assert_eq!(p.admit(&again), Err(Refusal::Busy));
         p.release(id);
+        assert_eq!(p.admit(&tok("abc")), Err(Refusal::UsedIdle));
         let (id2, key2) = p.admit(&again).expect("reconnects");
         assert_eq!(key2, key);
         assert_eq!(p.takeover("new".into()), Some(id2));

@@ -50,6 +50,8 @@ pub struct Shared {
     pub haptics: Bimanual<HapticSlot>,
     /// Source of haptic request ids.
     next_buzz: AtomicU64,
+    /// Source of sample generations.
+    next_generation: AtomicU64,
     /// An episode is being recorded (shown in the headset).
     pub recording: AtomicBool,
     /// Dropout timeout, ns.
@@ -65,6 +67,7 @@ impl Shared {
             pending: AtomicU8::new(0),
             haptics: Bimanual::default(),
             next_buzz: AtomicU64::new(1),
+            next_generation: AtomicU64::new(1),
             recording: AtomicBool::new(false),
             stale_ns,
         }
@@ -78,7 +81,7 @@ impl Shared {
         if bits != 0 {
             self.pending.fetch_or(bits, Ordering::AcqRel);
         }
-        let generation = self.latest.load().generation.wrapping_add(1);
+        let generation = self.next_generation.fetch_add(1, Ordering::AcqRel);
         self.latest.store(Arc::new(Latest {
             sample,
             received,
