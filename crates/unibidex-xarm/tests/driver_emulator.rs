@@ -244,6 +244,10 @@ fn connection_loss_reconnects_and_stall_is_detected() {
         std::thread::sleep(Duration::from_millis(4));
     }
     e.set_reply_delay(Duration::ZERO);
+    eprintln!(
+        "during a 150 ms stall: worst command+read {worst:?}, {:?}",
+        arm.stats()
+    );
     assert!(arm.stats().stalls > stalls, "{:?}", arm.stats());
     assert!(
         worst < Duration::from_millis(50),
