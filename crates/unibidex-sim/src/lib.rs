@@ -49,9 +49,11 @@
 //!   servo applies, `g(q) + kd·v_ref + kp (q_ref − q) − kd q̇` — so a still arm reports ≈ g(q) and a
 //!   contact force `f` at the tool adds `−Jᵀ f` — plus seeded Gaussian noise ([`NoiseConfig`]).
 //! - **Physics**: 2 ms steps (`ceil(dt / 2 ms)` per `advance(dt)`), one rapier solver pass per
-//!   step, 200 Hz contact stiffness, millimetre contact slop, cross-platform deterministic maths
-//!   (`enhanced-determinism`): the same config, seed and command sequence give bit-identical
-//!   states.
+//!   step, 200 Hz contact stiffness, millimetre contact slop. Single-threaded and seeded: on a
+//!   given build and machine, the same config, seed and command sequence give bit-identical
+//!   states. (rapier's `enhanced-determinism` feature, for identical results across platforms,
+//!   is left off: it would switch every crate's nalgebra maths to `libm` by feature
+//!   unification.)
 //! - **World API** for scenes: [`SimCell::add_object`] (boxes, cylinders, balls; dynamic items or
 //!   fixed multi-part fixtures), [`SimCell::object_pose`], [`SimCell::set_object_pose`],
 //!   [`SimCell::objects`], [`SimCell::reset_joints`], [`SimCell::held_object`],
