@@ -11,7 +11,8 @@ use unibidex_model::{
 };
 
 fn main() {
-    divan::main();
+    // Many samples, so that the median stays meaningful on a shared 2-core machine.
+    divan::Divan::from_args().sample_count(1000).main();
 }
 
 fn configs() -> Vec<SVector<f64, 7>> {

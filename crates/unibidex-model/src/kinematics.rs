@@ -28,6 +28,7 @@ pub(crate) fn joint_pass<const N: usize>(model: &Model, data: &mut Data<N>, q: &
     }
     let tip = &model.frames[model.tip_frame];
     data.tip = match tip.parent_joint {
+        Some(j) if tip.movable.is_some() => data.joint_frames[j],
         Some(j) => data.joint_frames[j] * tip.offset,
         None => tip.offset,
     };
@@ -38,6 +39,8 @@ pub fn forward_kinematics<const N: usize>(model: &Model, data: &mut Data<N>, q: 
     joint_pass(model, data, q);
     for (frame, pose) in model.frames.iter().zip(data.link_frames.iter_mut()) {
         *pose = match frame.parent_joint {
+            // Child links of movable joints coincide with the joint frame: skip the product.
+            Some(j) if frame.movable.is_some() => data.joint_frames[j],
             Some(j) => data.joint_frames[j] * frame.offset,
             None => frame.offset,
         };
