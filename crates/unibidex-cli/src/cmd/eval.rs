@@ -1,12 +1,101 @@
-//! `unibidex eval`.
+//! `unibidex eval`: the evaluation suite (the paper's Table I in the simulated cell).
 
+use anyhow::Context;
 use clap::Args;
+use std::path::PathBuf;
+use unibidex_eval::report::{markdown, summarize, write_report};
+use unibidex_eval::{Subtask, SuiteOptions, run_suite};
 
 /// Arguments of `unibidex eval`.
 #[derive(Debug, Args)]
-pub struct EvalArgs {}
+pub struct EvalArgs {
+    /// Seeded trials per (modality, controller) cell.
+    #[arg(long, default_value_t = 40)]
+    pub trials: usize,
+    /// A quick run for CI: 3 trials per cell (overrides `--trials`).
+    #[arg(long)]
+    pub quick: bool,
+    /// Suite seed (same seed, same results).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Print the JSON summary instead of the Markdown table.
+    #[arg(long)]
+    pub json: bool,
+    /// Write the report folder (table, JSON, SVG plots, index.html) here.
+    #[arg(long)]
+    pub report: Option<PathBuf>,
+    /// Worker threads (each trial owns its simulated cell and pipeline).
+    #[arg(long, default_value_t = 2)]
+    pub threads: usize,
+    /// Run only these subtasks (repeatable): item-unpacking, shelf-organization, towel-folding,
+    /// towel-placement, clamp-attachment.
+    #[arg(long = "subtask", value_parser = parse_subtask)]
+    pub subtasks: Vec<Subtask>,
+    /// Hide the progress bar.
+    #[arg(long)]
+    pub no_progress: bool,
+}
+
+fn parse_subtask(s: &str) -> Result<Subtask, String> {
+    Subtask::ALL
+        .into_iter()
+        .find(|t| t.name() == s)
+        .ok_or_else(|| format!("unknown subtask `{s}`"))
+}
 
 /// Runs `unibidex eval`.
-pub fn run(_args: EvalArgs) -> anyhow::Result<()> {
-    anyhow::bail!("`unibidex eval` is not available yet")
+pub fn run(args: EvalArgs) -> anyhow::Result<()> {
+    let trials = if args.quick { 3 } else { args.trials };
+    anyhow::ensure!(trials > 0, "--trials must be at least 1");
+    let mut opts = SuiteOptions {
+        trials,
+        seed: args.seed,
+        threads: args.threads.max(1),
+        ..SuiteOptions::default()
+    };
+    if !args.subtasks.is_empty() {
+        opts.subtasks = Subtask::ALL
+            .into_iter()
+            .filter(|t| args.subtasks.contains(t))
+            .collect();
+    }
+    let total = (opts.cells.len() * trials) as u64;
+    let bar = if args.no_progress {
+        indicatif::ProgressBar::hidden()
+    } else {
+        indicatif::ProgressBar::new(total)
+    };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{spinner} eval [{elapsed_precise}] {bar:40} {pos}/{len} trials (eta {eta})",
+        )
+        .context("progress bar template")?,
+    );
+    let started = std::time::Instant::now();
+    let result = run_suite(&opts, &|done, _| bar.set_position(done as u64))?;
+    bar.finish_and_clear();
+    tracing::info!(
+        wall_s = started.elapsed().as_secs_f64(),
+        "evaluation finished"
+    );
+    let summary = summarize(&result);
+    if let Some(dir) = &args.report {
+        let files = write_report(dir, &result)?;
+        eprintln!(
+            "report written to {} ({} files)",
+            dir.display(),
+            files.len()
+        );
+    }
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&summary)?);
+    } else {
+        print!("{}", markdown(&summary, &result.subtasks));
+    }
+    eprintln!(
+        "{} trials in {:.1} s wall time",
+        total,
+        started.elapsed().as_secs_f64()
+    );
+    Ok(())
 }

@@ -1,0 +1,675 @@
+//! The outputs: the JSON summary, the Markdown table in the shape of the paper's Table I, and the
+//! report folder with SVG plots.
+
+use crate::EvalError;
+use crate::suite::{CellResult, SuiteResult};
+use crate::task::Subtask;
+use crate::trial::{Failure, TracePoint};
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::Path;
+
+/// Mean and standard deviation (over successful trials; `null` without any).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct MeanStd {
+    /// Mean, s.
+    pub mean: Option<f64>,
+    /// Sample standard deviation, s.
+    pub std: Option<f64>,
+}
+
+impl MeanStd {
+    /// Of the given values.
+    pub fn of(v: &[f64]) -> Self {
+        if v.is_empty() {
+            return Self {
+                mean: None,
+                std: None,
+            };
+        }
+        let n = v.len() as f64;
+        let mean = v.iter().sum::<f64>() / n;
+        let var = if v.len() > 1 {
+            v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)
+        } else {
+            0.0
+        };
+        Self {
+            mean: Some(round6(mean)),
+            std: Some(round6(var.sqrt())),
+        }
+    }
+}
+
+fn round6(x: f64) -> f64 {
+    (x * 1e6).round() / 1e6
+}
+
+/// One subtask column of a cell.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SubtaskSummary {
+    /// Subtask name.
+    pub name: String,
+    /// Successful trials.
+    pub successes: usize,
+    /// Trials.
+    pub trials: usize,
+    /// Completion time over successful trials.
+    pub time_s: MeanStd,
+    /// Failures by reason.
+    pub failures: BTreeMap<String, usize>,
+}
+
+/// The whole routine of a cell.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct OverallSummary {
+    /// Trials in which every subtask succeeded.
+    pub successes: usize,
+    /// Trials.
+    pub trials: usize,
+    /// Total time over fully successful trials.
+    pub time_s: MeanStd,
+}
+
+/// Control-stack metrics of a cell, over all its trials and subtasks.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CellMetrics {
+    /// Mean position tracking error over engaged arm-ticks, m.
+    pub tracking_error_mean_m: f64,
+    /// Largest position tracking error, m.
+    pub tracking_error_max_m: f64,
+    /// RMS tool jerk (tool centre point, sampled at 25 Hz), m/s³.
+    pub jerk_rms_m_s3: f64,
+    /// Mean IK residual per arm-tick.
+    pub ik_residual_mean: f64,
+    /// Largest IK residual.
+    pub ik_residual_max: f64,
+    /// Smallest manipulability seen.
+    pub min_manipulability: f64,
+    /// Smallest inter-arm capsule distance, m.
+    pub min_inter_arm_distance_m: f64,
+    /// Mean time stalled per subtask trial, s.
+    pub stalled_s_mean: f64,
+    /// Mean operator submovements per subtask trial.
+    pub submovements_mean: f64,
+    /// Mean clutch re-grips per subtask trial (VR).
+    pub regrips_mean: f64,
+}
+
+/// One cell of the table.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CellSummary {
+    /// `vr` or `lf`.
+    pub modality: String,
+    /// Controller name.
+    pub controller: String,
+    /// Per subtask.
+    pub subtasks: Vec<SubtaskSummary>,
+    /// The whole routine.
+    pub overall: OverallSummary,
+    /// Control-stack metrics.
+    pub metrics: CellMetrics,
+}
+
+/// The JSON document of `unibidex eval --json`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Summary {
+    /// Trials per cell.
+    pub trials: usize,
+    /// Suite seed.
+    pub seed: u64,
+    /// One entry per cell.
+    pub results: Vec<CellSummary>,
+}
+
+fn r6(x: f64) -> f64 {
+    if x.is_finite() { round6(x) } else { 0.0 }
+}
+
+fn summarize_cell(c: &CellResult, subtasks: &[Subtask]) -> CellSummary {
+    let n = c.trials.len();
+    let mut subs = Vec::with_capacity(subtasks.len());
+    for (i, t) in subtasks.iter().enumerate() {
+        let outs: Vec<_> = c
+            .trials
+            .iter()
+            .filter_map(|tr| tr.subtasks.get(i))
+            .collect();
+        let times: Vec<f64> = outs
+            .iter()
+            .filter(|o| o.success)
+            .map(|o| o.time_s)
+            .collect();
+        let mut failures = BTreeMap::new();
+        for o in &outs {
+            if let Some(f) = o.failure {
+                *failures.entry(f.name().to_string()).or_insert(0) += 1;
+            }
+        }
+        subs.push(SubtaskSummary {
+            name: t.name().to_string(),
+            successes: times.len(),
+            trials: n,
+            time_s: MeanStd::of(&times),
+            failures,
+        });
+    }
+    let overall_times: Vec<f64> = c
+        .trials
+        .iter()
+        .filter(|t| t.success())
+        .map(|t| t.time_s())
+        .collect();
+    let all: Vec<_> = c.trials.iter().flat_map(|t| t.subtasks.iter()).collect();
+    let sum =
+        |f: &dyn Fn(&crate::trial::SubtaskOutcome) -> f64| all.iter().map(|o| f(o)).sum::<f64>();
+    let tn = sum(&|o| o.metrics.tracking_n as f64);
+    let jn = sum(&|o| o.metrics.jerk_n as f64);
+    let ticks = sum(&|o| o.metrics.ticks as f64) * 2.0;
+    let k = all.len().max(1) as f64;
+    let fold = |f: &dyn Fn(&crate::trial::SubtaskOutcome) -> f64,
+                init: f64,
+                op: fn(f64, f64) -> f64| { all.iter().map(|o| f(o)).fold(init, op) };
+    let min_or_zero = |x: f64| if x.is_finite() { x } else { 0.0 };
+    let metrics = CellMetrics {
+        tracking_error_mean_m: r6(sum(&|o| o.metrics.tracking_sum_m) / tn.max(1.0)),
+        tracking_error_max_m: r6(fold(&|o| o.metrics.tracking_max_m, 0.0, f64::max)),
+        jerk_rms_m_s3: r6((sum(&|o| o.metrics.jerk_sq_sum) / jn.max(1.0)).sqrt()),
+        ik_residual_mean: r6(sum(&|o| o.metrics.ik_residual_sum) / ticks.max(1.0)),
+        ik_residual_max: r6(fold(&|o| o.metrics.ik_residual_max, 0.0, f64::max)),
+        min_manipulability: r6(min_or_zero(fold(
+            &|o| o.metrics.min_manipulability,
+            f64::INFINITY,
+            f64::min,
+        ))),
+        min_inter_arm_distance_m: r6(min_or_zero(fold(
+            &|o| o.metrics.min_inter_arm_m,
+            f64::INFINITY,
+            f64::min,
+        ))),
+        stalled_s_mean: r6(sum(&|o| o.metrics.stalled_s) / k),
+        submovements_mean: r6(sum(&|o| o.operator.submovements as f64) / k),
+        regrips_mean: r6(sum(&|o| o.operator.regrips as f64) / k),
+    };
+    CellSummary {
+        modality: c.modality.name().to_string(),
+        controller: c.controller.name().to_string(),
+        subtasks: subs,
+        overall: OverallSummary {
+            successes: overall_times.len(),
+            trials: n,
+            time_s: MeanStd::of(&overall_times),
+        },
+        metrics,
+    }
+}
+
+/// The summary of a run (the JSON form).
+pub fn summarize(r: &SuiteResult) -> Summary {
+    Summary {
+        trials: r.trials,
+        seed: r.seed,
+        results: r
+            .cells
+            .iter()
+            .map(|c| summarize_cell(c, &r.subtasks))
+            .collect(),
+    }
+}
+
+fn method_name(c: &CellSummary) -> String {
+    match (c.controller.as_str(), c.modality.as_str()) {
+        ("unibidex", "vr") => "UniBiDex (VR)".into(),
+        ("unibidex", "lf") => "UniBiDex (LF)".into(),
+        ("naive-vr", _) => "Naive VR".into(),
+        ("naive-lf", _) => "Naive LF".into(),
+        (c, m) => format!("{c} ({m})"),
+    }
+}
+
+fn fmt_time(t: &MeanStd) -> String {
+    match (t.mean, t.std) {
+        (Some(m), Some(s)) => format!("{m:.1} ± {s:.1}"),
+        _ => "–".into(),
+    }
+}
+
+/// The Markdown table in the shape of the paper's Table I, followed by the metrics table.
+pub fn markdown(s: &Summary, subtasks: &[Subtask]) -> String {
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "Completion time (s, simulated, mean ± std over successful trials) and successes per subtask and overall ({} trials per method, seed {}).\n",
+        s.trials, s.seed
+    );
+    let mut head = String::from("| Method |");
+    let mut sep = String::from("|---|");
+    for t in subtasks {
+        let _ = write!(head, " {} Time (s) | Succ |", t.title());
+        sep.push_str("---:|---:|");
+    }
+    head.push_str(" Overall Time (s) | Succ |");
+    sep.push_str("---:|---:|");
+    let _ = writeln!(out, "{head}\n{sep}");
+    let cols = 2 * subtasks.len() + 3;
+    for (modality, title) in [
+        ("vr", "VR-based Methods"),
+        ("lf", "Leader–Follower Methods"),
+    ] {
+        let rows: Vec<_> = s
+            .results
+            .iter()
+            .filter(|c| c.modality == modality)
+            .collect();
+        if rows.is_empty() {
+            continue;
+        }
+        let _ = writeln!(out, "| *{title}* |{}", " |".repeat(cols - 1));
+        for c in rows {
+            let mut line = format!("| *{}* |", method_name(c));
+            for st in &c.subtasks {
+                let _ = write!(
+                    line,
+                    " {} | {}/{} |",
+                    fmt_time(&st.time_s),
+                    st.successes,
+                    st.trials
+                );
+            }
+            let _ = write!(
+                line,
+                " {} | {}/{} |",
+                fmt_time(&c.overall.time_s),
+                c.overall.successes,
+                c.overall.trials
+            );
+            let _ = writeln!(out, "{line}");
+        }
+    }
+    let _ = writeln!(
+        out,
+        "\n| Method | Tracking err mean (mm) | max (mm) | Jerk RMS (m/s³) | IK residual mean | min manipulability | min inter-arm dist (mm) | stalled (s/subtask) | failures |\n|---|---:|---:|---:|---:|---:|---:|---:|---|"
+    );
+    for c in &s.results {
+        let m = &c.metrics;
+        let mut fails: BTreeMap<&str, usize> = BTreeMap::new();
+        for st in &c.subtasks {
+            for (k, v) in &st.failures {
+                *fails.entry(k.as_str()).or_insert(0) += v;
+            }
+        }
+        let f = fails
+            .iter()
+            .map(|(k, v)| format!("{k}: {v}"))
+            .collect::<Vec<_>>()
+            .join(", ");
+        let _ = writeln!(
+            out,
+            "| {} | {:.2} | {:.1} | {:.2} | {:.2e} | {:.4} | {:.0} | {:.2} | {} |",
+            method_name(c),
+            m.tracking_error_mean_m * 1e3,
+            m.tracking_error_max_m * 1e3,
+            m.jerk_rms_m_s3,
+            m.ik_residual_mean,
+            m.min_manipulability,
+            m.min_inter_arm_distance_m * 1e3,
+            m.stalled_s_mean,
+            if f.is_empty() { "none".into() } else { f }
+        );
+    }
+    out
+}
+
+const COLORS: [&str; 4] = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728"];
+
+fn svg_open(w: f64, h: f64, title: &str) -> String {
+    format!(
+        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" viewBox=\"0 0 {w} {h}\" font-family=\"sans-serif\" font-size=\"12\">\n<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n<text x=\"{}\" y=\"20\" text-anchor=\"middle\" font-size=\"15\">{}</text>\n",
+        w / 2.0,
+        xml(title)
+    )
+}
+
+fn xml(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+}
+
+fn legend(out: &mut String, names: &[String], x: f64, y: f64) {
+    for (i, n) in names.iter().enumerate() {
+        let yy = y + i as f64 * 16.0;
+        let _ = writeln!(
+            out,
+            "<rect x=\"{x}\" y=\"{}\" width=\"12\" height=\"12\" fill=\"{}\"/><text x=\"{}\" y=\"{}\">{}</text>",
+            yy - 10.0,
+            COLORS[i % COLORS.len()],
+            x + 16.0,
+            yy,
+            xml(n)
+        );
+    }
+}
+
+/// Grouped bars: successes per subtask (and overall) per method.
+pub fn success_svg(s: &Summary, subtasks: &[Subtask]) -> String {
+    let (w, h) = (900.0, 420.0);
+    let (x0, y0, pw, ph) = (60.0, 40.0, 680.0, 320.0);
+    let mut out = svg_open(w, h, "Successes per subtask");
+    let groups: Vec<String> = subtasks
+        .iter()
+        .map(|t| t.title().to_string())
+        .chain(std::iter::once("Overall".to_string()))
+        .collect();
+    let n = s.trials.max(1) as f64;
+    let _ = writeln!(
+        out,
+        "<line x1=\"{x0}\" y1=\"{}\" x2=\"{}\" y2=\"{}\" stroke=\"black\"/><line x1=\"{x0}\" y1=\"{y0}\" x2=\"{x0}\" y2=\"{}\" stroke=\"black\"/>",
+        y0 + ph,
+        x0 + pw,
+        y0 + ph,
+        y0 + ph
+    );
+    for k in 0..=4 {
+        let v = n * k as f64 / 4.0;
+        let y = y0 + ph - ph * k as f64 / 4.0;
+        let _ = writeln!(
+            out,
+            "<text x=\"{}\" y=\"{}\" text-anchor=\"end\">{v:.0}</text><line x1=\"{x0}\" y1=\"{y}\" x2=\"{}\" y2=\"{y}\" stroke=\"#ddd\"/>",
+            x0 - 5.0,
+            y + 4.0,
+            x0 + pw
+        );
+    }
+    let gw = pw / groups.len() as f64;
+    let cells = s.results.len().max(1) as f64;
+    let bw = gw * 0.8 / cells;
+    for (g, name) in groups.iter().enumerate() {
+        for (ci, c) in s.results.iter().enumerate() {
+            let k = if g < c.subtasks.len() {
+                c.subtasks[g].successes
+            } else {
+                c.overall.successes
+            } as f64;
+            let bh = ph * k / n;
+            let x = x0 + g as f64 * gw + gw * 0.1 + ci as f64 * bw;
+            let _ = writeln!(
+                out,
+                "<rect x=\"{x:.1}\" y=\"{:.1}\" width=\"{:.1}\" height=\"{bh:.1}\" fill=\"{}\"><title>{}: {k}</title></rect>",
+                y0 + ph - bh,
+                bw * 0.95,
+                COLORS[ci % COLORS.len()],
+                xml(&method_name(c))
+            );
+        }
+        let _ = writeln!(
+            out,
+            "<text x=\"{:.1}\" y=\"{}\" text-anchor=\"middle\" font-size=\"11\">{}</text>",
+            x0 + (g as f64 + 0.5) * gw,
+            y0 + ph + 18.0,
+            xml(name)
+        );
+    }
+    let names: Vec<String> = s.results.iter().map(method_name).collect();
+    legend(&mut out, &names, x0 + pw + 20.0, y0 + 20.0);
+    out.push_str("</svg>\n");
+    out
+}
+
+/// Completion times of successful trials per subtask and method (one dot per trial, mean bar).
+pub fn times_svg(r: &SuiteResult) -> String {
+    let (w, h) = (900.0, 420.0);
+    let (x0, y0, pw, ph) = (60.0, 40.0, 680.0, 320.0);
+    let mut out = svg_open(w, h, "Completion time of successful trials (s)");
+    let mut tmax: f64 = 1.0;
+    for c in &r.cells {
+        for t in &c.trials {
+            for o in &t.subtasks {
+                if o.success {
+                    tmax = tmax.max(o.time_s);
+                }
+            }
+        }
+    }
+    let tmax = (tmax / 5.0).ceil() * 5.0;
+    let _ = writeln!(
+        out,
+        "<line x1=\"{x0}\" y1=\"{}\" x2=\"{}\" y2=\"{}\" stroke=\"black\"/><line x1=\"{x0}\" y1=\"{y0}\" x2=\"{x0}\" y2=\"{}\" stroke=\"black\"/>",
+        y0 + ph,
+        x0 + pw,
+        y0 + ph,
+        y0 + ph
+    );
+    for k in 0..=5 {
+        let v = tmax * k as f64 / 5.0;
+        let y = y0 + ph - ph * k as f64 / 5.0;
+        let _ = writeln!(
+            out,
+            "<text x=\"{}\" y=\"{}\" text-anchor=\"end\">{v:.0}</text><line x1=\"{x0}\" y1=\"{y}\" x2=\"{}\" y2=\"{y}\" stroke=\"#ddd\"/>",
+            x0 - 5.0,
+            y + 4.0,
+            x0 + pw
+        );
+    }
+    let gw = pw / r.subtasks.len().max(1) as f64;
+    let cells = r.cells.len().max(1) as f64;
+    let bw = gw * 0.8 / cells;
+    for (g, t) in r.subtasks.iter().enumerate() {
+        for (ci, c) in r.cells.iter().enumerate() {
+            let xc = x0 + g as f64 * gw + gw * 0.1 + (ci as f64 + 0.5) * bw;
+            let times: Vec<f64> = c
+                .trials
+                .iter()
+                .filter_map(|tr| tr.subtasks.get(g))
+                .filter(|o| o.success)
+                .map(|o| o.time_s)
+                .collect();
+            for (k, tv) in times.iter().enumerate() {
+                let jitter = ((k * 37 % 11) as f64 / 10.0 - 0.5) * bw * 0.5;
+                let _ = writeln!(
+                    out,
+                    "<circle cx=\"{:.1}\" cy=\"{:.1}\" r=\"2.5\" fill=\"{}\" fill-opacity=\"0.6\"/>",
+                    xc + jitter,
+                    y0 + ph - ph * tv / tmax,
+                    COLORS[ci % COLORS.len()]
+                );
+            }
+            if let Some(m) = MeanStd::of(&times).mean {
+                let y = y0 + ph - ph * m / tmax;
+                let _ = writeln!(
+                    out,
+                    "<line x1=\"{:.1}\" y1=\"{y:.1}\" x2=\"{:.1}\" y2=\"{y:.1}\" stroke=\"black\" stroke-width=\"2\"/>",
+                    xc - bw * 0.4,
+                    xc + bw * 0.4
+                );
+            }
+        }
+        let _ = writeln!(
+            out,
+            "<text x=\"{:.1}\" y=\"{}\" text-anchor=\"middle\" font-size=\"11\">{}</text>",
+            x0 + (g as f64 + 0.5) * gw,
+            y0 + ph + 18.0,
+            xml(t.title())
+        );
+    }
+    let names: Vec<String> = r
+        .cells
+        .iter()
+        .map(|c| method_name(&summarize_cell(c, &r.subtasks)))
+        .collect();
+    legend(&mut out, &names, x0 + pw + 20.0, y0 + 20.0);
+    out.push_str("</svg>\n");
+    out
+}
+
+fn polyline(points: &[(f64, f64)], color: &str) -> String {
+    let mut s = String::from("<polyline fill=\"none\" stroke-width=\"1.2\" stroke=\"");
+    s.push_str(color);
+    s.push_str("\" points=\"");
+    for (x, y) in points {
+        let _ = write!(s, "{x:.1},{y:.1} ");
+    }
+    s.push_str("\"/>\n");
+    s
+}
+
+/// Tracking error and manipulability traces of trial 0 of a cell (all subtasks in sequence).
+pub fn trace_svg(c: &CellResult) -> String {
+    let (w, h) = (900.0, 520.0);
+    let title = format!(
+        "Trial 0, {} / {}: tracking error (mm) and manipulability",
+        c.modality.name(),
+        c.controller.name()
+    );
+    let mut out = svg_open(w, h, &title);
+    let mut pts: Vec<TracePoint> = Vec::new();
+    let mut bounds: Vec<(f64, &str)> = Vec::new();
+    let mut t_off = 0.0;
+    if let Some(tr) = c.trials.first() {
+        for o in &tr.subtasks {
+            bounds.push((t_off, o.subtask.name()));
+            for p in &o.trace {
+                pts.push(TracePoint {
+                    t: p.t + t_off,
+                    ..*p
+                });
+            }
+            t_off += o.trace.last().map_or(0.0, |p| p.t);
+        }
+    }
+    let tmax = t_off.max(1.0);
+    let panels = [
+        ("tracking error (mm)", 0usize, 40.0),
+        ("manipulability", 1usize, 290.0),
+    ];
+    let (x0, pw, ph) = (70.0, 780.0, 190.0);
+    for (label, kind, y0) in panels {
+        let vals = |p: &TracePoint, a: usize| {
+            if kind == 0 {
+                p.tracking_m[a] * 1e3
+            } else {
+                p.manipulability[a]
+            }
+        };
+        let vmax = pts
+            .iter()
+            .flat_map(|p| [vals(p, 0), vals(p, 1)])
+            .filter(|v| v.is_finite())
+            .fold(1e-6, f64::max);
+        let _ = writeln!(
+            out,
+            "<rect x=\"{x0}\" y=\"{y0}\" width=\"{pw}\" height=\"{ph}\" fill=\"none\" stroke=\"black\"/><text x=\"{}\" y=\"{}\" font-size=\"11\">{}</text><text x=\"{}\" y=\"{}\" text-anchor=\"end\">{vmax:.3}</text><text x=\"{}\" y=\"{}\" text-anchor=\"end\">0</text>",
+            x0 + 5.0,
+            y0 + 14.0,
+            xml(label),
+            x0 - 4.0,
+            y0 + 10.0,
+            x0 - 4.0,
+            y0 + ph
+        );
+        for (bt, name) in &bounds {
+            let x = x0 + pw * bt / tmax;
+            let _ = writeln!(
+                out,
+                "<line x1=\"{x:.1}\" y1=\"{y0}\" x2=\"{x:.1}\" y2=\"{}\" stroke=\"#bbb\" stroke-dasharray=\"4 3\"/><text x=\"{:.1}\" y=\"{}\" font-size=\"9\" fill=\"#666\">{}</text>",
+                y0 + ph,
+                x + 3.0,
+                y0 + ph - 4.0,
+                xml(name)
+            );
+        }
+        for (a, color) in COLORS.iter().enumerate().take(2) {
+            let line: Vec<(f64, f64)> = pts
+                .iter()
+                .map(|p| {
+                    let v = vals(p, a);
+                    let v = if v.is_finite() { v } else { 0.0 };
+                    (
+                        x0 + pw * p.t / tmax,
+                        y0 + ph - ph * (v / vmax).clamp(0.0, 1.0),
+                    )
+                })
+                .collect();
+            out.push_str(&polyline(&line, color));
+        }
+    }
+    legend(
+        &mut out,
+        &["left arm".to_string(), "right arm".to_string()],
+        x0,
+        h - 20.0,
+    );
+    let _ = writeln!(
+        out,
+        "<text x=\"{}\" y=\"{}\" text-anchor=\"end\">simulated time (s), 0 … {tmax:.1}</text>",
+        x0 + pw,
+        h - 10.0
+    );
+    out.push_str("</svg>\n");
+    out
+}
+
+fn write(dir: &Path, name: &str, text: &str) -> Result<(), EvalError> {
+    let p = dir.join(name);
+    std::fs::write(&p, text).map_err(|source| EvalError::Io {
+        what: format!("writing {}", p.display()),
+        source,
+    })
+}
+
+/// Writes the report folder: `table.md`, `summary.json`, `success.svg`, `times.svg`,
+/// `trace-<modality>-<controller>.svg`, `index.html`.
+pub fn write_report(dir: &Path, r: &SuiteResult) -> Result<Vec<String>, EvalError> {
+    std::fs::create_dir_all(dir).map_err(|source| EvalError::Io {
+        what: format!("creating {}", dir.display()),
+        source,
+    })?;
+    let s = summarize(r);
+    let mut files = vec![];
+    let md = markdown(&s, &r.subtasks);
+    write(dir, "table.md", &md)?;
+    files.push("table.md".to_string());
+    let json = serde_json::to_string_pretty(&s).map_err(|e| EvalError::Io {
+        what: "serializing the summary".into(),
+        source: std::io::Error::other(e),
+    })?;
+    write(dir, "summary.json", &json)?;
+    files.push("summary.json".to_string());
+    write(dir, "success.svg", &success_svg(&s, &r.subtasks))?;
+    files.push("success.svg".to_string());
+    write(dir, "times.svg", &times_svg(r))?;
+    files.push("times.svg".to_string());
+    for c in &r.cells {
+        let name = format!("trace-{}-{}.svg", c.modality.name(), c.controller.name());
+        write(dir, &name, &trace_svg(c))?;
+        files.push(name);
+    }
+    let mut html = String::from(
+        "<!doctype html><meta charset=\"utf-8\"><title>unibidex eval</title><body style=\"font-family:sans-serif\"><h1>unibidex eval</h1><pre>",
+    );
+    html.push_str(&xml(&md));
+    html.push_str("</pre>");
+    for f in files.iter().filter(|f| f.ends_with(".svg")) {
+        let _ = write!(html, "<p><img src=\"{f}\" alt=\"{f}\"></p>");
+    }
+    html.push_str("</body>\n");
+    write(dir, "index.html", &html)?;
+    files.push("index.html".to_string());
+    Ok(files)
+}
+
+/// The failure reasons, for documentation and tests.
+pub fn failure_names() -> Vec<&'static str> {
+    [
+        Failure::Timeout,
+        Failure::JointLimit,
+        Failure::InterArmContact,
+        Failure::Watchdog,
+        Failure::DroppedItem,
+        Failure::Misplaced,
+    ]
+    .iter()
+    .map(|f| f.name())
+    .collect()
+}

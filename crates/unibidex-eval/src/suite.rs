@@ -1,0 +1,175 @@
+//! The whole suite: every (modality, controller) cell × seeded trials × the five subtasks, on
+//! worker threads. Each trial owns its own cells and pipelines, and a trial's seed depends only on
+//! the suite seed and the trial number (every controller meets the same scenes and the same
+//! operator draws: a paired comparison), so results do not depend on scheduling.
+
+use crate::EvalError;
+use crate::task::Subtask;
+use crate::trial::{SubtaskOutcome, TrialOptions, run_subtask};
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use unibidex_core::Modality;
+use unibidex_pipeline::ControllerKind;
+
+/// The four cells of Table I: each modality with the paper's method and its own baseline.
+pub const CELLS: [(Modality, ControllerKind); 4] = [
+    (Modality::Vr, ControllerKind::Unibidex),
+    (Modality::Vr, ControllerKind::NaiveVr),
+    (Modality::Lf, ControllerKind::Unibidex),
+    (Modality::Lf, ControllerKind::NaiveLf),
+];
+
+/// Settings of a suite run.
+#[derive(Debug, Clone)]
+pub struct SuiteOptions {
+    /// Trials per cell.
+    pub trials: usize,
+    /// Suite seed.
+    pub seed: u64,
+    /// Worker threads.
+    pub threads: usize,
+    /// The subtasks (default all five, in order).
+    pub subtasks: Vec<Subtask>,
+    /// The cells to run.
+    pub cells: Vec<(Modality, ControllerKind)>,
+    /// Per-trial settings.
+    pub trial: TrialOptions,
+}
+
+impl Default for SuiteOptions {
+    fn default() -> Self {
+        Self {
+            trials: 40,
+            seed: 0,
+            threads: 2,
+            subtasks: Subtask::ALL.to_vec(),
+            cells: CELLS.to_vec(),
+            trial: TrialOptions::default(),
+        }
+    }
+}
+
+/// One trial of the routine: the subtasks in order.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct TrialResult {
+    /// The trial's seed.
+    pub seed: u64,
+    /// One outcome per subtask.
+    pub subtasks: Vec<SubtaskOutcome>,
+}
+
+impl TrialResult {
+    /// The routine succeeded: every subtask did.
+    pub fn success(&self) -> bool {
+        !self.subtasks.is_empty() && self.subtasks.iter().all(|s| s.success)
+    }
+
+    /// Total time of the routine, s.
+    pub fn time_s(&self) -> f64 {
+        self.subtasks.iter().map(|s| s.time_s).sum()
+    }
+}
+
+/// All trials of one cell.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CellResult {
+    /// Input modality.
+    pub modality: Modality,
+    /// Controller.
+    pub controller: ControllerKind,
+    /// The trials, in order.
+    pub trials: Vec<TrialResult>,
+}
+
+/// A whole run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SuiteResult {
+    /// Trials per cell.
+    pub trials: usize,
+    /// Suite seed.
+    pub seed: u64,
+    /// The subtasks run.
+    pub subtasks: Vec<Subtask>,
+    /// One result per cell.
+    pub cells: Vec<CellResult>,
+}
+
+/// The seed of trial `k` of a suite with seed `seed` (SplitMix64).
+pub fn trial_seed(seed: u64, k: usize) -> u64 {
+    let mut z = seed
+        .wrapping_add((k as u64 + 1).wrapping_mul(0x9e37_79b9_7f4a_7c15))
+        .wrapping_add(0x632b_e59b_d9b4_e019);
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
+}
+
+/// Runs the suite; `progress(done, total)` is called after each finished trial (from workers).
+pub fn run_suite(
+    opts: &SuiteOptions,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<SuiteResult, EvalError> {
+    let jobs: Vec<(usize, usize)> = (0..opts.cells.len())
+        .flat_map(|c| (0..opts.trials).map(move |k| (c, k)))
+        .collect();
+    let total = jobs.len();
+    let slots: Mutex<Vec<Option<Result<TrialResult, EvalError>>>> =
+        Mutex::new((0..total).map(|_| None).collect());
+    let next = AtomicUsize::new(0);
+    let done = AtomicUsize::new(0);
+    let threads = opts.threads.clamp(1, 64).min(total.max(1));
+    std::thread::scope(|s| {
+        for _ in 0..threads {
+            s.spawn(|| {
+                loop {
+                    let i = next.fetch_add(1, Ordering::Relaxed);
+                    let Some(&(c, k)) = jobs.get(i) else { break };
+                    let (modality, controller) = opts.cells[c];
+                    let seed = trial_seed(opts.seed, k);
+                    let mut trial = opts.trial;
+                    trial.trace = opts.trial.trace || k == 0;
+                    let r = opts
+                        .subtasks
+                        .iter()
+                        .enumerate()
+                        .map(|(n, &t)| {
+                            run_subtask(
+                                t,
+                                modality,
+                                controller,
+                                seed.wrapping_add(n as u64),
+                                &trial,
+                            )
+                        })
+                        .collect::<Result<Vec<_>, _>>()
+                        .map(|subtasks| TrialResult { seed, subtasks });
+                    if let Ok(mut v) = slots.lock() {
+                        v[i] = Some(r);
+                    }
+                    let d = done.fetch_add(1, Ordering::Relaxed) + 1;
+                    progress(d, total);
+                }
+            });
+        }
+    });
+    let slots = slots.into_inner().map_err(|_| EvalError::Worker)?;
+    let mut cells: Vec<CellResult> = opts
+        .cells
+        .iter()
+        .map(|&(modality, controller)| CellResult {
+            modality,
+            controller,
+            trials: Vec::with_capacity(opts.trials),
+        })
+        .collect();
+    for (slot, &(c, _)) in slots.into_iter().zip(&jobs) {
+        let r = slot.ok_or(EvalError::Worker)??;
+        cells[c].trials.push(r);
+    }
+    Ok(SuiteResult {
+        trials: opts.trials,
+        seed: opts.seed,
+        subtasks: opts.subtasks.clone(),
+        cells,
+    })
+}

@@ -1,0 +1,446 @@
+//! One subtask trial: the staged scene in a fresh [`SimCell`], the pipeline under test, the
+//! simulated operator, and the judge that reads the outcome from the simulated world.
+
+use crate::EvalError;
+use crate::operator::{HumanOperator, OperatorParams, OperatorStats};
+use crate::task::{Goal, Subtask, scene};
+use nalgebra::{UnitQuaternion, Vector3};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+use unibidex_core::{
+    Arm, Bimanual, CycleRecord, FollowerState, JointCommand, JointVec, Modality, Nanos, Sample,
+};
+use unibidex_hal::{BimanualFollower, InputDevice, Poll};
+use unibidex_model::{Model, Xarm7Options};
+use unibidex_pipeline::{CellGeometry, ControllerKind, Pipeline, PipelineConfig, QRefSet};
+use unibidex_sim::{ObjectHandle, SimCell, SimConfig};
+
+/// A deliberately broken set-up, for the test that the success criterion can fail.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Sabotage {
+    /// Nothing broken.
+    #[default]
+    None,
+    /// The follower wrapper drops every command (the arms hold where they are): a controller that
+    /// ignores its targets.
+    DropCommands,
+}
+
+/// Why a subtask trial failed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, PartialOrd, Ord)]
+#[serde(rename_all = "kebab-case")]
+pub enum Failure {
+    /// The time limit passed.
+    Timeout,
+    /// A follower joint reached its position limit.
+    JointLimit,
+    /// The two arms touched.
+    InterArmContact,
+    /// The pipeline's watchdog tripped.
+    Watchdog,
+    /// An item slipped out of a closed gripper or fell off the table.
+    DroppedItem,
+    /// The operator finished but an item is not where it belongs.
+    Misplaced,
+}
+
+impl Failure {
+    /// Name for reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            Failure::Timeout => "timeout",
+            Failure::JointLimit => "joint-limit",
+            Failure::InterArmContact => "inter-arm-contact",
+            Failure::Watchdog => "watchdog",
+            Failure::DroppedItem => "dropped-item",
+            Failure::Misplaced => "misplaced",
+        }
+    }
+}
+
+/// Per-trial metrics of the control stack (over engaged ticks).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct TrialMetrics {
+    /// Control ticks run.
+    pub ticks: u64,
+    /// Sum of the position tracking error over engaged arm-ticks, m.
+    pub tracking_sum_m: f64,
+    /// Engaged arm-ticks.
+    pub tracking_n: u64,
+    /// Largest position tracking error, m.
+    pub tracking_max_m: f64,
+    /// Sum of squared tool jerk samples, (m/s³)².
+    pub jerk_sq_sum: f64,
+    /// Jerk samples.
+    pub jerk_n: u64,
+    /// Sum of IK residuals over arm-ticks.
+    pub ik_residual_sum: f64,
+    /// Largest IK residual.
+    pub ik_residual_max: f64,
+    /// Smallest manipulability seen.
+    pub min_manipulability: f64,
+    /// Smallest inter-arm capsule distance, m.
+    pub min_inter_arm_m: f64,
+    /// Time an engaged arm was stalled (error > 1 cm, tool speed < 5 mm/s), s.
+    pub stalled_s: f64,
+}
+
+/// One trace point (for the report plots).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct TracePoint {
+    /// Time, s.
+    pub t: f64,
+    /// Tracking error per arm, m.
+    pub tracking_m: [f64; 2],
+    /// Manipulability per arm.
+    pub manipulability: [f64; 2],
+}
+
+/// The outcome of one subtask trial.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SubtaskOutcome {
+    /// Which subtask.
+    pub subtask: Subtask,
+    /// Success from the simulated world.
+    pub success: bool,
+    /// Why not.
+    pub failure: Option<Failure>,
+    /// Time the operator needed, s (until the last release and retreat).
+    pub time_s: f64,
+    /// Control-stack metrics.
+    pub metrics: TrialMetrics,
+    /// What the operator did.
+    pub operator: OperatorStats,
+    /// Error of each goal's item at the end (horizontal, m).
+    pub goal_errors_m: Vec<f64>,
+    /// Decimated trace (every 25th tick), when asked for.
+    #[serde(skip)]
+    pub trace: Vec<TracePoint>,
+}
+
+/// Settings of a trial.
+#[derive(Debug, Clone, Copy)]
+pub struct TrialOptions {
+    /// The person model.
+    pub operator: OperatorParams,
+    /// A test-only sabotage.
+    pub sabotage: Sabotage,
+    /// Keep a trace for the plots.
+    pub trace: bool,
+    /// Scale of every subtask's time limit (1 = the documented limits).
+    pub time_limit_scale: f64,
+}
+
+impl Default for TrialOptions {
+    fn default() -> Self {
+        Self {
+            operator: OperatorParams::default(),
+            sabotage: Sabotage::None,
+            trace: false,
+            time_limit_scale: 1.0,
+        }
+    }
+}
+
+/// A follower wrapper that can drop commands ([`Sabotage::DropCommands`]).
+struct Follower<'a> {
+    cell: &'a mut SimCell,
+    sabotage: Sabotage,
+}
+
+impl Follower<'_> {
+    fn command(&mut self, cmd: &Bimanual<JointCommand>) {
+        let r = match self.sabotage {
+            Sabotage::None => self.cell.command(cmd),
+            Sabotage::DropCommands => self.cell.command(&Bimanual::splat(JointCommand::hold())),
+        };
+        if r.is_err() {
+            tracing::debug!("the simulated cell rejected a command");
+        }
+    }
+}
+
+fn yaw_of(r: &UnitQuaternion<f64>) -> f64 {
+    let x = r * Vector3::x();
+    x.y.atan2(x.x)
+}
+
+fn wrap_half_turn(a: f64) -> f64 {
+    let pi = std::f64::consts::PI;
+    let mut a = a % pi;
+    if a > pi / 2.0 {
+        a -= pi;
+    } else if a < -pi / 2.0 {
+        a += pi;
+    }
+    a
+}
+
+/// Checks one goal in the world: the item rests in its region, upright, released.
+fn goal_met(cell: &SimCell, h: ObjectHandle, g: &Goal) -> (bool, f64) {
+    let Some(p) = cell.object_pose(h) else {
+        return (false, f64::INFINITY);
+    };
+    let d = p.translation.vector - g.pos;
+    let exy = (d.x * d.x + d.y * d.y).sqrt();
+    let up = p.rotation * Vector3::z();
+    let upright = up.z > 0.94;
+    let still = cell.object_velocity(h).is_none_or(|v| v.norm() < 0.05);
+    let free = Arm::BOTH.iter().all(|&a| cell.held_object(a) != Some(h));
+    let yaw_ok = g
+        .yaw
+        .is_none_or(|(y, tol)| wrap_half_turn(yaw_of(&p.rotation) - y).abs() < tol);
+    tracing::debug!(
+        item = g.item,
+        exy,
+        dz = d.z,
+        upright,
+        still,
+        free,
+        yaw_ok,
+        "goal check"
+    );
+    (
+        exy < g.tol_xy && d.z.abs() < g.tol_z && upright && still && free && yaw_ok,
+        exy,
+    )
+}
+
+/// The follower model the pipeline uses (flange tip).
+pub fn follower_model() -> Model {
+    Model::xarm7(&Xarm7Options::default())
+}
+
+/// Runs one subtask trial for a controller and modality.
+pub fn run_subtask(
+    task: Subtask,
+    modality: Modality,
+    controller: ControllerKind,
+    seed: u64,
+    opts: &TrialOptions,
+) -> Result<SubtaskOutcome, EvalError> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let sc = scene(task, &mut rng);
+    let sim_cfg = SimConfig {
+        seed,
+        ..SimConfig::default()
+    };
+    let home = sim_cfg.home.map(JointVec::from);
+    let mut cell = SimCell::new(sim_cfg)?;
+    for f in &sc.fixtures {
+        cell.add_object(f.clone())?;
+    }
+    let mut items = Vec::with_capacity(sc.items.len());
+    for it in &sc.items {
+        items.push(cell.add_object(it.clone())?);
+    }
+    let cfg = PipelineConfig {
+        controller,
+        ..PipelineConfig::default()
+    };
+    let geometry = CellGeometry::default();
+    let mut pipeline = Pipeline::new(
+        &cfg,
+        follower_model(),
+        QRefSet::default_xarm7(),
+        &geometry,
+        modality,
+    )?;
+    let d2r = unibidex_pipeline::preprocess::Preprocessor::new(&cfg.preprocess, modality)
+        .device_to_robot();
+    let mut op = HumanOperator::new(
+        modality,
+        opts.operator,
+        sc.plans.clone(),
+        geometry.bases(),
+        home,
+        d2r,
+        seed ^ 0x9e37_79b9_7f4a_7c15,
+    )?;
+    let dt = cfg.dt();
+    // Let the items settle before the operator starts.
+    for _ in 0..(0.2 / dt).round() as usize {
+        if cell
+            .command(&Bimanual::splat(JointCommand::hold()))
+            .is_err()
+        {
+            return Err(EvalError::Scene("hold command refused"));
+        }
+        cell.advance(dt);
+    }
+    let limit = task.time_limit_s() * opts.time_limit_scale.clamp(0.01, 100.0);
+    let max_ticks = (limit / dt).round() as u64;
+    let settle_ticks = (0.4 / dt).round() as u64;
+    let mut follower = Follower {
+        cell: &mut cell,
+        sabotage: opts.sabotage,
+    };
+    let mut state = Bimanual::<FollowerState>::default();
+    let mut sample = Sample::default();
+    let mut rec = CycleRecord::default();
+    let mut m = TrialMetrics {
+        min_manipulability: f64::INFINITY,
+        min_inter_arm_m: f64::INFINITY,
+        ..TrialMetrics::default()
+    };
+    let mut trace = Vec::new();
+    let mut failure: Option<Failure> = None;
+    let mut done_at: Option<u64> = None;
+    let limit_hits0 = follower.cell.counters().position_limit_hits;
+    let mut jerk_hist: Bimanual<[Vector3<f64>; 4]> = Bimanual::splat([Vector3::zeros(); 4]);
+    let mut jerk_fill = 0usize;
+    let jerk_every = 10u64;
+    let mut prev_flange: Bimanual<Option<Vector3<f64>>> = Bimanual::default();
+    let mut held_for: Bimanual<u32> = Bimanual::default();
+    let mut lost_for: Bimanual<u32> = Bimanual::default();
+    let mut last_held: Bimanual<Option<ObjectHandle>> = Bimanual::default();
+    let mut tick: u64 = 0;
+    while tick < max_ticks {
+        let now = Nanos((tick as f64 * dt * 1e9).round() as u64);
+        if follower.cell.read(&mut state).is_err() {
+            return Err(EvalError::Scene("the simulated cell did not report"));
+        }
+        op.observe(now, &state);
+        let poll = op.poll(now, &mut sample);
+        let fresh = poll == Poll::Fresh;
+        let cmd = pipeline.step(now, &sample, fresh, &state, &mut rec);
+        follower.command(&cmd);
+        follower.cell.advance(dt);
+        tick += 1;
+
+        // Metrics.
+        m.ticks += 1;
+        for arm in Arm::BOTH {
+            let a = &rec.arms[arm];
+            if a.engaged {
+                m.tracking_sum_m += a.tracking_error_m;
+                m.tracking_n += 1;
+                m.tracking_max_m = m.tracking_max_m.max(a.tracking_error_m);
+            }
+            m.ik_residual_sum += a.ik_residual;
+            m.ik_residual_max = m.ik_residual_max.max(a.ik_residual);
+            if a.manipulability.is_finite() {
+                m.min_manipulability = m.min_manipulability.min(a.manipulability);
+            }
+            let p = a.tool.translation.vector;
+            if let Some(pp) = prev_flange[arm] {
+                let speed = (p - pp).norm() / dt;
+                if a.engaged && a.tracking_error_m > 0.01 && speed < 0.005 {
+                    m.stalled_s += dt;
+                }
+            }
+            prev_flange[arm] = Some(p);
+        }
+        if rec.inter_arm_distance_m.is_finite() {
+            m.min_inter_arm_m = m.min_inter_arm_m.min(rec.inter_arm_distance_m);
+        }
+        if tick.is_multiple_of(jerk_every) {
+            let h = jerk_every as f64 * dt;
+            for arm in Arm::BOTH {
+                let w = &mut jerk_hist[arm];
+                w.rotate_left(1);
+                w[3] = follower.cell.tool_pose(arm).translation.vector;
+            }
+            jerk_fill += 1;
+            if jerk_fill >= 4 {
+                for arm in Arm::BOTH {
+                    let w = &jerk_hist[arm];
+                    let j = (w[3] - w[2] * 3.0 + w[1] * 3.0 - w[0]) / (h * h * h);
+                    m.jerk_sq_sum += j.norm_squared();
+                    m.jerk_n += 1;
+                }
+            }
+        }
+        if opts.trace && tick.is_multiple_of(25) {
+            trace.push(TracePoint {
+                t: tick as f64 * dt,
+                tracking_m: [
+                    rec.arms.left.tracking_error_m,
+                    rec.arms.right.tracking_error_m,
+                ],
+                manipulability: [rec.arms.left.manipulability, rec.arms.right.manipulability],
+            });
+        }
+
+        // Safety, from the world and the stack's own counters.
+        let hits = follower.cell.counters().position_limit_hits;
+        if failure.is_none() {
+            if hits.left > limit_hits0.left || hits.right > limit_hits0.right {
+                failure = Some(Failure::JointLimit);
+            } else if follower.cell.arms_in_contact() {
+                failure = Some(Failure::InterArmContact);
+            } else if rec.watchdog_trips > 0 {
+                failure = Some(Failure::Watchdog);
+            }
+        }
+        for arm in Arm::BOTH {
+            let held = follower.cell.held_object(arm);
+            if held.is_some() {
+                held_for[arm] = held_for[arm].saturating_add(1);
+                lost_for[arm] = 0;
+                last_held[arm] = held;
+            } else if op.gripper(arm) > 0.5 && held_for[arm] > 50 {
+                // Gripper still closed by the operator, item gone: debounce 0.2 s.
+                lost_for[arm] += 1;
+                if lost_for[arm] > 50 && failure.is_none() {
+                    failure = Some(Failure::DroppedItem);
+                }
+            } else if op.gripper(arm) <= 0.5 {
+                held_for[arm] = 0;
+                lost_for[arm] = 0;
+            }
+        }
+        for &h in &items {
+            if follower
+                .cell
+                .object_pose(h)
+                .is_some_and(|p| p.translation.z < -0.05)
+                && failure.is_none()
+            {
+                failure = Some(Failure::DroppedItem);
+            }
+        }
+        if failure.is_some() {
+            break;
+        }
+        if done_at.is_none() && op.done() {
+            done_at = Some(tick);
+        }
+        if done_at.is_some_and(|d| tick >= d + settle_ticks) {
+            break;
+        }
+    }
+    let _ = last_held;
+    let mut goal_errors = Vec::with_capacity(sc.goals.len());
+    let mut all_met = true;
+    for g in &sc.goals {
+        let (ok, e) = match items.get(g.item) {
+            Some(&h) => goal_met(follower.cell, h, g),
+            None => (false, f64::INFINITY),
+        };
+        all_met &= ok;
+        goal_errors.push(e);
+    }
+    if failure.is_none() {
+        if done_at.is_none() {
+            failure = Some(Failure::Timeout);
+        } else if !all_met {
+            failure = Some(Failure::Misplaced);
+        }
+    }
+    if !m.min_manipulability.is_finite() {
+        m.min_manipulability = 0.0;
+    }
+    let time_s = done_at.unwrap_or(tick) as f64 * dt;
+    Ok(SubtaskOutcome {
+        subtask: task,
+        success: failure.is_none(),
+        failure,
+        time_s,
+        metrics: m,
+        operator: op.stats(),
+        goal_errors_m: goal_errors,
+        trace,
+    })
+}
