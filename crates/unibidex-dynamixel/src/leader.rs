@@ -545,15 +545,26 @@ impl LeaderInput {
     }
 
     /// Reads the current joints of both arms and checks them against the calibrations' check
-    /// pose. The teleop start calls this (with the operator holding the check pose) and refuses
-    /// to run on an error, whose message says what to do.
+    /// pose (waiting up to 1 s for the first reading). The teleop start calls this (with the
+    /// operator holding the check pose) and refuses to run on an error, whose message says what
+    /// to do.
     pub fn verify_check_pose(&self) -> Result<(), DxlError> {
         let cals = &self.calibrations;
         for arm in Arm::BOTH {
-            let (r, v) = self.arms[arm].shared.reading();
+            // Right after opening, the reader thread may not have finished its first read.
+            let t0 = Instant::now();
+            let (mut r, mut v) = self.arms[arm].shared.reading();
+            while (v == 0 || !r.healthy) && t0.elapsed() < Duration::from_secs(1) {
+                std::thread::sleep(Duration::from_millis(5));
+                (r, v) = self.arms[arm].shared.reading();
+            }
             if v == 0 || !r.healthy {
+                let why = self.arms[arm]
+                    .shared
+                    .last_error()
+                    .unwrap_or_else(|| "no reading within 1 s".into());
                 return Err(DxlError::Calibration(format!(
-                    "the {} leader has no healthy reading yet",
+                    "the {} leader has no healthy reading: {why}",
                     arm.name()
                 )));
             }

@@ -131,6 +131,10 @@ fn emulated_leaders_track_the_operator_with_fk_health_and_haptics() {
 #[test]
 fn poll_is_stale_without_new_data_and_never_blocks() {
     let mut li = LeaderInput::emulated(2).expect("builds");
+    // Right after opening, the check waits for the first reading (the scripted operator is not
+    // in the check pose, so it refuses, naming a joint).
+    let e = li.verify_check_pose().expect_err("not in the check pose");
+    assert!(e.to_string().contains("joint"), "{e}");
     let mut out = Sample::default();
     poll_fresh(&mut li, &mut out);
     let t = Instant::now();
