@@ -220,9 +220,9 @@ async function testServe(browser) {
     // close it from the page side), the page reconnects with its session key.
     await a.page.evaluate(() => window.unibidex.ws.close());
     await until('reconnected', () => a.page.evaluate(() => window.unibidex.paired), 8000);
-    const n0 = srv.latest.stats.connections;
     await until('frames after reconnection', () => srv.latest.stats.connections >= 2 && srv.latest.stats.connected, 8000);
-    check('page reconnects after the WebSocket drops', srv.latest.stats.connections >= 2, `connections ${n0}`);
+    check('page reconnects after the WebSocket drops', srv.latest.stats.connections >= 2,
+      `connections ${srv.latest.stats.connections}`);
 
     // Takeover only through the server.
     const tk = await run(['vr', 'takeover', '--control-port', controlPort]);
