@@ -15,6 +15,31 @@ pub(crate) fn joint_pass<const N: usize>(model: &Model, data: &mut Data<N>, q: &
     for (i, j) in model.chain.iter().enumerate().take(N) {
         pos += rot * j.trans;
         rot *= j.rot;
+        if j.z_axis {
+            // Axis = local z: the world axis is the third rotation column, and the joint
+            // rotation (cos, 0, 0, sin) multiplies in with half the products.
+            let r = rot.quaternion();
+            let (w, x, y, z) = (r.w, r.i, r.j, r.k);
+            let axis = Vector3::new(
+                2.0 * (x * z + w * y),
+                2.0 * (y * z - w * x),
+                1.0 - 2.0 * (x * x + y * y),
+            );
+            if j.prismatic {
+                pos += axis * q[i];
+            } else {
+                let (s, c) = crate::trig::sin_cos(0.5 * q[i]);
+                rot = UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(
+                    w * c - z * s,
+                    x * c + y * s,
+                    y * c - x * s,
+                    z * c + w * s,
+                ));
+            }
+            data.axes[i] = axis;
+            data.joint_frames[i] = Isometry3::from_parts(Translation3::from(pos), rot);
+            continue;
+        }
         let axis = rot * j.axis;
         if j.prismatic {
             pos += axis * q[i];

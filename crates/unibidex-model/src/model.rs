@@ -89,6 +89,8 @@ pub(crate) struct ChainJoint {
     pub rot: UnitQuaternion<f64>,
     pub trans: Vector3<f64>,
     pub axis: Vector3<f64>,
+    /// The axis is exactly local +z (the fast path).
+    pub z_axis: bool,
     pub prismatic: bool,
     pub mass: f64,
     /// `mass · com` in the joint frame.
@@ -486,6 +488,7 @@ pub(crate) fn build(
             rot: j.placement.rotation,
             trans: j.placement.translation.vector,
             axis: j.axis,
+            z_axis: j.axis == Vector3::z(),
             prismatic: j.kind == JointKind::Prismatic,
             mass: b.mass,
             first_moment: b.com * b.mass,
