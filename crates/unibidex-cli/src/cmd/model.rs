@@ -179,7 +179,7 @@ fn info(model: &Model, as_json: bool) -> anyhow::Result<()> {
     writeln!(
         s,
         "  {:<16} {:<10} {:>24} {:>10} {:>10} {:>8} {:>8} {:>9}",
-        "name", "kind", "axis", "lower", "upper", "vel", "effort", "mass kg"
+        "name", "kind", "axis", "lower", "upper", "vel", "effort", "body kg"
     )?;
     for (j, b) in model.joints().iter().zip(model.bodies()) {
         let unit = if j.kind == JointKind::Prismatic {
