@@ -37,6 +37,15 @@ fn ik(model: &Model, d: &mut Data<7>, target: &Pose, seed: JointVec) -> Option<(
     Some((q, dls::manipulability(&(j * j.transpose()))))
 }
 
+/// (name, left world position, left rotation, right world position, right rotation)
+type Design = (
+    &'static str,
+    [f64; 3],
+    UnitQuaternion<f64>,
+    [f64; 3],
+    UnitQuaternion<f64>,
+);
+
 fn main() {
     let model = Model::xarm7(&Xarm7Options {
         tip: Xarm7Tip::Tcp,
@@ -48,13 +57,7 @@ fn main() {
     let fwd_rolled = rot(Vector3::x(), Vector3::y());
     let inward = |s: f64| rot(Vector3::new(0.0, -s, 0.0), -Vector3::z());
     // (name, left world position, left rotation, right world position, right rotation)
-    let poses: Vec<(
-        &str,
-        [f64; 3],
-        UnitQuaternion<f64>,
-        [f64; 3],
-        UnitQuaternion<f64>,
-    )> = vec![
+    let poses: Vec<Design> = vec![
         ("ready", [0.38, 0.30, 0.20], down, [0.38, -0.30, 0.20], down),
         (
             "reach-into-bag",

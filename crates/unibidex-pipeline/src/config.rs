@@ -92,7 +92,9 @@ impl PipelineConfig {
         1.0 / self.rate_hz
     }
 
-    /// Checks values that would make the pipeline misbehave.
+    /// Checks values that would make the pipeline misbehave. (The checks are written as
+    /// `!(x > 0)` on purpose: a NaN must fail them.)
+    #[allow(clippy::neg_cmp_op_on_partial_ord)]
     pub fn validate(&self) -> Result<(), crate::PipelineError> {
         let bad = |what: &'static str| Err(crate::PipelineError::Config(what));
         if !(self.rate_hz.is_finite() && self.rate_hz >= 10.0 && self.rate_hz <= 5000.0) {

@@ -186,13 +186,15 @@ mod tests {
             &Bimanual::splat(Pose::identity()),
         );
         let tool = Bimanual::splat(Pose::translation(0.3, 0.0, 0.3));
-        let mut input = Preprocessed::default();
-        input.arms = Bimanual::splat(PreprocessedArm {
-            engaged: true,
-            reanchor: true,
-            dropout: false,
-            ..PreprocessedArm::default()
-        });
+        let mut input = Preprocessed {
+            arms: Bimanual::splat(PreprocessedArm {
+                engaged: true,
+                reanchor: true,
+                dropout: false,
+                ..PreprocessedArm::default()
+            }),
+            ..Preprocessed::default()
+        };
         r.step(&input, &tool);
         input.arms.left.reanchor = false;
         input.arms.left.pose = Pose::translation(0.1, 0.0, 0.0);

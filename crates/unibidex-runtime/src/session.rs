@@ -140,7 +140,7 @@ impl Session {
             stats.push(&rec);
             self.follower.advance(dt);
             tick += 1;
-            if tick % progress_every == 0 {
+            if tick.is_multiple_of(progress_every) {
                 progress(tick as f64 * dt);
             }
         }

@@ -100,15 +100,15 @@ fn assert_safe(recs: &[CycleRecord], what: &str) {
     for w in recs.windows(2) {
         for arm in Arm::BOTH {
             let (a, b) = (&w[0].arms[arm], &w[1].arms[arm]);
-            for i in 0..7 {
+            for (i, ji) in j.iter().enumerate() {
                 let q = b.state.q[i];
                 assert!(
-                    q >= j[i].lower && q <= j[i].upper,
+                    q >= ji.lower && q <= ji.upper,
                     "{what}: joint {i} at {q}"
                 );
                 let step = (b.state.q[i] - a.state.q[i]).abs();
                 assert!(
-                    step <= j[i].velocity * DT + 1e-9,
+                    step <= ji.velocity * DT + 1e-9,
                     "{what}: joint {i} jumped {step}"
                 );
                 assert!(

@@ -119,6 +119,7 @@ impl FileConfig {
         s.mounts.right.position = self.cell.right_base_xyz;
         s.mounts.right.yaw = self.cell.right_base_yaw_deg.to_radians();
         s.seed = seed;
+        s.gripper.enabled = self.gripper;
         s
     }
 
@@ -294,6 +295,7 @@ pub fn open_input(
         }
         InputSpec::Vr => {
             let (server, input, haptics) = unibidex_webxr::VrServer::start(&cfg.vr)?;
+            super::vr::print_pairing(&server, false);
             Ok(OpenInput {
                 device: Box::new(input),
                 haptics: Box::new(haptics),

@@ -285,10 +285,10 @@ fn serve(a: ServeArgs) -> anyhow::Result<()> {
     let mut next = start + every;
     loop {
         let now = Instant::now();
-        if let Some(d) = a.duration {
-            if now.duration_since(start).as_secs_f64() >= d {
-                break;
-            }
+        if let Some(d) = a.duration
+            && now.duration_since(start).as_secs_f64() >= d
+        {
+            break;
         }
         if now < next {
             std::thread::sleep((next - now).min(Duration::from_millis(50)));

@@ -45,8 +45,14 @@ impl ArmCapsules {
     /// Velocity of world point `p` attached to segment `s` for joint velocities `v`.
     pub fn point_velocity(&self, s: usize, p: &Point3<f64>, v: &[f64; 7]) -> Vector3<f64> {
         let mut out = Vector3::zeros();
-        for j in 0..self.upstream[s] {
-            out += self.axis[j].cross(&(p - self.origin[j])) * v[j];
+        for ((axis, origin), vj) in self
+            .axis
+            .iter()
+            .zip(&self.origin)
+            .zip(v)
+            .take(self.upstream[s])
+        {
+            out += axis.cross(&(p - origin)) * *vj;
         }
         out
     }

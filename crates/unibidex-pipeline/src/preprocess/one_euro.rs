@@ -48,17 +48,17 @@ impl<const N: usize> OneEuro<N> {
         }
         let a_d = alpha(self.d_cutoff, dt);
         let mut speed2 = 0.0;
-        for i in 0..N {
-            let d = (v[i] - self.x[i]) / dt;
-            self.dx[i] += a_d * (d - self.dx[i]);
-            speed2 += self.dx[i] * self.dx[i];
+        for ((x, dx), vi) in self.x.iter().zip(self.dx.iter_mut()).zip(v.iter()) {
+            let d = (vi - x) / dt;
+            *dx += a_d * (d - *dx);
+            speed2 += *dx * *dx;
         }
         // One cutoff for all channels (they describe one physical quantity), driven by its speed.
         let cutoff = self.min_cutoff + self.beta * speed2.sqrt();
         let a = alpha(cutoff, dt);
-        for i in 0..N {
-            self.x[i] += a * (v[i] - self.x[i]);
-            v[i] = self.x[i];
+        for (x, vi) in self.x.iter_mut().zip(v.iter_mut()) {
+            *x += a * (*vi - *x);
+            *vi = *x;
         }
     }
 }
