@@ -102,10 +102,7 @@ fn assert_safe(recs: &[CycleRecord], what: &str) {
             let (a, b) = (&w[0].arms[arm], &w[1].arms[arm]);
             for (i, ji) in j.iter().enumerate() {
                 let q = b.state.q[i];
-                assert!(
-                    q >= ji.lower && q <= ji.upper,
-                    "{what}: joint {i} at {q}"
-                );
+                assert!(q >= ji.lower && q <= ji.upper, "{what}: joint {i} at {q}");
                 let step = (b.state.q[i] - a.state.q[i]).abs();
                 assert!(
                     step <= ji.velocity * DT + 1e-9,
