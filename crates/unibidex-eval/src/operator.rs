@@ -107,6 +107,9 @@ pub enum Step {
         tol_m: f64,
         /// Orientation tolerance, rad.
         tol_rad: f64,
+        /// Extra vertical tolerance while the tool is above the goal, m (an item resting on a
+        /// surface, or fingers on the table, stop the descent: the person accepts that).
+        tol_up_m: f64,
     },
     /// Set the gripper (0 open, 1 closed) and give it time to move.
     Grip(f64),
@@ -397,6 +400,7 @@ impl HumanOperator {
                 yaw,
                 tol_m,
                 tol_rad,
+                tol_up_m,
             } => {
                 let h = &self.hands[arm];
                 if t < h.mv.end() || t < h.next_look {
@@ -407,7 +411,9 @@ impl HumanOperator {
                 let goal_rot = tool_down(yaw);
                 let e = pos - tool.translation.vector;
                 let er = (goal_rot * tool.rotation.inverse()).scaled_axis();
-                if e.norm() < tol_m && er.norm() < tol_rad {
+                let exy = (e.x * e.x + e.y * e.y).sqrt();
+                let above = e.z < 0.0 && -e.z < tol_up_m + tol_m && exy < tol_m;
+                if (e.norm() < tol_m || above) && er.norm() < tol_rad {
                     advance = true;
                 } else {
                     self.plan_correction(arm, t, e, er, tol_m);

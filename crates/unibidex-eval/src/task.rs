@@ -63,11 +63,8 @@ impl Subtask {
     /// Time limit of the subtask, simulated s.
     pub fn time_limit_s(self) -> f64 {
         match self {
-            Subtask::ItemUnpacking => 40.0,
-            Subtask::ShelfOrganization => 40.0,
-            Subtask::TowelFolding => 40.0,
-            Subtask::TowelPlacement => 30.0,
-            Subtask::ClampAttachment => 30.0,
+            Subtask::ItemUnpacking | Subtask::ShelfOrganization | Subtask::TowelFolding => 25.0,
+            Subtask::TowelPlacement | Subtask::ClampAttachment => 20.0,
         }
     }
 }
@@ -134,19 +131,21 @@ struct PickPlace {
 }
 
 fn pick_place_steps(pp: &PickPlace) -> Vec<Step> {
-    let mv = |p: Vector3<f64>, yaw: f64, tol: f64| Step::Move {
+    let mv_up = |p: Vector3<f64>, yaw: f64, tol: f64, up: f64| Step::Move {
         pos: p,
         yaw,
         tol_m: tol,
         tol_rad: 0.12,
+        tol_up_m: up,
     };
+    let mv = |p: Vector3<f64>, yaw: f64, tol: f64| mv_up(p, yaw, tol, 0.0);
     let up = |p: Vector3<f64>| Vector3::new(p.x, p.y, pp.carry_z);
     // The tool centre point sits a little above the item centre when grasping.
     let grasp = pp.from + Vector3::new(0.0, 0.0, 0.005);
     let place = pp.to + Vector3::new(0.0, 0.0, 0.012);
     let mut s = vec![
         mv(up(pp.from), pp.grasp_yaw, 0.02),
-        mv(grasp, pp.grasp_yaw, 0.008),
+        mv_up(grasp, pp.grasp_yaw, 0.008, 0.006),
         Step::Grip(1.0),
         Step::Wait(0.3),
         mv(up(pp.from), pp.grasp_yaw, 0.025),
@@ -155,7 +154,7 @@ fn pick_place_steps(pp: &PickPlace) -> Vec<Step> {
         s.push(Step::Sync(a));
     }
     s.push(mv(up(pp.to), pp.place_yaw, 0.02));
-    s.push(mv(place, pp.place_yaw, pp.place_tol));
+    s.push(mv_up(place, pp.place_yaw, pp.place_tol, 0.02));
     if let Some((_, b)) = pp.sync {
         s.push(Step::Sync(b));
     }

@@ -12,7 +12,7 @@ pub struct EvalArgs {
     /// Seeded trials per (modality, controller) cell.
     #[arg(long, default_value_t = 40)]
     pub trials: usize,
-    /// A quick run for CI: 3 trials per cell (overrides `--trials`).
+    /// A quick run for CI: 2 trials per cell (overrides `--trials`).
     #[arg(long)]
     pub quick: bool,
     /// Suite seed (same seed, same results).
@@ -45,7 +45,7 @@ fn parse_subtask(s: &str) -> Result<Subtask, String> {
 
 /// Runs `unibidex eval`.
 pub fn run(args: EvalArgs) -> anyhow::Result<()> {
-    let trials = if args.quick { 3 } else { args.trials };
+    let trials = if args.quick { 2 } else { args.trials };
     anyhow::ensure!(trials > 0, "--trials must be at least 1");
     let mut opts = SuiteOptions {
         trials,
