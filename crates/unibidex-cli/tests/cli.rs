@@ -316,3 +316,44 @@ fn calibrate_records_a_qref_file_that_sim_then_uses() {
     assert_eq!(v["ticks"].as_u64(), Some(500));
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn teleop_records_episodes_started_and_discarded_from_the_terminal() {
+    let dir = std::env::temp_dir().join(format!("unibidex-keys-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let mut child = bin()
+        .args([
+            "teleop",
+            "--follower",
+            "sim",
+            "--input",
+            "scripted",
+            "--duration",
+            "4",
+            "--record",
+            dir.to_str().unwrap(),
+        ])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut stdin = child.stdin.take().unwrap();
+    let pause = |ms| std::thread::sleep(std::time::Duration::from_millis(ms));
+    pause(600);
+    // Keep one take, discard the next, keep the last (saved when the session ends).
+    for (key, wait) in [("s", 1000), ("x", 300), ("s", 500), ("d", 300), ("s", 500)] {
+        writeln!(stdin, "{key}").unwrap();
+        pause(wait);
+    }
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(err.contains("recorded 2 episodes"), "{err}");
+    let info = bin()
+        .args(["dataset", "info", dir.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(String::from_utf8_lossy(&info.stdout).contains("episodes       2"));
+    std::fs::remove_dir_all(&dir).ok();
+}

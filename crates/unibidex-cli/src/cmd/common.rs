@@ -428,6 +428,39 @@ pub struct RecordObserver {
     schedule: Vec<(f64, f64, unibidex_record::TaskId)>,
     current: Option<usize>,
     buttons: unibidex_record::episode::ButtonControl,
+    keys: Option<std::sync::mpsc::Receiver<unibidex_record::EpisodeCmd>>,
+}
+
+/// Reads episode commands typed on the terminal (one per line: `s` start, `x` stop and save,
+/// `d` discard) on a thread of its own.
+pub fn terminal_episode_keys(
+    task: unibidex_record::TaskId,
+) -> std::sync::mpsc::Receiver<unibidex_record::EpisodeCmd> {
+    let (tx, rx) = std::sync::mpsc::channel();
+    let _ = std::thread::Builder::new()
+        .name("unibidex-keys".into())
+        .spawn(move || {
+            use std::io::BufRead;
+            for line in std::io::stdin().lock().lines() {
+                let Ok(line) = line else { break };
+                let cmd = match line.trim() {
+                    "s" | "start" => unibidex_record::EpisodeCmd::Start(task),
+                    "x" | "stop" => unibidex_record::EpisodeCmd::Stop,
+                    "d" | "discard" => unibidex_record::EpisodeCmd::Discard,
+                    "" => continue,
+                    other => {
+                        eprintln!(
+                            "unknown key `{other}`: s = start, x = stop and save, d = discard"
+                        );
+                        continue;
+                    }
+                };
+                if tx.send(cmd).is_err() {
+                    break;
+                }
+            }
+        });
+    rx
 }
 
 impl RecordObserver {
@@ -446,7 +479,17 @@ impl RecordObserver {
                 .collect(),
             current: None,
             buttons: unibidex_record::episode::ButtonControl::new(recorder.intern_task(task)),
+            keys: None,
         }
+    }
+
+    /// Also takes episode commands typed on the terminal (see [`terminal_episode_keys`]).
+    pub fn with_terminal_keys(mut self, recorder: &unibidex_record::Recorder, task: &str) -> Self {
+        eprintln!(
+            "recording: type s + Enter to start an episode, x to stop and save, d to discard"
+        );
+        self.keys = Some(terminal_episode_keys(recorder.intern_task(task)));
+        self
     }
 }
 
@@ -468,12 +511,17 @@ impl unibidex_runtime::CycleObserver for RecordObserver {
         {
             self.sink.episode(cmd);
         }
+        if let Some(keys) = &self.keys {
+            while let Ok(cmd) = keys.try_recv() {
+                self.sink.episode(cmd);
+            }
+        }
         self.sink.push(rec);
     }
 
     fn finish(&mut self) -> Result<(), unibidex_runtime::RuntimeError> {
         use unibidex_record::{CycleSink, EpisodeCmd};
-        if self.current.is_some() || self.buttons.recording() {
+        if self.current.is_some() || self.buttons.recording() || self.keys.is_some() {
             self.sink.episode(EpisodeCmd::Stop);
         }
         Ok(())

@@ -74,6 +74,13 @@ pub struct TeleopArgs {
     /// Write one JSON line per tick to this file.
     #[arg(long)]
     pub trace: Option<PathBuf>,
+    /// Record a LeRobot v3 dataset and an MCAP raw log into this directory; episodes are started,
+    /// stopped and discarded from the terminal (s / x / d + Enter) and from the device's buttons.
+    #[arg(long)]
+    pub record: Option<PathBuf>,
+    /// Task string of recorded episodes.
+    #[arg(long, default_value = "bimanual teleoperation")]
+    pub task: String,
 }
 
 /// Runs `unibidex teleop`.
@@ -120,9 +127,22 @@ pub fn run(args: TeleopArgs) -> anyhow::Result<()> {
         Some(p) => Some(TraceWriter::create(p, false)?),
         None => None,
     };
+    let recorder = match &args.record {
+        Some(dir) => Some(
+            unibidex_record::Recorder::start(unibidex_record::RecorderConfig::new(dir))
+                .with_context(|| format!("opening the dataset {}", dir.display()))?,
+        ),
+        None => None,
+    };
+    let mut record_obs = recorder.as_ref().map(|r| {
+        super::common::RecordObserver::new(r, &[], &args.task).with_terminal_keys(r, &args.task)
+    });
     let mut observers: Vec<&mut dyn CycleObserver> = vec![];
     if let Some(t) = trace.as_mut() {
         observers.push(t);
+    }
+    if let Some(r) = record_obs.as_mut() {
+        observers.push(r);
     }
     let (summary, report) = session.run(
         SessionOptions {
@@ -133,6 +153,17 @@ pub fn run(args: TeleopArgs) -> anyhow::Result<()> {
         &mut |_| {},
     )?;
     drop(input.keep);
+    drop(record_obs);
+    if let Some(r) = recorder {
+        let st = r.finish().context("finishing the recording")?;
+        eprintln!(
+            "recorded {} episodes ({} frames) · {} records dropped",
+            st.episodes_saved, st.frames_saved, st.dropped
+        );
+        if let Some(e) = st.error {
+            anyhow::bail!("recording stopped: {e}");
+        }
+    }
     if args.json {
         let mut v = serde_json::to_value(&summary)?;
         if let Some(o) = v.as_object_mut() {
