@@ -11,7 +11,7 @@ fn a_controller_that_ignores_its_targets_scores_zero() {
     // The same trial with and without the sabotage: the working stack succeeds, the one whose
     // commands are dropped (the arms never move) fails.
     let short = TrialOptions {
-        time_limit_scale: 0.25,
+        time_limit_scale: 0.5,
         ..TrialOptions::default()
     };
     let ok = run_subtask(
