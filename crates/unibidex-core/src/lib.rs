@@ -10,6 +10,7 @@ pub mod cycle;
 pub mod haptic;
 pub mod limits;
 pub mod sample;
+pub mod slot;
 pub mod time;
 
 pub use arm::{Arm, Bimanual};

@@ -119,7 +119,12 @@ pub struct ArmShared {
 impl ArmShared {
     /// The latest reading and its version (0 = none yet).
     pub fn reading(&self) -> (ArmReading, u64) {
-        let (w, v) = self.reading.read();
+        // A reader only fails when a writer keeps racing it: try again, as a seqlock does.
+        let (w, v) = loop {
+            if let Some(r) = self.reading.read() {
+                break r;
+            }
+        };
         (ArmReading::from_words(&w), v)
     }
 
@@ -279,7 +284,10 @@ fn worker<T: Transport>(
             }
         }
         // Haptic commands (latest value).
-        let (w, v) = shared.haptic.read();
+        let (w, v) = shared
+            .haptic
+            .read()
+            .unwrap_or(([0; HAPTIC_WORDS], haptic_version));
         if v != haptic_version {
             haptic_version = v;
             let want = match w[0] {
