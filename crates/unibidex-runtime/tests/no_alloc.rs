@@ -52,12 +52,7 @@ fn pipeline(kind: ControllerKind, m: Modality) -> Pipeline {
 #[test]
 fn the_control_step_does_not_allocate() {
     let qref = QRefSet::default_xarm7();
-    let named: Vec<(String, Bimanual<JointVec>)> = (0..qref.len())
-        .map(|k| {
-            let (l, r) = qref.pair(k);
-            (qref.name(k).to_string(), Bimanual::new(*l, *r))
-        })
-        .collect();
+    let named = qref.named_pairs();
     for m in [Modality::Vr, Modality::Lf] {
         let op = ScriptedOperator::new(
             ScriptedConfig {

@@ -37,12 +37,7 @@ fn pipeline(kind: ControllerKind, m: Modality) -> Pipeline {
 
 fn scripted(m: Modality) -> ScriptedOperator {
     let qref = QRefSet::default_xarm7();
-    let named: Vec<(String, Bimanual<JointVec>)> = (0..qref.len())
-        .map(|k| {
-            let (l, r) = qref.pair(k);
-            (qref.name(k).to_string(), Bimanual::new(*l, *r))
-        })
-        .collect();
+    let named = qref.named_pairs();
     ScriptedOperator::new(
         ScriptedConfig {
             modality: m,

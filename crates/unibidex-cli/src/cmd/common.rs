@@ -203,12 +203,7 @@ pub fn scripted_operator(
     repeats: u32,
 ) -> anyhow::Result<ScriptedOperator> {
     let qref = cfg.qref_set()?;
-    let named: Vec<(String, Bimanual<JointVec>)> = (0..qref.len())
-        .map(|k| {
-            let (l, r) = qref.pair(k);
-            (qref.name(k).to_string(), Bimanual::new(*l, *r))
-        })
-        .collect();
+    let named = qref.named_pairs();
     let pre = unibidex_pipeline::preprocess::Preprocessor::new(&cfg.pipeline.preprocess, modality);
     let sc = ScriptedConfig {
         modality,

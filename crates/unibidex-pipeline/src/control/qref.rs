@@ -101,6 +101,18 @@ impl QRefSet {
         best
     }
 
+    /// Every pair with its name, as `(name, both arms' joints)`.
+    pub fn named_pairs(&self) -> Vec<(String, unibidex_core::Bimanual<JointVec>)> {
+        (0..self.len())
+            .map(|k| {
+                (
+                    self.names[k].clone(),
+                    unibidex_core::Bimanual::new(self.left[k], self.right[k]),
+                )
+            })
+            .collect()
+    }
+
     /// The file form of this set.
     pub fn to_file(&self) -> QRefFile {
         QRefFile {
