@@ -1,6 +1,7 @@
 //! Time to save one episode (stop → episode on disk: data file, episodes metadata, tasks, stats,
-//! info, all written atomically), for 15 s and 5 min of 250 Hz records at 30 fps; and the cost
-//! of the control thread's `push`.
+//! info, all written atomically), for 15 s, 5 min and 1 h of 250 Hz records at 30 fps; the
+//! dataset-wide quantile estimate over many episodes (recomputed at every save); and the cost of
+//! the control thread's `push`.
 
 use divan::Bencher;
 use unibidex_record::dataset::{DatasetOptions, DatasetWriter, EpisodeFrames};
@@ -24,7 +25,7 @@ fn episode(seconds: u64) -> EpisodeFrames {
         .unwrap_or_else(|| EpisodeFrames::new(&FeatureSet::bimanual_xarm7()))
 }
 
-#[divan::bench(args = [15, 300], sample_count = 10)]
+#[divan::bench(args = [15, 300, 3600], sample_count = 5)]
 fn save_episode(bencher: Bencher, seconds: u64) {
     let frames = episode(seconds);
     bencher
@@ -54,6 +55,52 @@ fn save_5min_episode_into_a_nearly_full_data_file(bencher: Bencher) {
             (dir, w)
         })
         .bench_local_refs(|(_dir, w)| w.save_episode("bench", &long).unwrap());
+}
+
+/// The stats of one episode (min/max/mean/std and the exact quantiles of every element), part
+/// of each save.
+#[divan::bench(args = [300, 3600], sample_count = 5)]
+fn episode_stats(bencher: Bencher, seconds: u64) {
+    use unibidex_record::stats::FeatureStats;
+    let frames = episode(seconds);
+    let n = FeatureSet::bimanual_xarm7().features.len();
+    bencher.bench_local(|| {
+        (0..n)
+            .map(|i| FeatureStats::compute(frames.column(i), frames.dim(i)).count)
+            .sum::<u64>()
+    });
+}
+
+/// The dataset-wide quantiles of every feature (125 elements) of a dataset of `episodes`
+/// episodes, as each save recomputes them.
+#[divan::bench(args = [100, 1000, 10000], sample_count = 5)]
+fn dataset_quantiles(bencher: Bencher, episodes: usize) {
+    use unibidex_record::quantile::QuantileMixture;
+    use unibidex_record::stats::FeatureStats;
+    let fs = FeatureSet::bimanual_xarm7();
+    let frames = episode(15);
+    let per: Vec<FeatureStats> = (0..fs.features.len())
+        .map(|i| FeatureStats::compute(frames.column(i), frames.dim(i)))
+        .collect();
+    let mut mixtures: Vec<QuantileMixture> = per
+        .iter()
+        .map(|s| QuantileMixture::new(s.mean.len()))
+        .collect();
+    for e in 0..episodes {
+        for (m, s) in mixtures.iter_mut().zip(&per) {
+            // Shift each episode a little so the knots do not coincide.
+            let shift = e as f64 * 1e-3;
+            let sh = |v: &[f64]| v.iter().map(|x| x + shift).collect::<Vec<_>>();
+            let q = s.quantiles.as_ref().map(|q| q.clone().map(|v| sh(&v)));
+            m.push(s.count, &sh(&s.min), &sh(&s.max), q.as_ref());
+        }
+    }
+    bencher.bench_local(|| {
+        mixtures
+            .iter()
+            .map(|m| m.quantiles().map_or(0, |q| q[0].len()))
+            .sum::<usize>()
+    });
 }
 
 /// Resampling and buffering 5 min of records (done as they arrive, on the writer thread).

@@ -1,6 +1,7 @@
-//! Per-feature statistics (min, max, mean, std, count), as LeRobot stores them in
-//! `meta/stats.json` and per episode in `meta/episodes/…parquet`.
+//! Per-feature statistics (min, max, mean, std, count and the quantiles q01/q10/q50/q90/q99),
+//! as LeRobot stores them in `meta/stats.json` and per episode in `meta/episodes/…parquet`.
 
+use crate::quantile::{self, QUANTILES, QuantileMixture, Quantiles};
 use serde_json::{Value, json};
 
 /// Statistics of one feature over a set of frames, per element.
@@ -16,11 +17,15 @@ pub struct FeatureStats {
     pub std: Vec<f64>,
     /// Number of frames.
     pub count: u64,
+    /// Element-wise quantiles ([`QUANTILES`]): exact for one episode, estimated for a merge of
+    /// several (see [`quantile`]). `None` in stats read from a dataset written before quantiles
+    /// were stored.
+    pub quantiles: Option<Quantiles>,
 }
 
 impl FeatureStats {
     /// Stats of `values`, a row-major `[frames × dim]` buffer. Non-finite values are skipped in
-    /// min/max/mean/std (a frame never contributes NaN to a statistic).
+    /// every statistic (a frame never contributes NaN to a statistic).
     pub fn compute(values: &[f64], dim: usize) -> Self {
         let dim = dim.max(1);
         let frames = values.len() / dim;
@@ -71,10 +76,13 @@ impl FeatureStats {
             mean,
             std,
             count: frames as u64,
+            quantiles: Some(quantile::exact_columns(values, dim)),
         }
     }
 
-    /// Combines the stats of two disjoint frame sets (exact for mean and population variance).
+    /// Combines the stats of two disjoint frame sets: exact for min, max, mean and population
+    /// variance; the quantiles are the [`QuantileMixture`] estimate of the two parts (a dataset
+    /// of many episodes estimates them from all episodes at once instead).
     pub fn merge(&self, other: &Self) -> Self {
         if self.count == 0 {
             return other.clone();
@@ -91,6 +99,7 @@ impl FeatureStats {
             mean: Vec::with_capacity(dim),
             std: Vec::with_capacity(dim),
             count: self.count + other.count,
+            quantiles: None,
         };
         for j in 0..dim {
             let m = (na * self.mean[j] + nb * other.mean[j]) / n;
@@ -101,15 +110,26 @@ impl FeatureStats {
             out.mean.push(m);
             out.std.push(((na * va + nb * vb) / n).max(0.0).sqrt());
         }
+        let mut mix = QuantileMixture::new(dim);
+        for s in [self, other] {
+            mix.push(s.count, &s.min, &s.max, s.quantiles.as_ref());
+        }
+        out.quantiles = mix.quantiles();
         out
     }
 
     /// The JSON form used in `meta/stats.json`.
     pub fn to_json(&self) -> Value {
-        json!({
+        let mut v = json!({
             "min": self.min, "max": self.max, "mean": self.mean, "std": self.std,
             "count": [self.count],
-        })
+        });
+        if let (Some(q), Some(m)) = (&self.quantiles, v.as_object_mut()) {
+            for ((name, _), values) in QUANTILES.iter().zip(q) {
+                m.insert((*name).to_string(), json!(values));
+            }
+        }
+        v
     }
 
     /// Parses the JSON form.
@@ -117,12 +137,14 @@ impl FeatureStats {
         let arr = |k: &str| -> Option<Vec<f64>> {
             v.get(k)?.as_array()?.iter().map(Value::as_f64).collect()
         };
+        let q: Option<Vec<Vec<f64>>> = QUANTILES.iter().map(|(name, _)| arr(name)).collect();
         Some(Self {
             min: arr("min")?,
             max: arr("max")?,
             mean: arr("mean")?,
             std: arr("std")?,
             count: v.get("count")?.as_array()?.first()?.as_u64()?,
+            quantiles: q.and_then(|q| q.try_into().ok()),
         })
     }
 }
@@ -147,6 +169,24 @@ mod tests {
             assert_eq!(m.min[j], s.min[j]);
             assert_eq!(m.max[j], s.max[j]);
         }
+    }
+
+    #[test]
+    fn quantiles_are_per_element_and_round_trip_through_json() {
+        let v: Vec<f64> = (0..=100)
+            .flat_map(|i| [f64::from(i), -f64::from(i)])
+            .collect();
+        let s = FeatureStats::compute(&v, 2);
+        let q = s.quantiles.clone().unwrap();
+        assert_eq!(q[0], vec![1.0, -99.0]);
+        assert_eq!(q[2], vec![50.0, -50.0]);
+        assert_eq!(q[4], vec![99.0, -1.0]);
+        let j = s.to_json();
+        assert_eq!(j["q10"], json!([10.0, -90.0]));
+        assert_eq!(FeatureStats::from_json(&j), Some(s));
+        let mut old = j.clone();
+        old.as_object_mut().unwrap().remove("q50");
+        assert_eq!(FeatureStats::from_json(&old).unwrap().quantiles, None);
     }
 
     #[test]

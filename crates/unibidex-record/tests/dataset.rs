@@ -417,3 +417,51 @@ fn replay_yields_the_recorded_samples_at_their_offsets_and_survives_truncation()
     std::fs::write(&cut, b"not an mcap file at all").unwrap();
     assert!(McapInput::open(&cut).is_err() || McapInput::open(&cut).unwrap().is_empty());
 }
+
+#[test]
+fn stats_with_quantiles_are_the_same_whether_appended_or_written_at_once() {
+    let lens = [40u64, 200, 75, 500, 120];
+    let at_once = tempfile::tempdir().unwrap();
+    let appended = tempfile::tempdir().unwrap();
+    let mut from = 0;
+    let mut eps = Vec::new();
+    for n in lens {
+        eps.push(frames(n, from));
+        from += n + 13;
+    }
+    {
+        let mut w = DatasetWriter::open(at_once.path(), DatasetOptions::default()).unwrap();
+        for f in &eps {
+            w.save_episode("t", f).unwrap();
+        }
+    }
+    for part in [&eps[..2], &eps[2..4], &eps[4..]] {
+        let mut w = DatasetWriter::open(appended.path(), DatasetOptions::default()).unwrap();
+        for f in part {
+            w.save_episode("t", f).unwrap();
+        }
+    }
+    let read = |root: &Path| -> serde_json::Value {
+        serde_json::from_slice(&std::fs::read(root.join("meta/stats.json")).unwrap()).unwrap()
+    };
+    let (a, b) = (read(at_once.path()), read(appended.path()));
+    assert_eq!(a, b);
+    let s = &a["observation.state"];
+    for q in ["q01", "q10", "q50", "q90", "q99"] {
+        let v = s[q].as_array().unwrap();
+        assert_eq!(v.len(), 16, "{q}");
+        for (j, x) in v.iter().enumerate() {
+            let x = x.as_f64().unwrap();
+            let (lo, hi) = (s["min"][j].as_f64().unwrap(), s["max"][j].as_f64().unwrap());
+            assert!(lo <= x && x <= hi, "{q}[{j}] = {x} outside [{lo}, {hi}]");
+        }
+    }
+    // Quantiles are stored per episode too.
+    let rows = parquet_io::read_episodes(
+        &at_once
+            .path()
+            .join("meta/episodes/chunk-000/file-000.parquet"),
+    )
+    .unwrap();
+    assert!(rows.iter().all(|r| r.stats["action"].quantiles.is_some()));
+}

@@ -2,6 +2,7 @@
 //! `meta/episodes/…parquet`.
 
 use crate::error::{RecordError, Result};
+use crate::quantile::QUANTILES;
 use crate::stats::FeatureStats;
 use crate::storage::{ByteBudget, write_atomic};
 use arrow_array::builder::{Float64Builder, Int64Builder, ListBuilder, StringBuilder};
@@ -18,7 +19,8 @@ use std::fs::File;
 use std::path::Path;
 use std::sync::Arc;
 
-/// The statistics stored per episode, in this order.
+/// The statistics stored per episode, in this order (then the quantiles, [`QUANTILES`], when
+/// the episode has them).
 pub const STAT_NAMES: [&str; 5] = ["min", "max", "mean", "std", "count"];
 
 fn props() -> WriterProperties {
@@ -218,6 +220,28 @@ pub fn write_episodes(path: &Path, budget: &ByteBudget, rows: &[EpisodeMeta]) ->
             fields.push(Field::new(name, col.data_type().clone(), true));
             cols.push(col);
         }
+        // Quantile columns only when every row has them (a file is written by one session).
+        if rows
+            .iter()
+            .all(|r| r.stats.get(key).is_some_and(|s| s.quantiles.is_some()))
+        {
+            for (k, (qname, _)) in QUANTILES.iter().enumerate() {
+                let mut b = ListBuilder::new(Float64Builder::new());
+                for r in rows {
+                    if let Some(q) = r.stats.get(key).and_then(|s| s.quantiles.as_ref()) {
+                        b.values().append_slice(&q[k]);
+                    }
+                    b.append(true);
+                }
+                let col: ArrayRef = Arc::new(b.finish());
+                fields.push(Field::new(
+                    format!("stats/{key}/{qname}"),
+                    col.data_type().clone(),
+                    true,
+                ));
+                cols.push(col);
+            }
+        }
     }
     let schema = Arc::new(Schema::new(fields));
     let batch = RecordBatch::try_new(schema.clone(), cols)?;
@@ -288,6 +312,16 @@ pub fn read_episodes(path: &Path) -> Result<Vec<EpisodeMeta>> {
                             .and_then(|a| (!a.is_empty()).then(|| a.value(0)))
                     })
                     .ok_or_else(|| malformed(path, format!("bad stats/{key}/count")))?;
+                let has_q = QUANTILES
+                    .iter()
+                    .all(|(q, _)| b.column_by_name(&format!("stats/{key}/{q}")).is_some());
+                let quantiles = if has_q {
+                    let q: Vec<Vec<f64>> =
+                        QUANTILES.iter().map(|(q, _)| f(q)).collect::<Result<_>>()?;
+                    q.try_into().ok()
+                } else {
+                    None
+                };
                 stats.insert(
                     key.clone(),
                     FeatureStats {
@@ -296,6 +330,7 @@ pub fn read_episodes(path: &Path) -> Result<Vec<EpisodeMeta>> {
                         mean: f("mean")?,
                         std: f("std")?,
                         count: count.max(0) as u64,
+                        quantiles,
                     },
                 );
             }

@@ -8,6 +8,7 @@ use super::parquet_io::{self, EpisodeMeta};
 use super::txn::{Txn, restore_backups};
 use crate::error::{RecordError, Result};
 use crate::features::FeatureSet;
+use crate::quantile::QuantileMixture;
 use crate::stats::FeatureStats;
 use crate::storage::{ByteBudget, create_dir_all, write_bytes_atomic};
 use arrow_array::RecordBatch;
@@ -81,6 +82,8 @@ pub struct DatasetWriter {
     tasks: Vec<String>,
     totals: InfoTotals,
     stats: BTreeMap<String, FeatureStats>,
+    /// Every episode's quantile summary per feature, for the dataset-wide quantiles.
+    mixtures: BTreeMap<String, QuantileMixture>,
     meta_file: FileId,
     session_rows: Vec<EpisodeMeta>,
     data_file: FileId,
@@ -110,6 +113,7 @@ impl DatasetWriter {
                 total_tasks: 0,
             },
             stats: BTreeMap::new(),
+            mixtures: BTreeMap::new(),
             meta_file: FileId::default(),
             session_rows: Vec::new(),
             data_file: FileId::default(),
@@ -179,7 +183,9 @@ impl DatasetWriter {
             self.totals.total_episodes += 1;
             self.totals.total_frames += r.length;
             merge_stats(&mut self.stats, &r.stats);
+            push_mixtures(&mut self.mixtures, &r.stats);
         }
+        refresh_quantiles(&mut self.stats, &self.mixtures);
         self.totals.total_tasks = self.tasks.len() as i64;
         self.meta_file = meta_files.last().map_or(FileId::default(), |m| m.next());
         self.data_file = layout::list_files(&self.root, "data")?
@@ -388,6 +394,13 @@ impl DatasetWriter {
         rows.push(row);
         let mut new_stats = self.stats.clone();
         merge_stats(&mut new_stats, &stats);
+        let mixed = self
+            .mixtures
+            .values()
+            .next()
+            .map_or(0, QuantileMixture::len);
+        push_mixtures(&mut self.mixtures, &stats);
+        refresh_quantiles(&mut new_stats, &self.mixtures);
         let mut tasks = self.tasks.clone();
         if new_task {
             tasks.push(task.to_string());
@@ -428,6 +441,9 @@ impl DatasetWriter {
         })();
         if let Err(e) = result {
             txn.rollback();
+            for m in self.mixtures.values_mut() {
+                m.truncate(mixed);
+            }
             return Err(e);
         }
         txn.commit(&meta_path);
@@ -461,5 +477,35 @@ fn merge_stats(into: &mut BTreeMap<String, FeatureStats>, add: &BTreeMap<String,
             None => s.clone(),
         };
         into.insert(k.clone(), merged);
+    }
+}
+
+/// Adds one episode's quantile summaries to the per-feature mixtures.
+fn push_mixtures(
+    into: &mut BTreeMap<String, QuantileMixture>,
+    add: &BTreeMap<String, FeatureStats>,
+) {
+    let episodes = into.values().next().map_or(0, QuantileMixture::len);
+    for (k, s) in add {
+        let m = into.entry(k.clone()).or_insert_with(|| {
+            // A feature first seen now: earlier episodes had no summary of it.
+            let mut m = QuantileMixture::new(s.mean.len());
+            for _ in 0..episodes {
+                m.push(0, &[], &[], None);
+            }
+            m
+        });
+        m.push(s.count, &s.min, &s.max, s.quantiles.as_ref());
+    }
+}
+
+/// Sets every feature's dataset-wide quantiles from its mixture (none where an episode lacks
+/// them).
+fn refresh_quantiles(
+    stats: &mut BTreeMap<String, FeatureStats>,
+    mixtures: &BTreeMap<String, QuantileMixture>,
+) {
+    for (k, s) in stats.iter_mut() {
+        s.quantiles = mixtures.get(k).and_then(QuantileMixture::quantiles);
     }
 }
