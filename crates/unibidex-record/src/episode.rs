@@ -22,9 +22,34 @@ pub enum EpisodeCmd {
     Discard,
 }
 
-/// Maps the device's edge-triggered buttons to episode commands: `record_toggle` starts (with
-/// `task`) or stops, `discard` throws the running take away. Allocation-free; call it on the
-/// control thread with each fresh sample.
+/// What an operator's button or pedal press asks of the episodes, before it is turned into an
+/// [`EpisodeCmd`] by [`ButtonControl`] (which knows whether an episode is running).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum EpisodeAction {
+    /// Start an episode, or stop and save the running one.
+    Toggle,
+    /// Throw the running episode away (nothing happens when none runs).
+    Discard,
+    /// Save the running episode, if any, and start the next one at once.
+    Next,
+}
+
+impl EpisodeAction {
+    /// The action's name as written in config files: `toggle`, `discard`, `next`.
+    pub fn name(self) -> &'static str {
+        match self {
+            EpisodeAction::Toggle => "toggle",
+            EpisodeAction::Discard => "discard",
+            EpisodeAction::Next => "next",
+        }
+    }
+}
+
+/// The episode state machine of the operator inputs: maps the device's edge-triggered buttons
+/// and pedal presses ([`EpisodeAction`]) to episode commands, and follows the commands other
+/// inputs (terminal keys) send, so every input sees the same "is an episode running" state.
+/// `record_toggle` / [`EpisodeAction::Toggle`] starts (with `task`) or stops, `discard` throws
+/// the running take away. Allocation-free; call it on the control thread.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct ButtonControl {
     /// The task new episodes get.
@@ -49,18 +74,29 @@ impl ButtonControl {
     /// The command the buttons of one sample ask for, if any (discard wins over toggle).
     pub fn on_buttons(&mut self, b: &Buttons) -> Option<EpisodeCmd> {
         if b.discard && self.recording {
-            self.recording = false;
-            return Some(EpisodeCmd::Discard);
+            return self.apply(EpisodeAction::Discard);
         }
         if b.record_toggle {
-            self.recording = !self.recording;
-            return Some(if self.recording {
-                EpisodeCmd::Start(self.task)
-            } else {
-                EpisodeCmd::Stop
-            });
+            return self.apply(EpisodeAction::Toggle);
         }
         None
+    }
+
+    /// The command an action asks for now, if any.
+    pub fn apply(&mut self, action: EpisodeAction) -> Option<EpisodeCmd> {
+        let cmd = match action {
+            EpisodeAction::Discard if !self.recording => return None,
+            EpisodeAction::Discard => EpisodeCmd::Discard,
+            EpisodeAction::Toggle if self.recording => EpisodeCmd::Stop,
+            EpisodeAction::Toggle | EpisodeAction::Next => EpisodeCmd::Start(self.task),
+        };
+        self.observe(cmd);
+        Some(cmd)
+    }
+
+    /// Follows a command sent by another input (terminal keys, a script).
+    pub fn observe(&mut self, cmd: EpisodeCmd) {
+        self.recording = matches!(cmd, EpisodeCmd::Start(_));
     }
 }
 
@@ -162,6 +198,28 @@ mod tests {
         assert_eq!(c.on_buttons(&toggle), Some(EpisodeCmd::Stop));
         assert_eq!(c.on_buttons(&toggle), Some(EpisodeCmd::Start(TaskId(3))));
         assert_eq!(c.on_buttons(&discard), Some(EpisodeCmd::Discard));
+        assert!(!c.recording());
+    }
+
+    #[test]
+    fn actions_share_the_state_with_buttons_and_other_inputs() {
+        let mut c = ButtonControl::new(TaskId(1));
+        let start = Some(EpisodeCmd::Start(TaskId(1)));
+        assert_eq!(c.apply(EpisodeAction::Discard), None);
+        assert_eq!(c.apply(EpisodeAction::Next), start);
+        assert_eq!(c.apply(EpisodeAction::Next), start);
+        assert!(c.recording());
+        let toggle = Buttons {
+            record_toggle: true,
+            ..Buttons::default()
+        };
+        // The VR button stops what the pedal started.
+        assert_eq!(c.on_buttons(&toggle), Some(EpisodeCmd::Stop));
+        assert_eq!(c.apply(EpisodeAction::Toggle), start);
+        // A terminal `x` stops it: the next toggle starts again.
+        c.observe(EpisodeCmd::Stop);
+        assert_eq!(c.apply(EpisodeAction::Toggle), start);
+        assert_eq!(c.apply(EpisodeAction::Discard), Some(EpisodeCmd::Discard));
         assert!(!c.recording());
     }
 }
