@@ -53,6 +53,9 @@ pub struct FileConfig {
     pub leader_calibration: Option<PathBuf>,
     /// Leader arms engage only within this joint distance of the followers, rad.
     pub engage_threshold_rad: f64,
+    /// A foot pedal for recorded episodes (`[pedal]`: `path`, `toggle`, `discard`, `next`,
+    /// `debounce_ms`, `grab`).
+    pub pedal: unibidex_record::PedalConfig,
 }
 
 impl Default for FileConfig {
@@ -76,6 +79,7 @@ impl Default for FileConfig {
             scripted: ScriptedSettings::default(),
             leader_calibration: None,
             engage_threshold_rad: 0.2,
+            pedal: unibidex_record::PedalConfig::default(),
         }
     }
 }
@@ -95,6 +99,12 @@ impl FileConfig {
             && let Some(dir) = path.parent()
         {
             c.qref = Some(dir.join(q));
+        }
+        if let Some(p) = &c.pedal.path
+            && p.is_relative()
+            && let Some(dir) = path.parent()
+        {
+            c.pedal.path = Some(dir.join(p));
         }
         Ok(c)
     }
@@ -417,13 +427,37 @@ impl InputDevice for GatedLeader {
 }
 
 /// Hands every cycle to a recorder and drives its episodes: one episode per scripted motion, or
-/// start/stop/discard from the device's buttons.
+/// start/stop/discard from the device's buttons, a foot pedal and the terminal keys, all through
+/// one [`ButtonControl`](unibidex_record::episode::ButtonControl) state.
 pub struct RecordObserver {
     sink: unibidex_record::RecorderSink,
     schedule: Vec<(f64, f64, unibidex_record::TaskId)>,
     current: Option<usize>,
     buttons: unibidex_record::episode::ButtonControl,
     keys: Option<std::sync::mpsc::Receiver<unibidex_record::EpisodeCmd>>,
+    pedal: Option<unibidex_record::PedalInput>,
+}
+
+/// Opens the episode pedal given by `--pedal PATH` (or, when recording, the config's
+/// `[pedal] path`), if any. `--pedal` without `--record` is refused.
+pub fn open_pedal(
+    flag: Option<&Path>,
+    cfg: &FileConfig,
+    recording: bool,
+) -> anyhow::Result<Option<unibidex_record::PedalInput>> {
+    if flag.is_some() && !recording {
+        bail!("--pedal starts and stops recorded episodes: add --record DIR");
+    }
+    let Some(path) = flag.or(cfg.pedal.path.as_deref()).filter(|_| recording) else {
+        return Ok(None);
+    };
+    let pedal = unibidex_record::PedalInput::start(path, &cfg.pedal)?;
+    eprintln!(
+        "recording: pedal {}: {}",
+        path.display(),
+        cfg.pedal.keys().describe()
+    );
+    Ok(Some(pedal))
 }
 
 /// Reads episode commands typed on the terminal (one per line: `s` start, `x` stop and save,
@@ -475,7 +509,20 @@ impl RecordObserver {
             current: None,
             buttons: unibidex_record::episode::ButtonControl::new(recorder.intern_task(task)),
             keys: None,
+            pedal: None,
         }
+    }
+
+    /// Also takes episode actions from a foot pedal (ignored with a scripted schedule, whose
+    /// motions are the episodes).
+    pub fn with_pedal(mut self, pedal: Option<unibidex_record::PedalInput>) -> Self {
+        if pedal.is_some() && !self.schedule.is_empty() {
+            tracing::warn!(
+                "the scripted operator records one episode per motion: the pedal is not used"
+            );
+        }
+        self.pedal = pedal;
+        self
     }
 
     /// Also takes episode commands typed on the terminal (see [`terminal_episode_keys`]).
@@ -501,13 +548,23 @@ impl unibidex_runtime::CycleObserver for RecordObserver {
                 }
                 self.current = idx;
             }
-        } else if rec.input_fresh
-            && let Some(cmd) = self.buttons.on_buttons(&rec.sample.buttons)
-        {
-            self.sink.episode(cmd);
+        } else {
+            if rec.input_fresh
+                && let Some(cmd) = self.buttons.on_buttons(&rec.sample.buttons)
+            {
+                self.sink.episode(cmd);
+            }
+            if let Some(pedal) = &self.pedal {
+                while let Some(action) = pedal.try_action() {
+                    if let Some(cmd) = self.buttons.apply(action) {
+                        self.sink.episode(cmd);
+                    }
+                }
+            }
         }
         if let Some(keys) = &self.keys {
             while let Ok(cmd) = keys.try_recv() {
+                self.buttons.observe(cmd);
                 self.sink.episode(cmd);
             }
         }

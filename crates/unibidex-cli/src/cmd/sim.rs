@@ -64,12 +64,19 @@ pub struct SimArgs {
     #[arg(long, value_enum, default_value = "sim")]
     pub follower: FollowerKind,
     /// Record a LeRobot v3 dataset and an MCAP raw log into this directory (scripted input: one
-    /// episode per motion; other inputs: episodes from the device's record/discard buttons).
+    /// episode per motion; other inputs: episodes from the device's record/discard buttons and
+    /// from --pedal).
     #[arg(long)]
     pub record: Option<PathBuf>,
     /// Task string of episodes started from the device's buttons.
     #[arg(long, default_value = "bimanual teleoperation")]
     pub task: String,
+    /// With --record: a USB foot pedal (or a file or FIFO of Linux input events) that starts,
+    /// stops and discards episodes, e.g. /dev/input/by-id/usb-…-event-kbd. Default keys of a
+    /// 3-pedal switch: left (KEY_A) discard, middle (KEY_B) start/stop, right (KEY_C) save and
+    /// start the next; change them in the config's [pedal] table.
+    #[arg(long, value_name = "PATH")]
+    pub pedal: Option<PathBuf>,
 }
 
 /// Parses a controller name.
@@ -139,9 +146,10 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
         ),
         None => None,
     };
-    let mut record_obs = recorder
-        .as_ref()
-        .map(|r| super::common::RecordObserver::new(r, &input.schedule, &args.task));
+    let pedal = super::common::open_pedal(args.pedal.as_deref(), &cfg, recorder.is_some())?;
+    let mut record_obs = recorder.as_ref().map(|r| {
+        super::common::RecordObserver::new(r, &input.schedule, &args.task).with_pedal(pedal)
+    });
     let mut observers: Vec<&mut dyn CycleObserver> = vec![];
     if let Some(t) = trace.as_mut() {
         observers.push(t);

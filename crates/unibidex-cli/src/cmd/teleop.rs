@@ -81,6 +81,12 @@ pub struct TeleopArgs {
     /// Task string of recorded episodes.
     #[arg(long, default_value = "bimanual teleoperation")]
     pub task: String,
+    /// With --record: a USB foot pedal (or a file or FIFO of Linux input events) that starts,
+    /// stops and discards episodes, e.g. /dev/input/by-id/usb-…-event-kbd. Default keys of a
+    /// 3-pedal switch: left (KEY_A) discard, middle (KEY_B) start/stop, right (KEY_C) save and
+    /// start the next; change them in the config's [pedal] table.
+    #[arg(long, value_name = "PATH")]
+    pub pedal: Option<PathBuf>,
 }
 
 /// Runs `unibidex teleop`.
@@ -134,8 +140,11 @@ pub fn run(args: TeleopArgs) -> anyhow::Result<()> {
         ),
         None => None,
     };
+    let pedal = super::common::open_pedal(args.pedal.as_deref(), &cfg, recorder.is_some())?;
     let mut record_obs = recorder.as_ref().map(|r| {
-        super::common::RecordObserver::new(r, &[], &args.task).with_terminal_keys(r, &args.task)
+        super::common::RecordObserver::new(r, &[], &args.task)
+            .with_terminal_keys(r, &args.task)
+            .with_pedal(pedal)
     });
     let mut observers: Vec<&mut dyn CycleObserver> = vec![];
     if let Some(t) = trace.as_mut() {
