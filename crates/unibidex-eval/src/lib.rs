@@ -31,7 +31,7 @@ pub mod trial;
 
 pub use suite::{CellResult, SuiteOptions, SuiteResult, run_suite};
 pub use task::Subtask;
-pub use trial::{Sabotage, SubtaskOutcome, TrialOptions, run_subtask};
+pub use trial::{Probe, Sabotage, SubtaskOutcome, TrialOptions, run_subtask, run_subtask_probed};
 
 /// Errors of the evaluation suite.
 #[derive(Debug, thiserror::Error)]

@@ -65,6 +65,15 @@ pub struct OperatorParams {
     pub vr_rate_hz: f64,
     /// Leader-arm sample rate, Hz.
     pub lf_rate_hz: f64,
+    /// How far the hand may lead the robot (the hand's target minus the seen tool) before the
+    /// person stops building on it: beyond this, the next correction starts from where the robot
+    /// is seen, not from where the hand is (a person whose robot does not follow stops pushing),
+    /// m.
+    pub max_lead_m: f64,
+    /// Peak hand speed of a submovement, m/s: a person teleoperating a robot moves no faster than
+    /// they see it follow (the xArm's tool speed limit is 1 m/s); longer movements take longer
+    /// than Fitts' law alone says (a minimum-jerk profile peaks at 1.875 × its mean speed).
+    pub max_speed_m_s: f64,
 }
 
 impl Default for OperatorParams {
@@ -89,6 +98,8 @@ impl Default for OperatorParams {
             lf_posture_gain: 0.15,
             vr_rate_hz: 90.0,
             lf_rate_hz: 500.0,
+            max_lead_m: 0.04,
+            max_speed_m_s: 0.5,
         }
     }
 }
@@ -183,6 +194,10 @@ struct Hand {
     glitch_offset: Vector3<f64>,
     regrips: u32,
     corrections: u32,
+    lead_resets: u32,
+    /// VR: the seen tool (world) and the hand position when the clutch last engaged (where the
+    /// pipeline anchored the relative motion), set at the first correction after engaging.
+    anchor: Option<(Vector3<f64>, Vector3<f64>)>,
 }
 
 /// Counters of what the operator did.
@@ -194,6 +209,9 @@ pub struct OperatorStats {
     pub regrips: u32,
     /// VR tracking glitches.
     pub glitches: u32,
+    /// Corrections started from the seen robot because the hand led it by more than
+    /// [`OperatorParams::max_lead_m`].
+    pub lead_resets: u32,
 }
 
 /// The simulated operator, an [`InputDevice`].
@@ -277,6 +295,8 @@ impl HumanOperator {
             glitch_offset: Vector3::zeros(),
             regrips: 0,
             corrections: 0,
+            lead_resets: 0,
+            anchor: None,
         };
         let Bimanual { left, right } = plans;
         let hands = Bimanual::new(mk(left, home.left), mk(right, home.right));
@@ -323,12 +343,18 @@ impl HumanOperator {
         self.hands[arm].engaged
     }
 
+    /// The index of the plan step each hand is on (the plan's length when done).
+    pub fn step_index(&self, arm: Arm) -> usize {
+        self.hands[arm].idx
+    }
+
     /// What the operator did so far.
     pub fn stats(&self) -> OperatorStats {
         OperatorStats {
             submovements: self.hands.left.corrections + self.hands.right.corrections,
             regrips: self.hands.left.regrips + self.hands.right.regrips,
             glitches: self.glitches,
+            lead_resets: self.hands.left.lead_resets + self.hands.right.lead_resets,
         }
     }
 
@@ -366,6 +392,7 @@ impl HumanOperator {
             let h = &mut self.hands[arm];
             if t >= t0 + self.p.regrip_s {
                 h.engaged = true;
+                h.anchor = None;
                 h.mode = Mode::Plan;
                 h.next_look = t + self.reaction;
             } else if t >= t0 + 0.1 && h.mv.end() <= t0 {
@@ -416,7 +443,7 @@ impl HumanOperator {
                 if (e.norm() < tol_m || above) && er.norm() < tol_rad {
                     advance = true;
                 } else {
-                    self.plan_correction(arm, t, e, er, tol_m);
+                    self.plan_correction(arm, t, &tool, e, er, tol_m);
                 }
             }
         }
@@ -428,7 +455,15 @@ impl HumanOperator {
         }
     }
 
-    fn plan_correction(&mut self, arm: Arm, t: f64, e: Vector3<f64>, er: Vector3<f64>, tol: f64) {
+    fn plan_correction(
+        &mut self,
+        arm: Arm,
+        t: f64,
+        seen: &Pose,
+        e: Vector3<f64>,
+        er: Vector3<f64>,
+        tol: f64,
+    ) {
         let gain = self.p.gain;
         let dist = e.norm();
         let noise = Vector3::new(self.gauss(), self.gauss(), self.gauss())
@@ -438,13 +473,24 @@ impl HumanOperator {
         let d = base_rot.inverse() * (e * gain + noise);
         let dr = UnitQuaternion::from_scaled_axis(base_rot.inverse() * er * gain);
         let bits = (1.0 + dist / tol.max(1e-3)).log2() + (1.0 + er.norm() / 0.05).log2() * 0.5;
-        let dur = self.p.fitts_a_s + self.p.fitts_b_s * bits;
+        let dur = (self.p.fitts_a_s + self.p.fitts_b_s * bits)
+            .max(1.875 * dist * gain / self.p.max_speed_m_s.max(1e-3));
         let (p0, r0, q0) = self.hands[arm].mv.at(t);
         let (p1, r1, q1) = match self.modality {
             Modality::Vr => {
                 let reach = self.p.vr_reach_m;
                 let wrist = self.p.vr_wrist_rad;
+                // Where the hand has put the target (world), from the clutch anchor.
+                let (a_seen, a_hand) = *self.hands[arm]
+                    .anchor
+                    .get_or_insert((seen.translation.vector, p0));
+                let lead = a_seen + base_rot * (p0 - a_hand) - seen.translation.vector;
                 let mut p1 = p0 + d;
+                if lead.norm() > self.p.max_lead_m {
+                    // The robot did not follow: aim from where it is, not from the hand.
+                    p1 -= base_rot.inverse() * lead;
+                    self.hands[arm].lead_resets += 1;
+                }
                 let mut r1 = dr * r0;
                 let out_p = p1.norm() > reach && p0.norm() > 0.8 * reach;
                 let out_r = r1.angle() > wrist && r0.angle() > 0.8 * wrist;
@@ -476,7 +522,15 @@ impl HumanOperator {
                 (p1, r1, q0)
             }
             Modality::Lf => {
-                let cur = self.leader_tool(&q0);
+                let mut cur = self.leader_tool(&q0);
+                // The leader stands in for the follower (same base, same kinematics).
+                let seen_base = self.bases[arm].inverse() * seen;
+                let lead = cur.translation.vector - seen_base.translation.vector;
+                if lead.norm() > self.p.max_lead_m {
+                    // The follower did not follow: aim from where it is, not from the leader.
+                    cur = seen_base;
+                    self.hands[arm].lead_resets += 1;
+                }
                 let want = Pose::from_parts(
                     Translation3::from(cur.translation.vector + d),
                     dr * cur.rotation,

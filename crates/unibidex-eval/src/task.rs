@@ -124,6 +124,12 @@ struct PickPlace {
     to: Vector3<f64>,
     place_yaw: f64,
     carry_z: f64,
+    /// Height of the tool centre point above the item's centre while grasping, m (a person grasps
+    /// as close to the centre of mass as the gripper allows; the fingertips are 5 mm past the
+    /// TCP).
+    grasp_dz: f64,
+    /// Height of the item's top above its centre, m.
+    half_h: f64,
     /// Tolerance the operator aims the final placement with, m.
     place_tol: f64,
     /// Sync numbers after the lift and before the release (both hands wait for each other).
@@ -140,20 +146,31 @@ fn pick_place_steps(pp: &PickPlace) -> Vec<Step> {
     };
     let mv = |p: Vector3<f64>, yaw: f64, tol: f64| mv_up(p, yaw, tol, 0.0);
     let up = |p: Vector3<f64>| Vector3::new(p.x, p.y, pp.carry_z);
-    // The tool centre point sits a little above the item centre when grasping.
-    let grasp = pp.from + Vector3::new(0.0, 0.0, 0.005);
-    let place = pp.to + Vector3::new(0.0, 0.0, 0.012);
-    let mut s = vec![
-        mv(up(pp.from), pp.grasp_yaw, 0.02),
+    // A person comes down onto an item in two phases: a fast transport to just above it, then a
+    // short, visually guided descent (the fingers straddling the item). Same when setting it down.
+    let hover = |p: Vector3<f64>, dz: f64| Vector3::new(p.x, p.y, (p.z + dz).min(pp.carry_z));
+    let grasp = pp.from + Vector3::new(0.0, 0.0, pp.grasp_dz);
+    // Above the item: the fingertips (5 mm past the TCP) clear its top by the hover height.
+    let over = pp.half_h - pp.grasp_dz + 0.005 + PRE_GRASP_M;
+    // Set down with the item's bottom just above its goal (the item hangs as it was grasped).
+    let place = pp.to + Vector3::new(0.0, 0.0, pp.grasp_dz + 0.007);
+    let mut s = vec![mv(up(pp.from), pp.grasp_yaw, 0.02)];
+    if pp.carry_z - grasp.z > over + 0.02 {
+        s.push(mv(hover(grasp, over), pp.grasp_yaw, 0.01));
+    }
+    s.extend([
         mv_up(grasp, pp.grasp_yaw, 0.008, 0.006),
         Step::Grip(1.0),
         Step::Wait(0.3),
         mv(up(pp.from), pp.grasp_yaw, 0.025),
-    ];
+    ]);
     if let Some((a, _)) = pp.sync {
         s.push(Step::Sync(a));
     }
     s.push(mv(up(pp.to), pp.place_yaw, 0.02));
+    if pp.carry_z - place.z > PRE_GRASP_M + 0.02 {
+        s.push(mv(hover(place, PRE_GRASP_M), pp.place_yaw, 0.012));
+    }
     s.push(mv_up(place, pp.place_yaw, pp.place_tol, 0.02));
     if let Some((_, b)) = pp.sync {
         s.push(Step::Sync(b));
@@ -163,6 +180,22 @@ fn pick_place_steps(pp: &PickPlace) -> Vec<Step> {
     s.push(mv(up(pp.to), pp.place_yaw, 0.03));
     s
 }
+
+/// Where the towel rack stands (world x, y), m.
+const RACK_X: f64 = 0.48;
+/// See [`RACK_X`].
+const RACK_Y: f64 = 0.50;
+
+/// How far above an item (its top, to the fingertips) or above its goal (its bottom) the operator
+/// makes the final, slow descent from, m.
+pub const PRE_GRASP_M: f64 = 0.04;
+
+/// TCP height above a tall item's centre when grasping it, m: as deep as the gripper allows
+/// (its palm, 57 mm above the TCP, stays 7–12 mm above the item's top), the pads' contact patch
+/// reaching down to the centre of mass.
+const GRASP_TALL_DZ: f64 = 0.0;
+/// TCP height above a flat item's centre (fingertips at its centre, clear of the table), m.
+const GRASP_FLAT_DZ: f64 = 0.005;
 
 /// Builds the scene of a subtask for one trial (`rng` jitters the items' start poses).
 pub fn scene(task: Subtask, rng: &mut impl Rng) -> Scene {
@@ -215,12 +248,15 @@ pub fn scene(task: Subtask, rng: &mut impl Rng) -> Scene {
                 to: ga,
                 place_yaw: 0.0,
                 carry_z: 0.26,
+                grasp_dz: GRASP_TALL_DZ,
+                half_h: 0.045,
                 place_tol: 0.015,
                 sync: None,
             };
             let pb = PickPlace {
                 from: b,
                 to: gb,
+                half_h: 0.05,
                 ..pa
             };
             Scene {
@@ -250,11 +286,13 @@ pub fn scene(task: Subtask, rng: &mut impl Rng) -> Scene {
             // 0.25 m at the far edge of the workspace.
             let low_top = 0.10;
             let high_top = 0.25;
+            // The top board reaches 6 cm in front of its slot (a board 0.16 m deep): the slot is
+            // at the edge of the arm's workspace, not at the edge of the board.
             let shelf = ObjectSpec::fixture(
                 "shelf",
                 vec![
                     block([0.06, 0.14, low_top / 2.0], at(0.56, -0.16, low_top / 2.0)),
-                    block([0.05, 0.14, high_top / 2.0], at(0.64, 0.20, high_top / 2.0)),
+                    block([0.08, 0.14, high_top / 2.0], at(0.64, 0.20, high_top / 2.0)),
                 ],
                 at(0.0, 0.0, 0.0),
                 0.8,
@@ -289,7 +327,10 @@ pub fn scene(task: Subtask, rng: &mut impl Rng) -> Scene {
                 grasp_yaw: 0.0,
                 to: ga,
                 place_yaw: 0.0,
-                carry_z: 0.36,
+                // The item's bottom 3 cm above the top board (tool-down reach ends near 0.36 m).
+                carry_z: 0.33,
+                grasp_dz: GRASP_TALL_DZ,
+                half_h: 0.045,
                 place_tol: 0.012,
                 sync: None,
             };
@@ -297,6 +338,7 @@ pub fn scene(task: Subtask, rng: &mut impl Rng) -> Scene {
                 from: b,
                 to: gb,
                 carry_z: 0.28,
+                half_h: 0.05,
                 ..pa
             };
             Scene {
@@ -355,6 +397,8 @@ pub fn scene(task: Subtask, rng: &mut impl Rng) -> Scene {
                 to: ga + v(0.0, 0.04, 0.0),
                 place_yaw: q,
                 carry_z: 0.08,
+                grasp_dz: GRASP_FLAT_DZ,
+                half_h: 0.015,
                 place_tol: 0.008,
                 sync: Some((1, 2)),
             };
@@ -388,18 +432,21 @@ pub fn scene(task: Subtask, rng: &mut impl Rng) -> Scene {
             }
         }
         Subtask::TowelPlacement => {
-            // The folded towel (one block) goes high onto the rack top at 0.31 m.
+            // The folded towel (one block) lies on the table in front of the left arm; it goes
+            // high onto a towel rack standing beside the cell, out at the left (its top at
+            // 0.31 m, 0.12 × 0.20 m, away from the path down to the towel).
             let rack_top = 0.31;
+            let (rx, ry) = (RACK_X, RACK_Y);
             let rack = ObjectSpec::fixture(
                 "rack",
                 vec![block(
-                    [0.07, 0.12, rack_top / 2.0],
+                    [0.06, 0.10, rack_top / 2.0],
                     at(0.0, 0.0, rack_top / 2.0),
                 )],
-                at(0.52, 0.16, 0.0),
+                at(rx, ry, 0.0),
                 0.8,
             );
-            let a = v(0.40 + j(0.02), 0.30 + j(0.02), 0.015);
+            let a = v(0.38 + j(0.02), 0.20 + j(0.02), 0.015);
             let items = vec![ObjectSpec::item(
                 "folded towel",
                 Shape::Box {
@@ -409,13 +456,15 @@ pub fn scene(task: Subtask, rng: &mut impl Rng) -> Scene {
                 0.12,
                 0.9,
             )];
-            let g = v(0.52, 0.16, rack_top + 0.015);
+            let g = v(rx, ry, rack_top + 0.015);
             let pa = PickPlace {
                 from: a,
                 grasp_yaw: 0.0,
                 to: g,
                 place_yaw: 0.0,
                 carry_z: 0.40,
+                grasp_dz: GRASP_FLAT_DZ,
+                half_h: 0.015,
                 place_tol: 0.012,
                 sync: None,
             };
@@ -464,6 +513,8 @@ pub fn scene(task: Subtask, rng: &mut impl Rng) -> Scene {
                 to: g,
                 place_yaw: q,
                 carry_z: 0.34,
+                grasp_dz: GRASP_FLAT_DZ,
+                half_h: 0.015,
                 place_tol: 0.006,
                 sync: None,
             };

@@ -212,6 +212,10 @@ pub fn follower_model() -> Model {
     Model::xarm7(&Xarm7Options::default())
 }
 
+/// What a [`Probe`] sees after every control tick: the pipeline's cycle record, the simulated
+/// world and the operator.
+pub type Probe<'p> = dyn FnMut(&CycleRecord, &SimCell, &HumanOperator) + 'p;
+
 /// Runs one subtask trial for a controller and modality.
 pub fn run_subtask(
     task: Subtask,
@@ -219,6 +223,18 @@ pub fn run_subtask(
     controller: ControllerKind,
     seed: u64,
     opts: &TrialOptions,
+) -> Result<SubtaskOutcome, EvalError> {
+    run_subtask_probed(task, modality, controller, seed, opts, &mut |_, _, _| {})
+}
+
+/// [`run_subtask`] with a probe called after every control tick (for diagnosis).
+pub fn run_subtask_probed(
+    task: Subtask,
+    modality: Modality,
+    controller: ControllerKind,
+    seed: u64,
+    opts: &TrialOptions,
+    probe: &mut Probe<'_>,
 ) -> Result<SubtaskOutcome, EvalError> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let sc = scene(task, &mut rng);
@@ -308,6 +324,7 @@ pub fn run_subtask(
         follower.command(&cmd);
         follower.cell.advance(dt);
         tick += 1;
+        probe(&rec, follower.cell, &op);
 
         // Metrics.
         m.ticks += 1;
