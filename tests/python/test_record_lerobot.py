@@ -159,7 +159,40 @@ def check_lerobot_v3(root: Path):
             assert list(e[f"stats/{name}/count"]) == [e["length"]]
             np.testing.assert_allclose(list(e[f"stats/{name}/mean"]), part.mean(0), rtol=1e-6, atol=1e-7)
             np.testing.assert_allclose(list(e[f"stats/{name}/max"]), part.max(0), rtol=1e-6, atol=1e-9)
+        check_quantiles(name, s, arr, eps)
     return info, eps, data
+
+
+QUANTILES = {"q01": 0.01, "q10": 0.10, "q50": 0.50, "q90": 0.90, "q99": 0.99}
+
+
+def check_quantiles(name, s, arr, eps):
+    """LeRobot v3 quantile stats: exact per episode (numpy's default method); dataset-wide an
+    estimate from the episodes' summaries, checked against numpy on all frames: exact for one
+    episode, within the per-episode envelope, and a small rank error."""
+    per = {q: [] for q in QUANTILES}
+    for _, e in eps.iterrows():
+        part = arr[e["dataset_from_index"]:e["dataset_to_index"]]
+        for q, p in QUANTILES.items():
+            got = np.asarray(list(e[f"stats/{name}/{q}"]), np.float64)
+            assert got.shape == (arr.shape[1],), (name, q)
+            np.testing.assert_allclose(got, np.quantile(part, p, axis=0), rtol=1e-9, atol=1e-12,
+                                       err_msg=f"episode {e['episode_index']} {name} {q}")
+            per[q].append(got)
+    for q, p in QUANTILES.items():
+        est = np.asarray(s[q], np.float64)
+        assert est.shape == (arr.shape[1],), (name, q)
+        if len(eps) == 1:
+            np.testing.assert_allclose(est, np.quantile(arr, p, axis=0), rtol=1e-9, atol=1e-12)
+            continue
+        lo, hi = np.min(per[q], axis=0), np.max(per[q], axis=0)
+        assert np.all(est >= lo - 1e-9) and np.all(est <= hi + 1e-9), (name, q)
+        # Rank error: est is a p-quantile of all frames to within 8 % of the frames (the
+        # piecewise-linear model of each episode is weakest for sine-like and 0/1 signals:
+        # 0.07 at worst here, where LeRobot's min/max envelope is off by up to 0.37).
+        below = (arr < est).mean(0)
+        at_or_below = (arr <= est).mean(0)
+        assert np.all(below <= p + 0.08) and np.all(at_or_below >= p - 0.08), (name, q, below, at_or_below)
 
 
 def load_with_hf_datasets(root: Path, info):
