@@ -227,6 +227,38 @@ def mcap_messages(path: Path, truncated=False):
         return out
 
 
+def check_foxglove_readable(topics):
+    """What Foxglove needs of an MCAP file with JSON messages: `json` message encoding, a
+    `jsonschema` schema that is a valid JSON Schema the messages conform to, and for its 3D panel
+    the well-known `foxglove.FrameTransforms` schema on `/tf`."""
+    import jsonschema
+
+    for topic, msgs in topics.items():
+        schema, channel, _ = msgs[0]
+        assert channel.message_encoding == "json" and schema.encoding == "jsonschema", topic
+        js = json.loads(schema.data)
+        jsonschema.Draft7Validator.check_schema(js)
+        validator = jsonschema.Draft7Validator(js)
+        for _, _, m in msgs[:: max(1, len(msgs) // 50)]:
+            validator.validate(json.loads(m.data))
+    tf = topics["/tf"]
+    assert tf[0][0].name == "foxglove.FrameTransforms"
+    # At most 50 Hz of log time, stamped as logged, the tool pose as in /control/cycle.
+    times = [m.log_time for _, _, m in tf]
+    assert all(b - a >= 20_000_000 for a, b in zip(times, times[1:]))
+    cycles = {m.log_time: json.loads(m.data) for _, _, m in topics["/control/cycle"]}
+    assert len(tf) >= len(cycles) * 4_000_000 // 20_000_000 - 1
+    for _, _, m in tf[:: max(1, len(tf) // 20)]:
+        msg = json.loads(m.data)
+        frames = [(t["parent_frame_id"], t["child_frame_id"]) for t in msg["transforms"]]
+        assert frames == [("left_base", "left_tool"), ("left_base", "left_target"),
+                          ("right_base", "right_tool"), ("right_base", "right_target")]
+        t0 = msg["transforms"][0]
+        assert t0["timestamp"]["sec"] * 1_000_000_000 + t0["timestamp"]["nsec"] == m.log_time
+        tool = cycles[m.log_time]["left"]["tool"]
+        assert t0["translation"] == tool["position"] and t0["rotation"] == tool["orientation"]
+
+
 # ---------------------------------------------------------------------------------------------
 
 
@@ -271,6 +303,7 @@ def test_dataset_and_raw_log_read_back(synth, cli, tmp_path):
     log_times = [m.log_time for _, _, m in topics["/control/cycle"]]
     assert all(b - a == PERIOD_NS for a, b in zip(log_times, log_times[1:]))
     json.loads(topics["/control/cycle"][0][0].data)  # the schema is JSON
+    check_foxglove_readable(topics)
     events = [json.loads(m.data) for _, _, m in topics["/recorder/episode"]]
     assert [e["event"] for e in events] == ["start", "discard", "start", "stop"] * 4
 

@@ -8,11 +8,16 @@
 //! | `/haptic` | [`wire::WirePair`] of [`wire::WireHaptic`] | each tick |
 //! | `/control/cycle` | [`wire::WireCycle`] | each tick, last |
 //! | `/recorder/episode` | [`wire::WireEpisode`] | each episode command |
+//! | `/tf` | `foxglove.FrameTransforms` ([`foxglove::FrameTransforms`]): tool and target frames | ≤ 50 Hz |
+//!
+//! Every channel is `json` with a `jsonschema` schema, which Foxglove and the `mcap` tools
+//! decode; `/tf` uses Foxglove's well-known schema name so its 3D panel shows the poses.
 //!
 //! Message log times are the control loop's stamps (publish time of a sample is the device's
 //! stamp). Chunks are closed and flushed at least once per second, so after a crash a reader
 //! gets everything up to the last second ([`reader`] reads truncated files).
 
+pub mod foxglove;
 pub mod reader;
 pub mod schema;
 pub mod wire;
@@ -30,6 +35,8 @@ pub const TOPIC_HAPTIC: &str = "/haptic";
 pub const TOPIC_CYCLE: &str = "/control/cycle";
 /// Topic of episode events.
 pub const TOPIC_EPISODE: &str = "/recorder/episode";
+/// Topic of the tool and target frames for Foxglove's 3D panel.
+pub const TOPIC_TF: &str = "/tf";
 
 pub use reader::{LogEvent, ReadReport, read_log};
 pub use writer::RawLogWriter;

@@ -4,7 +4,7 @@ use super::wire::{
     WireCommand, WireCycle, WireEpisode, WireFollower, WireHaptic, WirePair, WireSample,
 };
 use super::{
-    TOPIC_COMMAND, TOPIC_CYCLE, TOPIC_EPISODE, TOPIC_FOLLOWER, TOPIC_HAPTIC, TOPIC_SAMPLE,
+    TOPIC_COMMAND, TOPIC_CYCLE, TOPIC_EPISODE, TOPIC_FOLLOWER, TOPIC_HAPTIC, TOPIC_SAMPLE, TOPIC_TF,
 };
 use crate::error::{RecordError, Result};
 use std::path::Path;
@@ -72,6 +72,8 @@ pub fn read_log(path: &Path, mut f: impl FnMut(LogEvent)) -> Result<ReadReport> 
             TOPIC_HAPTIC => serde_json::from_slice(data).map(LogEvent::Haptic),
             TOPIC_CYCLE => serde_json::from_slice(data).map(|c| LogEvent::Cycle(Box::new(c))),
             TOPIC_EPISODE => serde_json::from_slice(data).map(LogEvent::Episode),
+            // A view of `/control/cycle` for Foxglove: nothing to read back.
+            TOPIC_TF => continue,
             _ => {
                 report.skipped += 1;
                 continue;

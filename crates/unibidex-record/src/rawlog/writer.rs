@@ -1,10 +1,12 @@
 //! [`RawLogWriter`]: writes the session's MCAP file.
 
+use super::foxglove::{self, FrameTransforms, TF_PERIOD_NS};
 use super::wire::{
     WireCommand, WireCycle, WireEpisode, WireFollower, WireHaptic, WirePair, WireSample,
 };
 use super::{
-    TOPIC_COMMAND, TOPIC_CYCLE, TOPIC_EPISODE, TOPIC_FOLLOWER, TOPIC_HAPTIC, TOPIC_SAMPLE, schema,
+    TOPIC_COMMAND, TOPIC_CYCLE, TOPIC_EPISODE, TOPIC_FOLLOWER, TOPIC_HAPTIC, TOPIC_SAMPLE,
+    TOPIC_TF, schema,
 };
 use crate::error::{RecordError, Result, is_storage_full};
 use crate::storage::{BudgetedWriter, ByteBudget, create_dir_all};
@@ -26,6 +28,7 @@ struct Channels {
     haptic: u16,
     cycle: u16,
     episode: u16,
+    tf: u16,
 }
 
 /// Writes one session's raw log.
@@ -36,6 +39,7 @@ pub struct RawLogWriter {
     seq: u32,
     buf: Vec<u8>,
     messages: u64,
+    last_tf_ns: Option<u64>,
 }
 
 impl std::fmt::Debug for RawLogWriter {
@@ -81,6 +85,7 @@ impl RawLogWriter {
             haptic: add(TOPIC_HAPTIC, schema::haptic())?,
             cycle: add(TOPIC_CYCLE, schema::cycle())?,
             episode: add(TOPIC_EPISODE, schema::episode())?,
+            tf: add(TOPIC_TF, foxglove::schema())?,
         };
         Ok(Self {
             path,
@@ -89,6 +94,7 @@ impl RawLogWriter {
             seq: 0,
             buf: Vec::with_capacity(4096),
             messages: 0,
+            last_tf_ns: None,
         })
     }
 
@@ -153,6 +159,13 @@ impl RawLogWriter {
             right: WireHaptic::from(&r.arms.right.haptic),
         };
         self.put(self.ch.haptic, t, t, &h)?;
+        if self
+            .last_tf_ns
+            .is_none_or(|last| t < last || t - last >= TF_PERIOD_NS)
+        {
+            self.last_tf_ns = Some(t);
+            self.put(self.ch.tf, t, t, &FrameTransforms::of(r))?;
+        }
         self.put(self.ch.cycle, t, t, &WireCycle::new(r))
     }
 
