@@ -55,3 +55,32 @@ fn push_and_episode_commands_do_not_allocate() {
     // With a 64-slot queue and no pacing some records are dropped and counted, never blocked on.
     assert_eq!(st.pushed + st.dropped, 5000);
 }
+
+#[test]
+fn taking_pedal_actions_on_the_control_thread_does_not_allocate() {
+    use unibidex_record::episode::ButtonControl;
+    use unibidex_record::pedal::InputEvent;
+    use unibidex_record::pedal::event::KEY_PRESS;
+    use unibidex_record::{PedalConfig, PedalInput};
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("events");
+    let bytes: Vec<u8> = (0..20)
+        .flat_map(|i| InputEvent::key(i * 1_000_000, 48, KEY_PRESS).encode())
+        .collect();
+    std::fs::write(&path, bytes).unwrap();
+    let pedal = PedalInput::start(&path, &PedalConfig::default()).unwrap();
+    while !pedal.status().ended {
+        std::thread::sleep(std::time::Duration::from_millis(1));
+    }
+    let mut control = ButtonControl::default();
+    let mut cmds = 0;
+    WATCH.with(|w| w.set(true));
+    for _ in 0..100 {
+        while let Some(a) = pedal.try_action() {
+            cmds += usize::from(control.apply(a).is_some());
+        }
+    }
+    WATCH.with(|w| w.set(false));
+    assert_eq!(ALLOCS.load(Ordering::Relaxed), 0);
+    assert_eq!(cmds, 20);
+}
