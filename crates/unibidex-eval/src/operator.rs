@@ -65,10 +65,10 @@ pub struct OperatorParams {
     pub vr_rate_hz: f64,
     /// Leader-arm sample rate, Hz.
     pub lf_rate_hz: f64,
-    /// How far the hand may lead the robot (the hand's target minus the seen tool) before the
-    /// person stops building on it: beyond this, the next correction starts from where the robot
-    /// is seen, not from where the hand is (a person whose robot does not follow stops pushing),
-    /// m.
+    /// How far the leader arm's tool may lead the seen follower tool before the person stops
+    /// building on it: beyond this, the next correction starts from where the follower is seen,
+    /// not from where the leader is (a person whose robot does not follow stops pushing), m. (In
+    /// VR the clutch bounds the lead: every re-grip re-anchors the relative motion.)
     pub max_lead_m: f64,
     /// Peak hand speed of a submovement, m/s: a person teleoperating a robot moves no faster than
     /// they see it follow (the xArm's tool speed limit is 1 m/s); longer movements take longer
@@ -195,9 +195,6 @@ struct Hand {
     regrips: u32,
     corrections: u32,
     lead_resets: u32,
-    /// VR: the seen tool (world) and the hand position when the clutch last engaged (where the
-    /// pipeline anchored the relative motion), set at the first correction after engaging.
-    anchor: Option<(Vector3<f64>, Vector3<f64>)>,
 }
 
 /// Counters of what the operator did.
@@ -209,8 +206,8 @@ pub struct OperatorStats {
     pub regrips: u32,
     /// VR tracking glitches.
     pub glitches: u32,
-    /// Corrections started from the seen robot because the hand led it by more than
-    /// [`OperatorParams::max_lead_m`].
+    /// Leader-arm corrections started from the seen follower because the leader led it by more
+    /// than [`OperatorParams::max_lead_m`].
     pub lead_resets: u32,
 }
 
@@ -296,7 +293,6 @@ impl HumanOperator {
             regrips: 0,
             corrections: 0,
             lead_resets: 0,
-            anchor: None,
         };
         let Bimanual { left, right } = plans;
         let hands = Bimanual::new(mk(left, home.left), mk(right, home.right));
@@ -392,7 +388,6 @@ impl HumanOperator {
             let h = &mut self.hands[arm];
             if t >= t0 + self.p.regrip_s {
                 h.engaged = true;
-                h.anchor = None;
                 h.mode = Mode::Plan;
                 h.next_look = t + self.reaction;
             } else if t >= t0 + 0.1 && h.mv.end() <= t0 {
@@ -480,17 +475,9 @@ impl HumanOperator {
             Modality::Vr => {
                 let reach = self.p.vr_reach_m;
                 let wrist = self.p.vr_wrist_rad;
-                // Where the hand has put the target (world), from the clutch anchor.
-                let (a_seen, a_hand) = *self.hands[arm]
-                    .anchor
-                    .get_or_insert((seen.translation.vector, p0));
-                let lead = a_seen + base_rot * (p0 - a_hand) - seen.translation.vector;
+                // (A VR hand's lead over the robot is bounded by the clutch: every re-grip
+                // re-anchors the relative motion.)
                 let mut p1 = p0 + d;
-                if lead.norm() > self.p.max_lead_m {
-                    // The robot did not follow: aim from where it is, not from the hand.
-                    p1 -= base_rot.inverse() * lead;
-                    self.hands[arm].lead_resets += 1;
-                }
                 let mut r1 = dr * r0;
                 let out_p = p1.norm() > reach && p0.norm() > 0.8 * reach;
                 let out_r = r1.angle() > wrist && r0.angle() > 0.8 * wrist;

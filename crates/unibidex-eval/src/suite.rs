@@ -26,7 +26,7 @@ pub struct SuiteOptions {
     pub trials: usize,
     /// Suite seed.
     pub seed: u64,
-    /// Worker threads.
+    /// Worker threads (default: the available cores, [`default_threads`]).
     pub threads: usize,
     /// The subtasks (default all five, in order).
     pub subtasks: Vec<Subtask>,
@@ -41,12 +41,17 @@ impl Default for SuiteOptions {
         Self {
             trials: 40,
             seed: 0,
-            threads: 2,
+            threads: default_threads(),
             subtasks: Subtask::ALL.to_vec(),
             cells: CELLS.to_vec(),
             trial: TrialOptions::default(),
         }
     }
+}
+
+/// The number of cores available to this process (1 when unknown).
+pub fn default_threads() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
 }
 
 /// One trial of the routine: the subtasks in order.

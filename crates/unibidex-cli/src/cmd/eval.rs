@@ -24,9 +24,10 @@ pub struct EvalArgs {
     /// Write the report folder (table, JSON, SVG plots, index.html) here.
     #[arg(long)]
     pub report: Option<PathBuf>,
-    /// Worker threads (each trial owns its simulated cell and pipeline).
-    #[arg(long, default_value_t = 2)]
-    pub threads: usize,
+    /// Worker threads (each trial owns its simulated cell and pipeline); default: the available
+    /// cores. Results do not depend on it.
+    #[arg(long)]
+    pub threads: Option<usize>,
     /// Run only these subtasks (repeatable): item-unpacking, shelf-organization, towel-folding,
     /// towel-placement, clamp-attachment.
     #[arg(long = "subtask", value_parser = parse_subtask)]
@@ -50,7 +51,10 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     let mut opts = SuiteOptions {
         trials,
         seed: args.seed,
-        threads: args.threads.max(1),
+        threads: args
+            .threads
+            .unwrap_or_else(unibidex_eval::suite::default_threads)
+            .max(1),
         ..SuiteOptions::default()
     };
     if !args.subtasks.is_empty() {
