@@ -55,15 +55,15 @@ fn main() {
                 for k in 0..1250 {
                     let _ = cell.command(&Bimanual::splat(JointCommand::hold()));
                     cell.advance(0.004);
-                    if (k + 1) % 125 == 0 {
-                        if let Some(p) = cell.object_pose(h) {
-                            let up = p.rotation * Vector3::z();
-                            line += &format!(
-                                " {:4.1}°/{:+.1}mm",
-                                up.z.clamp(-1.0, 1.0).acos().to_degrees(),
-                                (p.translation.x - 0.35) * 1e3
-                            );
-                        }
+                    if (k + 1) % 125 == 0
+                        && let Some(p) = cell.object_pose(h)
+                    {
+                        let up = p.rotation * Vector3::z();
+                        line += &format!(
+                            " {:4.1}°/{:+.1}mm",
+                            up.z.clamp(-1.0, 1.0).acos().to_degrees(),
+                            (p.translation.x - 0.35) * 1e3
+                        );
                     }
                 }
                 println!("{line}");

@@ -11,11 +11,13 @@
 //! # Operator model
 //! See [`operator::OperatorParams`] for every parameter and its default. In short: reaction delay
 //! 150–250 ms (drawn per trial), corrective minimum-jerk submovements removing 90 % of the seen
-//! error with 4 % signal-dependent endpoint noise, Fitts'-law durations (0.12 s + 0.10 s/bit),
+//! error with 4 % signal-dependent endpoint noise, Fitts'-law durations (0.12 s + 0.10 s/bit, and
+//! no faster than a 0.5 m/s peak hand speed),
 //! 9 Hz tremor of 0.8 mm, VR tracking noise 0.5 mm, VR glitches (0.05/s, 50–250 ms dropouts or
 //! 5 cm jumps), clutch re-grips beyond 0.28 m of hand travel or 1.3 rad of wrist turn, leader arms
 //! held toward a human-preferred posture (elbow and wrist offsets from the start pose) by the
-//! operator's own IK. The same parameters are used for every controller.
+//! operator's own IK, and no building on a leader that leads the seen follower by more than 4 cm.
+//! The same parameters are used for every controller.
 //!
 //! # Towel proxy
 //! The simulator has no cloth. The towel is two stiff halves (blocks) for folding — folding means
