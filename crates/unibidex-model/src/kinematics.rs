@@ -78,6 +78,18 @@ pub fn fk_and_jacobian<const N: usize>(model: &Model, data: &mut Data<N>, q: &SV
     jacobian_from_frames(model, data);
 }
 
+/// The control path's kinematics: joint frames, joint axes, the tip and its Jacobian, without the
+/// other link frames ([`Data::link_frames`] keep their previous values). Same results as
+/// [`fk_and_jacobian`] for everything it fills.
+pub fn joint_kinematics_and_jacobian<const N: usize>(
+    model: &Model,
+    data: &mut Data<N>,
+    q: &SVector<f64, N>,
+) {
+    joint_pass(model, data, q);
+    jacobian_from_frames(model, data);
+}
+
 /// Jacobian of the tip from the joint frames already in `data`.
 #[inline]
 fn jacobian_from_frames<const N: usize>(model: &Model, data: &mut Data<N>) {

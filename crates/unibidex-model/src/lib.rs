@@ -36,7 +36,7 @@ pub use data::Data;
 pub use dynamics::{gravity_torque, mass_matrix};
 pub use error::{Location, ModelError};
 pub use inertia::Inertia;
-pub use kinematics::{fk_and_jacobian, forward_kinematics};
+pub use kinematics::{fk_and_jacobian, forward_kinematics, joint_kinematics_and_jacobian};
 pub use model::{DEFAULT_GRAVITY, FrameInfo, JointInfo, JointKind, Model};
 pub use xarm7::{
     GRIPPER_BASE_MASS, GRIPPER_COM, GRIPPER_FINGERS_MASS, TCP_OFFSET_Z, Xarm7Options, Xarm7Tip,

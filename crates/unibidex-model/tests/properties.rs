@@ -230,3 +230,21 @@ fn non_finite_q_does_not_panic() {
         let _ = mass_matrix(&model, &mut d, &q);
     }
 }
+
+proptest! {
+    /// The control path's lean pass fills the tip, joint frames and Jacobian exactly as the full
+    /// forward kinematics does.
+    #[test]
+    fn lean_kinematics_equal_the_full_pass(q in q7()) {
+        for model in models7() {
+            let mut full = Data::<7>::new(&model).expect("dof");
+            let mut lean = Data::<7>::new(&model).expect("dof");
+            fk_and_jacobian(&model, &mut full, &q);
+            unibidex_model::joint_kinematics_and_jacobian(&model, &mut lean, &q);
+            prop_assert_eq!(full.tip, lean.tip);
+            prop_assert_eq!(full.jacobian, lean.jacobian);
+            prop_assert_eq!(full.joint_frames, lean.joint_frames);
+            prop_assert_eq!(full.joint_axes(), lean.joint_axes());
+        }
+    }
+}

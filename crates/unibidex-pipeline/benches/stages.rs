@@ -2,7 +2,7 @@
 
 use nalgebra::{Point3, Vector3};
 use unibidex_core::{JointVec, Modality, Nanos, Sample};
-use unibidex_model::{Data, Model, Xarm7Options, fk_and_jacobian};
+use unibidex_model::{Data, Model, Xarm7Options, fk_and_jacobian, joint_kinematics_and_jacobian};
 use unibidex_pipeline::control::{dls, inter_arm};
 use unibidex_pipeline::preprocess::Preprocessor;
 
@@ -26,6 +26,18 @@ fn fk_jacobian(b: divan::Bencher) {
     });
 }
 
+/// The control path's kinematics (joint frames, tip, Jacobian; no other link frames), one arm.
+#[divan::bench]
+fn joint_kinematics(b: divan::Bencher) {
+    let m = Model::xarm7(&Xarm7Options::default());
+    let mut d = Data::<7>::new(&m).unwrap();
+    let q = q();
+    b.bench_local(|| {
+        joint_kinematics_and_jacobian(&m, &mut d, divan::black_box(&q));
+        divan::black_box(d.jacobian[(0, 0)])
+    });
+}
+
 /// Eq. (1) with the joint term (two 6×6 factorisations) plus the null-space step, one arm.
 #[divan::bench]
 fn eq1_and_nullspace(b: divan::Bencher) {
@@ -37,7 +49,7 @@ fn eq1_and_nullspace(b: divan::Bencher) {
     let dqc = JointVec::repeat(0.001);
     b.bench_local(|| {
         let j = divan::black_box(&j);
-        let jjt = j * j.transpose();
+        let jjt = dls::gram(j);
         let w = dls::manipulability(&jjt);
         let f = dls::Factor::new(&jjt, 4e-4).unwrap();
         let f2 = dls::Factor::new(&jjt, 0.1004).unwrap();
@@ -58,6 +70,26 @@ fn inter_arm_distance(b: divan::Bencher) {
     };
     let (l, r) = (pts(0.3), pts(-0.3));
     b.bench_local(|| divan::black_box(inter_arm::closest(divan::black_box(&l), &r, 0.05)));
+}
+
+/// The closest capsule pair tracked across ticks while the arms move 1 mm per tick.
+#[divan::bench]
+fn inter_arm_tracker(b: divan::Bencher) {
+    let pts = |y: f64, k: f64| {
+        inter_arm::ArmCapsules::new(
+            std::array::from_fn(|i| Point3::new(0.05 * i as f64 + k, y, 0.267 + 0.02 * i as f64)),
+            [Vector3::z(); 7],
+            Point3::new(0.4 + k, y, 0.2),
+        )
+    };
+    let mut tracker = inter_arm::DistanceTracker::default();
+    let mut k = 0u32;
+    b.bench_local(|| {
+        k += 1;
+        let x = 0.001 * f64::from(k % 200);
+        let (l, r) = (pts(0.3, x), pts(-0.3, -x));
+        divan::black_box(tracker.closest(divan::black_box(&l), &r, 0.05))
+    });
 }
 
 /// Input preprocessing of both arms (validation, spikes, One-Euro, virtual base frame).
@@ -86,7 +118,7 @@ fn preprocess(b: divan::Bencher) {
     });
 }
 
-/// JJᵀ alone (nalgebra product), one arm.
+/// JJᵀ alone (the symmetric half), one arm.
 #[divan::bench]
 fn jjt_only(b: divan::Bencher) {
     let m = Model::xarm7(&Xarm7Options::default());
@@ -95,7 +127,7 @@ fn jjt_only(b: divan::Bencher) {
     let j = d.jacobian;
     b.bench_local(|| {
         let j = divan::black_box(&j);
-        divan::black_box(j * j.transpose())
+        divan::black_box(dls::gram(j))
     });
 }
 

@@ -13,7 +13,7 @@ use unibidex_core::{
     Arm, ArmLimits, Bimanual, CycleRecord, FollowerState, HapticCue, JointCommand, JointVec,
     Modality, Nanos, Pose, Sample,
 };
-use unibidex_model::{Data, Model, fk_and_jacobian, gravity_torque};
+use unibidex_model::{Data, Model, gravity_torque, joint_kinematics_and_jacobian};
 
 /// Where the two arms stand in the world.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -70,6 +70,8 @@ pub struct Pipeline {
     haptics: Bimanual<Haptics>,
     last_good_q: Bimanual<Option<JointVec>>,
     last_q: Bimanual<JointVec>,
+    kin: Bimanual<ArmKinematics>,
+    tools: Bimanual<Pose>,
     tick: u64,
 }
 
@@ -124,6 +126,18 @@ impl Pipeline {
             haptics: Bimanual::splat(Haptics::new(&config.haptics, dt)),
             last_good_q: Bimanual::default(),
             last_q: Bimanual::default(),
+            kin: Bimanual::splat(ArmKinematics {
+                q: JointVec::zeros(),
+                dq: JointVec::zeros(),
+                tool: Pose::identity(),
+                jacobian: Default::default(),
+                capsules: ArmCapsules::new(
+                    [Point3::origin(); 7],
+                    [Vector3::z(); 7],
+                    Point3::origin(),
+                ),
+            }),
+            tools: Bimanual::splat(Pose::identity()),
             tick: 0,
             model,
         })
@@ -166,7 +180,7 @@ impl Pipeline {
         rec: &mut CycleRecord,
     ) -> Bimanual<JointCommand> {
         let dt = self.config.dt();
-        let pre = *self.pre.step(now, sample, fresh, dt);
+        let pre = self.pre.step(now, sample, fresh, dt);
         if !(state.left.online && state.right.online) {
             // A follower is not reporting: hold both arms, forget the controller's history, and
             // re-anchor once both are back.
@@ -198,14 +212,6 @@ impl Pipeline {
             );
             return hold;
         }
-        let mut kin = Bimanual::splat(ArmKinematics {
-            q: JointVec::zeros(),
-            dq: JointVec::zeros(),
-            tool: Pose::identity(),
-            jacobian: Default::default(),
-            capsules: ArmCapsules::new([Point3::origin(); 7], [Vector3::z(); 7], Point3::origin()),
-        });
-        let mut tools = Bimanual::splat(Pose::identity());
         for arm in Arm::BOTH {
             // A non-finite measurement never reaches the solver: use the last good one.
             let mut q = state[arm].q;
@@ -214,26 +220,19 @@ impl Pipeline {
             } else {
                 q = self.last_good_q[arm].unwrap_or_else(JointVec::zeros);
             }
-            let dq = state[arm].dq.map(|v| if v.is_finite() { v } else { 0.0 });
             let d = &mut self.data[arm];
-            fk_and_jacobian(&self.model, d, &q);
-            let base = &self.bases[arm];
-            let axes = d.joint_axes();
-            let origin: [Point3<f64>; 7] =
-                std::array::from_fn(|i| base * Point3::from(d.joint_frames[i].translation.vector));
-            let axis: [Vector3<f64>; 7] = std::array::from_fn(|i| base.rotation * axes[i]);
-            let tip = base * Point3::from(d.tip.translation.vector);
-            kin[arm] = ArmKinematics {
-                q,
-                dq,
-                tool: d.tip,
-                jacobian: d.jacobian,
-                capsules: ArmCapsules::new(origin, axis, tip),
-            };
-            tools[arm] = d.tip;
+            joint_kinematics_and_jacobian(&self.model, d, &q);
+            let k = &mut self.kin[arm];
+            k.q = q;
+            k.dq = state[arm].dq.map(|v| if v.is_finite() { v } else { 0.0 });
+            k.tool = d.tip;
+            k.jacobian = d.jacobian;
+            k.capsules
+                .update(&self.bases[arm], &d.joint_frames, d.joint_axes(), &d.tip);
+            self.tools[arm] = d.tip;
         }
-        let targets = *self.retarget.step(&pre, &tools);
-        let out = *self.control.step(&kin, &pre.arms, &targets);
+        let targets = *self.retarget.step(pre, &self.tools);
+        let out = self.control.step(&self.kin, &pre.arms, &targets);
         if out.resume {
             self.retarget.request_reanchor();
         }
@@ -244,14 +243,14 @@ impl Pipeline {
         rec.input_fresh = pre.fresh;
         rec.qref_index = out.qref_index;
         rec.watchdog = out.watchdog;
-        rec.watchdog_trips = self.control.watchdog_trips();
+        rec.watchdog_trips = out.watchdog_trips;
         rec.inter_arm_distance_m = out.inter_arm_distance;
         for arm in Arm::BOTH {
             let a = &mut rec.arms[arm];
             let o = &out.arms[arm];
             a.state = state[arm];
             a.command = out.commands[arm];
-            a.tool = tools[arm];
+            a.tool = self.tools[arm];
             a.target = targets[arm];
             a.engaged = pre.arms[arm].engaged && !out.watchdog;
             a.ik_residual = o.ik_residual;
@@ -262,7 +261,7 @@ impl Pipeline {
             a.velocity_limit_hits = o.velocity_limit_hits;
             a.acceleration_limit_hits = o.acceleration_limit_hits;
         }
-        self.last_q = kin.map(|k| k.q);
+        self.last_q = self.kin.map(|k| k.q);
         out.commands
     }
 

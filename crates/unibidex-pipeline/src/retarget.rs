@@ -105,11 +105,11 @@ pub fn relative_target(
     base_rot: &UnitQuaternion<f64>,
     config: &RetargetConfig,
 ) -> Pose {
-    // The paper's relative motion, in the frame of T_C0.
-    let dt = t_c0.inverse() * t_c;
-    // Re-expressed in robot-aligned axes (world), then in the arm's base axes.
-    let dp_world = t_c0.rotation * dt.translation.vector;
-    let dr_world = t_c0.rotation * dt.rotation * t_c0.rotation.inverse();
+    // The paper's relative motion ΔT = T_C0⁻¹ T_C lives in the frame of T_C0; re-expressed in
+    // robot-aligned axes (world) it is R_C0 Δp = p_C − p_C0 and R_C0 ΔR R_C0ᵀ = R_C R_C0ᵀ, which
+    // is what is computed (the same quantities with fewer products). Then into the arm's base axes.
+    let dp_world = t_c.translation.vector - t_c0.translation.vector;
+    let dr_world = t_c.rotation * t_c0.rotation.inverse();
     let binv = base_rot.inverse();
     let dp = binv * dp_world * config.translation_scale;
     let dr = binv * dr_world * base_rot;

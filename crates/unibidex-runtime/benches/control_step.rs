@@ -58,11 +58,18 @@ fn ticks(kind: ControllerKind, m: Modality) -> Vec<Tick> {
 
 fn bench_kind(b: divan::Bencher, kind: ControllerKind, m: Modality) {
     let ticks = ticks(kind, m);
-    let mut p = pipeline(kind, m);
+    let fresh = pipeline(kind, m);
+    let mut p = fresh.clone();
     let mut rec = CycleRecord::default();
     let mut i = 0;
     b.bench_local(|| {
-        let t = &ticks[i % ticks.len()];
+        // Start the recorded session over from a fresh pipeline when it wraps around, so the
+        // replay never sees the last tick's arms jump back to the first tick's.
+        if i == ticks.len() {
+            i = 0;
+            p.clone_from(&fresh);
+        }
+        let t = &ticks[i];
         i += 1;
         divan::black_box(p.step(t.now, &t.sample, t.fresh, &t.state, &mut rec))
     });

@@ -64,18 +64,22 @@ pub struct StepTiming {
     pub steps: usize,
 }
 
-/// Times `pipeline.step` over the recorded ticks, `rounds` times over.
-pub fn time_steps(pipeline: &mut Pipeline, ticks: &[Tick], rounds: usize) -> StepTiming {
+/// Times `pipeline.step` over the recorded ticks, `rounds` times over. Each round starts from a
+/// copy of `pipeline` as given, so every pass replays the recorded session from its start (no
+/// jump from the last tick's state back to the first one).
+pub fn time_steps(pipeline: &Pipeline, ticks: &[Tick], rounds: usize) -> StepTiming {
     let mut rec = CycleRecord::default();
     let mut s = Samples::with_capacity(ticks.len() * rounds);
-    // Warm up.
+    // Warm up the caches and branch predictors on a throw-away copy.
+    let mut warm = pipeline.clone();
     for t in ticks.iter().take(200) {
-        std::hint::black_box(pipeline.step(t.now, &t.sample, t.fresh, &t.state, &mut rec));
+        std::hint::black_box(warm.step(t.now, &t.sample, t.fresh, &t.state, &mut rec));
     }
     for _ in 0..rounds {
+        let mut p = pipeline.clone();
         for t in ticks {
             let t0 = Instant::now();
-            let c = pipeline.step(
+            let c = p.step(
                 std::hint::black_box(t.now),
                 std::hint::black_box(&t.sample),
                 t.fresh,

@@ -46,8 +46,8 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             cell,
             args.ticks,
         );
-        let mut p = build_pipeline(&cfg, kind, modality)?;
-        let t = time_steps(&mut p, &ticks, args.rounds);
+        let p = build_pipeline(&cfg, kind, modality)?;
+        let t = time_steps(&p, &ticks, args.rounds);
         if !args.json {
             println!(
                 "{:<10} median {:>7.0} ns   p99 {:>7.0} ns   ({} steps, both arms)",
@@ -68,8 +68,8 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         cell,
         args.ticks,
     );
-    let mut p = build_pipeline(&cfg, ControllerKind::Unibidex, Modality::Lf)?;
-    let lf = time_steps(&mut p, &ticks, args.rounds);
+    let p = build_pipeline(&cfg, ControllerKind::Unibidex, Modality::Lf)?;
+    let lf = time_steps(&p, &ticks, args.rounds);
     if args.json {
         let v = serde_json::json!({
             "controllers": out,

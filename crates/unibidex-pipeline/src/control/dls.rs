@@ -16,83 +16,150 @@ pub type Jacobian = SMatrix<f64, 6, 7>;
 /// A joint vector.
 pub type Q = SVector<f64, 7>;
 
-/// A 6×6 lower-triangular Cholesky factor in plain arrays (row-major), so the fixed loops unroll
-/// without bounds checks.
-type Lower = [[f64; 6]; 6];
-
-/// Cholesky of a 6×6 SPD matrix (`a` symmetric, read from its lower triangle); `None` if not SPD.
-#[inline]
-fn cholesky6(a: &Matrix6<f64>, lambda: f64) -> Option<Lower> {
-    let mut l = [[0.0; 6]; 6];
-    for j in 0..6 {
-        let lj = l[j];
-        let mut d = a[(j, j)] + lambda;
-        for v in lj.iter().take(j) {
-            d -= v * v;
-        }
-        if d <= 0.0 || !d.is_finite() {
-            return None;
-        }
-        let d = d.sqrt();
-        l[j][j] = d;
-        let inv = 1.0 / d;
-        for i in (j + 1)..6 {
-            let li = l[i];
-            let mut s = a[(i, j)];
-            for k in 0..j {
-                s -= li[k] * lj[k];
-            }
-            l[i][j] = s * inv;
-        }
-    }
-    Some(l)
+/// Index of element `(i, j)`, `j ≤ i`, in a packed 6×6 lower triangle (row by row).
+const fn tri(i: usize, j: usize) -> usize {
+    i * (i + 1) / 2 + j
 }
 
-/// Solves `L Lᵀ x = b` with the factor from [`cholesky6`].
-#[inline]
-fn cholesky6_solve(l: &Lower, b: &Vector6<f64>) -> Vector6<f64> {
-    let mut y = [0.0; 6];
-    for i in 0..6 {
-        let mut s = b[i];
-        for k in 0..i {
-            s -= l[i][k] * y[k];
-        }
-        y[i] = s / l[i][i];
-    }
-    for i in (0..6).rev() {
-        let mut s = y[i];
-        for k in (i + 1)..6 {
-            s -= l[k][i] * y[k];
-        }
-        y[i] = s / l[i][i];
-    }
-    Vector6::from(y)
-}
-
-/// A factorised `JJᵀ + λI`.
-#[derive(Debug, Clone, Copy)]
+/// A factorised `JJᵀ + λI`: the Cholesky factor `L` (packed lower triangle) and the reciprocals
+/// of its diagonal, so the solves multiply instead of divide.
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Factor {
-    l: Lower,
+    l: [f64; 21],
+    inv_diag: [f64; 6],
+    sqrt_det: f64,
     /// The damping λ.
     pub lambda: f64,
 }
 
 impl Factor {
-    /// Factorises `JJᵀ + λI` given the precomputed `JJᵀ`. Returns `None` if it is not SPD (only
-    /// possible for λ ≤ 0 at a singularity, or non-finite input).
+    /// A placeholder to factorise into (the identity, λ = 0).
+    pub const IDENTITY: Self = {
+        let mut l = [0.0; 21];
+        let mut i = 0;
+        while i < 6 {
+            l[tri(i, i)] = 1.0;
+            i += 1;
+        }
+        Self {
+            l,
+            inv_diag: [1.0; 6],
+            sqrt_det: 1.0,
+            lambda: 0.0,
+        }
+    };
+
+    /// Factorises `JJᵀ + λI` given the precomputed `JJᵀ` (read from its lower triangle). Returns
+    /// `None` if it is not SPD (only possible for λ ≤ 0 at a singularity, or non-finite input).
+    #[inline]
     pub fn new(jjt: &Matrix6<f64>, lambda: f64) -> Option<Self> {
-        cholesky6(jjt, lambda).map(|l| Self { l, lambda })
+        let mut f = [Self::IDENTITY];
+        let [ok] = Self::factor_many(jjt, [lambda], &mut f);
+        ok.then_some(f[0])
+    }
+
+    /// Factorises `JJᵀ + λ_m I` for each `λ_m` into `out[m]`; `ok[m]` is false where that one is
+    /// not SPD (its factor is then meaningless). A 6×6 Cholesky is a chain of six square roots
+    /// and divisions that cannot overlap; `K` independent chains in one interleaved pass can, so
+    /// two or three factorisations cost little more than one.
+    #[inline]
+    #[allow(clippy::needless_range_loop)] // triangular index arithmetic reads clearer as ranges
+    pub fn factor_many<const K: usize>(
+        jjt: &Matrix6<f64>,
+        lambda: [f64; K],
+        out: &mut [Self; K],
+    ) -> [bool; K] {
+        let a: [[f64; 6]; 6] = (*jjt).into(); // a[column][row]
+        let mut ok = [true; K];
+        for (f, l) in out.iter_mut().zip(lambda) {
+            f.lambda = l;
+            f.sqrt_det = 1.0;
+        }
+        for j in 0..6 {
+            for m in 0..K {
+                let f = &mut out[m];
+                let mut d = a[j][j] + lambda[m];
+                for k in 0..j {
+                    d -= f.l[tri(j, k)] * f.l[tri(j, k)];
+                }
+                if !(d > 0.0 && d.is_finite()) {
+                    ok[m] = false;
+                    d = 1.0;
+                }
+                let s = d.sqrt();
+                f.sqrt_det *= s;
+                f.l[tri(j, j)] = s;
+                f.inv_diag[j] = 1.0 / s;
+            }
+            for i in (j + 1)..6 {
+                for f in out.iter_mut() {
+                    let mut s = a[j][i];
+                    for k in 0..j {
+                        s -= f.l[tri(i, k)] * f.l[tri(j, k)];
+                    }
+                    f.l[tri(i, j)] = s * f.inv_diag[j];
+                }
+            }
+        }
+        ok
     }
 
     /// `(JJᵀ + λI)⁻¹ b`.
+    #[inline]
     pub fn solve(&self, b: &Vector6<f64>) -> Vector6<f64> {
-        cholesky6_solve(&self.l, b)
+        let [x] = solve_many([self], [*b]);
+        x
     }
 
     /// `sqrt(det(JJᵀ + λI))`: the product of the factor's diagonal.
     pub fn sqrt_det(&self) -> f64 {
-        (0..6).map(|i| self.l[i][i]).product()
+        self.sqrt_det
     }
+}
+
+/// `(JJᵀ + λ_m I)⁻¹ b_m` for each factor and right-hand side, in one interleaved pass (the
+/// triangular solves are latency chains, like the factorisation).
+#[inline]
+#[allow(clippy::needless_range_loop)] // triangular index arithmetic reads clearer as ranges
+pub fn solve_many<const K: usize>(f: [&Factor; K], b: [Vector6<f64>; K]) -> [Vector6<f64>; K] {
+    let mut y = [[0.0f64; 6]; K];
+    for i in 0..6 {
+        for m in 0..K {
+            let mut s = b[m][i];
+            for k in 0..i {
+                s -= f[m].l[tri(i, k)] * y[m][k];
+            }
+            y[m][i] = s * f[m].inv_diag[i];
+        }
+    }
+    for i in (0..6).rev() {
+        for m in 0..K {
+            let mut s = y[m][i];
+            for k in (i + 1)..6 {
+                s -= f[m].l[tri(k, i)] * y[m][k];
+            }
+            y[m][i] = s * f[m].inv_diag[i];
+        }
+    }
+    y.map(Vector6::from)
+}
+
+/// `J Jᵀ` of a 6×7 Jacobian, summed column by column over the lower triangle and mirrored (the
+/// symmetric half of the general product's work).
+#[inline]
+pub fn gram(j: &Jacobian) -> Matrix6<f64> {
+    let mut a = [[0.0f64; 6]; 6];
+    for k in 0..7 {
+        let col = j.fixed_view::<6, 1>(0, k);
+        let c: [f64; 6] = [col[0], col[1], col[2], col[3], col[4], col[5]];
+        for (r, ar) in a.iter_mut().enumerate() {
+            let s = c[r];
+            for (x, cc) in ar.iter_mut().zip(c.iter()).take(r + 1) {
+                *x += s * cc;
+            }
+        }
+    }
+    Matrix6::from_fn(|r, c| if c <= r { a[r][c] } else { a[c][r] })
 }
 
 /// Yoshikawa manipulability `sqrt(det(JJᵀ))` (0 at a singularity).
@@ -109,6 +176,38 @@ pub fn solve_eq1(j: &Jacobian, e: &Vector6<f64>, dq_c: &Q, w_q: f64, f: &Factor)
     } else {
         j.transpose() * f.solve(e)
     }
+}
+
+/// Eq. (1) and the null-space pull in one pass: `Δq = Δq_task + N · pull` with `Δq_task` from
+/// [`solve_eq1`] (factor `f_task` of `JJᵀ + (w_q + μ²) I`) and `N` from [`nullspace_apply`]
+/// (factor `f_n`). Both solves run interleaved, and the task residual comes for free: with
+/// `A y = e − r J dq_C` the task step is `Jᵀ y + r dq_C`, so `J Δq_task − e = −λ y` and the
+/// residual is `λ |y|`. Returns `(Δq, |J Δq_task − e|)`.
+pub fn eq1_with_pull(
+    j: &Jacobian,
+    e: &Vector6<f64>,
+    dq_c: &Q,
+    w_q: f64,
+    f_task: &Factor,
+    f_n: &Factor,
+    pull: Option<&Q>,
+) -> (Q, f64) {
+    let r = if w_q > 0.0 { w_q / f_task.lambda } else { 0.0 };
+    let rhs = if w_q > 0.0 { e - j * dq_c * r } else { *e };
+    let (mut dq, y) = match pull {
+        Some(p) => {
+            let [y, z] = solve_many([f_task, f_n], [rhs, j * p]);
+            (j.transpose() * (y - z) + p, y)
+        }
+        None => {
+            let y = f_task.solve(&rhs);
+            (j.transpose() * y, y)
+        }
+    };
+    if w_q > 0.0 {
+        dq += dq_c * r;
+    }
+    (dq, f_task.lambda * y.norm())
 }
 
 /// `N v` with `N = I − J⁺J`, `J⁺ = Jᵀ (JJᵀ + λ_n I)⁻¹` (the factor `f`).
@@ -138,6 +237,64 @@ mod tests {
         let rhs = j.transpose() * e + dq_c * w_q;
         let want = lhs.cholesky().unwrap().solve(&rhs);
         assert!((dq - want).amax() < 1e-12, "{}", (dq - want).amax());
+    }
+
+    #[test]
+    fn the_fused_step_equals_eq1_plus_the_nullspace_pull() {
+        let j = some_j();
+        let e = Vector6::new(0.01, -0.02, 0.03, 0.1, -0.05, 0.02);
+        let dq_c = Q::from_fn(|i, _| 0.01 * i as f64 - 0.02);
+        let pull = Q::from_fn(|i, _| 0.003 * (i as f64).sin());
+        let jjt = gram(&j);
+        for (w_q, mu2) in [(0.3, 0.01), (0.0, 4e-4)] {
+            let (f_n, f_t) = (
+                Factor::new(&jjt, mu2).unwrap(),
+                Factor::new(&jjt, mu2 + w_q).unwrap(),
+            );
+            let task = solve_eq1(&j, &e, &dq_c, w_q, &f_t);
+            let want = task + nullspace_apply(&j, &f_n, &pull);
+            let (got, residual) = eq1_with_pull(&j, &e, &dq_c, w_q, &f_t, &f_n, Some(&pull));
+            assert!((got - want).amax() < 1e-13, "{}", (got - want).amax());
+            let want_res = (j * task - e).norm();
+            assert!(
+                (residual - want_res).abs() < 1e-13,
+                "{residual} vs {want_res}"
+            );
+            let (alone, _) = eq1_with_pull(&j, &e, &dq_c, w_q, &f_t, &f_n, None);
+            assert!((alone - task).amax() < 1e-13);
+        }
+    }
+
+    #[test]
+    fn factorising_several_dampings_at_once_equals_one_at_a_time() {
+        let j = some_j();
+        let jjt = gram(&j);
+        let b = Vector6::new(1.0, -2.0, 0.5, 0.3, 0.0, -0.7);
+        let mut many = [Factor::IDENTITY; 3];
+        let ok = Factor::factor_many(&jjt, [0.0, 4e-4, 0.1], &mut many);
+        assert_eq!(ok, [true; 3]);
+        for (m, lambda) in [0.0, 4e-4, 0.1].into_iter().enumerate() {
+            let f = many[m];
+            assert_eq!(Factor::new(&jjt, lambda), Some(f));
+            let a = jjt + Matrix6::identity() * lambda;
+            let want = a.cholesky().unwrap();
+            assert!((f.sqrt_det() - want.determinant().sqrt()).abs() < 1e-12);
+            assert!((a * f.solve(&b) - b).amax() < 1e-9);
+        }
+        // A singular Gram matrix fails only the undamped lane.
+        let mut js = j;
+        js.set_column(1, &(js.column(0) * 2.0));
+        js.set_column(2, &(js.column(0) * 3.0));
+        let js = Jacobian::from_fn(|r, c| if c < 5 { js[(r, c)] } else { 0.0 });
+        let mut two = [Factor::IDENTITY; 2];
+        let ok = Factor::factor_many(&gram(&js), [0.0, 1e-3], &mut two);
+        assert_eq!(ok, [false, true]);
+    }
+
+    #[test]
+    fn gram_equals_the_general_product() {
+        let j = some_j();
+        assert!((gram(&j) - j * j.transpose()).amax() < 1e-14);
     }
 
     #[test]

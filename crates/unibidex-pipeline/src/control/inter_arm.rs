@@ -6,7 +6,7 @@
 //! that brings the arms closer (`ḋ < 0`) is scaled by `(d − stop)/(slow − stop)`, reaching zero
 //! at `stop`: the arms slow down and stop, never pass through; motion that separates them is free.
 
-use nalgebra::{Point3, Vector3};
+use nalgebra::{Isometry3, Point3, Vector3};
 
 /// Number of capsule segments per arm (upper arm, elbow offset, forearm, wrist, hand).
 pub const SEGMENTS: usize = 5;
@@ -40,6 +40,33 @@ impl ArmCapsules {
             axis,
             origin,
         }
+    }
+
+    /// Refills the chain in place from one arm's kinematics in its base frame: `base` places the
+    /// arm in the world, `frames` and `axes` are the joint frames and axes, `tip` the tool frame.
+    pub fn update(
+        &mut self,
+        base: &Isometry3<f64>,
+        frames: &[Isometry3<f64>; 7],
+        axes: &[Vector3<f64>; 7],
+        tip: &Isometry3<f64>,
+    ) {
+        // One rotation matrix for the 15 vectors (cheaper than 15 quaternion rotations).
+        let rot = base.rotation.to_rotation_matrix();
+        let t = base.translation.vector;
+        for i in 0..7 {
+            self.origin[i] = Point3::from(rot * frames[i].translation.vector + t);
+            self.axis[i] = rot * axes[i];
+        }
+        let tip = Point3::from(rot * tip.translation.vector + t);
+        let o = &self.origin;
+        self.seg = [
+            (o[1], o[2]),
+            (o[2], o[3]),
+            (o[3], o[4]),
+            (o[4], o[6]),
+            (o[6], tip),
+        ];
     }
 
     /// Velocity of world point `p` attached to segment `s` for joint velocities `v`.
@@ -122,7 +149,8 @@ pub struct Closest {
     pub p_r: Point3<f64>,
 }
 
-/// The closest capsule pair between the arms.
+/// The closest capsule pair between the arms: every pair of segments, checked (the reference
+/// that [`DistanceTracker`] reproduces incrementally).
 pub fn closest(l: &ArmCapsules, r: &ArmCapsules, radius: f64) -> Closest {
     let mut best = Closest {
         distance: f64::INFINITY,
@@ -147,6 +175,106 @@ pub fn closest(l: &ArmCapsules, r: &ArmCapsules, radius: f64) -> Closest {
         }
     }
     best
+}
+
+/// Ticks between full recomputations of every segment pair in [`DistanceTracker`].
+pub const FULL_REFRESH_TICKS: u32 = 250;
+
+/// The closest capsule pair, tracked from tick to tick with the same result as [`closest`]
+/// (the exact minimum over all 25 pairs) at a fraction of the cost.
+///
+/// Motion coherence: if segment `i` moved at most `m_i` since the distance `d_ij` of pair `(i, j)`
+/// was computed (both end points moved at most `m_i`, so every point between them did), the pair's
+/// distance now is at least `d_ij − m_i − m_j`. The tracker keeps, per segment, the running sum
+/// `S_i` of its per-tick end-point motion (an upper bound of its displacement over any interval)
+/// and, per pair, `b_ij = d_ij + S_i + S_j` at the time `d_ij` was computed; the current bound
+/// is `b_ij − S_i − S_j`. Each tick it recomputes last tick's closest pair, then only the pairs
+/// whose bound falls below the best distance found. Every [`FULL_REFRESH_TICKS`] ticks, or after
+/// [`DistanceTracker::reset`], all pairs are recomputed and the sums start again from zero.
+#[derive(Debug, Clone, Copy)]
+pub struct DistanceTracker {
+    prev_l: [(Point3<f64>, Point3<f64>); SEGMENTS],
+    prev_r: [(Point3<f64>, Point3<f64>); SEGMENTS],
+    sum_l: [f64; SEGMENTS],
+    sum_r: [f64; SEGMENTS],
+    bound: [[f64; SEGMENTS]; SEGMENTS],
+    best: (usize, usize),
+    since_full: u32,
+    primed: bool,
+}
+
+impl Default for DistanceTracker {
+    fn default() -> Self {
+        Self {
+            prev_l: [(Point3::origin(), Point3::origin()); SEGMENTS],
+            prev_r: [(Point3::origin(), Point3::origin()); SEGMENTS],
+            sum_l: [0.0; SEGMENTS],
+            sum_r: [0.0; SEGMENTS],
+            bound: [[0.0; SEGMENTS]; SEGMENTS],
+            best: (SEGMENTS - 1, SEGMENTS - 1),
+            since_full: 0,
+            primed: false,
+        }
+    }
+}
+
+impl DistanceTracker {
+    /// Forgets the history: the next [`DistanceTracker::closest`] checks every pair.
+    pub fn reset(&mut self) {
+        self.primed = false;
+    }
+
+    /// The closest capsule pair of the arms now (same result as [`closest`]).
+    pub fn closest(&mut self, l: &ArmCapsules, r: &ArmCapsules, radius: f64) -> Closest {
+        let pair = |i: usize, j: usize| {
+            let (a, b) = closest_points(&l.seg[i].0, &l.seg[i].1, &r.seg[j].0, &r.seg[j].1);
+            ((a - b).norm(), a, b)
+        };
+        let moved = |now: &(Point3<f64>, Point3<f64>), was: &(Point3<f64>, Point3<f64>)| {
+            (now.0 - was.0).norm().max((now.1 - was.1).norm())
+        };
+        let full = !self.primed || self.since_full >= FULL_REFRESH_TICKS;
+        if full {
+            self.sum_l = [0.0; SEGMENTS];
+            self.sum_r = [0.0; SEGMENTS];
+            self.since_full = 0;
+        } else {
+            for i in 0..SEGMENTS {
+                self.sum_l[i] += moved(&l.seg[i], &self.prev_l[i]);
+                self.sum_r[i] += moved(&r.seg[i], &self.prev_r[i]);
+            }
+            self.since_full += 1;
+        }
+        self.prev_l = l.seg;
+        self.prev_r = r.seg;
+        self.primed = true;
+        let (hi, hj) = self.best;
+        let (mut best, mut p_l, mut p_r) = pair(hi, hj);
+        let (mut seg_l, mut seg_r) = (hi, hj);
+        self.bound[hi][hj] = best + self.sum_l[hi] + self.sum_r[hj];
+        for i in 0..SEGMENTS {
+            for j in 0..SEGMENTS {
+                if (i, j) == (hi, hj)
+                    || (!full && self.bound[i][j] - self.sum_l[i] - self.sum_r[j] >= best)
+                {
+                    continue;
+                }
+                let (d, a, b) = pair(i, j);
+                self.bound[i][j] = d + self.sum_l[i] + self.sum_r[j];
+                if d < best {
+                    (best, p_l, p_r, seg_l, seg_r) = (d, a, b, i, j);
+                }
+            }
+        }
+        self.best = (seg_l, seg_r);
+        Closest {
+            distance: best - 2.0 * radius,
+            seg_l,
+            seg_r,
+            p_l,
+            p_r,
+        }
+    }
 }
 
 /// The rate of change of the closest distance for joint velocities `v_l`, `v_r`.
@@ -194,6 +322,43 @@ mod tests {
             &Point3::new(3.0, 1.0, 0.0),
         );
         assert!(((a - b).norm() - 2f64.sqrt()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_tracker_matches_brute_force_along_random_motions() {
+        let mut seed = 11u64;
+        let mut rnd = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+        };
+        let mut ol: [Point3<f64>; 7] =
+            std::array::from_fn(|i| Point3::new(0.05 * i as f64, 0.3, 0.3));
+        let mut or: [Point3<f64>; 7] =
+            std::array::from_fn(|i| Point3::new(0.05 * i as f64, -0.3, 0.3));
+        let (mut tl, mut tr) = (Point3::new(0.4, 0.2, 0.2), Point3::new(0.4, -0.2, 0.2));
+        let mut tracker = DistanceTracker::default();
+        for tick in 0..3000 {
+            // Random walks with occasional large jumps (and one reset).
+            let step = if tick % 97 == 0 { 0.2 } else { 0.004 };
+            for p in ol.iter_mut().chain(or.iter_mut()).chain([&mut tl, &mut tr]) {
+                *p += Vector3::new(rnd(), rnd(), rnd()) * step;
+            }
+            if tick == 1500 {
+                tracker.reset();
+            }
+            let l = ArmCapsules::new(ol, [Vector3::z(); 7], tl);
+            let r = ArmCapsules::new(or, [Vector3::z(); 7], tr);
+            let got = tracker.closest(&l, &r, 0.05);
+            let want = closest(&l, &r, 0.05);
+            assert!(
+                (got.distance - want.distance).abs() < 1e-12,
+                "tick {tick}: {} vs {}",
+                got.distance,
+                want.distance
+            );
+        }
     }
 
     #[test]

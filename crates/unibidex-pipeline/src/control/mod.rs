@@ -27,8 +27,8 @@ pub mod qref;
 use crate::config::{ControlConfig, ControllerKind, JointMatching, SafetyConfig, WatchdogConfig};
 use crate::preprocess::PreprocessedArm;
 use dls::{Factor, Jacobian, Q};
-use inter_arm::ArmCapsules;
-use nalgebra::{Matrix6, Vector3, Vector6};
+use inter_arm::{ArmCapsules, DistanceTracker};
+use nalgebra::{Vector3, Vector6};
 use qref::QRefSet;
 use unibidex_core::{Arm, ArmLimits, Bimanual, CommandMode, JointCommand, JointVec, Pose};
 
@@ -98,6 +98,8 @@ pub struct ControlOutput {
     pub resume: bool,
     /// Why the watchdog last tripped.
     pub last_trip: Option<TripReason>,
+    /// Watchdog trips so far.
+    pub watchdog_trips: u32,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -141,6 +143,7 @@ pub struct BimanualController {
     hold_until: f64,
     time: f64,
     trips: u32,
+    distance: DistanceTracker,
     out: ControlOutput,
 }
 
@@ -180,6 +183,7 @@ impl BimanualController {
             hold_until: 0.0,
             time: 0.0,
             trips: 0,
+            distance: DistanceTracker::default(),
             out: ControlOutput::default(),
         }
     }
@@ -203,6 +207,7 @@ impl BimanualController {
     /// measured state as if the session had just begun.
     pub fn reset(&mut self) {
         self.state = Bimanual::default();
+        self.distance.reset();
     }
 
     /// Why the watchdog last tripped.
@@ -233,7 +238,7 @@ impl BimanualController {
             ik_step_max = ik_step_max.max(step);
         }
         // Inter-arm distance: slow, then stop, motion that brings the arms closer.
-        let closest = inter_arm::closest(
+        let closest = self.distance.closest(
             &kin.left.capsules,
             &kin.right.capsules,
             self.s.link_radius_m,
@@ -294,6 +299,7 @@ impl BimanualController {
                 self.hold_until = self.time + self.w.hold_s;
                 tracing::warn!(trips = self.trips, reason = ?reason, "watchdog tripped: holding both arms");
             }
+            self.out.watchdog_trips = self.trips;
             let was = self.out.watchdog;
             self.out.watchdog = self.time < self.hold_until;
             if was && !self.out.watchdog {
@@ -341,17 +347,18 @@ impl BimanualController {
         let mut o = ArmOutput::default();
         let j = &k.jacobian;
         let wr = c.rotation_weight;
-        // JJᵀ of the rotation-weighted Jacobian, W J Jᵀ W with W = diag(1, 1, 1, wr, wr, wr); its
-        // determinant is wr⁶ det(JJᵀ), which gives the (unweighted) manipulability.
-        let mut jwjt: Matrix6<f64> = j * j.transpose();
-        for r in 0..6 {
-            for col in 0..6 {
-                let sr = if r >= 3 { wr } else { 1.0 };
-                let sc = if col >= 3 { wr } else { 1.0 };
-                jwjt[(r, col)] *= sr * sc;
+        // The rotation-weighted Jacobian W J, W = diag(1, 1, 1, wr, wr, wr), and its Gram matrix
+        // W J Jᵀ W, whose determinant is wr⁶ det(JJᵀ): that gives the (unweighted) manipulability.
+        let mut jw = *j;
+        for col in 0..7 {
+            for r in 3..6 {
+                jw[(r, col)] *= wr;
             }
         }
-        o.manipulability = dls::manipulability(&jwjt) / (wr * wr * wr);
+        let jwjt = dls::gram(&jw);
+        let manipulability_of =
+            |f: Option<&Factor>| f.map_or(0.0, |f| f.sqrt_det()) / (wr * wr * wr);
+        let mut manipulability = None;
         let e_full = pose_error(&k.tool, target);
         o.error_m = e_full.fixed_rows::<3>(0).norm();
         o.error_rad = e_full.fixed_rows::<3>(3).norm();
@@ -401,20 +408,6 @@ impl BimanualController {
                     let ff = st.ff * self.dt;
                     e += Vector6::new(ff[0], ff[1], ff[2], ff[3] * wr, ff[4] * wr, ff[5] * wr);
                 }
-                let mut jw = *j;
-                for r in 3..6 {
-                    for col in 0..7 {
-                        jw[(r, col)] *= wr;
-                    }
-                }
-                // Damping μ², raised near singularities.
-                let mut lambda = c.damping * c.damping;
-                if o.manipulability < c.manipulability_threshold && c.manipulability_threshold > 0.0
-                {
-                    let r = 1.0 - o.manipulability / c.manipulability_threshold;
-                    lambda += c.singular_damping * r * r;
-                }
-                let lambda = lambda.max(1e-9);
                 let unibidex = kind == ControllerKind::Unibidex;
                 let (w_q, dq_c) = match (unibidex, input.joints) {
                     (true, Some(lj)) => (
@@ -426,29 +419,46 @@ impl BimanualController {
                     ),
                     _ => (0.0, JointVec::zeros()),
                 };
-                let Some(f_n) = Factor::new(&jwjt, lambda) else {
-                    return (JointVec::zeros(), o, f64::INFINITY);
-                };
-                let f_task = if w_q > 0.0 {
-                    match Factor::new(&jwjt, lambda + w_q) {
-                        Some(f) => f,
-                        None => return (JointVec::zeros(), o, f64::INFINITY),
-                    }
+                // The factorisations in one interleaved pass: no damping (the manipulability),
+                // μ² (the null-space projector) and μ² + w_q (the task step of Eq. (1); the same
+                // as the projector's without the joint term).
+                let mu2 = (c.damping * c.damping).max(1e-9);
+                let mut fs = [Factor::IDENTITY; 3];
+                let mut ok = Factor::factor_many(&jwjt, [0.0, mu2, mu2 + w_q], &mut fs);
+                let w = if ok[0] {
+                    manipulability_of(Some(&fs[0]))
                 } else {
-                    f_n
+                    0.0
                 };
-                let mut dq = dls::solve_eq1(&jw, &e, &dq_c, w_q, &f_task);
-                o.ik_residual = (jw * dq - e).norm();
-                if let (true, Some(kidx)) = (unibidex, qref_index) {
-                    let (ql, qr) = self.qref.pair(kidx);
-                    let q_star = if arm == Arm::Left { ql } else { qr };
-                    let pull = (q_star - k.q) * c.nullspace_gain;
-                    dq += dls::nullspace_apply(&jw, &f_n, &pull);
+                manipulability = Some(w);
+                // Near a singularity the damping rises: factorise again with it.
+                if w < c.manipulability_threshold && c.manipulability_threshold > 0.0 {
+                    let r = 1.0 - w / c.manipulability_threshold;
+                    let lambda = mu2 + c.singular_damping * r * r;
+                    ok = Factor::factor_many(&jwjt, [0.0, lambda, lambda + w_q], &mut fs);
                 }
+                if !(ok[1] && ok[2]) {
+                    o.manipulability = w;
+                    return (JointVec::zeros(), o, f64::INFINITY);
+                }
+                let (f_n, f_task) = (&fs[1], &fs[2]);
+                let pull = match (unibidex, qref_index) {
+                    (true, Some(kidx)) => {
+                        let (ql, qr) = self.qref.pair(kidx);
+                        let q_star = if arm == Arm::Left { ql } else { qr };
+                        Some((q_star - k.q) * c.nullspace_gain)
+                    }
+                    _ => None,
+                };
+                let (dq, residual) =
+                    dls::eq1_with_pull(&jw, &e, &dq_c, w_q, f_task, f_n, pull.as_ref());
+                o.ik_residual = residual;
                 ik_step = dq.amax();
                 dq
             }
         };
+        o.manipulability =
+            manipulability.unwrap_or_else(|| manipulability_of(Factor::new(&jwjt, 0.0).as_ref()));
         // PD law: the increment as a velocity, plus a low-passed derivative term.
         let a = self.dt / (c.kd_smoothing_s + self.dt);
         let v_p = dq / self.dt;
@@ -482,12 +492,22 @@ impl BimanualController {
             let lo = lim.lower[i] + s.joint_margin_rad;
             let hi = lim.upper[i] - s.joint_margin_rad;
             let a = s.acceleration_limit.min(lim.acceleration[i]);
+            // The largest velocity toward each limit that still stops inside it:
+            // min(room / dt, sqrt(2 a room)), never asked to exceed vmax backwards. The square
+            // root is only taken when the braking bound is the one that binds (rarely).
             let room_hi = hi - k.q[i];
             let room_lo = k.q[i] - lo;
-            let v_hi = (room_hi / self.dt).min((2.0 * a * room_hi.max(0.0)).sqrt());
-            let v_lo = -(room_lo / self.dt).min((2.0 * a * room_lo.max(0.0)).sqrt());
-            let v_hi = v_hi.max(-vmax);
-            let v_lo = v_lo.min(vmax);
+            let brake = |room: f64, speed: f64| -> f64 {
+                let step = room / self.dt;
+                let r = room.max(0.0);
+                if speed > 0.0 && speed * speed > 2.0 * a * r {
+                    step.min((2.0 * a * r).sqrt())
+                } else {
+                    step
+                }
+            };
+            let v_hi = brake(room_hi, v[i]).max(-vmax);
+            let v_lo = (-brake(room_lo, -v[i])).min(vmax);
             if v[i] > v_hi {
                 v[i] = v_hi;
                 pos_hits += 1;

@@ -368,10 +368,18 @@ impl Preprocessor {
     }
 }
 
+/// Whether `b` is farther than `max_m` or `max_deg` from `a`. The angle between two unit
+/// quaternions is `2 acos(|⟨q_a, q_b⟩|)`, so the rotation test compares the dot product with
+/// `cos(max/2)` (no inverse trigonometry per sample).
 fn is_jump(a: &Pose, b: &Pose, max_m: f64, max_deg: f64) -> bool {
-    let dp = (a.translation.vector - b.translation.vector).norm();
-    let dr = a.rotation.angle_to(&b.rotation);
-    dp > max_m || dr > max_deg.to_radians()
+    let dp2 = (a.translation.vector - b.translation.vector).norm_squared();
+    let half = 0.5 * max_deg.to_radians();
+    let rotated = if half >= std::f64::consts::FRAC_PI_2 {
+        false
+    } else {
+        a.rotation.quaternion().dot(b.rotation.quaternion()).abs() < half.cos()
+    };
+    dp2 > max_m * max_m || rotated
 }
 
 fn joint_jump(a: Option<JointVec>, b: Option<JointVec>, max_rad: f64) -> bool {
