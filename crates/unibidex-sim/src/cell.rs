@@ -20,6 +20,35 @@ use unibidex_core::{
 };
 use unibidex_hal::{BimanualFollower, DeviceError};
 
+/// Sides of the regular prism a [`Shape::Cylinder`] collides as.
+pub const CYLINDER_PRISM_SIDES: usize = 16;
+
+/// The collider of a [`Shape::Cylinder`] (axis z): a regular prism of
+/// [`CYLINDER_PRISM_SIDES`] sides whose cross-section has the circle's area (so the same volume
+/// and nearly the same inertia; its faces lie 1 % inside and its edges 1 % outside the circle),
+/// as a convex polyhedron.
+///
+/// rapier's analytic cylinder touches a flat surface at one point of its rim at a time: a bottle
+/// set down on its rim (11.5° tilted, from 2 cm) rocks from contact point to contact point and
+/// gains energy on every rock until it falls over, even with contacts the step resolves
+/// ([`crate::PhysicsConfig::static_contact_frequency`]). A polyhedron's face–face and
+/// edge–face contacts give multi-point manifolds, and the rocking decays (both are needed: the
+/// prism against 200 Hz contacts keeps rocking; `examples/rim.rs`, `tests/objects.rs`).
+fn cylinder_prism(radius: f64, half_height: f64) -> Option<ColliderBuilder> {
+    let n = CYLINDER_PRISM_SIDES;
+    // Area of a regular n-gon of circumradius R: n/2 R² sin(2π/n); equal to π r².
+    let tau = std::f64::consts::TAU;
+    let circum = radius * (std::f64::consts::PI / (0.5 * n as f64 * (tau / n as f64).sin())).sqrt();
+    let mut pts = Vec::with_capacity(2 * n);
+    for k in 0..n {
+        let a = tau * (k as f64 + 0.5) / n as f64;
+        let (x, y) = ((circum * a.cos()) as f32, (circum * a.sin()) as f32);
+        pts.push(RVec::new(x, y, -half_height as f32));
+        pts.push(RVec::new(x, y, half_height as f32));
+    }
+    ColliderBuilder::convex_hull(&pts)
+}
+
 /// The most substeps one `advance` call runs (longer calls are cut short and logged).
 const MAX_SUBSTEPS: usize = 2_500;
 /// Largest test force [`SimCell::set_flange_force`] applies, N.
@@ -95,6 +124,9 @@ fn check_config(cfg: &SimConfig) -> Result<(), SimError> {
     }
     if !(p.contact_frequency.is_finite() && p.contact_frequency > 0.0) {
         return bad("physics.contact_frequency must be positive");
+    }
+    if !(p.static_contact_frequency.is_finite() && p.static_contact_frequency > 0.0) {
+        return bad("physics.static_contact_frequency must be positive");
     }
     let s = &cfg.servo;
     for i in 0..DOF {
@@ -186,7 +218,7 @@ impl SimCell {
         world.integration_parameters.contact_softness =
             SpringCoefficients::new(cfg.physics.contact_frequency as f32, 5.0);
         world.integration_parameters.static_contact_softness =
-            SpringCoefficients::new(cfg.physics.contact_frequency as f32, 5.0);
+            SpringCoefficients::new(cfg.physics.static_contact_frequency as f32, 5.0);
         // Millimetre-scale contact slop: objects are centimetres, not metres.
         world.integration_parameters.length_unit = 0.1;
 
@@ -429,17 +461,11 @@ impl SimCell {
                 Shape::Cylinder {
                     radius,
                     half_height,
-                } => ColliderBuilder::cylinder(half_height as f32, radius as f32),
+                } => cylinder_prism(radius, half_height)
+                    .ok_or_else(|| invalid("cylinder prism hull failed"))?,
                 Shape::Ball { radius } => ColliderBuilder::ball(radius as f32),
             };
-            // rapier's cylinder axis is y; ours is z.
-            let local = match part.shape {
-                Shape::Cylinder { .. } => {
-                    part.pose
-                        * Isometry3::rotation(Vector3::new(std::f64::consts::FRAC_PI_2, 0.0, 0.0))
-                }
-                _ => part.pose,
-            };
+            let local = part.pose;
             let coll = b
                 .position(pose_to_rp(&local))
                 .density(density as f32)

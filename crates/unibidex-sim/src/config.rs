@@ -153,8 +153,14 @@ pub struct PhysicsConfig {
     pub substep: f64,
     /// Internal substeps (rapier solver iterations) per physics step.
     pub solver_iterations: usize,
-    /// Contact natural frequency, Hz (stiffer contacts keep fingers from sinking into objects).
+    /// Contact natural frequency between moving bodies (fingers and items), Hz (stiffer contacts
+    /// keep fingers from sinking into objects).
     pub contact_frequency: f64,
+    /// Contact natural frequency where one side is fixed (the table, fixtures), Hz. Kept at or
+    /// below `1 / (2π · substep)` (80 Hz at 2 ms): stiffer soft contacts than the step resolves
+    /// pump energy into a body rocking on an edge (a bottle set down on its rim rocked with
+    /// growing amplitude until it fell over at 200 Hz).
+    pub static_contact_frequency: f64,
 }
 
 impl Default for PhysicsConfig {
@@ -163,6 +169,7 @@ impl Default for PhysicsConfig {
             substep: 0.002,
             solver_iterations: 1,
             contact_frequency: 200.0,
+            static_contact_frequency: 60.0,
         }
     }
 }

@@ -173,3 +173,68 @@ fn pushing_a_link_into_a_fixture_counts_as_an_environment_contact() {
     assert!(touched);
     assert_eq!(cell.contacts().environment_pairs.right, 0);
 }
+
+/// A bottle (r 22 mm, 0.10 m tall, 0.2 kg, the evaluation's drink bottle) released tilted onto
+/// its rim from `drop` m; returns its tilt from upright (rad) every 0.1 s over `secs`.
+fn rim_drop_tilts(tilt: f64, drop: f64, secs: f64) -> Vec<f64> {
+    let mut cell = SimCell::new(SimConfig::default()).expect("cell");
+    let (r, hh) = (0.022, 0.05);
+    // Lowest rim point `drop` above the table.
+    let z = hh * tilt.cos() + r * tilt.sin() + drop;
+    let pose = Isometry3::from_parts(
+        nalgebra::Translation3::new(0.35, 0.45, z),
+        nalgebra::UnitQuaternion::from_axis_angle(&Vector3::x_axis(), tilt),
+    );
+    let h = cell
+        .add_object(ObjectSpec::item(
+            "bottle",
+            Shape::Cylinder {
+                radius: r,
+                half_height: hh,
+            },
+            pose,
+            0.2,
+            0.9,
+        ))
+        .expect("bottle");
+    let mut tilts = Vec::new();
+    let hold = Bimanual::splat(JointCommand::hold());
+    for k in 0..(secs / 0.004).round() as usize {
+        cell.command(&hold).expect("hold");
+        cell.advance(0.004);
+        if (k + 1) % 25 == 0 {
+            let p = cell.object_pose(h).expect("pose");
+            tilts.push((p.rotation * Vector3::z()).z.clamp(-1.0, 1.0).acos());
+        }
+    }
+    tilts
+}
+
+#[test]
+fn a_bottle_dropped_on_its_rim_settles_upright() {
+    // Released 11.5° tilted with its lowest rim point 1 cm above the table (a bottle set down
+    // slightly askew): it rocks back onto its base and the rocking dies out. (With rapier's
+    // analytic cylinder the rocking grew until the bottle fell over.)
+    for (tilt, drop) in [(0.2, 0.01), (0.2, 0.02), (0.1, 0.01), (0.3, 0.005)] {
+        let t = rim_drop_tilts(tilt, drop, 5.0);
+        let early = t[5..20].iter().cloned().fold(0.0, f64::max);
+        let late = t[30..].iter().cloned().fold(0.0, f64::max);
+        assert!(
+            late < 0.02,
+            "tilt {tilt} drop {drop}: still {late:.3} rad off upright after 3 s ({t:.3?})"
+        );
+        assert!(
+            late <= early + 1e-3,
+            "tilt {tilt} drop {drop}: rocking grew from {early:.3} to {late:.3} rad"
+        );
+    }
+}
+
+#[test]
+fn a_resting_bottle_gains_no_energy() {
+    // Standing on its base, nudged 3° off upright: its tilt never exceeds the nudge.
+    let t = rim_drop_tilts(0.05, 0.0, 4.0);
+    let max = t.iter().cloned().fold(0.0, f64::max);
+    assert!(max < 0.05 + 1e-3, "tilt grew to {max:.3} rad ({t:.3?})");
+    assert!(t[t.len() - 1] < 0.01, "final tilt {:.3}", t[t.len() - 1]);
+}
