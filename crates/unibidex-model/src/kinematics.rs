@@ -10,6 +10,9 @@ use crate::model::Model;
 /// `q` entries that are not finite propagate as NaN; nothing panics.
 #[inline]
 pub(crate) fn joint_pass<const N: usize>(model: &Model, data: &mut Data<N>, q: &SVector<f64, N>) {
+    // The half-angle sines and cosines first: they depend on q only, so computing them apart
+    // keeps them off the frame-to-frame dependency chain below.
+    let half: [(f64, f64); N] = std::array::from_fn(|i| crate::trig::sin_cos(0.5 * q[i]));
     let mut rot = UnitQuaternion::identity();
     let mut pos = Vector3::zeros();
     for (i, j) in model.chain.iter().enumerate().take(N) {
@@ -28,7 +31,7 @@ pub(crate) fn joint_pass<const N: usize>(model: &Model, data: &mut Data<N>, q: &
             if j.prismatic {
                 pos += axis * q[i];
             } else {
-                let (s, c) = crate::trig::sin_cos(0.5 * q[i]);
+                let (s, c) = half[i];
                 rot = UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(
                     w * c - z * s,
                     x * c + y * s,
@@ -44,7 +47,7 @@ pub(crate) fn joint_pass<const N: usize>(model: &Model, data: &mut Data<N>, q: &
         if j.prismatic {
             pos += axis * q[i];
         } else {
-            let (s, c) = crate::trig::sin_cos(0.5 * q[i]);
+            let (s, c) = half[i];
             let a = j.axis * s;
             rot *= UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(c, a.x, a.y, a.z));
         }

@@ -7,6 +7,8 @@
 // The constants are fdlibm's, written with their published digits.
 #![allow(clippy::excessive_precision)]
 
+/// 1.5·2⁵²: adding and subtracting it rounds an |x| < 2⁵¹ to the nearest integer.
+const TOINT: f64 = 6_755_399_441_055_744.0;
 /// 2/π.
 const INV_PIO2: f64 = std::f64::consts::FRAC_2_PI;
 /// First 33 bits of π/2 (products with small integers are exact).
@@ -60,7 +62,9 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
     if x.is_nan() || x.abs() >= 1e5 {
         return x.sin_cos();
     }
-    let n = (x * INV_PIO2).round();
+    // Round to nearest by adding and removing 1.5·2⁵² (fdlibm's `toint`): one add and one
+    // subtract instead of a libm `round` call on targets without SSE4.1.
+    let n = (x * INV_PIO2 + TOINT) - TOINT;
     // Two Cody–Waite steps: |n| < 2^17, so n·PIO2_1 and n·PIO2_2 are exact.
     let r = x - n * PIO2_1;
     let t = r;

@@ -16,37 +16,31 @@ pub type Jacobian = SMatrix<f64, 6, 7>;
 /// A joint vector.
 pub type Q = SVector<f64, 7>;
 
-/// Index of element `(i, j)`, `j ≤ i`, in a packed 6×6 lower triangle (row by row).
-const fn tri(i: usize, j: usize) -> usize {
-    i * (i + 1) / 2 + j
-}
-
-/// A factorised `JJᵀ + λI`: the Cholesky factor `L` (packed lower triangle) and the reciprocals
-/// of its diagonal, so the solves multiply instead of divide.
+/// A factorised `JJᵀ + λI = L D Lᵀ` (root-free Cholesky): the unit lower-triangular `L`
+/// (packed strict lower triangle) and the reciprocals of the diagonal `D`. Each pivot costs one
+/// division and no square root, which shortens the factorisation's dependency chain; the solves
+/// only multiply.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Factor {
-    l: [f64; 21],
-    inv_diag: [f64; 6],
-    sqrt_det: f64,
+    l: [f64; 15],
+    inv_d: [f64; 6],
+    det: f64,
     /// The damping λ.
     pub lambda: f64,
 }
 
+/// Index of element `(i, j)`, `j < i`, in a packed strict lower triangle (row by row).
+const fn tri(i: usize, j: usize) -> usize {
+    i * (i - 1) / 2 + j
+}
+
 impl Factor {
     /// A placeholder to factorise into (the identity, λ = 0).
-    pub const IDENTITY: Self = {
-        let mut l = [0.0; 21];
-        let mut i = 0;
-        while i < 6 {
-            l[tri(i, i)] = 1.0;
-            i += 1;
-        }
-        Self {
-            l,
-            inv_diag: [1.0; 6],
-            sqrt_det: 1.0,
-            lambda: 0.0,
-        }
+    pub const IDENTITY: Self = Self {
+        l: [0.0; 15],
+        inv_d: [1.0; 6],
+        det: 1.0,
+        lambda: 0.0,
     };
 
     /// Factorises `JJᵀ + λI` given the precomputed `JJᵀ` (read from its lower triangle). Returns
@@ -59,9 +53,9 @@ impl Factor {
     }
 
     /// Factorises `JJᵀ + λ_m I` for each `λ_m` into `out[m]`; `ok[m]` is false where that one is
-    /// not SPD (its factor is then meaningless). A 6×6 Cholesky is a chain of six square roots
-    /// and divisions that cannot overlap; `K` independent chains in one interleaved pass can, so
-    /// two or three factorisations cost little more than one.
+    /// not SPD (its factor is then meaningless). The factorisation is a chain of six divisions
+    /// that cannot overlap; `K` independent chains in one interleaved pass can, so two or three
+    /// factorisations cost little more than one.
     #[inline]
     #[allow(clippy::needless_range_loop)] // triangular index arithmetic reads clearer as ranges
     pub fn factor_many<const K: usize>(
@@ -71,33 +65,35 @@ impl Factor {
     ) -> [bool; K] {
         let a: [[f64; 6]; 6] = (*jjt).into(); // a[column][row]
         let mut ok = [true; K];
+        // u[m][k] = l_jk d_k for the current row j.
+        let mut d = [[0.0f64; 6]; K];
         for (f, l) in out.iter_mut().zip(lambda) {
             f.lambda = l;
-            f.sqrt_det = 1.0;
+            f.det = 1.0;
         }
         for j in 0..6 {
             for m in 0..K {
                 let f = &mut out[m];
-                let mut d = a[j][j] + lambda[m];
+                let mut dj = a[j][j] + lambda[m];
                 for k in 0..j {
-                    d -= f.l[tri(j, k)] * f.l[tri(j, k)];
+                    dj -= f.l[tri(j, k)] * f.l[tri(j, k)] * d[m][k];
                 }
-                if !(d > 0.0 && d.is_finite()) {
+                if !(dj > 0.0 && dj.is_finite()) {
                     ok[m] = false;
-                    d = 1.0;
+                    dj = 1.0;
                 }
-                let s = d.sqrt();
-                f.sqrt_det *= s;
-                f.l[tri(j, j)] = s;
-                f.inv_diag[j] = 1.0 / s;
+                d[m][j] = dj;
+                f.det *= dj;
+                f.inv_d[j] = 1.0 / dj;
             }
             for i in (j + 1)..6 {
-                for f in out.iter_mut() {
+                for m in 0..K {
+                    let f = &mut out[m];
                     let mut s = a[j][i];
                     for k in 0..j {
-                        s -= f.l[tri(i, k)] * f.l[tri(j, k)];
+                        s -= f.l[tri(i, k)] * f.l[tri(j, k)] * d[m][k];
                     }
-                    f.l[tri(i, j)] = s * f.inv_diag[j];
+                    f.l[tri(i, j)] = s * f.inv_d[j];
                 }
             }
         }
@@ -111,9 +107,9 @@ impl Factor {
         x
     }
 
-    /// `sqrt(det(JJᵀ + λI))`: the product of the factor's diagonal.
+    /// `sqrt(det(JJᵀ + λI))`.
     pub fn sqrt_det(&self) -> f64 {
-        self.sqrt_det
+        self.det.sqrt()
     }
 }
 
@@ -129,7 +125,12 @@ pub fn solve_many<const K: usize>(f: [&Factor; K], b: [Vector6<f64>; K]) -> [Vec
             for k in 0..i {
                 s -= f[m].l[tri(i, k)] * y[m][k];
             }
-            y[m][i] = s * f[m].inv_diag[i];
+            y[m][i] = s;
+        }
+    }
+    for m in 0..K {
+        for i in 0..6 {
+            y[m][i] *= f[m].inv_d[i];
         }
     }
     for i in (0..6).rev() {
@@ -138,7 +139,7 @@ pub fn solve_many<const K: usize>(f: [&Factor; K], b: [Vector6<f64>; K]) -> [Vec
             for k in (i + 1)..6 {
                 s -= f[m].l[tri(k, i)] * y[m][k];
             }
-            y[m][i] = s * f[m].inv_diag[i];
+            y[m][i] = s;
         }
     }
     y.map(Vector6::from)

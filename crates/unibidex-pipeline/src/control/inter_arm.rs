@@ -231,7 +231,10 @@ impl DistanceTracker {
             ((a - b).norm(), a, b)
         };
         let moved = |now: &(Point3<f64>, Point3<f64>), was: &(Point3<f64>, Point3<f64>)| {
-            (now.0 - was.0).norm().max((now.1 - was.1).norm())
+            (now.0 - was.0)
+                .norm_squared()
+                .max((now.1 - was.1).norm_squared())
+                .sqrt()
         };
         let full = !self.primed || self.since_full >= FULL_REFRESH_TICKS;
         if full {

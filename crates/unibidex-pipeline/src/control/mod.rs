@@ -137,6 +137,7 @@ pub struct BimanualController {
     s: SafetyConfig,
     w: WatchdogConfig,
     dt: f64,
+    inv_dt: f64,
     limits: Bimanual<ArmLimits>,
     qref: QRefSet,
     state: Bimanual<ArmState>,
@@ -177,6 +178,7 @@ impl BimanualController {
             s: safety.clone(),
             w: watchdog.clone(),
             dt,
+            inv_dt: 1.0 / dt,
             limits,
             qref,
             state: Bimanual::default(),
@@ -368,7 +370,7 @@ impl BimanualController {
             st.hold_q = None;
             // Target velocity, low-passed (zero on the first tick after an anchor).
             let raw = match st.prev_target {
-                Some(p) => pose_error(&p, target) / self.dt,
+                Some(p) => pose_error(&p, target) * self.inv_dt,
                 None => Vector6::zeros(),
             };
             let a = self.dt / (c.feedforward_smoothing_s + self.dt);
@@ -461,8 +463,8 @@ impl BimanualController {
             manipulability.unwrap_or_else(|| manipulability_of(Factor::new(&jwjt, 0.0).as_ref()));
         // PD law: the increment as a velocity, plus a low-passed derivative term.
         let a = self.dt / (c.kd_smoothing_s + self.dt);
-        let v_p = dq / self.dt;
-        st.ddq_f += ((v_p - st.dq_prev) / self.dt - st.ddq_f) * a;
+        let v_p = dq * self.inv_dt;
+        st.ddq_f += ((v_p - st.dq_prev) * self.inv_dt - st.ddq_f) * a;
         let mut v = v_p + st.ddq_f * c.kd;
         st.dq_prev = v_p;
         // Safety limits, the same for every law.
@@ -498,7 +500,7 @@ impl BimanualController {
             let room_hi = hi - k.q[i];
             let room_lo = k.q[i] - lo;
             let brake = |room: f64, speed: f64| -> f64 {
-                let step = room / self.dt;
+                let step = room * self.inv_dt;
                 let r = room.max(0.0);
                 if speed > 0.0 && speed * speed > 2.0 * a * r {
                     step.min((2.0 * a * r).sqrt())

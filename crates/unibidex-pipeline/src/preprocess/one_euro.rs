@@ -14,9 +14,10 @@ pub struct OneEuro<const N: usize> {
     primed: bool,
 }
 
+/// The smoothing factor `1 / (1 + τ/dt)` with `τ = 1/(2π f)`, written with one division.
 fn alpha(cutoff_hz: f64, dt: f64) -> f64 {
-    let tau = 1.0 / (2.0 * PI * cutoff_hz);
-    1.0 / (1.0 + tau / dt)
+    let w = 2.0 * PI * cutoff_hz * dt;
+    w / (w + 1.0)
 }
 
 impl<const N: usize> OneEuro<N> {
@@ -47,9 +48,10 @@ impl<const N: usize> OneEuro<N> {
             return;
         }
         let a_d = alpha(self.d_cutoff, dt);
+        let inv_dt = 1.0 / dt;
         let mut speed2 = 0.0;
         for ((x, dx), vi) in self.x.iter().zip(self.dx.iter_mut()).zip(v.iter()) {
-            let d = (vi - x) / dt;
+            let d = (vi - x) * inv_dt;
             *dx += a_d * (d - *dx);
             speed2 += *dx * *dx;
         }
