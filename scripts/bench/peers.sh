@@ -6,7 +6,8 @@
 # Usage: bash scripts/bench/peers.sh [RUNS]     (RUNS: repetitions of the pair, default 1)
 # Environment: CARGO_TARGET_DIR (default: target), PEERS_VENV (default: .venv-peers),
 #              PEERS_STEPS (timed steps per peer case, default 5000), PYTHON (default: python3),
-#              PEERS_REQUIREMENTS (default: scripts/bench/requirements-peers.txt).
+#              PEERS_REQUIREMENTS (default: scripts/bench/requirements-peers.txt),
+#              PEERS_OUT (a folder to keep each run's JSON results in; default: a temporary one).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 root=$(pwd)
@@ -41,8 +42,14 @@ CARGO_TARGET_DIR=$target cargo build --release --quiet -p unibidex-cli
 bin=$target/release/unibidex
 [[ $bin = /* ]] || bin=$root/$bin
 
-out=$(mktemp -d)
-trap 'rm -rf "$out"' EXIT
+if [[ -n ${PEERS_OUT:-} ]]; then
+  out=$PEERS_OUT
+  mkdir -p "$out"
+  rm -f "$out"/unibidex-*.json "$out"/peers-*.json
+else
+  out=$(mktemp -d)
+  trap 'rm -rf "$out"' EXIT
+fi
 load_before=$(cut -d' ' -f1-3 /proc/loadavg)
 for ((i = 1; i <= runs; i++)); do
   say "run $i/$runs: unibidex bench --json"
