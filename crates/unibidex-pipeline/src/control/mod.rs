@@ -28,7 +28,7 @@ use crate::config::{ControlConfig, ControllerKind, JointMatching, SafetyConfig, 
 use crate::preprocess::PreprocessedArm;
 use dls::{Factor, Jacobian, Q};
 use inter_arm::{ArmCapsules, DistanceTracker};
-use nalgebra::{Vector3, Vector6};
+use nalgebra::{Matrix6, Vector3, Vector6};
 use qref::QRefSet;
 use unibidex_core::{Arm, ArmLimits, Bimanual, CommandMode, JointCommand, JointVec, Pose};
 
@@ -153,6 +153,20 @@ pub fn pose_error(tool: &Pose, target: &Pose) -> Vector6<f64> {
     let ep = target.translation.vector - tool.translation.vector;
     let er = (target.rotation * tool.rotation.inverse()).scaled_axis();
     Vector6::new(ep.x, ep.y, ep.z, er.x, er.y, er.z)
+}
+
+/// Factorises `A + λ_0 I` and `A + λ_1 I` into `fs[0]`, `fs[1]`, and, when `w_q > 0`,
+/// `A + (λ_1 + w_q) I` into `fs[2]`, in one interleaved pass. Returns which succeeded (the third
+/// repeats the second without the joint term).
+fn factorise(a: &Matrix6<f64>, lambda: [f64; 2], w_q: f64, fs: &mut [Factor; 3]) -> [bool; 3] {
+    if w_q > 0.0 {
+        Factor::factor_many(a, [lambda[0], lambda[1], lambda[1] + w_q], fs)
+    } else if let Some(two) = fs.first_chunk_mut::<2>() {
+        let [a, b] = Factor::factor_many(a, lambda, two);
+        [a, b, b]
+    } else {
+        [false; 3]
+    }
 }
 
 fn clip_norm(v: Vector3<f64>, max: f64) -> Vector3<f64> {
@@ -422,11 +436,11 @@ impl BimanualController {
                     _ => (0.0, JointVec::zeros()),
                 };
                 // The factorisations in one interleaved pass: no damping (the manipulability),
-                // μ² (the null-space projector) and μ² + w_q (the task step of Eq. (1); the same
-                // as the projector's without the joint term).
+                // μ² (the null-space projector) and, with the joint term, μ² + w_q (the task
+                // step of Eq. (1); without it the task uses the projector's factor).
                 let mu2 = (c.damping * c.damping).max(1e-9);
                 let mut fs = [Factor::IDENTITY; 3];
-                let mut ok = Factor::factor_many(&jwjt, [0.0, mu2, mu2 + w_q], &mut fs);
+                let ok = factorise(&jwjt, [0.0, mu2], w_q, &mut fs);
                 let w = if ok[0] {
                     manipulability_of(Some(&fs[0]))
                 } else {
@@ -434,16 +448,18 @@ impl BimanualController {
                 };
                 manipulability = Some(w);
                 // Near a singularity the damping rises: factorise again with it.
-                if w < c.manipulability_threshold && c.manipulability_threshold > 0.0 {
+                let ok = if w < c.manipulability_threshold && c.manipulability_threshold > 0.0 {
                     let r = 1.0 - w / c.manipulability_threshold;
                     let lambda = mu2 + c.singular_damping * r * r;
-                    ok = Factor::factor_many(&jwjt, [0.0, lambda, lambda + w_q], &mut fs);
-                }
+                    factorise(&jwjt, [0.0, lambda], w_q, &mut fs)
+                } else {
+                    ok
+                };
                 if !(ok[1] && ok[2]) {
                     o.manipulability = w;
                     return (JointVec::zeros(), o, f64::INFINITY);
                 }
-                let (f_n, f_task) = (&fs[1], &fs[2]);
+                let (f_n, f_task) = (&fs[1], if w_q > 0.0 { &fs[2] } else { &fs[1] });
                 let pull = match (unibidex, qref_index) {
                     (true, Some(kidx)) => {
                         let (ql, qr) = self.qref.pair(kidx);
