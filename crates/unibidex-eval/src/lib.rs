@@ -1,7 +1,8 @@
 //! Evaluation suite: the paper's Table I reproduced in the simulated cell (`unibidex eval`).
 //!
 //! The five sequential subtasks of the kitchen-tidying routine ([`task`]) are staged in a fresh
-//! [`unibidex_sim::SimCell`] each, with rigid items as physics bodies that the grippers really
+//! [`unibidex_sim::SimCell`] each — the arms starting in the joints the previous subtask ended in
+//! (one long-horizon session) —, with rigid items as physics bodies that the grippers really
 //! grasp (friction between the finger pads and the item), carry and place. A simulated person
 //! ([`operator`]) drives the control pipeline under test through the same input path a VR headset
 //! or leader arms use; success is judged from the simulated world ([`trial`]); [`suite`] runs
@@ -12,11 +13,12 @@
 //! See [`operator::OperatorParams`] for every parameter and its default. In short: reaction delay
 //! 150–250 ms (drawn per trial), corrective minimum-jerk submovements removing 90 % of the seen
 //! error with 4 % signal-dependent endpoint noise, Fitts'-law durations (0.12 s + 0.10 s/bit, and
-//! no faster than a 0.5 m/s peak hand speed),
+//! no faster than the trial's peak hand speed, drawn in 0.5–1.5 m/s),
 //! 9 Hz tremor of 0.8 mm, VR tracking noise 0.5 mm, VR glitches (0.05/s, 50–250 ms dropouts or
 //! 5 cm jumps), clutch re-grips beyond 0.28 m of hand travel or 1.3 rad of wrist turn, leader arms
 //! held toward a human-preferred posture (elbow and wrist offsets from the start pose) by the
-//! operator's own IK, and no building on a leader that leads the seen follower by more than 4 cm.
+//! operator's own IK, leader joint calibration offsets of up to ±3° (drawn per trial,
+//! compensated by eye), and no building on a leader that leads the seen follower by more than 4 cm.
 //! The same parameters are used for every controller.
 //!
 //! # Towel proxy
@@ -33,7 +35,10 @@ pub mod trial;
 
 pub use suite::{CellResult, SuiteOptions, SuiteResult, run_suite};
 pub use task::Subtask;
-pub use trial::{Probe, Sabotage, SubtaskOutcome, TrialOptions, run_subtask, run_subtask_probed};
+pub use trial::{
+    Probe, Sabotage, SubtaskOutcome, TrialOptions, run_subtask, run_subtask_from,
+    run_subtask_probed,
+};
 
 /// Errors of the evaluation suite.
 #[derive(Debug, thiserror::Error)]

@@ -70,10 +70,17 @@ pub struct OperatorParams {
     /// not from where the leader is (a person whose robot does not follow stops pushing), m. (In
     /// VR the clutch bounds the lead: every re-grip re-anchors the relative motion.)
     pub max_lead_m: f64,
-    /// Peak hand speed of a submovement, m/s: a person teleoperating a robot moves no faster than
-    /// they see it follow (the xArm's tool speed limit is 1 m/s); longer movements take longer
-    /// than Fitts' law alone says (a minimum-jerk profile peaks at 1.875 × its mean speed).
-    pub max_speed_m_s: f64,
+    /// Peak hand speed of a submovement, m/s, drawn once per trial in this range (people reach at
+    /// peak hand speeds of about 0.5–1.5 m/s; a person does not slow down to the robot's tool
+    /// speed limit of 1 m/s): longer movements take longer than Fitts' law alone says (a
+    /// minimum-jerk profile peaks at 1.875 × its mean speed).
+    pub max_speed_m_s: [f64; 2],
+    /// Leader-arm joint calibration error, rad: every leader joint reads its true angle plus an
+    /// offset drawn once per trial, uniformly in ±this (a GELLO is a separate, 3D-printed device
+    /// whose servo-horn offsets are calibrated by matching a reference pose by eye: a few
+    /// degrees remain). The person aligns the leader so the follower starts where it is, then
+    /// compensates the offsets visually, from the follower's tool.
+    pub lf_calibration_rad: f64,
 }
 
 impl Default for OperatorParams {
@@ -99,7 +106,8 @@ impl Default for OperatorParams {
             vr_rate_hz: 90.0,
             lf_rate_hz: 500.0,
             max_lead_m: 0.04,
-            max_speed_m_s: 0.5,
+            max_speed_m_s: [0.5, 1.5],
+            lf_calibration_rad: 3f64.to_radians(),
         }
     }
 }
@@ -222,6 +230,10 @@ pub struct HumanOperator {
     hands: Bimanual<Hand>,
     hands0: Bimanual<Pose>,
     posture: Bimanual<JointVec>,
+    /// Leader joint calibration offsets (reading minus true angle), per arm.
+    calib: Bimanual<JointVec>,
+    /// Peak hand speed drawn for this trial, m/s.
+    speed: f64,
     tcp: Model,
     flange: Model,
     data: Data<7>,
@@ -239,20 +251,28 @@ const SEEN_LEN: usize = 128;
 
 impl HumanOperator {
     /// An operator for the modality, with one plan per hand. `bases` are the arms' world poses,
-    /// `home` the joints both the follower and (LF) the leader start in, `device_to_robot` the
-    /// pipeline's VR device rotation.
+    /// `home` the arms' home joints (the person's preferred leader posture is set from them),
+    /// `start` the joints the follower starts this subtask in (LF: the person aligns the leader so
+    /// its readings match them), `device_to_robot` the pipeline's VR device rotation.
+    #[allow(clippy::too_many_arguments)]
     pub fn new(
         modality: Modality,
         params: OperatorParams,
         plans: Bimanual<Vec<Step>>,
         bases: Bimanual<Pose>,
         home: Bimanual<JointVec>,
+        start: Bimanual<JointVec>,
         device_to_robot: UnitQuaternion<f64>,
         seed: u64,
     ) -> Result<Self, unibidex_model::ModelError> {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let [r0, r1] = params.reaction_s;
         let reaction = r0 + (r1 - r0).max(0.0) * rng.random::<f64>();
+        let [s0, s1] = params.max_speed_m_s;
+        let speed = (s0 + (s1 - s0).max(0.0) * rng.random::<f64>()).max(1e-3);
+        let c = params.lf_calibration_rad.max(0.0);
+        let mut draw = || JointVec::from_fn(|_, _| (rng.random::<f64>() * 2.0 - 1.0) * c);
+        let calib = Bimanual::new(draw(), draw());
         let tcp = Model::xarm7(&Xarm7Options {
             tip: Xarm7Tip::Tcp,
             gripper_payload: true,
@@ -295,7 +315,11 @@ impl HumanOperator {
             lead_resets: 0,
         };
         let Bimanual { left, right } = plans;
-        let hands = Bimanual::new(mk(left, home.left), mk(right, home.right));
+        // The physical leader starts where its readings match the follower's start joints.
+        let hands = Bimanual::new(
+            mk(left, start.left - calib.left),
+            mk(right, start.right - calib.right),
+        );
         Ok(Self {
             modality,
             p: params,
@@ -306,6 +330,8 @@ impl HumanOperator {
             hands,
             hands0,
             posture,
+            calib,
+            speed,
             tcp,
             flange,
             data,
@@ -321,6 +347,16 @@ impl HumanOperator {
     /// The reaction delay drawn for this trial, s.
     pub fn reaction_s(&self) -> f64 {
         self.reaction
+    }
+
+    /// The peak hand speed drawn for this trial, m/s.
+    pub fn peak_speed_m_s(&self) -> f64 {
+        self.speed
+    }
+
+    /// The leader joint calibration offsets drawn for this trial (reading minus true angle), rad.
+    pub fn calibration(&self, arm: Arm) -> JointVec {
+        self.calib[arm]
     }
 
     /// `true` when both hands finished their plans.
@@ -468,8 +504,8 @@ impl HumanOperator {
         let d = base_rot.inverse() * (e * gain + noise);
         let dr = UnitQuaternion::from_scaled_axis(base_rot.inverse() * er * gain);
         let bits = (1.0 + dist / tol.max(1e-3)).log2() + (1.0 + er.norm() / 0.05).log2() * 0.5;
-        let dur = (self.p.fitts_a_s + self.p.fitts_b_s * bits)
-            .max(1.875 * dist * gain / self.p.max_speed_m_s.max(1e-3));
+        let dur =
+            (self.p.fitts_a_s + self.p.fitts_b_s * bits).max(1.875 * dist * gain / self.speed);
         let (p0, r0, q0) = self.hands[arm].mv.at(t);
         let (p1, r1, q1) = match self.modality {
             Modality::Vr => {
@@ -509,13 +545,22 @@ impl HumanOperator {
                 (p1, r1, q0)
             }
             Modality::Lf => {
+                // The leader stands in for the follower (same base, nominally the same
+                // kinematics): the person moves the physical leader, the follower goes where the
+                // leader's readings (true angles + calibration offsets) say.
                 let mut cur = self.leader_tool(&q0);
-                // The leader stands in for the follower (same base, same kinematics).
+                let read = self.leader_tool(&(q0 + self.calib[arm]));
                 let seen_base = self.bases[arm].inverse() * seen;
-                let lead = cur.translation.vector - seen_base.translation.vector;
+                // The lead the person feels: the follower lagging behind (or blocked short of)
+                // where the leader sends it, not the steady calibration offset.
+                let lead = read.translation.vector - seen_base.translation.vector;
                 if lead.norm() > self.p.max_lead_m {
-                    // The follower did not follow: aim from where it is, not from the leader.
-                    cur = seen_base;
+                    // The follower did not follow: aim from where it is, not from the leader
+                    // (the leader pulled back by the lead, in its own coordinates).
+                    cur = Pose::from_parts(
+                        Translation3::from(cur.translation.vector - lead),
+                        seen_base.rotation * read.rotation.inverse() * cur.rotation,
+                    );
                     self.hands[arm].lead_resets += 1;
                 }
                 let want = Pose::from_parts(
@@ -632,7 +677,7 @@ impl HumanOperator {
                 }
                 Modality::Lf => {
                     let n = self.p.lf_noise_rad;
-                    let mut qn = q;
+                    let mut qn = q + self.calib[arm];
                     for i in 0..7 {
                         qn[i] += self.gauss() * n;
                     }

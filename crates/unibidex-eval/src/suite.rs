@@ -5,10 +5,10 @@
 
 use crate::EvalError;
 use crate::task::Subtask;
-use crate::trial::{SubtaskOutcome, TrialOptions, run_subtask};
+use crate::trial::{SubtaskOutcome, TrialOptions, run_subtask_from};
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
-use unibidex_core::Modality;
+use unibidex_core::{Bimanual, JointVec, Modality};
 use unibidex_pipeline::ControllerKind;
 
 /// The four cells of Table I: each modality with the paper's method and its own baseline.
@@ -133,20 +133,26 @@ pub fn run_suite(
                     let seed = trial_seed(opts.seed, k);
                     let mut trial = opts.trial;
                     trial.trace = opts.trial.trace || k == 0;
+                    // One session: each subtask starts where the arms ended the previous one.
+                    let mut start: Option<Bimanual<JointVec>> = None;
                     let r = opts
                         .subtasks
                         .iter()
                         .enumerate()
                         .map(|(n, &t)| {
-                            run_subtask(
+                            let o = run_subtask_from(
                                 t,
                                 modality,
                                 controller,
                                 seed.wrapping_add(n as u64),
                                 &trial,
-                            )
+                                start.as_ref(),
+                                &mut |_, _, _| {},
+                            )?;
+                            start = Some(o.final_q);
+                            Ok(o)
                         })
-                        .collect::<Result<Vec<_>, _>>()
+                        .collect::<Result<Vec<_>, EvalError>>()
                         .map(|subtasks| TrialResult { seed, subtasks });
                     if let Ok(mut v) = slots.lock() {
                         v[i] = Some(r);

@@ -3,7 +3,8 @@
 //!
 //! World frame of the cell: z up, table top at z = 0, the arms' bases at (0, ±0.30, 0) facing +x.
 //! Every subtask starts from its own staged scene (the state the previous subtask leaves when it
-//! succeeds), with the items' start poses jittered per trial.
+//! succeeds), with the items' start poses jittered per trial; in the suite the arms start where
+//! the previous subtask left them.
 
 use crate::operator::Step;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};

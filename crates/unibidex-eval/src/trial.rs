@@ -117,6 +117,9 @@ pub struct SubtaskOutcome {
     /// Decimated trace (every 25th tick), when asked for.
     #[serde(skip)]
     pub trace: Vec<TracePoint>,
+    /// The follower joints at the end (where the next subtask of the routine starts from).
+    #[serde(skip)]
+    pub final_q: Bimanual<JointVec>,
 }
 
 /// Settings of a trial.
@@ -216,7 +219,7 @@ pub fn follower_model() -> Model {
 /// world and the operator.
 pub type Probe<'p> = dyn FnMut(&CycleRecord, &SimCell, &HumanOperator) + 'p;
 
-/// Runs one subtask trial for a controller and modality.
+/// Runs one subtask trial for a controller and modality, the arms starting at home.
 pub fn run_subtask(
     task: Subtask,
     modality: Modality,
@@ -236,6 +239,21 @@ pub fn run_subtask_probed(
     opts: &TrialOptions,
     probe: &mut Probe<'_>,
 ) -> Result<SubtaskOutcome, EvalError> {
+    run_subtask_from(task, modality, controller, seed, opts, None, probe)
+}
+
+/// [`run_subtask_probed`] with the arms starting at `start` (the joints the previous subtask of
+/// the routine ended in; `None`: at home). The routine is one long-horizon session: the arms are
+/// not reset between subtasks, only the scene is staged.
+pub fn run_subtask_from(
+    task: Subtask,
+    modality: Modality,
+    controller: ControllerKind,
+    seed: u64,
+    opts: &TrialOptions,
+    start: Option<&Bimanual<JointVec>>,
+    probe: &mut Probe<'_>,
+) -> Result<SubtaskOutcome, EvalError> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let sc = scene(task, &mut rng);
     let sim_cfg = SimConfig {
@@ -244,6 +262,21 @@ pub fn run_subtask_probed(
     };
     let home = sim_cfg.home.map(JointVec::from);
     let mut cell = SimCell::new(sim_cfg)?;
+    let start = match start {
+        Some(q) if q.iter().all(|(_, v)| v.iter().all(|x| x.is_finite())) => *q,
+        _ => home,
+    };
+    let mut start = start;
+    for arm in Arm::BOTH {
+        if start[arm] != home[arm] && cell.reset_joints(arm, &start[arm]).is_err() {
+            tracing::warn!(
+                ?arm,
+                "the previous subtask's end joints were refused: starting at home"
+            );
+            start[arm] = home[arm];
+            cell.reset_joints(arm, &home[arm])?;
+        }
+    }
     for f in &sc.fixtures {
         cell.add_object(f.clone())?;
     }
@@ -271,6 +304,7 @@ pub fn run_subtask_probed(
         sc.plans.clone(),
         geometry.bases(),
         home,
+        start,
         d2r,
         seed ^ 0x9e37_79b9_7f4a_7c15,
     )?;
@@ -450,6 +484,10 @@ pub fn run_subtask_probed(
         m.min_manipulability = 0.0;
     }
     let time_s = done_at.unwrap_or(tick) as f64 * dt;
+    let final_q = Bimanual::new(
+        follower.cell.joint_positions(Arm::Left),
+        follower.cell.joint_positions(Arm::Right),
+    );
     Ok(SubtaskOutcome {
         subtask: task,
         success: failure.is_none(),
@@ -459,5 +497,6 @@ pub fn run_subtask_probed(
         operator: op.stats(),
         goal_errors_m: goal_errors,
         trace,
+        final_q,
     })
 }
