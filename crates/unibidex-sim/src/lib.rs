@@ -54,9 +54,10 @@
 //!   states. (rapier's `enhanced-determinism` feature, for identical results across platforms,
 //!   is left off: it would switch every crate's nalgebra maths to `libm` by feature
 //!   unification.)
-//! - **World API** for scenes: [`SimCell::add_object`] (boxes, cylinders — colliding as 16-sided prisms —, balls; dynamic items or
-//!   fixed multi-part fixtures), [`SimCell::object_pose`], [`SimCell::set_object_pose`],
-//!   [`SimCell::objects`], [`SimCell::reset_joints`], [`SimCell::held_object`],
+//! - **World API** for scenes: [`SimCell::add_object`] (boxes, cylinders — colliding as
+//!   16-sided prisms —, balls; dynamic items or fixed multi-part fixtures),
+//!   [`SimCell::object_pose`], [`SimCell::set_object_pose`], [`SimCell::objects`],
+//!   [`SimCell::reset_joints`], [`SimCell::held_object`],
 //!   [`SimCell::contacts`] (inter-arm and arm–environment contact counts), [`SimCell::time`],
 //!   [`SimCell::set_flange_force`] (a known external force, for haptics tests).
 //!
