@@ -2,12 +2,15 @@
 //!
 //! Eq. (1) minimises `|J dq − e|² + w_q |dq − dq_C|² + μ² |dq|²`. Its normal equations are
 //! `(JᵀJ + λI) dq = Jᵀe + w_q dq_C` with `λ = w_q + μ²` (7×7). We solve the equivalent 6×6 form
-//! (push-through identity, `A = JJᵀ + λI`, SPD, Cholesky):
+//! (push-through identity, `A = JJᵀ + λI`, SPD, root-free Cholesky `LDLᵀ`):
 //!
 //! `dq = Jᵀ A⁻¹ (e − (w_q/λ) J dq_C) + (w_q/λ) dq_C`.
 //!
-//! The paper's pseudoinverse `(JᵀJ)⁻¹Jᵀ` does not exist for a 6×7 Jacobian; we use the damped
-//! right pseudoinverse `J⁺ = Jᵀ (JJᵀ + λ_n I)⁻¹` and the projector `N = I − J⁺J`.
+//! The paper's pseudoinverse `(JᵀJ)⁻¹Jᵀ` does not exist for a 6×7 Jacobian; the null-space
+//! projector uses the right pseudoinverse `J⁺ = Jᵀ (JJᵀ)⁻¹` (undamped, so `J N = 0` exactly and the
+//! pull never moves the tool) and `N = I − J⁺J`. [`nullspace_apply`] also takes a damped factor
+//! `JJᵀ + λ_n I`; then `J N v = λ_n (JJᵀ + λ_n I)⁻¹ J v` leaks into the task, most near
+//! singularities, which is why the controller does not use one.
 
 use nalgebra::{Matrix6, SMatrix, SVector, Vector6};
 
@@ -211,7 +214,7 @@ pub fn eq1_with_pull(
     (dq, f_task.lambda * y.norm())
 }
 
-/// `N v` with `N = I − J⁺J`, `J⁺ = Jᵀ (JJᵀ + λ_n I)⁻¹` (the factor `f`).
+/// `N v` with `N = I − J⁺J`, `J⁺ = Jᵀ (JJᵀ + λ_n I)⁻¹` (the factor `f`; exact for `λ_n = 0`).
 pub fn nullspace_apply(j: &Jacobian, f: &Factor, v: &Q) -> Q {
     v - j.transpose() * f.solve(&(j * v))
 }
@@ -290,6 +293,26 @@ mod tests {
         let mut two = [Factor::IDENTITY; 2];
         let ok = Factor::factor_many(&gram(&js), [0.0, 1e-3], &mut two);
         assert_eq!(ok, [false, true]);
+    }
+
+    #[test]
+    fn the_exact_projector_keeps_the_tool_still_near_a_singularity() {
+        // A Jacobian with one nearly singular direction (σ_min ≈ 0.01).
+        let mut j = some_j();
+        let c0 = j.column(0).into_owned();
+        j.set_column(1, &(c0 * 0.7 + j.column(1) * 0.01));
+        let jjt = gram(&j);
+        let pull = Q::from_fn(|i, _| 0.004 * ((i as f64) + 1.0).cos());
+        let exact = Factor::new(&jjt, 0.0).unwrap();
+        let moved = (j * nullspace_apply(&j, &exact, &pull)).norm();
+        assert!(
+            moved < 1e-12 * pull.norm().max(1.0),
+            "exact projector moved the tool {moved}"
+        );
+        // A damped projector leaks into the task there.
+        let damped = Factor::new(&jjt, 0.01).unwrap();
+        let leak = (j * nullspace_apply(&j, &damped, &pull)).norm();
+        assert!(leak > 1e-5, "{leak}");
     }
 
     #[test]

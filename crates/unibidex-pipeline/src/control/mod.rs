@@ -28,7 +28,7 @@ use crate::config::{ControlConfig, ControllerKind, JointMatching, SafetyConfig, 
 use crate::preprocess::PreprocessedArm;
 use dls::{Factor, Jacobian, Q};
 use inter_arm::{ArmCapsules, DistanceTracker};
-use nalgebra::{Matrix6, Vector3, Vector6};
+use nalgebra::{Vector3, Vector6};
 use qref::QRefSet;
 use unibidex_core::{Arm, ArmLimits, Bimanual, CommandMode, JointCommand, JointVec, Pose};
 
@@ -153,20 +153,6 @@ pub fn pose_error(tool: &Pose, target: &Pose) -> Vector6<f64> {
     let ep = target.translation.vector - tool.translation.vector;
     let er = (target.rotation * tool.rotation.inverse()).scaled_axis();
     Vector6::new(ep.x, ep.y, ep.z, er.x, er.y, er.z)
-}
-
-/// Factorises `A + λ_0 I` and `A + λ_1 I` into `fs[0]`, `fs[1]`, and, when `w_q > 0`,
-/// `A + (λ_1 + w_q) I` into `fs[2]`, in one interleaved pass. Returns which succeeded (the third
-/// repeats the second without the joint term).
-fn factorise(a: &Matrix6<f64>, lambda: [f64; 2], w_q: f64, fs: &mut [Factor; 3]) -> [bool; 3] {
-    if w_q > 0.0 {
-        Factor::factor_many(a, [lambda[0], lambda[1], lambda[1] + w_q], fs)
-    } else if let Some(two) = fs.first_chunk_mut::<2>() {
-        let [a, b] = Factor::factor_many(a, lambda, two);
-        [a, b, b]
-    } else {
-        [false; 3]
-    }
 }
 
 fn clip_norm(v: Vector3<f64>, max: f64) -> Vector3<f64> {
@@ -435,33 +421,37 @@ impl BimanualController {
                     ),
                     _ => (0.0, JointVec::zeros()),
                 };
-                // The factorisations in one interleaved pass: no damping (the manipulability),
-                // μ² (the null-space projector) and, with the joint term, μ² + w_q (the task
-                // step of Eq. (1); without it the task uses the projector's factor).
+                // Two factorisations in one interleaved pass: J Jᵀ itself (its determinant is the
+                // manipulability, and it gives the exact projector N = I − J⁺J of the null-space
+                // pull) and J Jᵀ + (μ² + w_q) I, the task step of Eq. (1).
                 let mu2 = (c.damping * c.damping).max(1e-9);
-                let mut fs = [Factor::IDENTITY; 3];
-                let ok = factorise(&jwjt, [0.0, mu2], w_q, &mut fs);
-                let w = if ok[0] {
+                let mut fs = [Factor::IDENTITY; 2];
+                let [exact, mut task_ok] = Factor::factor_many(&jwjt, [0.0, mu2 + w_q], &mut fs);
+                let w = if exact {
                     manipulability_of(Some(&fs[0]))
                 } else {
                     0.0
                 };
                 manipulability = Some(w);
-                // Near a singularity the damping rises: factorise again with it.
-                let ok = if w < c.manipulability_threshold && c.manipulability_threshold > 0.0 {
+                // Near a singularity the task step's damping rises: factorise it again.
+                if w < c.manipulability_threshold && c.manipulability_threshold > 0.0 {
                     let r = 1.0 - w / c.manipulability_threshold;
                     let lambda = mu2 + c.singular_damping * r * r;
-                    factorise(&jwjt, [0.0, lambda], w_q, &mut fs)
-                } else {
-                    ok
-                };
-                if !(ok[1] && ok[2]) {
+                    match Factor::new(&jwjt, lambda + w_q) {
+                        Some(f) => fs[1] = f,
+                        None => task_ok = false,
+                    }
+                }
+                if !task_ok {
                     o.manipulability = w;
                     return (JointVec::zeros(), o, f64::INFINITY);
                 }
-                let (f_n, f_task) = (&fs[1], if w_q > 0.0 { &fs[2] } else { &fs[1] });
-                let pull = match (unibidex, qref_index) {
-                    (true, Some(kidx)) => {
+                let [f_n, f_task] = &fs;
+                // The pull moves only in the null space of J: with the exact pseudo-inverse the
+                // tool does not move (J N = 0). At a singularity (J Jᵀ not invertible) there is
+                // no well-defined projector this tick, and no pull.
+                let pull = match (unibidex, qref_index, exact) {
+                    (true, Some(kidx), true) => {
                         let (ql, qr) = self.qref.pair(kidx);
                         let q_star = if arm == Arm::Left { ql } else { qr };
                         Some((q_star - k.q) * c.nullspace_gain)
