@@ -16,8 +16,22 @@ pub(crate) fn joint_pass<const N: usize>(model: &Model, data: &mut Data<N>, q: &
     let mut rot = UnitQuaternion::identity();
     let mut pos = Vector3::zeros();
     for (i, j) in model.chain.iter().enumerate().take(N) {
-        pos += rot * j.trans;
-        rot *= j.rot;
+        if !j.trans_zero {
+            pos += rot * j.trans;
+        }
+        if j.rot_about_x {
+            // (w, x, y, z) · (c, s, 0, 0).
+            let (r, f) = (rot.quaternion(), j.rot.quaternion());
+            let (c, s) = (f.w, f.i);
+            rot = UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(
+                r.w * c - r.i * s,
+                r.w * s + r.i * c,
+                r.j * c + r.k * s,
+                r.k * c - r.j * s,
+            ));
+        } else {
+            rot *= j.rot;
+        }
         if j.z_axis {
             // Axis = local z: the world axis is the third rotation column, and the joint
             // rotation (cos, 0, 0, sin) multiplies in with half the products.

@@ -87,7 +87,12 @@ pub struct FrameInfo {
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct ChainJoint {
     pub rot: UnitQuaternion<f64>,
+    /// The fixed rotation is one about the parent's x axis (its quaternion has zero `j`, `k`):
+    /// the common URDF `rpy="±π/2 0 0"`, composed with half the products.
+    pub rot_about_x: bool,
     pub trans: Vector3<f64>,
+    /// The fixed translation is zero (the joint sits at its parent's origin).
+    pub trans_zero: bool,
     pub axis: Vector3<f64>,
     /// The axis is exactly local +z (the fast path).
     pub z_axis: bool,
@@ -486,7 +491,9 @@ pub(crate) fn build(
         .zip(&bodies)
         .map(|(j, b)| ChainJoint {
             rot: j.placement.rotation,
+            rot_about_x: j.placement.rotation.j == 0.0 && j.placement.rotation.k == 0.0,
             trans: j.placement.translation.vector,
+            trans_zero: j.placement.translation.vector == Vector3::zeros(),
             axis: j.axis,
             z_axis: j.axis == Vector3::z(),
             prismatic: j.kind == JointKind::Prismatic,

@@ -151,8 +151,31 @@ pub struct BimanualController {
 /// The SE(3) error of `tool` toward `target` in base axes: `[p_des − p; log(R_des Rᵀ)]`.
 pub fn pose_error(tool: &Pose, target: &Pose) -> Vector6<f64> {
     let ep = target.translation.vector - tool.translation.vector;
-    let er = (target.rotation * tool.rotation.inverse()).scaled_axis();
+    let er = rotation_log(&(target.rotation * tool.rotation.inverse()));
     Vector6::new(ep.x, ep.y, ep.z, er.x, er.y, er.z)
+}
+
+/// The rotation vector (axis × angle, angle in [0, π]) of a unit quaternion, the same as
+/// `UnitQuaternion::scaled_axis`. With `q = ±(cos θ/2, sin θ/2 · a)` taken with `w ≥ 0` and
+/// `n = |v| = sin θ/2`, it is `v · 2 atan2(n, w) / n`; for `n < 10⁻³` (θ below about 0.11°, most
+/// ticks' tracking errors and every tick's target motion) the factor is its series
+/// `(2/w)(1 − t/3 + t²/5 − t³/7)`, `t = n²/w²`, whose next term is below 10⁻²³: no inverse
+/// trigonometry on those ticks.
+pub fn rotation_log(q: &nalgebra::UnitQuaternion<f64>) -> Vector3<f64> {
+    let (mut w, mut v) = (q.w, q.imag());
+    if w < 0.0 {
+        w = -w;
+        v = -v;
+    }
+    let n2 = v.norm_squared();
+    let factor = if n2 < 1e-6 && w > 0.5 {
+        let t = n2 / (w * w);
+        (2.0 / w) * (1.0 - t * (1.0 / 3.0 - t * (1.0 / 5.0 - t * (1.0 / 7.0))))
+    } else {
+        let n = n2.sqrt();
+        if n > 0.0 { 2.0 * n.atan2(w) / n } else { 0.0 }
+    };
+    v * factor
 }
 
 fn clip_norm(v: Vector3<f64>, max: f64) -> Vector3<f64> {
@@ -534,5 +557,38 @@ impl BimanualController {
         o.velocity_limit_hits = vel_hits;
         o.acceleration_limit_hits = acc_hits;
         (v, o, ik_step)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::rotation_log;
+    use nalgebra::{UnitQuaternion, Vector3};
+
+    #[test]
+    fn rotation_log_equals_the_scaled_axis_at_every_size() {
+        let mut seed = 3u64;
+        let mut rnd = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+        };
+        for k in 0..20_000 {
+            let axis = Vector3::new(rnd(), rnd(), rnd()).normalize();
+            // Angles from 1e-12 rad to π, both quaternion signs.
+            let angle = std::f64::consts::PI * 10f64.powf(-12.0 * (k % 97) as f64 / 96.0);
+            let mut q = UnitQuaternion::from_scaled_axis(axis * angle);
+            if k % 2 == 1 {
+                q = UnitQuaternion::new_unchecked(-q.into_inner());
+            }
+            let want = q.scaled_axis();
+            let got = rotation_log(&q);
+            assert!(
+                (got - want).norm() <= 1e-15 * (1.0 + want.norm()),
+                "angle {angle:e}: {got:?} vs {want:?}"
+            );
+        }
+        assert_eq!(rotation_log(&UnitQuaternion::identity()), Vector3::zeros());
     }
 }

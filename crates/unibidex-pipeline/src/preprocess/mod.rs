@@ -256,7 +256,7 @@ impl Preprocessor {
             } else if !unit_quaternion(raw) {
                 self.stats.rejected_quaternion += 1;
             } else {
-                let rot = UnitQuaternion::new_normalize(*raw.pose.rotation.quaternion());
+                let rot = normalized(raw.pose.rotation.quaternion());
                 let pose = Pose::from_parts(
                     Translation3::from(self.to_robot * raw.pose.translation.vector),
                     self.to_robot * rot,
@@ -327,7 +327,7 @@ impl Preprocessor {
             f.rot_filter.filter(&mut r, dt);
             let q = nalgebra::Quaternion::new(r[0], r[1], r[2], r[3]);
             let rot = if q.norm() > 1e-9 {
-                UnitQuaternion::new_normalize(q)
+                normalized(&q)
             } else {
                 pose.rotation
             };
@@ -366,6 +366,11 @@ impl Preprocessor {
             out.joint_increment = JointVec::zeros();
         }
     }
+}
+
+/// `q / |q|` with one division (the caller has checked `|q|` is well away from zero).
+fn normalized(q: &nalgebra::Quaternion<f64>) -> UnitQuaternion<f64> {
+    UnitQuaternion::new_unchecked(q * (1.0 / q.norm()))
 }
 
 /// Whether `b` is farther than `max_m` or `max_deg` from `a`. The angle between two unit

@@ -12,6 +12,10 @@ pub struct OneEuro<const N: usize> {
     x: [f64; N],
     dx: [f64; N],
     primed: bool,
+    /// The period the two cached factors below belong to (the control tick, in practice).
+    cached_dt: f64,
+    cached_a_d: f64,
+    cached_inv_dt: f64,
 }
 
 /// The smoothing factor `1 / (1 + τ/dt)` with `τ = 1/(2π f)`, written with one division.
@@ -31,6 +35,9 @@ impl<const N: usize> OneEuro<N> {
             x: [0.0; N],
             dx: [0.0; N],
             primed: false,
+            cached_dt: f64::NAN,
+            cached_a_d: 0.0,
+            cached_inv_dt: 0.0,
         }
     }
 
@@ -47,8 +54,13 @@ impl<const N: usize> OneEuro<N> {
             self.primed = true;
             return;
         }
-        let a_d = alpha(self.d_cutoff, dt);
-        let inv_dt = 1.0 / dt;
+        // The derivative's factor and 1/dt depend on dt only: computed once per period.
+        if dt != self.cached_dt {
+            self.cached_dt = dt;
+            self.cached_a_d = alpha(self.d_cutoff, dt);
+            self.cached_inv_dt = 1.0 / dt;
+        }
+        let (a_d, inv_dt) = (self.cached_a_d, self.cached_inv_dt);
         let mut speed2 = 0.0;
         for ((x, dx), vi) in self.x.iter().zip(self.dx.iter_mut()).zip(v.iter()) {
             let d = (vi - x) * inv_dt;
