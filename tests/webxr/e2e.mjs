@@ -204,7 +204,11 @@ async function testServe(browser) {
     await c.page.waitForSelector('body[data-state="refused"]', { timeout: 8000 });
     const cText = await c.page.textContent('#status');
     check('second page is refused (one operator at a time)', /Another operator is in control/.test(cText), cText);
-    const still = srv.latest.stats;
+    // The server reports its counters periodically: wait for the report that counts both refusals.
+    const still = await until('stats counting both refusals', async () => {
+      const st = srv.latest.stats;
+      return st && st.refused >= 2 ? st : null;
+    }, 5000).catch(() => srv.latest.stats);
     check('the operator in control keeps streaming', still.connected && still.refused >= 2, `refused ${still.refused}`);
 
     // Tracking loss: a disconnected controller becomes a dropout, never a zero pose.
