@@ -64,6 +64,8 @@ pub struct Pipeline {
     model: Model,
     data: Bimanual<Data<7>>,
     bases: Bimanual<Pose>,
+    /// The right arm's base in the left arm's base frame: the common frame of the capsules.
+    right_in_left: Pose,
     pre: Preprocessor,
     retarget: Retargeter,
     control: BimanualController,
@@ -112,6 +114,7 @@ impl Pipeline {
             config: config.clone(),
             data,
             bases,
+            right_in_left: bases.left.inverse() * bases.right,
             pre: Preprocessor::new(&config.preprocess, modality),
             retarget: Retargeter::new(&config.retarget, &bases),
             control: BimanualController::new(
@@ -227,8 +230,13 @@ impl Pipeline {
             k.dq = state[arm].dq.map(|v| if v.is_finite() { v } else { 0.0 });
             k.tool = d.tip;
             k.jacobian = d.jacobian;
-            k.capsules
-                .update(&self.bases[arm], &d.joint_frames, d.joint_axes(), &d.tip);
+            match arm {
+                Arm::Left => k.capsules.set(&d.joint_frames, d.joint_axes(), &d.tip),
+                Arm::Right => {
+                    k.capsules
+                        .update(&self.right_in_left, &d.joint_frames, d.joint_axes(), &d.tip)
+                }
+            }
             self.tools[arm] = d.tip;
         }
         let targets = *self.retarget.step(pre, &self.tools);

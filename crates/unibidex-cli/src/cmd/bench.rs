@@ -23,6 +23,10 @@ pub struct BenchArgs {
     /// Timed passes over the recorded ticks.
     #[arg(long, default_value_t = 4)]
     pub rounds: usize,
+    /// Time only this controller (repeatable; default: all three, and unibidex on leader input).
+    /// Useful under a profiler.
+    #[arg(long, value_parser = super::sim::parse_controller)]
+    pub controller: Vec<ControllerKind>,
 }
 
 /// Runs `unibidex bench`.
@@ -30,7 +34,11 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     let cfg = FileConfig::load(args.config.as_deref())?;
     let mut out = serde_json::Map::new();
     let overhead = timer_overhead_ns();
+    let selected = |k: ControllerKind| args.controller.is_empty() || args.controller.contains(&k);
     for kind in ControllerKind::ALL {
+        if !selected(kind) {
+            continue;
+        }
         // Each controller gets the input of its own modality, as in the paper (naive-lf is a
         // leader-arm law; the others are timed on VR input, where Eq. (1) has no joint term).
         let modality = if kind == ControllerKind::NaiveLf {
@@ -58,6 +66,15 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             );
         }
         out.insert(kind.name().into(), serde_json::to_value(t)?);
+    }
+    if !selected(ControllerKind::Unibidex) {
+        if args.json {
+            let v = serde_json::json!({ "controllers": out, "timer_overhead_ns": overhead });
+            println!("{}", serde_json::to_string(&v)?);
+        } else {
+            println!("timer overhead included in each figure: ~{overhead:.0} ns");
+        }
+        return Ok(());
     }
     // The joint-matching term costs a second factorisation: time unibidex on leader input too.
     let op = scripted_operator(&cfg, Modality::Lf, 1, 1)?;

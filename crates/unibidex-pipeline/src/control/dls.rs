@@ -58,9 +58,10 @@ impl Factor {
     /// Factorises `JJᵀ + λ_m I` for each `λ_m` into `out[m]`; `ok[m]` is false where that one is
     /// not SPD (its factor is then meaningless). The factorisation is a chain of six divisions
     /// that cannot overlap; `K` independent chains in one interleaved pass can, so two or three
-    /// factorisations cost little more than one.
+    /// factorisations cost little more than one. Each pivot row is its own instance of
+    /// [`factor_row`], so every loop bound and packed index is a constant and the whole pass
+    /// compiles to straight-line code.
     #[inline]
-    #[allow(clippy::needless_range_loop)] // triangular index arithmetic reads clearer as ranges
     pub fn factor_many<const K: usize>(
         jjt: &Matrix6<f64>,
         lambda: [f64; K],
@@ -68,37 +69,19 @@ impl Factor {
     ) -> [bool; K] {
         let a: [[f64; 6]; 6] = (*jjt).into(); // a[column][row]
         let mut ok = [true; K];
-        // u[m][k] = l_jk d_k for the current row j.
+        // d[m][k]: the pivots of lane m so far.
         let mut d = [[0.0f64; 6]; K];
         for (f, l) in out.iter_mut().zip(lambda) {
             f.lambda = l;
-            f.det = 1.0;
         }
-        for j in 0..6 {
-            for m in 0..K {
-                let f = &mut out[m];
-                let mut dj = a[j][j] + lambda[m];
-                for k in 0..j {
-                    dj -= f.l[tri(j, k)] * f.l[tri(j, k)] * d[m][k];
-                }
-                if !(dj > 0.0 && dj.is_finite()) {
-                    ok[m] = false;
-                    dj = 1.0;
-                }
-                d[m][j] = dj;
-                f.det *= dj;
-                f.inv_d[j] = 1.0 / dj;
-            }
-            for i in (j + 1)..6 {
-                for m in 0..K {
-                    let f = &mut out[m];
-                    let mut s = a[j][i];
-                    for k in 0..j {
-                        s -= f.l[tri(i, k)] * f.l[tri(j, k)] * d[m][k];
-                    }
-                    f.l[tri(i, j)] = s * f.inv_d[j];
-                }
-            }
+        factor_row::<0, K>(&a, &lambda, out, &mut d, &mut ok);
+        factor_row::<1, K>(&a, &lambda, out, &mut d, &mut ok);
+        factor_row::<2, K>(&a, &lambda, out, &mut d, &mut ok);
+        factor_row::<3, K>(&a, &lambda, out, &mut d, &mut ok);
+        factor_row::<4, K>(&a, &lambda, out, &mut d, &mut ok);
+        factor_row::<5, K>(&a, &lambda, out, &mut d, &mut ok);
+        for (f, d) in out.iter_mut().zip(&d) {
+            f.det = (d[0] * d[1]) * (d[2] * d[3]) * (d[4] * d[5]);
         }
         ok
     }
@@ -116,40 +99,94 @@ impl Factor {
     }
 }
 
+/// Pivot `J` of [`Factor::factor_many`] in every lane: `d_J = a_JJ + λ − Σ_k l_Jk² d_k`, then
+/// column `J` of `L`, `l_iJ = (a_iJ − Σ_k l_ik l_Jk d_k) / d_J` for `i > J` (`k < J`).
+#[inline(always)]
+#[allow(clippy::needless_range_loop)] // triangular index arithmetic reads clearer as ranges
+fn factor_row<const J: usize, const K: usize>(
+    a: &[[f64; 6]; 6],
+    lambda: &[f64; K],
+    out: &mut [Factor; K],
+    d: &mut [[f64; 6]; K],
+    ok: &mut [bool; K],
+) {
+    for m in 0..K {
+        let f = &mut out[m];
+        // u_k = l_Jk d_k, shared by the pivot and the column below it.
+        let mut u = [0.0f64; 6];
+        let mut dj = a[J][J] + lambda[m];
+        for k in 0..J {
+            u[k] = f.l[tri(J, k)] * d[m][k];
+            dj -= f.l[tri(J, k)] * u[k];
+        }
+        // A pivot that is not positive and finite marks the lane as not SPD; the pass goes on
+        // without a branch (the lane's factor is then meaningless, and reported so).
+        ok[m] &= dj > 0.0 && dj < f64::INFINITY;
+        d[m][J] = dj;
+        let inv = 1.0 / dj;
+        f.inv_d[J] = inv;
+        for i in (J + 1)..6 {
+            let mut s = a[J][i];
+            for k in 0..J {
+                s -= f.l[tri(i, k)] * u[k];
+            }
+            f.l[tri(i, J)] = s * inv;
+        }
+    }
+}
+
+/// Row `I` of the forward substitution `L y = b` in every lane.
+#[inline(always)]
+#[allow(clippy::needless_range_loop)]
+fn forward_row<const I: usize, const K: usize>(
+    f: &[&Factor; K],
+    b: &[Vector6<f64>; K],
+    y: &mut [[f64; 6]; K],
+) {
+    for m in 0..K {
+        let mut s = b[m][I];
+        for k in 0..I {
+            s -= f[m].l[tri(I, k)] * y[m][k];
+        }
+        y[m][I] = s;
+    }
+}
+
+/// Row `I` of the back substitution `Lᵀ x = D⁻¹ y` in every lane (rows above `I` already done).
+#[inline(always)]
+#[allow(clippy::needless_range_loop)]
+fn back_row<const I: usize, const K: usize>(f: &[&Factor; K], y: &mut [[f64; 6]; K]) {
+    for m in 0..K {
+        let mut s = y[m][I] * f[m].inv_d[I];
+        for k in (I + 1)..6 {
+            s -= f[m].l[tri(k, I)] * y[m][k];
+        }
+        y[m][I] = s;
+    }
+}
+
 /// `(JJᵀ + λ_m I)⁻¹ b_m` for each factor and right-hand side, in one interleaved pass (the
 /// triangular solves are latency chains, like the factorisation).
 #[inline]
-#[allow(clippy::needless_range_loop)] // triangular index arithmetic reads clearer as ranges
 pub fn solve_many<const K: usize>(f: [&Factor; K], b: [Vector6<f64>; K]) -> [Vector6<f64>; K] {
     let mut y = [[0.0f64; 6]; K];
-    for i in 0..6 {
-        for m in 0..K {
-            let mut s = b[m][i];
-            for k in 0..i {
-                s -= f[m].l[tri(i, k)] * y[m][k];
-            }
-            y[m][i] = s;
-        }
-    }
-    for m in 0..K {
-        for i in 0..6 {
-            y[m][i] *= f[m].inv_d[i];
-        }
-    }
-    for i in (0..6).rev() {
-        for m in 0..K {
-            let mut s = y[m][i];
-            for k in (i + 1)..6 {
-                s -= f[m].l[tri(k, i)] * y[m][k];
-            }
-            y[m][i] = s;
-        }
-    }
+    forward_row::<0, K>(&f, &b, &mut y);
+    forward_row::<1, K>(&f, &b, &mut y);
+    forward_row::<2, K>(&f, &b, &mut y);
+    forward_row::<3, K>(&f, &b, &mut y);
+    forward_row::<4, K>(&f, &b, &mut y);
+    forward_row::<5, K>(&f, &b, &mut y);
+    back_row::<5, K>(&f, &mut y);
+    back_row::<4, K>(&f, &mut y);
+    back_row::<3, K>(&f, &mut y);
+    back_row::<2, K>(&f, &mut y);
+    back_row::<1, K>(&f, &mut y);
+    back_row::<0, K>(&f, &mut y);
     y.map(Vector6::from)
 }
 
 /// `J Jᵀ` of a 6×7 Jacobian, summed column by column over the lower triangle and mirrored (the
-/// symmetric half of the general product's work).
+/// symmetric half of the general product's work; each row's update vectorises).
 #[inline]
 pub fn gram(j: &Jacobian) -> Matrix6<f64> {
     let mut a = [[0.0f64; 6]; 6];

@@ -5,81 +5,100 @@
 //! distance `d` and a normal; the rate `ḋ` follows from the joint velocities. Below `slow`, motion
 //! that brings the arms closer (`ḋ < 0`) is scaled by `(d − stop)/(slow − stop)`, reaching zero
 //! at `stop`: the arms slow down and stop, never pass through; motion that separates them is free.
+//!
+//! Both chains live in one common frame. Distances and rates do not depend on which: the
+//! pipeline uses the left arm's base frame, so only the right arm's points are transformed.
 
-use nalgebra::{Isometry3, Point3, Vector3};
+use nalgebra::{Isometry3, Matrix3, Point3, Vector3};
 
 /// Number of capsule segments per arm (upper arm, elbow offset, forearm, wrist, hand).
 pub const SEGMENTS: usize = 5;
 
-/// One arm's capsule chain in world coordinates, plus what is needed for point velocities.
+/// Indices into [`ArmCapsules::points`] of each segment's end points: J2→J3 (upper arm), J3→J4,
+/// J4→J5 (forearm), J5→J7 (wrist), J7→tip (hand).
+pub const SEGMENT_POINTS: [(usize, usize); SEGMENTS] = [(1, 2), (2, 3), (3, 4), (4, 6), (6, 7)];
+
+/// For each segment, the number of joints upstream of it (which joints move it).
+pub const UPSTREAM: [usize; SEGMENTS] = [2, 3, 4, 6, 7];
+
+/// One arm's capsule chain in the common frame, plus what is needed for point velocities.
 #[derive(Debug, Clone, Copy)]
 pub struct ArmCapsules {
-    /// Segment end points.
-    pub seg: [(Point3<f64>, Point3<f64>); SEGMENTS],
-    /// For each segment, the number of joints upstream of it (which joints move it).
-    pub upstream: [usize; SEGMENTS],
-    /// World joint axes.
-    pub axis: [Vector3<f64>; 7],
-    /// World joint origins.
-    pub origin: [Point3<f64>; 7],
+    /// Joint origins 1..7, then the tip point (common frame).
+    pub points: [Point3<f64>; 8],
+    /// Joint axes in the arm's own base frame (rotated on demand, see [`ArmCapsules::axis`]).
+    axis_local: [Vector3<f64>; 7],
+    /// Rotation from the arm's base frame into the common frame.
+    rot: Matrix3<f64>,
 }
 
 impl ArmCapsules {
-    /// Builds the chain from world joint origins/axes (joints 1..7) and the world tip point.
-    /// Segments: J2→J3 (upper arm), J3→J4, J4→J5 (forearm), J5→J7 (wrist), J7→tip (hand).
+    /// Builds the chain from joint origins and axes (joints 1..7) and the tip point, all already
+    /// in the common frame.
     pub fn new(origin: [Point3<f64>; 7], axis: [Vector3<f64>; 7], tip: Point3<f64>) -> Self {
+        let mut points = [tip; 8];
+        points[..7].copy_from_slice(&origin);
         Self {
-            seg: [
-                (origin[1], origin[2]),
-                (origin[2], origin[3]),
-                (origin[3], origin[4]),
-                (origin[4], origin[6]),
-                (origin[6], tip),
-            ],
-            upstream: [2, 3, 4, 6, 7],
-            axis,
-            origin,
+            points,
+            axis_local: axis,
+            rot: Matrix3::identity(),
         }
     }
 
-    /// Refills the chain in place from one arm's kinematics in its base frame: `base` places the
-    /// arm in the world, `frames` and `axes` are the joint frames and axes, `tip` the tool frame.
-    pub fn update(
+    /// End points of segment `s`.
+    #[inline]
+    pub fn seg(&self, s: usize) -> (Point3<f64>, Point3<f64>) {
+        let (a, b) = SEGMENT_POINTS[s];
+        (self.points[a], self.points[b])
+    }
+
+    /// Axis of joint `i` (0-based) in the common frame.
+    #[inline]
+    pub fn axis(&self, i: usize) -> Vector3<f64> {
+        self.rot * self.axis_local[i]
+    }
+
+    /// Refills the chain in place from one arm's kinematics in its base frame, when that frame
+    /// is the common one: `frames` and `axes` are the joint frames and axes, `tip` the tool.
+    pub fn set(
         &mut self,
-        base: &Isometry3<f64>,
         frames: &[Isometry3<f64>; 7],
         axes: &[Vector3<f64>; 7],
         tip: &Isometry3<f64>,
     ) {
-        // One rotation matrix for the 15 vectors (cheaper than 15 quaternion rotations).
-        let rot = base.rotation.to_rotation_matrix();
-        let t = base.translation.vector;
-        for i in 0..7 {
-            self.origin[i] = Point3::from(rot * frames[i].translation.vector + t);
-            self.axis[i] = rot * axes[i];
+        for (p, f) in self.points.iter_mut().zip(frames) {
+            *p = Point3::from(f.translation.vector);
         }
-        let tip = Point3::from(rot * tip.translation.vector + t);
-        let o = &self.origin;
-        self.seg = [
-            (o[1], o[2]),
-            (o[2], o[3]),
-            (o[3], o[4]),
-            (o[4], o[6]),
-            (o[6], tip),
-        ];
+        self.points[7] = Point3::from(tip.translation.vector);
+        self.axis_local = *axes;
+        self.rot = Matrix3::identity();
     }
 
-    /// Velocity of world point `p` attached to segment `s` for joint velocities `v`.
+    /// Refills the chain in place from one arm's kinematics in its base frame, placed in the
+    /// common frame by `placement`.
+    pub fn update(
+        &mut self,
+        placement: &Isometry3<f64>,
+        frames: &[Isometry3<f64>; 7],
+        axes: &[Vector3<f64>; 7],
+        tip: &Isometry3<f64>,
+    ) {
+        // One rotation matrix for the 8 points (cheaper than 8 quaternion rotations).
+        let rot = placement.rotation.to_rotation_matrix().into_inner();
+        let t = placement.translation.vector;
+        for (p, f) in self.points.iter_mut().zip(frames) {
+            *p = Point3::from(rot * f.translation.vector + t);
+        }
+        self.points[7] = Point3::from(rot * tip.translation.vector + t);
+        self.axis_local = *axes;
+        self.rot = rot;
+    }
+
+    /// Velocity of point `p` (common frame) attached to segment `s` for joint velocities `v`.
     pub fn point_velocity(&self, s: usize, p: &Point3<f64>, v: &[f64; 7]) -> Vector3<f64> {
         let mut out = Vector3::zeros();
-        for ((axis, origin), vj) in self
-            .axis
-            .iter()
-            .zip(&self.origin)
-            .zip(v)
-            .take(self.upstream[s])
-        {
-            out += axis.cross(&(p - origin)) * *vj;
+        for (i, vj) in v.iter().enumerate().take(UPSTREAM[s]) {
+            out += self.axis(i).cross(&(p - self.points[i])) * *vj;
         }
         out
     }
@@ -156,12 +175,13 @@ pub fn closest(l: &ArmCapsules, r: &ArmCapsules, radius: f64) -> Closest {
         distance: f64::INFINITY,
         seg_l: 0,
         seg_r: 0,
-        p_l: l.seg[0].0,
-        p_r: r.seg[0].0,
+        p_l: l.points[1],
+        p_r: r.points[1],
     };
     for i in 0..SEGMENTS {
         for j in 0..SEGMENTS {
-            let (a, b) = closest_points(&l.seg[i].0, &l.seg[i].1, &r.seg[j].0, &r.seg[j].1);
+            let ((p1, q1), (p2, q2)) = (l.seg(i), r.seg(j));
+            let (a, b) = closest_points(&p1, &q1, &p2, &q2);
             let d = (a - b).norm() - 2.0 * radius;
             if d < best.distance {
                 best = Closest {
@@ -193,8 +213,8 @@ pub const FULL_REFRESH_TICKS: u32 = 250;
 /// [`DistanceTracker::reset`], all pairs are recomputed and the sums start again from zero.
 #[derive(Debug, Clone, Copy)]
 pub struct DistanceTracker {
-    prev_l: [(Point3<f64>, Point3<f64>); SEGMENTS],
-    prev_r: [(Point3<f64>, Point3<f64>); SEGMENTS],
+    prev_l: [Point3<f64>; 8],
+    prev_r: [Point3<f64>; 8],
     sum_l: [f64; SEGMENTS],
     sum_r: [f64; SEGMENTS],
     bound: [[f64; SEGMENTS]; SEGMENTS],
@@ -206,8 +226,8 @@ pub struct DistanceTracker {
 impl Default for DistanceTracker {
     fn default() -> Self {
         Self {
-            prev_l: [(Point3::origin(), Point3::origin()); SEGMENTS],
-            prev_r: [(Point3::origin(), Point3::origin()); SEGMENTS],
+            prev_l: [Point3::origin(); 8],
+            prev_r: [Point3::origin(); 8],
             sum_l: [0.0; SEGMENTS],
             sum_r: [0.0; SEGMENTS],
             bound: [[0.0; SEGMENTS]; SEGMENTS],
@@ -216,6 +236,18 @@ impl Default for DistanceTracker {
             primed: false,
         }
     }
+}
+
+/// Adds to `sum[s]` how far segment `s` moved from `was` to `now`: the larger of its two end
+/// points' displacements (each point is shared by neighbouring segments and measured once).
+fn add_motion(sum: &mut [f64; SEGMENTS], now: &[Point3<f64>; 8], was: &[Point3<f64>; 8]) {
+    let m = |k: usize| (now[k] - was[k]).norm_squared();
+    let (m1, m2, m3, m4, m6, m7) = (m(1), m(2), m(3), m(4), m(6), m(7));
+    sum[0] += m1.max(m2).sqrt();
+    sum[1] += m2.max(m3).sqrt();
+    sum[2] += m3.max(m4).sqrt();
+    sum[3] += m4.max(m6).sqrt();
+    sum[4] += m6.max(m7).sqrt();
 }
 
 impl DistanceTracker {
@@ -227,14 +259,9 @@ impl DistanceTracker {
     /// The closest capsule pair of the arms now (same result as [`closest`]).
     pub fn closest(&mut self, l: &ArmCapsules, r: &ArmCapsules, radius: f64) -> Closest {
         let pair = |i: usize, j: usize| {
-            let (a, b) = closest_points(&l.seg[i].0, &l.seg[i].1, &r.seg[j].0, &r.seg[j].1);
+            let ((p1, q1), (p2, q2)) = (l.seg(i), r.seg(j));
+            let (a, b) = closest_points(&p1, &q1, &p2, &q2);
             ((a - b).norm(), a, b)
-        };
-        let moved = |now: &(Point3<f64>, Point3<f64>), was: &(Point3<f64>, Point3<f64>)| {
-            (now.0 - was.0)
-                .norm_squared()
-                .max((now.1 - was.1).norm_squared())
-                .sqrt()
         };
         let full = !self.primed || self.since_full >= FULL_REFRESH_TICKS;
         if full {
@@ -242,14 +269,12 @@ impl DistanceTracker {
             self.sum_r = [0.0; SEGMENTS];
             self.since_full = 0;
         } else {
-            for i in 0..SEGMENTS {
-                self.sum_l[i] += moved(&l.seg[i], &self.prev_l[i]);
-                self.sum_r[i] += moved(&r.seg[i], &self.prev_r[i]);
-            }
+            add_motion(&mut self.sum_l, &l.points, &self.prev_l);
+            add_motion(&mut self.sum_r, &r.points, &self.prev_r);
             self.since_full += 1;
         }
-        self.prev_l = l.seg;
-        self.prev_r = r.seg;
+        self.prev_l = l.points;
+        self.prev_r = r.points;
         self.primed = true;
         let (hi, hj) = self.best;
         let (mut best, mut p_l, mut p_r) = pair(hi, hj);
@@ -380,8 +405,8 @@ mod tests {
             let r = ArmCapsules::new(or, [Vector3::z(); 7], Point3::new(rnd(), rnd(), rnd()));
             let fast = closest(&l, &r, 0.05).distance;
             let mut brute = f64::INFINITY;
-            for a in &l.seg {
-                for b in &r.seg {
+            for a in (0..SEGMENTS).map(|k| l.seg(k)) {
+                for b in (0..SEGMENTS).map(|k| r.seg(k)) {
                     let (p, q) = closest_points(&a.0, &a.1, &b.0, &b.1);
                     brute = brute.min((p - q).norm() - 0.1);
                 }

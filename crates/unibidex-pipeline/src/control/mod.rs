@@ -43,7 +43,7 @@ pub struct ArmKinematics {
     pub tool: Pose,
     /// Geometric Jacobian of the tool (base axes, linear rows first).
     pub jacobian: Jacobian,
-    /// Capsules of the links (world frame).
+    /// Capsules of the links (in the common frame of both arms, the left arm's base).
     pub capsules: ArmCapsules,
 }
 
