@@ -118,7 +118,7 @@ fn preprocess(b: divan::Bencher) {
     });
 }
 
-/// JJᵀ alone (the symmetric half), one arm.
+/// JJᵀ alone (the lower triangle the factorisation reads), one arm.
 #[divan::bench]
 fn jjt_only(b: divan::Bencher) {
     let m = Model::xarm7(&Xarm7Options::default());
@@ -127,7 +127,7 @@ fn jjt_only(b: divan::Bencher) {
     let j = d.jacobian;
     b.bench_local(|| {
         let j = divan::black_box(&j);
-        divan::black_box(dls::gram(j))
+        divan::black_box(dls::gram_lower(j))
     });
 }
 
@@ -143,5 +143,34 @@ fn factor_and_solve(b: divan::Bencher) {
     b.bench_local(|| {
         let f = dls::Factor::new(divan::black_box(&jjt), 4e-4).unwrap();
         divan::black_box(f.solve(&e))
+    });
+}
+
+/// Two 6×6 factorisations in one interleaved pass (one arm's task and exact factors).
+#[divan::bench]
+fn factor_two_lanes(b: divan::Bencher) {
+    let m = Model::xarm7(&Xarm7Options::default());
+    let mut d = Data::<7>::new(&m).unwrap();
+    fk_and_jacobian(&m, &mut d, &q());
+    let jjt = dls::gram(&d.jacobian);
+    let mut out = [dls::Factor::IDENTITY; 2];
+    b.bench_local(|| {
+        let ok = dls::Factor::factor_many(divan::black_box(&jjt), [0.0, 4e-4], &mut out);
+        divan::black_box((ok, out[1].sqrt_det()))
+    });
+}
+
+/// Four 6×6 factorisations in one interleaved pass (both arms' task and exact factors, where
+/// the arms share a Gram matrix here).
+#[divan::bench]
+fn factor_four_lanes(b: divan::Bencher) {
+    let m = Model::xarm7(&Xarm7Options::default());
+    let mut d = Data::<7>::new(&m).unwrap();
+    fk_and_jacobian(&m, &mut d, &q());
+    let jjt = dls::gram(&d.jacobian);
+    let mut out = [dls::Factor::IDENTITY; 4];
+    b.bench_local(|| {
+        let ok = dls::Factor::factor_many(divan::black_box(&jjt), [0.0, 4e-4, 1e-3, 0.1], &mut out);
+        divan::black_box((ok, out[3].sqrt_det()))
     });
 }

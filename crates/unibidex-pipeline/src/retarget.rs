@@ -110,9 +110,17 @@ pub fn relative_target(
     // is what is computed (the same quantities with fewer products). Then into the arm's base axes.
     let dp_world = t_c.translation.vector - t_c0.translation.vector;
     let dr_world = t_c.rotation * t_c0.rotation.inverse();
-    let binv = base_rot.inverse();
-    let dp = binv * dp_world * config.translation_scale;
-    let dr = binv * dr_world * base_rot;
+    let b = base_rot.quaternion();
+    let (dp, dr) = if b.w == 1.0 && b.i == 0.0 && b.j == 0.0 && b.k == 0.0 {
+        // A base aligned with the world (the default cell): nothing to re-express.
+        (dp_world * config.translation_scale, dr_world)
+    } else {
+        let binv = base_rot.inverse();
+        (
+            binv * dp_world * config.translation_scale,
+            binv * dr_world * base_rot,
+        )
+    };
     let rot = if config.follow_rotation {
         dr * t_e0.rotation
     } else {

@@ -185,22 +185,37 @@ pub fn solve_many<const K: usize>(f: [&Factor; K], b: [Vector6<f64>; K]) -> [Vec
     y.map(Vector6::from)
 }
 
-/// `J Jᵀ` of a 6×7 Jacobian, summed column by column over the lower triangle and mirrored (the
-/// symmetric half of the general product's work; each row's update vectorises).
+/// `J Jᵀ` of a 6×7 Jacobian (see [`gram_lower`]), mirrored into a full symmetric matrix.
 #[inline]
 pub fn gram(j: &Jacobian) -> Matrix6<f64> {
+    let a: [[f64; 6]; 6] = gram_lower(j).into();
+    Matrix6::from_fn(|r, c| if r >= c { a[c][r] } else { a[r][c] })
+}
+
+/// The lower triangle (diagonal included) of `J Jᵀ`, zeros above: all that
+/// [`Factor::factor_many`] reads. Summed column by column, `Σ_k j_k j_kᵀ`, in straight-line code
+/// (the symmetric half of the general product's work).
+#[inline]
+pub fn gram_lower(j: &Jacobian) -> Matrix6<f64> {
+    let cols: [[f64; 6]; 7] = (*j).into();
     let mut a = [[0.0f64; 6]; 6];
-    for k in 0..7 {
-        let col = j.fixed_view::<6, 1>(0, k);
-        let c: [f64; 6] = [col[0], col[1], col[2], col[3], col[4], col[5]];
-        for (r, ar) in a.iter_mut().enumerate() {
-            let s = c[r];
-            for (x, cc) in ar.iter_mut().zip(c.iter()).take(r + 1) {
-                *x += s * cc;
-            }
-        }
+    for c in &cols {
+        gram_column::<0>(c, &mut a);
+        gram_column::<1>(c, &mut a);
+        gram_column::<2>(c, &mut a);
+        gram_column::<3>(c, &mut a);
+        gram_column::<4>(c, &mut a);
+        gram_column::<5>(c, &mut a);
     }
-    Matrix6::from_fn(|r, c| if c <= r { a[r][c] } else { a[c][r] })
+    Matrix6::from(a)
+}
+
+/// Adds `c_C · c[C..]` to column `C` of the lower triangle (`a[column][row]`).
+#[inline(always)]
+fn gram_column<const C: usize>(c: &[f64; 6], a: &mut [[f64; 6]; 6]) {
+    for (x, v) in a[C][C..].iter_mut().zip(&c[C..]) {
+        *x += c[C] * v;
+    }
 }
 
 /// Yoshikawa manipulability `sqrt(det(JJᵀ))` (0 at a singularity).

@@ -380,7 +380,8 @@ impl BimanualController {
                 jw[(r, col)] *= wr;
             }
         }
-        let jwjt = dls::gram(&jw);
+        // The lower triangle is all the factorisations read.
+        let jwjt = dls::gram_lower(&jw);
         let manipulability_of =
             |f: Option<&Factor>| f.map_or(0.0, |f| f.sqrt_det()) / (wr * wr * wr);
         let mut manipulability = None;

@@ -30,6 +30,17 @@ pub struct QRefSet {
     names: Vec<String>,
     left: Vec<JointVec>,
     right: Vec<JointVec>,
+    /// Each pair's 14 joints (left, then right) padded to 16, the layout [`QRefSet::nearest`]
+    /// scans.
+    stacked: Vec<[f64; 16]>,
+}
+
+/// Both arms' joints in the layout of `QRefSet::stacked`.
+fn stack(l: &JointVec, r: &JointVec) -> [f64; 16] {
+    let mut s = [0.0; 16];
+    s[..7].copy_from_slice(l.as_slice());
+    s[7..14].copy_from_slice(r.as_slice());
+    s
 }
 
 /// The default Q_ref set for the built-in dual-xArm7 cell.
@@ -47,10 +58,13 @@ impl QRefSet {
         {
             return Err(crate::PipelineError::Config("Q_ref has a non-finite value"));
         }
+        let left: Vec<JointVec> = f.pairs.iter().map(|p| JointVec::from(p.left)).collect();
+        let right: Vec<JointVec> = f.pairs.iter().map(|p| JointVec::from(p.right)).collect();
         Ok(Self {
             names: f.pairs.iter().map(|p| p.name.clone()).collect(),
-            left: f.pairs.iter().map(|p| JointVec::from(p.left)).collect(),
-            right: f.pairs.iter().map(|p| JointVec::from(p.right)).collect(),
+            stacked: left.iter().zip(&right).map(|(l, r)| stack(l, r)).collect(),
+            left,
+            right,
         })
     }
 
@@ -89,10 +103,17 @@ impl QRefSet {
 
     /// The paper's argmin: the pair minimising `|q_L^k − q_L|² + |q_R^k − q_R|²` (first on ties).
     pub fn nearest(&self, q_l: &JointVec, q_r: &JointVec) -> usize {
+        let q = stack(q_l, q_r);
         let mut best = 0;
         let mut best_d = f64::INFINITY;
-        for k in 0..self.left.len() {
-            let d = (self.left[k] - q_l).norm_squared() + (self.right[k] - q_r).norm_squared();
+        for (k, p) in self.stacked.iter().enumerate() {
+            // Four partial sums, so the squares are added several at a time.
+            let mut acc = [0.0f64; 4];
+            for (i, (a, b)) in p.iter().zip(&q).enumerate() {
+                let d = a - b;
+                acc[i % 4] += d * d;
+            }
+            let d = (acc[0] + acc[1]) + (acc[2] + acc[3]);
             if d < best_d {
                 best_d = d;
                 best = k;
@@ -144,6 +165,26 @@ mod tests {
             let (l, r) = s.pair(k);
             let l2 = l + JointVec::repeat(0.01);
             assert_eq!(s.nearest(&l2, r), k);
+        }
+        // Arbitrary queries: the same pair as the plain sum over both arms.
+        let mut seed = 5u64;
+        let mut rnd = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 6.0
+        };
+        for _ in 0..2000 {
+            let ql = JointVec::from_fn(|_, _| rnd());
+            let qr = JointVec::from_fn(|_, _| rnd());
+            let want = (0..s.len())
+                .map(|k| {
+                    let (l, r) = s.pair(k);
+                    ((l - ql).norm_squared() + (r - qr).norm_squared(), k)
+                })
+                .fold((f64::INFINITY, 0), |b, x| if x.0 < b.0 { x } else { b })
+                .1;
+            assert_eq!(s.nearest(&ql, &qr), want);
         }
     }
 

@@ -99,6 +99,42 @@ struct ArmFilter {
     was_engaged: bool,
     was_dropout: bool,
     gripper: f64,
+    /// The spike limits at the last time scale (the scale rarely changes between samples).
+    spike_limit: JumpLimit,
+}
+
+/// Position and rotation limits of [`is_jump`], in the form it compares against.
+#[derive(Debug, Clone, Copy)]
+struct JumpLimit {
+    /// The time scale these limits were computed for.
+    scale: f64,
+    /// Squared position limit, m².
+    max_m2: f64,
+    /// `cos(max/2)` of the rotation limit (−1 when the limit is 180° or more: never exceeded).
+    cos_half: f64,
+}
+
+impl JumpLimit {
+    fn new(max_m: f64, max_deg: f64, scale: f64) -> Self {
+        let half = 0.5 * (max_deg * scale).to_radians();
+        Self {
+            scale,
+            max_m2: (max_m * scale) * (max_m * scale),
+            cos_half: if half >= std::f64::consts::FRAC_PI_2 {
+                -1.0
+            } else {
+                half.cos()
+            },
+        }
+    }
+
+    /// The limits at time scale `scale`, recomputed only when it changed.
+    fn at(&mut self, c: &PreprocessConfig, scale: f64) -> Self {
+        if scale != self.scale {
+            *self = Self::new(c.spike_position_m, c.spike_rotation_deg, scale);
+        }
+        *self
+    }
 }
 
 impl ArmFilter {
@@ -130,6 +166,7 @@ impl ArmFilter {
             was_engaged: false,
             was_dropout: true,
             gripper: 0.0,
+            spike_limit: JumpLimit::new(c.spike_position_m, c.spike_rotation_deg, 1.0),
         }
     }
 }
@@ -145,6 +182,8 @@ pub struct Preprocessor {
     last_stamp: Option<Nanos>,
     stats: PreprocessStats,
     out: Preprocessed,
+    /// The spike limits at the control rate (for the persistence check of a jump).
+    unscaled_limit: JumpLimit,
 }
 
 fn rpy_deg(rpy: [f64; 3]) -> UnitQuaternion<f64> {
@@ -182,6 +221,7 @@ impl Preprocessor {
             last_stamp: None,
             stats: PreprocessStats::default(),
             out: Preprocessed::default(),
+            unscaled_limit: JumpLimit::new(config.spike_position_m, config.spike_rotation_deg, 1.0),
         }
     }
 
@@ -265,24 +305,21 @@ impl Preprocessor {
                 // farther per sample than the 250 Hz tick).
                 let since = stamp.saturating_sub(f.accepted_stamp).as_secs_f64();
                 let scale = (since / dt).clamp(1.0, 10.0);
+                let limit = f.spike_limit.at(c, scale);
                 let spike = match f.accepted {
                     None => false,
                     Some(prev) => {
-                        is_jump(
-                            &prev,
-                            &pose,
-                            c.spike_position_m * scale,
-                            c.spike_rotation_deg * scale,
-                        ) || joint_jump(f.accepted_joints, raw.joints, c.spike_joint_rad * scale)
+                        is_jump(&prev, &pose, &limit)
+                            || joint_jump(f.accepted_joints, raw.joints, c.spike_joint_rad * scale)
                     }
                 };
                 if spike && !f.was_dropout {
                     self.stats.spikes_held += 1;
                     // A jump that stays put for long enough is real (tracking recovered, leader
                     // re-seated): accept it with a re-anchor.
-                    let consistent = f.jump_candidate.is_some_and(|cand| {
-                        !is_jump(&cand, &pose, c.spike_position_m, c.spike_rotation_deg)
-                    });
+                    let consistent = f
+                        .jump_candidate
+                        .is_some_and(|cand| !is_jump(&cand, &pose, &self.unscaled_limit));
                     f.jump_count = if consistent { f.jump_count + 1 } else { 1 };
                     f.jump_candidate = Some(pose);
                     if f.jump_count >= c.spike_persist_samples {
@@ -373,18 +410,13 @@ fn normalized(q: &nalgebra::Quaternion<f64>) -> UnitQuaternion<f64> {
     UnitQuaternion::new_unchecked(q * (1.0 / q.norm()))
 }
 
-/// Whether `b` is farther than `max_m` or `max_deg` from `a`. The angle between two unit
+/// Whether `b` is farther than the limit's distance or angle from `a`. The angle between two unit
 /// quaternions is `2 acos(|⟨q_a, q_b⟩|)`, so the rotation test compares the dot product with
-/// `cos(max/2)` (no inverse trigonometry per sample).
-fn is_jump(a: &Pose, b: &Pose, max_m: f64, max_deg: f64) -> bool {
+/// `cos(max/2)` (no trigonometry per sample).
+fn is_jump(a: &Pose, b: &Pose, limit: &JumpLimit) -> bool {
     let dp2 = (a.translation.vector - b.translation.vector).norm_squared();
-    let half = 0.5 * max_deg.to_radians();
-    let rotated = if half >= std::f64::consts::FRAC_PI_2 {
-        false
-    } else {
-        a.rotation.quaternion().dot(b.rotation.quaternion()).abs() < half.cos()
-    };
-    dp2 > max_m * max_m || rotated
+    let dot = a.rotation.quaternion().dot(b.rotation.quaternion()).abs();
+    dp2 > limit.max_m2 || dot < limit.cos_half
 }
 
 fn joint_jump(a: Option<JointVec>, b: Option<JointVec>, max_rad: f64) -> bool {
