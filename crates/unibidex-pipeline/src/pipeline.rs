@@ -72,7 +72,8 @@ pub struct Pipeline {
     haptics: Bimanual<Haptics>,
     last_good_q: Bimanual<Option<JointVec>>,
     last_q: Bimanual<JointVec>,
-    kin: Bimanual<ArmKinematics>,
+    /// Link capsules of both arms, in the left arm's base frame.
+    capsules: Bimanual<ArmCapsules>,
     tools: Bimanual<Pose>,
     tick: u64,
 }
@@ -129,17 +130,11 @@ impl Pipeline {
             haptics: Bimanual::splat(Haptics::new(&config.haptics, dt)),
             last_good_q: Bimanual::default(),
             last_q: Bimanual::default(),
-            kin: Bimanual::splat(ArmKinematics {
-                q: JointVec::zeros(),
-                dq: JointVec::zeros(),
-                tool: Pose::identity(),
-                jacobian: Default::default(),
-                capsules: ArmCapsules::new(
-                    [Point3::origin(); 7],
-                    [Vector3::z(); 7],
-                    Point3::origin(),
-                ),
-            }),
+            capsules: Bimanual::splat(ArmCapsules::new(
+                [Point3::origin(); 7],
+                [Vector3::z(); 7],
+                Point3::origin(),
+            )),
             tools: Bimanual::splat(Pose::identity()),
             tick: 0,
             model,
@@ -215,6 +210,8 @@ impl Pipeline {
             );
             return hold;
         }
+        let mut q_now = Bimanual::splat(JointVec::zeros());
+        let mut dq_now = Bimanual::splat(JointVec::zeros());
         for arm in Arm::BOTH {
             // A non-finite measurement never reaches the solver: use the last good one.
             let mut q = state[arm].q;
@@ -225,22 +222,27 @@ impl Pipeline {
             }
             let d = &mut self.data[arm];
             joint_kinematics_and_jacobian(&self.model, d, &q);
-            let k = &mut self.kin[arm];
-            k.q = q;
-            k.dq = state[arm].dq.map(|v| if v.is_finite() { v } else { 0.0 });
-            k.tool = d.tip;
-            k.jacobian = d.jacobian;
+            q_now[arm] = q;
+            dq_now[arm] = state[arm].dq.map(|v| if v.is_finite() { v } else { 0.0 });
+            let c = &mut self.capsules[arm];
             match arm {
-                Arm::Left => k.capsules.set(&d.joint_frames, d.joint_axes(), &d.tip),
+                Arm::Left => c.set(&d.joint_frames, d.joint_axes(), &d.tip),
                 Arm::Right => {
-                    k.capsules
-                        .update(&self.right_in_left, &d.joint_frames, d.joint_axes(), &d.tip)
+                    c.update(&self.right_in_left, &d.joint_frames, d.joint_axes(), &d.tip)
                 }
             }
             self.tools[arm] = d.tip;
         }
         let targets = *self.retarget.step(pre, &self.tools);
-        let out = self.control.step(&self.kin, &pre.arms, &targets);
+        let view = |arm: Arm| ArmKinematics {
+            q: q_now[arm],
+            dq: dq_now[arm],
+            tool: &self.data[arm].tip,
+            jacobian: &self.data[arm].jacobian,
+            capsules: &self.capsules[arm],
+        };
+        let kin = Bimanual::new(view(Arm::Left), view(Arm::Right));
+        let out = self.control.step(&kin, &pre.arms, &targets);
         if out.resume {
             self.retarget.request_reanchor();
         }
@@ -269,7 +271,7 @@ impl Pipeline {
             a.velocity_limit_hits = o.velocity_limit_hits;
             a.acceleration_limit_hits = o.acceleration_limit_hits;
         }
-        self.last_q = self.kin.map(|k| k.q);
+        self.last_q = q_now;
         out.commands
     }
 

@@ -32,19 +32,20 @@ use nalgebra::{Vector3, Vector6};
 use qref::QRefSet;
 use unibidex_core::{Arm, ArmLimits, Bimanual, CommandMode, JointCommand, JointVec, Pose};
 
-/// What the controller needs to know about one arm this tick.
+/// What the controller needs to know about one arm this tick: a view of the pipeline's own
+/// kinematics results (nothing is copied to build it).
 #[derive(Debug, Clone, Copy)]
-pub struct ArmKinematics {
+pub struct ArmKinematics<'a> {
     /// Measured joints.
     pub q: JointVec,
     /// Measured joint velocities.
     pub dq: JointVec,
     /// Tool pose (arm base frame).
-    pub tool: Pose,
+    pub tool: &'a Pose,
     /// Geometric Jacobian of the tool (base axes, linear rows first).
-    pub jacobian: Jacobian,
+    pub jacobian: &'a Jacobian,
     /// Capsules of the links (in the common frame of both arms, the left arm's base).
-    pub capsules: ArmCapsules,
+    pub capsules: &'a ArmCapsules,
 }
 
 /// Per-arm results of the control step besides the command.
@@ -243,7 +244,7 @@ impl BimanualController {
     /// One control step for both arms.
     pub fn step(
         &mut self,
-        kin: &Bimanual<ArmKinematics>,
+        kin: &Bimanual<ArmKinematics<'_>>,
         input: &Bimanual<PreprocessedArm>,
         targets: &Bimanual<Pose>,
     ) -> &ControlOutput {
@@ -363,29 +364,26 @@ impl BimanualController {
     fn arm_law(
         &mut self,
         arm: Arm,
-        k: &ArmKinematics,
+        k: &ArmKinematics<'_>,
         input: &PreprocessedArm,
         target: &Pose,
         qref_index: Option<usize>,
     ) -> (JointVec, ArmOutput, f64) {
         let c = &self.c;
         let mut o = ArmOutput::default();
-        let j = &k.jacobian;
+        let j = k.jacobian;
         let wr = c.rotation_weight;
         // The rotation-weighted Jacobian W J, W = diag(1, 1, 1, wr, wr, wr), and its Gram matrix
         // W J Jᵀ W, whose determinant is wr⁶ det(JJᵀ): that gives the (unweighted) manipulability.
-        let mut jw = *j;
-        for col in 0..7 {
-            for r in 3..6 {
-                jw[(r, col)] *= wr;
-            }
-        }
+        // (Built in one pass over J, not as a copy scaled afterwards.)
+        let w6 = [1.0, 1.0, 1.0, wr, wr, wr];
+        let jw = Jacobian::from_fn(|r, col| j[(r, col)] * w6[r]);
         // The lower triangle is all the factorisations read.
         let jwjt = dls::gram_lower(&jw);
         let manipulability_of =
             |f: Option<&Factor>| f.map_or(0.0, |f| f.sqrt_det()) / (wr * wr * wr);
         let mut manipulability = None;
-        let e_full = pose_error(&k.tool, target);
+        let e_full = pose_error(k.tool, target);
         o.error_m = e_full.fixed_rows::<3>(0).norm();
         o.error_rad = e_full.fixed_rows::<3>(3).norm();
         let st = &mut self.state[arm];
