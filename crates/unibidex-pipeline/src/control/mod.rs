@@ -264,22 +264,15 @@ impl BimanualController {
             ik_step_max = ik_step_max.max(step);
         }
         // Inter-arm distance: slow, then stop, motion that brings the arms closer.
-        let closest = self.distance.closest(
-            &kin.left.capsules,
-            &kin.right.capsules,
-            self.s.link_radius_m,
-        );
+        let closest =
+            self.distance
+                .closest(kin.left.capsules, kin.right.capsules, self.s.link_radius_m);
         self.out.inter_arm_distance = closest.distance;
         if closest.distance < self.s.inter_arm_slow_m {
             let vl: [f64; 7] = v.left.into();
             let vr: [f64; 7] = v.right.into();
-            let rate = inter_arm::distance_rate(
-                &closest,
-                &kin.left.capsules,
-                &kin.right.capsules,
-                &vl,
-                &vr,
-            );
+            let rate =
+                inter_arm::distance_rate(&closest, kin.left.capsules, kin.right.capsules, &vl, &vr);
             if rate < 0.0 {
                 let k = inter_arm::approach_scale(
                     closest.distance,
