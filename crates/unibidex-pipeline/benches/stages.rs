@@ -146,31 +146,28 @@ fn factor_and_solve(b: divan::Bencher) {
     });
 }
 
-/// Two 6×6 factorisations in one interleaved pass (one arm's task and exact factors).
-#[divan::bench]
-fn factor_two_lanes(b: divan::Bencher) {
+/// `K` factorisations of one arm's JJᵀ with the given dampings, in one interleaved pass.
+fn factor_lanes<const K: usize>(b: divan::Bencher, lambda: [f64; K]) {
     let m = Model::xarm7(&Xarm7Options::default());
     let mut d = Data::<7>::new(&m).unwrap();
     fk_and_jacobian(&m, &mut d, &q());
     let jjt = dls::gram(&d.jacobian);
-    let mut out = [dls::Factor::IDENTITY; 2];
+    let mut out = [dls::Factor::IDENTITY; K];
     b.bench_local(|| {
-        let ok = dls::Factor::factor_many(divan::black_box(&jjt), [0.0, 4e-4], &mut out);
-        divan::black_box((ok, out[1].sqrt_det()))
+        let ok = dls::Factor::factor_many(divan::black_box(&jjt), lambda, &mut out);
+        divan::black_box((ok, out[K - 1].sqrt_det()))
     });
 }
 
-/// Four 6×6 factorisations in one interleaved pass (both arms' task and exact factors, where
-/// the arms share a Gram matrix here).
+/// Two 6×6 factorisations in one interleaved pass (one arm's task and exact factors).
+#[divan::bench]
+fn factor_two_lanes(b: divan::Bencher) {
+    factor_lanes(b, [0.0, 4e-4]);
+}
+
+/// Four 6×6 factorisations in one interleaved pass (as both arms' task and exact factors would
+/// be; the lanes share one Gram matrix here).
 #[divan::bench]
 fn factor_four_lanes(b: divan::Bencher) {
-    let m = Model::xarm7(&Xarm7Options::default());
-    let mut d = Data::<7>::new(&m).unwrap();
-    fk_and_jacobian(&m, &mut d, &q());
-    let jjt = dls::gram(&d.jacobian);
-    let mut out = [dls::Factor::IDENTITY; 4];
-    b.bench_local(|| {
-        let ok = dls::Factor::factor_many(divan::black_box(&jjt), [0.0, 4e-4, 1e-3, 0.1], &mut out);
-        divan::black_box((ok, out[3].sqrt_det()))
-    });
+    factor_lanes(b, [0.0, 4e-4, 1e-3, 0.1]);
 }

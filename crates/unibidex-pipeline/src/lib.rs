@@ -22,6 +22,18 @@ pub use config::{ControllerKind, PipelineConfig};
 pub use control::qref::{QRefFile, QRefPair, QRefSet};
 pub use pipeline::{CellGeometry, Pipeline};
 
+/// A seeded generator for the unit tests: uniform in [−0.5, 0.5), the same sequence for a seed.
+#[cfg(test)]
+pub(crate) fn test_rng(seed: u64) -> impl FnMut() -> f64 {
+    let mut state = seed;
+    move || {
+        state = state
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((state >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+    }
+}
+
 /// Errors when building a pipeline.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]

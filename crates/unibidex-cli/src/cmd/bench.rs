@@ -5,7 +5,7 @@ use clap::Args;
 use std::path::PathBuf;
 use unibidex_core::Modality;
 use unibidex_pipeline::ControllerKind;
-use unibidex_runtime::bench::{record_ticks, time_steps, timer_overhead_ns};
+use unibidex_runtime::bench::{StepTiming, record_ticks, time_steps, timer_overhead_ns};
 use unibidex_runtime::kinematic::KinematicCell;
 
 /// Arguments of `unibidex bench`.
@@ -29,6 +29,25 @@ pub struct BenchArgs {
     pub controller: Vec<ControllerKind>,
 }
 
+/// Times `kind` on recorded ticks of the scripted operator in `modality`.
+fn time_controller(
+    cfg: &FileConfig,
+    args: &BenchArgs,
+    kind: ControllerKind,
+    modality: Modality,
+) -> anyhow::Result<StepTiming> {
+    let op = scripted_operator(cfg, modality, 1, 1)?;
+    let cell = KinematicCell::new(cfg.follower_model(), cfg.home())?;
+    let ticks = record_ticks(
+        build_pipeline(cfg, kind, modality)?,
+        Box::new(op),
+        cell,
+        args.ticks,
+    );
+    let p = build_pipeline(cfg, kind, modality)?;
+    Ok(time_steps(&p, &ticks, args.rounds))
+}
+
 /// Runs `unibidex bench`.
 pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     let cfg = FileConfig::load(args.config.as_deref())?;
@@ -46,16 +65,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         } else {
             Modality::Vr
         };
-        let op = scripted_operator(&cfg, modality, 1, 1)?;
-        let cell = KinematicCell::new(cfg.follower_model(), cfg.home())?;
-        let ticks = record_ticks(
-            build_pipeline(&cfg, kind, modality)?,
-            Box::new(op),
-            cell,
-            args.ticks,
-        );
-        let p = build_pipeline(&cfg, kind, modality)?;
-        let t = time_steps(&p, &ticks, args.rounds);
+        let t = time_controller(&cfg, &args, kind, modality)?;
         if !args.json {
             println!(
                 "{:<10} median {:>7.0} ns   p99 {:>7.0} ns   ({} steps, both arms)",
@@ -67,38 +77,30 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         }
         out.insert(kind.name().into(), serde_json::to_value(t)?);
     }
-    if !selected(ControllerKind::Unibidex) {
-        if args.json {
-            let v = serde_json::json!({ "controllers": out, "timer_overhead_ns": overhead });
-            println!("{}", serde_json::to_string(&v)?);
-        } else {
-            println!("timer overhead included in each figure: ~{overhead:.0} ns");
-        }
-        return Ok(());
-    }
     // The joint-matching term costs a second factorisation: time unibidex on leader input too.
-    let op = scripted_operator(&cfg, Modality::Lf, 1, 1)?;
-    let cell = KinematicCell::new(cfg.follower_model(), cfg.home())?;
-    let ticks = record_ticks(
-        build_pipeline(&cfg, ControllerKind::Unibidex, Modality::Lf)?,
-        Box::new(op),
-        cell,
-        args.ticks,
-    );
-    let p = build_pipeline(&cfg, ControllerKind::Unibidex, Modality::Lf)?;
-    let lf = time_steps(&p, &ticks, args.rounds);
+    let lf = if selected(ControllerKind::Unibidex) {
+        Some(time_controller(
+            &cfg,
+            &args,
+            ControllerKind::Unibidex,
+            Modality::Lf,
+        )?)
+    } else {
+        None
+    };
     if args.json {
-        let v = serde_json::json!({
-            "controllers": out,
-            "unibidex_lf": lf,
-            "timer_overhead_ns": overhead,
-        });
+        let mut v = serde_json::json!({ "controllers": out, "timer_overhead_ns": overhead });
+        if let Some(lf) = lf {
+            v["unibidex_lf"] = serde_json::to_value(lf)?;
+        }
         println!("{}", serde_json::to_string(&v)?);
     } else {
-        println!(
-            "{:<10} median {:>7.0} ns   p99 {:>7.0} ns   (unibidex on leader input)",
-            "", lf.median_ns, lf.p99_ns
-        );
+        if let Some(lf) = lf {
+            println!(
+                "{:<10} median {:>7.0} ns   p99 {:>7.0} ns   (unibidex on leader input)",
+                "", lf.median_ns, lf.p99_ns
+            );
+        }
         println!("timer overhead included in each figure: ~{overhead:.0} ns");
     }
     Ok(())

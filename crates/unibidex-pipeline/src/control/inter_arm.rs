@@ -83,15 +83,13 @@ impl ArmCapsules {
         axes: &[Vector3<f64>; 7],
         tip: &Isometry3<f64>,
     ) {
+        self.set(frames, axes, tip);
         // One rotation matrix for the 8 points (cheaper than 8 quaternion rotations).
-        let rot = placement.rotation.to_rotation_matrix().into_inner();
+        self.rot = placement.rotation.to_rotation_matrix().into_inner();
         let t = placement.translation.vector;
-        for (p, f) in self.points.iter_mut().zip(frames) {
-            *p = Point3::from(rot * f.translation.vector + t);
+        for p in &mut self.points {
+            *p = Point3::from(self.rot * p.coords + t);
         }
-        self.points[7] = Point3::from(rot * tip.translation.vector + t);
-        self.axis_local = *axes;
-        self.rot = rot;
     }
 
     /// Velocity of point `p` (common frame) attached to segment `s` for joint velocities `v`.
@@ -354,13 +352,7 @@ mod tests {
 
     #[test]
     fn the_tracker_matches_brute_force_along_random_motions() {
-        let mut seed = 11u64;
-        let mut rnd = || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
-        };
+        let mut rnd = crate::test_rng(11);
         let mut ol: [Point3<f64>; 7] =
             std::array::from_fn(|i| Point3::new(0.05 * i as f64, 0.3, 0.3));
         let mut or: [Point3<f64>; 7] =
@@ -391,13 +383,7 @@ mod tests {
 
     #[test]
     fn closest_is_the_minimum_over_all_segment_pairs() {
-        let mut seed = 7u64;
-        let mut rnd = || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
-        };
+        let mut rnd = crate::test_rng(7);
         for _ in 0..200 {
             let mut pts = || std::array::from_fn(|_| Point3::new(rnd(), rnd(), rnd()));
             let (ol, or): ([Point3<f64>; 7], [Point3<f64>; 7]) = (pts(), pts());

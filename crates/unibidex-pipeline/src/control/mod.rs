@@ -559,13 +559,7 @@ mod tests {
 
     #[test]
     fn rotation_log_equals_the_scaled_axis_at_every_size() {
-        let mut seed = 3u64;
-        let mut rnd = || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
-        };
+        let mut rnd = crate::test_rng(3);
         for k in 0..20_000 {
             let axis = Vector3::new(rnd(), rnd(), rnd()).normalize();
             // Angles from 1e-12 rad to π, both quaternion signs.

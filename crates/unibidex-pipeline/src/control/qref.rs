@@ -167,13 +167,8 @@ mod tests {
             assert_eq!(s.nearest(&l2, r), k);
         }
         // Arbitrary queries: the same pair as the plain sum over both arms.
-        let mut seed = 5u64;
-        let mut rnd = || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            ((seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 6.0
-        };
+        let mut unit = crate::test_rng(5);
+        let mut rnd = || unit() * 6.0;
         for _ in 0..2000 {
             let ql = JointVec::from_fn(|_, _| rnd());
             let qr = JointVec::from_fn(|_, _| rnd());
