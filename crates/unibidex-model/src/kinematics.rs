@@ -1,79 +1,79 @@
 //! Forward kinematics and the geometric Jacobian.
 
-use nalgebra::{Isometry3, SVector, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, SVector, Translation3};
 
 use crate::data::Data;
+use crate::lanes::{Quat, Real, Vec3, X2};
 use crate::model::Model;
+use crate::trig::sin_cos_lanes;
 
 /// Joint frames, tip and joint axes only (no other link frames).
 ///
 /// `q` entries that are not finite propagate as NaN; nothing panics.
 #[inline]
 pub(crate) fn joint_pass<const N: usize>(model: &Model, data: &mut Data<N>, q: &SVector<f64, N>) {
+    joint_pass_lanes::<N, f64>(model, &mut [data], &[q]);
+}
+
+/// [`joint_pass`] for `T::LANES` configurations of one model side by side (see
+/// [`crate::lanes`]; `data` and `q` have one entry per lane): the same operations in the same
+/// order, so every lane gets the bits a single pass would.
+#[inline(always)]
+fn joint_pass_lanes<const N: usize, T: Real>(
+    model: &Model,
+    data: &mut [&mut Data<N>],
+    q: &[&SVector<f64, N>],
+) {
+    let joint = |i: usize| T::gather(|m| q[m][i]);
     // The half-angle sines and cosines first: they depend on q only, so computing them apart
     // keeps them off the frame-to-frame dependency chain below.
-    let half: [(f64, f64); N] = std::array::from_fn(|i| crate::trig::sin_cos(0.5 * q[i]));
-    let mut rot = UnitQuaternion::identity();
-    let mut pos = Vector3::zeros();
+    let mut half = [(T::splat(0.0), T::splat(1.0)); N];
+    for (i, h) in half.iter_mut().enumerate() {
+        *h = sin_cos_lanes(joint(i) * 0.5);
+    }
+    let mut rot = Quat::<T>::identity();
+    let mut pos = Vec3::<T>::zero();
     for (i, j) in model.chain.iter().enumerate().take(N) {
         if !j.trans_zero {
-            pos += rot * j.trans;
+            pos = pos.add(&rot.rotate_const(&j.trans));
         }
-        if j.rot_about_x {
-            // (w, x, y, z) · (c, s, 0, 0).
-            let (r, f) = (rot.quaternion(), j.rot.quaternion());
-            let (c, s) = (f.w, f.i);
-            rot = UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(
-                r.w * c - r.i * s,
-                r.w * s + r.i * c,
-                r.j * c + r.k * s,
-                r.k * c - r.j * s,
-            ));
+        rot = if j.rot_about_x {
+            let f = j.rot.quaternion();
+            rot.mul_x(f.w, f.i)
         } else {
-            rot *= j.rot;
-        }
-        if j.z_axis {
-            // Axis = local z: the world axis is the third rotation column, and the joint
-            // rotation (cos, 0, 0, sin) multiplies in with half the products.
-            let r = rot.quaternion();
-            let (w, x, y, z) = (r.w, r.i, r.j, r.k);
-            let axis = Vector3::new(
-                2.0 * (x * z + w * y),
-                2.0 * (y * z - w * x),
-                1.0 - 2.0 * (x * x + y * y),
-            );
-            if j.prismatic {
-                pos += axis * q[i];
-            } else {
-                let (s, c) = half[i];
-                rot = UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(
-                    w * c - z * s,
-                    x * c + y * s,
-                    y * c - x * s,
-                    z * c + w * s,
-                ));
-            }
-            data.axes[i] = axis;
-            data.joint_frames[i] = Isometry3::from_parts(Translation3::from(pos), rot);
-            continue;
-        }
-        let axis = rot * j.axis;
+            rot.mul_const(&j.rot)
+        };
+        // The joint's own rotation leaves its axis where it is: take the axis first. For the
+        // local z axis it is the third rotation column, and the joint rotation (cos, 0, 0, sin)
+        // multiplies in with half the products.
+        let axis = if j.z_axis {
+            rot.z_axis()
+        } else {
+            rot.rotate_const(&j.axis)
+        };
         if j.prismatic {
-            pos += axis * q[i];
+            pos = pos.add(&axis.scale(joint(i)));
         } else {
             let (s, c) = half[i];
-            let a = j.axis * s;
-            rot *= UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(c, a.x, a.y, a.z));
+            rot = if j.z_axis {
+                rot.mul_z(c, s)
+            } else {
+                rot.mul_axis_angle(&j.axis, c, s)
+            };
         }
-        data.axes[i] = axis;
-        data.joint_frames[i] = Isometry3::from_parts(Translation3::from(pos), rot);
+        for (m, d) in data.iter_mut().enumerate() {
+            d.axes[i] = axis.lane(m);
+            d.joint_frames[i] = Isometry3::from_parts(Translation3::from(pos.lane(m)), rot.lane(m));
+        }
     }
     let tip = &model.frames[model.tip_frame];
-    data.tip = match tip.parent_joint {
-        Some(j) if tip.movable.is_some() => data.joint_frames[j],
-        Some(j) => data.joint_frames[j] * tip.offset,
-        None => tip.offset,
-    };
+    for d in data.iter_mut() {
+        d.tip = match tip.parent_joint {
+            Some(j) if tip.movable.is_some() => d.joint_frames[j],
+            Some(j) => d.joint_frames[j] * tip.offset,
+            None => tip.offset,
+        };
+    }
 }
 
 /// Forward kinematics: fills [`Data::joint_frames`], every link frame and [`Data::tip`].
@@ -103,34 +103,54 @@ pub fn joint_kinematics_and_jacobian<const N: usize>(
     data: &mut Data<N>,
     q: &SVector<f64, N>,
 ) {
-    joint_pass(model, data, q);
-    jacobian_from_frames(model, data);
+    joint_pass_lanes::<N, f64>(model, &mut [&mut *data], &[q]);
+    jacobian_lanes::<N, f64>(model, &mut [data]);
+}
+
+/// [`joint_kinematics_and_jacobian`] for two arms of one model at once (a bimanual cell):
+/// `data[m]` gets the results for `q[m]`, bit for bit what one call per arm gives. The arms run
+/// side by side in the two lanes of vector instructions (see [`crate::lanes`]), so the pair
+/// costs much less than two calls.
+pub fn joint_kinematics_and_jacobian_pair<const N: usize>(
+    model: &Model,
+    [a, b]: [&mut Data<N>; 2],
+    q: [&SVector<f64, N>; 2],
+) {
+    let mut data = [a, b];
+    joint_pass_lanes::<N, X2>(model, &mut data, &q);
+    jacobian_lanes::<N, X2>(model, &mut data);
 }
 
 /// Jacobian of the tip from the joint frames already in `data`.
 #[inline]
 fn jacobian_from_frames<const N: usize>(model: &Model, data: &mut Data<N>) {
-    let p_tip = data.tip.translation.vector;
+    jacobian_lanes::<N, f64>(model, &mut [data]);
+}
+
+/// [`jacobian_from_frames`] for `T::LANES` arms side by side (one `data` entry per lane).
+#[inline(always)]
+fn jacobian_lanes<const N: usize, T: Real>(model: &Model, data: &mut [&mut Data<N>]) {
+    let p_tip = Vec3::<T>::gather(|m| data[m].tip.translation.vector);
     let tip_joint = model.frames[model.tip_frame].parent_joint;
     for i in 0..N {
-        let z = data.axes[i];
+        let z = Vec3::<T>::gather(|m| data[m].axes[i]);
         let moves_tip = tip_joint.is_some_and(|t| i <= t);
         let (lin, ang) = if !moves_tip {
-            (Vector3::zeros(), Vector3::zeros())
+            (Vec3::zero(), Vec3::zero())
         } else if model.chain[i].prismatic {
-            (z, Vector3::zeros())
+            (z, Vec3::zero())
         } else {
-            (
-                z.cross(&(p_tip - data.joint_frames[i].translation.vector)),
-                z,
-            )
+            let o = Vec3::<T>::gather(|m| data[m].joint_frames[i].translation.vector);
+            (z.cross(&p_tip.sub(&o)), z)
         };
-        let mut col = data.jacobian.column_mut(i);
-        col[0] = lin.x;
-        col[1] = lin.y;
-        col[2] = lin.z;
-        col[3] = ang.x;
-        col[4] = ang.y;
-        col[5] = ang.z;
+        for (m, d) in data.iter_mut().enumerate() {
+            let mut col = d.jacobian.column_mut(i);
+            col[0] = lin.x.lane(m);
+            col[1] = lin.y.lane(m);
+            col[2] = lin.z.lane(m);
+            col[3] = ang.x.lane(m);
+            col[4] = ang.y.lane(m);
+            col[5] = ang.z.lane(m);
+        }
     }
 }

@@ -23,6 +23,7 @@ mod dynamics;
 mod error;
 mod inertia;
 mod kinematics;
+mod lanes;
 mod model;
 pub mod se3;
 pub mod trig;
@@ -36,7 +37,10 @@ pub use data::Data;
 pub use dynamics::{gravity_torque, mass_matrix};
 pub use error::{Location, ModelError};
 pub use inertia::Inertia;
-pub use kinematics::{fk_and_jacobian, forward_kinematics, joint_kinematics_and_jacobian};
+pub use kinematics::{
+    fk_and_jacobian, forward_kinematics, joint_kinematics_and_jacobian,
+    joint_kinematics_and_jacobian_pair,
+};
 pub use model::{DEFAULT_GRAVITY, FrameInfo, JointInfo, JointKind, Model};
 pub use xarm7::{
     GRIPPER_BASE_MASS, GRIPPER_COM, GRIPPER_FINGERS_MASS, TCP_OFFSET_Z, Xarm7Options, Xarm7Tip,

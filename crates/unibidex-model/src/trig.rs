@@ -9,6 +9,8 @@
 
 /// 1.5·2⁵²: adding and subtracting it rounds an |x| < 2⁵¹ to the nearest integer.
 const TOINT: f64 = 6_755_399_441_055_744.0;
+
+use crate::lanes::Real;
 /// 2/π.
 const INV_PIO2: f64 = std::f64::consts::FRAC_2_PI;
 /// First 33 bits of π/2 (products with small integers are exact).
@@ -34,23 +36,52 @@ const C6: f64 = -1.135_964_755_778_819_482_65e-11;
 
 /// sin(x + y) for |x| ≤ π/4, |y| ≪ |x| the tail of the reduced argument.
 #[inline(always)]
-fn kernel_sin(x: f64, y: f64) -> f64 {
+fn kernel_sin<T: Real>(x: T, y: T) -> T {
     let z = x * x;
     let w = z * z;
-    let r = S2 + z * (S3 + z * S4) + z * w * (S5 + z * S6);
+    let r = z * (z * S4 + S3) + S2 + z * w * (z * S6 + S5);
     let v = z * x;
-    x - ((z * (0.5 * y - v * r) - y) - v * S1)
+    x - ((z * (y * 0.5 - v * r) - y) - v * S1)
 }
 
 /// cos(x + y) for |x| ≤ π/4.
 #[inline(always)]
-fn kernel_cos(x: f64, y: f64) -> f64 {
+fn kernel_cos<T: Real>(x: T, y: T) -> T {
     let z = x * x;
     let w = z * z;
-    let r = z * (C1 + z * (C2 + z * C3)) + w * w * (C4 + z * (C5 + z * C6));
-    let hz = 0.5 * z;
-    let w = 1.0 - hz;
-    w + (((1.0 - w) - hz) + (z * r - x * y))
+    let r = z * (z * (z * C3 + C2) + C1) + w * w * (z * (z * C6 + C5) + C4);
+    let hz = z * 0.5;
+    let w = T::splat(1.0) - hz;
+    w + (((T::splat(1.0) - w) - hz) + (z * r - x * y))
+}
+
+/// The argument reduction by π/2 of [`sin_cos`]: `(n, y0, y1)` with `x ≈ n π/2 + y0 + y1`.
+/// `n` is still offset by [`TOINT`], so its low bits are the quadrant.
+#[inline(always)]
+fn reduce<T: Real>(x: T) -> (T, T, T) {
+    // Round to nearest by adding and removing 1.5·2⁵² (fdlibm's `toint`): one add and one
+    // subtract instead of a libm `round` call on targets without SSE4.1.
+    let t = x * INV_PIO2 + TOINT;
+    let n = t - TOINT;
+    // Two Cody–Waite steps: |n| < 2^17, so n·PIO2_1 and n·PIO2_2 are exact.
+    let r0 = x - n * PIO2_1;
+    let w = n * PIO2_2;
+    let r = r0 - w;
+    let w = n * PIO2_2T - ((r0 - r) - w);
+    let y0 = r - w;
+    let y1 = (r - y0) - w;
+    (t, y0, y1)
+}
+
+/// `(sin, cos)` of the reduced argument's kernels, placed in quadrant `q` (0..3).
+#[inline(always)]
+fn quadrant(q: u64, s: f64, c: f64) -> (f64, f64) {
+    match q & 3 {
+        0 => (s, c),
+        1 => (c, -s),
+        2 => (-s, -c),
+        _ => (-c, s),
+    }
 }
 
 /// `(sin x, cos x)`, within about one ulp of the standard library.
@@ -62,30 +93,37 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
     if x.is_nan() || x.abs() >= 1e5 {
         return x.sin_cos();
     }
-    // Round to nearest by adding and removing 1.5·2⁵² (fdlibm's `toint`): one add and one
-    // subtract instead of a libm `round` call on targets without SSE4.1.
-    let n = (x * INV_PIO2 + TOINT) - TOINT;
-    // Two Cody–Waite steps: |n| < 2^17, so n·PIO2_1 and n·PIO2_2 are exact.
-    let r = x - n * PIO2_1;
-    let t = r;
-    let w = n * PIO2_2;
-    let r = t - w;
-    let w = n * PIO2_2T - ((t - r) - w);
-    let y0 = r - w;
-    let y1 = (r - y0) - w;
-    let s = kernel_sin(y0, y1);
-    let c = kernel_cos(y0, y1);
-    match (n as i64) & 3 {
-        0 => (s, c),
-        1 => (c, -s),
-        2 => (-s, -c),
-        _ => (-c, s),
+    let (t, y0, y1) = reduce(x);
+    quadrant(t.to_bits(), kernel_sin(y0, y1), kernel_cos(y0, y1))
+}
+
+/// [`sin_cos`] of every lane, with the same bits, in one pass: the reduction and the kernels run
+/// on all lanes together (lanes within ±π/4 skip the reduction by selecting their own value).
+/// If any lane is beyond ±1e5 rad or not finite, every lane goes through [`sin_cos`].
+#[inline(always)]
+pub(crate) fn sin_cos_lanes<T: Real>(x: T) -> (T, T) {
+    if !(0..T::LANES).all(|m| x.lane(m).abs() < 1e5) {
+        return (
+            T::gather(|m| sin_cos(x.lane(m)).0),
+            T::gather(|m| sin_cos(x.lane(m)).1),
+        );
     }
+    let (t, r0, r1) = reduce(x);
+    let small = |m: usize| x.lane(m).abs() <= std::f64::consts::FRAC_PI_4;
+    let y0 = T::gather(|m| if small(m) { x.lane(m) } else { r0.lane(m) });
+    let y1 = T::gather(|m| if small(m) { 0.0 } else { r1.lane(m) });
+    let (s, c) = (kernel_sin(y0, y1), kernel_cos(y0, y1));
+    let q = |m: usize| if small(m) { 0 } else { t.lane(m).to_bits() };
+    (
+        T::gather(|m| quadrant(q(m), s.lane(m), c.lane(m)).0),
+        T::gather(|m| quadrant(q(m), s.lane(m), c.lane(m)).1),
+    )
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::lanes::X2;
     use proptest::prelude::*;
 
     fn check(x: f64) -> Result<(), TestCaseError> {
@@ -129,5 +167,19 @@ mod tests {
 
         #[test]
         fn matches_std_wide(x in -1e5f64..1e5) { check(x)?; }
+
+        #[test]
+        fn lanes_give_the_same_bits(a in -8.0f64..8.0, b in -8.0f64..8.0, k in 0usize..6) {
+            // Mix in the special cases: the ±π/4 boundary, large and non-finite values.
+            let special = [std::f64::consts::FRAC_PI_4, -std::f64::consts::FRAC_PI_4, 1e5, f64::NAN, 0.3, -0.0];
+            for (x0, x1) in [(a, b), (special[k], b), (a, special[k])] {
+                let (s, c) = sin_cos_lanes(X2::gather(|m| [x0, x1][m]));
+                for (m, x) in [x0, x1].into_iter().enumerate() {
+                    let (s1, c1) = sin_cos(x);
+                    prop_assert_eq!(s.lane(m).to_bits(), s1.to_bits(), "sin({:e})", x);
+                    prop_assert_eq!(c.lane(m).to_bits(), c1.to_bits(), "cos({:e})", x);
+                }
+            }
+        }
     }
 }

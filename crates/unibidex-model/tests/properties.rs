@@ -248,3 +248,33 @@ proptest! {
         }
     }
 }
+
+proptest! {
+    /// Two arms at once give, bit for bit, what one call per arm gives.
+    #[test]
+    fn both_arms_at_once_equal_one_at_a_time(a in q7(), b in q7(), c in q6(), d in q6()) {
+        for model in models7() {
+            let (mut one_a, mut one_b) = (Data::<7>::new(&model).expect("dof"), Data::<7>::new(&model).expect("dof"));
+            let (mut two_a, mut two_b) = (one_a.clone(), one_b.clone());
+            unibidex_model::joint_kinematics_and_jacobian(&model, &mut one_a, &a);
+            unibidex_model::joint_kinematics_and_jacobian(&model, &mut one_b, &b);
+            unibidex_model::joint_kinematics_and_jacobian_pair(&model, [&mut two_a, &mut two_b], [&a, &b]);
+            for (one, two) in [(&one_a, &two_a), (&one_b, &two_b)] {
+                prop_assert_eq!(one.tip, two.tip);
+                prop_assert_eq!(one.jacobian, two.jacobian);
+                prop_assert_eq!(one.joint_frames, two.joint_frames);
+                prop_assert_eq!(one.joint_axes(), two.joint_axes());
+            }
+        }
+        // A chain with tilted, non-z joint axes.
+        let model = tilt6();
+        let (mut one_c, mut one_d) = (Data::<6>::new(&model).expect("dof"), Data::<6>::new(&model).expect("dof"));
+        let (mut two_c, mut two_d) = (one_c.clone(), one_d.clone());
+        unibidex_model::joint_kinematics_and_jacobian(&model, &mut one_c, &c);
+        unibidex_model::joint_kinematics_and_jacobian(&model, &mut one_d, &d);
+        unibidex_model::joint_kinematics_and_jacobian_pair(&model, [&mut two_c, &mut two_d], [&c, &d]);
+        prop_assert_eq!(one_c.jacobian, two_c.jacobian);
+        prop_assert_eq!(one_d.joint_frames, two_d.joint_frames);
+        prop_assert_eq!(one_d.tip, two_d.tip);
+    }
+}

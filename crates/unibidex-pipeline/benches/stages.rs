@@ -2,7 +2,10 @@
 
 use nalgebra::{Point3, Vector3};
 use unibidex_core::{JointVec, Modality, Nanos, Sample};
-use unibidex_model::{Data, Model, Xarm7Options, fk_and_jacobian, joint_kinematics_and_jacobian};
+use unibidex_model::{
+    Data, Model, Xarm7Options, fk_and_jacobian, joint_kinematics_and_jacobian,
+    joint_kinematics_and_jacobian_pair,
+};
 use unibidex_pipeline::control::{dls, inter_arm};
 use unibidex_pipeline::preprocess::Preprocessor;
 
@@ -35,6 +38,22 @@ fn joint_kinematics(b: divan::Bencher) {
     b.bench_local(|| {
         joint_kinematics_and_jacobian(&m, &mut d, divan::black_box(&q));
         divan::black_box(d.jacobian[(0, 0)])
+    });
+}
+
+/// The same for both arms in one pass (two lanes of every vector instruction).
+#[divan::bench]
+fn joint_kinematics_pair(b: divan::Bencher) {
+    let m = Model::xarm7(&Xarm7Options::default());
+    let (mut l, mut r) = (Data::<7>::new(&m).unwrap(), Data::<7>::new(&m).unwrap());
+    let (ql, qr) = (q(), q() * 0.5);
+    b.bench_local(|| {
+        joint_kinematics_and_jacobian_pair(
+            &m,
+            [&mut l, &mut r],
+            [divan::black_box(&ql), divan::black_box(&qr)],
+        );
+        divan::black_box(r.jacobian[(0, 0)])
     });
 }
 
@@ -152,10 +171,9 @@ fn factor_lanes<const K: usize>(b: divan::Bencher, lambda: [f64; K]) {
     let mut d = Data::<7>::new(&m).unwrap();
     fk_and_jacobian(&m, &mut d, &q());
     let jjt = dls::gram(&d.jacobian);
-    let mut out = [dls::Factor::IDENTITY; K];
     b.bench_local(|| {
-        let ok = dls::Factor::factor_many(divan::black_box(&jjt), lambda, &mut out);
-        divan::black_box((ok, out[K - 1].sqrt_det()))
+        let f = dls::Factors::factor(divan::black_box(&jjt), lambda);
+        divan::black_box((f.is_spd(0), f.sqrt_det_of(K - 1)))
     });
 }
 

@@ -13,7 +13,7 @@ use unibidex_core::{
     Arm, ArmLimits, Bimanual, CycleRecord, FollowerState, HapticCue, JointCommand, JointVec,
     Modality, Nanos, Pose, Sample,
 };
-use unibidex_model::{Data, Model, gravity_torque, joint_kinematics_and_jacobian};
+use unibidex_model::{Data, Model, gravity_torque, joint_kinematics_and_jacobian_pair};
 
 /// Where the two arms stand in the world.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -220,10 +220,14 @@ impl Pipeline {
             } else {
                 q = self.last_good_q[arm].unwrap_or_else(JointVec::zeros);
             }
-            let d = &mut self.data[arm];
-            joint_kinematics_and_jacobian(&self.model, d, &q);
             q_now[arm] = q;
             dq_now[arm] = state[arm].dq.map(|v| if v.is_finite() { v } else { 0.0 });
+        }
+        // Both arms share the model: their kinematics run side by side in one pass.
+        let Bimanual { left, right } = &mut self.data;
+        joint_kinematics_and_jacobian_pair(&self.model, [left, right], [&q_now.left, &q_now.right]);
+        for arm in Arm::BOTH {
+            let d = &self.data[arm];
             let c = &mut self.capsules[arm];
             match arm {
                 Arm::Left => c.set(&d.joint_frames, d.joint_axes(), &d.tip),

@@ -19,170 +19,199 @@ pub type Jacobian = SMatrix<f64, 6, 7>;
 /// A joint vector.
 pub type Q = SVector<f64, 7>;
 
-/// A factorised `JJᵀ + λI = L D Lᵀ` (root-free Cholesky): the unit lower-triangular `L`
-/// (packed strict lower triangle) and the reciprocals of the diagonal `D`. Each pivot costs one
-/// division and no square root, which shortens the factorisation's dependency chain; the solves
-/// only multiply.
+/// `K` factorisations `JJᵀ + λ_m I = L_m D_m L_mᵀ` (root-free Cholesky) of one Gram matrix with
+/// different dampings: the unit lower-triangular `L_m` (packed strict lower triangle) and the
+/// reciprocals of the diagonal `D_m`. Each pivot costs one division and no square root, which
+/// shortens the factorisation's dependency chain; the solves only multiply.
+///
+/// The lanes are stored innermost (`l[index][m]`): one pass factorises all of them, and with two
+/// lanes every step is one two-wide vector operation on any x86-64 (SSE2) or AArch64 (NEON).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Factor {
-    l: [f64; 15],
-    inv_d: [f64; 6],
-    det: f64,
-    /// The damping λ.
-    pub lambda: f64,
+pub struct Factors<const K: usize> {
+    l: [[f64; K]; 15],
+    inv_d: [[f64; K]; 6],
+    det: [f64; K],
+    lambda: [f64; K],
+    spd: [bool; K],
 }
+
+/// One factorisation (see [`Factors`]).
+pub type Factor = Factors<1>;
 
 /// Index of element `(i, j)`, `j < i`, in a packed strict lower triangle (row by row).
 const fn tri(i: usize, j: usize) -> usize {
     i * (i - 1) / 2 + j
 }
 
-impl Factor {
-    /// A placeholder to factorise into (the identity, λ = 0).
-    pub const IDENTITY: Self = Self {
-        l: [0.0; 15],
-        inv_d: [1.0; 6],
-        det: 1.0,
-        lambda: 0.0,
-    };
+impl<const K: usize> Factors<K> {
+    /// Factorises `JJᵀ + λ_m I` for each `λ_m`, given the precomputed `JJᵀ` (read from its lower
+    /// triangle). A lane that is not SPD (only possible for λ ≤ 0 at a singularity, or for
+    /// non-finite input) is reported by [`Factors::is_spd`]; its factor is then meaningless.
+    ///
+    /// The factorisation is a chain of six divisions that cannot overlap; the lanes run side by
+    /// side, so two factorisations cost little more than one. Each pivot row is its own instance
+    /// of [`factor_row`], so every loop bound and packed index is a constant and the whole pass
+    /// compiles to straight-line code.
+    #[inline]
+    pub fn factor(jjt: &Matrix6<f64>, lambda: [f64; K]) -> Self {
+        let a: [[f64; 6]; 6] = (*jjt).into(); // a[column][row]
+        let mut f = Self {
+            l: [[0.0; K]; 15],
+            inv_d: [[1.0; K]; 6],
+            det: [1.0; K],
+            lambda,
+            spd: [true; K],
+        };
+        // d[k][m]: pivot k of lane m.
+        let mut d = [[0.0f64; K]; 6];
+        factor_row::<0, K>(&a, &mut f, &mut d);
+        factor_row::<1, K>(&a, &mut f, &mut d);
+        factor_row::<2, K>(&a, &mut f, &mut d);
+        factor_row::<3, K>(&a, &mut f, &mut d);
+        factor_row::<4, K>(&a, &mut f, &mut d);
+        factor_row::<5, K>(&a, &mut f, &mut d);
+        // SPD exactly when every pivot is positive and finite; checked once, off the chain.
+        for m in 0..K {
+            f.det[m] = (d[0][m] * d[1][m]) * (d[2][m] * d[3][m]) * (d[4][m] * d[5][m]);
+            f.spd[m] = d.iter().all(|p| p[m] > 0.0 && p[m] < f64::INFINITY);
+        }
+        f
+    }
 
+    /// Whether lane `m` is SPD (its factor valid). Panics if `m >= K`.
+    pub fn is_spd(&self, m: usize) -> bool {
+        self.spd[m]
+    }
+
+    /// The damping of lane `m`. Panics if `m >= K`.
+    pub fn lambda_of(&self, m: usize) -> f64 {
+        self.lambda[m]
+    }
+
+    /// `sqrt(det(JJᵀ + λ_m I))` of lane `m`. Panics if `m >= K`.
+    pub fn sqrt_det_of(&self, m: usize) -> f64 {
+        self.det[m].sqrt()
+    }
+
+    /// `(JJᵀ + λ_m I)⁻¹ b_m` for every lane, in one pass (the triangular solves are latency
+    /// chains, like the factorisation).
+    #[inline]
+    pub fn solve_each(&self, b: &[Vector6<f64>; K]) -> [Vector6<f64>; K] {
+        let mut y = [[0.0f64; K]; 6];
+        for (i, yi) in y.iter_mut().enumerate() {
+            for m in 0..K {
+                yi[m] = b[m][i];
+            }
+        }
+        forward_row::<1, K>(self, &mut y);
+        forward_row::<2, K>(self, &mut y);
+        forward_row::<3, K>(self, &mut y);
+        forward_row::<4, K>(self, &mut y);
+        forward_row::<5, K>(self, &mut y);
+        back_row::<5, K>(self, &mut y);
+        back_row::<4, K>(self, &mut y);
+        back_row::<3, K>(self, &mut y);
+        back_row::<2, K>(self, &mut y);
+        back_row::<1, K>(self, &mut y);
+        back_row::<0, K>(self, &mut y);
+        std::array::from_fn(|m| Vector6::from_fn(|i, _| y[i][m]))
+    }
+}
+
+impl Factor {
     /// Factorises `JJᵀ + λI` given the precomputed `JJᵀ` (read from its lower triangle). Returns
     /// `None` if it is not SPD (only possible for λ ≤ 0 at a singularity, or non-finite input).
     #[inline]
     pub fn new(jjt: &Matrix6<f64>, lambda: f64) -> Option<Self> {
-        let mut f = [Self::IDENTITY];
-        let [ok] = Self::factor_many(jjt, [lambda], &mut f);
-        ok.then_some(f[0])
-    }
-
-    /// Factorises `JJᵀ + λ_m I` for each `λ_m` into `out[m]`; `ok[m]` is false where that one is
-    /// not SPD (its factor is then meaningless). The factorisation is a chain of six divisions
-    /// that cannot overlap; `K` independent chains in one interleaved pass can, so two or three
-    /// factorisations cost little more than one. Each pivot row is its own instance of
-    /// [`factor_row`], so every loop bound and packed index is a constant and the whole pass
-    /// compiles to straight-line code.
-    #[inline]
-    pub fn factor_many<const K: usize>(
-        jjt: &Matrix6<f64>,
-        lambda: [f64; K],
-        out: &mut [Self; K],
-    ) -> [bool; K] {
-        let a: [[f64; 6]; 6] = (*jjt).into(); // a[column][row]
-        let mut ok = [true; K];
-        // d[m][k]: the pivots of lane m so far.
-        let mut d = [[0.0f64; 6]; K];
-        for (f, l) in out.iter_mut().zip(lambda) {
-            f.lambda = l;
-        }
-        factor_row::<0, K>(&a, &lambda, out, &mut d, &mut ok);
-        factor_row::<1, K>(&a, &lambda, out, &mut d, &mut ok);
-        factor_row::<2, K>(&a, &lambda, out, &mut d, &mut ok);
-        factor_row::<3, K>(&a, &lambda, out, &mut d, &mut ok);
-        factor_row::<4, K>(&a, &lambda, out, &mut d, &mut ok);
-        factor_row::<5, K>(&a, &lambda, out, &mut d, &mut ok);
-        for (f, d) in out.iter_mut().zip(&d) {
-            f.det = (d[0] * d[1]) * (d[2] * d[3]) * (d[4] * d[5]);
-        }
-        ok
+        let f = Self::factor(jjt, [lambda]);
+        f.spd[0].then_some(f)
     }
 
     /// `(JJᵀ + λI)⁻¹ b`.
     #[inline]
     pub fn solve(&self, b: &Vector6<f64>) -> Vector6<f64> {
-        let [x] = solve_many([self], [*b]);
+        let [x] = self.solve_each(&[*b]);
         x
     }
 
     /// `sqrt(det(JJᵀ + λI))`.
     pub fn sqrt_det(&self) -> f64 {
-        self.det.sqrt()
+        self.sqrt_det_of(0)
+    }
+
+    /// The damping λ.
+    pub fn lambda(&self) -> f64 {
+        self.lambda[0]
     }
 }
 
-/// Pivot `J` of [`Factor::factor_many`] in every lane: `d_J = a_JJ + λ − Σ_k l_Jk² d_k`, then
-/// column `J` of `L`, `l_iJ = (a_iJ − Σ_k l_ik l_Jk d_k) / d_J` for `i > J` (`k < J`).
+/// Pivot `J` of [`Factors::factor`] in every lane: `d_J = a_JJ + λ − Σ_k l_Jk² d_k`, then column
+/// `J` of `L`, `l_iJ = (a_iJ − Σ_k l_ik l_Jk d_k) / d_J` for `i > J` (`k < J`).
 #[inline(always)]
 #[allow(clippy::needless_range_loop)] // triangular index arithmetic reads clearer as ranges
 fn factor_row<const J: usize, const K: usize>(
     a: &[[f64; 6]; 6],
-    lambda: &[f64; K],
-    out: &mut [Factor; K],
-    d: &mut [[f64; 6]; K],
-    ok: &mut [bool; K],
+    f: &mut Factors<K>,
+    d: &mut [[f64; K]; 6],
 ) {
+    // u_k = l_Jk d_k, shared by the pivot and the column below it.
+    let mut u = [[0.0f64; K]; 6];
+    let mut dj = [0.0f64; K];
     for m in 0..K {
-        let f = &mut out[m];
-        // u_k = l_Jk d_k, shared by the pivot and the column below it.
-        let mut u = [0.0f64; 6];
-        let mut dj = a[J][J] + lambda[m];
-        for k in 0..J {
-            u[k] = f.l[tri(J, k)] * d[m][k];
-            dj -= f.l[tri(J, k)] * u[k];
+        dj[m] = a[J][J] + f.lambda[m];
+    }
+    for k in 0..J {
+        for m in 0..K {
+            u[k][m] = f.l[tri(J, k)][m] * d[k][m];
+            dj[m] -= f.l[tri(J, k)][m] * u[k][m];
         }
-        // A pivot that is not positive and finite marks the lane as not SPD; the pass goes on
-        // without a branch (the lane's factor is then meaningless, and reported so).
-        ok[m] &= dj > 0.0 && dj < f64::INFINITY;
-        d[m][J] = dj;
-        let inv = 1.0 / dj;
-        f.inv_d[J] = inv;
-        for i in (J + 1)..6 {
-            let mut s = a[J][i];
-            for k in 0..J {
-                s -= f.l[tri(i, k)] * u[k];
+    }
+    d[J] = dj;
+    let mut inv = [0.0f64; K];
+    for m in 0..K {
+        inv[m] = 1.0 / dj[m];
+    }
+    f.inv_d[J] = inv;
+    for i in (J + 1)..6 {
+        let mut s = [a[J][i]; K];
+        for k in 0..J {
+            for m in 0..K {
+                s[m] -= f.l[tri(i, k)][m] * u[k][m];
             }
-            f.l[tri(i, J)] = s * inv;
+        }
+        for m in 0..K {
+            f.l[tri(i, J)][m] = s[m] * inv[m];
         }
     }
 }
 
-/// Row `I` of the forward substitution `L y = b` in every lane.
+/// Row `I` of the forward substitution `L y = b` in every lane (`y` holds `b` on entry).
 #[inline(always)]
 #[allow(clippy::needless_range_loop)]
-fn forward_row<const I: usize, const K: usize>(
-    f: &[&Factor; K],
-    b: &[Vector6<f64>; K],
-    y: &mut [[f64; 6]; K],
-) {
-    for m in 0..K {
-        let mut s = b[m][I];
-        for k in 0..I {
-            s -= f[m].l[tri(I, k)] * y[m][k];
+fn forward_row<const I: usize, const K: usize>(f: &Factors<K>, y: &mut [[f64; K]; 6]) {
+    let mut s = y[I];
+    for k in 0..I {
+        for m in 0..K {
+            s[m] -= f.l[tri(I, k)][m] * y[k][m];
         }
-        y[m][I] = s;
     }
+    y[I] = s;
 }
 
 /// Row `I` of the back substitution `Lᵀ x = D⁻¹ y` in every lane (rows above `I` already done).
 #[inline(always)]
 #[allow(clippy::needless_range_loop)]
-fn back_row<const I: usize, const K: usize>(f: &[&Factor; K], y: &mut [[f64; 6]; K]) {
+fn back_row<const I: usize, const K: usize>(f: &Factors<K>, y: &mut [[f64; K]; 6]) {
+    let mut s = [0.0f64; K];
     for m in 0..K {
-        let mut s = y[m][I] * f[m].inv_d[I];
-        for k in (I + 1)..6 {
-            s -= f[m].l[tri(k, I)] * y[m][k];
-        }
-        y[m][I] = s;
+        s[m] = y[I][m] * f.inv_d[I][m];
     }
-}
-
-/// `(JJᵀ + λ_m I)⁻¹ b_m` for each factor and right-hand side, in one interleaved pass (the
-/// triangular solves are latency chains, like the factorisation).
-#[inline]
-pub fn solve_many<const K: usize>(f: [&Factor; K], b: [Vector6<f64>; K]) -> [Vector6<f64>; K] {
-    let mut y = [[0.0f64; 6]; K];
-    forward_row::<0, K>(&f, &b, &mut y);
-    forward_row::<1, K>(&f, &b, &mut y);
-    forward_row::<2, K>(&f, &b, &mut y);
-    forward_row::<3, K>(&f, &b, &mut y);
-    forward_row::<4, K>(&f, &b, &mut y);
-    forward_row::<5, K>(&f, &b, &mut y);
-    back_row::<5, K>(&f, &mut y);
-    back_row::<4, K>(&f, &mut y);
-    back_row::<3, K>(&f, &mut y);
-    back_row::<2, K>(&f, &mut y);
-    back_row::<1, K>(&f, &mut y);
-    back_row::<0, K>(&f, &mut y);
-    y.map(Vector6::from)
+    for k in (I + 1)..6 {
+        for m in 0..K {
+            s[m] -= f.l[tri(k, I)][m] * y[k][m];
+        }
+    }
+    y[I] = s;
 }
 
 /// `J Jᵀ` of a 6×7 Jacobian (see [`gram_lower`]), mirrored into a full symmetric matrix.
@@ -193,7 +222,7 @@ pub fn gram(j: &Jacobian) -> Matrix6<f64> {
 }
 
 /// The lower triangle (diagonal included) of `J Jᵀ`, zeros above: all that
-/// [`Factor::factor_many`] reads. Summed column by column, `Σ_k j_k j_kᵀ`, in straight-line code
+/// [`Factors::factor`] reads. Summed column by column, `Σ_k j_k j_kᵀ`, in straight-line code
 /// (the symmetric half of the general product's work).
 #[inline]
 pub fn gram_lower(j: &Jacobian) -> Matrix6<f64> {
@@ -226,7 +255,7 @@ pub fn manipulability(jjt: &Matrix6<f64>) -> f64 {
 /// Solves Eq. (1) for one arm with a factor of `JJᵀ + (w_q + μ²) I`. Returns `dq`.
 pub fn solve_eq1(j: &Jacobian, e: &Vector6<f64>, dq_c: &Q, w_q: f64, f: &Factor) -> Q {
     if w_q > 0.0 {
-        let r = w_q / f.lambda;
+        let r = w_q / f.lambda();
         let rhs = e - j * dq_c * r;
         j.transpose() * f.solve(&rhs) + dq_c * r
     } else {
@@ -234,36 +263,43 @@ pub fn solve_eq1(j: &Jacobian, e: &Vector6<f64>, dq_c: &Q, w_q: f64, f: &Factor)
     }
 }
 
+/// The lane of [`eq1_with_pull`]'s factors that gives the null-space projector (`JJᵀ` itself,
+/// λ = 0, for the exact one).
+pub const PROJECTOR: usize = 0;
+/// The lane of [`eq1_with_pull`]'s factors with the task damping `w_q + μ²`.
+pub const TASK: usize = 1;
+
 /// Eq. (1) and the null-space pull in one pass: `Δq = Δq_task + N · pull` with `Δq_task` from
-/// [`solve_eq1`] (factor `f_task` of `JJᵀ + (w_q + μ²) I`) and `N` from [`nullspace_apply`]
-/// (factor `f_n`). Both solves run interleaved, and the task residual comes for free: with
-/// `A y = e − r J dq_C` the task step is `Jᵀ y + r dq_C`, so `J Δq_task − e = −λ y` and the
-/// residual is `λ |y|`. Returns `(Δq, |J Δq_task − e|)`.
+/// [`solve_eq1`] (lane [`TASK`] of `fs`, `JJᵀ + (w_q + μ²) I`) and `N` from [`nullspace_apply`]
+/// (lane [`PROJECTOR`]). Both solves run side by side, and the task residual comes for free:
+/// with `A y = e − r J dq_C` the task step is `Jᵀ y + r dq_C`, so `J Δq_task − e = −λ y` and the
+/// residual is `λ |y|`. Without a pull the projector lane is not read (it may be singular).
+/// Returns `(Δq, |J Δq_task − e|)`.
 pub fn eq1_with_pull(
     j: &Jacobian,
     e: &Vector6<f64>,
     dq_c: &Q,
     w_q: f64,
-    f_task: &Factor,
-    f_n: &Factor,
+    fs: &Factors<2>,
     pull: Option<&Q>,
 ) -> (Q, f64) {
-    let r = if w_q > 0.0 { w_q / f_task.lambda } else { 0.0 };
+    let lambda = fs.lambda_of(TASK);
+    let r = if w_q > 0.0 { w_q / lambda } else { 0.0 };
     let rhs = if w_q > 0.0 { e - j * dq_c * r } else { *e };
     let (mut dq, y) = match pull {
         Some(p) => {
-            let [y, z] = solve_many([f_task, f_n], [rhs, j * p]);
+            let [z, y] = fs.solve_each(&[j * p, rhs]);
             (j.transpose() * (y - z) + p, y)
         }
         None => {
-            let y = f_task.solve(&rhs);
+            let [_, y] = fs.solve_each(&[Vector6::zeros(), rhs]);
             (j.transpose() * y, y)
         }
     };
     if w_q > 0.0 {
         dq += dq_c * r;
     }
-    (dq, f_task.lambda * y.norm())
+    (dq, lambda * y.norm())
 }
 
 /// `N v` with `N = I − J⁺J`, `J⁺ = Jᵀ (JJᵀ + λ_n I)⁻¹` (the factor `f`; exact for `λ_n = 0`).
@@ -307,16 +343,17 @@ mod tests {
                 Factor::new(&jjt, mu2).unwrap(),
                 Factor::new(&jjt, mu2 + w_q).unwrap(),
             );
+            let fs = Factors::factor(&jjt, [mu2, mu2 + w_q]);
             let task = solve_eq1(&j, &e, &dq_c, w_q, &f_t);
             let want = task + nullspace_apply(&j, &f_n, &pull);
-            let (got, residual) = eq1_with_pull(&j, &e, &dq_c, w_q, &f_t, &f_n, Some(&pull));
+            let (got, residual) = eq1_with_pull(&j, &e, &dq_c, w_q, &fs, Some(&pull));
             assert!((got - want).amax() < 1e-13, "{}", (got - want).amax());
             let want_res = (j * task - e).norm();
             assert!(
                 (residual - want_res).abs() < 1e-13,
                 "{residual} vs {want_res}"
             );
-            let (alone, _) = eq1_with_pull(&j, &e, &dq_c, w_q, &f_t, &f_n, None);
+            let (alone, _) = eq1_with_pull(&j, &e, &dq_c, w_q, &fs, None);
             assert!((alone - task).amax() < 1e-13);
         }
     }
@@ -326,12 +363,14 @@ mod tests {
         let j = some_j();
         let jjt = gram(&j);
         let b = Vector6::new(1.0, -2.0, 0.5, 0.3, 0.0, -0.7);
-        let mut many = [Factor::IDENTITY; 3];
-        let ok = Factor::factor_many(&jjt, [0.0, 4e-4, 0.1], &mut many);
-        assert_eq!(ok, [true; 3]);
+        let many = Factors::factor(&jjt, [0.0, 4e-4, 0.1]);
+        let solved = many.solve_each(&[b; 3]);
         for (m, lambda) in [0.0, 4e-4, 0.1].into_iter().enumerate() {
-            let f = many[m];
-            assert_eq!(Factor::new(&jjt, lambda), Some(f));
+            assert!(many.is_spd(m));
+            assert_eq!(many.lambda_of(m), lambda);
+            let f = Factor::new(&jjt, lambda).unwrap();
+            assert_eq!(f.sqrt_det(), many.sqrt_det_of(m));
+            assert_eq!(f.solve(&b), solved[m]);
             let a = jjt + Matrix6::identity() * lambda;
             let want = a.cholesky().unwrap();
             assert!((f.sqrt_det() - want.determinant().sqrt()).abs() < 1e-12);
@@ -342,9 +381,14 @@ mod tests {
         js.set_column(1, &(js.column(0) * 2.0));
         js.set_column(2, &(js.column(0) * 3.0));
         let js = Jacobian::from_fn(|r, c| if c < 5 { js[(r, c)] } else { 0.0 });
-        let mut two = [Factor::IDENTITY; 2];
-        let ok = Factor::factor_many(&gram(&js), [0.0, 1e-3], &mut two);
-        assert_eq!(ok, [false, true]);
+        let two = Factors::factor(&gram(&js), [0.0, 1e-3]);
+        assert!(!two.is_spd(0) && two.is_spd(1));
+        assert!(Factor::new(&gram(&js), 0.0).is_none());
+        // Non-finite input fails every lane.
+        let mut bad = jjt;
+        bad[(3, 3)] = f64::NAN;
+        let nan = Factors::factor(&bad, [0.0, 1e-3]);
+        assert!(!nan.is_spd(0) && !nan.is_spd(1));
     }
 
     #[test]

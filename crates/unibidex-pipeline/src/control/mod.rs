@@ -26,7 +26,7 @@ pub mod qref;
 
 use crate::config::{ControlConfig, ControllerKind, JointMatching, SafetyConfig, WatchdogConfig};
 use crate::preprocess::PreprocessedArm;
-use dls::{Factor, Jacobian, Q};
+use dls::{Factor, Factors, Jacobian, Q};
 use inter_arm::{ArmCapsules, DistanceTracker};
 use nalgebra::{Vector3, Vector6};
 use qref::QRefSet;
@@ -130,6 +130,39 @@ impl Default for ArmState {
     }
 }
 
+/// One arm's limits in the form the control step compares against, fixed when the controller is
+/// built (they depend on the configuration only).
+#[derive(Debug, Clone, Copy)]
+struct JointBounds {
+    /// Velocity limit, rad/s (the arm's, times the configured scale).
+    vmax: [f64; 7],
+    /// Largest velocity change per tick, rad/s.
+    dv_max: [f64; 7],
+    /// Twice the acceleration limit, rad/s² (for the braking distance).
+    two_a: [f64; 7],
+    /// Position limits with the margin, rad.
+    lo: [f64; 7],
+    hi: [f64; 7],
+    /// Velocity beyond which the watchdog trips on a command, rad/s.
+    trip_v: [f64; 7],
+}
+
+impl JointBounds {
+    fn new(lim: &ArmLimits, s: &SafetyConfig, w: &WatchdogConfig, dt: f64) -> Self {
+        let a = |i: usize| s.acceleration_limit.min(lim.acceleration[i]);
+        Self {
+            vmax: std::array::from_fn(|i| lim.velocity[i] * s.velocity_scale),
+            dv_max: std::array::from_fn(|i| a(i) * dt),
+            two_a: std::array::from_fn(|i| 2.0 * a(i)),
+            lo: std::array::from_fn(|i| lim.lower[i] + s.joint_margin_rad),
+            hi: std::array::from_fn(|i| lim.upper[i] - s.joint_margin_rad),
+            trip_v: std::array::from_fn(|i| {
+                lim.velocity[i] * s.velocity_scale * w.command_tolerance
+            }),
+        }
+    }
+}
+
 /// The bimanual controller: configuration, limits, Q_ref, and per-arm state.
 #[derive(Debug, Clone)]
 pub struct BimanualController {
@@ -139,7 +172,7 @@ pub struct BimanualController {
     w: WatchdogConfig,
     dt: f64,
     inv_dt: f64,
-    limits: Bimanual<ArmLimits>,
+    bounds: Bimanual<JointBounds>,
     qref: QRefSet,
     state: Bimanual<ArmState>,
     hold_until: f64,
@@ -203,7 +236,7 @@ impl BimanualController {
             w: watchdog.clone(),
             dt,
             inv_dt: 1.0 / dt,
-            limits,
+            bounds: limits.map(|l| JointBounds::new(&l, safety, watchdog, dt)),
             qref,
             state: Bimanual::default(),
             hold_until: 0.0,
@@ -295,13 +328,9 @@ impl BimanualController {
                 {
                     reason = Some(TripReason::MeasuredJump);
                 }
-                let lim = &self.limits[arm];
-                for i in 0..7 {
-                    if v[arm][i].abs()
-                        > lim.velocity[i] * self.s.velocity_scale * self.w.command_tolerance
-                    {
-                        reason = Some(TripReason::Command);
-                    }
+                let trip_v = &self.bounds[arm].trip_v;
+                if v[arm].iter().zip(trip_v).any(|(x, t)| x.abs() > *t) {
+                    reason = Some(TripReason::Command);
                 }
                 if !v[arm].iter().all(|x| x.is_finite()) {
                     reason = Some(TripReason::NonFinite);
@@ -440,10 +469,10 @@ impl BimanualController {
                 // manipulability, and it gives the exact projector N = I − J⁺J of the null-space
                 // pull) and J Jᵀ + (μ² + w_q) I, the task step of Eq. (1).
                 let mu2 = (c.damping * c.damping).max(1e-9);
-                let mut fs = [Factor::IDENTITY; 2];
-                let [exact, mut task_ok] = Factor::factor_many(&jwjt, [0.0, mu2 + w_q], &mut fs);
+                let mut fs = Factors::factor(&jwjt, [0.0, mu2 + w_q]);
+                let exact = fs.is_spd(dls::PROJECTOR);
                 let w = if exact {
-                    manipulability_of(Some(&fs[0]))
+                    fs.sqrt_det_of(dls::PROJECTOR) / (wr * wr * wr)
                 } else {
                     0.0
                 };
@@ -452,16 +481,12 @@ impl BimanualController {
                 if w < c.manipulability_threshold && c.manipulability_threshold > 0.0 {
                     let r = 1.0 - w / c.manipulability_threshold;
                     let lambda = mu2 + c.singular_damping * r * r;
-                    match Factor::new(&jwjt, lambda + w_q) {
-                        Some(f) => fs[1] = f,
-                        None => task_ok = false,
-                    }
+                    fs = Factors::factor(&jwjt, [0.0, lambda + w_q]);
                 }
-                if !task_ok {
+                if !fs.is_spd(dls::TASK) {
                     o.manipulability = w;
                     return (JointVec::zeros(), o, f64::INFINITY);
                 }
-                let [f_n, f_task] = &fs;
                 // The pull moves only in the null space of J: with the exact pseudo-inverse the
                 // tool does not move (J N = 0). At a singularity (J Jᵀ not invertible) there is
                 // no well-defined projector this tick, and no pull.
@@ -473,8 +498,7 @@ impl BimanualController {
                     }
                     _ => None,
                 };
-                let (dq, residual) =
-                    dls::eq1_with_pull(&jw, &e, &dq_c, w_q, f_task, f_n, pull.as_ref());
+                let (dq, residual) = dls::eq1_with_pull(&jw, &e, &dq_c, w_q, &fs, pull.as_ref());
                 o.ik_residual = residual;
                 ik_step = dq.amax();
                 dq
@@ -489,60 +513,64 @@ impl BimanualController {
         let mut v = v_p + st.ddq_f * c.kd;
         st.dq_prev = v_p;
         // Safety limits, the same for every law.
-        let lim = &self.limits[arm];
-        let s = &self.s;
+        let b = &self.bounds[arm];
         let mut vel_hits = 0;
         let mut acc_hits = 0;
         let mut pos_hits = 0;
+        // Every value here is finite (non-finite ones are zeroed first), so plain comparisons
+        // replace `f64::min`/`max` and their NaN handling.
+        let clamp = |v: f64, lo: f64, hi: f64| {
+            if v < lo {
+                lo
+            } else if v > hi {
+                hi
+            } else {
+                v
+            }
+        };
         for i in 0..7 {
-            let vmax = lim.velocity[i] * s.velocity_scale;
-            if !v[i].is_finite() {
-                v[i] = 0.0;
-            }
-            // Acceleration.
-            let dv_max = s.acceleration_limit.min(lim.acceleration[i]) * self.dt;
-            let dv = v[i] - st.v_prev[i];
-            if dv.abs() > dv_max {
-                v[i] = st.v_prev[i] + dv.signum() * dv_max;
-                acc_hits += 1;
-            }
-            // Velocity.
-            if v[i].abs() > vmax {
-                v[i] = vmax * v[i].signum();
-                vel_hits += 1;
-            }
-            // Position, with room to brake at the acceleration limit.
-            let lo = lim.lower[i] + s.joint_margin_rad;
-            let hi = lim.upper[i] - s.joint_margin_rad;
-            let a = s.acceleration_limit.min(lim.acceleration[i]);
-            // The largest velocity toward each limit that still stops inside it:
-            // min(room / dt, sqrt(2 a room)), never asked to exceed vmax backwards. The square
-            // root is only taken when the braking bound is the one that binds (rarely).
-            let room_hi = hi - k.q[i];
-            let room_lo = k.q[i] - lo;
-            let brake = |room: f64, speed: f64| -> f64 {
-                let step = room * self.inv_dt;
-                let r = room.max(0.0);
-                if speed > 0.0 && speed * speed > 2.0 * a * r {
-                    step.min((2.0 * a * r).sqrt())
-                } else {
-                    step
+            let vmax = b.vmax[i];
+            let v0 = if v[i].is_finite() { v[i] } else { 0.0 };
+            // Acceleration, then velocity.
+            let vp = st.v_prev[i];
+            let va = clamp(v0, vp - b.dv_max[i], vp + b.dv_max[i]);
+            acc_hits += u32::from(va != v0);
+            let vv = clamp(va, -vmax, vmax);
+            vel_hits += u32::from(vv != va);
+            // Position, with room to brake at the acceleration limit: the largest velocity toward
+            // each limit that still stops inside it is min(room / dt, sqrt(2 a room)), never
+            // asked to exceed vmax backwards. The square root is only taken when the braking
+            // bound is the one that binds (rarely).
+            let room_hi = b.hi[i] - k.q[i];
+            let room_lo = k.q[i] - b.lo[i];
+            let mut v_hi = room_hi * self.inv_dt;
+            let mut v_lo = -room_lo * self.inv_dt;
+            if vv > 0.0 {
+                let r2 = b.two_a[i] * if room_hi > 0.0 { room_hi } else { 0.0 };
+                if vv * vv > r2 && v_hi > r2.sqrt() {
+                    v_hi = r2.sqrt();
                 }
-            };
-            let v_hi = brake(room_hi, v[i]).max(-vmax);
-            let v_lo = (-brake(room_lo, -v[i])).min(vmax);
-            if v[i] > v_hi {
-                v[i] = v_hi;
-                pos_hits += 1;
-            } else if v[i] < v_lo {
-                v[i] = v_lo;
-                pos_hits += 1;
+            } else if vv < 0.0 {
+                let r2 = b.two_a[i] * if room_lo > 0.0 { room_lo } else { 0.0 };
+                if vv * vv > r2 && v_lo < -r2.sqrt() {
+                    v_lo = -r2.sqrt();
+                }
             }
+            let v_hi = if v_hi < -vmax { -vmax } else { v_hi };
+            let v_lo = if v_lo > vmax { vmax } else { v_lo };
+            v[i] = if vv > v_hi {
+                v_hi
+            } else if vv < v_lo {
+                v_lo
+            } else {
+                vv
+            };
+            pos_hits += u32::from(v[i] != vv);
         }
         // Tool speed: scale the whole command (direction kept) to the Cartesian speed limit.
         let tool_speed = (j.fixed_rows::<3>(0) * v).norm();
-        if tool_speed > s.max_tool_speed_m_s && tool_speed.is_finite() {
-            v *= s.max_tool_speed_m_s / tool_speed;
+        if tool_speed > self.s.max_tool_speed_m_s && tool_speed.is_finite() {
+            v *= self.s.max_tool_speed_m_s / tool_speed;
             vel_hits += 1;
         }
         o.joint_limit_hits = pos_hits;
