@@ -9,7 +9,8 @@
 //! The laws:
 //! - **unibidex**: Eq. (1) (Cartesian tracking + joint matching + damping, see [`dls`]), then the
 //!   null-space pull. Realisation of the paper's argmin: the nearest pair `(q_L*, q_R*)` is the
-//!   exact joint-space argmin over `Q_ref` each tick ([`qref::QRefSet::nearest`]); the minimiser of
+//!   exact joint-space argmin over `Q_ref` each tick ([`qref::QRefSet::nearest`], followed from
+//!   tick to tick by [`qref::NearestTracker`] with the same result); the minimiser of
 //!   `|q_i + Δq_null − q_i*|` over the null space of `J_i` is the orthogonal projection
 //!   `N_i (q_i* − q_i)` with `N_i = I − J_i⁺ J_i`; we take the step `k_n · N_i (q_i* − q_i)` per tick
 //!   (`k_n` ≤ 1, a fraction of the way, so the pull is smooth). Applying `N` to `Δq_task` as the
@@ -29,7 +30,7 @@ use crate::preprocess::PreprocessedArm;
 use dls::{Factor, Factors, Jacobian, Q};
 use inter_arm::{ArmCapsules, DistanceTracker};
 use nalgebra::{Vector3, Vector6};
-use qref::QRefSet;
+use qref::{NearestTracker, QRefSet};
 use unibidex_core::{Arm, ArmLimits, Bimanual, CommandMode, JointCommand, JointVec, Pose};
 
 /// What the controller needs to know about one arm this tick: a view of the pipeline's own
@@ -179,6 +180,7 @@ pub struct BimanualController {
     time: f64,
     trips: u32,
     distance: DistanceTracker,
+    nearest: NearestTracker,
     out: ControlOutput,
 }
 
@@ -243,6 +245,7 @@ impl BimanualController {
             time: 0.0,
             trips: 0,
             distance: DistanceTracker::default(),
+            nearest: NearestTracker::default(),
             out: ControlOutput::default(),
         }
     }
@@ -267,6 +270,7 @@ impl BimanualController {
     pub fn reset(&mut self) {
         self.state = Bimanual::default();
         self.distance.reset();
+        self.nearest.reset();
     }
 
     /// Why the watchdog last tripped.
@@ -283,7 +287,9 @@ impl BimanualController {
     ) -> &ControlOutput {
         self.time += self.dt;
         let qref_index = match self.kind {
-            ControllerKind::Unibidex => Some(self.qref.nearest(&kin.left.q, &kin.right.q)),
+            ControllerKind::Unibidex => {
+                Some(self.nearest.nearest(&self.qref, &kin.left.q, &kin.right.q))
+            }
             _ => None,
         };
         self.out.qref_index = qref_index.map(|k| k as u16);

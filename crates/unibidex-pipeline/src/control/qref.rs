@@ -43,6 +43,90 @@ fn stack(l: &JointVec, r: &JointVec) -> [f64; 16] {
     s
 }
 
+/// `|a − b|²` over the 16 stacked entries, with four partial sums (so the squares are added
+/// several at a time).
+#[inline(always)]
+fn squared_distance(a: &[f64; 16], b: &[f64; 16]) -> f64 {
+    let mut acc = [0.0f64; 4];
+    for (i, (x, y)) in a.iter().zip(b).enumerate() {
+        let d = x - y;
+        acc[i % 4] += d * d;
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3])
+}
+
+/// The most pairs whose distances [`NearestTracker`] keeps (larger sets are scanned every tick).
+pub const MAX_TRACKED: usize = 32;
+
+/// The nearest pair of a [`QRefSet`], followed from tick to tick with the same result as
+/// [`QRefSet::nearest`] (the exact argmin) at a fraction of the cost.
+///
+/// By the triangle inequality, pair `k`'s distance now is at least its distance at the last full
+/// scan minus how far the joints moved since: `|q − p_k| ≥ |q₀ − p_k| − |q − q₀|`. If even the
+/// smallest of these bounds over the other pairs exceeds the current distance to the pair found
+/// at that scan (by a margin far above the rounding of the three distances), that pair is still
+/// the unique nearest and the scan is skipped. Joints move a few milliradians per tick and the
+/// pairs are radians apart, so a scan is rare.
+#[derive(Debug, Clone, Copy)]
+pub struct NearestTracker {
+    /// The joints at the last full scan.
+    q0: [f64; 16],
+    /// The smallest distance from `q0` to a pair other than `best`.
+    runner_up: f64,
+    best: usize,
+    primed: bool,
+}
+
+impl Default for NearestTracker {
+    fn default() -> Self {
+        Self {
+            q0: [0.0; 16],
+            runner_up: 0.0,
+            best: 0,
+            primed: false,
+        }
+    }
+}
+
+impl NearestTracker {
+    /// Forgets the history: the next query scans every pair.
+    pub fn reset(&mut self) {
+        self.primed = false;
+    }
+
+    /// The pair of `set` nearest to `(q_l, q_r)`: the same as [`QRefSet::nearest`]. Use one
+    /// tracker with one set only.
+    pub fn nearest(&mut self, set: &QRefSet, q_l: &JointVec, q_r: &JointVec) -> usize {
+        let q = stack(q_l, q_r);
+        if self.primed
+            && let Some(p) = set.stacked.get(self.best)
+        {
+            let moved = squared_distance(&q, &self.q0).sqrt();
+            let d_best = squared_distance(&q, p).sqrt();
+            // Non-finite joints fail the comparison and fall through to the scan.
+            if self.runner_up - moved > d_best * (1.0 + 1e-9) + 1e-12 {
+                return self.best;
+            }
+        }
+        let (best, all) = set.scan(&q);
+        if set.len() > MAX_TRACKED {
+            // Too many pairs to keep: scan every tick.
+            self.primed = false;
+            return best;
+        }
+        let runner_up = all
+            .iter()
+            .enumerate()
+            .filter(|&(k, _)| k != best)
+            .fold(f64::INFINITY, |m, (_, d)| if *d < m { *d } else { m });
+        self.q0 = q;
+        self.runner_up = runner_up.sqrt();
+        self.best = best;
+        self.primed = true;
+        best
+    }
+}
+
 /// The default Q_ref set for the built-in dual-xArm7 cell.
 pub const DEFAULT_QREF_TOML: &str = include_str!("../../../../config/qref-xarm7-bimanual.toml");
 
@@ -103,25 +187,26 @@ impl QRefSet {
 
     /// The paper's argmin: the pair minimising `|q_L^k − q_L|² + |q_R^k − q_R|²` (first on ties).
     pub fn nearest(&self, q_l: &JointVec, q_r: &JointVec) -> usize {
-        let q = stack(q_l, q_r);
+        self.scan(&stack(q_l, q_r)).0
+    }
+
+    /// The nearest pair to the stacked joints `q` and every pair's squared distance.
+    fn scan(&self, q: &[f64; 16]) -> (usize, [f64; MAX_TRACKED]) {
+        let mut all = [f64::INFINITY; MAX_TRACKED];
         let mut best = 0;
         let mut best_d = f64::INFINITY;
         for (k, p) in self.stacked.iter().enumerate() {
-            // Four partial sums, so the squares are added several at a time.
-            let mut acc = [0.0f64; 4];
-            for (i, (a, b)) in p.iter().zip(&q).enumerate() {
-                let d = a - b;
-                acc[i % 4] += d * d;
+            let d = squared_distance(p, q);
+            if let Some(slot) = all.get_mut(k) {
+                *slot = d;
             }
-            let d = (acc[0] + acc[1]) + (acc[2] + acc[3]);
             if d < best_d {
                 best_d = d;
                 best = k;
             }
         }
-        best
+        (best, all)
     }
-
     /// Every pair with its name, as `(name, both arms' joints)`.
     pub fn named_pairs(&self) -> Vec<(String, unibidex_core::Bimanual<JointVec>)> {
         (0..self.len())
@@ -181,6 +266,47 @@ mod tests {
                 .1;
             assert_eq!(s.nearest(&ql, &qr), want);
         }
+    }
+
+    #[test]
+    fn the_tracker_finds_the_argmin_every_tick() {
+        let s = QRefSet::default_xarm7();
+        let mut t = NearestTracker::default();
+        let mut unit = crate::test_rng(11);
+        let (mut ql, mut qr) = (*s.pair(0).0, *s.pair(0).1);
+        let mut skipped = 0;
+        for tick in 0..20_000 {
+            // A random walk of a few milliradians per tick, with occasional jumps, passes
+            // midway between pairs (ties), NaN joints and resets.
+            for i in 0..7 {
+                ql[i] += 0.004 * unit();
+                qr[i] += 0.004 * unit();
+            }
+            if tick % 1500 == 700 {
+                ql = JointVec::from_fn(|_, _| unit() * 3.0);
+            }
+            if tick % 2000 == 1000 {
+                let (a, b) = (s.pair(1), s.pair(2));
+                ql = (a.0 + b.0) * 0.5;
+                qr = (a.1 + b.1) * 0.5;
+            }
+            let mut query = ql;
+            if tick % 3000 == 5 {
+                query[3] = f64::NAN;
+            }
+            if tick % 5000 == 17 {
+                t.reset();
+            }
+            let before = t.primed;
+            let want = s.nearest(&query, &qr);
+            let got = t.nearest(&s, &query, &qr);
+            assert_eq!(got, want, "tick {tick}");
+            if before && t.q0 != stack(&query, &qr) {
+                skipped += 1;
+            }
+        }
+        // The point of the tracker: most ticks need no scan.
+        assert!(skipped > 15_000, "{skipped} ticks skipped the scan");
     }
 
     #[test]
