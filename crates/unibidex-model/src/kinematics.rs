@@ -24,6 +24,7 @@ fn joint_pass_lanes<const N: usize, T: Real>(
     data: &mut [&mut Data<N>],
     q: &[&SVector<f64, N>],
 ) {
+    debug_assert!(data.len() == T::LANES && q.len() == T::LANES);
     let joint = |i: usize| T::gather(|m| q[m][i]);
     // The half-angle sines and cosines first: they depend on q only, so computing them apart
     // keeps them off the frame-to-frame dependency chain below.
@@ -130,6 +131,7 @@ fn jacobian_from_frames<const N: usize>(model: &Model, data: &mut Data<N>) {
 /// [`jacobian_from_frames`] for `T::LANES` arms side by side (one `data` entry per lane).
 #[inline(always)]
 fn jacobian_lanes<const N: usize, T: Real>(model: &Model, data: &mut [&mut Data<N>]) {
+    debug_assert_eq!(data.len(), T::LANES);
     let p_tip = Vec3::<T>::gather(|m| data[m].tip.translation.vector);
     let tip_joint = model.frames[model.tip_frame].parent_joint;
     for i in 0..N {

@@ -102,6 +102,11 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
 /// If any lane is beyond ±1e5 rad or not finite, every lane goes through [`sin_cos`].
 #[inline(always)]
 pub(crate) fn sin_cos_lanes<T: Real>(x: T) -> (T, T) {
+    if T::LANES == 1 {
+        // One lane: the scalar form, whose early return for small angles is cheaper there.
+        let (s, c) = sin_cos(x.lane(0));
+        return (T::splat(s), T::splat(c));
+    }
     if !(0..T::LANES).all(|m| x.lane(m).abs() < 1e5) {
         return (
             T::gather(|m| sin_cos(x.lane(m)).0),
