@@ -107,6 +107,10 @@ pub(crate) fn sin_cos_lanes<T: Real>(x: T) -> (T, T) {
         let (s, c) = sin_cos(x.lane(0));
         return (T::splat(s), T::splat(c));
     }
+    if (0..T::LANES).all(|m| x.lane(m).abs() <= std::f64::consts::FRAC_PI_4) {
+        // Every lane small (most half-angles of an arm's joints): no reduction at all.
+        return (kernel_sin(x, T::splat(0.0)), kernel_cos(x, T::splat(0.0)));
+    }
     if !(0..T::LANES).all(|m| x.lane(m).abs() < 1e5) {
         return (
             T::gather(|m| sin_cos(x.lane(m)).0),
