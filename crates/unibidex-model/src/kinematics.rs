@@ -110,8 +110,8 @@ pub fn joint_kinematics_and_jacobian<const N: usize>(
 
 /// [`joint_kinematics_and_jacobian`] for two arms of one model at once (a bimanual cell):
 /// `data[m]` gets the results for `q[m]`, bit for bit what one call per arm gives. The arms run
-/// side by side in the two lanes of vector instructions (see [`crate::lanes`]), so the pair
-/// costs much less than two calls.
+/// side by side in the two lanes of vector instructions (SSE2 on x86-64, NEON on AArch64), so
+/// the pair costs much less than two calls.
 pub fn joint_kinematics_and_jacobian_pair<const N: usize>(
     model: &Model,
     [a, b]: [&mut Data<N>; 2],

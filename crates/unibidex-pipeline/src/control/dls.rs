@@ -50,8 +50,8 @@ impl<const K: usize> Factors<K> {
     ///
     /// The factorisation is a chain of six divisions that cannot overlap; the lanes run side by
     /// side, so two factorisations cost little more than one. Each pivot row is its own instance
-    /// of [`factor_row`], so every loop bound and packed index is a constant and the whole pass
-    /// compiles to straight-line code.
+    /// of the private `factor_row`, so every loop bound and packed index is a constant and the
+    /// whole pass compiles to straight-line code.
     #[inline]
     pub fn factor(jjt: &Matrix6<f64>, lambda: [f64; K]) -> Self {
         let a: [[f64; 6]; 6] = (*jjt).into(); // a[column][row]
