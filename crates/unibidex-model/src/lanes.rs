@@ -202,16 +202,27 @@ impl<T: Real> Quat<T> {
         ))
     }
 
-    /// `self · r` with the same `r` in every lane (nalgebra's product, term for term).
+    /// `self · r` lane by lane (nalgebra's product, term for term).
     #[inline(always)]
-    pub fn mul_const(&self, r: &nalgebra::UnitQuaternion<f64>) -> Self {
-        let (a, b, c, d) = (r.w, r.i, r.j, r.k);
+    pub fn mul(&self, r: &Self) -> Self {
+        let (a, b, c, d) = (r.w, r.x, r.y, r.z);
         Self {
             w: self.w * a - self.x * b - self.y * c - self.z * d,
             x: self.w * b + self.x * a + self.y * d - self.z * c,
             y: self.w * c - self.x * d + self.y * a + self.z * b,
             z: self.w * d + self.x * c - self.y * b + self.z * a,
         }
+    }
+
+    /// `self · r` with the same `r` in every lane.
+    #[inline(always)]
+    pub fn mul_const(&self, r: &nalgebra::UnitQuaternion<f64>) -> Self {
+        self.mul(&Self {
+            w: T::splat(r.w),
+            x: T::splat(r.i),
+            y: T::splat(r.j),
+            z: T::splat(r.k),
+        })
     }
 
     /// `self · (c, s, 0, 0)`: a fixed rotation about the local x axis.
@@ -239,13 +250,12 @@ impl<T: Real> Quat<T> {
     /// `self · (c, s a)` lane by lane, `a` a unit axis the same in every lane.
     #[inline(always)]
     pub fn mul_axis_angle(&self, a: &nalgebra::Vector3<f64>, c: T, s: T) -> Self {
-        let (b, cc, d) = (s * a.x, s * a.y, s * a.z);
-        Self {
-            w: self.w * c - self.x * b - self.y * cc - self.z * d,
-            x: self.w * b + self.x * c + self.y * d - self.z * cc,
-            y: self.w * cc - self.x * d + self.y * c + self.z * b,
-            z: self.w * d + self.x * cc - self.y * b + self.z * c,
-        }
+        self.mul(&Self {
+            w: c,
+            x: s * a.x,
+            y: s * a.y,
+            z: s * a.z,
+        })
     }
 
     /// The rotated local z axis (third column of the rotation matrix).

@@ -7,10 +7,10 @@
 // The constants are fdlibm's, written with their published digits.
 #![allow(clippy::excessive_precision)]
 
+use crate::lanes::Real;
+
 /// 1.5·2⁵²: adding and subtracting it rounds an |x| < 2⁵¹ to the nearest integer.
 const TOINT: f64 = 6_755_399_441_055_744.0;
-
-use crate::lanes::Real;
 /// 2/π.
 const INV_PIO2: f64 = std::f64::consts::FRAC_2_PI;
 /// First 33 bits of π/2 (products with small integers are exact).

@@ -408,8 +408,7 @@ impl BimanualController {
         let jw = Jacobian::from_fn(|r, col| j[(r, col)] * w6[r]);
         // The lower triangle is all the factorisations read.
         let jwjt = dls::gram_lower(&jw);
-        let manipulability_of =
-            |f: Option<&Factor>| f.map_or(0.0, |f| f.sqrt_det()) / (wr * wr * wr);
+        let manipulability_of = |sqrt_det: f64| sqrt_det / (wr * wr * wr);
         let mut manipulability = None;
         let e_full = pose_error(k.tool, target);
         o.error_m = e_full.fixed_rows::<3>(0).norm();
@@ -478,7 +477,7 @@ impl BimanualController {
                 let mut fs = Factors::factor(&jwjt, [0.0, mu2 + w_q]);
                 let exact = fs.is_spd(dls::PROJECTOR);
                 let w = if exact {
-                    fs.sqrt_det_of(dls::PROJECTOR) / (wr * wr * wr)
+                    manipulability_of(fs.sqrt_det_of(dls::PROJECTOR))
                 } else {
                     0.0
                 };
@@ -510,8 +509,9 @@ impl BimanualController {
                 dq
             }
         };
-        o.manipulability =
-            manipulability.unwrap_or_else(|| manipulability_of(Factor::new(&jwjt, 0.0).as_ref()));
+        o.manipulability = manipulability.unwrap_or_else(|| {
+            Factor::new(&jwjt, 0.0).map_or(0.0, |f| manipulability_of(f.sqrt_det()))
+        });
         // PD law: the increment as a velocity, plus a low-passed derivative term.
         let a = self.dt / (c.kd_smoothing_s + self.dt);
         let v_p = dq * self.inv_dt;

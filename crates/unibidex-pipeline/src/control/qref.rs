@@ -55,9 +55,6 @@ fn squared_distance(a: &[f64; 16], b: &[f64; 16]) -> f64 {
     (acc[0] + acc[1]) + (acc[2] + acc[3])
 }
 
-/// The most pairs whose distances [`NearestTracker`] keeps (larger sets are scanned every tick).
-pub const MAX_TRACKED: usize = 32;
-
 /// The nearest pair of a [`QRefSet`], followed from tick to tick with the same result as
 /// [`QRefSet::nearest`] (the exact argmin) at a fraction of the cost.
 ///
@@ -108,17 +105,7 @@ impl NearestTracker {
                 return self.best;
             }
         }
-        let (best, all) = set.scan(&q);
-        if set.len() > MAX_TRACKED {
-            // Too many pairs to keep: scan every tick.
-            self.primed = false;
-            return best;
-        }
-        let runner_up = all
-            .iter()
-            .enumerate()
-            .filter(|&(k, _)| k != best)
-            .fold(f64::INFINITY, |m, (_, d)| if *d < m { *d } else { m });
+        let (best, runner_up) = set.scan(&q);
         self.q0 = q;
         self.runner_up = runner_up.sqrt();
         self.best = best;
@@ -190,23 +177,25 @@ impl QRefSet {
         self.scan(&stack(q_l, q_r)).0
     }
 
-    /// The nearest pair to the stacked joints `q` and every pair's squared distance.
-    fn scan(&self, q: &[f64; 16]) -> (usize, [f64; MAX_TRACKED]) {
-        let mut all = [f64::INFINITY; MAX_TRACKED];
+    /// The nearest pair to the stacked joints `q` and the smallest squared distance to any other
+    /// pair (infinite with one pair).
+    fn scan(&self, q: &[f64; 16]) -> (usize, f64) {
         let mut best = 0;
         let mut best_d = f64::INFINITY;
+        let mut runner_up = f64::INFINITY;
         for (k, p) in self.stacked.iter().enumerate() {
             let d = squared_distance(p, q);
-            if let Some(slot) = all.get_mut(k) {
-                *slot = d;
-            }
             if d < best_d {
+                runner_up = best_d;
                 best_d = d;
                 best = k;
+            } else if d < runner_up {
+                runner_up = d;
             }
         }
-        (best, all)
+        (best, runner_up)
     }
+
     /// Every pair with its name, as `(name, both arms' joints)`.
     pub fn named_pairs(&self) -> Vec<(String, unibidex_core::Bimanual<JointVec>)> {
         (0..self.len())
