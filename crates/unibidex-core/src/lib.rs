@@ -10,6 +10,7 @@ pub mod cycle;
 pub mod haptic;
 pub mod limits;
 pub mod sample;
+pub mod scene;
 pub mod slot;
 pub mod time;
 
@@ -19,6 +20,7 @@ pub use cycle::{ArmRecord, CycleRecord};
 pub use haptic::HapticCue;
 pub use limits::ArmLimits;
 pub use sample::{ArmSample, Buttons, Modality, Sample};
+pub use scene::{MAX_SCENE_BODIES, ScenePose, SceneState};
 pub use time::{Nanos, monotonic_now};
 
 /// Degrees of freedom of one follower arm (UFACTORY xArm-7).

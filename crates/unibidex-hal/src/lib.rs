@@ -73,6 +73,12 @@ pub trait BimanualFollower: Send {
     fn estop(&mut self) {
         self.hold();
     }
+
+    /// Writes the world pose of every body of a simulated scene into `out` (for the simulated
+    /// cameras) and returns `true`; followers without a scene (hardware) return `false`.
+    fn scene_state(&self, _out: &mut unibidex_core::SceneState) -> bool {
+        false
+    }
 }
 
 /// A haptic output on the operator side.
