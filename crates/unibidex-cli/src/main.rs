@@ -50,6 +50,9 @@ enum Command {
     Dataset(cmd::record::DatasetCmd),
     /// Run the evaluation suite (the paper's Table I in the simulated cell).
     Eval(cmd::eval::EvalArgs),
+    /// Camera tools: list V4L2 devices, check a configured camera, render a simulated view.
+    #[command(subcommand)]
+    Camera(cmd::camera::CameraCmd),
 }
 
 fn main() -> std::process::ExitCode {
@@ -74,6 +77,7 @@ fn main() -> std::process::ExitCode {
         Command::Replay(a) => cmd::record::run_replay(a),
         Command::Dataset(c) => cmd::record::run_dataset(c),
         Command::Eval(a) => cmd::eval::run(a),
+        Command::Camera(c) => cmd::camera::run(c),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

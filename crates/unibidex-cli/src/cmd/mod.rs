@@ -2,6 +2,7 @@
 
 pub mod bench;
 pub mod calibrate;
+pub mod camera;
 pub mod common;
 pub mod eval;
 pub mod leader;
