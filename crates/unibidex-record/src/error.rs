@@ -80,6 +80,9 @@ pub enum RecordError {
     /// A configuration value is invalid.
     #[error("invalid recorder configuration: {0}")]
     Config(String),
+    /// The video encoder is missing or failed.
+    #[error("video: {0}")]
+    Encoder(String),
     /// The recorder's writer thread is gone.
     #[error("the recorder's writer thread has stopped")]
     WriterGone,

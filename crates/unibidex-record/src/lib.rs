@@ -22,6 +22,7 @@ pub mod resample;
 pub mod stats;
 pub mod storage;
 pub mod synth;
+pub mod video;
 
 pub use dataset::{DatasetOptions, DatasetWriter};
 pub use episode::{EpisodeAction, EpisodeCmd, TaskId};

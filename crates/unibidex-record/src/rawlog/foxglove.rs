@@ -135,3 +135,84 @@ pub fn schema() -> Value {
         },
     })
 }
+
+/// What the raw log records of a camera frame besides its bytes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ImageMeta {
+    /// Capture instant on the control loop's clock, ns.
+    pub stamp_ns: u64,
+    /// When the recorder received the frame, same clock, ns.
+    pub received_ns: u64,
+    /// The camera's sequence number of the frame.
+    pub seq: u64,
+    /// Width, pixels.
+    pub width: u32,
+    /// Height, pixels.
+    pub height: u32,
+    /// Where the stamp comes from: `driver`, `arrival` or `sim`.
+    pub stamp_source: &'static str,
+}
+
+/// `foxglove.CompressedImage` (JSON encoding: `data` is base64), with unibidex's frame fields
+/// (`seq`, `age_ms`, `width`, `height`, `stamp_source`) beside Foxglove's.
+#[derive(Debug, Clone, Serialize)]
+pub struct CompressedImage {
+    /// Capture stamp.
+    pub timestamp: FoxgloveTime,
+    /// The camera's frame id (its name).
+    pub frame_id: String,
+    /// The JPEG bytes, base64.
+    pub data: String,
+    /// `jpeg`.
+    pub format: &'static str,
+    /// The camera's sequence number.
+    pub seq: u64,
+    /// Age of the frame when the recorder received it, ms.
+    pub age_ms: f64,
+    /// Width, pixels.
+    pub width: u32,
+    /// Height, pixels.
+    pub height: u32,
+    /// Where the stamp comes from.
+    pub stamp_source: &'static str,
+}
+
+impl CompressedImage {
+    /// The message of one frame.
+    pub fn new(camera: &str, m: &ImageMeta, jpeg: &[u8]) -> Self {
+        use base64::Engine;
+        Self {
+            timestamp: FoxgloveTime::from_ns(m.stamp_ns),
+            frame_id: camera.to_string(),
+            data: base64::engine::general_purpose::STANDARD.encode(jpeg),
+            format: "jpeg",
+            seq: m.seq,
+            age_ms: m.received_ns.saturating_sub(m.stamp_ns) as f64 * 1e-6,
+            width: m.width,
+            height: m.height,
+            stamp_source: m.stamp_source,
+        }
+    }
+}
+
+/// JSON Schema of [`CompressedImage`].
+pub fn compressed_image_schema() -> Value {
+    json!({
+        "title": "foxglove.CompressedImage",
+        "description": "A compressed image (unibidex: with the camera's sequence number and the frame's age)",
+        "type": "object",
+        "properties": {
+            "timestamp": {"type": "object", "properties": {
+                "sec": {"type": "integer", "minimum": 0},
+                "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999}}},
+            "frame_id": {"type": "string"},
+            "data": {"type": "string", "contentEncoding": "base64"},
+            "format": {"type": "string"},
+            "seq": {"type": "integer"},
+            "age_ms": {"type": "number"},
+            "width": {"type": "integer"},
+            "height": {"type": "integer"},
+            "stamp_source": {"type": "string"}
+        }
+    })
+}

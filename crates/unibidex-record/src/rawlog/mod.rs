@@ -37,6 +37,8 @@ pub const TOPIC_CYCLE: &str = "/control/cycle";
 pub const TOPIC_EPISODE: &str = "/recorder/episode";
 /// Topic of the tool and target frames for Foxglove's 3D panel.
 pub const TOPIC_TF: &str = "/tf";
+/// Camera frames, one channel per camera: `/camera/<name>` (`foxglove.CompressedImage`, JPEG).
+pub const TOPIC_CAMERA_PREFIX: &str = "/camera/";
 
 pub use reader::{LogEvent, ReadReport, read_log};
 pub use writer::RawLogWriter;

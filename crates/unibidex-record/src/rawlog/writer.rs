@@ -169,6 +169,33 @@ impl RawLogWriter {
         self.put(self.ch.cycle, t, t, &WireCycle::new(r))
     }
 
+    /// Adds a `/camera/<name>` channel of `foxglove.CompressedImage` messages; returns its id.
+    pub fn add_camera(&mut self, name: &str) -> Result<u16> {
+        let topic = format!("{}{name}", super::TOPIC_CAMERA_PREFIX);
+        let s = foxglove::compressed_image_schema();
+        let bytes = serde_json::to_vec(&s).unwrap_or_default();
+        let sid = self
+            .w
+            .add_schema("foxglove.CompressedImage", "jsonschema", &bytes)
+            .map_err(|e| mcap_err(&self.path, e))?;
+        self.w
+            .add_channel(sid, &topic, "json", &BTreeMap::new())
+            .map_err(|e| mcap_err(&self.path, e))
+    }
+
+    /// Writes one camera frame (JPEG) on a channel from [`add_camera`](Self::add_camera): log
+    /// time = the capture stamp, publish time = when the recorder received it.
+    pub fn write_image(
+        &mut self,
+        channel: u16,
+        camera: &str,
+        frame: &foxglove::ImageMeta,
+        jpeg: &[u8],
+    ) -> Result<()> {
+        let msg = foxglove::CompressedImage::new(camera, frame, jpeg);
+        self.put(channel, frame.stamp_ns, frame.received_ns, &msg)
+    }
+
     /// Writes an episode event.
     pub fn write_episode(&mut self, ev: &WireEpisode) -> Result<()> {
         self.put(self.ch.episode, ev.stamp_ns, ev.stamp_ns, ev)
