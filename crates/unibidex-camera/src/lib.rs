@@ -10,9 +10,11 @@ pub mod error;
 pub mod frame;
 pub mod jpeg;
 pub mod render;
+pub mod schedule;
 pub mod sim;
 pub mod v4l2;
 
 pub use config::{CameraConfig, CameraSource, Mount, PixelFormat};
 pub use error::CameraError;
+pub use schedule::FrameSchedule;
 pub use frame::{CameraMsg, CameraRx, CameraTx, Frame, StampSource, camera_channel};

@@ -151,13 +151,23 @@ impl EpisodeBuilder {
         prev
     }
 
-    /// Feeds one record to the running episode (ignored when none runs).
-    pub fn push(&mut self, rec: &CycleRecord) {
+    /// Feeds one record to the running episode (ignored when none runs); returns the indices
+    /// of the rows it completed (see [`row_instant`](Self::row_instant)).
+    pub fn push(&mut self, rec: &CycleRecord) -> std::ops::Range<u64> {
         let features = &self.features;
         if let Some((_, resampler, frames, first)) = &mut self.active {
             first.get_or_insert(rec.tick);
+            let before = resampler.frames();
             resampler.push(rec, |_, src| frames.push(features, src));
+            before..resampler.frames()
+        } else {
+            0..0
         }
+    }
+
+    /// The instant of row `k` of the running episode (its first record's stamp + `k / fps`).
+    pub fn row_instant(&self, k: u64) -> Option<unibidex_core::Nanos> {
+        self.active.as_ref().and_then(|a| a.1.grid_time(k))
     }
 
     /// Stops the running episode and hands it over.

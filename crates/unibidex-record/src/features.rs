@@ -41,6 +41,66 @@ pub struct FeatureSpec {
     pub names: Vec<String>,
     /// How the values are read from a cycle record.
     pub extract: Extract,
+    /// For the per-row camera columns: which video feature fills it, and which of its columns.
+    pub camera: Option<(usize, CameraColumn)>,
+}
+
+/// A per-row column a camera fills (not read from the cycle record).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CameraColumn {
+    /// `camera.<name>.frame_age`: row instant minus the frame's capture stamp, s.
+    Age,
+    /// `camera.<name>.frame`: the frame's sequence number, and 1 when it repeats the previous
+    /// row's frame.
+    SeqRepeated,
+}
+
+/// One camera's video feature, `observation.images.<name>` (stored in mp4 files, not in the
+/// parquet data).
+#[derive(Debug, Clone, PartialEq)]
+pub struct VideoFeature {
+    /// The camera's name.
+    pub name: String,
+    /// `observation.images.<name>`.
+    pub key: String,
+    /// Frame width, pixels.
+    pub width: u32,
+    /// Frame height, pixels.
+    pub height: u32,
+    /// The video's codec.
+    pub codec: crate::video::VideoCodec,
+}
+
+impl VideoFeature {
+    /// The video feature of camera `name`.
+    pub fn new(name: &str, width: u32, height: u32, codec: crate::video::VideoCodec) -> Self {
+        Self {
+            name: name.to_string(),
+            key: format!("observation.images.{name}"),
+            width,
+            height,
+            codec,
+        }
+    }
+
+    /// The feature's `meta/info.json` entry (as LeRobot v3.0 writes it).
+    pub fn info_json(&self, fps: u32) -> Value {
+        json!({
+            "dtype": "video",
+            "shape": [self.height, self.width, 3],
+            "names": ["height", "width", "channels"],
+            "info": {
+                "video.height": self.height,
+                "video.width": self.width,
+                "video.codec": self.codec.name(),
+                "video.pix_fmt": "yuv420p",
+                "video.fps": fps,
+                "video.channels": 3,
+                "has_audio": false,
+                "is_depth_map": false,
+            }
+        })
+    }
 }
 
 impl FeatureSpec {
@@ -60,6 +120,8 @@ impl FeatureSpec {
 pub struct FeatureSet {
     /// The features.
     pub features: Vec<FeatureSpec>,
+    /// The video features (one per camera), stored outside the parquet data.
+    pub videos: Vec<VideoFeature>,
 }
 
 /// The bookkeeping columns every LeRobot dataset has, after the recorded features.
@@ -75,6 +137,7 @@ impl FeatureSet {
     /// The unibidex bimanual xArm-7 feature set.
     pub fn bimanual_xarm7() -> Self {
         Self {
+            videos: Vec::new(),
             features: vec![
                 spec(
                     "observation.state",
@@ -174,6 +237,23 @@ impl FeatureSet {
         }
     }
 
+    /// Adds one camera: its video feature and its two per-row columns (`camera.<name>.frame_age`,
+    /// `camera.<name>.frame`).
+    pub fn with_camera(mut self, video: VideoFeature) -> Self {
+        let i = self.videos.len();
+        // Keys are made once per camera and session and live as long as the process.
+        let age: &'static str = Box::leak(format!("camera.{}.frame_age", video.name).into_boxed_str());
+        let frame: &'static str = Box::leak(format!("camera.{}.frame", video.name).into_boxed_str());
+        let mut a = spec(age, DType::F32, vec!["seconds".into()], |_, _| {});
+        a.camera = Some((i, CameraColumn::Age));
+        let mut f = spec(frame, DType::I64, vec!["seq".into(), "repeated".into()], |_, _| {});
+        f.camera = Some((i, CameraColumn::SeqRepeated));
+        self.features.push(a);
+        self.features.push(f);
+        self.videos.push(video);
+        self
+    }
+
     /// Total values per frame over all features.
     pub fn total_dim(&self) -> usize {
         self.features.iter().map(FeatureSpec::dim).sum()
@@ -181,8 +261,11 @@ impl FeatureSet {
 
     /// The `features` object of `meta/info.json`: the recorded features followed by the default
     /// bookkeeping columns.
-    pub fn info_json(&self) -> Value {
+    pub fn info_json(&self, fps: u32) -> Value {
         let mut m = serde_json::Map::new();
+        for v in &self.videos {
+            m.insert(v.key.clone(), v.info_json(fps));
+        }
         for f in &self.features {
             m.insert(f.key.to_string(), f.info_json());
         }
@@ -202,6 +285,7 @@ fn spec(key: &'static str, dtype: DType, names: Vec<String>, extract: Extract) -
         dtype,
         names,
         extract,
+        camera: None,
     }
 }
 

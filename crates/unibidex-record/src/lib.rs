@@ -30,6 +30,8 @@ pub use error::{RecordError, Result};
 pub use export::{ExportReport, export_log};
 pub use features::FeatureSet;
 pub use pedal::{PedalConfig, PedalInput};
-pub use recorder::{CycleSink, Recorder, RecorderConfig, RecorderSink, RecorderStatus};
+pub use recorder::{
+    CameraStatus, CycleSink, Recorder, RecorderCamera, RecorderConfig, RecorderSink, RecorderStatus,
+};
 pub use replay::{McapInput, ReplayEvent};
 pub use storage::ByteBudget;

@@ -6,6 +6,7 @@ use crate::episode::{EpisodeBuilder, EpisodeCmd, FinishedEpisode, TaskId};
 use crate::error::{RecordError, Result};
 use crate::rawlog::RawLogWriter;
 use crate::rawlog::wire::WireEpisode;
+use crate::video::{LogFrame, TrackConfig, TrackEpisode, VideoTrack};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc::{Receiver, SyncSender, TryRecvError, TrySendError, sync_channel};
@@ -30,7 +31,7 @@ impl CycleSink for () {
 }
 
 /// How a [`Recorder`] is set up.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct RecorderConfig {
     /// The dataset directory (created, or appended to).
     pub root: PathBuf,
@@ -42,6 +43,23 @@ pub struct RecorderConfig {
     pub raw_log_path: Option<PathBuf>,
     /// Queue length between the control thread and the writer thread (records).
     pub queue_capacity: usize,
+    /// Cameras recorded as video features (their frames arrive on their own queues).
+    pub cameras: Vec<RecorderCamera>,
+}
+
+/// A camera the recorder records.
+#[derive(Debug)]
+pub struct RecorderCamera {
+    /// Its name (`observation.images.<name>`, `/camera/<name>`).
+    pub name: String,
+    /// Frame width.
+    pub width: u32,
+    /// Frame height.
+    pub height: u32,
+    /// Where its frames arrive.
+    pub frames: unibidex_camera::CameraRx,
+    /// How its rows are decided (live or simulated).
+    pub feed: crate::video::Feed,
 }
 
 impl RecorderConfig {
@@ -53,6 +71,7 @@ impl RecorderConfig {
             raw_log: true,
             raw_log_path: None,
             queue_capacity: 4096,
+            cameras: Vec::new(),
         }
     }
 }
@@ -73,6 +92,8 @@ struct Shared {
     episodes_saved: AtomicU64,
     episodes_discarded: AtomicU64,
     frames_saved: AtomicU64,
+    video_frames_saved: AtomicU64,
+    episodes_video_failed: AtomicU64,
     last_save_ns: AtomicU64,
     max_save_ns: AtomicU64,
     recording: AtomicBool,
@@ -97,6 +118,14 @@ pub struct RecorderStatus {
     pub episodes_discarded: u64,
     /// Frames saved this session.
     pub frames_saved: u64,
+    /// Video frames saved this session (all cameras).
+    pub video_frames_saved: u64,
+    /// Episodes not saved because a camera's video could not be encoded (the raw log keeps
+    /// their frames).
+    pub episodes_video_failed: u64,
+    /// Per camera: name, rows that repeated the previous frame, driver drops, raw-log drops,
+    /// disconnects, encode time (s).
+    pub cameras: Vec<CameraStatus>,
     /// Duration of the last save.
     pub last_save: Duration,
     /// Longest save.
@@ -117,12 +146,36 @@ impl Shared {
             episodes_saved: self.episodes_saved.load(Ordering::Relaxed),
             episodes_discarded: self.episodes_discarded.load(Ordering::Relaxed),
             frames_saved: self.frames_saved.load(Ordering::Relaxed),
+            video_frames_saved: self.video_frames_saved.load(Ordering::Relaxed),
+            episodes_video_failed: self.episodes_video_failed.load(Ordering::Relaxed),
+            cameras: Vec::new(),
             last_save: Duration::from_nanos(self.last_save_ns.load(Ordering::Relaxed)),
             max_save: Duration::from_nanos(self.max_save_ns.load(Ordering::Relaxed)),
             recording: self.recording.load(Ordering::Relaxed),
             error: self.error.lock().ok().and_then(|e| e.clone()),
         }
     }
+}
+
+/// One camera's counters in a [`RecorderStatus`].
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct CameraStatus {
+    /// The camera.
+    pub name: String,
+    /// Frames received.
+    pub received: u64,
+    /// Rows given a frame.
+    pub rows: u64,
+    /// Rows that repeated the previous row's frame.
+    pub repeated: u64,
+    /// Frames the driver dropped.
+    pub driver_drops: u64,
+    /// Frames the raw log could not take.
+    pub log_drops: u64,
+    /// Times the camera was lost.
+    pub disconnects: u64,
+    /// Time spent handing frames to the encoder, s.
+    pub encode_s: f64,
 }
 
 /// The control thread's end of the recorder queue. Cheap to clone; `push` and `episode` only
@@ -206,16 +259,30 @@ pub struct Recorder {
     raw_log: Option<PathBuf>,
     root: PathBuf,
     open_report: OpenReport,
+    tracks: Vec<Arc<VideoTrack>>,
 }
 
 impl Recorder {
     /// Opens (or creates) the dataset and the raw log and starts the writer thread. A dataset of
     /// another version or feature set is refused here, before anything is recorded.
-    pub fn start(cfg: RecorderConfig) -> Result<Self> {
+    pub fn start(mut cfg: RecorderConfig) -> Result<Self> {
         if cfg.queue_capacity == 0 {
             return Err(RecordError::Config(
                 "queue_capacity must be at least 1".into(),
             ));
+        }
+        let cameras = std::mem::take(&mut cfg.cameras);
+        if !cameras.is_empty() {
+            cfg.dataset.video.check_encoder()?;
+        }
+        for c in &cameras {
+            let v = crate::features::VideoFeature::new(
+                &c.name,
+                c.width,
+                c.height,
+                cfg.dataset.video.codec,
+            );
+            cfg.dataset.features = cfg.dataset.features.clone().with_camera(v);
         }
         let dataset = DatasetWriter::open(&cfg.root, cfg.dataset.clone())?;
         let open_report = dataset.open_report().clone();
@@ -232,7 +299,34 @@ impl Recorder {
         } else {
             None
         };
+        let mut log = log;
         let raw_log = log.as_ref().map(|l| l.path().to_path_buf());
+        let mut camera_channels = Vec::new();
+        if let Some(l) = log.as_mut() {
+            for c in &cameras {
+                camera_channels.push(l.add_camera(&c.name)?);
+            }
+        }
+        let (log_tx, log_rx) = sync_channel::<LogFrame>(256);
+        let mut tracks = Vec::new();
+        let mut camera_names = Vec::new();
+        for (index, c) in cameras.into_iter().enumerate() {
+            camera_names.push(c.name.clone());
+            tracks.push(Arc::new(VideoTrack::spawn(
+                TrackConfig {
+                    name: c.name,
+                    index,
+                    width: c.width,
+                    height: c.height,
+                    fps: cfg.dataset.fps,
+                    feed: c.feed,
+                    video: cfg.dataset.video.clone(),
+                },
+                c.frames,
+                log.is_some().then(|| log_tx.clone()),
+            )?));
+        }
+        drop(log_tx);
         let (tx, rx) = sync_channel(cfg.queue_capacity);
         let shared = Arc::new(Shared::default());
         let tasks = Arc::new(RwLock::new(Vec::new()));
@@ -244,6 +338,12 @@ impl Recorder {
             dataset,
             log,
             last: (0, 0),
+            tracks: tracks.clone(),
+            log_rx,
+            camera_channels,
+            camera_names,
+            video_tmp: cfg.root.join("raw").join(format!(".video-{}", std::process::id())),
+            video_episodes: 0,
         };
         let thread = std::thread::Builder::new()
             .name("unibidex-recorder".into())
@@ -261,6 +361,7 @@ impl Recorder {
             raw_log,
             root: cfg.root,
             open_report,
+            tracks,
         })
     }
 
@@ -326,14 +427,16 @@ impl Recorder {
 
     /// The counters now.
     pub fn status(&self) -> RecorderStatus {
-        self.shared.snapshot()
+        let mut s = self.shared.snapshot();
+        s.cameras = camera_status(&self.tracks);
+        s
     }
 
     /// Saves a running episode, closes the raw log and stops the writer thread. Returns the final
     /// counters, or the error that stopped recording.
     pub fn finish(mut self) -> Result<RecorderStatus> {
         self.shutdown()?;
-        Ok(self.shared.snapshot())
+        Ok(self.status())
     }
 
     fn shutdown(&mut self) -> Result<()> {
@@ -366,7 +469,33 @@ impl Drop for Recorder {
     }
 }
 
+fn camera_status(tracks: &[Arc<VideoTrack>]) -> Vec<CameraStatus> {
+    tracks
+        .iter()
+        .map(|t| {
+            let c = t.counters();
+            let l = |a: &AtomicU64| a.load(Ordering::Relaxed);
+            CameraStatus {
+                name: t.name().to_string(),
+                received: l(&c.received),
+                rows: l(&c.rows),
+                repeated: l(&c.repeated),
+                driver_drops: l(&c.driver_drops),
+                log_drops: l(&c.log_drops),
+                disconnects: l(&c.disconnects),
+                encode_s: l(&c.encode_ns) as f64 * 1e-9,
+            }
+        })
+        .collect()
+}
+
 struct Worker {
+    tracks: Vec<Arc<VideoTrack>>,
+    log_rx: Receiver<LogFrame>,
+    camera_channels: Vec<u16>,
+    camera_names: Vec<String>,
+    video_tmp: PathBuf,
+    video_episodes: u64,
     rx: Receiver<Msg>,
     shared: Arc<Shared>,
     tasks: Arc<RwLock<Vec<String>>>,
@@ -381,6 +510,11 @@ impl Worker {
         let mut last_flush = Instant::now();
         let mut failure: Option<RecordError> = None;
         loop {
+            if failure.is_none()
+                && let Err(e) = self.drain_log_frames(64)
+            {
+                failure = Some(self.fail(e));
+            }
             let msg = match self.rx.try_recv() {
                 Ok(m) => m,
                 Err(TryRecvError::Empty) => {
@@ -437,6 +571,62 @@ impl Worker {
         failure.map_or(Ok(()), Err)
     }
 
+    /// Writes up to `max` camera frames waiting for the raw log.
+    fn drain_log_frames(&mut self, max: usize) -> Result<()> {
+        for _ in 0..max {
+            let Ok(f) = self.log_rx.try_recv() else {
+                return Ok(());
+            };
+            if let (Some(log), Some(&ch), Some(name)) = (
+                self.log.as_mut(),
+                self.camera_channels.get(f.camera),
+                self.camera_names.get(f.camera),
+            ) {
+                log.write_image(ch, name, &f.meta, &f.jpeg)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Starts the running episode's videos.
+    fn start_videos(&mut self) {
+        self.video_episodes += 1;
+        for t in &self.tracks {
+            let p = self
+                .video_tmp
+                .join(format!("{}-{}.mp4", t.name(), self.video_episodes));
+            t.start(p);
+        }
+    }
+
+    /// Finishes the running episode's videos (waiting for every row's frame and the encoders),
+    /// writing camera frames to the raw log meanwhile.
+    fn stop_videos(&mut self) -> Result<Vec<TrackEpisode>> {
+        let waits: Vec<_> = self.tracks.iter().map(|t| t.stop()).collect();
+        let mut out: Vec<Option<TrackEpisode>> = vec![None; waits.len()];
+        let deadline = Instant::now() + Duration::from_secs(60);
+        loop {
+            for (i, w) in waits.iter().enumerate() {
+                if out[i].is_none()
+                    && let Ok(ep) = w.try_recv()
+                {
+                    out[i] = Some(ep);
+                }
+            }
+            self.drain_log_frames(256)?;
+            if out.iter().all(Option::is_some) {
+                break;
+            }
+            if Instant::now() >= deadline {
+                return Err(RecordError::Encoder(
+                    "a camera's video did not finish within 60 s".into(),
+                ));
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        Ok(out.into_iter().flatten().collect())
+    }
+
     /// Stops recording after an error: the running episode is dropped, every saved one stays.
     fn fail(&mut self, e: RecordError) -> RecordError {
         let msg = if e.is_storage_full() {
@@ -454,6 +644,9 @@ impl Worker {
         self.shared.failed.store(true, Ordering::Relaxed);
         self.shared.recording.store(false, Ordering::Relaxed);
         self.builder.discard();
+        for t in &self.tracks {
+            t.discard();
+        }
         // The raw log stays as written so far (readable up to its last flushed chunk).
         if let Some(log) = self.log.take() {
             std::mem::forget(log);
@@ -466,7 +659,16 @@ impl Worker {
         if let Some(log) = &mut self.log {
             log.write_cycle(rec)?;
         }
-        self.builder.push(rec);
+        let rows = self.builder.push(rec);
+        if !self.tracks.is_empty() {
+            for k in rows {
+                if let Some(t) = self.builder.row_instant(k) {
+                    for tr in &self.tracks {
+                        tr.row(t);
+                    }
+                }
+            }
+        }
         Ok(())
     }
 
@@ -503,6 +705,7 @@ impl Worker {
                 self.log_event("start", Some(&task))?;
                 tracing::info!(task = %task, "episode started");
                 self.builder.start(&task);
+                self.start_videos();
                 self.shared.recording.store(true, Ordering::Relaxed);
             }
             EpisodeCmd::Stop => {
@@ -517,6 +720,9 @@ impl Worker {
             }
             EpisodeCmd::Discard => {
                 self.shared.recording.store(false, Ordering::Relaxed);
+                for t in &self.tracks {
+                    t.discard();
+                }
                 if let Some(n) = self.builder.discard() {
                     self.log_event("discard", None)?;
                     self.shared
@@ -534,13 +740,39 @@ impl Worker {
         if let Some(log) = &mut self.log {
             log.flush()?;
         }
-        match self.dataset.save_episode(&ep.task, &ep.frames)? {
+        let videos = if self.tracks.is_empty() {
+            Vec::new()
+        } else {
+            self.stop_videos()?
+        };
+        if let Some(v) = videos.iter().find(|v| v.error.is_some()) {
+            // The raw log holds every frame: the episode can be rebuilt from it.
+            tracing::error!(
+                "episode not saved: video incomplete ({}); the raw log keeps every frame",
+                v.error.as_deref().unwrap_or("")
+            );
+            self.shared
+                .episodes_video_failed
+                .fetch_add(1, Ordering::Relaxed);
+            for v in &videos {
+                let _ = std::fs::remove_file(&v.path);
+            }
+            return Ok(());
+        }
+        let video_frames: u64 = videos.iter().map(|v| v.rows.len() as u64).sum();
+        match self
+            .dataset
+            .save_episode_with_videos(&ep.task, &ep.frames, &videos)?
+        {
             Some(s) => {
                 let ns = s.save_time.as_nanos().min(u128::from(u64::MAX)) as u64;
                 self.shared.episodes_saved.fetch_add(1, Ordering::Relaxed);
                 self.shared
                     .frames_saved
                     .fetch_add(s.frames as u64, Ordering::Relaxed);
+                self.shared
+                    .video_frames_saved
+                    .fetch_add(video_frames, Ordering::Relaxed);
                 self.shared.last_save_ns.store(ns, Ordering::Relaxed);
                 self.shared.max_save_ns.fetch_max(ns, Ordering::Relaxed);
                 tracing::info!(

@@ -132,10 +132,38 @@ impl FeatureStats {
         v
     }
 
-    /// Parses the JSON form.
+    /// The JSON form of an image feature's stats: each per-channel list shaped `(3, 1, 1)`, as
+    /// LeRobot stores image and video statistics.
+    pub fn to_json_image(&self) -> Value {
+        let mut v = self.to_json();
+        if let Some(m) = v.as_object_mut() {
+            for (k, val) in m.iter_mut() {
+                if k == "count" {
+                    continue;
+                }
+                if let Some(a) = val.as_array() {
+                    *val = Value::Array(a.iter().map(|x| json!([[x]])).collect());
+                }
+            }
+        }
+        v
+    }
+
+    /// Parses the JSON form (nested image-shaped lists are flattened).
     pub fn from_json(v: &Value) -> Option<Self> {
+        fn flat(v: &Value, out: &mut Vec<f64>) -> Option<()> {
+            match v {
+                Value::Array(a) => a.iter().try_for_each(|x| flat(x, out)),
+                x => {
+                    out.push(x.as_f64()?);
+                    Some(())
+                }
+            }
+        }
         let arr = |k: &str| -> Option<Vec<f64>> {
-            v.get(k)?.as_array()?.iter().map(Value::as_f64).collect()
+            let mut out = Vec::new();
+            flat(v.get(k)?, &mut out)?;
+            Some(out)
         };
         let q: Option<Vec<Vec<f64>>> = QUANTILES.iter().map(|(name, _)| arr(name)).collect();
         Some(Self {

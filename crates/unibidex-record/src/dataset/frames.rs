@@ -63,6 +63,14 @@ impl EpisodeFrames {
         self.dims.get(i).copied().unwrap_or(1)
     }
 
+    /// Replaces the values of feature `i` (row-major `[frames × dim]`, already rounded), e.g. the
+    /// per-row camera columns, which come from the video tracks rather than the cycle records.
+    pub fn set_column(&mut self, i: usize, values: Vec<f64>) {
+        if let Some(c) = self.values.get_mut(i) {
+            *c = values;
+        }
+    }
+
     /// Drops every frame, keeping the allocations.
     pub fn clear(&mut self) {
         for v in &mut self.values {

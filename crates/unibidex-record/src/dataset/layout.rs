@@ -11,11 +11,12 @@ pub const CODEBASE_VERSION: &str = "v3.0";
 pub const CHUNKS_SIZE: i64 = 1000;
 /// Maximum size of a data file, MB (a LeRobot reader setting; our files stay below it).
 pub const DATA_FILES_SIZE_IN_MB: i64 = 100;
-/// Maximum size of a video file, MB (for video features added later).
-pub const VIDEO_FILES_SIZE_IN_MB: i64 = 500;
+/// Maximum size of a video file, MB: an episode that would take a file past it starts the next
+/// file (LeRobot's default).
+pub const VIDEO_FILES_SIZE_IN_MB: i64 = 200;
 /// Template of data file paths.
 pub const DATA_PATH: &str = "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet";
-/// Template of video file paths (for video features added later).
+/// Template of video file paths.
 pub const VIDEO_PATH: &str = "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4";
 
 /// A (chunk, file) pair naming one file of a chunked directory.
@@ -59,6 +60,14 @@ pub fn data_file(root: &Path, id: FileId) -> PathBuf {
 /// `root/meta/episodes/chunk-XXX/file-YYY.parquet`.
 pub fn episodes_file(root: &Path, id: FileId) -> PathBuf {
     root.join(id.rel("meta/episodes"))
+}
+
+/// `root/videos/<key>/chunk-XXX/file-YYY.mp4`.
+pub fn video_file(root: &Path, key: &str, id: FileId) -> PathBuf {
+    root.join(format!(
+        "videos/{key}/chunk-{:03}/file-{:03}.mp4",
+        id.chunk, id.file
+    ))
 }
 
 /// `root/meta/info.json`.
@@ -133,8 +142,8 @@ pub fn info_json(features: &FeatureSet, fps: u32, robot_type: &str, t: &InfoTota
         "fps": fps,
         "splits": {"train": format!("0:{}", t.total_episodes)},
         "data_path": DATA_PATH,
-        "video_path": null,
-        "features": features.info_json(),
+        "video_path": if features.videos.is_empty() { Value::Null } else { json!(VIDEO_PATH) },
+        "features": features.info_json(fps),
     })
 }
 
@@ -169,7 +178,7 @@ pub fn check_compatible(root: &Path, info: &Value, features: &FeatureSet, fps: u
             detail: format!("dataset {found_fps:?}, recorder {fps}"),
         });
     }
-    let want = features.info_json();
+    let want = features.info_json(fps);
     let have = info.get("features").cloned().unwrap_or(Value::Null);
     if have != want {
         let (Some(h), Some(w)) = (have.as_object(), want.as_object()) else {

@@ -143,6 +143,40 @@ pub struct EpisodeMeta {
     pub meta_file: i64,
     /// Stats per feature key.
     pub stats: BTreeMap<String, FeatureStats>,
+    /// Where each video feature's frames of this episode are.
+    pub videos: BTreeMap<String, VideoPlacement>,
+}
+
+/// Where one episode's frames of one video feature are: the file and the time span in it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VideoPlacement {
+    /// Chunk of the mp4.
+    pub chunk: i64,
+    /// File index of the mp4 in its chunk.
+    pub file: i64,
+    /// Time of the episode's first frame in the file, s.
+    pub from_timestamp: f64,
+    /// `from_timestamp` + the episode's duration, s.
+    pub to_timestamp: f64,
+}
+
+impl VideoPlacement {
+    /// The placement of `frames` frames after `from_frame` frames of a file: both times are
+    /// computed from the integer frame counts, never by summing floats.
+    pub fn at(chunk: i64, file: i64, from_frame: u64, frames: u64, fps: u32) -> Self {
+        let fps = f64::from(fps.max(1));
+        Self {
+            chunk,
+            file,
+            from_timestamp: from_frame as f64 / fps,
+            to_timestamp: (from_frame + frames) as f64 / fps,
+        }
+    }
+
+    /// Frames of the file up to the end of this episode.
+    pub fn end_frame(&self, fps: u32) -> u64 {
+        (self.to_timestamp * f64::from(fps)).round().max(0.0) as u64
+    }
 }
 
 const INT_COLS: [&str; 8] = [
@@ -188,6 +222,28 @@ pub fn write_episodes(path: &Path, budget: &ByteBudget, rows: &[EpisodeMeta]) ->
     for (name, get) in INT_COLS[1..].iter().zip(ints) {
         fields.push(Field::new(*name, DataType::Int64, true));
         cols.push(Arc::new(Int64Array::from_iter_values(rows.iter().map(get))));
+    }
+    let video_keys: Vec<&String> = first.videos.keys().collect();
+    for key in video_keys {
+        let get = |r: &EpisodeMeta| r.videos.get(key).copied();
+        let ints: [(&str, fn(&VideoPlacement) -> i64); 2] =
+            [("chunk_index", |v| v.chunk), ("file_index", |v| v.file)];
+        for (n, f) in ints {
+            fields.push(Field::new(format!("videos/{key}/{n}"), DataType::Int64, true));
+            cols.push(Arc::new(Int64Array::from_iter(
+                rows.iter().map(|r| get(r).map(|v| f(&v))),
+            )));
+        }
+        let floats: [(&str, fn(&VideoPlacement) -> f64); 2] = [
+            ("from_timestamp", |v| v.from_timestamp),
+            ("to_timestamp", |v| v.to_timestamp),
+        ];
+        for (n, f) in floats {
+            fields.push(Field::new(format!("videos/{key}/{n}"), DataType::Float64, true));
+            cols.push(Arc::new(arrow_array::Float64Array::from_iter(
+                rows.iter().map(|r| get(r).map(|v| f(&v))),
+            )));
+        }
     }
     for key in keys {
         for stat in STAT_NAMES {
@@ -285,6 +341,16 @@ pub fn read_episodes(path: &Path) -> Result<Vec<EpisodeMeta>> {
             })
             .collect();
         stat_keys.sort();
+        let video_keys: Vec<String> = schema
+            .fields()
+            .iter()
+            .filter_map(|f| {
+                f.name()
+                    .strip_prefix("videos/")
+                    .and_then(|s| s.strip_suffix("/chunk_index"))
+                    .map(str::to_string)
+            })
+            .collect();
         for i in 0..b.num_rows() {
             let t = tasks.value(i);
             let t = t
@@ -334,7 +400,30 @@ pub fn read_episodes(path: &Path) -> Result<Vec<EpisodeMeta>> {
                     },
                 );
             }
+            let mut videos = BTreeMap::new();
+            for key in &video_keys {
+                let int = |n: &str| -> Result<i64> {
+                    let c = int_col(&b, &format!("videos/{key}/{n}"), path)?;
+                    Ok(c.value(i))
+                };
+                let float = |n: &str| -> Result<f64> {
+                    b.column_by_name(&format!("videos/{key}/{n}"))
+                        .and_then(|c| c.as_primitive_opt::<Float64Type>())
+                        .map(|c| c.value(i))
+                        .ok_or_else(|| malformed(path, format!("no float64 videos/{key}/{n}")))
+                };
+                videos.insert(
+                    key.clone(),
+                    VideoPlacement {
+                        chunk: int("chunk_index")?,
+                        file: int("file_index")?,
+                        from_timestamp: float("from_timestamp")?,
+                        to_timestamp: float("to_timestamp")?,
+                    },
+                );
+            }
             out.push(EpisodeMeta {
+                videos,
                 episode_index: ints[0].value(i),
                 tasks: (0..t.len()).map(|j| t.value(j).to_string()).collect(),
                 length: ints[1].value(i),

@@ -4,13 +4,16 @@
 use super::columns::{EpisodePlacement, data_schema, episode_batch};
 use super::frames::EpisodeFrames;
 use super::layout::{self, FileId, InfoTotals};
-use super::parquet_io::{self, EpisodeMeta};
+use super::parquet_io::{self, EpisodeMeta, VideoPlacement};
 use super::txn::{Txn, restore_backups};
 use crate::error::{RecordError, Result};
 use crate::features::FeatureSet;
 use crate::quantile::QuantileMixture;
 use crate::stats::FeatureStats;
-use crate::storage::{ByteBudget, create_dir_all, write_bytes_atomic};
+use crate::features::CameraColumn;
+use crate::storage::{ByteBudget, backup_path, create_dir_all, write_bytes_atomic};
+use crate::video::TrackEpisode;
+use crate::video::encoder::concat;
 use arrow_array::RecordBatch;
 use arrow_schema::SchemaRef;
 use std::collections::BTreeMap;
@@ -31,6 +34,8 @@ pub struct DatasetOptions {
     /// A data file is closed and a new one started once it holds this many bytes of (in-memory)
     /// columns. Each save rewrites the current data file, so this bounds the save time.
     pub max_data_file_bytes: usize,
+    /// How the video features are encoded.
+    pub video: crate::video::VideoSettings,
 }
 
 impl Default for DatasetOptions {
@@ -41,6 +46,7 @@ impl Default for DatasetOptions {
             features: FeatureSet::bimanual_xarm7(),
             budget: ByteBudget::unlimited(),
             max_data_file_bytes: 16 << 20,
+            video: crate::video::VideoSettings::default(),
         }
     }
 }
@@ -89,6 +95,8 @@ pub struct DatasetWriter {
     data_file: FileId,
     data_batches: Vec<RecordBatch>,
     data_bytes: usize,
+    /// Per video feature: the current mp4 and the frames it holds.
+    video_pos: BTreeMap<String, (FileId, u64)>,
     report: OpenReport,
 }
 
@@ -119,6 +127,7 @@ impl DatasetWriter {
             data_file: FileId::default(),
             data_batches: Vec::new(),
             data_bytes: 0,
+            video_pos: BTreeMap::new(),
             report: OpenReport::default(),
             opts,
         };
@@ -158,8 +167,9 @@ impl DatasetWriter {
     fn reopen(&mut self) -> Result<()> {
         let info = layout::read_info(&self.root)?;
         layout::check_compatible(&self.root, &info, &self.opts.features, self.opts.fps)?;
-        self.report.restored_files =
-            restore_backups(&self.root.join("meta"))? + restore_backups(&self.root.join("data"))?;
+        self.report.restored_files = restore_backups(&self.root.join("meta"))?
+            + restore_backups(&self.root.join("data"))?
+            + restore_backups(&self.root.join("videos"))?;
         let tp = layout::tasks_path(&self.root);
         if tp.exists() {
             self.tasks = parquet_io::read_tasks(&tp)?;
@@ -186,6 +196,20 @@ impl DatasetWriter {
             push_mixtures(&mut self.mixtures, &r.stats);
         }
         refresh_quantiles(&mut self.stats, &self.mixtures);
+        if let Some(last) = rows.last() {
+            for (key, v) in &last.videos {
+                self.video_pos.insert(
+                    key.clone(),
+                    (
+                        FileId {
+                            chunk: v.chunk,
+                            file: v.file,
+                        },
+                        v.end_frame(self.opts.fps),
+                    ),
+                );
+            }
+        }
         self.totals.total_tasks = self.tasks.len() as i64;
         self.meta_file = meta_files.last().map_or(FileId::default(), |m| m.next());
         self.data_file = layout::list_files(&self.root, "data")?
@@ -243,6 +267,22 @@ impl DatasetWriter {
             };
             let u = used.entry(id).or_insert(0);
             if *u + r.length.max(0) as u64 > have {
+                break;
+            }
+            let videos_ok = self.opts.features.videos.iter().all(|v| {
+                r.videos.get(&v.key).is_some_and(|p| {
+                    layout::video_file(
+                        &self.root,
+                        &v.key,
+                        FileId {
+                            chunk: p.chunk,
+                            file: p.file,
+                        },
+                    )
+                    .exists()
+                })
+            });
+            if !videos_ok {
                 break;
             }
             *u += r.length.max(0) as u64;
@@ -322,7 +362,15 @@ impl DatasetWriter {
         let m: serde_json::Map<String, serde_json::Value> = self
             .stats
             .iter()
-            .map(|(k, s)| (k.clone(), s.to_json()))
+            .map(|(k, s)| {
+                let is_video = self.opts.features.videos.iter().any(|v| &v.key == k);
+                let j = if is_video {
+                    s.to_json_image()
+                } else {
+                    s.to_json()
+                };
+                (k.clone(), j)
+            })
             .collect();
         serde_json::to_vec_pretty(&serde_json::Value::Object(m)).unwrap_or_default()
     }
@@ -353,9 +401,65 @@ impl DatasetWriter {
         task: &str,
         frames: &EpisodeFrames,
     ) -> Result<Option<SavedEpisode>> {
+        self.save_episode_with_videos(task, frames, &[])
+    }
+
+    /// Saves one episode with its videos (one per video feature, in order: each an mp4 of
+    /// exactly one frame per row, appended by stream copy to the feature's current file, or
+    /// starting the next file when the current one would pass the size limit). The episode's
+    /// mp4s are consumed. On error the dataset is exactly as before.
+    pub fn save_episode_with_videos(
+        &mut self,
+        task: &str,
+        frames: &EpisodeFrames,
+        videos: &[TrackEpisode],
+    ) -> Result<Option<SavedEpisode>> {
         if frames.is_empty() {
             return Ok(None);
         }
+        let specs = self.opts.features.videos.clone();
+        if videos.len() != specs.len() {
+            return Err(RecordError::Encoder(format!(
+                "the episode has {} videos, the dataset {} video features",
+                videos.len(),
+                specs.len()
+            )));
+        }
+        for (v, spec) in videos.iter().zip(&specs) {
+            if let Some(e) = &v.error {
+                return Err(RecordError::Encoder(format!("{}: {e}", spec.key)));
+            }
+            if v.rows.len() != frames.len() {
+                return Err(RecordError::Encoder(format!(
+                    "{}: {} video frames for {} rows",
+                    spec.key,
+                    v.rows.len(),
+                    frames.len()
+                )));
+            }
+        }
+        let filled;
+        let frames = if videos.is_empty() {
+            frames
+        } else {
+            let mut f = frames.clone();
+            for (i, feat) in self.opts.features.features.iter().enumerate() {
+                let Some((vi, col)) = feat.camera else {
+                    continue;
+                };
+                let rows = &videos[vi].rows;
+                let values: Vec<f64> = match col {
+                    CameraColumn::Age => rows.iter().map(|r| f64::from(r.age_s as f32)).collect(),
+                    CameraColumn::SeqRepeated => rows
+                        .iter()
+                        .flat_map(|r| [r.seq as f64, f64::from(u8::from(r.repeated))])
+                        .collect(),
+                };
+                f.set_column(i, values);
+            }
+            filled = f;
+            &filled
+        };
         let t0 = Instant::now();
         let (task_index, new_task) = match self.tasks.iter().position(|t| t == task) {
             Some(i) => (i as i64, false),
@@ -367,7 +471,32 @@ impl DatasetWriter {
             task_index,
             fps: self.opts.fps,
         };
-        let (batch, stats) = episode_batch(&self.opts.features, &self.schema, frames, at)?;
+        let (batch, mut stats) = episode_batch(&self.opts.features, &self.schema, frames, at)?;
+        // Where each video goes: the current file, or the next one past the size limit.
+        let limit = layout::VIDEO_FILES_SIZE_IN_MB as u64 * 1024 * 1024;
+        let mut placements: Vec<(String, FileId, u64, VideoPlacement)> = Vec::new();
+        let mut video_rows = BTreeMap::new();
+        for (v, spec) in videos.iter().zip(&specs) {
+            stats.insert(spec.key.clone(), v.stats.clone());
+            let (mut id, mut before) = self
+                .video_pos
+                .get(&spec.key)
+                .copied()
+                .unwrap_or((FileId::default(), 0));
+            let cur = layout::video_file(&self.root, &spec.key, id);
+            let cur_size = std::fs::metadata(&cur).map_or(0, |m| m.len());
+            let add = std::fs::metadata(&v.path).map_or(0, |m| m.len());
+            if cur_size > 0 && cur_size + add > limit {
+                id = id.next();
+                before = 0;
+            } else if cur_size == 0 {
+                before = 0;
+            }
+            let n = frames.len() as u64;
+            let p = VideoPlacement::at(id.chunk, id.file, before, n, self.opts.fps);
+            video_rows.insert(spec.key.clone(), p);
+            placements.push((spec.key.clone(), id, before + n, p));
+        }
         let bytes = batch.get_array_memory_size();
         let mut data_file = self.data_file;
         let mut keep_batches = self.data_batches.len();
@@ -389,6 +518,7 @@ impl DatasetWriter {
             meta_chunk: self.meta_file.chunk,
             meta_file: self.meta_file.file,
             stats: stats.clone(),
+            videos: video_rows,
         };
         let mut rows = self.session_rows.clone();
         rows.push(row);
@@ -414,7 +544,23 @@ impl DatasetWriter {
         let data_path = layout::data_file(&self.root, data_file);
         let meta_path = layout::episodes_file(&self.root, self.meta_file);
         let mut txn = Txn::default();
+        let ffmpeg = videos
+            .first()
+            .map(|_| self.opts.video.ffmpeg.clone())
+            .unwrap_or_default();
         let result = (|| -> Result<()> {
+            for ((key, id, _, _), v) in placements.iter().zip(videos) {
+                let dst = layout::video_file(&self.root, key, *id);
+                create_dir_all(dst.parent().unwrap_or(&self.root))?;
+                let existed = dst.exists();
+                txn.replace(&dst)?;
+                if existed {
+                    concat(&ffmpeg, &backup_path(&dst), &v.path, &dst)?;
+                } else {
+                    std::fs::copy(&v.path, &dst)
+                        .map_err(|e| RecordError::io("copy video", &dst, e))?;
+                }
+            }
             if new_task {
                 let p = layout::tasks_path(&self.root);
                 txn.replace(&p)?;
@@ -447,6 +593,12 @@ impl DatasetWriter {
             return Err(e);
         }
         txn.commit(&meta_path);
+        for v in videos {
+            let _ = std::fs::remove_file(&v.path);
+        }
+        for (key, id, end, _) in placements {
+            self.video_pos.insert(key, (id, end));
+        }
 
         if data_file != self.data_file {
             self.data_batches.clear();
