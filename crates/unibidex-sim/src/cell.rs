@@ -101,11 +101,13 @@ pub struct SimCounters {
 /// plus gravity feed-forward; [`FollowerState::tau`] is the torque that servo applies, so it
 /// contains gravity, dynamics and contact forces.
 pub struct SimCell {
-    cfg: SimConfig,
+    pub(crate) cfg: SimConfig,
     spec: ArmSpec,
-    world: PhysicsWorld,
-    arms: Bimanual<ArmSim>,
+    pub(crate) world: PhysicsWorld,
+    pub(crate) arms: Bimanual<ArmSim>,
     objects: Vec<ObjectEntry>,
+    /// Every collider in the order of the scene model's bodies ([`crate::scene`]).
+    pub(crate) scene_order: Vec<ColliderHandle>,
     table: Option<ColliderHandle>,
     noise: Gaussian,
     time: f64,
@@ -259,7 +261,9 @@ impl SimCell {
             arms[arm].read_joints(&world);
         }
         tracing::debug!(substep = cfg.physics.substep, "simulated cell built");
+        let scene_order = world.colliders.iter().map(|(h, _)| h).collect();
         Ok(Self {
+            scene_order,
             noise: Gaussian::new(cfg.seed),
             cfg,
             spec,
@@ -472,9 +476,11 @@ impl SimCell {
                 .friction(spec.friction as f32)
                 .collision_groups(groups)
                 .user_data(Tag::object(index).encode());
-            self.world
+            let h = self
+                .world
                 .colliders
                 .insert_with_parent(coll, body, &mut self.world.bodies);
+            self.scene_order.push(h);
         }
         self.objects.push(ObjectEntry {
             body,
@@ -804,6 +810,12 @@ impl BimanualFollower for SimCell {
             let q = a.q;
             a.servo.stop_at(&q);
         }
+    }
+
+    /// Collider world poses in the order of [`SimCell::scene_model`]; never allocates.
+    fn scene_state(&self, out: &mut unibidex_core::SceneState) -> bool {
+        crate::scene::fill_scene_state(self, out);
+        true
     }
 }
 

@@ -71,6 +71,7 @@ mod convert;
 mod error;
 mod noise;
 mod objects;
+pub mod scene;
 mod servo;
 pub mod spec;
 mod tags;
