@@ -660,6 +660,11 @@ impl Worker {
             log.write_cycle(rec)?;
         }
         let rows = self.builder.push(rec);
+        if !self.builder.is_recording() {
+            for tr in &self.tracks {
+                tr.watermark(rec.stamp);
+            }
+        }
         if !self.tracks.is_empty() {
             for k in rows {
                 if let Some(t) = self.builder.row_instant(k) {

@@ -25,6 +25,12 @@ use unibidex_core::CycleRecord;
 pub trait CycleObserver {
     /// One tick's record.
     fn on_cycle(&mut self, rec: &CycleRecord);
+    /// One tick's record, with the followers it came from (before they advance), for observers
+    /// that read more than the record, e.g. the simulated cameras reading the scene. The
+    /// session calls this one; by default it calls [`on_cycle`](Self::on_cycle).
+    fn on_cycle_with(&mut self, rec: &CycleRecord, _follower: &dyn unibidex_hal::BimanualFollower) {
+        self.on_cycle(rec);
+    }
     /// The session ended: flush and report errors.
     fn finish(&mut self) -> Result<(), RuntimeError> {
         Ok(())

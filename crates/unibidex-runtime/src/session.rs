@@ -135,7 +135,7 @@ impl Session {
             let cues: Bimanual<HapticCue> = self.pipeline.haptics_step(&mut rec);
             self.haptics.render(&cues);
             for o in observers.iter_mut() {
-                o.on_cycle(&rec);
+                o.on_cycle_with(&rec, self.follower.as_ref());
             }
             stats.push(&rec);
             self.follower.advance(dt);

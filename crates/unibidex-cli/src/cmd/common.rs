@@ -56,6 +56,60 @@ pub struct FileConfig {
     /// A foot pedal for recorded episodes (`[pedal]`: `path`, `toggle`, `discard`, `next`,
     /// `debounce_ms`, `grab`).
     pub pedal: unibidex_record::PedalConfig,
+    /// Cameras, one `[[cameras]]` table each (absent: the simulated cell's default scene and
+    /// wrist cameras; `cameras = []`: none).
+    pub cameras: Option<Vec<unibidex_camera::config::CameraToml>>,
+    /// How camera videos are encoded (`[video]`: `codec` = "h264" or "av1", `crf`, `preset`).
+    pub video: VideoToml,
+}
+
+/// The `[video]` table.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct VideoToml {
+    /// `h264` (default) or `av1`.
+    pub codec: Option<String>,
+    /// Constant rate factor (default 23 for h264, 30 for av1).
+    pub crf: Option<u32>,
+    /// Encoder preset (default `superfast` for h264, `12` for av1).
+    pub preset: Option<String>,
+}
+
+impl VideoToml {
+    /// The encoder settings.
+    pub fn settings(&self) -> anyhow::Result<unibidex_record::video::VideoSettings> {
+        use unibidex_record::video::{VideoCodec, VideoSettings};
+        let codec = match self.codec.as_deref() {
+            None => VideoCodec::H264,
+            Some(c) => VideoCodec::from_name(c)
+                .ok_or_else(|| anyhow::anyhow!("[video] codec `{c}`: use \"h264\" or \"av1\""))?,
+        };
+        let mut s = VideoSettings::for_codec(codec);
+        if let Some(crf) = self.crf {
+            let max = if codec == VideoCodec::H264 { 51 } else { 63 };
+            if crf > max {
+                bail!("[video] crf {crf} is outside 0..{max} for {}", codec.name());
+            }
+            s.crf = crf;
+        }
+        if let Some(p) = &self.preset {
+            if p.is_empty() || !p.chars().all(|c| c.is_ascii_alphanumeric()) {
+                bail!("[video] preset `{p}` is not a preset name");
+            }
+            s.preset = p.clone();
+        }
+        Ok(s)
+    }
+}
+
+impl FileConfig {
+    /// The configured cameras (the simulated cell's defaults when the config has none).
+    pub fn camera_configs(&self) -> anyhow::Result<Vec<unibidex_camera::CameraConfig>> {
+        match &self.cameras {
+            None => Ok(unibidex_camera::CameraConfig::sim_defaults()),
+            Some(t) => Ok(unibidex_camera::config::resolve_all(t)?),
+        }
+    }
 }
 
 impl Default for FileConfig {
@@ -80,6 +134,8 @@ impl Default for FileConfig {
             leader_calibration: None,
             engage_threshold_rad: 0.2,
             pedal: unibidex_record::PedalConfig::default(),
+            cameras: None,
+            video: VideoToml::default(),
         }
     }
 }
@@ -436,6 +492,8 @@ pub struct RecordObserver {
     buttons: unibidex_record::episode::ButtonControl,
     keys: Option<std::sync::mpsc::Receiver<unibidex_record::EpisodeCmd>>,
     pedal: Option<unibidex_record::PedalInput>,
+    sim_feed: Option<super::cameras::SimFeed>,
+    started_now: bool,
 }
 
 /// Opens the episode pedal given by `--pedal PATH` (or, when recording, the config's
@@ -510,6 +568,8 @@ impl RecordObserver {
             buttons: unibidex_record::episode::ButtonControl::new(recorder.intern_task(task)),
             keys: None,
             pedal: None,
+            sim_feed: None,
+            started_now: false,
         }
     }
 
@@ -535,16 +595,25 @@ impl RecordObserver {
     }
 }
 
-impl unibidex_runtime::CycleObserver for RecordObserver {
-    fn on_cycle(&mut self, rec: &unibidex_core::CycleRecord) {
-        use unibidex_record::{CycleSink, EpisodeCmd};
+impl RecordObserver {
+    fn send(&mut self, cmd: unibidex_record::EpisodeCmd) {
+        use unibidex_record::CycleSink;
+        if matches!(cmd, unibidex_record::EpisodeCmd::Start(_)) {
+            self.started_now = true;
+        }
+        self.sink.episode(cmd);
+    }
+
+    /// Issues this tick's episode commands.
+    fn episode_commands(&mut self, rec: &unibidex_core::CycleRecord) {
+        use unibidex_record::EpisodeCmd;
         if !self.schedule.is_empty() {
             let t = rec.stamp.as_secs_f64();
             let idx = self.schedule.iter().position(|(a, b, _)| t >= *a && t < *b);
             if idx != self.current {
                 match idx {
-                    Some(i) => self.sink.episode(EpisodeCmd::Start(self.schedule[i].2)),
-                    None => self.sink.episode(EpisodeCmd::Stop),
+                    Some(i) => self.send(EpisodeCmd::Start(self.schedule[i].2)),
+                    None => self.send(EpisodeCmd::Stop),
                 }
                 self.current = idx;
             }
@@ -552,21 +621,61 @@ impl unibidex_runtime::CycleObserver for RecordObserver {
             if rec.input_fresh
                 && let Some(cmd) = self.buttons.on_buttons(&rec.sample.buttons)
             {
-                self.sink.episode(cmd);
+                self.send(cmd);
             }
             if let Some(pedal) = &self.pedal {
-                while let Some(action) = pedal.try_action() {
-                    if let Some(cmd) = self.buttons.apply(action) {
-                        self.sink.episode(cmd);
+                let mut cmds = [None; 4];
+                for slot in &mut cmds {
+                    match pedal.try_action() {
+                        Some(action) => *slot = self.buttons.apply(action),
+                        None => break,
                     }
+                }
+                for cmd in cmds.into_iter().flatten() {
+                    self.send(cmd);
                 }
             }
         }
         if let Some(keys) = &self.keys {
-            while let Ok(cmd) = keys.try_recv() {
-                self.buttons.observe(cmd);
-                self.sink.episode(cmd);
+            let mut cmds = [None; 4];
+            for slot in &mut cmds {
+                match keys.try_recv() {
+                    Ok(cmd) => *slot = Some(cmd),
+                    Err(_) => break,
+                }
             }
+            for cmd in cmds.into_iter().flatten() {
+                self.buttons.observe(cmd);
+                self.send(cmd);
+            }
+        }
+    }
+
+    /// Also triggers the simulated cameras on the dataset's frame grid.
+    pub fn with_sim_cameras(mut self, feed: Option<super::cameras::SimFeed>) -> Self {
+        self.sim_feed = feed;
+        self
+    }
+}
+
+impl unibidex_runtime::CycleObserver for RecordObserver {
+    fn on_cycle(&mut self, rec: &unibidex_core::CycleRecord) {
+        use unibidex_record::CycleSink;
+        self.started_now = false;
+        self.episode_commands(rec);
+        self.sink.push(rec);
+    }
+
+    fn on_cycle_with(
+        &mut self,
+        rec: &unibidex_core::CycleRecord,
+        follower: &dyn unibidex_hal::BimanualFollower,
+    ) {
+        use unibidex_record::CycleSink;
+        self.started_now = false;
+        self.episode_commands(rec);
+        if let Some(feed) = self.sim_feed.as_mut() {
+            feed.on_tick(rec, follower, self.started_now);
         }
         self.sink.push(rec);
     }

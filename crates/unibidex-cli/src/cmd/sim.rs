@@ -77,6 +77,10 @@ pub struct SimArgs {
     /// start the next; change them in the config's [pedal] table.
     #[arg(long, value_name = "PATH")]
     pub pedal: Option<PathBuf>,
+    /// With --record: which cameras to record: `all` (default: the config's `[[cameras]]`, or
+    /// the simulated cell's scene and wrist cameras), `none`, or names separated by commas.
+    #[arg(long, default_value = "all")]
+    pub cameras: super::cameras::CameraSelection,
 }
 
 /// Parses a controller name.
@@ -101,12 +105,29 @@ pub fn build_follower(
     cfg: &FileConfig,
     seed: u64,
 ) -> anyhow::Result<Box<dyn BimanualFollower>> {
+    Ok(build_follower_with_scene(kind, cfg, seed)?.0)
+}
+
+/// Builds the follower and, for the physics cell, the scene its simulated cameras render.
+pub fn build_follower_with_scene(
+    kind: FollowerKind,
+    cfg: &FileConfig,
+    seed: u64,
+) -> anyhow::Result<(
+    Box<dyn BimanualFollower>,
+    Option<std::sync::Arc<unibidex_camera::render::SceneModel>>,
+)> {
     Ok(match kind {
-        FollowerKind::Sim => Box::new(
-            unibidex_sim::SimCell::new(cfg.sim_config(seed))
-                .context("building the simulated cell")?,
+        FollowerKind::Sim => {
+            let cell = unibidex_sim::SimCell::new(cfg.sim_config(seed))
+                .context("building the simulated cell")?;
+            let scene = std::sync::Arc::new(cell.scene_model());
+            (Box::new(cell), Some(scene))
+        }
+        FollowerKind::Kinematic => (
+            Box::new(KinematicCell::new(cfg.follower_model(), cfg.home())?),
+            None,
         ),
-        FollowerKind::Kinematic => Box::new(KinematicCell::new(cfg.follower_model(), cfg.home())?),
     })
 }
 
@@ -123,7 +144,7 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
     }
     let modality = input.device.modality();
     let pipeline = build_pipeline(&cfg, args.controller, modality)?;
-    let follower = build_follower(args.follower, &cfg, args.seed)?;
+    let (follower, scene) = build_follower_with_scene(args.follower, &cfg, args.seed)?;
     let realtime = args.realtime || input.live;
     let duration = args.duration.or(input.duration_s);
     let mut session = Session {
@@ -139,16 +160,29 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
         ),
         None => None,
     };
+    let cams = match &args.record {
+        Some(_) => args.cameras.pick(cfg.camera_configs()?)?,
+        None => Vec::new(),
+    };
+    let period = std::time::Duration::from_secs_f64(session.pipeline.config().dt());
+    let mut cameras = super::cameras::SessionCameras::start(&cams, scene, period, !realtime)?;
     let recorder = match &args.record {
-        Some(dir) => Some(
-            unibidex_record::Recorder::start(unibidex_record::RecorderConfig::new(dir))
-                .with_context(|| format!("opening the dataset {}", dir.display()))?,
-        ),
+        Some(dir) => {
+            let mut rc = unibidex_record::RecorderConfig::new(dir);
+            rc.dataset.video = cfg.video.settings()?;
+            rc.cameras = std::mem::take(&mut cameras.recorder);
+            Some(
+                unibidex_record::Recorder::start(rc)
+                    .with_context(|| format!("opening the dataset {}", dir.display()))?,
+            )
+        }
         None => None,
     };
     let pedal = super::common::open_pedal(args.pedal.as_deref(), &cfg, recorder.is_some())?;
     let mut record_obs = recorder.as_ref().map(|r| {
-        super::common::RecordObserver::new(r, &input.schedule, &args.task).with_pedal(pedal)
+        super::common::RecordObserver::new(r, &input.schedule, &args.task)
+            .with_pedal(pedal)
+            .with_sim_cameras(cameras.sim_feed.take())
     });
     let mut observers: Vec<&mut dyn CycleObserver> = vec![];
     if let Some(t) = trace.as_mut() {
@@ -169,6 +203,7 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
     bar.finish_and_clear();
     drop(input.keep);
     drop(record_obs);
+    let render = cameras.finish();
     if let Some(r) = recorder {
         let st = r.finish().context("finishing the recording")?;
         eprintln!(
@@ -178,6 +213,7 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
             st.dropped,
             st.max_save.as_secs_f64() * 1e3
         );
+        super::cameras::print_camera_report(&st, &render);
         if let Some(e) = st.error {
             anyhow::bail!("recording stopped: {e}");
         }

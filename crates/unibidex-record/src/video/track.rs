@@ -79,6 +79,7 @@ pub struct TrackEpisode {
 }
 
 enum Cmd {
+    Watermark(Nanos),
     Start(PathBuf),
     Row(Nanos),
     Stop(SyncSender<TrackEpisode>),
@@ -190,6 +191,12 @@ impl VideoTrack {
         let _ = self.tx.send(Cmd::Row(instant));
     }
 
+    /// No row will ever be at or before `instant` any more (no episode runs, and the recorder
+    /// has seen the control loop up to there): older frames can go.
+    pub fn watermark(&self, instant: Nanos) {
+        let _ = self.tx.try_send(Cmd::Watermark(instant));
+    }
+
     /// Throws the running episode away (its file is removed).
     pub fn discard(&self) {
         let _ = self.tx.send(Cmd::Discard);
@@ -239,15 +246,17 @@ struct TrackWorker {
     black: Vec<u8>,
 }
 
-/// How long frames are kept when no row needs them (the first row of an episode looks back).
-const IDLE_KEEP_NS: u64 = 300_000_000;
+/// Most frames a track holds for rows still to come.
+const MAX_RECENT: usize = 96;
 
 impl TrackWorker {
     fn run(mut self) {
         loop {
             let mut busy = false;
-            // Frames first: a row is decided from what has arrived.
-            loop {
+            // Frames first: a row is decided from what has arrived. Past MAX_RECENT frames the
+            // camera's queue is left to fill: a live camera then drops (counted), a simulated
+            // one in an off-line session makes the simulation wait.
+            while self.recent.len() < MAX_RECENT {
                 match self.frames.try_recv() {
                     Ok(m) => {
                         busy = true;
@@ -373,6 +382,15 @@ impl TrackWorker {
                     stats: ImageStatsAcc::default(),
                     error,
                 });
+            }
+            Cmd::Watermark(w) => {
+                if self.episode.is_none() && self.pending.is_empty() {
+                    // Keep the newest frame at or before w (a row just after w holds it) and
+                    // everything newer.
+                    if let Some(i) = self.recent.iter().rposition(|f| f.stamp <= w) {
+                        self.recent.drain(..i);
+                    }
+                }
             }
             Cmd::Row(t) => {
                 if self.episode.is_some() {
@@ -532,27 +550,22 @@ impl TrackWorker {
         }
     }
 
-    /// Keeps memory bounded when no row is pending.
+    /// Keeps memory bounded for a live camera while no row is pending and the recorder is
+    /// busy (simulated cameras are bounded by [`MAX_RECENT`] and the watermark).
     fn prune(&mut self) {
-        if !self.pending.is_empty() {
+        if !self.pending.is_empty() || self.episode.is_some() {
             return;
         }
-        let Some(newest) = self.recent.back().map(|f| f.stamp.0) else {
-            return;
-        };
-        while self.recent.len() > 1
-            && self
-                .recent
-                .front()
-                .is_some_and(|f| f.stamp.0 + IDLE_KEEP_NS < newest)
-        {
-            self.recent.pop_front();
-        }
-        // An episode's rows look back at most one frame before their first instant; while an
-        // episode runs, keep what it may still need.
-        if self.episode.is_none() && self.recent.len() > 64 {
-            let drop = self.recent.len() - 64;
-            self.recent.drain(..drop);
+        if let Feed::Live { .. } = self.cfg.feed {
+            let now = monotonic_now().0;
+            while self.recent.len() > 1
+                && self
+                    .recent
+                    .get(1)
+                    .is_some_and(|f| f.stamp.0 + 1_000_000_000 < now)
+            {
+                self.recent.pop_front();
+            }
         }
     }
 }
