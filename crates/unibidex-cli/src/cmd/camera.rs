@@ -36,11 +36,15 @@ pub enum CameraCmd {
         #[arg(long)]
         json: bool,
     },
+    /// Re-run a scripted session of the simulated cell and render one simulated camera at given
+    /// instants (PPM files): the reference a recorded video is checked against.
+    Render(super::camera_render::RenderArgs),
 }
 
 /// Runs a camera subcommand.
 pub fn run(cmd: CameraCmd) -> anyhow::Result<()> {
     match cmd {
+        CameraCmd::Render(a) => super::camera_render::run(a),
         CameraCmd::List { json } => list(json),
         CameraCmd::Check {
             name,

@@ -3,6 +3,7 @@
 pub mod bench;
 pub mod calibrate;
 pub mod camera;
+pub mod camera_render;
 pub mod cameras;
 pub mod common;
 pub mod eval;
