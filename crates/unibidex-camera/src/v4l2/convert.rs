@@ -8,7 +8,7 @@ use crate::error::CameraError;
 pub fn yuyv_to_rgb(src: &[u8], width: u32, height: u32, stride: u32) -> Result<Vec<u8>, String> {
     let (w, h) = (width as usize, height as usize);
     let stride = (stride as usize).max(2 * w);
-    if w % 2 != 0 {
+    if !w.is_multiple_of(2) {
         return Err(format!("YUYV width {w} is odd"));
     }
     let need = stride * h.saturating_sub(1) + 2 * w;

@@ -144,7 +144,7 @@ impl FrameSizes {
                 step_h,
             } => {
                 let on = |v: u32, lo: u32, hi: u32, step: u32| {
-                    v >= lo && v <= hi && (v - lo) % step.max(1) == 0
+                    v >= lo && v <= hi && (v - lo).is_multiple_of(step.max(1))
                 };
                 on(w, *min_w, *max_w, *step_w) && on(h, *min_h, *max_h, *step_h)
             }
@@ -421,9 +421,9 @@ pub fn describe_rates(s: &SizeOffer) -> String {
 pub fn open_hint(path: &Path, errno: i32) -> String {
     let p = path.display();
     match errno {
-        libc::ENOENT => format!(
-            "no such device (is the camera plugged in? `unibidex camera list` shows what is \
-             there; {p} may be a by-id path of another camera)"
+        libc::ENOENT => String::from(
+            "no such device (is the camera plugged in? `unibidex camera list` shows the \
+             cameras there with their /dev/v4l/by-id names)"
         ),
         libc::EBUSY => format!(
             "device busy (another program is using it: check `fuser {p}`; close other capture \
