@@ -423,7 +423,7 @@ pub fn open_hint(path: &Path, errno: i32) -> String {
     match errno {
         libc::ENOENT => String::from(
             "no such device (is the camera plugged in? `unibidex camera list` shows the \
-             cameras there with their /dev/v4l/by-id names)"
+             cameras there with their /dev/v4l/by-id names)",
         ),
         libc::EBUSY => format!(
             "device busy (another program is using it: check `fuser {p}`; close other capture \
