@@ -745,6 +745,9 @@ impl Worker {
         if let Some(log) = &mut self.log {
             log.flush()?;
         }
+        // A save's time runs from the stop: waiting for the last rows' frames and the encoders,
+        // then the files.
+        let t0 = Instant::now();
         let videos = if self.tracks.is_empty() {
             Vec::new()
         } else {
@@ -770,7 +773,7 @@ impl Worker {
             .save_episode_with_videos(&ep.task, &ep.frames, &videos)?
         {
             Some(s) => {
-                let ns = s.save_time.as_nanos().min(u128::from(u64::MAX)) as u64;
+                let ns = t0.elapsed().as_nanos().min(u128::from(u64::MAX)) as u64;
                 self.shared.episodes_saved.fetch_add(1, Ordering::Relaxed);
                 self.shared
                     .frames_saved
@@ -783,7 +786,7 @@ impl Worker {
                 tracing::info!(
                     episode = s.episode_index,
                     frames = s.frames,
-                    save_ms = s.save_time.as_secs_f64() * 1e3,
+                    save_ms = ns as f64 * 1e-6,
                     "episode saved"
                 );
             }

@@ -10,10 +10,12 @@
 //!                                         dataset_from_index/to_index, data/chunk_index,
 //!                                         data/file_index, meta/episodes/…, stats/<feature>/<stat>
 //! data/chunk-000/file-000.parquet         frames of many episodes, in order
+//! videos/<key>/chunk-000/file-000.mp4     one per camera (`observation.images.<name>`): the
+//!                                         frames of many episodes, one per row, joined by
+//!                                         stream copy; the episodes metadata places each
+//!                                         episode with videos/<key>/{chunk_index, file_index,
+//!                                         from_timestamp, to_timestamp}
 //! ```
-//!
-//! Video features would add `videos/<key>/chunk-XXX/file-YYY.mp4` and `videos/<key>/…` columns
-//! in the episodes metadata; `video_path` is already in `info.json`.
 //!
 //! Crash safety: every file is replaced atomically (temp file + rename), the files a save replaces
 //! form a transaction (`txn::Txn`) that is rolled back on any error, and [`DatasetWriter::open`] restores
