@@ -619,7 +619,7 @@ impl Capture {
             seq,
             stamp,
             stamp_source,
-            ready: monotonic_now().max(arrival),
+            ready: arrival,
             width: w,
             height: h,
             rgb,

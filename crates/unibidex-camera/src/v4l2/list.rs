@@ -70,13 +70,9 @@ pub fn candidate_nodes(dev: &Path) -> Vec<(PathBuf, Vec<PathBuf>)> {
     // /dev/video2 before /dev/video10.
     v.sort_by_key(|(p, _)| {
         let s = p.to_string_lossy().to_string();
-        let digits = s
-            .trim_start_matches(|c: char| !c.is_ascii_digit())
-            .to_string();
-        (
-            s.trim_end_matches(|c: char| c.is_ascii_digit()).to_string(),
-            digits.parse::<u64>().unwrap_or(u64::MAX),
-        )
+        let stem = s.trim_end_matches(|c: char| c.is_ascii_digit()).to_string();
+        let n = s[stem.len()..].parse::<u64>().unwrap_or(u64::MAX);
+        (stem, n)
     });
     v
 }
@@ -131,4 +127,36 @@ pub fn list_with(opener: &mut dyn Opener, nodes: &[(PathBuf, Vec<PathBuf>)]) -> 
 pub fn list_devices() -> Listing {
     let nodes = candidate_nodes(Path::new("/dev"));
     list_with(&mut RealOpener, &nodes)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn nodes_are_found_once_with_their_by_id_names() {
+        let dev = std::env::temp_dir().join(format!("unibidex-v4l2-list-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dev);
+        std::fs::create_dir_all(dev.join("v4l/by-id")).expect("dir");
+        for n in ["video0", "video1", "video10", "video2", "videoX", "vhci"] {
+            std::fs::write(dev.join(n), b"").expect("node");
+        }
+        let id = dev.join("v4l/by-id/usb-Cam-video-index0");
+        std::os::unix::fs::symlink("../../video0", &id).expect("symlink");
+        let nodes = candidate_nodes(&dev);
+        let real = |n: &str| std::fs::canonicalize(dev.join(n)).expect("canonical");
+        let names: Vec<PathBuf> = nodes.iter().map(|(p, _)| p.clone()).collect();
+        assert_eq!(
+            names,
+            vec![
+                real("video0"),
+                real("video1"),
+                real("video2"),
+                real("video10")
+            ]
+        );
+        assert_eq!(nodes[0].1, vec![id]);
+        assert!(nodes[1].1.is_empty());
+        let _ = std::fs::remove_dir_all(&dev);
+    }
 }

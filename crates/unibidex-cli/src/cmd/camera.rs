@@ -7,7 +7,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 use unibidex_camera::config::{self, CameraConfig, CameraToml};
-use unibidex_camera::v4l2::device::{describe_rates, fourcc_str};
+use unibidex_camera::v4l2::device::{FrameSizes, describe_rates, fourcc_str};
 use unibidex_camera::v4l2::{Listing, Negotiated, StatsSnapshot, V4l2Camera, list_devices};
 use unibidex_camera::{CameraMsg, StampSource, camera_channel};
 use unibidex_core::Nanos;
@@ -95,8 +95,18 @@ fn listing_text(l: &Listing) -> String {
                 "  {} {}, {kind}{fmt}\n",
                 o.fourcc, o.format.description
             ));
-            if let Some(sw) = &o.stepwise {
-                s.push_str(&format!("    sizes: {sw:?}\n"));
+            if let Some(FrameSizes::Stepwise {
+                min_w,
+                max_w,
+                step_w,
+                min_h,
+                max_h,
+                step_h,
+            }) = &o.stepwise
+            {
+                s.push_str(&format!(
+                    "    any size {min_w}×{min_h} .. {max_w}×{max_h} in steps of {step_w}×{step_h}\n"
+                ));
             }
             for z in &o.sizes {
                 s.push_str(&format!(
