@@ -6,11 +6,12 @@
 //!                  (try_send, never blocks)   per camera
 //! ```
 //!
-//! [`SimTrigger::offer`] is meant to be called on every control tick: it paces each camera to
-//! its configured rate from the states' stamps (a frame is due every `1 / fps` of simulated
-//! time) and hands a due state to the camera's queue with `try_send` — a `Copy` value into a
-//! preallocated slot, so it neither allocates nor blocks; a state that does not fit is counted
-//! as dropped. An off-line simulation running faster than real time passes `wait = true`: the
+//! The control thread decides which ticks are rendered (a [`crate::FrameSchedule`] on the
+//! dataset's frame grid) and calls [`SimTrigger::offer`] with those ticks' states; with pacing
+//! on ([`SimTrigger::set_paced`]) the trigger instead takes every tick and paces each camera
+//! itself, a frame every `1 / fps` of stamp time. `offer` hands a state to a camera's queue
+//! with `try_send` — a `Copy` value into a preallocated slot, so it neither allocates nor
+//! blocks; a state that does not fit is counted as dropped. An off-line simulation running faster than real time passes `wait = true`: the
 //! trigger then waits (100 µs sleeps) until each camera has room, and no frame is lost.
 //!
 //! Frames are rendered deterministically: the same state gives the same bytes, whatever the
@@ -71,11 +72,11 @@ pub struct SimTrigger {
 }
 
 impl SimTrigger {
-    /// Offers `state` to every camera that is due a frame at `state.stamp` (every camera when
-    /// pacing is off, see [`SimTrigger::set_paced`]) and returns how many took it. With
-    /// `wait = false` it never blocks or allocates: a camera whose queue is full drops the state
-    /// (counted in [`SimTrigger::dropped`]). With `wait = true` it retries every 100 µs until
-    /// each due camera has room (a camera whose thread has ended counts a drop instead).
+    /// Offers `state` to every camera (with pacing on, see [`SimTrigger::set_paced`], to every
+    /// camera due a frame at `state.stamp`) and returns how many took it. With `wait = false`
+    /// it never blocks or allocates: a camera whose queue is full drops the state (counted in
+    /// [`SimTrigger::dropped`]). With `wait = true` it retries every 100 µs until each camera
+    /// has room (a camera whose thread has ended counts a drop instead).
     pub fn offer(&mut self, state: &SceneState, wait: bool) -> usize {
         let stamp = state.stamp.0;
         let mut taken = 0;
@@ -114,8 +115,9 @@ impl SimTrigger {
         taken
     }
 
-    /// Pacing on (the default): each camera takes a state every `1 / fps` of stamp time. Off:
-    /// every offered state goes to every camera (the caller decides when frames are taken).
+    /// Pacing off (the default): every offered state goes to every camera (the caller decides
+    /// when frames are taken). On: each camera takes a state every `1 / fps` of stamp time, the
+    /// first at the first state offered.
     pub fn set_paced(&mut self, paced: bool) {
         self.paced = paced;
     }
@@ -251,7 +253,10 @@ impl SimCameras {
                 dropped,
             });
         }
-        cams_out.trigger = Some(SimTrigger { slots, paced: true });
+        cams_out.trigger = Some(SimTrigger {
+            slots,
+            paced: false,
+        });
         tracing::info!(
             cameras = cams.len(),
             jpeg_quality,
