@@ -265,6 +265,22 @@ fn a_missing_device_is_refused_naming_the_path() {
 }
 
 #[test]
+fn a_node_that_is_not_v4l2_is_refused_through_the_real_ioctls() {
+    // /dev/null opens but answers VIDIOC_QUERYCAP with ENOTTY.
+    let mut c = cfg(640, 480, 30, PixelFormat::Mjpeg);
+    if let CameraSource::V4l2 { device, .. } = &mut c.source {
+        *device = "/dev/null".into();
+    }
+    let e = V4l2Camera::open(&c).expect_err("not v4l2");
+    assert!(matches!(e, CameraError::Open { .. }), "{e:?}");
+    assert!(e.to_string().contains("not a V4L2 device"), "{e}");
+    let mut dev = unibidex_camera::v4l2::real::RealDevice::open(Path::new("/dev/null"))
+        .expect("open /dev/null");
+    let err = dev.capabilities().expect_err("ENOTTY");
+    assert_eq!((err.call, err.errno), ("VIDIOC_QUERYCAP", libc::ENOTTY));
+}
+
+#[test]
 fn a_busy_or_forbidden_device_says_what_to_check() {
     let fake = FakeCamera::uvc_like(PATH);
     fake.state().open_error = Some(libc::EBUSY);

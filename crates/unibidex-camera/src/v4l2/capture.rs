@@ -180,7 +180,8 @@ impl Wanted {
             | libc::EACCES
             | libc::EPERM
             | libc::ENODEV
-            | libc::ENXIO => CameraError::Open {
+            | libc::ENXIO
+            | libc::ENOTTY => CameraError::Open {
                 name: self.name.clone(),
                 device: self.device.clone(),
                 reason: open_hint(&self.device, e.errno),

@@ -433,6 +433,9 @@ pub fn open_hint(path: &Path, errno: i32) -> String {
             "permission denied (is your user in the `video` group? check `ls -l {p}`; log out \
              and in after `sudo usermod -aG video $USER`)"
         ),
+        libc::ENOTTY => "not a V4L2 device (it does not answer video ioctls; see `unibidex \
+                         camera list`)"
+            .into(),
         libc::ENODEV | libc::ENXIO => {
             "the device is gone (was it unplugged? replug it and check `dmesg`)".into()
         }
