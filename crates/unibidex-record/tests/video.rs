@@ -2,7 +2,6 @@
 //! their sequence number as a colour, recorded through the real recorder, encoder (ffmpeg) and
 //! dataset writer, then decoded back with ffmpeg.
 
-use arrow_array::Array;
 use arrow_array::cast::AsArray;
 use arrow_array::types::{Float32Type, Int64Type};
 use std::path::Path;

@@ -133,11 +133,23 @@ pub fn run(args: TeleopArgs) -> anyhow::Result<()> {
         Some(p) => Some(TraceWriter::create(p, false)?),
         None => None,
     };
+    // Real followers have no simulated scene: only the config's V4L2 cameras are recorded.
+    let cams = match (&args.record, &cfg.cameras) {
+        (Some(_), Some(_)) => cfg.camera_configs()?,
+        _ => Vec::new(),
+    };
+    let period = std::time::Duration::from_secs_f64(session.pipeline.config().dt());
+    let mut cameras = super::cameras::SessionCameras::start(&cams, None, period, false)?;
     let recorder = match &args.record {
-        Some(dir) => Some(
-            unibidex_record::Recorder::start(unibidex_record::RecorderConfig::new(dir))
-                .with_context(|| format!("opening the dataset {}", dir.display()))?,
-        ),
+        Some(dir) => {
+            let mut rc = unibidex_record::RecorderConfig::new(dir);
+            rc.dataset.video = cfg.video.settings()?;
+            rc.cameras = std::mem::take(&mut cameras.recorder);
+            Some(
+                unibidex_record::Recorder::start(rc)
+                    .with_context(|| format!("opening the dataset {}", dir.display()))?,
+            )
+        }
         None => None,
     };
     let pedal = super::common::open_pedal(args.pedal.as_deref(), &cfg, recorder.is_some())?;
@@ -163,12 +175,14 @@ pub fn run(args: TeleopArgs) -> anyhow::Result<()> {
     )?;
     drop(input.keep);
     drop(record_obs);
+    let render = cameras.finish();
     if let Some(r) = recorder {
         let st = r.finish().context("finishing the recording")?;
         eprintln!(
             "recorded {} episodes ({} frames) · {} records dropped",
             st.episodes_saved, st.frames_saved, st.dropped
         );
+        super::cameras::print_camera_report(&st, &render);
         if let Some(e) = st.error {
             anyhow::bail!("recording stopped: {e}");
         }
