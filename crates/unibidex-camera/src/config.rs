@@ -213,9 +213,7 @@ impl CameraToml {
         let source = match (&self.device, self.mount) {
             (Some(_), Some(_)) => return bad("give either `device` or `mount`, not both".into()),
             (None, None) => {
-                return bad(
-                    "give `device` (a V4L2 camera) or `mount` (a simulated camera)".into(),
-                );
+                return bad("give `device` (a V4L2 camera) or `mount` (a simulated camera)".into());
             }
             (Some(device), None) => {
                 if self.position.is_some()
@@ -237,9 +235,7 @@ impl CameraToml {
                     }
                     Some(toml_exposure::ExposureToml::Micros(us)) => {
                         if !us.is_finite() || *us < 100.0 || *us > 10_000_000.0 {
-                            return bad(format!(
-                                "exposure {us} µs is outside 100 µs .. 10 s"
-                            ));
+                            return bad(format!("exposure {us} µs is outside 100 µs .. 10 s"));
                         }
                         Exposure::Manual { us: *us as u32 }
                     }
@@ -266,14 +262,16 @@ impl CameraToml {
                     }
                     (_, Some(_)) => {
                         return bad(
-                            "look_at is for world mounts; flange mounts take rpy_deg".into(),
+                            "look_at is for world mounts; flange mounts take rpy_deg".into()
                         );
                     }
                     (_, None) => [0.0; 3],
                 };
                 let rpy_deg = match (mount, self.rpy_deg) {
                     (Mount::World, Some(_)) => {
-                        return bad("rpy_deg is for flange mounts; world mounts take look_at".into());
+                        return bad(
+                            "rpy_deg is for flange mounts; world mounts take look_at".into()
+                        );
                     }
                     (_, r) => finite3(&name, "rpy_deg", r.unwrap_or([0.0; 3]))?,
                 };

@@ -16,5 +16,5 @@ pub mod v4l2;
 
 pub use config::{CameraConfig, CameraSource, Mount, PixelFormat};
 pub use error::CameraError;
-pub use schedule::FrameSchedule;
 pub use frame::{CameraMsg, CameraRx, CameraTx, Frame, StampSource, camera_channel};
+pub use schedule::FrameSchedule;

@@ -242,11 +242,18 @@ impl FeatureSet {
     pub fn with_camera(mut self, video: VideoFeature) -> Self {
         let i = self.videos.len();
         // Keys are made once per camera and session and live as long as the process.
-        let age: &'static str = Box::leak(format!("camera.{}.frame_age", video.name).into_boxed_str());
-        let frame: &'static str = Box::leak(format!("camera.{}.frame", video.name).into_boxed_str());
+        let age: &'static str =
+            Box::leak(format!("camera.{}.frame_age", video.name).into_boxed_str());
+        let frame: &'static str =
+            Box::leak(format!("camera.{}.frame", video.name).into_boxed_str());
         let mut a = spec(age, DType::F32, vec!["seconds".into()], |_, _| {});
         a.camera = Some((i, CameraColumn::Age));
-        let mut f = spec(frame, DType::I64, vec!["seq".into(), "repeated".into()], |_, _| {});
+        let mut f = spec(
+            frame,
+            DType::I64,
+            vec!["seq".into(), "repeated".into()],
+            |_, _| {},
+        );
         f.camera = Some((i, CameraColumn::SeqRepeated));
         self.features.push(a);
         self.features.push(f);

@@ -342,7 +342,10 @@ impl Recorder {
             log_rx,
             camera_channels,
             camera_names,
-            video_tmp: cfg.root.join("raw").join(format!(".video-{}", std::process::id())),
+            video_tmp: cfg
+                .root
+                .join("raw")
+                .join(format!(".video-{}", std::process::id())),
             video_episodes: 0,
         };
         let thread = std::thread::Builder::new()

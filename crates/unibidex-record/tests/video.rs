@@ -14,7 +14,9 @@ use unibidex_core::{Nanos, monotonic_now};
 use unibidex_record::dataset::parquet_io;
 use unibidex_record::synth::{PERIOD_NS, record};
 use unibidex_record::video::{Feed, VideoSettings};
-use unibidex_record::{CycleSink, EpisodeCmd, RecordError, Recorder, RecorderCamera, RecorderConfig};
+use unibidex_record::{
+    CycleSink, EpisodeCmd, RecordError, Recorder, RecorderCamera, RecorderConfig,
+};
 
 const W: u32 = 64;
 const H: u32 = 48;
@@ -50,7 +52,11 @@ fn decode(path: &Path) -> Vec<Vec<u8>> {
         .args(["-f", "rawvideo", "-pix_fmt", "rgb24", "-"])
         .output()
         .expect("ffmpeg runs");
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     out.stdout
         .chunks_exact((W * H * 3) as usize)
         .map(<[u8]>::to_vec)
@@ -202,7 +208,11 @@ fn forty_episodes_keep_exact_video_times_and_discarded_takes_leave_no_frames() {
                 tick += 1;
             }
             let keep = ep % 6 != 5;
-            sink.episode(if keep { EpisodeCmd::Stop } else { EpisodeCmd::Discard });
+            sink.episode(if keep {
+                EpisodeCmd::Stop
+            } else {
+                EpisodeCmd::Discard
+            });
             if keep {
                 kept_rows += ((n - 1) * PERIOD_NS * 30 / 1_000_000_000 + 1) as i64;
             }
@@ -245,13 +255,22 @@ fn forty_episodes_keep_exact_video_times_and_discarded_takes_leave_no_frames() {
             .unwrap();
     let mean = &stats[key]["mean"];
     assert_eq!(mean.as_array().unwrap().len(), 3);
-    assert_eq!(mean[2][0][0].as_f64().map(|v| (v - 128.0 / 255.0).abs() < 0.02), Some(true));
+    assert_eq!(
+        mean[2][0][0]
+            .as_f64()
+            .map(|v| (v - 128.0 / 255.0).abs() < 0.02),
+        Some(true)
+    );
     // The episode files left nothing behind.
     let leftovers: Vec<_> = std::fs::read_dir(root.join("raw"))
         .unwrap()
         .flatten()
         .filter(|d| d.path().is_dir())
-        .filter(|d| std::fs::read_dir(d.path()).map(|mut r| r.next().is_some()).unwrap_or(false))
+        .filter(|d| {
+            std::fs::read_dir(d.path())
+                .map(|mut r| r.next().is_some())
+                .unwrap_or(false)
+        })
         .collect();
     assert!(leftovers.is_empty(), "{leftovers:?}");
 }
@@ -313,9 +332,16 @@ fn a_stalled_live_camera_repeats_its_last_frame_flagged_and_recording_goes_on() 
     let rows = camera_rows(&root, "cam");
     let repeated = rows.iter().filter(|r| r.1 == 1).count();
     // About 0.5 s of the stall at 30 rows/s repeat; the rest are fresh frames.
-    assert!((8..=20).contains(&repeated), "{repeated} repeated rows of {}", rows.len());
+    assert!(
+        (8..=20).contains(&repeated),
+        "{repeated} repeated rows of {}",
+        rows.len()
+    );
     let max_age = rows.iter().map(|r| r.2).fold(0.0f32, f32::max);
-    assert!(max_age > 0.4, "the held frame's age grows during the stall: {max_age}");
+    assert!(
+        max_age > 0.4,
+        "the held frame's age grows during the stall: {max_age}"
+    );
     assert!(rows.iter().all(|r| r.0 >= 0));
     let video = decode(&root.join("videos/observation.images.cam/chunk-000/file-000.mp4"));
     assert_eq!(video.len(), rows.len());

@@ -3,13 +3,15 @@
 //! independent reference for what a recorded video should show at each row.
 
 use super::common::{FileConfig, InputSpec, build_pipeline, open_input};
-use super::sim::{FollowerKind, ModalityArg, build_follower_with_scene, default_modality, parse_controller};
+use super::sim::{
+    FollowerKind, ModalityArg, build_follower_with_scene, default_modality, parse_controller,
+};
 use anyhow::{Context, bail};
 use clap::Args;
 use std::path::PathBuf;
 use std::sync::Arc;
-use unibidex_camera::render::{Renderer, SceneModel, camera_view};
 use unibidex_camera::CameraConfig;
+use unibidex_camera::render::{Renderer, SceneModel, camera_view};
 use unibidex_core::{CycleRecord, SceneState};
 use unibidex_pipeline::ControllerKind;
 use unibidex_runtime::{CycleObserver, Session, SessionOptions};

@@ -160,8 +160,9 @@ impl SessionCameras {
                         c.name
                     );
                 };
-                let mut sc = SimCameras::spawn(model, std::slice::from_ref(c), vec![tx], SIM_JPEG_QUALITY)
-                    .with_context(|| format!("starting the simulated camera `{}`", c.name))?;
+                let mut sc =
+                    SimCameras::spawn(model, std::slice::from_ref(c), vec![tx], SIM_JPEG_QUALITY)
+                        .with_context(|| format!("starting the simulated camera `{}`", c.name))?;
                 let mut trigger = sc
                     .take_trigger()
                     .context("the simulated camera has no trigger")?;

@@ -229,7 +229,11 @@ pub fn write_episodes(path: &Path, budget: &ByteBudget, rows: &[EpisodeMeta]) ->
         let ints: [(&str, fn(&VideoPlacement) -> i64); 2] =
             [("chunk_index", |v| v.chunk), ("file_index", |v| v.file)];
         for (n, f) in ints {
-            fields.push(Field::new(format!("videos/{key}/{n}"), DataType::Int64, true));
+            fields.push(Field::new(
+                format!("videos/{key}/{n}"),
+                DataType::Int64,
+                true,
+            ));
             cols.push(Arc::new(Int64Array::from_iter(
                 rows.iter().map(|r| get(r).map(|v| f(&v))),
             )));
@@ -239,7 +243,11 @@ pub fn write_episodes(path: &Path, budget: &ByteBudget, rows: &[EpisodeMeta]) ->
             ("to_timestamp", |v| v.to_timestamp),
         ];
         for (n, f) in floats {
-            fields.push(Field::new(format!("videos/{key}/{n}"), DataType::Float64, true));
+            fields.push(Field::new(
+                format!("videos/{key}/{n}"),
+                DataType::Float64,
+                true,
+            ));
             cols.push(Arc::new(arrow_array::Float64Array::from_iter(
                 rows.iter().map(|r| get(r).map(|v| f(&v))),
             )));

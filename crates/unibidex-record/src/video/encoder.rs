@@ -302,7 +302,8 @@ pub fn concat(ffmpeg: &Path, current: &Path, next: &Path, out: &Path) -> Result<
         .stdin(Stdio::null())
         .output();
     let _ = std::fs::remove_file(&list);
-    let o = res.map_err(|e| RecordError::Encoder(format!("cannot run ffmpeg to join videos: {e}")))?;
+    let o =
+        res.map_err(|e| RecordError::Encoder(format!("cannot run ffmpeg to join videos: {e}")))?;
     if !o.status.success() {
         let _ = std::fs::remove_file(out);
         let err = String::from_utf8_lossy(&o.stderr);

@@ -448,8 +448,7 @@ impl TrackWorker {
                 || match &self.cfg.feed {
                     Feed::Live { patience } => {
                         !self.connected
-                            || monotonic_now().0
-                                >= t.0.saturating_add(patience.as_nanos() as u64)
+                            || monotonic_now().0 >= t.0.saturating_add(patience.as_nanos() as u64)
                     }
                     Feed::Sim { .. } => false,
                 };
@@ -500,7 +499,11 @@ impl TrackWorker {
             .recent
             .iter()
             .rposition(|f| f.stamp <= t)
-            .or(if self.recent.is_empty() { None } else { Some(0) });
+            .or(if self.recent.is_empty() {
+                None
+            } else {
+                Some(0)
+            });
         let Some(ep) = self.episode.as_mut() else {
             return;
         };
