@@ -202,7 +202,7 @@ impl CameraToml {
         if !(16..=4096).contains(&width) || !(16..=4096).contains(&height) {
             return bad(format!("size {width}×{height} is outside 16..4096"));
         }
-        if width % 2 != 0 || height % 2 != 0 {
+        if !width.is_multiple_of(2) || !height.is_multiple_of(2) {
             return bad(format!(
                 "size {width}×{height}: width and height must be even (the video is yuv420p)"
             ));
