@@ -405,7 +405,8 @@ def test_mp4_frames_timestamps_and_pixels(base, cli, tmp_path):
             aligned.append(psnr(img, refs[log.row_instant(ep, k)]))
             shifted.append(psnr(img, refs[log.row_instant(ep, j)]))
         aligned, shifted = np.array(aligned), np.array(shifted)
-        report[c] = (aligned.min(), aligned.max(), shifted.min(), np.median(shifted))
+        report[c] = (aligned.min(), aligned.max(), shifted.min(), np.median(shifted),
+                     np.mean(shifted < aligned - 6.0))
         bad = [(r, round(p, 1)) for r, p in zip(samples, aligned) if p < PSNR_MIN]
         assert not bad, f"{c}: rows whose video frame is not the rendered tick (row, PSNR dB): {bad}"
         if c in MOVING:
@@ -413,8 +414,8 @@ def test_mp4_frames_timestamps_and_pixels(base, cli, tmp_path):
             lower = np.mean(shifted < aligned - 6.0)
             assert lower > 0.5, (c, lower, list(zip(samples, aligned.round(1), shifted.round(1))))
             assert shifted.min() < PSNR_MIN
-    print("PSNR dB (aligned min/max, 10 rows off min/median):",
-          {c: tuple(round(float(x), 1) for x in v) for c, v in report.items()})
+    print(f"{len(samples)} rows; PSNR dB (aligned min/max, 10 rows off min/median, share >= 6 dB lower):",
+          {c: tuple(round(float(x), 2) for x in v) for c, v in report.items()})
 
 
 def test_rows_and_camera_channels_of_the_raw_log(base):
@@ -479,6 +480,7 @@ def test_cameras_none_and_a_single_camera(cli, tmp_path):
     record(cli, none, ["--seed", "0", "--duration", "2"], "--cameras", "none")
     info, eps, data = check_lerobot_v3(none)
     assert not [k for k, f in info["features"].items() if f["dtype"] in ("video", "image")]
+    assert info["video_path"] is None  # as LeRobot writes it for a dataset without videos
     assert not [k for k in info["features"] if k.startswith("camera.")]
     assert not any(c.startswith("videos/") for c in eps.columns)
     assert not (none / "videos").exists()
