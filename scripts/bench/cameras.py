@@ -92,7 +92,6 @@ def run(binary, duration, cameras):
         "cameras": cameras,
         "p50_us": lat["p50"] / 1e3,
         "p99_us": lat["p99"] / 1e3,
-        "max_us": lat["max"] / 1e3,
         "overruns": summary["loop"]["overruns"],
         "wall_s": round(wall, 1),
         "cpu_share": share,

@@ -10,6 +10,7 @@
 pub mod bench;
 pub mod kinematic;
 pub mod replay;
+pub mod rt;
 pub mod scripted;
 pub mod session;
 pub mod stats;

@@ -41,7 +41,7 @@ pub struct SessionOptions {
 }
 
 /// What the loop measured beyond the pipeline statistics.
-#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct LoopReport {
     /// Lateness of tick starts vs. their deadlines in real time, ns.
     pub tick_lateness_ns: Timing,
@@ -51,6 +51,9 @@ pub struct LoopReport {
     pub estopped: bool,
     /// Follower errors reported during the session.
     pub follower_errors: u64,
+    /// The control thread's scheduling class in real time (`SCHED_FIFO 50`, `normal`).
+    #[serde(default)]
+    pub scheduling: String,
 }
 
 /// A control session.
@@ -90,6 +93,12 @@ impl Session {
         let period = Duration::from_secs_f64(dt);
         let mut tick: u64 = 0;
         let progress_every = ((0.05 / dt).round() as u64).max(1);
+        if opts.realtime {
+            report.scheduling = match crate::rt::raise_control_thread(crate::rt::CONTROL_PRIORITY) {
+                crate::rt::Scheduling::Fifo(p) => format!("SCHED_FIFO {p}"),
+                crate::rt::Scheduling::Normal => "normal".to_string(),
+            };
+        }
         loop {
             if max_ticks.is_some_and(|m| tick >= m)
                 || STOP.load(std::sync::atomic::Ordering::Relaxed)
@@ -143,6 +152,9 @@ impl Session {
             if tick.is_multiple_of(progress_every) {
                 progress(tick as f64 * dt);
             }
+        }
+        if opts.realtime {
+            crate::rt::lower_control_thread();
         }
         self.follower.hold();
         self.haptics.silence();
