@@ -148,7 +148,7 @@ fn renders_are_deterministic_and_allocation_free() {
         let q = q.quaternion();
         poses.push(ScenePose {
             t: [1.0 + 0.05 * f, (f * 0.7).sin() * 0.6, (f * 0.3).cos() * 0.4],
-            q: [q.i as f32, q.j as f32, q.k as f32, q.w as f32],
+            q: [q.i, q.j, q.k, q.w],
         });
     }
     let mut m = model(meshes);
@@ -416,8 +416,10 @@ fn pacing_follows_the_camera_rate() {
     let mut taken = 0;
     // One second of 4 ms ticks at 30 fps: 30 frames.
     for k in 0..250u64 {
-        let mut s = SceneState::default();
-        s.stamp = Nanos(k * 4_000_000);
+        let s = SceneState {
+            stamp: Nanos(k * 4_000_000),
+            ..SceneState::default()
+        };
         taken += t.offer(&s, true);
     }
     assert_eq!(taken, 30);

@@ -84,6 +84,89 @@ impl Mesh {
         }
     }
 
+    /// A capsule around the segment `a`–`b` (a ball when they coincide): `around` segments
+    /// about the axis (at least 3), `rings` rings per hemisphere (at least 1). Closed.
+    pub fn capsule(
+        a: [f32; 3],
+        b: [f32; 3],
+        radius: f32,
+        around: u32,
+        rings: u32,
+        color: [u8; 3],
+    ) -> Self {
+        let (around, rings) = (around.max(3), rings.max(1));
+        let a64 = a.map(f64::from);
+        let b64 = b.map(f64::from);
+        let d = sub(b64, a64);
+        let len = dot(d, d).sqrt();
+        let w = if len > 1e-9 {
+            d.map(|x| x / len)
+        } else {
+            [0.0, 0.0, 1.0]
+        };
+        // Any unit vector not along w, then an orthonormal pair (u, v) across the axis.
+        let pick = if w[0].abs() < 0.9 {
+            [1.0, 0.0, 0.0]
+        } else {
+            [0.0, 1.0, 0.0]
+        };
+        let u = cross(w, pick);
+        let ul = dot(u, u).sqrt();
+        let u = u.map(|x| x / ul);
+        let v = cross(w, u);
+        let r = f64::from(radius);
+        let mut positions = Vec::new();
+        let mut rings_idx: Vec<u32> = Vec::new();
+        // Pole at a, rings from a's pole to its equator, then b's equator to its pole.
+        let pt = |c: [f64; 3], phi: f64, th: f64, s: f64| {
+            let (sp, cp) = phi.sin_cos();
+            let (st, ct) = th.sin_cos();
+            [0, 1, 2].map(|k| (c[k] + r * (cp * (ct * u[k] + st * v[k]) + s * sp * w[k])) as f32)
+        };
+        positions.push(pt(a64, std::f64::consts::FRAC_PI_2, 0.0, -1.0));
+        let step = std::f64::consts::FRAC_PI_2 / f64::from(rings);
+        let mut ring_list: Vec<([f64; 3], f64, f64)> = Vec::new();
+        for i in (0..rings).rev() {
+            ring_list.push((a64, f64::from(i) * step, -1.0));
+        }
+        for i in 0..rings {
+            ring_list.push((b64, f64::from(i) * step, 1.0));
+        }
+        for (c, phi, s) in ring_list {
+            rings_idx.push(positions.len() as u32);
+            for j in 0..around {
+                let th = std::f64::consts::TAU * f64::from(j) / f64::from(around);
+                positions.push(pt(c, phi, th, s));
+            }
+        }
+        let top = positions.len() as u32;
+        positions.push(pt(b64, std::f64::consts::FRAC_PI_2, 0.0, 1.0));
+        let mut triangles = Vec::new();
+        let first = rings_idx[0];
+        let last = rings_idx[rings_idx.len() - 1];
+        for j in 0..around {
+            let k = (j + 1) % around;
+            triangles.push([0, first + j, first + k]);
+            triangles.push([top, last + k, last + j]);
+        }
+        for pair in rings_idx.windows(2) {
+            let (p, q) = (pair[0], pair[1]);
+            for j in 0..around {
+                let k = (j + 1) % around;
+                triangles.push([p + j, q + j, q + k]);
+                triangles.push([p + j, q + k, p + k]);
+            }
+        }
+        let mut m = Self {
+            positions,
+            triangles,
+            color,
+            closed: true,
+        };
+        m.orient_convex();
+        m
+    }
+
     /// A horizontal rectangle `x0..x1 × y0..y1` at height `z` (open: seen from both sides).
     pub fn rectangle(x: [f32; 2], y: [f32; 2], z: f32, color: [u8; 3]) -> Self {
         Self {

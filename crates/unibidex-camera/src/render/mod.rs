@@ -337,8 +337,14 @@ impl Renderer {
             });
         }
         let bg = model.background;
-        for px in rgb_out.chunks_exact_mut(3) {
-            px.copy_from_slice(&bg);
+        let row = self.width * 3;
+        if let Some((first, rest)) = rgb_out.split_at_mut_checked(row).filter(|_| row > 0) {
+            for px in first.chunks_exact_mut(3) {
+                px.copy_from_slice(&bg);
+            }
+            for r in rest.chunks_exact_mut(row) {
+                r.copy_from_slice(first);
+            }
         }
         self.depth.fill(0.0);
         self.stats = RenderStats::default();
@@ -358,14 +364,16 @@ impl Renderer {
             light: lc,
         };
 
-        let world = cam.world();
-        for mesh in &model.statics {
-            self.draw_mesh(mesh, &world, &fr, rgb_out);
-        }
+        // Bodies before the static meshes: the floor, drawn last, fails the depth test under
+        // everything instead of being painted over.
         for (mesh, pose) in model.bodies.iter().zip(state.bodies()) {
             let (br, bt) = pose_parts(pose);
             let xf = cam.compose(&br, &bt);
             self.draw_mesh(mesh, &xf, &fr, rgb_out);
+        }
+        let world = cam.world();
+        for mesh in &model.statics {
+            self.draw_mesh(mesh, &world, &fr, rgb_out);
         }
         Ok(())
     }
@@ -396,7 +404,7 @@ impl Renderer {
                 n = [-n[0], -n[1], -n[2]];
             }
             let len = dot3(n, n).sqrt();
-            if !(len > 0.0) {
+            if len.is_nan() || len <= 0.0 {
                 continue;
             }
             let lambert = (dot3(n, fr.light) / len).max(0.0);
@@ -461,7 +469,7 @@ impl Renderer {
             s.swap(1, 2);
             area = -area;
         }
-        if !(area > 0.0) || !area.is_finite() {
+        if !area.is_finite() || area <= 0.0 {
             return;
         }
         let (w, h) = (self.width as f32, self.height as f32);
@@ -480,64 +488,66 @@ impl Renderer {
         let y1 = ((maxy - 0.5).ceil().min(h - 1.0)).max(0.0) as usize;
 
         // Edge k runs from vertex k to vertex k+1; e_k(p) = A (px − xk) + B (py − yk) ≥ 0 inside.
-        // The weight of vertex k is the edge opposite it: w0 = e1, w1 = e2, w2 = e0.
         let mut ea = [0.0f32; 3];
         let mut eb = [0.0f32; 3];
-        let mut thr = [0.0f32; 3];
         for k in 0..3 {
             let p = s[k];
             let q = s[(k + 1) % 3];
             ea[k] = q[1] - p[1];
             eb[k] = p[0] - q[0];
-            // Top-left rule: pixels exactly on an edge belong to one of the two triangles
-            // sharing it. `e > -tiny` is `e >= 0` for inclusive edges.
-            let inclusive = ea[k] > 0.0 || (ea[k] == 0.0 && eb[k] > 0.0);
-            thr[k] = if inclusive { -f32::from_bits(1) } else { 0.0 };
         }
-        let inv_area = 1.0 / area;
-        let iz = [s[0][2] * inv_area, s[1][2] * inv_area, s[2][2] * inv_area];
-        let (wi, depth) = (self.width, &mut self.depth);
+        // Inverse depth is affine in screen space: iz = iz0 + gx (px − x0) + gy (py − y0).
+        let (dx1, dy1) = (s[1][0] - s[0][0], s[1][1] - s[0][1]);
+        let (dx2, dy2) = (s[2][0] - s[0][0], s[2][1] - s[0][1]);
+        let (dz1, dz2) = (s[1][2] - s[0][2], s[2][2] - s[0][2]);
+        let det = dx1 * dy2 - dx2 * dy1;
+        if !det.is_finite() || det == 0.0 {
+            return;
+        }
+        let gx = (dz1 * dy2 - dz2 * dy1) / det;
+        let gy = (dx1 * dz2 - dx2 * dz1) / det;
+        let zmin = s[0][2].min(s[1][2]).min(s[2][2]);
+        let zmax = s[0][2].max(s[1][2]).max(s[2][2]);
+        let wi = self.width;
+        let depth = &mut self.depth;
         let mut written = 0u64;
         for j in y0..=y1 {
             let py = j as f32 + 0.5;
-            let mut row = [0.0f32; 3];
-            let (mut lo, mut hi) = (x0 as f32, x1 as f32 + 1.0);
+            // The row's span: where all three edge functions are non-negative.
+            let (mut lo, mut hi) = (x0 as f32 + 0.5, x1 as f32 + 0.5);
             for k in 0..3 {
-                row[k] = eb[k] * (py - s[k][1]);
-                // Where along the row e_k crosses zero: px = xk − row / A.
+                let row = eb[k] * (py - s[k][1]);
+                // e_k crosses zero along the row at px = xk − row / A.
                 if ea[k] > 0.0 {
-                    lo = lo.max(s[k][0] - row[k] / ea[k]);
+                    lo = lo.max(s[k][0] - row / ea[k]);
                 } else if ea[k] < 0.0 {
-                    hi = hi.min(s[k][0] - row[k] / ea[k]);
-                } else if !(row[k] > thr[k]) {
-                    hi = -1.0;
+                    hi = hi.min(s[k][0] - row / ea[k]);
+                } else if row < 0.0 {
+                    hi = f32::NEG_INFINITY;
                 }
             }
-            if !(hi >= lo) {
+            // Pixel i is inside when its centre i + ½ lies in [lo, hi].
+            let (a, b) = ((lo - 0.5).ceil(), (hi - 0.5).floor());
+            if a.is_nan() || b.is_nan() || b < a {
                 continue;
             }
-            // One pixel of slack either side; the exact test below decides.
-            let i0 = ((lo - 1.5).max(x0 as f32)) as usize;
-            let i1 = ((hi + 0.5).min(x1 as f32)) as usize;
+            let (i0, i1) = (a as usize, b as usize);
+            let zrow = s[0][2] + gy * (py - s[0][1]) - gx * s[0][0];
             let base = j * wi;
-            for i in i0..=i1 {
-                let px = i as f32 + 0.5;
-                let e0 = ea[0] * (px - s[0][0]) + row[0];
-                let e1 = ea[1] * (px - s[1][0]) + row[1];
-                let e2 = ea[2] * (px - s[2][0]) + row[2];
-                if e0 > thr[0] && e1 > thr[1] && e2 > thr[2] {
-                    // Vertex 0 is weighted by e1, vertex 1 by e2, vertex 2 by e0.
-                    let z = e1 * iz[0] + e2 * iz[1] + e0 * iz[2];
-                    let idx = base + i;
-                    if let Some(d) = depth.get_mut(idx) {
-                        if z > *d {
-                            *d = z;
-                            if let Some(px) = rgb.get_mut(idx * 3..idx * 3 + 3) {
-                                px.copy_from_slice(&color);
-                            }
-                            written += 1;
-                        }
-                    }
+            let (Some(drow), Some(crow)) = (
+                depth.get_mut(base + i0..=base + i1),
+                rgb.get_mut((base + i0) * 3..(base + i1 + 1) * 3),
+            ) else {
+                continue;
+            };
+            let mut px = i0 as f32 + 0.5;
+            for (d, c) in drow.iter_mut().zip(crow.chunks_exact_mut(3)) {
+                let z = (zrow + gx * px).clamp(zmin, zmax);
+                px += 1.0;
+                if z > *d {
+                    *d = z;
+                    c.copy_from_slice(&color);
+                    written += 1;
                 }
             }
         }
