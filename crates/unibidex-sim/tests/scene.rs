@@ -242,3 +242,36 @@ fn wrist_camera_follows_the_arm() {
     assert_eq!(render(&model, &after, wrist), wrist1);
     assert_ne!(render(&model, &after, scene), scene0);
 }
+
+#[test]
+fn render_time_of_the_default_cell() {
+    // Printed for the record (a release run: `cargo test --release -p unibidex-sim --test scene
+    // -- --nocapture render_time`); no bound asserted, the build and the host vary.
+    let cell = cell_with_items();
+    let model = cell.scene_model();
+    let state = state_of(&cell);
+    for cam in CameraConfig::sim_defaults() {
+        let view = camera_view(&cam, &state).expect("view");
+        let mut r = Renderer::new(cam.width, cam.height);
+        let mut rgb = vec![0u8; r.rgb_len()];
+        let mut ms = Vec::new();
+        for _ in 0..15 {
+            let t = std::time::Instant::now();
+            r.render(&model, &state, &view, &mut rgb).expect("render");
+            ms.push(t.elapsed().as_secs_f64() * 1e3);
+        }
+        ms.sort_by(f64::total_cmp);
+        let t = std::time::Instant::now();
+        let j = jpeg::encode_rgb(&rgb, cam.width, cam.height, 90).expect("jpeg");
+        let enc = t.elapsed().as_secs_f64() * 1e3;
+        eprintln!(
+            "{}: {} triangles, render median {:.2} ms (min {:.2}), jpeg q90 {:.2} ms, {} bytes",
+            cam.name,
+            model.triangle_count(),
+            ms[ms.len() / 2],
+            ms[0],
+            enc,
+            j.len()
+        );
+    }
+}

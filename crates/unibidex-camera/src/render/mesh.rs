@@ -297,7 +297,7 @@ impl SceneModel {
         Ok(self.bodies.len() - 1)
     }
 
-    /// Total vertex count of the largest mesh (the renderer's scratch size).
+    /// Vertex count of the largest mesh (the renderer's scratch size).
     pub fn max_vertices(&self) -> usize {
         self.bodies
             .iter()
