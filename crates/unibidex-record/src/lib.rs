@@ -27,7 +27,7 @@ pub mod video;
 pub use dataset::{DatasetOptions, DatasetWriter};
 pub use episode::{EpisodeAction, EpisodeCmd, TaskId};
 pub use error::{RecordError, Result};
-pub use export::{ExportReport, export_log};
+pub use export::{ExportReport, export_episodes, export_log};
 pub use features::FeatureSet;
 pub use pedal::{PedalConfig, PedalInput};
 pub use recorder::{

@@ -15,6 +15,10 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 use unibidex_core::CycleRecord;
 
+/// The file under `DIR/raw/` listing episodes the recorder could not save because a video could
+/// not be encoded (one JSON object per line: `raw_log`, `start_tick`, `task`, `reason`).
+pub const UNSAVED_EPISODES: &str = "unsaved-episodes.jsonl";
+
 /// Where the control loop hands its records and episode commands. Both calls must never block
 /// and never allocate: implementations queue and return.
 pub trait CycleSink {
@@ -271,7 +275,16 @@ impl Recorder {
                 "queue_capacity must be at least 1".into(),
             ));
         }
-        let cameras = std::mem::take(&mut cfg.cameras);
+        let mut cameras = std::mem::take(&mut cfg.cameras);
+        // Features in name order, as meta/info.json lists them, so a dataset reopened (or
+        // exported) later has the same column order.
+        cameras.sort_by(|a, b| a.name.cmp(&b.name));
+        if let Some(w) = cameras.windows(2).find(|w| w[0].name == w[1].name) {
+            return Err(RecordError::Config(format!(
+                "two cameras are named `{}`",
+                w[0].name
+            )));
+        }
         if !cameras.is_empty() {
             cfg.dataset.video.check_encoder()?;
         }
@@ -347,6 +360,7 @@ impl Recorder {
                 .join("raw")
                 .join(format!(".video-{}", std::process::id())),
             video_episodes: 0,
+            start_event_tick: 0,
         };
         let thread = std::thread::Builder::new()
             .name("unibidex-recorder".into())
@@ -499,6 +513,7 @@ struct Worker {
     camera_names: Vec<String>,
     video_tmp: PathBuf,
     video_episodes: u64,
+    start_event_tick: u64,
     rx: Receiver<Msg>,
     shared: Arc<Shared>,
     tasks: Arc<RwLock<Vec<String>>>,
@@ -571,7 +586,32 @@ impl Worker {
         {
             failure = Some(self.fail(e));
         }
+        // Empty once every episode is saved; a killed session leaves its partial videos here.
+        let _ = std::fs::remove_dir(&self.video_tmp);
         failure.map_or(Ok(()), Err)
+    }
+
+    /// Notes an episode whose video could not be encoded in `raw/unsaved-episodes.jsonl`, for
+    /// `dataset repair` to rebuild from the raw log.
+    fn note_unsaved(&mut self, task: &str, reason: &str) -> Result<()> {
+        let Some(log) = self.log.as_mut() else {
+            return Ok(());
+        };
+        log.flush()?;
+        let line = serde_json::json!({
+            "raw_log": log.path(),
+            "start_tick": self.start_event_tick,
+            "task": task,
+            "reason": reason,
+        });
+        let p = self.dataset.root().join("raw").join(UNSAVED_EPISODES);
+        use std::io::Write;
+        std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&p)
+            .and_then(|mut f| writeln!(f, "{line}"))
+            .map_err(|e| RecordError::io("append", &p, e))
     }
 
     /// Writes up to `max` camera frames waiting for the raw log.
@@ -711,6 +751,7 @@ impl Worker {
                     self.save(prev)?;
                 }
                 self.log_event("start", Some(&task))?;
+                self.start_event_tick = self.last.0;
                 tracing::info!(task = %task, "episode started");
                 self.builder.start(&task);
                 self.start_videos();
@@ -758,10 +799,12 @@ impl Worker {
         };
         if let Some(v) = videos.iter().find(|v| v.error.is_some()) {
             // The raw log holds every frame: the episode can be rebuilt from it.
+            let reason = v.error.clone().unwrap_or_default();
             tracing::error!(
-                "episode not saved: video incomplete ({}); the raw log keeps every frame",
-                v.error.as_deref().unwrap_or("")
+                "episode not saved: video incomplete ({reason}); the raw log keeps every frame: \
+                 `unibidex dataset repair` rebuilds it"
             );
+            self.note_unsaved(&ep.task, &reason)?;
             self.shared
                 .episodes_video_failed
                 .fetch_add(1, Ordering::Relaxed);

@@ -1,6 +1,6 @@
 //! `unibidex replay` and `unibidex dataset`.
 
-use anyhow::Context;
+use anyhow::{Context, bail};
 use clap::{Args, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
@@ -237,14 +237,99 @@ pub fn run_dataset(cmd: DatasetCmd) -> anyhow::Result<()> {
     }
 }
 
-fn repair(dir: &std::path::Path) -> anyhow::Result<()> {
+/// The options an existing dataset was written with: its fps, robot type and video features.
+fn existing_options(dir: &std::path::Path) -> anyhow::Result<DatasetOptions> {
     let s = summarize(dir).with_context(|| format!("reading dataset {}", dir.display()))?;
-    let opts = DatasetOptions {
+    let info = unibidex_record::dataset::layout::read_info(dir)?;
+    let mut opts = DatasetOptions {
         fps: u32::try_from(s.fps).unwrap_or(30),
         robot_type: s.robot_type,
         ..DatasetOptions::default()
     };
-    let w = DatasetWriter::open(dir, opts).with_context(|| format!("opening {}", dir.display()))?;
+    for v in unibidex_record::dataset::layout::video_features(&info) {
+        opts.video = unibidex_record::video::VideoSettings::for_codec(v.codec);
+        opts.features = opts.features.clone().with_camera(v);
+    }
+    Ok(opts)
+}
+
+/// Adds the episodes a session could not save (a video encoder failed: listed in
+/// `raw/unsaved-episodes.jsonl`; a session killed inside an episode: its partial videos are
+/// left in `raw/.video-<pid>/`) by rebuilding them from the raw log.
+fn rebuild_unsaved(dir: &std::path::Path, opts: &DatasetOptions) -> anyhow::Result<()> {
+    let raw = dir.join("raw");
+    let list = raw.join(unibidex_record::recorder::UNSAVED_EPISODES);
+    let mut jobs: Vec<(PathBuf, Vec<u64>, bool)> = Vec::new();
+    if let Ok(text) = std::fs::read_to_string(&list) {
+        for line in text.lines().filter(|l| !l.trim().is_empty()) {
+            let v: serde_json::Value = serde_json::from_str(line)
+                .with_context(|| format!("a malformed line in {}", list.display()))?;
+            let (Some(log), Some(tick)) = (v["raw_log"].as_str(), v["start_tick"].as_u64()) else {
+                bail!("a line of {} lacks raw_log or start_tick", list.display());
+            };
+            jobs.push((PathBuf::from(log), vec![tick], false));
+        }
+    }
+    let mut leftovers = Vec::new();
+    if let Ok(entries) = std::fs::read_dir(&raw) {
+        for e in entries.flatten() {
+            let name = e.file_name().to_string_lossy().into_owned();
+            let Some(pid) = name.strip_prefix(".video-") else {
+                continue;
+            };
+            leftovers.push(e.path());
+            // The killed session's log ends inside its last episode.
+            let log = std::fs::read_dir(&raw)?
+                .flatten()
+                .map(|f| f.path())
+                .find(|p| {
+                    p.file_name()
+                        .and_then(|n| n.to_str())
+                        .is_some_and(|n| n.ends_with(&format!("-{pid}.mcap")))
+                });
+            let Some(log) = log else { continue };
+            let mut last_start = None;
+            unibidex_record::rawlog::read_log(&log, |ev| {
+                if let unibidex_record::rawlog::LogEvent::Episode(ep) = ev {
+                    last_start = (ep.event == "start").then_some(ep.tick);
+                }
+            })?;
+            if let Some(t) = last_start {
+                jobs.push((log, vec![t], true));
+            }
+        }
+    }
+    for (log, ticks, partial) in &jobs {
+        let r = unibidex_record::export_episodes(
+            log,
+            dir,
+            opts.clone(),
+            *partial,
+            Some(ticks),
+            |_, _| {},
+        )
+        .with_context(|| format!("rebuilding an episode from {}", log.display()))?;
+        println!(
+            "rebuilt {} episode ({} frames, cameras {}) from {}",
+            r.episodes,
+            r.frames,
+            r.cameras.join(", "),
+            log.display()
+        );
+    }
+    if list.exists() {
+        std::fs::remove_file(&list).with_context(|| format!("removing {}", list.display()))?;
+    }
+    for d in leftovers {
+        std::fs::remove_dir_all(&d).with_context(|| format!("removing {}", d.display()))?;
+    }
+    Ok(())
+}
+
+fn repair(dir: &std::path::Path) -> anyhow::Result<()> {
+    let opts = existing_options(dir)?;
+    let w = DatasetWriter::open(dir, opts.clone())
+        .with_context(|| format!("opening {}", dir.display()))?;
     let r = w.open_report();
     println!(
         "{}: {} episodes, {} frames; {} files restored, {} episodes and {} rows dropped",
@@ -255,7 +340,8 @@ fn repair(dir: &std::path::Path) -> anyhow::Result<()> {
         r.dropped_episodes,
         r.dropped_rows
     );
-    Ok(())
+    drop(w);
+    rebuild_unsaved(dir, &opts)
 }
 
 fn info(dir: &std::path::Path, json: bool) -> anyhow::Result<()> {

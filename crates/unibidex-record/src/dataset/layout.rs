@@ -207,3 +207,33 @@ pub fn check_compatible(root: &Path, info: &Value, features: &FeatureSet, fps: u
     }
     Ok(())
 }
+
+/// The video features `meta/info.json` declares (camera name, size, codec), in key order.
+pub fn video_features(info: &Value) -> Vec<crate::features::VideoFeature> {
+    let Some(f) = info.get("features").and_then(Value::as_object) else {
+        return Vec::new();
+    };
+    let mut out = Vec::new();
+    for (key, v) in f {
+        if v.get("dtype").and_then(Value::as_str) != Some("video") {
+            continue;
+        }
+        let Some(name) = key.strip_prefix("observation.images.") else {
+            continue;
+        };
+        let i = &v["info"];
+        let dim = |k: &str| i.get(k).and_then(Value::as_u64).unwrap_or(0) as u32;
+        let codec = i
+            .get("video.codec")
+            .and_then(Value::as_str)
+            .and_then(crate::video::VideoCodec::from_name)
+            .unwrap_or(crate::video::VideoCodec::H264);
+        out.push(crate::features::VideoFeature::new(
+            name,
+            dim("video.width"),
+            dim("video.height"),
+            codec,
+        ));
+    }
+    out
+}

@@ -24,6 +24,53 @@ pub enum LogEvent {
     Cycle(Box<WireCycle>),
     /// An episode command.
     Episode(WireEpisode),
+    /// A camera frame (`/camera/<name>`).
+    Image(Box<WireImage>),
+}
+
+/// A camera frame as the raw log holds it.
+#[derive(Debug, Clone, serde::Deserialize)]
+pub struct WireImage {
+    /// The camera (its `/camera/<name>` topic's name; filled in by the reader).
+    #[serde(skip)]
+    pub camera: String,
+    /// Capture stamp.
+    pub timestamp: WireTime,
+    /// The JPEG bytes, base64.
+    pub data: String,
+    /// The camera's sequence number.
+    #[serde(default)]
+    pub seq: u64,
+    /// Width, pixels.
+    #[serde(default)]
+    pub width: u32,
+    /// Height, pixels.
+    #[serde(default)]
+    pub height: u32,
+}
+
+/// Foxglove's `time` as read back.
+#[derive(Debug, Clone, Copy, serde::Deserialize)]
+pub struct WireTime {
+    /// Seconds.
+    pub sec: u64,
+    /// Nanoseconds.
+    pub nsec: u64,
+}
+
+impl WireImage {
+    /// The capture stamp, ns.
+    pub fn stamp_ns(&self) -> u64 {
+        self.timestamp.sec * 1_000_000_000 + self.timestamp.nsec
+    }
+
+    /// The JPEG bytes.
+    pub fn jpeg(&self) -> Option<Vec<u8>> {
+        use base64::Engine;
+        base64::engine::general_purpose::STANDARD
+            .decode(self.data.as_bytes())
+            .ok()
+    }
 }
 
 /// What reading a log found.
@@ -74,6 +121,12 @@ pub fn read_log(path: &Path, mut f: impl FnMut(LogEvent)) -> Result<ReadReport> 
             TOPIC_EPISODE => serde_json::from_slice(data).map(LogEvent::Episode),
             // A view of `/control/cycle` for Foxglove: nothing to read back.
             TOPIC_TF => continue,
+            t if t.starts_with(super::TOPIC_CAMERA_PREFIX) => {
+                serde_json::from_slice::<WireImage>(data).map(|mut i| {
+                    i.camera = t[super::TOPIC_CAMERA_PREFIX.len()..].to_string();
+                    LogEvent::Image(Box::new(i))
+                })
+            }
             _ => {
                 report.skipped += 1;
                 continue;
