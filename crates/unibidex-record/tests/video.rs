@@ -25,6 +25,7 @@ const H: u32 = 48;
 fn frame(seq: u64, stamp: Nanos) -> Frame {
     let (r, g) = ((seq % 32) as u8 * 8, ((seq / 32) % 32) as u8 * 8);
     let rgb: Vec<u8> = (0..W * H).flat_map(|_| [r, g, 128]).collect();
+    let jpeg = unibidex_camera::jpeg::encode_rgb(&rgb, W, H, 95).unwrap();
     Frame {
         seq,
         stamp,
@@ -33,7 +34,7 @@ fn frame(seq: u64, stamp: Nanos) -> Frame {
         width: W,
         height: H,
         rgb,
-        jpeg: vec![0xff, 0xd8, 0xff, 0xd9],
+        jpeg,
         tick: None,
     }
 }
@@ -297,15 +298,21 @@ fn a_stalled_live_camera_repeats_its_last_frame_flagged_and_recording_goes_on() 
     let cam = std::thread::spawn(move || {
         let t0 = monotonic_now();
         let mut seq = 0;
+        let mut lost = false;
         loop {
             let t = monotonic_now().saturating_sub(t0).as_secs_f64();
             if t > 1.6 {
                 break;
             }
             if !(0.5..1.0).contains(&t) {
+                if lost {
+                    let _ = tx.try_send(CameraMsg::Reconnected);
+                    lost = false;
+                }
                 let _ = tx.try_send(CameraMsg::Frame(frame(seq, monotonic_now())));
                 seq += 1;
-            } else if seq > 0 && (0.5..0.52).contains(&t) {
+            } else if !lost && t < 0.9 {
+                lost = true;
                 let _ = tx.try_send(CameraMsg::Disconnected {
                     reason: "unplugged".into(),
                 });
@@ -371,4 +378,74 @@ fn a_missing_encoder_is_refused_before_recording_naming_the_package() {
     let msg = err.to_string();
     assert!(msg.contains("apt-get install ffmpeg"), "{msg}");
     assert!(!dir.path().join("ds/meta/info.json").exists());
+}
+
+/// An "ffmpeg" that lists the encoders but dies after taking a few frames.
+fn dying_ffmpeg(dir: &Path) -> std::path::PathBuf {
+    let p = dir.join("ffmpeg-dies");
+    std::fs::write(
+        &p,
+        "#!/bin/sh\ncase \"$*\" in *-encoders*) echo ' V..... libx264 H.264'; exit 0;; esac\n\
+         head -c 20000 > /dev/null\necho 'encoder crashed' >&2\nexit 1\n",
+    )
+    .unwrap();
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(&p, std::fs::Permissions::from_mode(0o755)).unwrap();
+    p
+}
+
+#[test]
+fn an_encoder_that_dies_leaves_the_episode_to_repair_from_the_raw_log() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("ds");
+    let (mut cam, rc) = SimCam::new();
+    let mut cfg = RecorderConfig::new(&root);
+    cfg.queue_capacity = 1 << 16;
+    cfg.cameras = vec![rc];
+    cfg.dataset.video.ffmpeg = dying_ffmpeg(dir.path());
+    let rec = Recorder::start(cfg).unwrap();
+    let log = rec.raw_log_path().unwrap().to_path_buf();
+    let task = rec.intern_task("t");
+    let mut sink = rec.sink();
+    let mut tick = 0;
+    for _ in 0..5 {
+        cam.tick(tick, false);
+        sink.push(&record(tick));
+        tick += 1;
+    }
+    sink.episode(EpisodeCmd::Start(task));
+    for i in 0..200 {
+        cam.tick(tick, i == 0);
+        sink.push(&record(tick));
+        tick += 1;
+    }
+    sink.episode(EpisodeCmd::Stop);
+    for _ in 0..5 {
+        cam.tick(tick, false);
+        sink.push(&record(tick));
+        tick += 1;
+    }
+    drop(sink);
+    let st = rec.finish().unwrap();
+    // The recorder goes on; the episode is not in the dataset but listed for repair.
+    assert_eq!(st.episodes_saved, 0);
+    assert_eq!(st.episodes_video_failed, 1);
+    assert!(st.error.is_none());
+    let listed = std::fs::read_to_string(root.join("raw/unsaved-episodes.jsonl")).unwrap();
+    let v: serde_json::Value = serde_json::from_str(listed.lines().next().unwrap()).unwrap();
+    let start = v["start_tick"].as_u64().unwrap();
+    assert_eq!(start, 4);
+    // Rebuilt from the raw log with a working encoder: one frame per row again.
+    let mut opts = unibidex_record::DatasetOptions::default();
+    opts.video = VideoSettings::default();
+    let r = unibidex_record::export_episodes(&log, &root, opts, false, Some(&[start]), |_, _| {})
+        .unwrap();
+    assert_eq!(r.episodes, 1);
+    let rows = camera_rows(&root, "cam");
+    let video = decode(&root.join("videos/observation.images.cam/chunk-000/file-000.mp4"));
+    assert_eq!(rows.len(), video.len());
+    assert_eq!(
+        rows.len() as u64,
+        (199 * PERIOD_NS * 30 / 1_000_000_000) + 1
+    );
 }
