@@ -436,8 +436,7 @@ fn an_encoder_that_dies_leaves_the_episode_to_repair_from_the_raw_log() {
     let start = v["start_tick"].as_u64().unwrap();
     assert_eq!(start, 4);
     // Rebuilt from the raw log with a working encoder: one frame per row again.
-    let mut opts = unibidex_record::DatasetOptions::default();
-    opts.video = VideoSettings::default();
+    let opts = unibidex_record::DatasetOptions::default();
     let r = unibidex_record::export_episodes(&log, &root, opts, false, Some(&[start]), |_, _| {})
         .unwrap();
     assert_eq!(r.episodes, 1);

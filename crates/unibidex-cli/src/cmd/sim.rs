@@ -108,15 +108,15 @@ pub fn build_follower(
     Ok(build_follower_with_scene(kind, cfg, seed)?.0)
 }
 
+/// The scene model simulated cameras render, shared by their threads.
+pub type SharedScene = std::sync::Arc<unibidex_camera::render::SceneModel>;
+
 /// Builds the follower and, for the physics cell, the scene its simulated cameras render.
 pub fn build_follower_with_scene(
     kind: FollowerKind,
     cfg: &FileConfig,
     seed: u64,
-) -> anyhow::Result<(
-    Box<dyn BimanualFollower>,
-    Option<std::sync::Arc<unibidex_camera::render::SceneModel>>,
-)> {
+) -> anyhow::Result<(Box<dyn BimanualFollower>, Option<SharedScene>)> {
     Ok(match kind {
         FollowerKind::Sim => {
             let cell = unibidex_sim::SimCell::new(cfg.sim_config(seed))

@@ -179,6 +179,11 @@ impl VideoPlacement {
     }
 }
 
+/// Reads one integer column of a [`VideoPlacement`].
+type VideoInt = fn(&VideoPlacement) -> i64;
+/// Reads one float column of a [`VideoPlacement`].
+type VideoFloat = fn(&VideoPlacement) -> f64;
+
 const INT_COLS: [&str; 8] = [
     "episode_index",
     "length",
@@ -226,7 +231,7 @@ pub fn write_episodes(path: &Path, budget: &ByteBudget, rows: &[EpisodeMeta]) ->
     let video_keys: Vec<&String> = first.videos.keys().collect();
     for key in video_keys {
         let get = |r: &EpisodeMeta| r.videos.get(key).copied();
-        let ints: [(&str, fn(&VideoPlacement) -> i64); 2] =
+        let ints: [(&str, VideoInt); 2] =
             [("chunk_index", |v| v.chunk), ("file_index", |v| v.file)];
         for (n, f) in ints {
             fields.push(Field::new(
@@ -238,7 +243,7 @@ pub fn write_episodes(path: &Path, budget: &ByteBudget, rows: &[EpisodeMeta]) ->
                 rows.iter().map(|r| get(r).map(|v| f(&v))),
             )));
         }
-        let floats: [(&str, fn(&VideoPlacement) -> f64); 2] = [
+        let floats: [(&str, VideoFloat); 2] = [
             ("from_timestamp", |v| v.from_timestamp),
             ("to_timestamp", |v| v.to_timestamp),
         ];
