@@ -67,6 +67,8 @@ impl CameraSelection {
 const FRAME_QUEUE: usize = 64;
 /// JPEG quality of simulated frames in the raw log.
 const SIM_JPEG_QUALITY: u8 = 90;
+/// How much later than one period a real-time tick may start and still be the next one.
+const REALTIME_SLACK_NS: u64 = 200_000;
 /// How long a live camera's row waits for a newer frame before it holds the last one.
 const LIVE_PATIENCE: Duration = Duration::from_millis(250);
 
@@ -95,7 +97,10 @@ impl SimFeed {
         follower: &dyn unibidex_hal::BimanualFollower,
         episode_started: bool,
     ) {
-        let next = Nanos(rec.stamp.0.saturating_add(self.period.0));
+        // Off-line the next tick is exactly one period later; in real time it may come a little
+        // later, and a grid instant in that gap would otherwise fall between two ticks.
+        let slack = if self.wait { 0 } else { REALTIME_SLACK_NS };
+        let next = Nanos(rec.stamp.0.saturating_add(self.period.0 + slack));
         let mut have_scene = false;
         for slot in &mut self.slots {
             if episode_started {
