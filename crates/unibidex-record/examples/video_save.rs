@@ -19,7 +19,10 @@ const H: u32 = 480;
 /// a rendered cell.
 fn picture(k: u64, cam: u64) -> Vec<u8> {
     let mut v = vec![0u8; (W * H * 3) as usize];
-    let (sx, sy) = ((k * 7 + cam * 100) % (W as u64 - 80), (k * 3 + cam * 50) % (H as u64 - 80));
+    let (sx, sy) = (
+        (k * 7 + cam * 100) % (W as u64 - 80),
+        (k * 3 + cam * 50) % (H as u64 - 80),
+    );
     for y in 0..H as u64 {
         for x in 0..W as u64 {
             let i = ((y * W as u64 + x) * 3) as usize;

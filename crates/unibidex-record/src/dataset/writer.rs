@@ -13,7 +13,7 @@ use crate::quantile::QuantileMixture;
 use crate::stats::FeatureStats;
 use crate::storage::{ByteBudget, backup_path, create_dir_all, write_bytes_atomic};
 use crate::video::TrackEpisode;
-use crate::video::encoder::concat;
+use crate::video::encoder::ConcatJob;
 use arrow_array::RecordBatch;
 use arrow_schema::SchemaRef;
 use std::collections::BTreeMap;
@@ -549,17 +549,46 @@ impl DatasetWriter {
             .map(|_| self.opts.video.ffmpeg.clone())
             .unwrap_or_default();
         let result = (|| -> Result<()> {
+            // Every camera's file is joined at once (one ffmpeg each), then waited for.
+            let mut jobs = Vec::new();
+            let mut first_err = None;
             for ((key, id, _, _), v) in placements.iter().zip(videos) {
                 let dst = layout::video_file(&self.root, key, *id);
-                create_dir_all(dst.parent().unwrap_or(&self.root))?;
-                let existed = dst.exists();
-                txn.replace(&dst)?;
-                if existed {
-                    concat(&ffmpeg, &backup_path(&dst), &v.path, &dst)?;
-                } else {
-                    std::fs::copy(&v.path, &dst)
-                        .map_err(|e| RecordError::io("copy video", &dst, e))?;
+                let step = (|| -> Result<Option<ConcatJob>> {
+                    create_dir_all(dst.parent().unwrap_or(&self.root))?;
+                    let existed = dst.exists();
+                    txn.replace(&dst)?;
+                    if existed {
+                        Ok(Some(ConcatJob::spawn(
+                            &ffmpeg,
+                            &backup_path(&dst),
+                            &v.path,
+                            &dst,
+                        )?))
+                    } else {
+                        // The episode's file becomes the video file (same file system).
+                        std::fs::rename(&v.path, &dst)
+                            .or_else(|_| std::fs::copy(&v.path, &dst).map(|_| ()))
+                            .map_err(|e| RecordError::io("move video", &dst, e))?;
+                        Ok(None)
+                    }
+                })();
+                match step {
+                    Ok(Some(j)) => jobs.push(j),
+                    Ok(None) => {}
+                    Err(e) => {
+                        first_err = Some(e);
+                        break;
+                    }
                 }
+            }
+            for j in jobs {
+                if let Err(e) = j.wait() {
+                    first_err.get_or_insert(e);
+                }
+            }
+            if let Some(e) = first_err {
+                return Err(e);
             }
             if new_task {
                 let p = layout::tasks_path(&self.root);

@@ -285,39 +285,76 @@ impl Drop for EpisodeEncoder {
 /// Appends `next` to the mp4 `current` by stream copy (no re-encode), writing `out`. Frame times
 /// continue exactly: both files are constant-rate at the same fps and timescale.
 pub fn concat(ffmpeg: &Path, current: &Path, next: &Path, out: &Path) -> Result<()> {
-    let list = out.with_extension("ffconcat");
-    let esc = |p: &Path| p.display().to_string().replace('\'', "'\\''");
-    let text = format!(
-        "ffconcat version 1.0\nfile '{}'\nfile '{}'\n",
-        esc(current),
-        esc(next)
-    );
-    std::fs::write(&list, text).map_err(|e| RecordError::io("write", &list, e))?;
-    let res = Command::new(ffmpeg)
-        .args(["-hide_banner", "-loglevel", "error", "-y"])
-        .args(["-f", "concat", "-safe", "0", "-i"])
-        .arg(&list)
-        .args(["-c", "copy", "-f", "mp4"])
-        .arg(out)
-        .stdin(Stdio::null())
-        .output();
-    let _ = std::fs::remove_file(&list);
-    let o =
-        res.map_err(|e| RecordError::Encoder(format!("cannot run ffmpeg to join videos: {e}")))?;
-    if !o.status.success() {
-        let _ = std::fs::remove_file(out);
-        let err = String::from_utf8_lossy(&o.stderr);
-        if err.contains("No space left") {
-            return Err(RecordError::StorageFull {
-                path: out.to_path_buf(),
-            });
-        }
-        return Err(RecordError::Encoder(format!(
-            "joining {} onto {} failed: {}",
-            next.display(),
-            current.display(),
-            err.trim().lines().last().unwrap_or("no message")
-        )));
+    ConcatJob::spawn(ffmpeg, current, next, out)?.wait()
+}
+
+/// A running [`concat`] (several cameras' files are joined in parallel).
+#[derive(Debug)]
+pub struct ConcatJob {
+    child: Child,
+    list: PathBuf,
+    out: PathBuf,
+    current: PathBuf,
+    next: PathBuf,
+}
+
+impl ConcatJob {
+    /// Starts joining `next` onto `current` into `out`.
+    pub fn spawn(ffmpeg: &Path, current: &Path, next: &Path, out: &Path) -> Result<Self> {
+        let list = out.with_extension("ffconcat");
+        let esc = |p: &Path| p.display().to_string().replace('\'', "'\\''");
+        let text = format!(
+            "ffconcat version 1.0\nfile '{}'\nfile '{}'\n",
+            esc(current),
+            esc(next)
+        );
+        std::fs::write(&list, text).map_err(|e| RecordError::io("write", &list, e))?;
+        let child = Command::new(ffmpeg)
+            .args(["-hide_banner", "-loglevel", "error", "-y"])
+            .args(["-f", "concat", "-safe", "0", "-i"])
+            .arg(&list)
+            .args(["-c", "copy", "-f", "mp4"])
+            .arg(out)
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn();
+        let child = match child {
+            Ok(c) => c,
+            Err(e) => {
+                let _ = std::fs::remove_file(&list);
+                return Err(RecordError::Encoder(format!(
+                    "cannot run ffmpeg to join videos: {e}"
+                )));
+            }
+        };
+        Ok(Self {
+            child,
+            list,
+            out: out.to_path_buf(),
+            current: current.to_path_buf(),
+            next: next.to_path_buf(),
+        })
     }
-    Ok(())
+
+    /// Waits for the join; the output is removed if it failed.
+    pub fn wait(self) -> Result<()> {
+        let o = self.child.wait_with_output();
+        let _ = std::fs::remove_file(&self.list);
+        let o = o.map_err(|e| RecordError::io("wait for ffmpeg", &self.out, e))?;
+        if !o.status.success() {
+            let _ = std::fs::remove_file(&self.out);
+            let err = String::from_utf8_lossy(&o.stderr);
+            if err.contains("No space left") {
+                return Err(RecordError::StorageFull { path: self.out });
+            }
+            return Err(RecordError::Encoder(format!(
+                "joining {} onto {} failed: {}",
+                self.next.display(),
+                self.current.display(),
+                err.trim().lines().last().unwrap_or("no message")
+            )));
+        }
+        Ok(())
+    }
 }
