@@ -161,6 +161,9 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
         None => None,
     };
     let cams = match &args.record {
+        // The default cameras are the simulated cell's: a follower without a scene (the
+        // kinematic one) has none unless the config names cameras.
+        Some(_) if cfg.cameras.is_none() && scene.is_none() => args.cameras.pick(Vec::new())?,
         Some(_) => args.cameras.pick(cfg.camera_configs()?)?,
         None => Vec::new(),
     };
