@@ -214,6 +214,20 @@ impl SessionCameras {
         Ok(out)
     }
 
+    /// Starts the session's recorder into `dir` with these cameras and the config's `[video]`
+    /// settings.
+    pub fn start_recorder(
+        &mut self,
+        dir: &std::path::Path,
+        cfg: &super::common::FileConfig,
+    ) -> anyhow::Result<unibidex_record::Recorder> {
+        let mut rc = unibidex_record::RecorderConfig::new(dir);
+        rc.dataset.video = cfg.video.settings()?;
+        rc.cameras = std::mem::take(&mut self.recorder);
+        unibidex_record::Recorder::start(rc)
+            .with_context(|| format!("opening the dataset {}", dir.display()))
+    }
+
     /// Stops every camera; returns the simulated cameras' render statistics.
     pub fn finish(mut self) -> Vec<SimCameraStats> {
         for (_, _, stop) in &self.live {

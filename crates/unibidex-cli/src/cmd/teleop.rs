@@ -141,15 +141,7 @@ pub fn run(args: TeleopArgs) -> anyhow::Result<()> {
     let period = std::time::Duration::from_secs_f64(session.pipeline.config().dt());
     let mut cameras = super::cameras::SessionCameras::start(&cams, None, period, false)?;
     let recorder = match &args.record {
-        Some(dir) => {
-            let mut rc = unibidex_record::RecorderConfig::new(dir);
-            rc.dataset.video = cfg.video.settings()?;
-            rc.cameras = std::mem::take(&mut cameras.recorder);
-            Some(
-                unibidex_record::Recorder::start(rc)
-                    .with_context(|| format!("opening the dataset {}", dir.display()))?,
-            )
-        }
+        Some(dir) => Some(cameras.start_recorder(dir, &cfg)?),
         None => None,
     };
     let pedal = super::common::open_pedal(args.pedal.as_deref(), &cfg, recorder.is_some())?;
