@@ -7,8 +7,8 @@
 //!     cargo run --release -p unibidex-record --example video_save -- [SECONDS] [EPISODES]
 
 use std::time::{Duration, Instant};
-use unibidex_camera::{CameraMsg, Frame, FrameSchedule, StampSource, camera_channel};
-use unibidex_core::{Nanos, monotonic_now};
+use unibidex_camera::{CameraMsg, Frame, StampSource, camera_channel};
+use unibidex_core::monotonic_now;
 use unibidex_record::video::Feed;
 use unibidex_record::{CycleSink, EpisodeCmd, Recorder, RecorderCamera, RecorderConfig};
 
@@ -73,12 +73,12 @@ fn main() {
             let stop = stop.clone();
             std::thread::spawn(move || {
                 let frames: Vec<Vec<u8>> = (0..60).map(|k| picture(k, cam)).collect();
-                let mut s = FrameSchedule::new(30);
-                let t0 = Instant::now();
+                // A camera at 30 fps: frame k at t0 + k/30.
+                let t0 = monotonic_now();
                 let mut k = 0u64;
                 while !stop.load(std::sync::atomic::Ordering::Relaxed) {
                     let now = monotonic_now();
-                    if s.due(now, Nanos(now.0 + 1_000_000)) {
+                    if now.0 >= t0.0 + k * 1_000_000_000 / 30 {
                         let f = Frame {
                             seq: k,
                             stamp: now,
@@ -93,7 +93,6 @@ fn main() {
                         let _ = tx.try_send(CameraMsg::Frame(f));
                         k += 1;
                     }
-                    let _ = t0;
                     std::thread::sleep(Duration::from_millis(1));
                 }
             })
