@@ -13,7 +13,7 @@ use std::process::{Child, ChildStdin, Command, Stdio};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum VideoCodec {
-    /// H.264 through libx264 (the default: about a tenth of a core per 640×480×30 camera at the
+    /// H.264 through libx264 (the default: about 0.15 of a core per 640×480×30 camera at the
     /// `superfast` preset, where a software AV1 encoder needs more than a core).
     H264,
     /// AV1 through libsvtav1 (what LeRobot writes by default; smaller files, far more CPU).
