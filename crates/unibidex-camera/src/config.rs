@@ -327,6 +327,14 @@ impl CameraConfig {
             fps: 30,
             source,
         };
+        // Under the front of the gripper body, looking down and slightly back.
+        let wrist = |mount| CameraSource::Sim {
+            mount,
+            position: [0.055, 0.0, 0.12],
+            look_at: [0.0; 3],
+            rpy_deg: [-15.0, 0.0, 90.0],
+            fov_deg: 75.0,
+        };
         vec![
             sim(
                 "scene",
@@ -338,26 +346,8 @@ impl CameraConfig {
                     fov_deg: 55.0,
                 },
             ),
-            sim(
-                "wrist_left",
-                CameraSource::Sim {
-                    mount: Mount::LeftFlange,
-                    position: [0.055, 0.0, 0.12],
-                    look_at: [0.0; 3],
-                    rpy_deg: [-15.0, 0.0, 90.0],
-                    fov_deg: 75.0,
-                },
-            ),
-            sim(
-                "wrist_right",
-                CameraSource::Sim {
-                    mount: Mount::RightFlange,
-                    position: [0.055, 0.0, 0.12],
-                    look_at: [0.0; 3],
-                    rpy_deg: [-15.0, 0.0, 90.0],
-                    fov_deg: 75.0,
-                },
-            ),
+            sim("wrist_left", wrist(Mount::LeftFlange)),
+            sim("wrist_right", wrist(Mount::RightFlange)),
         ]
     }
 

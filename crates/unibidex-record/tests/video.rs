@@ -64,6 +64,17 @@ fn decode(path: &Path) -> Vec<Vec<u8>> {
         .collect()
 }
 
+/// The files of a directory, in name order.
+fn sorted_files(dir: &Path) -> Vec<std::path::PathBuf> {
+    let mut files: Vec<_> = std::fs::read_dir(dir)
+        .unwrap()
+        .flatten()
+        .map(|d| d.path())
+        .collect();
+    files.sort();
+    files
+}
+
 struct Episodes {
     length: Vec<i64>,
     from: Vec<f64>,
@@ -78,13 +89,7 @@ fn episodes(root: &Path, key: &str) -> Episodes {
         to: vec![],
         file: vec![],
     };
-    let mut files: Vec<_> = std::fs::read_dir(root.join("meta/episodes/chunk-000"))
-        .unwrap()
-        .flatten()
-        .map(|d| d.path())
-        .collect();
-    files.sort();
-    for p in files {
+    for p in sorted_files(&root.join("meta/episodes/chunk-000")) {
         for b in parquet_io::read_batches(&p).unwrap() {
             let i64s = |n: &str| -> Vec<i64> {
                 b.column_by_name(n)
@@ -112,13 +117,7 @@ fn episodes(root: &Path, key: &str) -> Episodes {
 /// Per data row: (seq, repeated, age).
 fn camera_rows(root: &Path, name: &str) -> Vec<(i64, i64, f32)> {
     let mut out = Vec::new();
-    let mut files: Vec<_> = std::fs::read_dir(root.join("data/chunk-000"))
-        .unwrap()
-        .flatten()
-        .map(|d| d.path())
-        .collect();
-    files.sort();
-    for p in files {
+    for p in sorted_files(&root.join("data/chunk-000")) {
         for b in parquet_io::read_batches(&p).unwrap() {
             let f = b
                 .column_by_name(&format!("camera.{name}.frame"))

@@ -282,13 +282,9 @@ impl Drop for EpisodeEncoder {
     }
 }
 
-/// Appends `next` to the mp4 `current` by stream copy (no re-encode), writing `out`. Frame times
-/// continue exactly: both files are constant-rate at the same fps and timescale.
-pub fn concat(ffmpeg: &Path, current: &Path, next: &Path, out: &Path) -> Result<()> {
-    ConcatJob::spawn(ffmpeg, current, next, out)?.wait()
-}
-
-/// A running [`concat`] (several cameras' files are joined in parallel).
+/// Appends one mp4 to another by stream copy (no re-encode): frame times continue exactly, both
+/// files being constant-rate at the same fps and timescale. Several cameras' files are joined in
+/// parallel, one job each.
 #[derive(Debug)]
 pub struct ConcatJob {
     child: Child,

@@ -264,9 +264,7 @@ impl TrackWorker {
                     }
                     Err(TryRecvError::Empty) => break,
                     Err(TryRecvError::Disconnected) => {
-                        if self.connected {
-                            self.connected = false;
-                        }
+                        self.connected = false;
                         break;
                     }
                 }
