@@ -2,9 +2,11 @@
 //!
 //! Simulated cameras encode every rendered frame (baseline JPEG, 4:2:0 chroma, the quality
 //! asked for); MJPEG frames of real cameras are decoded back to `RGB8` with
-//! [`decode_to_rgb`]. A 640×480 frame of the simulated cell encodes in about 3 ms at quality 90
-//! and decodes in about 0.7 ms on the 2-core development machine (release build, busy host;
-//! `cargo bench -p unibidex-camera --bench render`).
+//! [`decode_to_rgb`]. The encoder's AVX2 paths are on (`jpeg-encoder`'s `simd` feature, chosen
+//! at run time, with the portable code on CPUs without AVX2): a 640×480 frame of the simulated
+//! cell encodes in about 2.2 ms at quality 90 (3.1 ms without them) and decodes in about
+//! 0.6 ms on the 2-core development machine (release build; `cargo bench -p unibidex-camera
+//! --bench render`).
 
 use crate::error::CameraError;
 use jpeg_encoder::{ColorType, Encoder, SamplingFactor};
