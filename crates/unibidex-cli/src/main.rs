@@ -42,6 +42,10 @@ enum Command {
     #[command(subcommand)]
     Leader(cmd::leader::LeaderCmd),
     /// Run a virtual Dynamixel servo bus on a pseudo-terminal.
+    ///
+    /// Prints the pty's path on stdout, then reads commands on stdin, one per line: `motion
+    /// script|hold-calib|hold-check|hold-work|replay:FILE`, `silent ID…`, `crc RATE`, `drop
+    /// RATE`, `clear`, `power-cycle`, `help` (docs/reference.md describes each).
     DxlEmulator(cmd::leader::DxlEmulatorArgs),
     /// Replay a recorded raw log through the control stack.
     Replay(cmd::record::ReplayArgs),

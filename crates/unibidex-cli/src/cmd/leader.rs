@@ -387,6 +387,10 @@ fn read(a: ReadArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// The commands `dxl-emulator` reads on stdin (`help` prints this list).
+const EMULATOR_COMMANDS: &str = "commands: motion script|hold-calib|hold-check|hold-work|replay:FILE · \
+silent ID… (no IDs: all answer) · crc RATE · drop RATE (0–1) · clear · power-cycle · help";
+
 fn parse_motion(s: &str, seed: u64) -> anyhow::Result<Motion> {
     Ok(match s {
         "script" => Motion::Script { seed },
@@ -502,6 +506,7 @@ pub fn run_emulator(a: DxlEmulatorArgs) -> anyhow::Result<()> {
                     h.power_cycle();
                     "ok".into()
                 }
+                (Some("help"), _) => EMULATOR_COMMANDS.to_string(),
                 (None, _) => continue,
                 _ => format!("error: unknown command {line:?}"),
             };
