@@ -182,10 +182,11 @@ fn info(model: &Model, as_json: bool) -> anyhow::Result<()> {
         "name", "kind", "axis", "lower", "upper", "vel", "effort", "body kg"
     )?;
     for (j, b) in model.joints().iter().zip(model.bodies()) {
+        // Units of lower/upper, vel and effort.
         let unit = if j.kind == JointKind::Prismatic {
-            "m"
+            "m, m/s, N"
         } else {
-            "rad"
+            "rad, rad/s, N·m"
         };
         let axis = format!("({:.3}, {:.3}, {:.3})", j.axis.x, j.axis.y, j.axis.z);
         writeln!(
@@ -215,7 +216,7 @@ fn info(model: &Model, as_json: bool) -> anyhow::Result<()> {
             .unwrap_or_else(|| "-".to_string());
         writeln!(
             s,
-            "  {:<24} on {:<12} at ({:.4}, {:.4}, {:.4})  {mass}",
+            "  {:<24} on {:<12} at ({:.4}, {:.4}, {:.4}) m  {mass}",
             f.name, parent, t.x, t.y, t.z
         )?;
     }
