@@ -11,6 +11,7 @@ pub mod haptic;
 pub mod limits;
 pub mod sample;
 pub mod scene;
+pub mod setting;
 pub mod slot;
 pub mod time;
 
@@ -21,6 +22,7 @@ pub use haptic::HapticCue;
 pub use limits::ArmLimits;
 pub use sample::{ArmSample, Buttons, Modality, Sample};
 pub use scene::{MAX_SCENE_BODIES, ScenePose, SceneState};
+pub use setting::InvalidSetting;
 pub use time::{Nanos, monotonic_now};
 
 /// Degrees of freedom of one follower arm (UFACTORY xArm-7).

@@ -4,6 +4,8 @@
 //! and a typo is an error, not a silently ignored setting.
 
 use serde::{Deserialize, Serialize};
+use unibidex_core::InvalidSetting;
+use unibidex_core::setting::{Range, check, check_each, rule};
 
 /// Which control law turns targets into joint commands.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
@@ -54,6 +56,8 @@ impl std::fmt::Display for ControllerKind {
 #[serde(deny_unknown_fields, default)]
 pub struct PipelineConfig {
     /// Control rate, Hz.
+    ///
+    /// Valid: `[10, 5000]` Hz.
     pub rate_hz: f64,
     /// The control law.
     pub controller: ControllerKind,
@@ -92,39 +96,244 @@ impl PipelineConfig {
         1.0 / self.rate_hz
     }
 
-    /// Checks values that would make the pipeline misbehave. (The checks are written as
-    /// `!(x > 0)` on purpose: a NaN must fail them.)
-    #[allow(clippy::neg_cmp_op_on_partial_ord)]
-    pub fn validate(&self) -> Result<(), crate::PipelineError> {
-        let bad = |what: &'static str| Err(crate::PipelineError::Config(what));
-        if !(self.rate_hz.is_finite() && self.rate_hz >= 10.0 && self.rate_hz <= 5000.0) {
-            return bad("rate_hz must be within 10..=5000");
-        }
-        let p = &self.preprocess;
-        if !(p.spike_position_m > 0.0 && p.spike_rotation_deg > 0.0) {
-            return bad("preprocess spike thresholds must be > 0");
-        }
-        if !(p.stale_timeout_s > 0.0) {
-            return bad("preprocess.stale_timeout_s must be > 0");
-        }
-        let c = &self.control;
-        if !(c.damping >= 0.0 && c.joint_matching_weight >= 0.0 && c.nullspace_gain >= 0.0) {
-            return bad("control weights and gains must be >= 0");
-        }
-        if !(c.rotation_weight > 0.0 && c.rotation_weight.is_finite()) {
-            return bad("control.rotation_weight must be > 0");
-        }
-        if !(c.kp > 0.0 && c.kd >= 0.0) {
-            return bad("control.kp must be > 0 and control.kd >= 0");
-        }
-        let s = &self.safety;
-        if !(s.velocity_scale > 0.0 && s.velocity_scale <= 1.0) {
-            return bad("safety.velocity_scale must be within (0, 1]");
-        }
-        if !(s.inter_arm_stop_m >= 0.0 && s.inter_arm_slow_m > s.inter_arm_stop_m) {
-            return bad("safety.inter_arm_slow_m must exceed safety.inter_arm_stop_m >= 0");
+    /// Checks every setting against its stated range (a NaN or an infinity is never valid).
+    /// Keys in the error are relative to the `[pipeline]` table, e.g.
+    /// `safety.max_tool_speed_m_s`.
+    pub fn validate(&self) -> Result<(), InvalidSetting> {
+        check(
+            "rate_hz",
+            self.rate_hz,
+            Range::closed(10.0, 5000.0).unit("Hz"),
+        )?;
+        self.preprocess
+            .validate()
+            .map_err(|e| e.within("preprocess"))?;
+        self.retarget.validate().map_err(|e| e.within("retarget"))?;
+        self.control.validate().map_err(|e| e.within("control"))?;
+        self.safety.validate().map_err(|e| e.within("safety"))?;
+        self.watchdog.validate().map_err(|e| e.within("watchdog"))?;
+        self.haptics.validate().map_err(|e| e.within("haptics"))?;
+        Ok(())
+    }
+}
+
+impl PreprocessConfig {
+    /// Checks every setting against its stated range.
+    pub fn validate(&self) -> Result<(), InvalidSetting> {
+        let angle = Range::closed(-360.0, 360.0).unit("degrees");
+        check_each("vr_to_robot_rpy_deg", &self.vr_to_robot_rpy_deg, angle)?;
+        check_each(
+            "leader_to_robot_rpy_deg",
+            &self.leader_to_robot_rpy_deg,
+            angle,
+        )?;
+        check(
+            "spike_position_m",
+            self.spike_position_m,
+            Range::open_closed(0.0, 10.0).unit("m"),
+        )?;
+        check(
+            "spike_rotation_deg",
+            self.spike_rotation_deg,
+            Range::open_closed(0.0, 360.0).unit("degrees"),
+        )?;
+        check(
+            "spike_joint_rad",
+            self.spike_joint_rad,
+            Range::open_closed(0.0, 10.0).unit("rad"),
+        )?;
+        check(
+            "spike_persist_samples",
+            f64::from(self.spike_persist_samples),
+            Range::closed(0.0, 100_000.0),
+        )?;
+        check(
+            "stale_timeout_s",
+            self.stale_timeout_s,
+            Range::open_closed(0.0, 10.0).unit("s"),
+        )?;
+        check(
+            "one_euro_min_cutoff_hz",
+            self.one_euro_min_cutoff_hz,
+            Range::closed(0.0, 1000.0).unit("Hz"),
+        )?;
+        check(
+            "one_euro_beta",
+            self.one_euro_beta,
+            Range::closed(0.0, 1000.0),
+        )?;
+        check(
+            "one_euro_d_cutoff_hz",
+            self.one_euro_d_cutoff_hz,
+            Range::open_closed(0.0, 1000.0).unit("Hz"),
+        )
+    }
+}
+
+impl RetargetConfig {
+    /// Checks every setting against its stated range.
+    pub fn validate(&self) -> Result<(), InvalidSetting> {
+        check(
+            "translation_scale",
+            self.translation_scale,
+            Range::open_closed(0.0, 10.0),
+        )
+    }
+}
+
+impl ControlConfig {
+    /// Checks every setting against its stated range.
+    pub fn validate(&self) -> Result<(), InvalidSetting> {
+        let smoothing = Range::closed(0.0, 10.0).unit("s");
+        check("damping", self.damping, Range::closed(0.0, 10.0))?;
+        check(
+            "singular_damping",
+            self.singular_damping,
+            Range::closed(0.0, 10.0),
+        )?;
+        check(
+            "manipulability_threshold",
+            self.manipulability_threshold,
+            Range::closed(0.0, 1.0),
+        )?;
+        check(
+            "joint_matching_weight",
+            self.joint_matching_weight,
+            Range::closed(0.0, 100.0),
+        )?;
+        check(
+            "rotation_weight",
+            self.rotation_weight,
+            Range::open_closed(0.0, 100.0).unit("m/rad"),
+        )?;
+        check(
+            "max_position_error_m",
+            self.max_position_error_m,
+            Range::open_closed(0.0, 10.0).unit("m"),
+        )?;
+        check(
+            "max_rotation_error_rad",
+            self.max_rotation_error_rad,
+            Range::open_closed(0.0, std::f64::consts::PI).unit("rad"),
+        )?;
+        check(
+            "nullspace_gain",
+            self.nullspace_gain,
+            Range::closed(0.0, 1.0),
+        )?;
+        check("kp", self.kp, Range::open_closed(0.0, 1000.0).unit("1/s"))?;
+        check("kd", self.kd, Range::closed(0.0, 1.0).unit("s"))?;
+        check("kd_smoothing_s", self.kd_smoothing_s, smoothing)?;
+        check(
+            "feedforward_smoothing_s",
+            self.feedforward_smoothing_s,
+            smoothing,
+        )?;
+        check("naive_lf_smoothing_s", self.naive_lf_smoothing_s, smoothing)
+    }
+}
+
+impl SafetyConfig {
+    /// Checks every setting against its stated range.
+    pub fn validate(&self) -> Result<(), InvalidSetting> {
+        check(
+            "joint_margin_rad",
+            self.joint_margin_rad,
+            Range::closed(0.0, 0.5).unit("rad"),
+        )?;
+        check(
+            "velocity_scale",
+            self.velocity_scale,
+            Range::open_closed(0.0, 1.0),
+        )?;
+        check(
+            "acceleration_limit",
+            self.acceleration_limit,
+            Range::open_closed(0.0, 1000.0).unit("rad/s²"),
+        )?;
+        check(
+            "max_tool_speed_m_s",
+            self.max_tool_speed_m_s,
+            Range::open_closed(0.0, 10.0).unit("m/s"),
+        )?;
+        check(
+            "link_radius_m",
+            self.link_radius_m,
+            Range::closed(0.0, 0.5).unit("m"),
+        )?;
+        check(
+            "inter_arm_stop_m",
+            self.inter_arm_stop_m,
+            Range::closed(0.0, 1.0).unit("m"),
+        )?;
+        check(
+            "inter_arm_slow_m",
+            self.inter_arm_slow_m,
+            Range::open_closed(0.0, 2.0).unit("m"),
+        )?;
+        if self.inter_arm_slow_m <= self.inter_arm_stop_m {
+            return Err(rule(
+                "inter_arm_slow_m",
+                self.inter_arm_slow_m,
+                format!("must exceed inter_arm_stop_m ({} m)", self.inter_arm_stop_m),
+            ));
         }
         Ok(())
+    }
+}
+
+impl WatchdogConfig {
+    /// Checks every setting against its stated range.
+    pub fn validate(&self) -> Result<(), InvalidSetting> {
+        check(
+            "max_measured_jump_rad",
+            self.max_measured_jump_rad,
+            Range::open_closed(0.0, 10.0).unit("rad"),
+        )?;
+        check(
+            "max_ik_step_rad",
+            self.max_ik_step_rad,
+            Range::open_closed(0.0, 10.0).unit("rad"),
+        )?;
+        check(
+            "command_tolerance",
+            self.command_tolerance,
+            Range::closed(1.0, 10.0),
+        )?;
+        check("hold_s", self.hold_s, Range::closed(0.0, 60.0).unit("s"))
+    }
+}
+
+impl HapticsConfig {
+    /// Checks every setting against its stated range.
+    pub fn validate(&self) -> Result<(), InvalidSetting> {
+        check_each(
+            "torque_offset",
+            &self.torque_offset,
+            Range::closed(-100.0, 100.0).unit("N·m"),
+        )?;
+        check_each("torque_scale", &self.torque_scale, Range::closed(0.0, 10.0))?;
+        check(
+            "deadband_nm",
+            self.deadband_nm,
+            Range::closed(0.0, 100.0).unit("N·m"),
+        )?;
+        check(
+            "smoothing_s",
+            self.smoothing_s,
+            Range::closed(0.0, 10.0).unit("s"),
+        )?;
+        check("leader_gain", self.leader_gain, Range::closed(0.0, 10.0))?;
+        check(
+            "leader_max_nm",
+            self.leader_max_nm,
+            Range::closed(0.0, 10.0).unit("N·m"),
+        )?;
+        check(
+            "vibration_full_scale_nm",
+            self.vibration_full_scale_nm,
+            Range::open_closed(0.0, 1000.0).unit("N·m"),
+        )
     }
 }
 
@@ -136,26 +345,46 @@ pub struct PreprocessConfig {
     /// (applied as `Rz(yaw) Ry(pitch) Rx(roll)`). The default maps WebXR's y-up, −z-forward,
     /// x-right frame to the robot's z-up, x-forward, y-left frame (operator facing the way the
     /// robots face).
+    ///
+    /// Valid: each angle within `[-360, 360]` degrees.
     pub vr_to_robot_rpy_deg: [f64; 3],
     /// Rotation from a leader arm's base frame to the follower's base frame (identity for a
     /// leader mounted like the follower).
+    ///
+    /// Valid: each angle within `[-360, 360]` degrees.
     pub leader_to_robot_rpy_deg: [f64; 3],
     /// Position jump per tick above which a sample is held instead of followed, m.
+    ///
+    /// Valid: `(0, 10]` m.
     pub spike_position_m: f64,
     /// Rotation jump per tick above which a sample is held instead of followed, degrees.
+    ///
+    /// Valid: `(0, 360]` degrees.
     pub spike_rotation_deg: f64,
     /// Leader joint jump per tick above which a sample is held, rad.
+    ///
+    /// Valid: `(0, 10]` rad.
     pub spike_joint_rad: f64,
     /// A jump that persists this many consecutive samples is accepted (and re-anchored, so the arm
     /// does not jump).
+    ///
+    /// Valid: `[0, 100000]` (0 accepts every jump at once).
     pub spike_persist_samples: u32,
     /// A sample older than this is a dropout, seconds.
+    ///
+    /// Valid: `(0, 10]` s.
     pub stale_timeout_s: f64,
     /// One-Euro filter: minimum cutoff, Hz (0 disables smoothing).
+    ///
+    /// Valid: `[0, 1000]` Hz.
     pub one_euro_min_cutoff_hz: f64,
     /// One-Euro filter: speed coefficient.
+    ///
+    /// Valid: `[0, 1000]`.
     pub one_euro_beta: f64,
     /// One-Euro filter: derivative cutoff, Hz.
+    ///
+    /// Valid: `(0, 1000]` Hz.
     pub one_euro_d_cutoff_hz: f64,
 }
 
@@ -181,6 +410,8 @@ impl Default for PreprocessConfig {
 #[serde(deny_unknown_fields, default)]
 pub struct RetargetConfig {
     /// Scale of the operator's translation (1 = same distance).
+    ///
+    /// Valid: `(0, 10]`.
     pub translation_scale: f64,
     /// Follow the operator's rotation (false = keep the tool orientation of the engage instant).
     pub follow_rotation: bool,
@@ -211,39 +442,65 @@ pub enum JointMatching {
 #[serde(deny_unknown_fields, default)]
 pub struct ControlConfig {
     /// μ in Eq. (1): damping of the least-squares step.
+    ///
+    /// Valid: `[0, 10]`.
     pub damping: f64,
     /// Extra damping added near singularities, scaled by how far the manipulability drops below
     /// `manipulability_threshold` (0 disables).
+    ///
+    /// Valid: `[0, 10]`.
     pub singular_damping: f64,
     /// Manipulability below which the extra damping ramps in.
+    ///
+    /// Valid: `[0, 1]`.
     pub manipulability_threshold: f64,
     /// w_q in Eq. (1): weight of the joint-matching term (leader modality only).
+    ///
+    /// Valid: `[0, 100]`.
     pub joint_matching_weight: f64,
     /// How `dq_C` is formed.
     pub joint_matching: JointMatching,
     /// Weight of the rotation rows of the Cartesian error, relative to the position rows (m/rad).
+    ///
+    /// Valid: `(0, 100]` m/rad.
     pub rotation_weight: f64,
     /// Largest Cartesian position error the P term acts on, m (larger errors are shortened).
+    ///
+    /// Valid: `(0, 10]` m.
     pub max_position_error_m: f64,
     /// Largest Cartesian rotation error the P term acts on, rad.
+    ///
+    /// Valid: `(0, π]` rad.
     pub max_rotation_error_rad: f64,
     /// k_n: gain of the null-space pull toward the nearest Q_ref pair (fraction of the posture
     /// error removed per tick, within the null space).
+    ///
+    /// Valid: `[0, 1]`.
     pub nullspace_gain: f64,
     /// Proportional gain of the PD law on the pose (or joint) error, 1/s.
+    ///
+    /// Valid: `(0, 1000]` 1/s.
     pub kp: f64,
     /// Derivative gain of the PD law (on the low-passed rate of change of the joint velocity
     /// command), s.
+    ///
+    /// Valid: `[0, 1]` s.
     pub kd: f64,
     /// Time constant of the low-pass on the PD law's derivative, s.
+    ///
+    /// Valid: `[0, 10]` s.
     pub kd_smoothing_s: f64,
     /// Feed the target's own velocity forward (CLIK: `q̇ = J⁺(ẋ_des + k_p e)`), so the tool does
     /// not lag a moving target by `v/k_p`.
     pub feedforward: bool,
     /// Time constant of the low-pass on the target velocity, s (device samples arrive at their own
     /// rate, so the raw target velocity is a pulse train).
+    ///
+    /// Valid: `[0, 10]` s.
     pub feedforward_smoothing_s: f64,
     /// Time constant of the leader-joint smoothing of the naive-lf baseline, s.
+    ///
+    /// Valid: `[0, 10]` s.
     pub naive_lf_smoothing_s: f64,
 }
 
@@ -274,18 +531,32 @@ impl Default for ControlConfig {
 #[serde(deny_unknown_fields, default)]
 pub struct SafetyConfig {
     /// Margin kept from every joint position limit, rad.
+    ///
+    /// Valid: `[0, 0.5]` rad.
     pub joint_margin_rad: f64,
     /// Fraction of the model's joint velocity limit that commands may use.
+    ///
+    /// Valid: `(0, 1]`.
     pub velocity_scale: f64,
     /// Joint acceleration limit, rad/s².
+    ///
+    /// Valid: `(0, 1000]` rad/s².
     pub acceleration_limit: f64,
     /// Largest tool (flange or TCP) linear speed, m/s (the xArm's own Cartesian limit is 1 m/s).
+    ///
+    /// Valid: `(0, 10]` m/s.
     pub max_tool_speed_m_s: f64,
     /// Capsule radius of the arm links for the inter-arm distance, m.
+    ///
+    /// Valid: `[0, 0.5]` m.
     pub link_radius_m: f64,
     /// Below this capsule distance, motion that brings the arms closer is slowed, m.
+    ///
+    /// Valid: `(0, 2]` m, and above `inter_arm_stop_m`.
     pub inter_arm_slow_m: f64,
     /// At this capsule distance, motion that brings the arms closer is stopped, m.
+    ///
+    /// Valid: `[0, 1]` m.
     pub inter_arm_stop_m: f64,
 }
 
@@ -310,13 +581,21 @@ pub struct WatchdogConfig {
     /// Whether the watchdog runs (on by default).
     pub enabled: bool,
     /// Trip when a measured joint moves more than this in one tick, rad.
+    ///
+    /// Valid: `(0, 10]` rad.
     pub max_measured_jump_rad: f64,
     /// Trip when a control law asks for a joint increment larger than this in one tick, rad
     /// (0.05 rad per tick is 12.5 rad/s at 250 Hz, four times the joint speed limit).
+    ///
+    /// Valid: `(0, 10]` rad.
     pub max_ik_step_rad: f64,
     /// Trip when a final velocity command exceeds the limit by this factor.
+    ///
+    /// Valid: `[1, 10]`.
     pub command_tolerance: f64,
     /// How long the arms are held after a trip before control resumes (re-anchored), s.
+    ///
+    /// Valid: `[0, 60]` s.
     pub hold_s: f64,
 }
 
@@ -337,18 +616,32 @@ impl Default for WatchdogConfig {
 #[serde(deny_unknown_fields, default)]
 pub struct HapticsConfig {
     /// Per-joint offset subtracted from the external torque estimate (calibration), N·m.
+    ///
+    /// Valid: each within `[-100, 100]` N·m.
     pub torque_offset: [f64; 7],
     /// Per-joint scale applied to the measured torque before subtracting gravity.
+    ///
+    /// Valid: each within `[0, 10]`.
     pub torque_scale: [f64; 7],
     /// Deadband on each joint's external torque, N·m.
+    ///
+    /// Valid: `[0, 100]` N·m.
     pub deadband_nm: f64,
     /// Low-pass time constant of the external torque, s.
+    ///
+    /// Valid: `[0, 10]` s.
     pub smoothing_s: f64,
     /// Gain from follower external torque to leader joint torque.
+    ///
+    /// Valid: `[0, 10]`.
     pub leader_gain: f64,
     /// Largest leader joint torque rendered, N·m.
+    ///
+    /// Valid: `[0, 10]` N·m.
     pub leader_max_nm: f64,
     /// External-torque norm that maps to full VR vibration, N·m.
+    ///
+    /// Valid: `(0, 1000]` N·m.
     pub vibration_full_scale_nm: f64,
 }
 

@@ -41,6 +41,10 @@ pub enum PipelineError {
     /// A configuration value is out of range.
     #[error("invalid configuration: {0}")]
     Config(&'static str),
+    /// A setting is outside its stated range (the key is relative to the `[pipeline]` table, or
+    /// names the Q_ref pair).
+    #[error(transparent)]
+    Setting(#[from] unibidex_core::InvalidSetting),
     /// A Q_ref file could not be read.
     #[error("invalid Q_ref file: {0}")]
     QRef(String),

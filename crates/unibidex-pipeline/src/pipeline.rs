@@ -42,6 +42,18 @@ impl Default for CellGeometry {
 }
 
 impl CellGeometry {
+    /// Checks every setting against its stated range: base positions within `[-10, 10]` m,
+    /// yaws within `[-360, 360]` degrees.
+    pub fn validate(&self) -> Result<(), unibidex_core::InvalidSetting> {
+        use unibidex_core::setting::{Range, check, check_each};
+        let xyz = Range::closed(-10.0, 10.0).unit("m");
+        let yaw = Range::closed(-360.0, 360.0).unit("degrees");
+        check_each("left_base_xyz", &self.left_base_xyz, xyz)?;
+        check("left_base_yaw_deg", self.left_base_yaw_deg, yaw)?;
+        check_each("right_base_xyz", &self.right_base_xyz, xyz)?;
+        check("right_base_yaw_deg", self.right_base_yaw_deg, yaw)
+    }
+
     /// The world pose of each arm's base.
     pub fn bases(&self) -> Bimanual<Pose> {
         let p = |xyz: [f64; 3], yaw: f64| {
@@ -107,7 +119,9 @@ impl Pipeline {
         modality: Modality,
     ) -> Result<Self, PipelineError> {
         config.validate()?;
+        geometry.validate()?;
         let limits = arm_limits(&model, config.safety.acceleration_limit)?;
+        qref.check_limits(&limits)?;
         let data = Bimanual::new(Data::<7>::new(&model)?, Data::<7>::new(&model)?);
         let bases = geometry.bases();
         let dt = config.dt();

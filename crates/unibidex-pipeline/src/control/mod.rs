@@ -114,6 +114,7 @@ struct ArmState {
     prev_target: Option<Pose>,
     ff: Vector6<f64>,
     ddq_f: JointVec,
+    dq_meas_prev: JointVec,
 }
 
 impl Default for ArmState {
@@ -127,6 +128,7 @@ impl Default for ArmState {
             prev_target: None,
             ff: Vector6::zeros(),
             ddq_f: JointVec::zeros(),
+            dq_meas_prev: JointVec::zeros(),
         }
     }
 }
@@ -573,11 +575,52 @@ impl BimanualController {
             };
             pos_hits += u32::from(v[i] != vv);
         }
-        // Tool speed: scale the whole command (direction kept) to the Cartesian speed limit.
-        let tool_speed = (j.fixed_rows::<3>(0) * v).norm();
-        if tool_speed > self.s.max_tool_speed_m_s && tool_speed.is_finite() {
-            v *= self.s.max_tool_speed_m_s / tool_speed;
-            vel_hits += 1;
+        // Tool speed: scale the whole command (direction kept) so that the tool itself stays
+        // within the Cartesian speed limit. A follower does not move exactly as commanded: one
+        // that lags its command catches up faster than commanded afterwards (on a fast replay
+        // the command held 1.00 m/s while the simulated tool moved at 1.16 m/s over 40 ms). So
+        // besides the command's own tool speed `|J v|`, the tool's next velocity is predicted
+        // as the command plus the follower's deviation from the last command, extrapolated one
+        // tick with its measured acceleration, `d = J (dq + (dq − dq_before) − v_prev)`, and
+        // the scale `s` is also kept where `|s J v + d| ≤ limit`. A follower that does what it
+        // is told has `d ≈ 0`, and then only the command's own speed counts.
+        let lim = self.s.max_tool_speed_m_s;
+        let jp = j.fixed_rows::<3>(0);
+        let u: Vector3<f64> = jp * v;
+        let tool_speed = u.norm();
+        let dq_before = st.dq_meas_prev;
+        st.dq_meas_prev = k.dq;
+        if tool_speed > 0.0 && tool_speed.is_finite() {
+            let mut s = if tool_speed > lim {
+                lim / tool_speed
+            } else {
+                1.0
+            };
+            let d: Vector3<f64> = jp * (k.dq * 2.0 - dq_before - st.v_prev);
+            if d.iter().all(|x| x.is_finite()) && (u * s + d).norm() > lim {
+                // The largest s' ≤ s with |s' u + d| ≤ lim: the positive root of
+                // |u|² s'² + 2 (u·d) s' + |d|² − lim² = 0; when the follower alone is already
+                // too fast (|d| ≥ lim), the s' that brings the tool nearest to rest.
+                let a = tool_speed * tool_speed;
+                let b = u.dot(&d);
+                let c = d.norm_squared() - lim * lim;
+                let s_pred = if c < 0.0 {
+                    (-b + (b * b - a * c).sqrt()) / a
+                } else {
+                    -b / a
+                };
+                s = if s_pred < 0.0 {
+                    0.0
+                } else if s_pred < s {
+                    s_pred
+                } else {
+                    s
+                };
+            }
+            if s < 1.0 {
+                v *= s;
+                vel_hits += 1;
+            }
         }
         o.joint_limit_hits = pos_hits;
         o.velocity_limit_hits = vel_hits;

@@ -1,7 +1,8 @@
 //! The reference configuration set `Q_ref` and the nearest-pair query of the paper.
 
 use serde::{Deserialize, Serialize};
-use unibidex_core::JointVec;
+use unibidex_core::setting::{Range, check};
+use unibidex_core::{InvalidSetting, JointVec};
 
 /// One named pair of reference configurations (left, right), rad.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -137,6 +138,21 @@ impl QRefSet {
             left,
             right,
         })
+    }
+
+    /// Checks that every joint of every pair lies within the arm's joint limits (a pull toward
+    /// an unreachable posture would press the arms into their limits). The key of a bad value
+    /// is its place in the file, e.g. `pair[2].left[3]` (pairs and joints counted from 0).
+    pub fn check_limits(&self, limits: &unibidex_core::ArmLimits) -> Result<(), InvalidSetting> {
+        for (i, (l, r)) in self.left.iter().zip(&self.right).enumerate() {
+            for (side, q) in [("left", l), ("right", r)] {
+                for j in 0..7 {
+                    let range = Range::closed(limits.lower[j], limits.upper[j]).unit("rad");
+                    check(&format!("pair[{i}].{side}[{j}]"), q[j], range)?;
+                }
+            }
+        }
+        Ok(())
     }
 
     /// Parses a TOML file's text.
