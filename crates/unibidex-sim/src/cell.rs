@@ -116,71 +116,7 @@ pub struct SimCell {
 }
 
 fn check_config(cfg: &SimConfig) -> Result<(), SimError> {
-    let bad = |what: &str| Err(SimError::InvalidConfig(what.to_owned()));
-    let p = &cfg.physics;
-    if !(p.substep.is_finite() && p.substep > 1e-5 && p.substep <= 0.02) {
-        return bad("physics.substep must be in (1e-5, 0.02] s");
-    }
-    if p.solver_iterations == 0 || p.solver_iterations > 100 {
-        return bad("physics.solver_iterations must be in 1..=100");
-    }
-    if !(p.contact_frequency.is_finite() && p.contact_frequency > 0.0) {
-        return bad("physics.contact_frequency must be positive");
-    }
-    if !(p.static_contact_frequency.is_finite() && p.static_contact_frequency > 0.0) {
-        return bad("physics.static_contact_frequency must be positive");
-    }
-    let s = &cfg.servo;
-    for i in 0..DOF {
-        if !(s.kp[i].is_finite() && s.kp[i] > 0.0 && s.kd[i].is_finite() && s.kd[i] >= 0.0) {
-            return bad("servo.kp must be positive and servo.kd non-negative");
-        }
-        if !(s.max_velocity[i].is_finite() && s.max_velocity[i] > 0.0) {
-            return bad("servo.max_velocity must be positive");
-        }
-        if !(s.max_acceleration[i].is_finite() && s.max_acceleration[i] > 0.0) {
-            return bad("servo.max_acceleration must be positive");
-        }
-    }
-    let g = &cfg.gripper;
-    let pos = |v: f64| v.is_finite() && v > 0.0;
-    if g.enabled
-        && !(pos(g.stroke)
-            && pos(g.max_force)
-            && pos(g.max_speed)
-            && g.friction.is_finite()
-            && g.friction >= 0.0
-            && pos(g.finger_mass)
-            && g.finger_mass < 0.1
-            && pos(g.tcp_offset))
-    {
-        return bad("gripper dimensions, masses, force and speed must be positive");
-    }
-    let n = &cfg.noise;
-    if ![n.q, n.dq, n.tau]
-        .iter()
-        .all(|v| v.is_finite() && *v >= 0.0)
-    {
-        return bad("noise standard deviations must be finite and non-negative");
-    }
-    for (_, m) in cfg.mounts.iter() {
-        if !m.position.iter().chain([&m.yaw]).all(|v| v.is_finite()) {
-            return bad("mount positions and yaws must be finite");
-        }
-    }
-    let t = &cfg.table;
-    if t.enabled
-        && !(t.height.is_finite()
-            && t.x[0].is_finite()
-            && t.y[0].is_finite()
-            && t.x[1] > t.x[0]
-            && t.y[1] > t.y[0]
-            && t.friction.is_finite()
-            && t.friction >= 0.0)
-    {
-        return bad("table extents must be finite and non-empty");
-    }
-    Ok(())
+    Ok(cfg.validate()?)
 }
 
 fn check_joints(spec: &ArmSpec, q: &JointVec) -> Result<(), SimError> {

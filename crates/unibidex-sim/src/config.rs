@@ -1,7 +1,8 @@
 //! The simulated cell's configuration (TOML/JSON via serde; every field has a default).
 
 use serde::{Deserialize, Serialize};
-use unibidex_core::{Bimanual, DOF};
+use unibidex_core::setting::{Range, check, check_each, rule};
+use unibidex_core::{Bimanual, DOF, InvalidSetting};
 
 /// Where an arm's base sits in the world: position (m) and yaw about world z (rad).
 ///
@@ -10,8 +11,12 @@ use unibidex_core::{Bimanual, DOF};
 #[serde(deny_unknown_fields, default)]
 pub struct MountConfig {
     /// Base position in the world, m.
+    ///
+    /// Valid: each coordinate within `[-10, 10]` m.
     pub position: [f64; 3],
     /// Base yaw about world z, rad (0 = the arm's x axis points along world +x, toward the table).
+    ///
+    /// Valid: `[-2π, 2π]` rad.
     pub yaw: f64,
 }
 
@@ -31,12 +36,20 @@ pub struct TableConfig {
     /// Whether the cell has a table at all.
     pub enabled: bool,
     /// World z of the table top, m.
+    ///
+    /// Valid: `[-2, 2]` m.
     pub height: f64,
     /// Extent along world x: `[min, max]`, m.
+    ///
+    /// Valid: each within `[-10, 10]` m, `max > min`.
     pub x: [f64; 2],
     /// Extent along world y: `[min, max]`, m.
+    ///
+    /// Valid: each within `[-10, 10]` m, `max > min`.
     pub y: [f64; 2],
     /// Coulomb friction coefficient of the table top.
+    ///
+    /// Valid: `[0, 10]`.
     pub friction: f64,
 }
 
@@ -57,10 +70,16 @@ impl Default for TableConfig {
 #[serde(deny_unknown_fields, default)]
 pub struct NoiseConfig {
     /// Joint position noise, rad.
+    ///
+    /// Valid: `[0, 1]` rad.
     pub q: f64,
     /// Joint velocity noise, rad/s.
+    ///
+    /// Valid: `[0, 10]` rad/s.
     pub dq: f64,
     /// Joint torque noise, N·m.
+    ///
+    /// Valid: `[0, 100]` N·m.
     pub tau: f64,
 }
 
@@ -80,12 +99,20 @@ impl Default for NoiseConfig {
 #[serde(deny_unknown_fields, default)]
 pub struct ServoConfig {
     /// Position gain per joint, N·m/rad.
+    ///
+    /// Valid: each within `(0, 1e6]` N·m/rad.
     pub kp: [f64; DOF],
     /// Velocity gain per joint, N·m·s/rad.
+    ///
+    /// Valid: each within `[0, 1e5]` N·m·s/rad.
     pub kd: [f64; DOF],
     /// Joint speed limit per joint, rad/s (the xArm's servo speed is π rad/s).
+    ///
+    /// Valid: each within `(0, 10]` rad/s.
     pub max_velocity: [f64; DOF],
     /// Joint acceleration limit of the reference per joint, rad/s².
+    ///
+    /// Valid: each within `(0, 1000]` rad/s².
     pub max_acceleration: [f64; DOF],
     /// Add the model's gravity torque as a feed-forward (as the real controller does).
     pub gravity_feedforward: bool,
@@ -110,17 +137,29 @@ pub struct GripperConfig {
     /// Whether a gripper is mounted.
     pub enabled: bool,
     /// Full stroke: the gap between the finger pads when open, m.
+    ///
+    /// Valid: `(0, 0.5]` m.
     pub stroke: f64,
     /// Maximum squeeze force per finger, N.
+    ///
+    /// Valid: `(0, 1000]` N.
     pub max_force: f64,
     /// Finger speed limit, m/s.
+    ///
+    /// Valid: `(0, 10]` m/s.
     pub max_speed: f64,
     /// Friction coefficient of the finger pads.
+    ///
+    /// Valid: `[0, 10]`.
     pub friction: f64,
     /// Mass of each finger pad body, kg (split off the model's gripper payload: the gripper's
     /// total mass and centre of mass are those of `unibidex_model`'s xArm Gripper payload).
+    ///
+    /// Valid: `(0, 0.1)` kg.
     pub finger_mass: f64,
     /// Distance from the flange to the TCP (between the finger tips) along flange z, m.
+    ///
+    /// Valid: `(0, 1]` m.
     pub tcp_offset: f64,
 }
 
@@ -150,16 +189,24 @@ impl Default for GripperConfig {
 #[serde(deny_unknown_fields, default)]
 pub struct PhysicsConfig {
     /// Physics step, s.
+    ///
+    /// Valid: `(1e-5, 0.02]` s.
     pub substep: f64,
     /// Internal substeps (rapier solver iterations) per physics step.
+    ///
+    /// Valid: `[1, 100]`.
     pub solver_iterations: usize,
     /// Contact natural frequency between moving bodies (fingers and items), Hz (stiffer contacts
     /// keep fingers from sinking into objects).
+    ///
+    /// Valid: `(0, 10000]` Hz.
     pub contact_frequency: f64,
     /// Contact natural frequency where one side is fixed (the table, fixtures), Hz. Kept at or
     /// below `1 / (2π · substep)` (80 Hz at 2 ms): stiffer soft contacts than the step resolves
     /// pump energy into a body rocking on an edge (a bottle set down on its rim rocked with
     /// growing amplitude until it fell over at 200 Hz).
+    ///
+    /// Valid: `(0, 10000]` Hz.
     pub static_contact_frequency: f64,
 }
 
@@ -182,6 +229,8 @@ pub struct SimConfig {
     /// both facing +x.
     pub mounts: Bimanual<MountConfig>,
     /// The joint configuration both arms start in (and `reset` returns to), rad.
+    ///
+    /// Valid: every joint within the arm's joint limits.
     pub home: Bimanual<[f64; DOF]>,
     /// The table.
     pub table: TableConfig,
@@ -222,5 +271,84 @@ impl Default for SimConfig {
             physics: PhysicsConfig::default(),
             seed: 0,
         }
+    }
+}
+
+impl SimConfig {
+    /// Checks every setting against its stated range (a NaN or an infinity is never valid). Keys
+    /// in the error are relative to the `[sim]` table, e.g. `servo.kp[2]`. The home joints are
+    /// checked against the arm's joint limits when the cell is built.
+    pub fn validate(&self) -> Result<(), InvalidSetting> {
+        let pos = |a: f64, b: f64, unit: &'static str| Range::open_closed(a, b).unit(unit);
+        let non_neg = |b: f64, unit: &'static str| Range::closed(0.0, b).unit(unit);
+        for (arm, m) in self.mounts.iter() {
+            let key = |k: &str| format!("mounts.{}.{k}", arm.name());
+            check_each(
+                &key("position"),
+                &m.position,
+                Range::closed(-10.0, 10.0).unit("m"),
+            )?;
+            let tau = std::f64::consts::TAU;
+            check(&key("yaw"), m.yaw, Range::closed(-tau, tau).unit("rad"))?;
+        }
+        let t = &self.table;
+        check("table.height", t.height, Range::closed(-2.0, 2.0).unit("m"))?;
+        for (k, v) in [("table.x", t.x), ("table.y", t.y)] {
+            check_each(k, &v, Range::closed(-10.0, 10.0).unit("m"))?;
+            if v[1] <= v[0] {
+                return Err(rule(
+                    &format!("{k}[1]"),
+                    v[1],
+                    format!("must exceed {k}[0] ({})", v[0]),
+                ));
+            }
+        }
+        check("table.friction", t.friction, non_neg(10.0, ""))?;
+        let g = &self.gripper;
+        check("gripper.stroke", g.stroke, pos(0.0, 0.5, "m"))?;
+        check("gripper.max_force", g.max_force, pos(0.0, 1000.0, "N"))?;
+        check("gripper.max_speed", g.max_speed, pos(0.0, 10.0, "m/s"))?;
+        check("gripper.friction", g.friction, non_neg(10.0, ""))?;
+        let finger = Range {
+            max_inclusive: false,
+            ..pos(0.0, 0.1, "kg")
+        };
+        check("gripper.finger_mass", g.finger_mass, finger)?;
+        check("gripper.tcp_offset", g.tcp_offset, pos(0.0, 1.0, "m"))?;
+        let s = &self.servo;
+        check_each("servo.kp", &s.kp, pos(0.0, 1e6, "N·m/rad"))?;
+        check_each("servo.kd", &s.kd, non_neg(1e5, "N·m·s/rad"))?;
+        check_each(
+            "servo.max_velocity",
+            &s.max_velocity,
+            pos(0.0, 10.0, "rad/s"),
+        )?;
+        check_each(
+            "servo.max_acceleration",
+            &s.max_acceleration,
+            pos(0.0, 1000.0, "rad/s²"),
+        )?;
+        let n = &self.noise;
+        check("noise.q", n.q, non_neg(1.0, "rad"))?;
+        check("noise.dq", n.dq, non_neg(10.0, "rad/s"))?;
+        check("noise.tau", n.tau, non_neg(100.0, "N·m"))?;
+        let p = &self.physics;
+        check("physics.substep", p.substep, pos(1e-5, 0.02, "s"))?;
+        check(
+            "physics.solver_iterations",
+            p.solver_iterations as f64,
+            Range::closed(1.0, 100.0),
+        )?;
+        check(
+            "physics.contact_frequency",
+            p.contact_frequency,
+            pos(0.0, 10_000.0, "Hz"),
+        )?;
+        check(
+            "physics.static_contact_frequency",
+            p.static_contact_frequency,
+            pos(0.0, 10_000.0, "Hz"),
+        )?;
+        Ok(())
     }
 }

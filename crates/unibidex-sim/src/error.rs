@@ -9,6 +9,9 @@ pub enum SimError {
     /// A configuration value is out of range.
     #[error("invalid simulator configuration: {0}")]
     InvalidConfig(String),
+    /// A setting is outside its stated range (the key is relative to the `[sim]` table).
+    #[error("invalid simulator configuration: {0}")]
+    Setting(#[from] unibidex_core::InvalidSetting),
     /// A joint vector is non-finite or outside the joint limits.
     #[error("invalid joint configuration: {0}")]
     InvalidJoints(String),
