@@ -43,6 +43,21 @@ pub struct VrConfig {
     pub stale_ms: u64,
     /// Largest WebSocket message accepted, bytes; larger ones are dropped and counted.
     pub max_message_bytes: usize,
+    /// Largest WebSocket message a connection may send at all, bytes: a larger one closes the
+    /// connection (close code 1009), with the reason logged.
+    pub max_message_bytes_hard: usize,
+    /// Messages per second a connection may send on average (with a burst of two seconds'
+    /// worth); a connection above it is closed (close code 1008), with the reason logged.
+    pub max_messages_per_s: u32,
+    /// Bytes per second a connection may send on average (with a burst of two seconds'
+    /// worth); a connection above it is closed (close code 1008), with the reason logged.
+    pub max_bytes_per_s: u32,
+    /// A pairing token that no page used within this time expires, s (0 = never); `unibidex vr
+    /// takeover` then opens pairing with a new one.
+    pub token_ttl_s: u64,
+    /// Origins (`scheme://host[:port]`) allowed to open the WebSocket besides the page's own
+    /// (same-origin), e.g. a proxy's. A browser upgrade from any other origin is refused (403).
+    pub allowed_origins: Vec<String>,
 }
 
 impl Default for VrConfig {
@@ -57,11 +72,63 @@ impl Default for VrConfig {
             controls: Controls::default(),
             stale_ms: 150,
             max_message_bytes: 4096,
+            max_message_bytes_hard: 64 * 1024,
+            max_messages_per_s: 400,
+            max_bytes_per_s: 512 * 1024,
+            token_ttl_s: 600,
+            allowed_origins: Vec::new(),
         }
     }
 }
 
 impl VrConfig {
+    /// Checks the limits: every bound is positive, a message that the server reads at all fits
+    /// in a burst, and every allowed origin is a `scheme://host[:port]` origin.
+    pub fn validate(&self) -> Result<(), String> {
+        let frame = crate::protocol::FRAME_LEN;
+        if self.max_message_bytes < frame {
+            return Err(format!(
+                "[vr] max_message_bytes {} is below a pose frame ({frame} bytes)",
+                self.max_message_bytes
+            ));
+        }
+        if self.max_message_bytes_hard < self.max_message_bytes
+            || self.max_message_bytes_hard > 16 * 1024 * 1024
+        {
+            return Err(format!(
+                "[vr] max_message_bytes_hard {} must be within max_message_bytes ({})..=16777216",
+                self.max_message_bytes_hard, self.max_message_bytes
+            ));
+        }
+        if !(1..=100_000).contains(&self.max_messages_per_s) {
+            return Err(format!(
+                "[vr] max_messages_per_s {} is outside 1..=100000",
+                self.max_messages_per_s
+            ));
+        }
+        if 2 * (self.max_bytes_per_s as usize) < self.max_message_bytes_hard {
+            return Err(format!(
+                "[vr] max_bytes_per_s {} must allow one largest message (max_message_bytes_hard \
+                 {}) within its two-second burst",
+                self.max_bytes_per_s, self.max_message_bytes_hard
+            ));
+        }
+        if self.token_ttl_s > 7 * 24 * 3600 {
+            return Err(format!(
+                "[vr] token_ttl_s {} is outside 0..=604800 (0 = never)",
+                self.token_ttl_s
+            ));
+        }
+        for o in &self.allowed_origins {
+            if crate::origin::parse_origin(o).is_none() {
+                return Err(format!(
+                    "[vr] allowed_origins: `{o}` is not an origin (scheme://host[:port])"
+                ));
+            }
+        }
+        Ok(())
+    }
+
     /// The page server's socket address.
     pub fn listen_addr(&self) -> SocketAddr {
         let ip = self.bind.unwrap_or(match self.transport {

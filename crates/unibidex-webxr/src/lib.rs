@@ -22,6 +22,7 @@ pub mod controls;
 pub mod error;
 pub mod haptics;
 pub mod input;
+pub mod origin;
 pub mod pairing;
 pub mod protocol;
 pub mod qr;

@@ -278,6 +278,29 @@ pub enum PageMsg {
     },
 }
 
+/// Largest accepted text message from the page, bytes.
+pub const MAX_TEXT_BYTES: usize = 1024;
+
+/// Why a text message was dropped.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum TextError {
+    /// Longer than [`MAX_TEXT_BYTES`].
+    #[error("oversized text message ({0} bytes)")]
+    Oversized(usize),
+    /// Not one of the page's messages.
+    #[error("malformed text message: {0}")]
+    Malformed(String),
+}
+
+/// Decodes one text message from the page. Never panics, whatever the text.
+pub fn decode_text(t: &str) -> Result<PageMsg, TextError> {
+    if t.len() > MAX_TEXT_BYTES {
+        return Err(TextError::Oversized(t.len()));
+    }
+    serde_json::from_str(t).map_err(|e| TextError::Malformed(e.to_string()))
+}
+
 /// A text message to the page.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "t", rename_all = "snake_case")]

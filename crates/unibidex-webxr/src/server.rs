@@ -12,8 +12,8 @@ use crate::slot::Shared;
 use crate::stats::{ClockSync, VrStats, Window};
 use crate::{assets, clock, control, session, tls};
 use axum::Router;
-use axum::extract::{Query, State, WebSocketUpgrade};
-use axum::http::header;
+use axum::extract::{ConnectInfo, Query, State, WebSocketUpgrade};
+use axum::http::{HeaderMap, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use axum::routing::get;
 use serde::Deserialize;
@@ -51,8 +51,27 @@ pub(crate) struct Inner {
     pub stats: Mutex<StatsState>,
     pub controls: Controls,
     pub max_message_bytes: usize,
+    pub limits: Limits,
+    pub allowed_origins: Vec<String>,
     pub transport: Transport,
     pub port: u16,
+}
+
+/// Per-connection bounds on what a page may send.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Limits {
+    /// A larger message closes the connection, bytes.
+    pub hard_message_bytes: usize,
+    /// Sustained messages per second (burst: two seconds' worth).
+    pub messages_per_s: f64,
+    /// Sustained bytes per second (burst: two seconds' worth).
+    pub bytes_per_s: f64,
+}
+
+/// Logs a refused connection with its address and counts it.
+pub(crate) fn log_refusal(inner: &Inner, peer: SocketAddr, why: &str) {
+    inner.with_stats(|s| s.snapshot.refused += 1);
+    tracing::warn!(peer = %peer, "refused a connection: {why}");
 }
 
 impl Inner {
@@ -164,20 +183,70 @@ async fn app_js() -> Response {
         .into_response()
 }
 
+fn header_str(h: &HeaderMap, name: header::HeaderName) -> Option<&str> {
+    h.get(name).map(|v| v.to_str().unwrap_or("\u{fffd}"))
+}
+
 async fn ws(
     State(inner): State<Arc<Inner>>,
+    ConnectInfo(peer): ConnectInfo<SocketAddr>,
+    headers: HeaderMap,
     Query(q): Query<WsQuery>,
     up: WebSocketUpgrade,
 ) -> Response {
+    if let Err(r) = crate::origin::check_upgrade(
+        inner.transport,
+        header_str(&headers, header::HOST),
+        header_str(&headers, header::ORIGIN),
+        &inner.allowed_origins,
+    ) {
+        log_refusal(&inner, peer, &format!("WebSocket upgrade: {r}"));
+        return (StatusCode::FORBIDDEN, format!("{r}\n")).into_response();
+    }
     let creds = Credentials {
         token: q.token,
         session: q.session,
     };
-    // The transport limit is above our own so that oversized messages are dropped and counted
-    // rather than ending the connection.
-    up.max_message_size(64 * 1024)
-        .max_frame_size(64 * 1024)
-        .on_upgrade(move |socket| session::run(socket, creds, inner))
+    // The transport limit is above the soft one (`max_message_bytes`) so that moderately
+    // oversized messages are dropped and counted; one above it ends the connection.
+    let hard = inner.limits.hard_message_bytes;
+    up.max_message_size(hard)
+        .max_frame_size(hard)
+        .on_upgrade(move |socket| session::run(socket, creds, inner, peer))
+}
+
+/// The control endpoint's guard: loopback `Host`, no `Origin` (see [`crate::origin`]).
+async fn control_guard(
+    ConnectInfo(peer): ConnectInfo<SocketAddr>,
+    State(inner): State<Arc<Inner>>,
+    req: axum::extract::Request,
+    next: axum::middleware::Next,
+) -> Response {
+    let h = req.headers();
+    if let Err(r) =
+        crate::origin::check_control(header_str(h, header::HOST), header_str(h, header::ORIGIN))
+    {
+        log_refusal(&inner, peer, &format!("control endpoint: {r}"));
+        return (StatusCode::FORBIDDEN, format!("{r}\n")).into_response();
+    }
+    next.run(req).await
+}
+
+/// Logs once when the unused pairing token expires.
+async fn watch_expiry(inner: Arc<Inner>) {
+    loop {
+        let expired = match inner.pairing.lock() {
+            Ok(mut p) => p.expire(std::time::Instant::now()),
+            Err(_) => false,
+        };
+        if expired {
+            tracing::warn!(
+                "the pairing token expired unused; `unibidex vr takeover` opens pairing with a \
+                 new one"
+            );
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(250)).await;
+    }
 }
 
 fn page_router(inner: Arc<Inner>) -> Router {
@@ -211,6 +280,7 @@ impl VrServer {
     /// Starts the server on its own runtime thread and returns it with the input device and
     /// the haptic output that the control loop uses.
     pub fn start(cfg: &VrConfig) -> Result<(VrServer, VrInput, VrHaptics), WebXrError> {
+        cfg.validate().map_err(WebXrError::Config)?;
         if cfg.transport == Transport::Http
             && let Some(ip) = cfg.bind
             && !ip.is_loopback()
@@ -257,7 +327,10 @@ impl VrServer {
         let shared = Arc::new(Shared::new(cfg.stale_ms.max(1) * 1_000_000));
         let inner = Arc::new(Inner {
             shared: shared.clone(),
-            pairing: Mutex::new(Pairing::new(token)),
+            pairing: Mutex::new(Pairing::with_ttl(
+                token,
+                (cfg.token_ttl_s > 0).then(|| std::time::Duration::from_secs(cfg.token_ttl_s)),
+            )),
             kick: Mutex::new(None),
             stats: Mutex::new(StatsState {
                 snapshot: VrStats {
@@ -270,7 +343,13 @@ impl VrServer {
                 last_rx: None,
             }),
             controls: cfg.controls.clone(),
-            max_message_bytes: cfg.max_message_bytes.max(crate::protocol::FRAME_LEN),
+            max_message_bytes: cfg.max_message_bytes,
+            limits: Limits {
+                hard_message_bytes: cfg.max_message_bytes_hard,
+                messages_per_s: f64::from(cfg.max_messages_per_s),
+                bytes_per_s: f64::from(cfg.max_bytes_per_s),
+            },
+            allowed_origins: cfg.allowed_origins.clone(),
             transport: cfg.transport,
             port: addr.port(),
         });
@@ -283,13 +362,19 @@ impl VrServer {
         let handle = axum_server::Handle::new();
         let control_handle = axum_server::Handle::new();
         let app = page_router(inner.clone());
-        let (h, ch, ci) = (handle.clone(), control_handle.clone(), inner.clone());
+        let (h, ch, ci, wi) = (
+            handle.clone(),
+            control_handle.clone(),
+            inner.clone(),
+            inner.clone(),
+        );
         let thread = std::thread::Builder::new()
             .name("unibidex-webxr".into())
             .spawn(move || {
                 rt.block_on(async move {
+                    tokio::spawn(watch_expiry(wi));
                     let page = async {
-                        let svc = app.into_make_service();
+                        let svc = app.into_make_service_with_connect_info::<SocketAddr>();
                         let r = match rustls_cfg {
                             Some(c) => {
                                 let c = axum_server::tls_rustls::RustlsConfig::from_config(c);
@@ -306,7 +391,11 @@ impl VrServer {
                     };
                     let ctl = async {
                         if let Some(l) = control_listener {
-                            let svc = control::router(ci).into_make_service();
+                            let guard =
+                                axum::middleware::from_fn_with_state(ci.clone(), control_guard);
+                            let svc = control::router(ci)
+                                .layer(guard)
+                                .into_make_service_with_connect_info::<SocketAddr>();
                             if let Err(e) = axum_server::from_tcp(l).handle(ch).serve(svc).await {
                                 tracing::error!("control endpoint stopped: {e}");
                             }

@@ -3,17 +3,15 @@
 use crate::clock;
 use crate::controls::Mapper;
 use crate::pairing::{Credentials, Refusal};
-use crate::protocol::{DecodeError, PageMsg, ServerMsg, decode_frame};
-use crate::server::Inner;
+use crate::protocol::{DecodeError, PageMsg, ServerMsg, TextError, decode_frame, decode_text};
+use crate::server::{Inner, log_refusal};
 use axum::extract::ws::{CloseFrame, Message, WebSocket};
+use std::net::SocketAddr;
 use std::sync::Arc;
 use std::sync::atomic::Ordering;
 use std::time::Duration;
 use tokio::sync::Notify;
 use unibidex_core::{Arm, Nanos, Sample};
-
-/// Largest accepted text message, bytes.
-pub const MAX_TEXT_BYTES: usize = 1024;
 
 fn text(m: &ServerMsg) -> Message {
     Message::Text(serde_json::to_string(m).unwrap_or_default().into())
@@ -34,8 +32,87 @@ async fn refuse(mut socket: WebSocket, code: u16, r: &str, reason: &str) {
         .await;
 }
 
+/// A token bucket: `rate` per second sustained, `2 × rate` at once.
+#[derive(Debug)]
+struct Bucket {
+    level: f64,
+    rate: f64,
+    last: tokio::time::Instant,
+}
+
+impl Bucket {
+    fn new(rate: f64) -> Self {
+        Self {
+            level: 2.0 * rate,
+            rate,
+            last: tokio::time::Instant::now(),
+        }
+    }
+
+    fn take(&mut self, n: f64, now: tokio::time::Instant) -> bool {
+        let dt = now.saturating_duration_since(self.last).as_secs_f64();
+        self.last = now;
+        self.level = (self.level + dt * self.rate).min(2.0 * self.rate);
+        if self.level >= n {
+            self.level -= n;
+            true
+        } else {
+            false
+        }
+    }
+}
+
+/// The per-connection rate limits.
+#[derive(Debug)]
+struct RateLimit {
+    messages: Bucket,
+    bytes: Bucket,
+}
+
+impl RateLimit {
+    fn new(l: &crate::server::Limits) -> Self {
+        Self {
+            messages: Bucket::new(l.messages_per_s),
+            bytes: Bucket::new(l.bytes_per_s),
+        }
+    }
+
+    /// Accounts one message of `len` bytes; `Err` names the limit it broke.
+    fn admit(&mut self, len: usize, l: &crate::server::Limits) -> Result<(), String> {
+        let now = tokio::time::Instant::now();
+        if !self.messages.take(1.0, now) {
+            return Err(format!("over {} messages/s", l.messages_per_s));
+        }
+        if !self.bytes.take(len as f64, now) {
+            return Err(format!("over {} bytes/s", l.bytes_per_s));
+        }
+        Ok(())
+    }
+}
+
+fn message_len(m: &Message) -> usize {
+    match m {
+        Message::Text(t) => t.len(),
+        Message::Binary(b) => b.len(),
+        Message::Ping(b) | Message::Pong(b) => b.len(),
+        Message::Close(_) => 0,
+    }
+}
+
+/// Closes a connection that broke a limit, with the reason logged (with the peer's address).
+async fn close_for(mut socket: WebSocket, inner: &Inner, peer: SocketAddr, code: u16, why: &str) {
+    inner.with_stats(|s| s.snapshot.limit_closes += 1);
+    tracing::warn!(peer = %peer, code, "closed the operator connection: {why}");
+    let _ = socket
+        .send(Message::Close(Some(CloseFrame {
+            code,
+            reason: why.chars().take(120).collect::<String>().into(),
+        })))
+        .await;
+}
+
 /// Runs one WebSocket connection to completion.
-pub async fn run(socket: WebSocket, creds: Credentials, inner: Arc<Inner>) {
+pub async fn run(socket: WebSocket, creds: Credentials, inner: Arc<Inner>, peer: SocketAddr) {
     let admitted = match inner.pairing.lock() {
         Ok(mut p) => p.admit(&creds),
         Err(_) => Err(Refusal::Token),
@@ -43,9 +120,16 @@ pub async fn run(socket: WebSocket, creds: Credentials, inner: Arc<Inner>) {
     let (id, key) = match admitted {
         Ok(v) => v,
         Err(r) => {
-            inner.with_stats(|s| s.snapshot.refused += 1);
-            tracing::warn!(code = r.code(), "refused a page: {}", r.reason());
-            let close = if r == Refusal::Token { 4001 } else { 4009 };
+            log_refusal(
+                &inner,
+                peer,
+                &format!("pairing ({}): {}", r.code(), r.reason()),
+            );
+            let close = if matches!(r, Refusal::Token | Refusal::Expired) {
+                4001
+            } else {
+                4009
+            };
             refuse(socket, close, r.code(), r.reason()).await;
             return;
         }
@@ -54,14 +138,14 @@ pub async fn run(socket: WebSocket, creds: Credentials, inner: Arc<Inner>) {
     if let Ok(mut k) = inner.kick.lock() {
         *k = Some((id, kick.clone()));
     }
-    tracing::info!(conn = id, "operator page connected");
+    tracing::info!(conn = id, peer = %peer, "operator page connected");
     inner.with_stats(|s| {
         s.snapshot.connections += 1;
         s.snapshot.connected = true;
         s.reset_link();
     });
     inner.shared.connected.store(true, Ordering::Release);
-    let taken_over = serve(socket, &inner, &key, &kick).await;
+    let taken_over = serve(socket, &inner, &key, &kick, peer).await;
     if let Ok(mut p) = inner.pairing.lock() {
         p.release(id);
     }
@@ -95,7 +179,14 @@ struct Link {
     sent_buzz: [u64; 2],
 }
 
-async fn serve(mut socket: WebSocket, inner: &Arc<Inner>, key: &str, kick: &Notify) -> bool {
+async fn serve(
+    mut socket: WebSocket,
+    inner: &Arc<Inner>,
+    key: &str,
+    kick: &Notify,
+    peer: SocketAddr,
+) -> bool {
+    let mut rate = RateLimit::new(&inner.limits);
     let welcome = ServerMsg::Welcome {
         session: key.to_string(),
         controls: inner.controls.describe(),
@@ -124,6 +215,12 @@ async fn serve(mut socket: WebSocket, inner: &Arc<Inner>, key: &str, kick: &Noti
     loop {
         tokio::select! {
             m = socket.recv() => {
+                if let Some(Ok(msg)) = &m
+                    && let Err(why) = rate.admit(message_len(msg), &inner.limits)
+                {
+                    close_for(socket, inner, peer, 1008, &format!("rate limit: {why}")).await;
+                    return false;
+                }
                 match m {
                     Some(Ok(Message::Binary(b))) => on_frame(&b, inner, &mut link),
                     Some(Ok(Message::Text(t))) => {
@@ -136,9 +233,13 @@ async fn serve(mut socket: WebSocket, inner: &Arc<Inner>, key: &str, kick: &Noti
                     Some(Ok(Message::Close(_))) | None => return false,
                     Some(Ok(_)) => {}
                     Some(Err(e)) => {
-                        // Capacity errors (a message over the transport limit) end the connection.
+                        // Capacity errors (a message over the hard limit) end the connection.
                         inner.with_stats(|s| s.snapshot.dropped.oversized += 1);
-                        tracing::warn!("WebSocket error: {e}");
+                        let why = format!(
+                            "WebSocket error (messages are limited to {} bytes): {e}",
+                            inner.limits.hard_message_bytes
+                        );
+                        close_for(socket, inner, peer, 1009, &why).await;
                         return false;
                     }
                 }
@@ -286,12 +387,12 @@ fn on_frame(b: &[u8], inner: &Inner, link: &mut Link) {
 }
 
 fn on_text(t: &str, inner: &Inner) -> Option<ServerMsg> {
-    if t.len() > MAX_TEXT_BYTES {
-        inner.with_stats(|s| s.snapshot.dropped.oversized += 1);
-        return None;
-    }
-    let m: PageMsg = match serde_json::from_str(t) {
+    let m = match decode_text(t) {
         Ok(m) => m,
+        Err(TextError::Oversized(_)) => {
+            inner.with_stats(|s| s.snapshot.dropped.oversized += 1);
+            return None;
+        }
         Err(_) => {
             inner.with_stats(|s| s.snapshot.dropped.malformed += 1);
             return None;

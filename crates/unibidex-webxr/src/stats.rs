@@ -158,8 +158,12 @@ pub struct VrStats {
     pub rtt_ms: Option<f64>,
     /// Dropped messages.
     pub dropped: Dropped,
-    /// Connections refused (bad token, second operator).
+    /// Connections refused (bad or expired token, second operator, foreign `Origin` or `Host`,
+    /// requests to the control endpoint that are not from a local program).
     pub refused: u64,
+    /// Operator connections closed for sending too much (over the size or rate limits).
+    #[serde(default)]
+    pub limit_closes: u64,
     /// Successful pairings and reconnections.
     pub connections: u64,
     /// Vibration requests sent to the page.

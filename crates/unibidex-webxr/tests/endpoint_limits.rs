@@ -1,0 +1,459 @@
+//! The VR endpoint's bounds against a real WebSocket client: foreign `Origin` and `Host`
+//! refused, message size and rate limits closing the connection, the unused pairing token
+//! expiring, the control endpoint answering local programs only — and every refusal logged with
+//! the peer's address.
+
+use futures_util::{SinkExt, StreamExt};
+use std::io::{Read, Write};
+use std::net::{SocketAddr, TcpStream};
+use std::sync::{Arc, Mutex, OnceLock};
+use std::time::Duration;
+use tokio_tungstenite::tungstenite::client::IntoClientRequest;
+use tokio_tungstenite::tungstenite::protocol::frame::coding::CloseCode;
+use tokio_tungstenite::tungstenite::{Error as WsError, Message};
+use unibidex_webxr::{Transport, VrConfig, VrServer, control};
+
+const TOKEN: &str = "limitstoken0123";
+
+fn config() -> VrConfig {
+    VrConfig {
+        transport: Transport::Http,
+        port: 0,
+        control_port: Some(0),
+        token: Some(TOKEN.into()),
+        ..VrConfig::default()
+    }
+}
+
+/// Everything the crate logs, for all tests of this binary.
+#[derive(Clone, Default)]
+struct Log(Arc<Mutex<Vec<u8>>>);
+
+impl Write for Log {
+    fn write(&mut self, b: &[u8]) -> std::io::Result<usize> {
+        if let Ok(mut v) = self.0.lock() {
+            v.extend_from_slice(b);
+        }
+        Ok(b.len())
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        Ok(())
+    }
+}
+
+fn log() -> &'static Log {
+    static LOG: OnceLock<Log> = OnceLock::new();
+    LOG.get_or_init(|| {
+        let log = Log::default();
+        let w = log.clone();
+        tracing_subscriber::fmt()
+            .with_writer(move || w.clone())
+            .with_ansi(false)
+            .with_max_level(tracing::Level::INFO)
+            .init();
+        log
+    })
+}
+
+/// Waits until a logged line contains all of `parts`.
+fn assert_logged(parts: &[&str]) {
+    for _ in 0..100 {
+        let text = String::from_utf8_lossy(&log().0.lock().expect("log")).to_string();
+        if text.lines().any(|l| parts.iter().all(|p| l.contains(p))) {
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let text = String::from_utf8_lossy(&log().0.lock().expect("log")).to_string();
+    panic!("no log line with {parts:?} in:\n{text}");
+}
+
+fn rt() -> tokio::runtime::Runtime {
+    tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .expect("rt")
+}
+
+type Ws =
+    tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>;
+
+async fn connect(addr: SocketAddr, query: &str, origin: Option<&str>) -> Result<Ws, WsError> {
+    let mut req = format!("ws://{addr}/ws?{query}")
+        .into_client_request()
+        .expect("request");
+    if let Some(o) = origin {
+        req.headers_mut()
+            .insert("Origin", o.parse().expect("header value"));
+    }
+    tokio_tungstenite::connect_async(req)
+        .await
+        .map(|(ws, _)| ws)
+}
+
+/// The next JSON message of type `t`, within 3 s.
+async fn next_json(ws: &mut Ws, t: &str) -> serde_json::Value {
+    let deadline = tokio::time::Instant::now() + Duration::from_secs(3);
+    loop {
+        let m = tokio::time::timeout_at(deadline, ws.next())
+            .await
+            .unwrap_or_else(|_| panic!("no {t} message"))
+            .expect("open")
+            .expect("message");
+        if let Message::Text(s) = m {
+            let v: serde_json::Value = serde_json::from_str(s.as_str()).expect("json");
+            if v["t"] == t {
+                return v;
+            }
+        }
+    }
+}
+
+/// Reads until the server closes; returns its close code (`None`: closed without a frame).
+async fn close_code(ws: &mut Ws) -> Option<CloseCode> {
+    let deadline = tokio::time::Instant::now() + Duration::from_secs(5);
+    loop {
+        match tokio::time::timeout_at(deadline, ws.next()).await {
+            Err(_) => panic!("the server did not close the connection"),
+            Ok(Some(Ok(Message::Close(f)))) => return f.map(|f| f.code),
+            Ok(Some(Ok(_))) => {}
+            Ok(Some(Err(_))) | Ok(None) => return None,
+        }
+    }
+}
+
+fn status_of(e: WsError) -> u16 {
+    match e {
+        WsError::Http(r) => r.status().as_u16(),
+        e => panic!("expected an HTTP refusal, got {e}"),
+    }
+}
+
+/// A raw HTTP/1.1 request; returns the status code.
+fn raw_status(addr: SocketAddr, req: &str) -> u16 {
+    let mut s = TcpStream::connect(addr).expect("connect");
+    s.set_read_timeout(Some(Duration::from_secs(3)))
+        .expect("timeout");
+    s.write_all(req.as_bytes()).expect("write");
+    let mut buf = [0u8; 256];
+    let n = s.read(&mut buf).expect("read");
+    let head = String::from_utf8_lossy(&buf[..n]).to_string();
+    head.split_whitespace()
+        .nth(1)
+        .and_then(|c| c.parse().ok())
+        .unwrap_or_else(|| panic!("no status line in {head:?}"))
+}
+
+fn upgrade_request(host: &str) -> String {
+    format!(
+        "GET /ws?token={TOKEN} HTTP/1.1\r\nHost: {host}\r\nUpgrade: websocket\r\n\
+         Connection: Upgrade\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n\
+         Sec-WebSocket-Version: 13\r\n\r\n"
+    )
+}
+
+#[test]
+fn foreign_origins_are_refused_before_the_upgrade() {
+    log();
+    let cfg = VrConfig {
+        allowed_origins: vec!["https://proxy.example:9443".into()],
+        ..config()
+    };
+    let (server, _input, _h) = VrServer::start(&cfg).expect("start");
+    let addr = server.local_addr();
+    rt().block_on(async {
+        let e = connect(
+            addr,
+            &format!("token={TOKEN}"),
+            Some("https://evil.example"),
+        )
+        .await
+        .expect_err("refused");
+        assert_eq!(status_of(e), 403);
+        assert_logged(&["refused a connection", "127.0.0.1:", "evil.example"]);
+        let e = connect(addr, &format!("token={TOKEN}"), Some("null"))
+            .await
+            .expect_err("refused");
+        assert_eq!(status_of(e), 403);
+        // The other scheme is another origin.
+        let e = connect(
+            addr,
+            &format!("token={TOKEN}"),
+            Some(&format!("https://{addr}")),
+        )
+        .await
+        .expect_err("refused");
+        assert_eq!(status_of(e), 403);
+        assert_eq!(server.stats().refused, 3);
+        assert!(
+            server.token().is_some(),
+            "a refused upgrade does not use the token"
+        );
+        // A configured origin is accepted (and pairs).
+        let mut ws = connect(
+            addr,
+            &format!("token={TOKEN}"),
+            Some("https://proxy.example:9443"),
+        )
+        .await
+        .expect("allowed origin");
+        next_json(&mut ws, "welcome").await;
+    });
+    // The page's own origin is accepted.
+    let (server, _input, _h) = VrServer::start(&config()).expect("start");
+    let addr = server.local_addr();
+    rt().block_on(async {
+        let mut ws = connect(
+            addr,
+            &format!("token={TOKEN}"),
+            Some(&format!("http://{addr}")),
+        )
+        .await
+        .expect("same origin");
+        next_json(&mut ws, "welcome").await;
+    });
+}
+
+#[test]
+fn a_rebound_host_name_is_refused() {
+    log();
+    let (server, _input, _h) = VrServer::start(&config()).expect("start");
+    let addr = server.local_addr();
+    let port = addr.port();
+    assert_eq!(
+        raw_status(addr, &upgrade_request(&format!("rebind.example:{port}"))),
+        403
+    );
+    assert_logged(&["refused a connection", "127.0.0.1:", "rebind.example"]);
+    assert_eq!(
+        raw_status(addr, &upgrade_request(&format!("localhost:{port}"))),
+        101
+    );
+}
+
+#[test]
+fn an_oversized_message_closes_the_connection() {
+    log();
+    let cfg = VrConfig {
+        max_message_bytes: 1024,
+        max_message_bytes_hard: 8192,
+        ..config()
+    };
+    let (server, _input, _h) = VrServer::start(&cfg).expect("start");
+    let addr = server.local_addr();
+    rt().block_on(async {
+        let mut ws = connect(addr, &format!("token={TOKEN}"), None)
+            .await
+            .expect("ws");
+        next_json(&mut ws, "welcome").await;
+        // Above the soft limit: dropped and counted, the connection stays.
+        ws.send(Message::binary(vec![1u8; 2000]))
+            .await
+            .expect("send");
+        ws.send(Message::text("x".repeat(1500)))
+            .await
+            .expect("send");
+        let deadline = std::time::Instant::now() + Duration::from_secs(3);
+        while server.stats().dropped.oversized < 2 {
+            assert!(std::time::Instant::now() < deadline, "not counted");
+            tokio::time::sleep(Duration::from_millis(10)).await;
+        }
+        assert!(server.stats().connected);
+        // Above the hard limit: closed with 1009.
+        ws.send(Message::binary(vec![1u8; 9000]))
+            .await
+            .expect("send");
+        assert_eq!(close_code(&mut ws).await, Some(CloseCode::Size));
+    });
+    assert_logged(&["closed the operator connection", "127.0.0.1:", "8192 bytes"]);
+    assert_eq!(server.stats().limit_closes, 1);
+}
+
+#[test]
+fn a_message_flood_closes_the_connection() {
+    log();
+    let cfg = VrConfig {
+        max_messages_per_s: 50,
+        ..config()
+    };
+    let (server, _input, _h) = VrServer::start(&cfg).expect("start");
+    let addr = server.local_addr();
+    rt().block_on(async {
+        let mut ws = connect(addr, &format!("token={TOKEN}"), None)
+            .await
+            .expect("ws");
+        next_json(&mut ws, "welcome").await;
+        // Within the rate (and its burst): fine.
+        for _ in 0..60 {
+            ws.send(Message::text(r#"{"t":"mode","mode":"desktop"}"#))
+                .await
+                .expect("send");
+        }
+        tokio::time::sleep(Duration::from_millis(300)).await;
+        assert!(server.stats().connected, "a burst within the limit is fine");
+        // A flood: closed with 1008.
+        for _ in 0..400 {
+            if ws
+                .send(Message::text(r#"{"t":"mode","mode":"x"}"#))
+                .await
+                .is_err()
+            {
+                break;
+            }
+        }
+        assert_eq!(close_code(&mut ws).await, Some(CloseCode::Policy));
+    });
+    assert_logged(&[
+        "closed the operator connection",
+        "127.0.0.1:",
+        "50 messages/s",
+    ]);
+}
+
+#[test]
+fn a_byte_flood_closes_the_connection() {
+    log();
+    let cfg = VrConfig {
+        max_message_bytes: 4096,
+        max_message_bytes_hard: 8192,
+        max_bytes_per_s: 8192,
+        ..config()
+    };
+    let (server, _input, _h) = VrServer::start(&cfg).expect("start");
+    let addr = server.local_addr();
+    rt().block_on(async {
+        let mut ws = connect(addr, &format!("token={TOKEN}"), None)
+            .await
+            .expect("ws");
+        next_json(&mut ws, "welcome").await;
+        for _ in 0..40 {
+            if ws.send(Message::binary(vec![0u8; 4000])).await.is_err() {
+                break;
+            }
+        }
+        assert_eq!(close_code(&mut ws).await, Some(CloseCode::Policy));
+    });
+    assert_logged(&[
+        "closed the operator connection",
+        "127.0.0.1:",
+        "8192 bytes/s",
+    ]);
+}
+
+#[test]
+fn an_unused_token_expires_and_takeover_issues_a_new_one() {
+    log();
+    let cfg = VrConfig {
+        token_ttl_s: 1,
+        ..config()
+    };
+    let (server, _input, _h) = VrServer::start(&cfg).expect("start");
+    let addr = server.local_addr();
+    assert_eq!(server.token().as_deref(), Some(TOKEN));
+    std::thread::sleep(Duration::from_millis(1300));
+    assert_eq!(server.token(), None, "expired");
+    assert!(server.pairing_urls().is_empty());
+    assert_logged(&["pairing token expired unused"]);
+    rt().block_on(async {
+        let mut ws = connect(addr, &format!("token={TOKEN}"), None)
+            .await
+            .expect("ws");
+        let v = next_json(&mut ws, "refused").await;
+        assert_eq!(v["code"], "expired");
+        assert_eq!(close_code(&mut ws).await, Some(CloseCode::Library(4001)));
+    });
+    assert_logged(&["refused a connection", "127.0.0.1:", "expired"]);
+    let report =
+        control::takeover_remote(server.control_addr().expect("control")).expect("takeover");
+    assert_ne!(report.token, TOKEN);
+    rt().block_on(async {
+        let mut ws = connect(addr, &format!("token={}", report.token), None)
+            .await
+            .expect("ws");
+        next_json(&mut ws, "welcome").await;
+    });
+}
+
+#[test]
+fn the_control_endpoint_answers_local_programs_only() {
+    log();
+    let (server, _input, _h) = VrServer::start(&config()).expect("start");
+    let c = server.control_addr().expect("control");
+    let port = c.port();
+    assert_eq!(
+        raw_status(
+            c,
+            &format!("GET /status HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nConnection: close\r\n\r\n")
+        ),
+        200
+    );
+    // A web page (it sends Origin) — here one rebound onto the loopback address.
+    assert_eq!(
+        raw_status(
+            c,
+            &format!(
+                "POST /takeover HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nOrigin: http://evil.example\r\n\
+                 Content-Length: 0\r\nConnection: close\r\n\r\n"
+            )
+        ),
+        403
+    );
+    assert_eq!(
+        raw_status(
+            c,
+            &format!(
+                "POST /takeover HTTP/1.1\r\nHost: evil.example:{port}\r\nContent-Length: 0\r\n\
+                 Connection: close\r\n\r\n"
+            )
+        ),
+        403
+    );
+    assert_logged(&["refused a connection", "control endpoint", "evil.example"]);
+    assert_eq!(
+        server.token().as_deref(),
+        Some(TOKEN),
+        "no takeover happened"
+    );
+}
+
+#[test]
+fn a_bad_token_is_logged_with_the_address() {
+    log();
+    let (server, _input, _h) = VrServer::start(&config()).expect("start");
+    let addr = server.local_addr();
+    rt().block_on(async {
+        let mut ws = connect(addr, "token=wrongtoken99", None).await.expect("ws");
+        let v = next_json(&mut ws, "refused").await;
+        assert_eq!(v["code"], "token");
+    });
+    assert_logged(&["refused a connection", "127.0.0.1:", "pairing (token)"]);
+}
+
+#[test]
+fn inconsistent_limits_are_refused_at_start() {
+    for cfg in [
+        VrConfig {
+            max_message_bytes: 10,
+            ..config()
+        },
+        VrConfig {
+            max_message_bytes_hard: 100,
+            ..config()
+        },
+        VrConfig {
+            max_messages_per_s: 0,
+            ..config()
+        },
+        VrConfig {
+            max_bytes_per_s: 1000,
+            ..config()
+        },
+        VrConfig {
+            allowed_origins: vec!["evil.example".into()],
+            ..config()
+        },
+    ] {
+        let e = VrServer::start(&cfg).expect_err("refused");
+        assert!(e.to_string().contains("[vr]"), "{e}");
+    }
+}
