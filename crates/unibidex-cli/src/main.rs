@@ -2,7 +2,25 @@
 //!
 //! The binary is glue: it parses the command line and calls into the library crates.
 
+// User-facing output goes through `out`, so that a closed pipe ends the program quietly
+// instead of panicking (these shadow the standard macros in every module below).
+macro_rules! println {
+    () => { $crate::out::stdout(format_args!(""), true) };
+    ($($arg:tt)*) => { $crate::out::stdout(format_args!($($arg)*), true) };
+}
+macro_rules! print {
+    ($($arg:tt)*) => { $crate::out::stdout(format_args!($($arg)*), false) };
+}
+macro_rules! eprintln {
+    () => { $crate::out::stderr(format_args!(""), true) };
+    ($($arg:tt)*) => { $crate::out::stderr(format_args!($($arg)*), true) };
+}
+macro_rules! eprint {
+    ($($arg:tt)*) => { $crate::out::stderr(format_args!($($arg)*), false) };
+}
+
 mod cmd;
+mod out;
 
 use clap::{Parser, Subcommand};
 
@@ -67,6 +85,16 @@ fn main() -> std::process::ExitCode {
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
         .init();
+    // Commands that run a control session stop cleanly on SIGINT, SIGTERM and SIGHUP (see
+    // `unibidex_runtime::stop`); the others keep the default action of these signals.
+    if matches!(
+        cli.command,
+        Command::Sim(_) | Command::Teleop(_) | Command::Calibrate(_) | Command::Replay(_)
+    ) && let Err(e) = unibidex_runtime::stop::install_signal_handlers()
+    {
+        eprintln!("error: installing the signal handlers: {e}");
+        return std::process::ExitCode::FAILURE;
+    }
     let result = match cli.command {
         Command::Model(c) => cmd::model::run(c),
         Command::Sim(a) => cmd::sim::run(a),
@@ -84,7 +112,8 @@ fn main() -> std::process::ExitCode {
         Command::Camera(c) => cmd::camera::run(c),
     };
     match result {
-        Ok(()) => std::process::ExitCode::SUCCESS,
+        // 0, or 128 + the signal that stopped the session (130 SIGINT, 143 SIGTERM).
+        Ok(()) => std::process::ExitCode::from(unibidex_runtime::stop::exit_status()),
         Err(e) => {
             eprintln!("error: {e:#}");
             std::process::ExitCode::FAILURE

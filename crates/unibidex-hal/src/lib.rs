@@ -53,6 +53,21 @@ pub trait InputDevice: Send {
     /// Observes the follower state (used by simulated operators that close the loop on the tool).
     /// The default ignores it.
     fn observe(&mut self, _now: Nanos, _state: &Bimanual<FollowerState>) {}
+
+    /// What the device's decoder refused before any sample reached the pipeline (lines of a
+    /// replayed log that do not parse, samples with unusable timestamps). The default is none.
+    fn decode_counts(&self) -> DecodeCounts {
+        DecodeCounts::default()
+    }
+}
+
+/// Input a device read but could not turn into samples (see [`InputDevice::decode_counts`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct DecodeCounts {
+    /// Lines or messages that could not be parsed.
+    pub parse_errors: u64,
+    /// Samples skipped for a timestamp that is not finite, out of range or out of order.
+    pub bad_timestamps: u64,
 }
 
 /// A bimanual follower: two arms that take joint commands and report their state.

@@ -6,6 +6,7 @@
 //! - [`kinematic`]: an ideal kinematic follower for tests and benchmarks.
 //! - [`trace`]: the per-tick JSON-lines trace.
 //! - [`stats`]: percentiles and the end-of-run summary.
+//! - [`stop`]: clean stops on SIGINT, SIGTERM and SIGHUP, and the exit status they give.
 
 pub mod bench;
 pub mod kinematic;
@@ -14,6 +15,7 @@ pub mod rt;
 pub mod scripted;
 pub mod session;
 pub mod stats;
+pub mod stop;
 pub mod trace;
 
 pub use session::{LoopReport, Session, SessionOptions};

@@ -14,21 +14,11 @@ use unibidex_core::{
 use unibidex_hal::{BimanualFollower, HapticOutput, InputDevice, Poll};
 use unibidex_pipeline::Pipeline;
 
-static STOP: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+pub use crate::stop::{install_signal_handlers, request_stop};
 
-/// Asks every running session to stop at its next tick (the arms are then held).
-pub fn request_stop() {
-    STOP.store(true, std::sync::atomic::Ordering::SeqCst);
-}
-
-/// Makes Ctrl-C stop the running session cleanly (a second Ctrl-C exits at once).
-pub fn install_ctrl_c() {
-    let _ = ctrlc::set_handler(|| {
-        if STOP.swap(true, std::sync::atomic::Ordering::SeqCst) {
-            std::process::exit(130);
-        }
-    });
-}
+/// The most ticks whose statistics are reserved up front (10 minutes at 250 Hz): a longer
+/// session grows its buffers as it goes instead of reserving memory by its stated duration.
+const MAX_PREALLOCATED_TICKS: u64 = 10 * 60 * 250;
 
 /// How a session runs.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -77,8 +67,16 @@ impl Session {
         progress: &mut dyn FnMut(f64),
     ) -> Result<(Summary, LoopReport), RuntimeError> {
         let dt = self.pipeline.config().dt();
-        let max_ticks = opts.duration_s.map(|d| (d / dt).round() as u64);
-        let expect = max_ticks.unwrap_or(60 * 250) as usize;
+        // A duration that is not a positive finite number of seconds runs no tick (the command
+        // line refuses such values before this).
+        let max_ticks = opts.duration_s.map(|d| {
+            if d.is_finite() && d > 0.0 {
+                (d / dt).round() as u64
+            } else {
+                0
+            }
+        });
+        let expect = max_ticks.unwrap_or(60 * 250).min(MAX_PREALLOCATED_TICKS) as usize;
         let joints = self.pipeline.model().joints();
         let lower: [f64; 7] = std::array::from_fn(|i| joints[i].lower);
         let upper: [f64; 7] = std::array::from_fn(|i| joints[i].upper);
@@ -99,10 +97,17 @@ impl Session {
                 crate::rt::Scheduling::Normal => "normal".to_string(),
             };
         }
+        tracing::info!(realtime = opts.realtime, "session running");
+        let mut ended = Ended::Duration;
         loop {
-            if max_ticks.is_some_and(|m| tick >= m)
-                || STOP.load(std::sync::atomic::Ordering::Relaxed)
-            {
+            if max_ticks.is_some_and(|m| tick >= m) {
+                break;
+            }
+            if crate::stop::stop_requested() {
+                ended = match crate::stop::stop_signal() {
+                    Some(sig) => Ended::Signal(sig),
+                    None => Ended::Requested,
+                };
                 break;
             }
             let now = if opts.realtime {
@@ -126,6 +131,7 @@ impl Session {
             self.input.observe(now, &state);
             let poll = self.input.poll(now, &mut sample);
             if poll == Poll::Ended && max_ticks.is_none() {
+                ended = Ended::InputEnded;
                 break;
             }
             let fresh = poll == Poll::Fresh;
@@ -135,6 +141,7 @@ impl Session {
             if fresh && sample.buttons.estop {
                 self.follower.estop();
                 report.estopped = true;
+                ended = Ended::Estop;
                 tracing::warn!("e-stop requested by the operator");
                 break;
             }
@@ -169,8 +176,40 @@ impl Session {
         summary.rejected_samples =
             p.rejected_non_finite + p.rejected_quaternion + p.spikes_held + p.out_of_order;
         summary.dropout_ticks = p.dropout_ticks;
+        let decode = self.input.decode_counts();
+        summary.input_parse_errors = decode.parse_errors;
+        summary.input_bad_timestamps = decode.bad_timestamps;
+        summary.engaged_s = summary.engaged_ticks.map(|n| n as f64 * dt);
+        summary.ended = ended.describe();
         report.tick_lateness_ns = lateness.timing();
         Ok((summary, report))
+    }
+}
+
+/// Why a session ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Ended {
+    /// It ran for the duration it was given.
+    Duration,
+    /// The input ended (a scripted or replayed input without a duration).
+    InputEnded,
+    /// The operator asked for an e-stop.
+    Estop,
+    /// A stop was asked for from inside the program.
+    Requested,
+    /// A signal (SIGINT, SIGTERM, SIGHUP).
+    Signal(i32),
+}
+
+impl Ended {
+    fn describe(self) -> String {
+        match self {
+            Self::Duration => "duration".into(),
+            Self::InputEnded => "end of input".into(),
+            Self::Estop => "e-stop".into(),
+            Self::Requested => "stop requested".into(),
+            Self::Signal(sig) => crate::stop::signal_name(sig).into(),
+        }
     }
 }
 

@@ -1,7 +1,7 @@
 //! Session statistics: percentiles over preallocated sample buffers, and the end-of-run summary.
 
 use serde::{Deserialize, Serialize};
-use unibidex_core::{Arm, CycleRecord};
+use unibidex_core::{Arm, Bimanual, CycleRecord};
 
 /// A growable sample buffer whose capacity is reserved up front, so pushing during a run does not
 /// allocate (until the reserved capacity is exceeded).
@@ -131,10 +131,32 @@ pub struct Summary {
     pub dropout_ticks: u64,
     /// Input lines that could not be parsed (replayed logs).
     pub input_parse_errors: u64,
+    /// Input samples skipped for a timestamp that is not finite, out of range or out of order
+    /// (replayed logs).
+    #[serde(default)]
+    pub input_bad_timestamps: u64,
+    /// Ticks each arm was engaged (the only ticks the tracking error and IK residual cover).
+    #[serde(default)]
+    pub engaged_ticks: Bimanual<u64>,
+    /// Time each arm was engaged, s.
+    #[serde(default)]
+    pub engaged_s: Bimanual<f64>,
+    /// How the session ended: `duration`, `end of input`, `e-stop`, `stop requested`, or the
+    /// signal that stopped it (`SIGINT`, `SIGTERM`, `SIGHUP`).
+    #[serde(default)]
+    pub ended: String,
     /// Highest joint speed measured on any joint, rad/s.
     pub max_joint_speed: f64,
     /// Whether any measured joint position left the model's limits.
     pub joint_limit_violated: bool,
+}
+
+impl Summary {
+    /// Whether any arm was engaged on any tick (otherwise the tracking error, rotation error,
+    /// IK residual and manipulability cover nothing and read 0).
+    pub fn any_engaged(&self) -> bool {
+        self.engaged_ticks.left + self.engaged_ticks.right > 0
+    }
 }
 
 /// Accumulates per-tick records into a [`Summary`].
@@ -188,6 +210,7 @@ impl StatsCollector {
                 s.max_joint_speed = s.max_joint_speed.max(a.state.dq[i].abs());
             }
             if a.engaged {
+                s.engaged_ticks[arm] += 1;
                 self.err_m.push(a.tracking_error_m);
                 self.err_rad.push(a.tracking_error_rad);
                 self.ik.push(a.ik_residual);

@@ -44,7 +44,7 @@ struct Taker {
 impl CycleObserver for Taker {
     fn on_cycle(&mut self, rec: &CycleRecord) {
         if self.pairs.len() >= self.want {
-            unibidex_runtime::session::request_stop();
+            unibidex_runtime::stop::request_stop();
             return;
         }
         let t = rec.stamp.as_secs_f64();
@@ -107,7 +107,6 @@ pub fn run(args: CalibrateArgs) -> anyhow::Result<()> {
             "press the record button to take each of the {} reference pairs (Ctrl-C to stop)",
             args.pairs
         );
-        unibidex_runtime::session::install_ctrl_c();
     }
     let mut session = Session {
         pipeline,
@@ -124,6 +123,17 @@ pub fn run(args: CalibrateArgs) -> anyhow::Result<()> {
         &mut |_| {},
     )?;
     drop(input.keep);
+    if let Some(sig) = unibidex_runtime::stop::stop_signal()
+        && taker.pairs.is_empty()
+    {
+        // The exit status (128 + the signal) says how it ended.
+        eprintln!(
+            "stopped by {} before any reference pair was taken: {} not written",
+            unibidex_runtime::stop::signal_name(sig),
+            args.output.display()
+        );
+        return Ok(());
+    }
     anyhow::ensure!(!taker.pairs.is_empty(), "no reference pair was taken");
     let file = QRefFile { pairs: taker.pairs };
     // The file must load as a Q_ref set before it is written.
@@ -140,5 +150,15 @@ pub fn run(args: CalibrateArgs) -> anyhow::Result<()> {
         file.pairs.len(),
         args.output.display()
     );
+    if let Some(sig) = unibidex_runtime::stop::stop_signal()
+        && file.pairs.len() < args.pairs
+    {
+        eprintln!(
+            "stopped by {}: {} of the {} pairs asked for were taken",
+            unibidex_runtime::stop::signal_name(sig),
+            file.pairs.len(),
+            args.pairs
+        );
+    }
     Ok(())
 }

@@ -338,12 +338,32 @@ pub fn open_input(
             if r.is_empty() {
                 bail!("the input log {} has no usable sample", path.display());
             }
+            if r.bad_timestamps() > r.len() as u64 {
+                bail!(
+                    "the input log {} has {} samples with timestamps out of order or outside \
+                     [0, {:e}] s (first at line {}) against {} usable: `t` must count seconds \
+                     from the start of the log, in order",
+                    path.display(),
+                    r.bad_timestamps(),
+                    unibidex_runtime::replay::MAX_TIMESTAMP_S,
+                    r.first_bad_timestamp_line().unwrap_or(0),
+                    r.len()
+                );
+            }
             if r.parse_errors() > 0 {
                 tracing::warn!(
                     lines = r.parse_errors(),
                     "input log: skipped lines that do not parse"
                 );
             }
+            if r.bad_timestamps() > 0 {
+                tracing::warn!(
+                    samples = r.bad_timestamps(),
+                    first_line = r.first_bad_timestamp_line().unwrap_or(0),
+                    "input log: skipped samples whose timestamp is out of order or out of range"
+                );
+            }
+
             let d = r.duration();
             Ok(OpenInput {
                 device: Box::new(r),
@@ -494,6 +514,44 @@ pub struct RecordObserver {
     pedal: Option<unibidex_record::PedalInput>,
     sim_feed: Option<super::cameras::SimFeed>,
     started_now: bool,
+    on_interrupt: OnInterrupt,
+}
+
+/// What a stop by a signal does with the episode being recorded (`--on-interrupt`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum OnInterrupt {
+    /// Save it, as a normal stop does.
+    #[default]
+    Save,
+    /// Discard it.
+    Discard,
+}
+
+impl OnInterrupt {
+    /// The command that ends the episode in progress: `Stop` (save) after a normal end or with
+    /// `save`, `Discard` after a stop by a signal with `discard`.
+    pub fn final_command(self) -> unibidex_record::EpisodeCmd {
+        match (self, unibidex_runtime::stop::stop_signal()) {
+            (Self::Discard, Some(_)) => unibidex_record::EpisodeCmd::Discard,
+            _ => unibidex_record::EpisodeCmd::Stop,
+        }
+    }
+}
+
+/// The valid range of `--duration`, as said in its error message.
+const DURATION_RANGE: &str = "a finite number of seconds greater than 0, e.g. 30 or 1.5";
+
+/// Parses `--duration`: a finite number of seconds greater than 0.
+pub fn parse_duration(s: &str) -> Result<f64, String> {
+    let d: f64 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("not a number: use {DURATION_RANGE}"))?;
+    if d.is_finite() && d > 0.0 {
+        Ok(d)
+    } else {
+        Err(format!("out of range: use {DURATION_RANGE}"))
+    }
 }
 
 /// Opens the episode pedal given by `--pedal PATH` (or, when recording, the config's
@@ -570,6 +628,7 @@ impl RecordObserver {
             pedal: None,
             sim_feed: None,
             started_now: false,
+            on_interrupt: OnInterrupt::Save,
         }
     }
 
@@ -582,6 +641,12 @@ impl RecordObserver {
             );
         }
         self.pedal = pedal;
+        self
+    }
+
+    /// What a stop by a signal does with the episode in progress (default: save it).
+    pub fn with_on_interrupt(mut self, on_interrupt: OnInterrupt) -> Self {
+        self.on_interrupt = on_interrupt;
         self
     }
 
@@ -683,8 +748,24 @@ impl unibidex_runtime::CycleObserver for RecordObserver {
     fn finish(&mut self) -> Result<(), unibidex_runtime::RuntimeError> {
         use unibidex_record::{CycleSink, EpisodeCmd};
         if self.current.is_some() || self.buttons.recording() || self.keys.is_some() {
-            self.sink.episode(EpisodeCmd::Stop);
+            let cmd = self.on_interrupt.final_command();
+            if cmd == EpisodeCmd::Discard && (self.current.is_some() || self.buttons.recording()) {
+                eprintln!(
+                    "interrupted: the episode in progress is discarded (--on-interrupt discard)"
+                );
+            }
+            // A scripted motion that ends with the session's last tick is complete: a normal
+            // stop. Any other episode still running is cut off by the end of the session, which
+            // the recorder handles by its rule (saved and marked, or dropped: --drop-partial).
+            let (t, prev) = self.last_t;
+            let complete = self
+                .current
+                .is_some_and(|i| t + (t - prev).max(0.0) >= self.schedule[i].1 - 1e-9);
+            if cmd == EpisodeCmd::Discard || complete {
+                self.sink.episode(cmd);
+            }
         }
+
         Ok(())
     }
 }

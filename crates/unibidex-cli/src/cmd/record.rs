@@ -48,6 +48,10 @@ pub struct ReplayArgs {
     /// Print the summary as one JSON object.
     #[arg(long)]
     pub json: bool,
+    /// With --record: what a stop by Ctrl-C (SIGINT), SIGTERM or SIGHUP does with the episode
+    /// being recorded.
+    #[arg(long, value_enum, default_value = "save")]
+    pub on_interrupt: super::common::OnInterrupt,
 }
 
 /// Dataset subcommands.
@@ -92,6 +96,7 @@ pub struct RecorderObserver {
     events: Vec<(u64, EpisodeCmd)>,
     next: usize,
     ticks: u64,
+    on_interrupt: super::common::OnInterrupt,
 }
 
 impl RecorderObserver {
@@ -103,7 +108,15 @@ impl RecorderObserver {
             events,
             next: 0,
             ticks: 0,
+            on_interrupt: super::common::OnInterrupt::Save,
         }
+    }
+
+    /// What a stop by a signal does with the episode in progress (default: save it, as the
+    /// recorder does with an episode still open when it finishes).
+    pub fn with_on_interrupt(mut self, on_interrupt: super::common::OnInterrupt) -> Self {
+        self.on_interrupt = on_interrupt;
+        self
     }
 }
 
@@ -118,6 +131,13 @@ impl CycleObserver for RecorderObserver {
         }
         self.sink.push(rec);
         self.ticks += 1;
+    }
+
+    fn finish(&mut self) -> Result<(), unibidex_runtime::RuntimeError> {
+        if self.on_interrupt.final_command() == EpisodeCmd::Discard {
+            self.sink.episode(EpisodeCmd::Discard);
+        }
+        Ok(())
     }
 }
 
@@ -167,9 +187,9 @@ pub fn run_replay(args: ReplayArgs) -> anyhow::Result<()> {
         }
         None => None,
     };
-    let mut observer = recorder
-        .as_ref()
-        .map(|r| RecorderObserver::new(r, schedule(r, &events)));
+    let mut observer = recorder.as_ref().map(|r| {
+        RecorderObserver::new(r, schedule(r, &events)).with_on_interrupt(args.on_interrupt)
+    });
     let mut observers: Vec<&mut dyn CycleObserver> = vec![];
     if let Some(o) = observer.as_mut() {
         observers.push(o);

@@ -44,9 +44,9 @@ pub struct SimArgs {
     /// Modality of the scripted operator (default: lf for naive-lf, else vr).
     #[arg(long, value_enum)]
     pub modality: Option<ModalityArg>,
-    /// Session length, s (default: the length of the scripted or replayed input; live input
-    /// runs until Ctrl-C).
-    #[arg(long)]
+    /// Session length, s, a finite number greater than 0 (default: the length of the scripted
+    /// or replayed input; live input runs until Ctrl-C).
+    #[arg(long, value_parser = super::common::parse_duration, allow_hyphen_values = true)]
     pub duration: Option<f64>,
     /// Random seed (sensor noise, operator noise).
     #[arg(long, default_value_t = 0)]
@@ -81,6 +81,10 @@ pub struct SimArgs {
     /// the simulated cell's scene and wrist cameras), `none`, or names separated by commas.
     #[arg(long, default_value = "all")]
     pub cameras: super::cameras::CameraSelection,
+    /// With --record: what a stop by Ctrl-C (SIGINT), SIGTERM or SIGHUP does with the episode
+    /// being recorded.
+    #[arg(long, value_enum, default_value = "save")]
+    pub on_interrupt: super::common::OnInterrupt,
 }
 
 /// Parses a controller name.
@@ -178,6 +182,7 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
         super::common::RecordObserver::new(r, &input.schedule, &args.task)
             .with_pedal(pedal)
             .with_sim_cameras(cameras.sim_feed.take())
+            .with_on_interrupt(args.on_interrupt)
     });
     let mut observers: Vec<&mut dyn CycleObserver> = vec![];
     if let Some(t) = trace.as_mut() {
@@ -266,41 +271,74 @@ pub fn progress_bar(duration: Option<f64>) -> indicatif::ProgressBar {
 
 /// Prints the human-readable summary.
 pub fn print_summary(s: &Summary) {
+    let stopped = match s.ended.as_str() {
+        e if e.starts_with("SIG") => format!(" · stopped by {e}"),
+        "e-stop" => " · ended by e-stop".to_string(),
+        _ => String::new(),
+    };
     println!(
-        "controller {} · modality {} · {} ticks · {:.2} s",
+        "controller {} · modality {} · {} ticks · {:.2} s{stopped}",
         s.controller, s.modality, s.ticks, s.duration_s
     );
     println!(
-        "tracking error         p50 {:.2} mm, p95 {:.2} mm, max {:.2} mm",
-        s.tracking_error_m.p50 * 1e3,
-        s.tracking_error_m.p95 * 1e3,
-        s.tracking_error_m.max * 1e3
+        "engaged                left {:.2} s · right {:.2} s",
+        s.engaged_s.left, s.engaged_s.right
     );
-    println!(
-        "rotation error         p50 {:.3}°, p95 {:.3}°, max {:.3}°",
-        s.tracking_error_rad.p50.to_degrees(),
-        s.tracking_error_rad.p95.to_degrees(),
-        s.tracking_error_rad.max.to_degrees()
-    );
-    println!(
-        "IK residual            p50 {:.2e}, p95 {:.2e}, max {:.2e}",
-        s.ik_residual.p50, s.ik_residual.p95, s.ik_residual.max
-    );
+    if s.any_engaged() {
+        println!(
+            "tracking error         p50 {:.2} mm, p95 {:.2} mm, max {:.2} mm",
+            s.tracking_error_m.p50 * 1e3,
+            s.tracking_error_m.p95 * 1e3,
+            s.tracking_error_m.max * 1e3
+        );
+        println!(
+            "rotation error         p50 {:.3}°, p95 {:.3}°, max {:.3}°",
+            s.tracking_error_rad.p50.to_degrees(),
+            s.tracking_error_rad.p95.to_degrees(),
+            s.tracking_error_rad.max.to_degrees()
+        );
+        println!(
+            "IK residual            p50 {:.2e}, p95 {:.2e}, max {:.2e}",
+            s.ik_residual.p50, s.ik_residual.p95, s.ik_residual.max
+        );
+    } else {
+        println!(
+            "tracking error         none measured: no arm was ever engaged (no usable operator \
+             input reached the arms)"
+        );
+    }
     println!(
         "limit hits             joint {} · velocity {} · acceleration {} · watchdog trips {}",
         s.joint_limit_hits, s.velocity_limit_hits, s.acceleration_limit_hits, s.watchdog_trips
     );
-    println!(
-        "min inter-arm distance {:.3} m · min manipulability {:.4}",
-        s.min_inter_arm_distance_m, s.min_manipulability
-    );
+    if s.any_engaged() {
+        println!(
+            "min inter-arm distance {:.3} m · min manipulability {:.4}",
+            s.min_inter_arm_distance_m, s.min_manipulability
+        );
+    } else {
+        println!("min inter-arm distance {:.3} m", s.min_inter_arm_distance_m);
+    }
     println!(
         "control step           p50 {:.2} µs, p99 {:.2} µs",
         s.step_time_ns.p50 / 1e3,
         s.step_time_ns.p99 / 1e3
     );
+    let mut skipped = String::new();
+    if s.input_parse_errors > 0 {
+        skipped.push_str(&format!(
+            " · {} lines that do not parse",
+            s.input_parse_errors
+        ));
+    }
+    if s.input_bad_timestamps > 0 {
+        skipped.push_str(&format!(
+            " · {} samples with bad timestamps skipped",
+            s.input_bad_timestamps
+        ));
+    }
     println!(
-        "input                  {} fresh samples · {} rejected/held · {} dropout arm-ticks",
+        "input                  {} fresh samples · {} rejected/held · {} dropout arm-ticks{skipped}",
         s.fresh_samples, s.rejected_samples, s.dropout_ticks
     );
 }

@@ -65,8 +65,9 @@ pub struct TeleopArgs {
     /// Config file (as for `unibidex sim`).
     #[arg(long)]
     pub config: Option<PathBuf>,
-    /// Stop after this long, s (default: until Ctrl-C, an e-stop, or the end of a finite input).
-    #[arg(long)]
+    /// Stop after this long, s, a finite number greater than 0 (default: until Ctrl-C, an
+    /// e-stop, or the end of a finite input).
+    #[arg(long, value_parser = super::common::parse_duration, allow_hyphen_values = true)]
     pub duration: Option<f64>,
     /// Print the summary as one JSON object.
     #[arg(long)]
@@ -87,6 +88,10 @@ pub struct TeleopArgs {
     /// start the next; change them in the config's [pedal] table.
     #[arg(long, value_name = "PATH")]
     pub pedal: Option<PathBuf>,
+    /// With --record: what a stop by Ctrl-C (SIGINT), SIGTERM or SIGHUP does with the episode
+    /// being recorded.
+    #[arg(long, value_enum, default_value = "save")]
+    pub on_interrupt: super::common::OnInterrupt,
 }
 
 /// Runs `unibidex teleop`.
@@ -122,7 +127,6 @@ pub fn run(args: TeleopArgs) -> anyhow::Result<()> {
             Box::new(pair)
         }
     };
-    unibidex_runtime::session::install_ctrl_c();
     let mut session = Session {
         pipeline,
         input: input.device,
@@ -149,6 +153,7 @@ pub fn run(args: TeleopArgs) -> anyhow::Result<()> {
         super::common::RecordObserver::new(r, &[], &args.task)
             .with_terminal_keys(r, &args.task)
             .with_pedal(pedal)
+            .with_on_interrupt(args.on_interrupt)
     });
     let mut observers: Vec<&mut dyn CycleObserver> = vec![];
     if let Some(t) = trace.as_mut() {
@@ -188,15 +193,10 @@ pub fn run(args: TeleopArgs) -> anyhow::Result<()> {
     } else {
         print_summary(&summary);
         println!(
-            "tick lateness          p50 {:.1} µs, p99 {:.1} µs ({} overruns){}",
+            "tick lateness          p50 {:.1} µs, p99 {:.1} µs ({} overruns)",
             report.tick_lateness_ns.p50 / 1e3,
             report.tick_lateness_ns.p99 / 1e3,
             report.overruns,
-            if report.estopped {
-                " · ended by e-stop"
-            } else {
-                ""
-            }
         );
     }
     Ok(())

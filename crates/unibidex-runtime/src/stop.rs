@@ -1,0 +1,112 @@
+//! Stopping a session from outside: SIGINT (Ctrl-C), SIGTERM and SIGHUP.
+//!
+//! [`install_signal_handlers`] makes the first of these signals a clean stop: the running
+//! session ends at its next tick through its normal stop path (the arms hold, observers finish,
+//! a recording in progress is saved), and the signal is remembered so that the command can exit
+//! with `128 + signal` ([`exit_status`]). A second signal exits at once with the same status,
+//! without waiting for anything; what is on disk is then left to the recorder's crash safety
+//! (the dataset writer's rollback on reopen, the raw log's readable prefix).
+//!
+//! A stop can also be asked for from inside ([`request_stop`]); it ends the session the same way
+//! but does not change the exit status.
+
+use std::sync::atomic::{AtomicBool, AtomicI32, Ordering};
+
+static STOP: AtomicBool = AtomicBool::new(false);
+static SIGNAL: AtomicI32 = AtomicI32::new(0);
+
+/// The signals that stop a session.
+pub const STOP_SIGNALS: [i32; 3] = [
+    signal_hook::consts::SIGINT,
+    signal_hook::consts::SIGTERM,
+    signal_hook::consts::SIGHUP,
+];
+
+/// Asks every running session to stop at its next tick (the arms are then held).
+pub fn request_stop() {
+    STOP.store(true, Ordering::SeqCst);
+}
+
+/// Whether a stop was asked for (by a signal or by [`request_stop`]).
+pub fn stop_requested() -> bool {
+    STOP.load(Ordering::Relaxed)
+}
+
+/// The signal that stopped the session, if one did.
+pub fn stop_signal() -> Option<i32> {
+    match SIGNAL.load(Ordering::SeqCst) {
+        0 => None,
+        s => Some(s),
+    }
+}
+
+/// The exit status that says how the process ended: 0, or `128 + signal` after a stop by a
+/// signal (130 for SIGINT, 143 for SIGTERM, 129 for SIGHUP).
+pub fn exit_status() -> u8 {
+    stop_signal().map_or(0, |s| u8::try_from(128 + s).unwrap_or(u8::MAX))
+}
+
+/// The usual name of a stop signal (`SIGINT`, `SIGTERM`, `SIGHUP`).
+pub fn signal_name(sig: i32) -> &'static str {
+    match sig {
+        signal_hook::consts::SIGINT => "SIGINT",
+        signal_hook::consts::SIGTERM => "SIGTERM",
+        signal_hook::consts::SIGHUP => "SIGHUP",
+        _ => "a signal",
+    }
+}
+
+/// Makes SIGINT, SIGTERM and SIGHUP stop the running session cleanly, and a second one of them
+/// exit at once. The signals are taken on a thread of their own (nothing runs in the signal
+/// handler but signal-hook's self-pipe write). Call it once, before the session starts.
+pub fn install_signal_handlers() -> std::io::Result<()> {
+    let mut signals = signal_hook::iterator::Signals::new(STOP_SIGNALS)?;
+    std::thread::Builder::new()
+        .name("unibidex-signals".into())
+        .spawn(move || {
+            for sig in signals.forever() {
+                on_signal(sig);
+            }
+        })?;
+    Ok(())
+}
+
+fn on_signal(sig: i32) {
+    let name = signal_name(sig);
+    if SIGNAL
+        .compare_exchange(0, sig, Ordering::SeqCst, Ordering::SeqCst)
+        .is_ok()
+    {
+        STOP.store(true, Ordering::SeqCst);
+        tracing::info!(signal = name, "stop requested");
+        // Said on stderr whatever the log level: the operator must know the stop was heard.
+        say(&format!(
+            "{name}: stopping (the arms hold, a recording in progress is finished); \
+             send it again to quit at once"
+        ));
+    } else {
+        say(&format!("{name} again: quitting at once"));
+        let first = stop_signal().unwrap_or(sig);
+        std::process::exit(128 + first);
+    }
+}
+
+/// Writes one line to stderr, ignoring a closed or failing stderr.
+fn say(line: &str) {
+    use std::io::Write;
+    let _ = writeln!(std::io::stderr().lock(), "{line}");
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_and_statuses() {
+        assert_eq!(signal_name(signal_hook::consts::SIGINT), "SIGINT");
+        assert_eq!(signal_name(signal_hook::consts::SIGTERM), "SIGTERM");
+        assert_eq!(128 + signal_hook::consts::SIGINT, 130);
+        assert_eq!(128 + signal_hook::consts::SIGTERM, 143);
+        assert_eq!(exit_status(), 0);
+    }
+}
