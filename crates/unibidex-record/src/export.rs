@@ -6,6 +6,7 @@ use crate::dataset::{DatasetOptions, DatasetWriter};
 use crate::episode::{EpisodeBuilder, FinishedEpisode};
 use crate::error::{RecordError, Result};
 use crate::features::VideoFeature;
+use crate::provenance::{EpisodeSource, LogIdentity};
 use crate::rawlog::{LogEvent, ReadReport, read_log};
 use crate::video::stats::ImageStatsAcc;
 use crate::video::{EpisodeEncoder, RowFrame, TrackEpisode};
@@ -30,8 +31,36 @@ pub struct ExportReport {
     pub camera_frames: u64,
     /// An episode still running when the log ended (crash) was saved.
     pub recovered_partial: bool,
+    /// Cut-off episodes (the recording ended inside them) saved, marked `unibidex/cut_off`.
+    pub cut_off_saved: u64,
+    /// Cut-off episodes not saved (`keep_partial` off).
+    pub cut_off_dropped: u64,
+    /// Episodes of the log already in the dataset, not written again.
+    pub duplicates_skipped: u64,
+    /// The log's id (its session id, or `sha1:<hex>` of a log without one).
+    pub source_log: String,
     /// Reading the log.
     pub read: ReadReport,
+}
+
+/// How [`export_with`] treats cut-off and already-exported episodes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ExportRules {
+    /// Save an episode the recording ended inside (cut off by the session's end, a signal, or a
+    /// killed process), marked `unibidex/cut_off`; drop it when `false`. The live recorder's
+    /// [`RecorderConfig::keep_partial`](crate::RecorderConfig::keep_partial) is the same rule.
+    pub keep_partial: bool,
+    /// Write episodes that are already in the dataset (same raw log, same start tick) again.
+    pub allow_duplicates: bool,
+}
+
+impl Default for ExportRules {
+    fn default() -> Self {
+        Self {
+            keep_partial: true,
+            allow_duplicates: false,
+        }
+    }
 }
 
 /// One camera's frames, spilled to a scratch file (JPEG bytes back to back) with an index.
@@ -173,6 +202,7 @@ fn save(
     writer: &mut DatasetWriter,
     videos: &mut Videos,
     ep: FinishedEpisode,
+    source: &EpisodeSource,
     report: &mut ExportReport,
 ) -> Result<()> {
     let v = if videos.cams.is_empty() {
@@ -180,17 +210,22 @@ fn save(
     } else {
         videos.finish()
     };
-    if let Some(s) = writer.save_episode_with_videos(&ep.task, &ep.frames, &v)? {
+    if let Some(s) = writer.save_episode_from(&ep.task, &ep.frames, &v, source)? {
         report.episodes += 1;
         report.frames += s.frames as u64;
+        if source.cut_off == Some(true) {
+            report.cut_off_saved += 1;
+        }
     }
     Ok(())
 }
 
 /// Exports the log at `log` into the dataset at `root` (created or appended to). `progress` is
-/// called with `(messages done, messages total)`. An episode the log ends inside (a session that
-/// was killed) is saved up to the last recorded cycle when `keep_partial` is set. The log's
-/// cameras become video features (encoded with `opts.video`).
+/// called with `(messages done, messages total)`. A cut-off episode (the recording ended inside
+/// it: a stop marked `cut_off`, or a log that ends inside it because the session was killed) is
+/// saved up to the last recorded cycle when `keep_partial` is set. Episodes already in the
+/// dataset are skipped (see [`export_with`]). The log's cameras become video features (encoded
+/// with `opts.video`).
 pub fn export_log(
     log: &Path,
     root: &Path,
@@ -207,12 +242,55 @@ pub fn export_log(
 pub fn export_episodes(
     log: &Path,
     root: &Path,
-    mut opts: DatasetOptions,
+    opts: DatasetOptions,
     keep_partial: bool,
+    only: Option<&[u64]>,
+    progress: impl FnMut(u64, u64),
+) -> Result<ExportReport> {
+    let rules = ExportRules {
+        keep_partial,
+        allow_duplicates: false,
+    };
+    export_with(log, root, opts, rules, only, progress)
+}
+
+/// Exports the episodes of `log` (those whose `start` tick is in `only`, or all) into the
+/// dataset at `root`. Each episode records where it came from (the log's id and its start
+/// tick) and what recorded it (controller, modality, version: from the log's session record).
+/// An episode already in the dataset — the same log and start tick, exported or recorded there
+/// before — is skipped and counted in [`ExportReport::duplicates_skipped`] unless
+/// `rules.allow_duplicates`. An export that fails into a directory it created removes it again.
+pub fn export_with(
+    log: &Path,
+    root: &Path,
+    opts: DatasetOptions,
+    rules: ExportRules,
+    only: Option<&[u64]>,
+    progress: impl FnMut(u64, u64),
+) -> Result<ExportReport> {
+    let created = crate::storage::first_missing_ancestor(root);
+    let r = export_inner(log, root, opts, rules, only, progress);
+    if r.is_err()
+        && let Some(dir) = created
+    {
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+    r
+}
+
+fn export_inner(
+    log: &Path,
+    root: &Path,
+    mut opts: DatasetOptions,
+    rules: ExportRules,
     only: Option<&[u64]>,
     mut progress: impl FnMut(u64, u64),
 ) -> Result<ExportReport> {
     let mut report = ExportReport::default();
+    let mut identity = LogIdentity::of_file(log)?;
+    report.source_log = identity.id.clone();
+    let mut saw_sample = false;
+    let mut saw_joints = false;
     let scratch = root
         .join("raw")
         .join(format!(".export-{}", std::process::id()));
@@ -221,6 +299,13 @@ pub fn export_episodes(
     let mut spill_err = None;
     read_log(log, |ev| {
         total += 1;
+        if let LogEvent::Sample(s) = &ev
+            && !saw_joints
+        {
+            let s = s.to_sample();
+            saw_sample = true;
+            saw_joints = s.arms.left.joints.is_some() || s.arms.right.joints.is_some();
+        }
         let LogEvent::Image(img) = ev else { return };
         if spill_err.is_some() {
             return;
@@ -271,6 +356,9 @@ pub fn export_episodes(
         let _ = std::fs::remove_dir_all(&scratch);
         return Err(e);
     }
+    if identity.session.is_none() && saw_sample {
+        identity.inferred_modality = Some(if saw_joints { "lf" } else { "vr" }.to_string());
+    }
     cams.sort_by(|a, b| a.name.cmp(&b.name));
     for c in &mut cams {
         c.index.sort_by_key(|f| f.0);
@@ -281,14 +369,18 @@ pub fn export_episodes(
             opts.features = opts.features.clone().with_camera(v);
         }
     }
-    if !cams.is_empty() {
-        opts.video.check_encoder()?;
+    if !cams.is_empty()
+        && let Err(e) = opts.video.check_encoder()
+    {
+        let _ = std::fs::remove_dir_all(&scratch);
+        return Err(e);
     }
     let result = export_pass(
         log,
+        &identity,
         root,
         opts,
-        keep_partial,
+        rules,
         only,
         cams,
         &scratch,
@@ -304,9 +396,10 @@ pub fn export_episodes(
 #[allow(clippy::too_many_arguments)]
 fn export_pass(
     log: &Path,
+    identity: &LogIdentity,
     root: &Path,
     opts: DatasetOptions,
-    keep_partial: bool,
+    rules: ExportRules,
     only: Option<&[u64]>,
     cams: Vec<CamFrames>,
     scratch: &Path,
@@ -327,6 +420,9 @@ fn export_pass(
     let mut rec = CycleRecord::default();
     let mut done = 0u64;
     let mut first_err = None;
+    // The start tick of the episode being built.
+    let mut start_tick = 0u64;
+    let source = |tick: u64, cut_off: bool| EpisodeSource::of(identity, tick, cut_off);
     let read = read_log(log, |ev| {
         done += 1;
         if done.is_multiple_of(4096) {
@@ -369,12 +465,25 @@ fn export_pass(
                     "start" => {
                         let prev = builder.stop();
                         if let Some(p) = prev
-                            && let Err(err) = save(&mut writer, &mut videos, p, report)
+                            && let Err(err) = save(
+                                &mut writer,
+                                &mut videos,
+                                p,
+                                &source(start_tick, false),
+                                report,
+                            )
                         {
                             first_err = Some(err);
                             return;
                         }
-                        if only.is_none_or(|o| o.contains(&e.tick)) {
+                        let wanted = only.is_none_or(|o| o.contains(&e.tick));
+                        let duplicate = wanted
+                            && !rules.allow_duplicates
+                            && writer.contains_episode(&identity.id, e.tick);
+                        if duplicate {
+                            report.duplicates_skipped += 1;
+                        } else if wanted {
+                            start_tick = e.tick;
                             builder.start(e.task.as_deref().unwrap_or(""));
                             if !videos.cams.is_empty() {
                                 videos.start();
@@ -382,7 +491,14 @@ fn export_pass(
                         }
                         None
                     }
-                    "stop" => builder.stop(),
+                    "stop" if e.cut_off && !rules.keep_partial => {
+                        videos.abort();
+                        if builder.discard().is_some() {
+                            report.cut_off_dropped += 1;
+                        }
+                        None
+                    }
+                    "stop" => builder.stop().map(|ep| (ep, e.cut_off)),
                     "discard" => {
                         videos.abort();
                         if builder.discard().is_some() {
@@ -392,8 +508,14 @@ fn export_pass(
                     }
                     _ => None,
                 };
-                if let Some(ep) = finished
-                    && let Err(err) = save(&mut writer, &mut videos, ep, report)
+                if let Some((ep, cut_off)) = finished
+                    && let Err(err) = save(
+                        &mut writer,
+                        &mut videos,
+                        ep,
+                        &source(start_tick, cut_off),
+                        report,
+                    )
                 {
                     first_err = Some(err);
                 }
@@ -405,12 +527,19 @@ fn export_pass(
         return Err(e);
     }
     if let Some(ep) = builder.stop() {
-        if keep_partial {
+        if rules.keep_partial {
             let before = report.episodes;
-            save(&mut writer, &mut videos, ep, report)?;
+            save(
+                &mut writer,
+                &mut videos,
+                ep,
+                &source(start_tick, true),
+                report,
+            )?;
             report.recovered_partial = report.episodes > before;
         } else {
             videos.abort();
+            report.cut_off_dropped += 1;
             tracing::warn!(
                 frames = ep.frames.len(),
                 "the log ends inside an episode; not exported"

@@ -14,6 +14,7 @@ pub mod error;
 pub mod export;
 pub mod features;
 pub mod pedal;
+pub mod provenance;
 pub mod quantile;
 pub mod rawlog;
 pub mod recorder;
@@ -27,9 +28,10 @@ pub mod video;
 pub use dataset::{DatasetOptions, DatasetWriter};
 pub use episode::{EpisodeAction, EpisodeCmd, TaskId};
 pub use error::{RecordError, Result};
-pub use export::{ExportReport, export_episodes, export_log};
+pub use export::{ExportReport, ExportRules, export_episodes, export_log, export_with};
 pub use features::FeatureSet;
 pub use pedal::{PedalConfig, PedalInput};
+pub use provenance::{EpisodeSource, LogIdentity, SessionInfo};
 pub use recorder::{
     CameraStatus, CycleSink, Recorder, RecorderCamera, RecorderConfig, RecorderSink, RecorderStatus,
 };

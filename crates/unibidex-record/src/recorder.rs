@@ -49,6 +49,14 @@ pub struct RecorderConfig {
     pub queue_capacity: usize,
     /// Cameras recorded as video features (their frames arrive on their own queues).
     pub cameras: Vec<RecorderCamera>,
+    /// What records the session (its id, controller, modality, software version): written into
+    /// the raw log and into every saved episode.
+    pub session: crate::provenance::SessionInfo,
+    /// What happens to an episode still running when the recording ends (the session reached
+    /// its duration or the end of its input, or a signal stopped it): saved up to its last frame
+    /// and marked `unibidex/cut_off` (`true`, the default), or dropped (`false`). The raw log
+    /// notes the cut either way, and `dataset export` applies the same rule.
+    pub keep_partial: bool,
 }
 
 /// A camera the recorder records.
@@ -76,6 +84,8 @@ impl RecorderConfig {
             raw_log_path: None,
             queue_capacity: 4096,
             cameras: Vec::new(),
+            session: crate::provenance::SessionInfo::default(),
+            keep_partial: true,
         }
     }
 }
@@ -268,8 +278,31 @@ pub struct Recorder {
 
 impl Recorder {
     /// Opens (or creates) the dataset and the raw log and starts the writer thread. A dataset of
-    /// another version or feature set is refused here, before anything is recorded.
-    pub fn start(mut cfg: RecorderConfig) -> Result<Self> {
+    /// another version or feature set is refused here, before anything is recorded. A start that
+    /// fails leaves nothing behind: a directory it created is removed again, and in an existing
+    /// dataset the raw log it began.
+    pub fn start(cfg: RecorderConfig) -> Result<Self> {
+        let created = crate::storage::first_missing_ancestor(&cfg.root);
+        let raw_dir = cfg.root.join("raw");
+        let raw_dir_existed = raw_dir.exists();
+        let mut log_path = None;
+        let r = Self::start_inner(cfg, &mut log_path);
+        if r.is_err() {
+            if let Some(dir) = created {
+                let _ = std::fs::remove_dir_all(&dir);
+            } else {
+                if let Some(p) = log_path {
+                    let _ = std::fs::remove_file(p);
+                }
+                if !raw_dir_existed {
+                    let _ = std::fs::remove_dir(&raw_dir);
+                }
+            }
+        }
+        r
+    }
+
+    fn start_inner(mut cfg: RecorderConfig, log_path: &mut Option<PathBuf>) -> Result<Self> {
         if cfg.queue_capacity == 0 {
             return Err(RecordError::Config(
                 "queue_capacity must be at least 1".into(),
@@ -308,7 +341,10 @@ impl Recorder {
                     .join("raw")
                     .join(format!("session-{secs}-{}.mcap", std::process::id()))
             });
-            Some(RawLogWriter::create(path, &cfg.dataset.budget)?)
+            *log_path = Some(path.clone());
+            let mut log = RawLogWriter::create(path, &cfg.dataset.budget)?;
+            log.write_session(&cfg.session)?;
+            Some(log)
         } else {
             None
         };
@@ -361,6 +397,8 @@ impl Recorder {
                 .join(format!(".video-{}", std::process::id())),
             video_episodes: 0,
             start_event_tick: 0,
+            session: cfg.session.clone(),
+            keep_partial: cfg.keep_partial,
         };
         let thread = std::thread::Builder::new()
             .name("unibidex-recorder".into())
@@ -514,6 +552,8 @@ struct Worker {
     video_tmp: PathBuf,
     video_episodes: u64,
     start_event_tick: u64,
+    session: crate::provenance::SessionInfo,
+    keep_partial: bool,
     rx: Receiver<Msg>,
     shared: Arc<Shared>,
     tasks: Arc<RwLock<Vec<String>>>,
@@ -575,8 +615,27 @@ impl Worker {
         if failure.is_none()
             && let Some(ep) = self.builder.stop()
         {
-            tracing::info!("saving the running episode at shutdown");
-            if let Err(e) = self.log_event("stop", None).and_then(|()| self.save(ep)) {
+            // The recording ends inside an episode: it is cut off.
+            self.shared.recording.store(false, Ordering::Relaxed);
+            let r = self.log_event("stop", None, true).and_then(|()| {
+                if self.keep_partial {
+                    tracing::info!("the recording ends inside an episode: saving it (cut off)");
+                    self.save(ep, true)
+                } else {
+                    for t in &self.tracks {
+                        t.discard();
+                    }
+                    self.shared
+                        .episodes_discarded
+                        .fetch_add(1, Ordering::Relaxed);
+                    tracing::info!(
+                        frames = ep.frames.len(),
+                        "the recording ends inside an episode: not saved (--drop-partial)"
+                    );
+                    Ok(())
+                }
+            });
+            if let Err(e) = r {
                 failure = Some(self.fail(e));
             }
         }
@@ -730,13 +789,14 @@ impl Worker {
             .unwrap_or_else(|| format!("task {}", id.0))
     }
 
-    fn log_event(&mut self, event: &str, task: Option<&str>) -> Result<()> {
+    fn log_event(&mut self, event: &str, task: Option<&str>, cut_off: bool) -> Result<()> {
         if let Some(log) = &mut self.log {
             log.write_episode(&WireEpisode {
                 tick: self.last.0,
                 stamp_ns: self.last.1,
                 event: event.to_string(),
                 task: task.map(str::to_string),
+                cut_off,
             })?;
         }
         Ok(())
@@ -747,10 +807,10 @@ impl Worker {
             EpisodeCmd::Start(id) => {
                 let task = self.task_name(id);
                 if let Some(prev) = self.builder.stop() {
-                    self.log_event("stop", None)?;
-                    self.save(prev)?;
+                    self.log_event("stop", None, false)?;
+                    self.save(prev, false)?;
                 }
-                self.log_event("start", Some(&task))?;
+                self.log_event("start", Some(&task), false)?;
                 self.start_event_tick = self.last.0;
                 tracing::info!(task = %task, "episode started");
                 self.builder.start(&task);
@@ -761,8 +821,8 @@ impl Worker {
                 self.shared.recording.store(false, Ordering::Relaxed);
                 match self.builder.stop() {
                     Some(ep) => {
-                        self.log_event("stop", None)?;
-                        self.save(ep)?;
+                        self.log_event("stop", None, false)?;
+                        self.save(ep, false)?;
                     }
                     None => tracing::warn!("stop: no episode is being recorded"),
                 }
@@ -773,7 +833,7 @@ impl Worker {
                     t.discard();
                 }
                 if let Some(n) = self.builder.discard() {
-                    self.log_event("discard", None)?;
+                    self.log_event("discard", None, false)?;
                     self.shared
                         .episodes_discarded
                         .fetch_add(1, Ordering::Relaxed);
@@ -784,7 +844,7 @@ impl Worker {
         Ok(())
     }
 
-    fn save(&mut self, ep: FinishedEpisode) -> Result<()> {
+    fn save(&mut self, ep: FinishedEpisode, cut_off: bool) -> Result<()> {
         // Flush the log first: the episode's raw data is on disk before the dataset claims it.
         if let Some(log) = &mut self.log {
             log.flush()?;
@@ -814,9 +874,17 @@ impl Worker {
             return Ok(());
         }
         let video_frames: u64 = videos.iter().map(|v| v.rows.len() as u64).sum();
+        let source = crate::provenance::EpisodeSource {
+            controller: self.session.controller.clone(),
+            modality: self.session.modality.clone(),
+            version: Some(self.session.version.clone()),
+            source_log: Some(self.session.session_id.clone()),
+            source_start_tick: i64::try_from(self.start_event_tick).ok(),
+            cut_off: Some(cut_off),
+        };
         match self
             .dataset
-            .save_episode_with_videos(&ep.task, &ep.frames, &videos)?
+            .save_episode_from(&ep.task, &ep.frames, &videos, &source)?
         {
             Some(s) => {
                 let ns = t0.elapsed().as_nanos().min(u128::from(u64::MAX)) as u64;

@@ -150,6 +150,22 @@ pub fn write_bytes_atomic(path: &Path, budget: &ByteBudget, bytes: &[u8]) -> Res
     })
 }
 
+/// What creating `dir` would create: its topmost ancestor (or itself) that does not exist yet,
+/// `None` when `dir` exists. Removing it undoes a `create_dir_all(dir)` completely.
+pub fn first_missing_ancestor(dir: &Path) -> Option<PathBuf> {
+    if dir.exists() {
+        return None;
+    }
+    let mut top = dir.to_path_buf();
+    while let Some(parent) = top.parent() {
+        if parent.as_os_str().is_empty() || parent.exists() {
+            break;
+        }
+        top = parent.to_path_buf();
+    }
+    Some(top)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -2,6 +2,7 @@
 //! `meta/episodes/…parquet`.
 
 use crate::error::{RecordError, Result};
+use crate::provenance::EpisodeSource;
 use crate::quantile::QUANTILES;
 use crate::stats::FeatureStats;
 use crate::storage::{ByteBudget, write_atomic};
@@ -145,6 +146,34 @@ pub struct EpisodeMeta {
     pub stats: BTreeMap<String, FeatureStats>,
     /// Where each video feature's frames of this episode are.
     pub videos: BTreeMap<String, VideoPlacement>,
+    /// Where it came from and what recorded it (the `unibidex/*` columns).
+    pub source: EpisodeSource,
+}
+
+/// The per-episode provenance columns, written after the LeRobot columns of every
+/// episodes-metadata file (nullable; every file of a dataset has them, as LeRobot loads all
+/// files with one schema).
+pub mod source_cols {
+    /// The controller (string).
+    pub const CONTROLLER: &str = "unibidex/controller";
+    /// The input modality (string).
+    pub const MODALITY: &str = "unibidex/modality";
+    /// The software version that recorded the episode (string).
+    pub const VERSION: &str = "unibidex/version";
+    /// The raw log's id (string).
+    pub const SOURCE_LOG: &str = "unibidex/source_log";
+    /// The tick of the episode's start event in the raw log (int64).
+    pub const SOURCE_START_TICK: &str = "unibidex/source_start_tick";
+    /// The recording ended inside the episode (bool).
+    pub const CUT_OFF: &str = "unibidex/cut_off";
+}
+
+/// `true` when the episodes-metadata file at `path` has the provenance columns.
+pub fn has_source_columns(path: &Path) -> Result<bool> {
+    let file = File::open(path).map_err(|e| RecordError::io("open", path, e))?;
+    let b = ParquetRecordBatchReaderBuilder::try_new(file)
+        .map_err(|e| RecordError::parquet(path, e))?;
+    Ok(b.schema().field_with_name(source_cols::SOURCE_LOG).is_ok())
 }
 
 /// Where one episode's frames of one video feature are: the file and the time span in it.
@@ -179,6 +208,8 @@ impl VideoPlacement {
     }
 }
 
+/// Reads one string column of an [`EpisodeSource`].
+type SourceStr = fn(&EpisodeSource) -> Option<&str>;
 /// Reads one integer column of a [`VideoPlacement`].
 type VideoInt = fn(&VideoPlacement) -> i64;
 /// Reads one float column of a [`VideoPlacement`].
@@ -312,9 +343,55 @@ pub fn write_episodes(path: &Path, budget: &ByteBudget, rows: &[EpisodeMeta]) ->
             }
         }
     }
+    let strings: [(&str, SourceStr); 4] = [
+        (source_cols::CONTROLLER, |s| s.controller.as_deref()),
+        (source_cols::MODALITY, |s| s.modality.as_deref()),
+        (source_cols::VERSION, |s| s.version.as_deref()),
+        (source_cols::SOURCE_LOG, |s| s.source_log.as_deref()),
+    ];
+    for (name, get) in strings {
+        fields.push(Field::new(name, DataType::Utf8, true));
+        cols.push(Arc::new(StringArray::from_iter(
+            rows.iter().map(|r| get(&r.source)),
+        )));
+    }
+    fields.push(Field::new(
+        source_cols::SOURCE_START_TICK,
+        DataType::Int64,
+        true,
+    ));
+    cols.push(Arc::new(Int64Array::from_iter(
+        rows.iter().map(|r| r.source.source_start_tick),
+    )));
+    fields.push(Field::new(source_cols::CUT_OFF, DataType::Boolean, true));
+    cols.push(Arc::new(arrow_array::BooleanArray::from_iter(
+        rows.iter().map(|r| r.source.cut_off),
+    )));
     let schema = Arc::new(Schema::new(fields));
     let batch = RecordBatch::try_new(schema.clone(), cols)?;
     write_batches(path, budget, &schema, &[batch])
+}
+
+/// Reads the provenance columns of row `i` (absent columns and nulls are `None`).
+fn read_source(b: &RecordBatch, i: usize) -> EpisodeSource {
+    let string = |name: &str| -> Option<String> {
+        let c = b.column_by_name(name)?.as_string_opt::<i32>()?;
+        c.is_valid(i).then(|| c.value(i).to_string())
+    };
+    EpisodeSource {
+        controller: string(source_cols::CONTROLLER),
+        modality: string(source_cols::MODALITY),
+        version: string(source_cols::VERSION),
+        source_log: string(source_cols::SOURCE_LOG),
+        source_start_tick: b
+            .column_by_name(source_cols::SOURCE_START_TICK)
+            .and_then(|c| c.as_primitive_opt::<Int64Type>())
+            .and_then(|c| c.is_valid(i).then(|| c.value(i))),
+        cut_off: b
+            .column_by_name(source_cols::CUT_OFF)
+            .and_then(|c| c.as_boolean_opt())
+            .and_then(|c| c.is_valid(i).then(|| c.value(i))),
+    }
 }
 
 fn malformed(path: &Path, detail: impl Into<String>) -> RecordError {
@@ -436,6 +513,7 @@ pub fn read_episodes(path: &Path) -> Result<Vec<EpisodeMeta>> {
                 );
             }
             out.push(EpisodeMeta {
+                source: read_source(&b, i),
                 videos,
                 episode_index: ints[0].value(i),
                 tasks: (0..t.len()).map(|j| t.value(j).to_string()).collect(),

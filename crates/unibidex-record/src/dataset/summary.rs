@@ -31,6 +31,18 @@ pub struct EpisodeSummary {
     pub tasks: Vec<String>,
     /// Data file, relative to the root.
     pub data_file: String,
+    /// The controller that recorded it (`unibidex/controller`).
+    pub controller: Option<String>,
+    /// The input modality (`unibidex/modality`).
+    pub modality: Option<String>,
+    /// The software version that recorded it (`unibidex/version`).
+    pub version: Option<String>,
+    /// The raw log it came from (`unibidex/source_log`).
+    pub source_log: Option<String>,
+    /// The tick of its start event in that log (`unibidex/source_start_tick`).
+    pub source_start_tick: Option<i64>,
+    /// The recording ended inside it (`unibidex/cut_off`).
+    pub cut_off: Option<bool>,
 }
 
 /// The whole dataset.
@@ -54,6 +66,10 @@ pub struct DatasetSummary {
     pub episodes: Vec<EpisodeSummary>,
     /// Data files and their row counts.
     pub data_files: Vec<(String, u64)>,
+    /// The `unibidex` key of `meta/info.json`: the writing version, the recording versions,
+    /// controllers and modalities, the number of cut-off episodes (absent in datasets written
+    /// before it existed).
+    pub unibidex: Option<Value>,
 }
 
 /// Reads a dataset's metadata without modifying anything.
@@ -109,6 +125,12 @@ pub fn summarize(root: &Path) -> Result<DatasetSummary> {
                 },
                 tasks: r.tasks,
                 data_file: rel.display().to_string(),
+                controller: r.source.controller,
+                modality: r.source.modality,
+                version: r.source.version,
+                source_log: r.source.source_log,
+                source_start_tick: r.source.source_start_tick,
+                cut_off: r.source.cut_off,
             });
         }
     }
@@ -135,5 +157,6 @@ pub fn summarize(root: &Path) -> Result<DatasetSummary> {
         features,
         episodes,
         data_files,
+        unibidex: info.get("unibidex").cloned(),
     })
 }

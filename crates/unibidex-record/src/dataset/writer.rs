@@ -9,6 +9,7 @@ use super::txn::{Txn, restore_backups};
 use crate::error::{RecordError, Result};
 use crate::features::CameraColumn;
 use crate::features::FeatureSet;
+use crate::provenance::EpisodeSource;
 use crate::quantile::QuantileMixture;
 use crate::stats::FeatureStats;
 use crate::storage::{ByteBudget, backup_path, create_dir_all, write_bytes_atomic};
@@ -16,7 +17,7 @@ use crate::video::TrackEpisode;
 use crate::video::encoder::ConcatJob;
 use arrow_array::RecordBatch;
 use arrow_schema::SchemaRef;
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
@@ -98,6 +99,50 @@ pub struct DatasetWriter {
     /// Per video feature: the current mp4 and the frames it holds.
     video_pos: BTreeMap<String, (FileId, u64)>,
     report: OpenReport,
+    /// What the dataset's episodes came from and were recorded with.
+    provenance: Provenance,
+}
+
+/// The dataset-wide view of the episodes' provenance: the `unibidex` key of `meta/info.json`,
+/// and which `(raw log, start tick)` episodes are already in the dataset.
+#[derive(Debug, Clone, Default)]
+struct Provenance {
+    controllers: BTreeSet<String>,
+    modalities: BTreeSet<String>,
+    versions: BTreeSet<String>,
+    cut_off: u64,
+    /// Raw log id → the start ticks of its episodes in the dataset.
+    sources: BTreeMap<String, BTreeSet<i64>>,
+}
+
+impl Provenance {
+    fn add(&mut self, s: &EpisodeSource) {
+        if let Some(c) = &s.controller {
+            self.controllers.insert(c.clone());
+        }
+        if let Some(m) = &s.modality {
+            self.modalities.insert(m.clone());
+        }
+        if let Some(v) = &s.version {
+            self.versions.insert(v.clone());
+        }
+        if s.cut_off == Some(true) {
+            self.cut_off += 1;
+        }
+        if let Some((log, tick)) = s.key() {
+            self.sources.entry(log).or_default().insert(tick);
+        }
+    }
+
+    fn to_json(&self) -> serde_json::Value {
+        serde_json::json!({
+            "version": crate::provenance::VERSION,
+            "recorded_with": self.versions,
+            "controllers": self.controllers,
+            "modalities": self.modalities,
+            "cut_off_episodes": self.cut_off,
+        })
+    }
 }
 
 impl DatasetWriter {
@@ -109,6 +154,18 @@ impl DatasetWriter {
         if opts.fps == 0 {
             return Err(RecordError::Config("fps must be at least 1".into()));
         }
+        let created = crate::storage::first_missing_ancestor(&root);
+        let w = Self::open_inner(root, opts);
+        if w.is_err()
+            && let Some(dir) = created
+        {
+            // A refused or failed open leaves no half-made dataset behind.
+            let _ = std::fs::remove_dir_all(&dir);
+        }
+        w
+    }
+
+    fn open_inner(root: PathBuf, opts: DatasetOptions) -> Result<Self> {
         create_dir_all(&root)?;
         let schema = data_schema(&opts.features);
         let mut w = Self {
@@ -129,6 +186,7 @@ impl DatasetWriter {
             data_bytes: 0,
             video_pos: BTreeMap::new(),
             report: OpenReport::default(),
+            provenance: Provenance::default(),
             opts,
         };
         if layout::info_path(&w.root).exists() {
@@ -189,7 +247,9 @@ impl DatasetWriter {
         if self.report.dropped_episodes > 0 {
             self.rewrite_meta_files(&meta_files, &rows)?;
         }
+        self.add_source_columns(&meta_files, &rows)?;
         for r in &rows {
+            self.provenance.add(&r.source);
             self.totals.total_episodes += 1;
             self.totals.total_frames += r.length;
             merge_stats(&mut self.stats, &r.stats);
@@ -331,6 +391,45 @@ impl DatasetWriter {
         Ok(())
     }
 
+    /// Rewrites the episodes-metadata files written before the provenance columns existed with
+    /// those columns (empty), so every file of the dataset has one schema (LeRobot loads them
+    /// all as one table, which fails on differing columns).
+    fn add_source_columns(&self, files: &[FileId], rows: &[EpisodeMeta]) -> Result<()> {
+        for id in files {
+            let p = layout::episodes_file(&self.root, *id);
+            if !p.exists() || parquet_io::has_source_columns(&p)? {
+                continue;
+            }
+            let mine: Vec<EpisodeMeta> = rows
+                .iter()
+                .filter(|r| r.meta_chunk == id.chunk && r.meta_file == id.file)
+                .cloned()
+                .collect();
+            if !mine.is_empty() {
+                tracing::info!(file = %p.display(), "adding the unibidex/* episode columns");
+                parquet_io::write_episodes(&p, &self.opts.budget, &mine)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// How many of the dataset's episodes came from the raw log with id `log`.
+    pub fn episodes_from_log(&self, log: &str) -> usize {
+        self.provenance.sources.get(log).map_or(0, BTreeSet::len)
+    }
+
+    /// `true` when the episode of raw log `log` that started at tick `start_tick` is already in
+    /// the dataset.
+    pub fn contains_episode(&self, log: &str, start_tick: u64) -> bool {
+        let Ok(t) = i64::try_from(start_tick) else {
+            return false;
+        };
+        self.provenance
+            .sources
+            .get(log)
+            .is_some_and(|ticks| ticks.contains(&t))
+    }
+
     fn rewrite_meta_files(&self, files: &[FileId], rows: &[EpisodeMeta]) -> Result<()> {
         for id in files {
             let p = layout::episodes_file(&self.root, *id);
@@ -349,12 +448,15 @@ impl DatasetWriter {
     }
 
     fn info_bytes(&self) -> Vec<u8> {
-        let v = layout::info_json(
+        let mut v = layout::info_json(
             &self.opts.features,
             self.opts.fps,
             &self.opts.robot_type,
             &self.totals,
         );
+        if let Some(o) = v.as_object_mut() {
+            o.insert("unibidex".into(), self.provenance.to_json());
+        }
         serde_json::to_vec_pretty(&v).unwrap_or_default()
     }
 
@@ -413,6 +515,18 @@ impl DatasetWriter {
         task: &str,
         frames: &EpisodeFrames,
         videos: &[TrackEpisode],
+    ) -> Result<Option<SavedEpisode>> {
+        self.save_episode_from(task, frames, videos, &EpisodeSource::default())
+    }
+
+    /// [`save_episode_with_videos`](Self::save_episode_with_videos) of an episode whose
+    /// provenance (raw log, start tick, controller, modality, version) is `source`.
+    pub fn save_episode_from(
+        &mut self,
+        task: &str,
+        frames: &EpisodeFrames,
+        videos: &[TrackEpisode],
+        source: &EpisodeSource,
     ) -> Result<Option<SavedEpisode>> {
         if frames.is_empty() {
             return Ok(None);
@@ -519,6 +633,7 @@ impl DatasetWriter {
             meta_file: self.meta_file.file,
             stats: stats.clone(),
             videos: video_rows,
+            source: source.clone(),
         };
         let mut rows = self.session_rows.clone();
         rows.push(row);
@@ -610,8 +725,11 @@ impl DatasetWriter {
             let ip = layout::info_path(&self.root);
             txn.replace(&ip)?;
             let saved = std::mem::replace(&mut self.totals, new_totals.clone());
+            let saved_prov = self.provenance.clone();
+            self.provenance.add(source);
             let r = write_bytes_atomic(&ip, &self.opts.budget, &self.info_bytes());
             self.totals = saved;
+            self.provenance = saved_prov;
             r
         })();
         if let Err(e) = result {
@@ -639,6 +757,7 @@ impl DatasetWriter {
         }
         self.data_bytes += bytes;
         self.session_rows = rows;
+        self.provenance.add(source);
         self.stats = new_stats;
         self.tasks = tasks;
         self.totals = new_totals;

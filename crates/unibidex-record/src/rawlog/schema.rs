@@ -110,12 +110,12 @@ pub fn cycle() -> Value {
 
 /// `/recorder/episode`.
 pub fn episode() -> Value {
-    titled(
-        "unibidex.EpisodeEvent",
-        object(json!({
-            "tick": int(), "stamp_ns": int(),
-            "event": {"type": "string", "enum": ["start", "stop", "discard"]},
-            "task": {"type": ["string", "null"]},
-        })),
-    )
+    let mut o = object(json!({
+        "tick": int(), "stamp_ns": int(),
+        "event": {"type": "string", "enum": ["start", "stop", "discard"]},
+        "task": {"type": ["string", "null"]},
+    }));
+    // Optional: present (true) only on a stop that cut the episode off.
+    o["properties"]["cut_off"] = json!({"type": "boolean"});
+    titled("unibidex.EpisodeEvent", o)
 }

@@ -429,4 +429,8 @@ pub struct WireEpisode {
     pub event: String,
     /// The task, for `"start"`.
     pub task: Option<String>,
+    /// For a `"stop"`: the episode did not end by a stop command but was cut off by the end of
+    /// the recording (the session's duration or input ran out, or a signal stopped it).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub cut_off: bool,
 }

@@ -196,6 +196,21 @@ impl RawLogWriter {
         self.put(channel, frame.stamp_ns, frame.received_ns, &msg)
     }
 
+    /// Writes the session's identity and settings (a [`SESSION_METADATA`] metadata record) and
+    /// flushes, so even a log cut short right after the start names its session.
+    ///
+    /// [`SESSION_METADATA`]: crate::provenance::SESSION_METADATA
+    pub fn write_session(&mut self, info: &crate::provenance::SessionInfo) -> Result<()> {
+        let m = mcap::records::Metadata {
+            name: crate::provenance::SESSION_METADATA.to_string(),
+            metadata: info.to_map(),
+        };
+        self.w
+            .write_metadata(&m)
+            .map_err(|e| mcap_err(&self.path, e))?;
+        self.flush()
+    }
+
     /// Writes an episode event.
     pub fn write_episode(&mut self, ev: &WireEpisode) -> Result<()> {
         self.put(self.ch.episode, ev.stamp_ns, ev.stamp_ns, ev)

@@ -1,0 +1,198 @@
+//! Where recorded data comes from: the identity of a raw log, what recorded it (controller,
+//! modality, software version), and per episode the log and start tick it was built from.
+//!
+//! Every raw log written by the [`Recorder`](crate::Recorder) starts with an MCAP metadata
+//! record named [`SESSION_METADATA`] holding a [`SessionInfo`]: a session id unique to the
+//! recording, the controller, the modality and the software version. A log written before
+//! session ids existed is identified by the SHA-1 of its bytes instead (`sha1:<hex>`, what
+//! `sha1sum` prints). Each dataset episode records its [`EpisodeSource`] — the log's id and the
+//! tick of the episode's `start` event — so the same episode is never added twice
+//! (`dataset export` of a log already in the dataset, `dataset repair` run twice).
+
+use crate::error::{RecordError, Result};
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// Name of the MCAP metadata record that identifies a recording session.
+pub const SESSION_METADATA: &str = "unibidex.session";
+
+/// The software version written into logs and datasets.
+pub const VERSION: &str = env!("CARGO_PKG_VERSION");
+
+/// What recorded a session: written into its raw log at the start and into every episode the
+/// session saves.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SessionInfo {
+    /// Unique per recording session (32 hex digits).
+    pub session_id: String,
+    /// The control law (`unibidex`, `naive-vr`, `naive-lf`), if known.
+    pub controller: Option<String>,
+    /// The input modality (`vr`, `lf`), if known.
+    pub modality: Option<String>,
+    /// The software version that recorded it.
+    pub version: String,
+}
+
+impl Default for SessionInfo {
+    fn default() -> Self {
+        Self::new(None, None)
+    }
+}
+
+impl SessionInfo {
+    /// A new session (a fresh id, this software's version).
+    pub fn new(controller: Option<String>, modality: Option<String>) -> Self {
+        Self {
+            session_id: new_session_id(),
+            controller,
+            modality,
+            version: VERSION.to_string(),
+        }
+    }
+
+    /// The metadata record's key/value map.
+    pub fn to_map(&self) -> BTreeMap<String, String> {
+        let mut m = BTreeMap::new();
+        m.insert("session_id".into(), self.session_id.clone());
+        m.insert("version".into(), self.version.clone());
+        if let Some(c) = &self.controller {
+            m.insert("controller".into(), c.clone());
+        }
+        if let Some(c) = &self.modality {
+            m.insert("modality".into(), c.clone());
+        }
+        m
+    }
+
+    /// Reads a metadata record's map (`None` without a non-empty `session_id`).
+    pub fn from_map(m: &BTreeMap<String, String>) -> Option<Self> {
+        let id = m.get("session_id").filter(|s| !s.is_empty())?;
+        Some(Self {
+            session_id: id.clone(),
+            controller: m.get("controller").cloned(),
+            modality: m.get("modality").cloned(),
+            version: m.get("version").cloned().unwrap_or_default(),
+        })
+    }
+}
+
+/// Where one episode came from and what recorded it: the per-episode `unibidex/*` columns of
+/// `meta/episodes/…parquet`. Every field is optional: episodes written before these columns
+/// existed have none.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct EpisodeSource {
+    /// `unibidex/controller`.
+    pub controller: Option<String>,
+    /// `unibidex/modality`.
+    pub modality: Option<String>,
+    /// `unibidex/version`: the software version that recorded the episode.
+    pub version: Option<String>,
+    /// `unibidex/source_log`: the raw log's id (its session id, or `sha1:<hex>` of a log without
+    /// one).
+    pub source_log: Option<String>,
+    /// `unibidex/source_start_tick`: the control tick of the episode's `start` event in that log.
+    pub source_start_tick: Option<i64>,
+    /// `unibidex/cut_off`: the recording ended inside the episode (it holds the frames up to
+    /// that point).
+    pub cut_off: Option<bool>,
+}
+
+impl EpisodeSource {
+    /// The source of an episode of `log` starting at `start_tick`.
+    pub fn of(log: &LogIdentity, start_tick: u64, cut_off: bool) -> Self {
+        let s = log.session.as_ref();
+        Self {
+            controller: s.and_then(|s| s.controller.clone()),
+            modality: s
+                .and_then(|s| s.modality.clone())
+                .or_else(|| log.inferred_modality.clone()),
+            version: s.map(|s| s.version.clone()).filter(|v| !v.is_empty()),
+            source_log: Some(log.id.clone()),
+            source_start_tick: i64::try_from(start_tick).ok(),
+            cut_off: Some(cut_off),
+        }
+    }
+
+    /// The `(source log, start tick)` key that identifies the episode, when both are known.
+    pub fn key(&self) -> Option<(String, i64)> {
+        Some((self.source_log.clone()?, self.source_start_tick?))
+    }
+}
+
+/// A raw log's identity.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct LogIdentity {
+    /// The session id, or `sha1:<hex>` of the file for a log without one.
+    pub id: String,
+    /// The session metadata, when the log has it.
+    pub session: Option<SessionInfo>,
+    /// For a log without session metadata: the modality its samples show (leader-arm joints:
+    /// `lf`, else `vr`), if it has samples.
+    pub inferred_modality: Option<String>,
+}
+
+impl LogIdentity {
+    /// The identity of a log already in memory.
+    pub fn of_bytes(bytes: &[u8]) -> Self {
+        if let Some(session) = read_session(bytes) {
+            return Self {
+                id: session.session_id.clone(),
+                session: Some(session),
+                inferred_modality: None,
+            };
+        }
+        use sha1::Digest;
+        let digest = sha1::Sha1::digest(bytes);
+        let hex: String = digest.iter().map(|b| format!("{b:02x}")).collect();
+        Self {
+            id: format!("sha1:{hex}"),
+            session: None,
+            inferred_modality: None,
+        }
+    }
+
+    /// The identity of the log at `path`.
+    pub fn of_file(path: &Path) -> Result<Self> {
+        let bytes = std::fs::read(path).map_err(|e| RecordError::io("read", path, e))?;
+        Ok(Self::of_bytes(&bytes))
+    }
+}
+
+/// The session metadata record of a raw log, if it has one. Walks the top-level records from
+/// the start (chunks are not decompressed) up to the record or a cut, so a log cut short is
+/// fine: the recorder writes the record at the start of the log.
+pub fn read_session(bytes: &[u8]) -> Option<SessionInfo> {
+    let reader = mcap::read::LinearReader::new_with_options(
+        bytes,
+        enumset::EnumSet::only(mcap::read::Options::IgnoreEndMagic),
+    )
+    .ok()?;
+    for rec in reader {
+        match rec {
+            Ok(mcap::records::Record::Metadata(m)) if m.name == SESSION_METADATA => {
+                return SessionInfo::from_map(&m.metadata);
+            }
+            Ok(_) => {}
+            Err(_) => return None,
+        }
+    }
+    None
+}
+
+/// A new session id: 128 random bits from the kernel, as 32 hex digits (from the clock and the
+/// process id where `/dev/urandom` cannot be read).
+pub fn new_session_id() -> String {
+    use std::io::Read;
+    let mut b = [0u8; 16];
+    let ok = std::fs::File::open("/dev/urandom")
+        .and_then(|mut f| f.read_exact(&mut b))
+        .is_ok();
+    if !ok {
+        let t = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos());
+        let mixed = t ^ (u128::from(std::process::id()) << 64);
+        b = mixed.to_le_bytes();
+    }
+    b.iter().map(|x| format!("{x:02x}")).collect()
+}
