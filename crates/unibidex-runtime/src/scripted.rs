@@ -10,7 +10,10 @@
 use nalgebra::{Translation3, UnitQuaternion, Vector3};
 use rand::SeedableRng;
 use rand_distr::{Distribution, Normal};
-use unibidex_core::{Arm, ArmSample, Bimanual, Buttons, JointVec, Modality, Nanos, Pose, Sample};
+use unibidex_core::setting::{Range, check};
+use unibidex_core::{
+    Arm, ArmSample, Bimanual, Buttons, InvalidSetting, JointVec, Modality, Nanos, Pose, Sample,
+};
 use unibidex_hal::{InputDevice, Poll};
 use unibidex_model::{Data, Model, forward_kinematics};
 
@@ -210,15 +213,31 @@ pub struct ScriptedConfig {
     /// VR poses or leader joints.
     pub modality: Modality,
     /// Device sample rate, Hz (a Quest streams at 72–120 Hz, a leader arm at hundreds).
+    /// Valid: [`RATE_HZ_RANGE`], `[1, 10000]` Hz.
     pub rate_hz: f64,
     /// Device-to-robot rotation the pipeline applies (VR), so the script can speak robot axes.
     pub device_to_robot: UnitQuaternion<f64>,
-    /// Standard deviation of tracking noise added to VR positions, m.
+    /// Standard deviation of tracking noise added to VR positions, m. Valid: [`NOISE_M_RANGE`],
+    /// `[0, 0.1]` m.
     pub noise_m: f64,
     /// Random seed of the noise.
     pub seed: u64,
     /// Play the motions this many times.
     pub repeats: u32,
+}
+
+/// Valid range of a scripted device's sample rate ([`ScriptedConfig::rate_hz`]), Hz.
+pub const RATE_HZ_RANGE: Range = Range::closed(1.0, 10_000.0).unit("Hz");
+
+/// Valid range of the VR tracking noise ([`ScriptedConfig::noise_m`]), m.
+pub const NOISE_M_RANGE: Range = Range::closed(0.0, 0.1).unit("m");
+
+impl ScriptedConfig {
+    /// Checks the settings against their stated ranges ([`RATE_HZ_RANGE`], [`NOISE_M_RANGE`]).
+    pub fn validate(&self) -> Result<(), InvalidSetting> {
+        check("rate_hz", self.rate_hz, RATE_HZ_RANGE)?;
+        check("noise_m", self.noise_m, NOISE_M_RANGE)
+    }
 }
 
 /// The scripted operator (an [`InputDevice`]).

@@ -18,10 +18,10 @@ pub struct BenchArgs {
     #[arg(long)]
     pub config: Option<PathBuf>,
     /// Recorded ticks per controller.
-    #[arg(long, default_value_t = 5000)]
+    #[arg(long, default_value_t = 5000, value_parser = super::settings::int_in::<usize>(1, 10_000_000, "ticks"))]
     pub ticks: usize,
     /// Timed passes over the recorded ticks.
-    #[arg(long, default_value_t = 4)]
+    #[arg(long, default_value_t = 4, value_parser = super::settings::int_in::<usize>(1, 1000, ""))]
     pub rounds: usize,
     /// Time only this controller (repeatable; default: all three, and unibidex on leader input).
     /// Useful under a profiler.

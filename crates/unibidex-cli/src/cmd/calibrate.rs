@@ -24,14 +24,14 @@ pub struct CalibrateArgs {
     #[arg(long, default_value = "scripted")]
     pub input: InputSpec,
     /// Number of pairs to record (the paper uses 8–12).
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, default_value_t = 10, value_parser = super::settings::int_in::<usize>(1, 1000, ""))]
     pub pairs: usize,
     /// Config file (as for `unibidex sim`).
     #[arg(long)]
     pub config: Option<PathBuf>,
-    /// Random seed.
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
+    /// Random seed (default: the config's `sim.seed`, else 0).
+    #[arg(long)]
+    pub seed: Option<u64>,
 }
 
 struct Taker {
@@ -78,10 +78,11 @@ impl CycleObserver for Taker {
 pub fn run(args: CalibrateArgs) -> anyhow::Result<()> {
     anyhow::ensure!(args.pairs >= 1, "--pairs must be at least 1");
     let cfg = FileConfig::load(args.config.as_deref())?;
-    let input = open_input(&args.input, &cfg, Modality::Lf, args.seed)?;
+    let seed = cfg.seed(args.seed);
+    let input = open_input(&args.input, &cfg, Modality::Lf, seed)?;
     let modality = input.device.modality();
     let pipeline = build_pipeline(&cfg, ControllerKind::Unibidex, modality)?;
-    let follower = build_follower(FollowerKind::Sim, &cfg, args.seed)?;
+    let follower = build_follower(FollowerKind::Sim, &cfg, seed)?;
     // Scripted: the middle of each motion is where the leader holds its goal posture; a third of
     // the way is its approach posture.
     let mut at: Vec<(f64, String)> = input

@@ -31,17 +31,17 @@ pub struct RenderArgs {
     #[arg(long)]
     pub out: PathBuf,
     /// Control law, as for `unibidex sim`.
-    #[arg(long, default_value = "unibidex", value_parser = parse_controller)]
-    pub controller: ControllerKind,
+    #[arg(long, value_parser = parse_controller)]
+    pub controller: Option<ControllerKind>,
     /// Config file, as for `unibidex sim`.
     #[arg(long)]
     pub config: Option<PathBuf>,
     /// Modality of the scripted operator, as for `unibidex sim`.
     #[arg(long, value_enum)]
     pub modality: Option<ModalityArg>,
-    /// Random seed, as for `unibidex sim`.
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
+    /// Random seed, as for `unibidex sim` (default: the config's `sim.seed`, else 0).
+    #[arg(long)]
+    pub seed: Option<u64>,
     /// Session length, s (default: the scripted input's).
     #[arg(long)]
     pub duration: Option<f64>,
@@ -108,6 +108,8 @@ impl CycleObserver for RenderAt {
 /// Runs `unibidex camera render`.
 pub fn run(args: RenderArgs) -> anyhow::Result<()> {
     let cfg = FileConfig::load(args.config.as_deref())?;
+    let controller = cfg.controller(args.controller);
+    let seed = cfg.seed(args.seed);
     let cam = cfg
         .camera_configs()?
         .into_iter()
@@ -116,10 +118,10 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
     if !cam.is_sim() {
         bail!("camera `{}` is not a simulated camera", cam.name);
     }
-    let modality = default_modality(args.controller, args.modality);
-    let input = open_input(&InputSpec::Scripted, &cfg, modality, args.seed)?;
-    let pipeline = build_pipeline(&cfg, args.controller, input.device.modality())?;
-    let (follower, scene) = build_follower_with_scene(FollowerKind::Sim, &cfg, args.seed)?;
+    let modality = default_modality(controller, args.modality);
+    let input = open_input(&InputSpec::Scripted, &cfg, modality, seed)?;
+    let pipeline = build_pipeline(&cfg, controller, input.device.modality())?;
+    let (follower, scene) = build_follower_with_scene(FollowerKind::Sim, &cfg, seed)?;
     let model = scene.context("the simulated cell has no scene")?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;

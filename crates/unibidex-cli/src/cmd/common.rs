@@ -148,8 +148,13 @@ impl FileConfig {
         };
         let text = std::fs::read_to_string(path)
             .with_context(|| format!("reading the config file {}", path.display()))?;
-        let mut c: FileConfig = toml::from_str(&text)
-            .with_context(|| format!("in the config file {}", path.display()))?;
+        let mut c: FileConfig = toml::from_str(&text).map_err(|e| {
+            anyhow::anyhow!(
+                "in the config file {}: {}",
+                path.display(),
+                super::settings::toml_error(&text, &e)
+            )
+        })?;
         if let Some(q) = &c.qref
             && q.is_relative()
             && let Some(dir) = path.parent()
@@ -162,6 +167,8 @@ impl FileConfig {
         {
             c.pedal.path = Some(dir.join(p));
         }
+        c.validate()
+            .with_context(|| format!("in the config file {}", path.display()))?;
         Ok(c)
     }
 
@@ -216,6 +223,12 @@ pub fn build_pipeline(
     controller: ControllerKind,
     modality: Modality,
 ) -> anyhow::Result<Pipeline> {
+    if controller == ControllerKind::NaiveLf && modality == Modality::Vr {
+        bail!(
+            "the naive-lf controller copies leader-arm joints, which VR input does not have: use \
+             --controller unibidex or naive-vr, or leader-arm input"
+        );
+    }
     let mut p = cfg.pipeline.clone();
     p.controller = controller;
     Ok(Pipeline::new(
@@ -395,6 +408,7 @@ pub fn open_input(
                         "leader input wants leader:EMULATED or leader:LEFT_PORT,RIGHT_PORT, got `{spec}`"
                     );
                 };
+                super::settings::check_distinct("leader port", l, r)?;
                 let calib = cfg
                     .leader_calibration
                     .clone()

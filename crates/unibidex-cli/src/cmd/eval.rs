@@ -10,7 +10,7 @@ use unibidex_eval::{Subtask, SuiteOptions, run_suite};
 #[derive(Debug, Args)]
 pub struct EvalArgs {
     /// Seeded trials per (modality, controller) cell.
-    #[arg(long, default_value_t = 40)]
+    #[arg(long, default_value_t = 40, value_parser = super::settings::int_in::<usize>(1, 100_000, ""))]
     pub trials: usize,
     /// A quick run for CI: 2 trials per cell (overrides `--trials`).
     #[arg(long)]
@@ -26,7 +26,7 @@ pub struct EvalArgs {
     pub report: Option<PathBuf>,
     /// Worker threads (each trial owns its simulated cell and pipeline); default: the available
     /// cores. Results do not depend on it.
-    #[arg(long)]
+    #[arg(long, value_parser = super::settings::int_in::<usize>(1, 1024, ""))]
     pub threads: Option<usize>,
     /// Run only these subtasks (repeatable): item-unpacking, shelf-organization, towel-folding,
     /// towel-placement, clamp-attachment.

@@ -43,10 +43,10 @@ pub struct ReadArgs {
     #[arg(long, default_value_os_t = default_calib_file())]
     pub calib: PathBuf,
     /// Number of samples.
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, default_value_t = 10, value_parser = super::settings::int_in::<u32>(1, 1_000_000, ""))]
     pub count: u32,
     /// Period between samples, ms.
-    #[arg(long, default_value_t = 100)]
+    #[arg(long, default_value_t = 100, value_parser = super::settings::int_in::<u64>(1, 60_000, "ms"))]
     pub period_ms: u64,
     /// Print JSON lines.
     #[arg(long)]
@@ -60,7 +60,7 @@ pub struct ScanArgs {
     #[arg(long)]
     pub port: String,
     /// Only try this baud rate (default: 57600, 1M, 2M, 3M, 4M, 115200, 9600).
-    #[arg(long)]
+    #[arg(long, value_parser = super::settings::int_in::<u32>(9600, 4_500_000, "baud"))]
     pub baud: Option<u32>,
     /// Print JSON instead of a table.
     #[arg(long)]
@@ -74,7 +74,7 @@ pub struct CalibrateArgs {
     #[arg(long)]
     pub port: String,
     /// Baud rate of the servos.
-    #[arg(long, default_value_t = 57_600)]
+    #[arg(long, default_value_t = 57_600, value_parser = super::settings::int_in::<u32>(9600, 4_500_000, "baud"))]
     pub baud: u32,
     /// Calibration file (TOML, one entry per adapter serial number).
     #[arg(long, default_value_os_t = default_calib_file())]
@@ -108,10 +108,10 @@ pub enum JointModelArg {
 #[derive(Debug, Args)]
 pub struct DxlEmulatorArgs {
     /// Baud rate the servos are set to.
-    #[arg(long, default_value_t = 57_600)]
+    #[arg(long, default_value_t = 57_600, value_parser = super::settings::int_in::<u32>(9600, 4_500_000, "baud"))]
     pub baud: u32,
     /// Return Delay Time of every servo, µs (factory default 500; GELLO/FACTR setups use 0).
-    #[arg(long, default_value_t = 500)]
+    #[arg(long, default_value_t = 500, value_parser = super::settings::int_in::<u32>(0, 508, "µs"))]
     pub return_delay_us: u32,
     /// Model of the joint servos (IDs 1–7); the gripper (ID 8) is an XL330-M288.
     #[arg(long, value_enum, default_value_t = JointModelArg::Xl330M288)]
@@ -127,10 +127,10 @@ pub struct DxlEmulatorArgs {
     #[arg(long)]
     pub silent: Vec<u8>,
     /// Probability that a reply has a bad CRC.
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, value_parser = super::settings::f64_in(unibidex_core::setting::Range::closed(0.0, 1.0)))]
     pub crc_error_rate: f64,
     /// Probability that a reply loses a byte.
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, value_parser = super::settings::f64_in(unibidex_core::setting::Range::closed(0.0, 1.0)))]
     pub drop_rate: f64,
     /// Stop after this many seconds (default: run until killed).
     #[arg(long)]

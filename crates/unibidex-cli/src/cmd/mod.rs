@@ -10,6 +10,7 @@ pub mod eval;
 pub mod leader;
 pub mod model;
 pub mod record;
+pub mod settings;
 pub mod sim;
 pub mod teleop;
 pub mod vr;

@@ -24,23 +24,23 @@ pub struct ReplayArgs {
     #[arg(value_name = "LOG.mcap")]
     pub raw_log: PathBuf,
     /// Control law to replay through: unibidex, naive-vr or naive-lf.
-    #[arg(long, default_value = "unibidex", value_parser = parse_controller)]
-    pub controller: ControllerKind,
+    #[arg(long, value_parser = parse_controller)]
+    pub controller: Option<ControllerKind>,
     /// The follower to drive.
     #[arg(long, value_enum, default_value = "sim")]
     pub follower: FollowerKind,
     /// Config file (TOML), as for `unibidex sim`.
     #[arg(long)]
     pub config: Option<PathBuf>,
-    /// Random seed of the simulated cell.
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
+    /// Random seed of the simulated cell (default: the config's `sim.seed`, else 0).
+    #[arg(long)]
+    pub seed: Option<u64>,
     /// Record the replayed session (raw log and dataset, with the recorded episodes) into this
     /// directory.
     #[arg(long)]
     pub record: Option<PathBuf>,
     /// Frames per second of the recorded dataset.
-    #[arg(long, default_value_t = 30)]
+    #[arg(long, default_value_t = 30, value_parser = super::settings::int_in::<u32>(1, 1000, "fps"))]
     pub fps: u32,
     /// Replay in real time (the recorded pace) instead of as fast as possible.
     #[arg(long)]
@@ -169,9 +169,11 @@ pub fn run_replay(args: ReplayArgs) -> anyhow::Result<()> {
     }
     let events = input.episode_events().to_vec();
     let cfg = FileConfig::load(args.config.as_deref())?;
+    let controller = cfg.controller(args.controller);
+    let seed = cfg.seed(args.seed);
     let modality = unibidex_hal::InputDevice::modality(&input);
-    let pipeline = build_pipeline(&cfg, args.controller, modality)?;
-    let follower = build_follower(args.follower, &cfg, args.seed)?;
+    let pipeline = build_pipeline(&cfg, controller, modality)?;
+    let follower = build_follower(args.follower, &cfg, seed)?;
     let mut session = Session {
         pipeline,
         input: Box::new(input),

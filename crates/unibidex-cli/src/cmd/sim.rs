@@ -32,9 +32,10 @@ pub enum ModalityArg {
 /// Arguments of `unibidex sim`.
 #[derive(Debug, Args)]
 pub struct SimArgs {
-    /// Control law: unibidex, naive-vr or naive-lf.
-    #[arg(long, default_value = "unibidex", value_parser = parse_controller)]
-    pub controller: ControllerKind,
+    /// Control law: unibidex, naive-vr or naive-lf (default: the config's
+    /// `pipeline.controller`, else unibidex).
+    #[arg(long, value_parser = parse_controller)]
+    pub controller: Option<ControllerKind>,
     /// Config file (TOML; tables [pipeline], [cell], [sim], [vr], [scripted], key qref).
     #[arg(long)]
     pub config: Option<PathBuf>,
@@ -48,9 +49,9 @@ pub struct SimArgs {
     /// or replayed input; live input runs until Ctrl-C).
     #[arg(long, value_parser = super::common::parse_duration, allow_hyphen_values = true)]
     pub duration: Option<f64>,
-    /// Random seed (sensor noise, operator noise).
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
+    /// Random seed (sensor noise, operator noise) (default: the config's `sim.seed`, else 0).
+    #[arg(long)]
+    pub seed: Option<u64>,
     /// Run in real time instead of as fast as possible (implied by live input).
     #[arg(long)]
     pub realtime: bool,
@@ -138,17 +139,20 @@ pub fn build_follower_with_scene(
 /// Runs `unibidex sim`.
 pub fn run(args: SimArgs) -> anyhow::Result<()> {
     let cfg = FileConfig::load(args.config.as_deref())?;
-    let modality = default_modality(args.controller, args.modality);
+    let controller = cfg.controller(args.controller);
+    super::settings::check_input_combination(&args.input, controller, args.modality)?;
+    let seed = cfg.seed(args.seed);
+    let modality = default_modality(controller, args.modality);
     let mut cfg = cfg;
-    let mut input = open_input(&args.input, &cfg, modality, args.seed)?;
+    let mut input = open_input(&args.input, &cfg, modality, seed)?;
     if matches!(&args.input, InputSpec::Leader(s) if s == "EMULATED") {
         // Emulated leaders start wherever their script does: place the simulated followers there
         // (a real cell instead waits for the operator to match the poses).
         cfg.sim.home = wait_for_leader_pose(input.device.as_mut())?;
     }
     let modality = input.device.modality();
-    let pipeline = build_pipeline(&cfg, args.controller, modality)?;
-    let (follower, scene) = build_follower_with_scene(args.follower, &cfg, args.seed)?;
+    let pipeline = build_pipeline(&cfg, controller, modality)?;
+    let (follower, scene) = build_follower_with_scene(args.follower, &cfg, seed)?;
     let realtime = args.realtime || input.live;
     let duration = args.duration.or(input.duration_s);
     let mut session = Session {

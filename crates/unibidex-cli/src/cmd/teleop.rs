@@ -45,10 +45,10 @@ pub struct TeleopArgs {
     #[arg(long, required_if_eq("follower", "xarm"))]
     pub right_ip: Option<IpAddr>,
     /// Command port of both controllers.
-    #[arg(long, default_value_t = 502)]
+    #[arg(long, default_value_t = 502, value_parser = super::settings::int_in::<u16>(1, 65535, ""))]
     pub port: u16,
     /// Report port of both controllers (default: the driver's choice of real-time report).
-    #[arg(long)]
+    #[arg(long, value_parser = super::settings::int_in::<u16>(1, 65535, ""))]
     pub report_port: Option<u16>,
     /// Command mode of the xArms.
     #[arg(long, value_enum, default_value = "velocity")]
@@ -59,9 +59,10 @@ pub struct TeleopArgs {
     /// Modality of a scripted operator.
     #[arg(long, value_enum)]
     pub modality: Option<ModalityArg>,
-    /// Control law: unibidex, naive-vr or naive-lf.
-    #[arg(long, default_value = "unibidex", value_parser = parse_controller)]
-    pub controller: ControllerKind,
+    /// Control law: unibidex, naive-vr or naive-lf (default: the config's
+    /// `pipeline.controller`, else unibidex).
+    #[arg(long, value_parser = parse_controller)]
+    pub controller: Option<ControllerKind>,
     /// Config file (as for `unibidex sim`).
     #[arg(long)]
     pub config: Option<PathBuf>,
@@ -97,9 +98,16 @@ pub struct TeleopArgs {
 /// Runs `unibidex teleop`.
 pub fn run(args: TeleopArgs) -> anyhow::Result<()> {
     let cfg = FileConfig::load(args.config.as_deref())?;
-    let modality = default_modality(args.controller, args.modality);
+    let controller = cfg.controller(args.controller);
+    super::settings::check_input_combination(&args.input, controller, args.modality)?;
+    if args.follower == TeleopFollower::Xarm
+        && let (Some(l), Some(r)) = (args.left_ip, args.right_ip)
+    {
+        super::settings::check_distinct("xArm address", &l.to_string(), &r.to_string())?;
+    }
+    let modality = default_modality(controller, args.modality);
     let input = open_input(&args.input, &cfg, modality, 0)?;
-    let pipeline = build_pipeline(&cfg, args.controller, input.device.modality())?;
+    let pipeline = build_pipeline(&cfg, controller, input.device.modality())?;
     let follower: Box<dyn BimanualFollower> = match args.follower {
         TeleopFollower::Sim => build_follower(FollowerKind::Sim, &cfg, 0)?,
         TeleopFollower::Xarm => {

@@ -105,7 +105,7 @@ pub struct ServeArgs {
     #[arg(long)]
     pub duration: Option<f64>,
     /// Statistics period, seconds.
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, default_value_t = 1.0, value_parser = super::settings::f64_in(unibidex_core::setting::Range::open_closed(0.0, 3600.0).unit("s")))]
     pub every: f64,
 }
 
@@ -124,10 +124,10 @@ pub struct BuzzArgs {
     #[arg(long, value_enum, default_value_t = Hand::Right)]
     pub hand: Hand,
     /// Intensity, 0..1.
-    #[arg(long, default_value_t = 0.8)]
+    #[arg(long, default_value_t = 0.8, value_parser = super::settings::f32_in(unibidex_core::setting::Range::closed(0.0, 1.0)))]
     pub intensity: f32,
     /// Duration, ms.
-    #[arg(long, default_value_t = 200)]
+    #[arg(long, default_value_t = 200, value_parser = super::settings::int_in::<u32>(1, 10_000, "ms"))]
     pub ms: u32,
     #[command(flatten)]
     pub control: ControlArgs,

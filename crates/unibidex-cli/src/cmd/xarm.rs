@@ -18,10 +18,10 @@ pub enum XarmCmd {
         #[arg(long)]
         ip: IpAddr,
         /// Command port.
-        #[arg(long, default_value_t = 502)]
+        #[arg(long, default_value_t = 502, value_parser = super::settings::int_in::<u16>(1, 65535, ""))]
         port: u16,
         /// Real-time (30003 layout) report port, read once for the mode.
-        #[arg(long, default_value_t = 30003)]
+        #[arg(long, default_value_t = 30003, value_parser = super::settings::int_in::<u16>(1, 65535, ""))]
         report_port: u16,
         /// Print JSON instead of text.
         #[arg(long)]
@@ -33,16 +33,16 @@ pub enum XarmCmd {
         #[arg(long)]
         ip: IpAddr,
         /// Command port.
-        #[arg(long, default_value_t = 502)]
+        #[arg(long, default_value_t = 502, value_parser = super::settings::int_in::<u16>(1, 65535, ""))]
         port: u16,
         /// Number of requests.
-        #[arg(long, default_value_t = 1000)]
+        #[arg(long, default_value_t = 1000, value_parser = super::settings::int_in::<u32>(1, 10_000_000, ""))]
         count: u32,
         /// Request rate, Hz.
-        #[arg(long, default_value_t = 250.0)]
+        #[arg(long, default_value_t = 250.0, value_parser = super::settings::f64_in(unibidex_core::setting::Range::open_closed(0.0, 10_000.0).unit("Hz")))]
         rate: f64,
         /// A reply slower than this counts as a stall, ms.
-        #[arg(long, default_value_t = 50.0)]
+        #[arg(long, default_value_t = 50.0, value_parser = super::settings::f64_in(unibidex_core::setting::Range::open_closed(0.0, 60_000.0).unit("ms")))]
         stall_ms: f64,
     },
     /// Emergency stop: `set_state(4)` until the controller reports state 4.
@@ -51,7 +51,7 @@ pub enum XarmCmd {
         #[arg(long)]
         ip: IpAddr,
         /// Command port.
-        #[arg(long, default_value_t = 502)]
+        #[arg(long, default_value_t = 502, value_parser = super::settings::int_in::<u16>(1, 65535, ""))]
         port: u16,
     },
 }
@@ -78,7 +78,7 @@ pub struct EmulatorArgs {
     #[arg(long, default_value_t = 30003)]
     real_port: u16,
     /// Joint angles at power-on, rad (7 comma-separated values, e.g. `--initial-q=0,-0.5,0,0.7,0,1.2,0`).
-    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true, value_parser = super::settings::f64_in(unibidex_core::setting::Range::closed(-7.0, 7.0).unit("rad")))]
     initial_q: Option<Vec<f64>>,
     /// Exit after this many seconds (default: run until killed).
     #[arg(long)]
