@@ -402,6 +402,24 @@ fn sigint_on_a_scripted_real_time_recording_saves_the_motion_so_far() {
     let eps = v["episodes"].as_array().unwrap();
     assert!(!eps.is_empty(), "{v}");
     let events = raw_events(&ds);
+    // `unibidex replay` of that raw log, in real time, stops the same way.
+    let raw = std::fs::read_dir(ds.join("raw"))
+        .unwrap()
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .find(|p| p.extension().is_some_and(|x| x == "mcap"))
+        .unwrap();
+    let mut r = Running::spawn(bin().arg("replay").arg(&raw).args([
+        "--follower",
+        "kinematic",
+        "--realtime",
+        "--json",
+    ]));
+    r.wait_for("session running", 60);
+    std::thread::sleep(Duration::from_millis(300));
+    r.signal("-TERM");
+    let (st, out, err) = r.finish(30);
+    assert_eq!(st.code(), Some(143), "{err}");
+    assert_eq!(last_json(&out)["ended"], "SIGTERM", "{out}");
     assert_eq!(events.first().map(String::as_str), Some("start"));
     assert_eq!(
         events.last().map(String::as_str),
@@ -473,6 +491,23 @@ fn sigint_on_emulated_leader_arms_stops_with_a_summary() {
 }
 
 #[test]
+fn sighup_stops_a_session_with_status_129() {
+    let mut p = Running::spawn(bin().args([
+        "sim",
+        "--follower",
+        "kinematic",
+        "--input",
+        "leader:EMULATED",
+    ]));
+    p.wait_for("session running", 60);
+    std::thread::sleep(Duration::from_millis(300));
+    p.signal("-HUP");
+    let (st, out, err) = p.finish(30);
+    assert_eq!(st.code(), Some(129), "{err}");
+    assert!(out.contains("stopped by SIGHUP"), "{out}");
+}
+
+#[test]
 fn teleop_with_leader_arms_that_never_pass_the_start_gate_says_so() {
     // The simulated followers start at home, the emulated leaders elsewhere: the start gate
     // never lets an arm engage.
@@ -529,8 +564,22 @@ fn sigint_on_calibrate_before_any_pair_writes_nothing() {
 }
 
 #[test]
-fn a_second_signal_quits_at_once_and_the_dataset_still_opens() {
+fn a_second_signal_quits_at_once_while_the_first_stop_is_stuck_and_loses_nothing_on_disk() {
     let dir = temp_dir("twice");
+    let fifo = dir.join("trace");
+    let made = Command::new("mkfifo").arg(&fifo).status();
+    if !made.is_ok_and(|s| s.success()) {
+        eprintln!("mkfifo is not available: skipped");
+        return;
+    }
+    // A trace reader that opens the FIFO and never reads: the trace writer blocks once the
+    // pipe is full, so the clean stop (which waits for the trace) cannot finish.
+    let (tx, rx) = std::sync::mpsc::channel();
+    let path = fifo.clone();
+    std::thread::spawn(move || {
+        let f = std::fs::File::open(&path).unwrap();
+        let _ = tx.send(f);
+    });
     let log = input_log(&dir, 30.0, Some(0.2));
     let ds = dir.join("ds");
     let mut p = Running::spawn(
@@ -538,19 +587,32 @@ fn a_second_signal_quits_at_once_and_the_dataset_still_opens() {
             .args(["sim", "--follower", "kinematic", "--realtime"])
             .arg("--input")
             .arg(format!("replay:{}", log.display()))
+            .arg("--trace")
+            .arg(&fifo)
             .arg("--record")
             .arg(&ds),
     );
+    let _held = rx.recv_timeout(Duration::from_secs(60)).unwrap();
     p.wait_for("episode started", 60);
-    std::thread::sleep(Duration::from_millis(1000));
+    std::thread::sleep(Duration::from_millis(1500));
     p.signal("-INT");
-    p.signal("-INT");
+    p.wait_for("SIGINT: stopping", 10);
+    std::thread::sleep(Duration::from_millis(500));
+    assert!(
+        p.child.try_wait().unwrap().is_none(),
+        "the first stop should be stuck on the trace:\n{}",
+        p.stderr()
+    );
     let t0 = Instant::now();
-    let (st, _out, err) = p.finish(30);
-    assert_eq!(st.code(), Some(130), "{err}");
+    p.signal("-INT");
+    let (st, out, err) = p.finish(30);
     assert!(t0.elapsed() < Duration::from_secs(5), "{:?}", t0.elapsed());
-    // Whatever the second signal cut short, the dataset opens and repairs to a whole state,
-    // and `dataset repair` puts the episode in progress back from the raw log.
+    assert_eq!(st.code(), Some(130), "{err}");
+    assert!(
+        !out.contains("controller"),
+        "no summary after a forced quit: {out}"
+    );
+    // The dataset opens and repairs to a whole state...
     let out = run(&["dataset", "repair", ds.to_str().unwrap()]);
     assert!(
         out.status.success(),
@@ -558,15 +620,35 @@ fn a_second_signal_quits_at_once_and_the_dataset_still_opens() {
         String::from_utf8_lossy(&out.stderr)
     );
     let v = dataset_info(&ds);
-    let total = v["total_episodes"].as_u64().unwrap();
-    assert_eq!(v["episodes"].as_array().unwrap().len() as u64, total, "{v}");
-    let frames: i64 = v["episodes"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|e| e["length"].as_i64().unwrap())
-        .sum();
+    let eps = v["episodes"].as_array().unwrap();
+    assert_eq!(
+        eps.len() as u64,
+        v["total_episodes"].as_u64().unwrap(),
+        "{v}"
+    );
+    let frames: i64 = eps.iter().map(|e| e["length"].as_i64().unwrap()).sum();
     assert_eq!(v["total_frames"].as_i64().unwrap(), frames, "{v}");
+    // ... and the raw log still holds the take that was cut: exported, it is an episode.
+    let raw = std::fs::read_dir(ds.join("raw"))
+        .unwrap()
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .find(|p| p.extension().is_some_and(|x| x == "mcap"))
+        .unwrap();
+    let ds2 = dir.join("ds2");
+    let out = bin()
+        .args(["dataset", "export", "--keep-partial"])
+        .arg(&raw)
+        .arg(&ds2)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v2 = dataset_info(&ds2);
+    assert_eq!(v2["total_episodes"], 1, "{v2}");
+    assert!(v2["total_frames"].as_i64().unwrap() >= 20, "{v2}");
     std::fs::remove_dir_all(&dir).ok();
 }
 

@@ -131,7 +131,7 @@ impl Session {
             self.input.observe(now, &state);
             let poll = self.input.poll(now, &mut sample);
             if poll == Poll::Ended && max_ticks.is_none() {
-                ended = Ended::InputEnded;
+                ended = Ended::EndOfInput;
                 break;
             }
             let fresh = poll == Poll::Fresh;
@@ -192,7 +192,7 @@ enum Ended {
     /// It ran for the duration it was given.
     Duration,
     /// The input ended (a scripted or replayed input without a duration).
-    InputEnded,
+    EndOfInput,
     /// The operator asked for an e-stop.
     Estop,
     /// A stop was asked for from inside the program.
@@ -205,7 +205,7 @@ impl Ended {
     fn describe(self) -> String {
         match self {
             Self::Duration => "duration".into(),
-            Self::InputEnded => "end of input".into(),
+            Self::EndOfInput => "end of input".into(),
             Self::Estop => "e-stop".into(),
             Self::Requested => "stop requested".into(),
             Self::Signal(sig) => crate::stop::signal_name(sig).into(),

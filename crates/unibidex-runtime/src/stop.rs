@@ -3,9 +3,10 @@
 //! [`install_signal_handlers`] makes the first of these signals a clean stop: the running
 //! session ends at its next tick through its normal stop path (the arms hold, observers finish,
 //! a recording in progress is saved), and the signal is remembered so that the command can exit
-//! with `128 + signal` ([`exit_status`]). A second signal exits at once with the same status,
+//! with `128 + signal` ([`exit_status`]). A second signal exits at once with `128 +` that signal,
 //! without waiting for anything; what is on disk is then left to the recorder's crash safety
-//! (the dataset writer's rollback on reopen, the raw log's readable prefix).
+//! (the dataset writer's rollback on reopen, the raw log's readable prefix, from which
+//! `dataset repair` and `dataset export` rebuild the episode that was cut).
 //!
 //! A stop can also be asked for from inside ([`request_stop`]); it ends the session the same way
 //! but does not change the exit status.
@@ -57,9 +58,17 @@ pub fn signal_name(sig: i32) -> &'static str {
 }
 
 /// Makes SIGINT, SIGTERM and SIGHUP stop the running session cleanly, and a second one of them
-/// exit at once. The signals are taken on a thread of their own (nothing runs in the signal
-/// handler but signal-hook's self-pipe write). Call it once, before the session starts.
+/// exit at once with `128 +` that signal. The first signal is taken on a thread of their own
+/// (nothing runs in the signal handler but signal-hook's flag and self-pipe writes); the second
+/// exits from the handler itself, so it works even while the first stop is stuck (a full disk, a
+/// blocked pipe). Call it once, before the session starts.
 pub fn install_signal_handlers() -> std::io::Result<()> {
+    let armed = std::sync::Arc::new(AtomicBool::new(false));
+    for sig in STOP_SIGNALS {
+        // Registered first, so the first signal finds the flag still down and only arms it.
+        signal_hook::flag::register_conditional_shutdown(sig, 128 + sig, armed.clone())?;
+        signal_hook::flag::register(sig, armed.clone())?;
+    }
     let mut signals = signal_hook::iterator::Signals::new(STOP_SIGNALS)?;
     std::thread::Builder::new()
         .name("unibidex-signals".into())
@@ -72,22 +81,18 @@ pub fn install_signal_handlers() -> std::io::Result<()> {
 }
 
 fn on_signal(sig: i32) {
-    let name = signal_name(sig);
     if SIGNAL
         .compare_exchange(0, sig, Ordering::SeqCst, Ordering::SeqCst)
         .is_ok()
     {
         STOP.store(true, Ordering::SeqCst);
+        let name = signal_name(sig);
         tracing::info!(signal = name, "stop requested");
         // Said on stderr whatever the log level: the operator must know the stop was heard.
         say(&format!(
             "{name}: stopping (the arms hold, a recording in progress is finished); \
              send it again to quit at once"
         ));
-    } else {
-        say(&format!("{name} again: quitting at once"));
-        let first = stop_signal().unwrap_or(sig);
-        std::process::exit(128 + first);
     }
 }
 
