@@ -2,10 +2,14 @@
 //!
 //! With the scripted operator (the default, in the simulated cell) a leader-arm script is played
 //! and the followers' joint pairs are taken at evenly spaced instants of held postures; with a live
-//! device (`--input vr`, `--input leader:…`) each press of the device's record button takes one
-//! pair, until `--pairs` are taken or Ctrl-C.
+//! device (`--input vr`, `--input leader:…`) the person takes each pair with the device's record
+//! button (VR), a foot pedal (`--pedal`, or the config's `[pedal] path`) or the terminal (Enter),
+//! until `--pairs` are taken, `q` is typed, or Ctrl-C (see [`super::pair_keys`]). GELLO leader
+//! arms have no button: the pedal and the terminal take their pairs. A pair is taken only while
+//! both arms are engaged (following the device), so every pair is a pose the person chose.
 
 use super::common::{FileConfig, InputSpec, build_pipeline, open_input};
+use super::pair_keys::{PairCmd, PairKeys};
 use super::sim::{FollowerKind, build_follower};
 use anyhow::Context;
 use clap::Args;
@@ -29,6 +33,11 @@ pub struct CalibrateArgs {
     /// Config file (as for `unibidex sim`).
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// A foot pedal (input device) that takes pairs with a live device: the start/stop and next
+    /// pedals take one, the discard pedal takes back the last (default: the config's `[pedal]
+    /// path`).
+    #[arg(long)]
+    pub pedal: Option<PathBuf>,
     /// Random seed (default: the config's `sim.seed`, else 0).
     #[arg(long)]
     pub seed: Option<u64>,
@@ -39,6 +48,32 @@ struct Taker {
     from_buttons: bool,
     pairs: Vec<QRefPair>,
     want: usize,
+    /// The terminal and the pedal (live devices only).
+    keys: PairKeys,
+    /// `q` was typed: the pairs taken so far are the result.
+    finished: bool,
+}
+
+impl Taker {
+    /// Takes a pair at `rec`; one the person asks for (`live`) is refused unless both arms are
+    /// engaged.
+    fn take(&mut self, rec: &CycleRecord, name: String, live: bool) {
+        if live && !(rec.arms.left.engaged && rec.arms.right.engaged) {
+            eprintln!(
+                "not taken: both arms must follow the device (engaged) when a pair is taken"
+            );
+            return;
+        }
+        self.pairs.push(QRefPair {
+            name,
+            left: rec.arms.left.state.q.into(),
+            right: rec.arms.right.state.q.into(),
+        });
+        tracing::info!(pairs = self.pairs.len(), "reference pair taken");
+        if live {
+            eprintln!("pair {} of {} taken", self.pairs.len(), self.want);
+        }
+    }
 }
 
 impl CycleObserver for Taker {
@@ -48,28 +83,35 @@ impl CycleObserver for Taker {
             return;
         }
         let t = rec.stamp.as_secs_f64();
-        let take = if self.from_buttons {
-            rec.input_fresh
-                .then(|| {
-                    rec.sample
-                        .buttons
-                        .record_toggle
-                        .then(|| format!("pair-{}", self.pairs.len() + 1))
-                })
-                .flatten()
-        } else {
-            match self.at.first() {
-                Some((when, _)) if t >= *when => Some(self.at.remove(0).1),
-                _ => None,
+        if !self.from_buttons {
+            if let Some((when, _)) = self.at.first()
+                && t >= *when
+            {
+                let name = self.at.remove(0).1;
+                self.take(rec, name, false);
             }
+            return;
+        }
+        let button = rec.input_fresh && rec.sample.buttons.record_toggle;
+        let cmd = if button {
+            Some(PairCmd::Take)
+        } else {
+            self.keys.poll()
         };
-        if let Some(name) = take {
-            tracing::info!(name, "reference pair taken");
-            self.pairs.push(QRefPair {
-                name,
-                left: rec.arms.left.state.q.into(),
-                right: rec.arms.right.state.q.into(),
-            });
+        match cmd {
+            Some(PairCmd::Take) => {
+                let name = format!("pair-{}", self.pairs.len() + 1);
+                self.take(rec, name, true);
+            }
+            Some(PairCmd::Undo) => match self.pairs.pop() {
+                Some(p) => eprintln!("{} taken back ({} left)", p.name, self.pairs.len()),
+                None => eprintln!("no pair to take back"),
+            },
+            Some(PairCmd::Finish) => {
+                self.finished = true;
+                unibidex_runtime::stop::request_stop();
+            }
+            None => {}
         }
     }
 }
@@ -77,9 +119,13 @@ impl CycleObserver for Taker {
 /// Runs `unibidex calibrate`.
 pub fn run(args: CalibrateArgs) -> anyhow::Result<()> {
     anyhow::ensure!(args.pairs >= 1, "--pairs must be at least 1");
-    let cfg = FileConfig::load(args.config.as_deref())?;
+    let mut cfg = FileConfig::load(args.config.as_deref())?;
     let seed = cfg.seed(args.seed);
-    let input = open_input(&args.input, &cfg, Modality::Lf, seed)?;
+    let mut input = open_input(&args.input, &cfg, Modality::Lf, seed)?;
+    if matches!(&args.input, InputSpec::Leader(s) if s == "EMULATED") {
+        // As in `sim`: the simulated followers start where the emulated leaders' script does.
+        cfg.sim.home = super::sim::wait_for_leader_pose(input.device.as_mut())?;
+    }
     let modality = input.device.modality();
     let pipeline = build_pipeline(&cfg, ControllerKind::Unibidex, modality)?;
     let follower = build_follower(FollowerKind::Sim, &cfg, seed)?;
@@ -97,18 +143,37 @@ pub fn run(args: CalibrateArgs) -> anyhow::Result<()> {
         .collect();
     at.truncate(args.pairs);
     let from_buttons = input.schedule.is_empty();
+    let keys = if from_buttons {
+        let pedal = match args.pedal.as_deref().or(cfg.pedal.path.as_deref()) {
+            Some(path) => Some(
+                unibidex_record::PedalInput::start(path, &cfg.pedal)
+                    .with_context(|| format!("opening the pedal {}", path.display()))?,
+            ),
+            None => None,
+        };
+        let how = match (&pedal, modality) {
+            (Some(_), Modality::Vr) => "the record button, the pedal or Enter",
+            (Some(_), _) => "the pedal or Enter",
+            (None, Modality::Vr) => "the record button or Enter",
+            (None, _) => "Enter",
+        };
+        eprintln!(
+            "bring both arms to each reference posture and take it with {how}: {} pairs \
+             (u + Enter takes the last one back, q + Enter finishes early, Ctrl-C stops)",
+            args.pairs
+        );
+        PairKeys::start(true, pedal)
+    } else {
+        PairKeys::start(false, None)
+    };
     let mut taker = Taker {
         at,
         from_buttons,
         pairs: vec![],
         want: args.pairs,
+        keys,
+        finished: false,
     };
-    if from_buttons {
-        eprintln!(
-            "press the record button to take each of the {} reference pairs (Ctrl-C to stop)",
-            args.pairs
-        );
-    }
     let mut session = Session {
         pipeline,
         input: input.device,
@@ -151,12 +216,14 @@ pub fn run(args: CalibrateArgs) -> anyhow::Result<()> {
         file.pairs.len(),
         args.output.display()
     );
-    if let Some(sig) = unibidex_runtime::stop::stop_signal()
-        && file.pairs.len() < args.pairs
-    {
+    if file.pairs.len() < args.pairs {
+        let why = match unibidex_runtime::stop::stop_signal() {
+            Some(sig) => format!("stopped by {}", unibidex_runtime::stop::signal_name(sig)),
+            None if taker.finished => "finished early".to_string(),
+            None => "the input ended".to_string(),
+        };
         eprintln!(
-            "stopped by {}: {} of the {} pairs asked for were taken",
-            unibidex_runtime::stop::signal_name(sig),
+            "{why}: {} of the {} pairs asked for were taken",
             file.pairs.len(),
             args.pairs
         );

@@ -9,6 +9,7 @@ pub mod common;
 pub mod eval;
 pub mod leader;
 pub mod model;
+pub mod pair_keys;
 pub mod record;
 pub mod settings;
 pub mod sim;

@@ -243,7 +243,7 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
 }
 
 /// Waits (up to 2 s) for a first leader sample with joints on both arms and returns them.
-fn wait_for_leader_pose(
+pub(crate) fn wait_for_leader_pose(
     dev: &mut dyn unibidex_hal::InputDevice,
 ) -> anyhow::Result<unibidex_core::Bimanual<[f64; 7]>> {
     let t0 = std::time::Instant::now();
