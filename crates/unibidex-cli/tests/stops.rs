@@ -32,9 +32,11 @@ fn temp_dir(name: &str) -> PathBuf {
     d
 }
 
-/// A running `unibidex` whose stderr is collected as it comes.
+/// A running `unibidex` whose stderr is collected as it comes. Its stdin is a pipe kept open
+/// and silent, as a terminal nobody types on.
 struct Running {
     child: Child,
+    _stdin: Option<std::process::ChildStdin>,
     err: Arc<Mutex<String>>,
     reader: Option<std::thread::JoinHandle<()>>,
 }
@@ -42,11 +44,12 @@ struct Running {
 impl Running {
     fn spawn(cmd: &mut Command) -> Self {
         let mut child = cmd
-            .stdin(Stdio::null())
+            .stdin(Stdio::piped())
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
             .spawn()
             .expect("spawn unibidex");
+        let stdin = child.stdin.take();
         let err = Arc::new(Mutex::new(String::new()));
         let stderr = child.stderr.take().unwrap();
         let sink = err.clone();
@@ -60,6 +63,7 @@ impl Running {
         });
         Self {
             child,
+            _stdin: stdin,
             err,
             reader: Some(reader),
         }
