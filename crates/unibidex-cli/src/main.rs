@@ -84,6 +84,8 @@ fn main() -> std::process::ExitCode {
     tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
+        // Colour codes only on a terminal: a log redirected to a file stays plain text.
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .init();
     // Commands that run a control session stop cleanly on SIGINT, SIGTERM and SIGHUP (see
     // `unibidex_runtime::stop`); the others keep the default action of these signals.
@@ -115,7 +117,7 @@ fn main() -> std::process::ExitCode {
         // 0, or 128 + the signal that stopped the session (130 SIGINT, 143 SIGTERM).
         Ok(()) => std::process::ExitCode::from(unibidex_runtime::stop::exit_status()),
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", cmd::settings::error_line(&e));
             std::process::ExitCode::FAILURE
         }
     }

@@ -260,3 +260,27 @@ pub fn f32_in(
     let p = f64_in(range);
     move |s: &str| p(s).map(|v| v as f32)
 }
+
+/// An error and its causes in one line, `what: why: …`, for the user: a cause whose text the
+/// line already holds is left out (many errors repeat their source's message, which would print
+/// an OS error twice), and line breaks are folded.
+pub fn error_line(e: &anyhow::Error) -> String {
+    let mut line = String::new();
+    for cause in e.chain() {
+        let text = cause
+            .to_string()
+            .lines()
+            .map(str::trim)
+            .filter(|l| !l.is_empty())
+            .collect::<Vec<_>>()
+            .join(" ");
+        if text.is_empty() || line.contains(&text) {
+            continue;
+        }
+        if !line.is_empty() {
+            line.push_str(": ");
+        }
+        line.push_str(&text);
+    }
+    line
+}

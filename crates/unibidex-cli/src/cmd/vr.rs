@@ -184,8 +184,8 @@ fn buzz(a: BuzzArgs) -> anyhow::Result<()> {
     );
     anyhow::ensure!(
         r.played,
-        "the {:?} controller has no haptic actuator",
-        a.hand
+        "the {} controller has no haptic actuator",
+        Arm::from(a.hand).name()
     );
     Ok(())
 }

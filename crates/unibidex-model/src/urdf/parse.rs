@@ -279,7 +279,8 @@ fn parse_joint(doc: &Document<'_>, node: Node<'_, '_>) -> Result<RawJoint, Model
     })
 }
 
-/// Parses URDF text into a [`Model`] whose tip is `tip` (default: the end of the deepest chain).
+/// Parses URDF text into a [`Model`] whose tip is `tip` (default: the tip a file written by
+/// [`Model::to_urdf`] names, else the end of the deepest chain).
 pub(crate) fn parse(xml: &str, tip: Option<&str>) -> Result<Model, ModelError> {
     let doc = Document::parse(xml).map_err(|e| ModelError::Xml(e.to_string()))?;
     let root = doc.root_element();
@@ -299,5 +300,10 @@ pub(crate) fn parse(xml: &str, tip: Option<&str>) -> Result<Model, ModelError> {
             _ => {}
         }
     }
-    build(name, links, joints, tip)
+    // A file this crate wrote names its model's tip; a tip given by the caller wins.
+    let written_tip = root
+        .children()
+        .find(|n| n.has_tag_name("unibidex_default_tip"))
+        .and_then(|n| n.attribute("link"));
+    build(name, links, joints, tip.or(written_tip))
 }

@@ -26,6 +26,13 @@ pub(crate) fn write(model: &Model) -> String {
     // Writing into a String cannot fail.
     let _ = writeln!(out, "<?xml version=\"1.0\"?>");
     let _ = writeln!(out, "<robot name=\"{}\">", escape(model.name()));
+    // The model's tip, so that loading the file back without naming one gives the same model
+    // (other URDF readers ignore the element).
+    let _ = writeln!(
+        out,
+        "  <unibidex_default_tip link=\"{}\"/>",
+        escape(model.tip_name())
+    );
     for frame in model.frames() {
         let _ = writeln!(out, "  <link name=\"{}\">", escape(&frame.name));
         if let Some(i) = &frame.inertial {

@@ -81,6 +81,18 @@ pub enum TripReason {
     NonFinite,
 }
 
+impl TripReason {
+    /// What happened, in words (for logs and messages).
+    pub fn describe(self) -> &'static str {
+        match self {
+            TripReason::IkStep => "a control law asked for a joint step beyond max_ik_step_rad",
+            TripReason::MeasuredJump => "a measured joint jumped more than max_measured_jump_rad",
+            TripReason::Command => "a command exceeded a joint velocity limit",
+            TripReason::NonFinite => "a command was not a finite number",
+        }
+    }
+}
+
 /// Results of one bimanual control step.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct ControlOutput {
@@ -353,7 +365,11 @@ impl BimanualController {
                 self.trips += 1;
                 self.out.watchdog_tripped = true;
                 self.hold_until = self.time + self.w.hold_s;
-                tracing::warn!(trips = self.trips, reason = ?reason, "watchdog tripped: holding both arms");
+                tracing::warn!(
+                    trips = self.trips,
+                    reason = reason.map_or("", TripReason::describe),
+                    "watchdog tripped: holding both arms"
+                );
             }
             self.out.watchdog_trips = self.trips;
             let was = self.out.watchdog;

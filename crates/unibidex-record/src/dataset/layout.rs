@@ -175,7 +175,10 @@ pub fn check_compatible(root: &Path, info: &Value, features: &FeatureSet, fps: u
         return Err(RecordError::FeatureMismatch {
             path: root.to_path_buf(),
             what: "fps",
-            detail: format!("dataset {found_fps:?}, recorder {fps}"),
+            detail: match found_fps {
+                Some(f) => format!("the dataset is {f} fps, the recorder {fps} fps"),
+                None => format!("the dataset names no fps, the recorder {fps} fps"),
+            },
         });
     }
     let want = features.info_json(fps);
