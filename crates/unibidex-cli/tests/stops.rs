@@ -782,3 +782,96 @@ fn a_replay_whose_samples_are_all_rejected_says_no_arm_was_engaged() {
     assert!(!text.contains("p50 0.00 mm"), "{text}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+// ---------------------------------------------------------------------------------------------
+// Real followers: two xArm controller emulators over TCP
+
+struct Emulator(Child);
+
+impl Drop for Emulator {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+#[test]
+fn sigterm_on_teleop_of_two_xarms_holds_them_and_reports() {
+    let port = free_port();
+    let ips = ["127.0.0.21", "127.0.0.22"];
+    let mut emus = vec![];
+    for ip in ips {
+        let child = Command::new(env!("CARGO_BIN_EXE_unibidex"))
+            .args(["xarm-emulator", "--bind", ip, "--port", &port.to_string()])
+            .args(["--rt-port", &(port + 1).to_string()])
+            .args(["--report-port", &(port + 2).to_string()])
+            .args(["--rich-port", &(port + 3).to_string()])
+            .args(["--real-port", &(port + 4).to_string()])
+            .args(["--initial-q=0,-0.2,0,0.8,0,1.0,0", "--duration", "60"])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("start emulator");
+        emus.push(Emulator(child));
+    }
+    for e in &mut emus {
+        let mut line = String::new();
+        BufReader::new(e.0.stdout.as_mut().unwrap())
+            .read_line(&mut line)
+            .unwrap();
+        assert!(line.contains("listening"), "{line}");
+    }
+    let mut p = Running::spawn(
+        bin()
+            .args(["teleop", "--left-ip", ips[0], "--right-ip", ips[1]])
+            .args(["--port", &port.to_string()])
+            .args(["--report-port", &(port + 4).to_string()])
+            .args(["--input", "scripted", "--json"]),
+    );
+    p.wait_for("session running", 60);
+    std::thread::sleep(Duration::from_millis(2000));
+    p.signal("-TERM");
+    let (st, out, err) = p.finish(30);
+    assert_eq!(st.code(), Some(143), "{err}");
+    let v = last_json(&out);
+    assert_eq!(v["ended"], "SIGTERM", "{v}");
+    assert!(v["engaged_s"]["left"].as_f64().unwrap() > 0.5, "{v}");
+    assert_eq!(v["loop"]["follower_errors"], 0, "{v}");
+    // The controllers hold still and report no error after the stop.
+    std::thread::sleep(Duration::from_millis(300));
+    for ip in ips {
+        let out = run(&[
+            "xarm",
+            "status",
+            "--ip",
+            ip,
+            "--port",
+            &port.to_string(),
+            "--report-port",
+            &(port + 4).to_string(),
+            "--json",
+        ]);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let s = last_json(&String::from_utf8_lossy(&out.stdout));
+        assert_eq!(s["error_code"], 0, "{s}");
+        let dq_max = s["dq"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap().abs())
+            .fold(0.0, f64::max);
+        assert!(dq_max < 1e-3, "{ip} still moving: {s}");
+    }
+}
