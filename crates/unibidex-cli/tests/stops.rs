@@ -187,17 +187,35 @@ fn run(args: &[&str]) -> Output {
 
 #[test]
 fn a_duration_out_of_range_is_refused_in_one_line() {
-    for cmd in ["sim", "teleop"] {
+    let commands: [&[&str]; 3] = [
+        &["sim", "--follower", "sim"],
+        &["teleop", "--follower", "sim"],
+        &[
+            "camera",
+            "render",
+            "--camera",
+            "scene",
+            "--at",
+            "0",
+            "--out",
+            "/nonexistent",
+        ],
+    ];
+    for cmd in commands {
         for bad in ["inf", "-inf", "NaN", "-1", "0", "1e400", "ten"] {
-            let out = run(&[cmd, "--follower", "sim", "--duration", bad]);
+            let out = bin().args(cmd).args(["--duration", bad]).output().unwrap();
             let err = String::from_utf8_lossy(&out.stderr);
-            assert_eq!(out.status.code(), Some(2), "{cmd} --duration {bad}: {err}");
+            assert_eq!(
+                out.status.code(),
+                Some(2),
+                "{cmd:?} --duration {bad}: {err}"
+            );
             let first = err.lines().next().unwrap_or("");
             assert!(
                 first.contains("--duration")
                     && first.contains(&format!("'{bad}'"))
                     && first.contains("a finite number of seconds greater than 0"),
-                "{cmd} --duration {bad}: {err}"
+                "{cmd:?} --duration {bad}: {err}"
             );
             assert!(!err.contains("panicked"), "{err}");
         }

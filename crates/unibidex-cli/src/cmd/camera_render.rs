@@ -42,8 +42,8 @@ pub struct RenderArgs {
     /// Random seed, as for `unibidex sim` (default: the config's `sim.seed`, else 0).
     #[arg(long)]
     pub seed: Option<u64>,
-    /// Session length, s (default: the scripted input's).
-    #[arg(long)]
+    /// Session length, s, a finite number greater than 0 (default: the scripted input's).
+    #[arg(long, value_parser = super::common::parse_duration, allow_hyphen_values = true)]
     pub duration: Option<f64>,
 }
 
