@@ -100,9 +100,10 @@ pub fn run(args: TeleopArgs) -> anyhow::Result<()> {
     let cfg = FileConfig::load(args.config.as_deref())?;
     let controller = cfg.controller(args.controller);
     super::settings::check_input_combination(&args.input, controller, args.modality)?;
-    if args.follower == TeleopFollower::Xarm
-        && let (Some(l), Some(r)) = (args.left_ip, args.right_ip)
-    {
+    if args.follower == TeleopFollower::Xarm {
+        let (Some(l), Some(r)) = (args.left_ip, args.right_ip) else {
+            anyhow::bail!("--follower xarm needs --left-ip and --right-ip");
+        };
         super::settings::check_distinct("xArm address", &l.to_string(), &r.to_string())?;
     }
     let modality = default_modality(controller, args.modality);
