@@ -57,6 +57,10 @@ pub struct RecorderConfig {
     /// and marked `unibidex/cut_off` (`true`, the default), or dropped (`false`). The raw log
     /// notes the cut either way, and `dataset export` applies the same rule.
     pub keep_partial: bool,
+    /// The control thread's sinks wait for room in the queue instead of dropping records and
+    /// commands: for off-line sessions (simulated time), which have no deadline to keep and
+    /// would otherwise outrun the writer and lose data. Real-time sessions leave it off.
+    pub lossless: bool,
 }
 
 /// A camera the recorder records.
@@ -86,6 +90,7 @@ impl RecorderConfig {
             cameras: Vec::new(),
             session: crate::provenance::SessionInfo::default(),
             keep_partial: true,
+            lossless: false,
         }
     }
 }
@@ -196,11 +201,25 @@ pub struct CameraStatus {
 /// move a `Copy` value into a preallocated bounded queue (`try_send`), counting what does not
 /// fit. An episode command that does not fit is kept and retried before the next record, so
 /// commands are never reordered or silently lost while the queue drains.
+///
+/// A sink of a [`lossless`](RecorderConfig::lossless) recorder blocks instead, until the queue
+/// has room. A command still waiting when a sink is dropped is sent then (blocking).
 #[derive(Debug, Clone)]
 pub struct RecorderSink {
     tx: SyncSender<Msg>,
     shared: Arc<Shared>,
     pending: Option<EpisodeCmd>,
+    lossless: bool,
+}
+
+impl Drop for RecorderSink {
+    fn drop(&mut self) {
+        if let Some(cmd) = self.pending.take()
+            && self.tx.send(Msg::Episode(cmd)).is_err()
+        {
+            self.shared.lost_commands.fetch_add(1, Ordering::Relaxed);
+        }
+    }
 }
 
 impl std::fmt::Debug for Msg {
@@ -231,6 +250,18 @@ impl RecorderSink {
 
 impl CycleSink for RecorderSink {
     fn push(&mut self, rec: &CycleRecord) {
+        if self.lossless {
+            if let Some(cmd) = self.pending.take()
+                && self.tx.send(Msg::Episode(cmd)).is_err()
+            {
+                self.shared.lost_commands.fetch_add(1, Ordering::Relaxed);
+            }
+            match self.tx.send(Msg::Cycle(*rec)) {
+                Ok(()) => self.shared.pushed.fetch_add(1, Ordering::Relaxed),
+                Err(_) => self.shared.dropped.fetch_add(1, Ordering::Relaxed),
+            };
+            return;
+        }
         if !self.flush_pending() {
             self.shared.dropped.fetch_add(1, Ordering::Relaxed);
             return;
@@ -246,6 +277,15 @@ impl CycleSink for RecorderSink {
     }
 
     fn episode(&mut self, cmd: EpisodeCmd) {
+        if self.lossless {
+            let pending = self.pending.take();
+            for c in pending.into_iter().chain([cmd]) {
+                if self.tx.send(Msg::Episode(c)).is_err() {
+                    self.shared.lost_commands.fetch_add(1, Ordering::Relaxed);
+                }
+            }
+            return;
+        }
         if self.pending.is_some() && !self.flush_pending() {
             // Still full: the newer command replaces the older one (the operator's latest wish).
             self.shared.lost_commands.fetch_add(1, Ordering::Relaxed);
@@ -409,6 +449,7 @@ impl Recorder {
                 tx,
                 shared: shared.clone(),
                 pending: None,
+                lossless: cfg.lossless,
             },
             tasks,
             shared,
@@ -454,6 +495,7 @@ impl Recorder {
             tx: self.sink.tx.clone(),
             shared: self.shared.clone(),
             pending: None,
+            lossless: self.sink.lossless,
         }
     }
 

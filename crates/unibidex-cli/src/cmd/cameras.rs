@@ -139,6 +139,8 @@ pub struct SessionCameras {
     pub sim_feed: Option<SimFeed>,
     sim: Vec<SimCameras>,
     live: Vec<(String, LiveHandle, Arc<AtomicBool>)>,
+    /// An off-line session: its recorder waits for room instead of dropping records.
+    offline: bool,
 }
 
 impl SessionCameras {
@@ -153,7 +155,10 @@ impl SessionCameras {
         period: Duration,
         offline: bool,
     ) -> anyhow::Result<Self> {
-        let mut out = SessionCameras::default();
+        let mut out = SessionCameras {
+            offline,
+            ..SessionCameras::default()
+        };
         let mut slots = Vec::new();
         for c in cams {
             let (tx, rx) = camera_channel(FRAME_QUEUE);
@@ -215,15 +220,21 @@ impl SessionCameras {
     }
 
     /// Starts the session's recorder into `dir` with these cameras and the config's `[video]`
-    /// settings.
+    /// settings; `session` names what records it, `keep_partial` is the cut-off rule (an
+    /// episode the session ends inside is saved, or dropped with `--drop-partial`).
     pub fn start_recorder(
         &mut self,
         dir: &std::path::Path,
         cfg: &super::common::FileConfig,
+        session: unibidex_record::SessionInfo,
+        keep_partial: bool,
     ) -> anyhow::Result<unibidex_record::Recorder> {
         let mut rc = unibidex_record::RecorderConfig::new(dir);
         rc.dataset.video = cfg.video.settings()?;
         rc.cameras = std::mem::take(&mut self.recorder);
+        rc.session = session;
+        rc.keep_partial = keep_partial;
+        rc.lossless = self.offline;
         unibidex_record::Recorder::start(rc)
             .with_context(|| format!("opening the dataset {}", dir.display()))
     }

@@ -516,6 +516,18 @@ impl InputDevice for GatedLeader {
     }
 }
 
+/// What records a session, for its raw log and episodes: a new session id, the controller,
+/// the modality and this software's version.
+pub fn session_info(
+    controller: ControllerKind,
+    modality: Modality,
+) -> unibidex_record::SessionInfo {
+    unibidex_record::SessionInfo::new(
+        Some(controller.name().to_string()),
+        Some(modality.name().to_string()),
+    )
+}
+
 /// Hands every cycle to a recorder and drives its episodes: one episode per scripted motion, or
 /// start/stop/discard from the device's buttons, a foot pedal and the terminal keys, all through
 /// one [`ButtonControl`](unibidex_record::episode::ButtonControl) state.
@@ -529,6 +541,8 @@ pub struct RecordObserver {
     sim_feed: Option<super::cameras::SimFeed>,
     started_now: bool,
     on_interrupt: OnInterrupt,
+    /// The last cycle's stamp and the one before, s.
+    last_t: (f64, f64),
 }
 
 /// What a stop by a signal does with the episode being recorded (`--on-interrupt`).
@@ -643,6 +657,7 @@ impl RecordObserver {
             sim_feed: None,
             started_now: false,
             on_interrupt: OnInterrupt::Save,
+            last_t: (0.0, 0.0),
         }
     }
 
@@ -686,8 +701,9 @@ impl RecordObserver {
     /// Issues this tick's episode commands.
     fn episode_commands(&mut self, rec: &unibidex_core::CycleRecord) {
         use unibidex_record::EpisodeCmd;
+        let t = rec.stamp.as_secs_f64();
+        self.last_t = (t, self.last_t.0);
         if !self.schedule.is_empty() {
-            let t = rec.stamp.as_secs_f64();
             let idx = self.schedule.iter().position(|(a, b, _)| t >= *a && t < *b);
             if idx != self.current {
                 match idx {

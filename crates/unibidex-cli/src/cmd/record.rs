@@ -9,8 +9,8 @@ use unibidex_hal::NoHaptics;
 use unibidex_pipeline::ControllerKind;
 use unibidex_record::dataset::{DatasetOptions, DatasetWriter, summarize};
 use unibidex_record::{
-    CycleSink, EpisodeCmd, McapInput, Recorder, RecorderConfig, RecorderSink, ReplayEvent,
-    export_log,
+    CycleSink, EpisodeCmd, ExportRules, McapInput, Recorder, RecorderConfig, RecorderSink,
+    ReplayEvent, export_with,
 };
 use unibidex_runtime::{CycleObserver, Session, SessionOptions};
 
@@ -52,6 +52,10 @@ pub struct ReplayArgs {
     /// being recorded.
     #[arg(long, value_enum, default_value = "save")]
     pub on_interrupt: super::common::OnInterrupt,
+    /// With --record: drop an episode the replay ends inside instead of saving it marked as cut
+    /// off.
+    #[arg(long)]
+    pub drop_partial: bool,
 }
 
 /// Dataset subcommands.
@@ -81,9 +85,18 @@ pub enum DatasetCmd {
         /// Frames per second of the dataset.
         #[arg(long, default_value_t = 30)]
         fps: u32,
-        /// Also save an episode the log ends inside (a session that was killed).
-        #[arg(long)]
+        /// Drop a cut-off episode (one the recording ended inside: the session's end, a signal,
+        /// a killed process) instead of saving it marked `unibidex/cut_off`, as
+        /// `sim --record --drop-partial` does.
+        #[arg(long, conflicts_with = "keep_partial")]
+        drop_partial: bool,
+        /// Save a cut-off episode (the default; kept for scripts written before it was).
+        #[arg(long, hide = true)]
         keep_partial: bool,
+        /// Export episodes that are already in the dataset (the same raw log and start tick)
+        /// again; by default they are skipped and counted.
+        #[arg(long)]
+        allow_duplicates: bool,
     },
 }
 
@@ -185,6 +198,9 @@ pub fn run_replay(args: ReplayArgs) -> anyhow::Result<()> {
             let mut rc = RecorderConfig::new(dir);
             rc.dataset.fps = args.fps;
             rc.queue_capacity = 1 << 16;
+            rc.session = super::common::session_info(controller, modality);
+            rc.keep_partial = !args.drop_partial;
+            rc.lossless = !args.realtime;
             Some(Recorder::start(rc).with_context(|| format!("recording into {}", dir.display()))?)
         }
         None => None,
@@ -254,8 +270,18 @@ pub fn run_dataset(cmd: DatasetCmd) -> anyhow::Result<()> {
             raw_log,
             dir,
             fps,
-            keep_partial,
-        } => export(&raw_log, &dir, fps, keep_partial),
+            drop_partial,
+            keep_partial: _,
+            allow_duplicates,
+        } => export(
+            &raw_log,
+            &dir,
+            fps,
+            ExportRules {
+                keep_partial: !drop_partial,
+                allow_duplicates,
+            },
+        ),
     }
 }
 
@@ -331,6 +357,14 @@ fn rebuild_unsaved(dir: &std::path::Path, opts: &DatasetOptions) -> anyhow::Resu
             |_, _| {},
         )
         .with_context(|| format!("rebuilding an episode from {}", log.display()))?;
+        if r.duplicates_skipped > 0 && r.episodes == 0 {
+            println!(
+                "{}: its episode at tick {} is already in the dataset; not added again",
+                log.display(),
+                ticks.first().copied().unwrap_or(0)
+            );
+            continue;
+        }
         println!(
             "rebuilt {} episode ({} frames, cameras {}) from {}",
             r.episodes,
@@ -382,6 +416,35 @@ fn info(dir: &std::path::Path, json: bool) -> anyhow::Result<()> {
         s.total_frames,
         s.total_frames as f64 / s.fps.max(1) as f64
     );
+    if let Some(u) = &s.unibidex {
+        let list = |k: &str| {
+            u.get(k)
+                .and_then(serde_json::Value::as_array)
+                .map(|a| {
+                    a.iter()
+                        .filter_map(serde_json::Value::as_str)
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                })
+                .filter(|s| !s.is_empty())
+                .unwrap_or_else(|| "unknown".into())
+        };
+        println!(
+            "written by     unibidex {}",
+            u.get("version")
+                .and_then(serde_json::Value::as_str)
+                .unwrap_or("?")
+        );
+        println!("recorded with  unibidex {}", list("recorded_with"));
+        println!("controllers    {}", list("controllers"));
+        println!("modalities     {}", list("modalities"));
+        println!(
+            "cut off        {} episodes (the recording ended inside them)",
+            u.get("cut_off_episodes")
+                .and_then(serde_json::Value::as_u64)
+                .unwrap_or(0)
+        );
+    }
     println!("tasks          {}", s.tasks.len());
     for (i, t) in s.tasks.iter().enumerate() {
         println!("  [{i}] {t}");
@@ -395,13 +458,33 @@ fn info(dir: &std::path::Path, json: bool) -> anyhow::Result<()> {
         println!("  {f}  {n} rows");
     }
     for e in &s.episodes {
+        let unknown = || "?".to_string();
+        let source = match (&e.source_log, e.source_start_tick) {
+            (Some(log), Some(tick)) => format!("  log {log} tick {tick}"),
+            _ => String::new(),
+        };
+        let recorded = if e.controller.is_some() || e.modality.is_some() {
+            format!(
+                "  {}/{} v{}",
+                e.controller.clone().unwrap_or_else(unknown),
+                e.modality.clone().unwrap_or_else(unknown),
+                e.version.clone().unwrap_or_else(unknown)
+            )
+        } else {
+            String::new()
+        };
         println!(
-            "episode {:>4}  {:>6} frames  {:>7.2} s  {}  {}",
+            "episode {:>4}  {:>6} frames  {:>7.2} s  {}  {}{recorded}{source}{}",
             e.episode_index,
             e.length,
             e.duration_s,
             e.data_file,
-            e.tasks.join("; ")
+            e.tasks.join("; "),
+            if e.cut_off == Some(true) {
+                "  (cut off)"
+            } else {
+                ""
+            }
         );
     }
     Ok(())
@@ -411,7 +494,7 @@ fn export(
     log: &std::path::Path,
     dir: &std::path::Path,
     fps: u32,
-    keep_partial: bool,
+    rules: ExportRules,
 ) -> anyhow::Result<()> {
     let opts = DatasetOptions {
         fps,
@@ -424,32 +507,52 @@ fn export(
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     bar.set_message("exporting");
-    let report = export_log(log, dir, opts, keep_partial, |done, total| {
+    let report = export_with(log, dir, opts, rules, None, |done, total| {
         bar.set_length(total);
         bar.set_position(done);
     })
     .with_context(|| format!("exporting {} into {}", log.display(), dir.display()))?;
     bar.finish_and_clear();
+    if report.duplicates_skipped > 0 {
+        eprintln!(
+            "{}: {} of its episodes are already in {} (exported or recorded there before): \
+             skipped (--allow-duplicates adds them again)",
+            log.display(),
+            report.duplicates_skipped,
+            dir.display()
+        );
+    }
+    let mut notes = String::new();
+    if report.discarded > 0 {
+        notes.push_str(&format!("; {} discarded takes skipped", report.discarded));
+    }
+    if report.duplicates_skipped > 0 {
+        notes.push_str(&format!(
+            "; {} already in the dataset, skipped",
+            report.duplicates_skipped
+        ));
+    }
+    if report.cut_off_saved > 0 {
+        notes.push_str(&format!(
+            "; {} cut off by the end of the recording, saved and marked (--drop-partial drops them)",
+            report.cut_off_saved
+        ));
+    }
+    if report.cut_off_dropped > 0 {
+        notes.push_str(&format!(
+            "; {} cut off by the end of the recording, dropped (--drop-partial)",
+            report.cut_off_dropped
+        ));
+    }
+    if report.read.truncated {
+        notes.push_str("; the log was cut short");
+    }
     println!(
-        "exported {} episodes ({} frames) from {} cycles into {}{}{}",
+        "exported {} episodes ({} frames) from {} cycles into {}{notes}",
         report.episodes,
         report.frames,
         report.cycles,
         dir.display(),
-        if report.discarded > 0 {
-            format!("; {} discarded takes skipped", report.discarded)
-        } else {
-            String::new()
-        },
-        if report.read.truncated {
-            if report.recovered_partial {
-                "; the log was cut short, its last episode was recovered"
-            } else {
-                "; the log was cut short (its unfinished episode is not exported; --keep-partial saves it)"
-            }
-        } else {
-            ""
-        }
     );
     Ok(())
 }

@@ -86,6 +86,10 @@ pub struct SimArgs {
     /// being recorded.
     #[arg(long, value_enum, default_value = "save")]
     pub on_interrupt: super::common::OnInterrupt,
+    /// With --record: drop an episode the session ends inside (at --duration, at the end of the
+    /// input, or by a signal) instead of saving it marked as cut off.
+    #[arg(long)]
+    pub drop_partial: bool,
 }
 
 /// Parses a controller name.
@@ -177,11 +181,16 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
     };
     let period = std::time::Duration::from_secs_f64(session.pipeline.config().dt());
     let mut cameras = super::cameras::SessionCameras::start(&cams, scene, period, !realtime)?;
+    let pedal = super::common::open_pedal(args.pedal.as_deref(), &cfg, args.record.is_some())?;
     let recorder = match &args.record {
-        Some(dir) => Some(cameras.start_recorder(dir, &cfg)?),
+        Some(dir) => Some(cameras.start_recorder(
+            dir,
+            &cfg,
+            super::common::session_info(controller, modality),
+            !args.drop_partial,
+        )?),
         None => None,
     };
-    let pedal = super::common::open_pedal(args.pedal.as_deref(), &cfg, recorder.is_some())?;
     let mut record_obs = recorder.as_ref().map(|r| {
         super::common::RecordObserver::new(r, &input.schedule, &args.task)
             .with_pedal(pedal)

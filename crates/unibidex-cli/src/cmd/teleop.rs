@@ -93,6 +93,10 @@ pub struct TeleopArgs {
     /// being recorded.
     #[arg(long, value_enum, default_value = "save")]
     pub on_interrupt: super::common::OnInterrupt,
+    /// With --record: drop an episode the session ends inside (at --duration or by a signal)
+    /// instead of saving it marked as cut off.
+    #[arg(long)]
+    pub drop_partial: bool,
 }
 
 /// Runs `unibidex teleop`.
@@ -108,7 +112,8 @@ pub fn run(args: TeleopArgs) -> anyhow::Result<()> {
     }
     let modality = default_modality(controller, args.modality);
     let input = open_input(&args.input, &cfg, modality, 0)?;
-    let pipeline = build_pipeline(&cfg, controller, input.device.modality())?;
+    let modality = input.device.modality();
+    let pipeline = build_pipeline(&cfg, controller, modality)?;
     let follower: Box<dyn BimanualFollower> = match args.follower {
         TeleopFollower::Sim => build_follower(FollowerKind::Sim, &cfg, 0)?,
         TeleopFollower::Xarm => {
@@ -153,11 +158,16 @@ pub fn run(args: TeleopArgs) -> anyhow::Result<()> {
     };
     let period = std::time::Duration::from_secs_f64(session.pipeline.config().dt());
     let mut cameras = super::cameras::SessionCameras::start(&cams, None, period, false)?;
+    let pedal = super::common::open_pedal(args.pedal.as_deref(), &cfg, args.record.is_some())?;
     let recorder = match &args.record {
-        Some(dir) => Some(cameras.start_recorder(dir, &cfg)?),
+        Some(dir) => Some(cameras.start_recorder(
+            dir,
+            &cfg,
+            super::common::session_info(controller, modality),
+            !args.drop_partial,
+        )?),
         None => None,
     };
-    let pedal = super::common::open_pedal(args.pedal.as_deref(), &cfg, recorder.is_some())?;
     let mut record_obs = recorder.as_ref().map(|r| {
         super::common::RecordObserver::new(r, &[], &args.task)
             .with_terminal_keys(r, &args.task)
