@@ -6,10 +6,13 @@
 //! - [`kinematic`]: an ideal kinematic follower for tests and benchmarks.
 //! - [`trace`]: the per-tick JSON-lines trace.
 //! - [`stats`]: percentiles and the end-of-run summary.
+//! - [`lateness`]: the tick-lateness histogram and the machine's floor (a bare `clock_nanosleep`
+//!   loop).
 //! - [`stop`]: clean stops on SIGINT, SIGTERM and SIGHUP, and the exit status they give.
 
 pub mod bench;
 pub mod kinematic;
+pub mod lateness;
 pub mod replay;
 pub mod rt;
 pub mod scripted;

@@ -5,7 +5,8 @@
 //! time; in real time it keeps a fixed period with a sleep-then-spin wait (the last 200 µs are
 //! spun), and reports its tick jitter.
 
-use crate::stats::{Samples, StatsCollector, Summary, Timing};
+use crate::lateness::{Lateness, LatenessQuantiles};
+use crate::stats::{StatsCollector, Summary};
 use crate::{CycleObserver, RuntimeError};
 use std::time::{Duration, Instant};
 use unibidex_core::{
@@ -33,8 +34,12 @@ pub struct SessionOptions {
 /// What the loop measured beyond the pipeline statistics.
 #[derive(Debug, Clone, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct LoopReport {
-    /// Lateness of tick starts vs. their deadlines in real time, ns.
-    pub tick_lateness_ns: Timing,
+    /// Lateness of tick starts vs. their deadlines in real time, ns (`ticks`, `p50`, `p99`,
+    /// `p999`, `max`).
+    pub tick_lateness_ns: LatenessQuantiles,
+    /// The whole lateness distribution (to merge runs; not serialised).
+    #[serde(skip)]
+    pub tick_lateness: Lateness,
     /// Ticks whose start was later than one period.
     pub overruns: u64,
     /// Whether the session ended on an e-stop request.
@@ -81,12 +86,11 @@ impl Session {
         let lower: [f64; 7] = std::array::from_fn(|i| joints[i].lower);
         let upper: [f64; 7] = std::array::from_fn(|i| joints[i].upper);
         let mut stats = StatsCollector::new(expect, lower, upper);
-        let mut lateness = Samples::with_capacity(if opts.realtime { expect } else { 0 });
+        let mut lateness = Lateness::new();
         let mut report = LoopReport::default();
         let mut sample = Sample::default();
         let mut state = Bimanual::<FollowerState>::default();
         let mut rec = CycleRecord::default();
-        let mut schedule = Instant::now();
         let mut schedule_tick: u64 = 0;
         let period = Duration::from_secs_f64(dt);
         let mut tick: u64 = 0;
@@ -98,6 +102,8 @@ impl Session {
             };
         }
         tracing::info!(realtime = opts.realtime, "session running");
+        // The schedule starts now, after the setup above: the first tick is due at once.
+        let mut schedule = Instant::now();
         let mut ended = Ended::Duration;
         loop {
             if max_ticks.is_some_and(|m| tick >= m) {
@@ -114,7 +120,7 @@ impl Session {
                 let deadline = schedule + period * (tick - schedule_tick) as u32;
                 wait_until(deadline);
                 let late = Instant::now().saturating_duration_since(deadline);
-                lateness.push(late.as_nanos() as f64);
+                lateness.record(late);
                 if late > period {
                     // Overrun: count it and re-base the schedule instead of bursting to catch up.
                     report.overruns += 1;
@@ -181,7 +187,8 @@ impl Session {
         summary.input_bad_timestamps = decode.bad_timestamps;
         summary.engaged_s = summary.engaged_ticks.map(|n| n as f64 * dt);
         summary.ended = ended.describe();
-        report.tick_lateness_ns = lateness.timing();
+        report.tick_lateness_ns = lateness.quantiles();
+        report.tick_lateness = lateness;
         Ok((summary, report))
     }
 }

@@ -1,16 +1,29 @@
-//! `unibidex bench`: the full bimanual control step per controller, median and p99.
+//! `unibidex bench`: the full bimanual control step per controller, median and p99; `unibidex
+//! bench loop`: the loop's tick lateness against the machine's floor ([`super::bench_loop`]).
 
 use super::common::{FileConfig, build_pipeline, scripted_operator};
-use clap::Args;
+use clap::{Args, Subcommand};
 use std::path::PathBuf;
 use unibidex_core::Modality;
 use unibidex_pipeline::ControllerKind;
 use unibidex_runtime::bench::{StepTiming, record_ticks, time_steps, timer_overhead_ns};
 use unibidex_runtime::kinematic::KinematicCell;
 
+/// What `unibidex bench` measures besides the control step.
+#[derive(Debug, Subcommand)]
+pub enum BenchCmd {
+    /// Tick lateness of the real-time loop against a bare `clock_nanosleep` loop (the machine's
+    /// floor), taking turns in the same run.
+    Loop(super::bench_loop::LoopArgs),
+}
+
 /// Arguments of `unibidex bench`.
 #[derive(Debug, Args)]
+#[command(args_conflicts_with_subcommands = true)]
 pub struct BenchArgs {
+    /// Another benchmark than the control step.
+    #[command(subcommand)]
+    pub what: Option<BenchCmd>,
     /// Print `{"controllers": {name: {median_ns, p99_ns}}}`.
     #[arg(long)]
     pub json: bool,
@@ -50,6 +63,9 @@ fn time_controller(
 
 /// Runs `unibidex bench`.
 pub fn run(args: BenchArgs) -> anyhow::Result<()> {
+    if let Some(BenchCmd::Loop(a)) = args.what {
+        return super::bench_loop::run(a);
+    }
     let cfg = FileConfig::load(args.config.as_deref())?;
     let mut out = serde_json::Map::new();
     let overhead = timer_overhead_ns();

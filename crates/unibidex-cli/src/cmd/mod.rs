@@ -1,6 +1,7 @@
 //! One module per subcommand group. Each defines its clap arguments and a `run` function.
 
 pub mod bench;
+pub mod bench_loop;
 pub mod calibrate;
 pub mod camera;
 pub mod camera_render;

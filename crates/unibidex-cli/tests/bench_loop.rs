@@ -1,0 +1,44 @@
+//! `unibidex bench loop`: both loops run, take turns, and report full distributions.
+
+use std::process::Command;
+
+#[test]
+fn bench_loop_reports_the_floor_and_our_loop() {
+    let out = Command::new(env!("CARGO_BIN_EXE_unibidex"))
+        .args(["bench", "loop", "--seconds", "1", "--block", "0.5", "--json"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    for side in ["floor", "ours"] {
+        let q = &v[side];
+        // Two turns of 0.5 s at 250 Hz each.
+        let ticks = q["ticks"].as_u64().unwrap();
+        assert!((240..=260).contains(&ticks), "{side}: {ticks} ticks");
+        let (p50, p99, p999, max) = (
+            q["p50"].as_f64().unwrap(),
+            q["p99"].as_f64().unwrap(),
+            q["p999"].as_f64().unwrap(),
+            q["max"].as_f64().unwrap(),
+        );
+        assert!(p50 > 0.0 && p50 <= p99 && p99 <= p999 && p999 <= max, "{side}: {q}");
+    }
+    assert_eq!(v["period_ns"], 4_000_000);
+    assert_eq!(v["load"], "none");
+    assert!(v["p99_ratio"].as_f64().unwrap() > 0.0);
+}
+
+#[test]
+fn bench_loop_refuses_a_bad_duration() {
+    let out = Command::new(env!("CARGO_BIN_EXE_unibidex"))
+        .args(["bench", "loop", "--seconds", "nan"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("out of range"), "{err}");
+}
