@@ -21,6 +21,8 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::f64::consts::{FRAC_PI_2, PI, TAU};
 use std::path::Path;
+use unibidex_core::InvalidSetting;
+use unibidex_core::setting::{Range, check, check_each, rule};
 
 /// The calibration pose (rad, xArm-7 convention), gripper open.
 pub const CALIB_POSE: [f64; 7] = [0.0, 0.0, 0.0, FRAC_PI_2, 0.0, FRAC_PI_2, 0.0];
@@ -82,6 +84,55 @@ pub struct Calibration {
 }
 
 impl Calibration {
+    /// Checks every value against its stated range: `baud` within `[9600, 4500000]`, servo IDs
+    /// within `[0, 252]`, `quarter_turns` within `[-8, 8]`, `signs` ±1, the gripper angles,
+    /// `calib_pose` and `check_pose` within `[-4π, 4π]` rad with distinct open and closed
+    /// angles, `check_tolerance_rad` within `(0, π]`, `residual_rad` within `[0, π]`.
+    pub fn validate(&self) -> Result<(), InvalidSetting> {
+        let angle = Range::closed(-4.0 * PI, 4.0 * PI).unit("rad");
+        check(
+            "baud",
+            f64::from(self.baud),
+            Range::closed(9600.0, 4_500_000.0),
+        )?;
+        let ids: Vec<f64> = self
+            .joint_ids
+            .iter()
+            .chain([&self.gripper_id])
+            .map(|&i| f64::from(i))
+            .collect();
+        check_each("joint_ids", &ids[..7], Range::closed(0.0, 252.0))?;
+        check("gripper_id", ids[7], Range::closed(0.0, 252.0))?;
+        let turns = self.quarter_turns.map(f64::from);
+        check_each("quarter_turns", &turns, Range::closed(-8.0, 8.0))?;
+        for (i, s) in self.signs.iter().enumerate() {
+            if *s != 1.0 && *s != -1.0 {
+                return Err(rule(&format!("signs[{i}]"), *s, "must be 1 or -1"));
+            }
+        }
+        check("gripper_open_rad", self.gripper_open_rad, angle)?;
+        check("gripper_closed_rad", self.gripper_closed_rad, angle)?;
+        if (self.gripper_closed_rad - self.gripper_open_rad).abs() < 1e-6 {
+            return Err(rule(
+                "gripper_closed_rad",
+                self.gripper_closed_rad,
+                "must differ from gripper_open_rad",
+            ));
+        }
+        check_each("calib_pose", &self.calib_pose, angle)?;
+        check_each("check_pose", &self.check_pose, angle)?;
+        check(
+            "check_tolerance_rad",
+            self.check_tolerance_rad,
+            Range::open_closed(0.0, PI).unit("rad"),
+        )?;
+        check_each(
+            "residual_rad",
+            &self.residual_rad.map(f64::abs),
+            Range::closed(0.0, PI).unit("rad"),
+        )
+    }
+
     /// Offsets in rad.
     pub fn offsets(&self) -> [f64; 7] {
         self.quarter_turns.map(|k| f64::from(k) * FRAC_PI_2)
@@ -314,8 +365,25 @@ impl CalibrationFile {
     /// Loads a file; a missing file is an empty one.
     pub fn load(path: &Path) -> Result<Self, DxlError> {
         match std::fs::read_to_string(path) {
-            Ok(text) => toml::from_str(&text)
-                .map_err(|e| DxlError::Config(format!("calibration file {}: {e}", path.display()))),
+            Ok(text) => {
+                let file: Self = toml::from_str(&text).map_err(|e| {
+                    DxlError::Config(format!(
+                        "calibration file {}: {}",
+                        path.display(),
+                        e.message().trim()
+                    ))
+                })?;
+                for (serial, c) in &file.adapters {
+                    c.validate().map_err(|e| {
+                        DxlError::Config(format!(
+                            "calibration file {}: {}",
+                            path.display(),
+                            e.within(&format!("adapters.{serial}"))
+                        ))
+                    })?;
+                }
+                Ok(file)
+            }
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(Self::default()),
             Err(source) => Err(DxlError::Io {
                 port: path.display().to_string(),
@@ -457,6 +525,31 @@ mod tests {
         let g = CalibrationFile::load(&path).expect("loads");
         assert_eq!(f, g);
         assert!(g.get("nope", "/dev/x", &path).is_err());
+        let _ = std::fs::remove_dir_all(dir);
+    }
+
+    #[test]
+    fn a_calibration_with_values_out_of_range_is_refused_with_its_key() {
+        let dir = std::env::temp_dir().join(format!("unibidex-calib-bad-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("dir");
+        let path = dir.join("c.toml");
+        let mut c = Calibration::from_gello("FT1", [0.0; 7], [1.0; 7], (200.0, 150.0));
+        c.signs[2] = 0.5;
+        let mut f = CalibrationFile::default();
+        f.adapters.insert("FT1".into(), c.clone());
+        f.save(&path).expect("save");
+        let e = CalibrationFile::load(&path)
+            .expect_err("refused")
+            .to_string();
+        assert!(
+            e.contains("adapters.FT1.signs[2] = 0.5: must be 1 or -1"),
+            "{e}"
+        );
+        c.signs[2] = 1.0;
+        c.check_tolerance_rad = f64::NAN;
+        assert!(c.validate().is_err());
+        c.check_tolerance_rad = 0.2;
+        assert!(c.validate().is_ok());
         let _ = std::fs::remove_dir_all(dir);
     }
 }
