@@ -246,6 +246,19 @@ fn sim_record_and_export_treat_a_cut_off_last_episode_alike() {
     assert_eq!(episodes(&out), eps);
     same_data(&out, &live);
 
+    // A closed-loop replay of that log cuts the same episode off at its own end.
+    let replayed = tmp.path().join("replayed");
+    ok(&[
+        "replay",
+        s(&log),
+        "--follower",
+        "kinematic",
+        "--record",
+        s(&replayed),
+    ]);
+    let marks: Vec<Option<bool>> = episodes(&replayed).iter().map(|e| e.2).collect();
+    assert_eq!(marks, [Some(false), Some(true)]);
+
     // --drop-partial: dropped, live and on export.
     let live2 = tmp.path().join("live2");
     let log2 = record(&live2, &["--duration", "6", "--drop-partial"]);

@@ -32,6 +32,9 @@ pub struct ReplayEvent {
     pub event: String,
     /// The task of a `"start"`.
     pub task: Option<String>,
+    /// A `"stop"` that was the end of the recorded session cutting the episode off, not a stop
+    /// command.
+    pub cut_off: bool,
 }
 
 impl McapInput {
@@ -56,6 +59,7 @@ impl McapInput {
                 tick: e.tick.saturating_sub(first_tick),
                 event: e.event,
                 task: e.task,
+                cut_off: e.cut_off,
             })
             .collect();
         Ok(me)

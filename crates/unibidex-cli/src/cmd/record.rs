@@ -160,6 +160,9 @@ fn schedule(recorder: &Recorder, events: &[ReplayEvent]) -> Vec<(u64, EpisodeCmd
         .filter_map(|e| {
             let cmd = match e.event.as_str() {
                 "start" => EpisodeCmd::Start(recorder.intern_task(e.task.as_deref().unwrap_or(""))),
+                // The recorded session's end cut that episode off: the replay's own end does
+                // the same, by the same rule.
+                "stop" if e.cut_off => return None,
                 "stop" => EpisodeCmd::Stop,
                 "discard" => EpisodeCmd::Discard,
                 _ => return None,
