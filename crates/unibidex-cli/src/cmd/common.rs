@@ -167,6 +167,16 @@ impl FileConfig {
         {
             c.pedal.path = Some(dir.join(p));
         }
+        // A [sim] table without `home` keeps the default start configuration (the first Q_ref
+        // pair), not the simulator crate's own default.
+        if let Ok(t) = text.parse::<toml::Table>()
+            && !t
+                .get("sim")
+                .and_then(toml::Value::as_table)
+                .is_some_and(|s| s.contains_key("home"))
+        {
+            c.sim.home = Self::default().sim.home;
+        }
         c.validate()
             .with_context(|| format!("in the config file {}", path.display()))?;
         Ok(c)
