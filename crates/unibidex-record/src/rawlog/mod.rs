@@ -40,5 +40,5 @@ pub const TOPIC_TF: &str = "/tf";
 /// Camera frames, one channel per camera: `/camera/<name>` (`foxglove.CompressedImage`, JPEG).
 pub const TOPIC_CAMERA_PREFIX: &str = "/camera/";
 
-pub use reader::{LogEvent, ReadReport, read_log};
+pub use reader::{LogEvent, ReadReport, read_log, read_log_bytes};
 pub use writer::RawLogWriter;
