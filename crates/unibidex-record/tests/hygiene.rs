@@ -463,3 +463,29 @@ fn a_refused_start_leaves_no_directory_and_an_existing_dataset_untouched() {
     assert!(w.is_err());
     assert!(!tmp.path().join("z").exists());
 }
+
+#[test]
+fn a_lossless_recorder_makes_the_sender_wait_instead_of_dropping() {
+    let tmp = tempfile::tempdir().unwrap();
+    let root = tmp.path().join("ds");
+    let mut cfg = RecorderConfig::new(&root);
+    // A queue far too short for a sender that never pauses.
+    cfg.queue_capacity = 2;
+    cfg.lossless = true;
+    let rec = Recorder::start(cfg).unwrap();
+    let mut sink = rec.sink();
+    sink.push(&record(0));
+    sink.episode(EpisodeCmd::Start(rec.intern_task("t")));
+    for t in 1..=5000 {
+        sink.push(&record(t));
+    }
+    sink.episode(EpisodeCmd::Stop);
+    drop(sink);
+    let st = rec.finish().unwrap();
+    assert_eq!((st.dropped, st.lost_commands), (0, 0));
+    assert_eq!(st.pushed, 5001);
+    assert_eq!(st.episodes_saved, 1);
+    // 5000 records 4 ms apart: 20 s at 30 fps.
+    assert_eq!(episodes(&root)[0].length, 600);
+    assert_eq!(episodes(&root)[0].source.cut_off, Some(false));
+}
