@@ -29,6 +29,7 @@
 pub mod ik;
 pub mod operator;
 pub mod report;
+pub mod stats;
 pub mod suite;
 pub mod task;
 pub mod trial;

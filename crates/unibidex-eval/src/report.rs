@@ -2,6 +2,7 @@
 //! report folder with SVG plots.
 
 use crate::EvalError;
+use crate::stats::{self, Interval};
 use crate::suite::{CellResult, SuiteResult};
 use crate::task::Subtask;
 use crate::trial::{Failure, TracePoint};
@@ -9,6 +10,7 @@ use serde::Serialize;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::Path;
+use unibidex_pipeline::ControllerKind;
 
 /// Mean and standard deviation (over successful trials; `null` without any).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -55,6 +57,12 @@ pub struct SubtaskSummary {
     pub successes: usize,
     /// Trials.
     pub trials: usize,
+    /// Success rate, successes / trials.
+    pub rate: f64,
+    /// 95 % Wilson score interval of the success rate.
+    pub ci95: Interval,
+    /// 95 % exact (Clopper–Pearson) interval of the success rate.
+    pub ci95_exact: Interval,
     /// Completion time over successful trials.
     pub time_s: MeanStd,
     /// Failures by reason.
@@ -68,6 +76,12 @@ pub struct OverallSummary {
     pub successes: usize,
     /// Trials.
     pub trials: usize,
+    /// Success rate, successes / trials.
+    pub rate: f64,
+    /// 95 % Wilson score interval of the success rate.
+    pub ci95: Interval,
+    /// 95 % exact (Clopper–Pearson) interval of the success rate.
+    pub ci95_exact: Interval,
     /// Total time over fully successful trials.
     pub time_s: MeanStd,
 }
@@ -112,15 +126,123 @@ pub struct CellSummary {
     pub metrics: CellMetrics,
 }
 
+/// The test of one difference between a controller and its modality's baseline, on one subtask
+/// or the whole routine. The two cells meet the same trial seeds (scenes and operator draws), so
+/// their outcomes pair up per trial.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Comparison {
+    /// `vr` or `lf`.
+    pub modality: String,
+    /// The paper's method (controller name).
+    pub method: String,
+    /// The baseline (controller name).
+    pub baseline: String,
+    /// Subtask name, or `overall` for the whole routine.
+    pub subtask: String,
+    /// Paired trials.
+    pub trials: usize,
+    /// Successes of the method.
+    pub method_successes: usize,
+    /// Successes of the baseline.
+    pub baseline_successes: usize,
+    /// Difference of the success rates, method − baseline.
+    pub difference: f64,
+    /// Paired trials both succeeded in.
+    pub both: usize,
+    /// Paired trials only the method succeeded in (discordant).
+    pub method_only: usize,
+    /// Paired trials only the baseline succeeded in (discordant).
+    pub baseline_only: usize,
+    /// Paired trials both failed.
+    pub neither: usize,
+    /// Exact McNemar test (two-sided, on the discordant pairs): the primary test.
+    pub mcnemar_p: f64,
+    /// The McNemar p-value adjusted by Holm over every comparison of the run (the family).
+    pub mcnemar_p_holm: f64,
+    /// Fisher's exact test (two-sided, unpaired): the reference.
+    pub fisher_p: f64,
+    /// Significant at α after Holm's correction (`mcnemar_p_holm ≤ alpha`).
+    pub significant: bool,
+    /// Significant at α without a correction (`mcnemar_p ≤ alpha`).
+    pub significant_uncorrected: bool,
+    /// Power of the exact McNemar test at α with these trials, if the true discordance rates
+    /// were the observed ones.
+    pub power: f64,
+    /// Paired trials the exact McNemar test needs for 80 % power at α at the observed
+    /// discordance rates (`null`: no difference seen, or more than 10 000).
+    pub trials_for_80pct_power: Option<u64>,
+}
+
+/// One suite seed of a multi-seed run: its successes per cell and its own tests.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SeedSummary {
+    /// The suite seed.
+    pub seed: u64,
+    /// Trials per cell in this seed.
+    pub trials: usize,
+    /// One entry per cell.
+    pub results: Vec<CellSummary>,
+    /// The comparisons within this seed (Holm over this seed's family).
+    pub comparisons: Vec<Comparison>,
+}
+
+/// The spread across suite seeds of one cell's success rate on one subtask or overall.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Spread {
+    /// `vr` or `lf`.
+    pub modality: String,
+    /// Controller name.
+    pub controller: String,
+    /// Subtask name or `overall`.
+    pub subtask: String,
+    /// Mean of the per-seed success rates.
+    pub rate_mean: f64,
+    /// Sample standard deviation of the per-seed success rates.
+    pub rate_std: f64,
+    /// Lowest per-seed success rate.
+    pub rate_min: f64,
+    /// Highest per-seed success rate.
+    pub rate_max: f64,
+}
+
 /// The JSON document of `unibidex eval --json`.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Summary {
-    /// Trials per cell.
+    /// Trials per cell (over all suite seeds).
     pub trials: usize,
-    /// Suite seed.
+    /// Suite seed (the first of `seeds`).
     pub seed: u64,
-    /// One entry per cell.
+    /// The suite seeds pooled here.
+    pub seeds: Vec<u64>,
+    /// Significance level of the tests.
+    pub alpha: f64,
+    /// How the family of tests is corrected for multiple comparisons (`holm`: Holm's step-down
+    /// over every comparison of the run, on the McNemar p-values).
+    pub correction: String,
+    /// One entry per cell (all seeds pooled).
     pub results: Vec<CellSummary>,
+    /// Every controller against its baseline, per subtask and overall (all seeds pooled).
+    pub comparisons: Vec<Comparison>,
+    /// Per suite seed (only with more than one seed).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub per_seed: Vec<SeedSummary>,
+    /// The spread of the success rates across suite seeds (only with more than one seed).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub spread: Vec<Spread>,
+}
+
+/// The significance level of the reports.
+pub const ALPHA: f64 = 0.05;
+
+fn rate_and_intervals(k: usize, n: usize) -> (f64, Interval, Interval) {
+    let rate = if n > 0 { k as f64 / n as f64 } else { 0.0 };
+    let w = stats::wilson(k as u64, n as u64, stats::Z95);
+    let e = stats::clopper_pearson(k as u64, n as u64, ALPHA);
+    let r = |i: Interval| Interval {
+        lo: round6(i.lo),
+        hi: round6(i.hi),
+    };
+    (round6(rate), r(w), r(e))
 }
 
 fn r6(x: f64) -> f64 {
@@ -147,10 +269,14 @@ fn summarize_cell(c: &CellResult, subtasks: &[Subtask]) -> CellSummary {
                 *failures.entry(f.name().to_string()).or_insert(0) += 1;
             }
         }
+        let (rate, ci95, ci95_exact) = rate_and_intervals(times.len(), n);
         subs.push(SubtaskSummary {
             name: t.name().to_string(),
             successes: times.len(),
             trials: n,
+            rate,
+            ci95,
+            ci95_exact,
             time_s: MeanStd::of(&times),
             failures,
         });
@@ -196,25 +322,189 @@ fn summarize_cell(c: &CellResult, subtasks: &[Subtask]) -> CellSummary {
         modality: c.modality.name().to_string(),
         controller: c.controller.name().to_string(),
         subtasks: subs,
-        overall: OverallSummary {
-            successes: overall_times.len(),
-            trials: n,
-            time_s: MeanStd::of(&overall_times),
+        overall: {
+            let (rate, ci95, ci95_exact) = rate_and_intervals(overall_times.len(), n);
+            OverallSummary {
+                successes: overall_times.len(),
+                trials: n,
+                rate,
+                ci95,
+                ci95_exact,
+                time_s: MeanStd::of(&overall_times),
+            }
         },
         metrics,
     }
 }
 
-/// The summary of a run (the JSON form).
+/// Every (method, baseline) pair of cells of the run: the paper's method and the baseline of
+/// the same modality.
+fn pairs_of_cells(r: &SuiteResult) -> Vec<(usize, usize)> {
+    let mut out = vec![];
+    for (i, m) in r.cells.iter().enumerate() {
+        if m.controller != ControllerKind::Unibidex {
+            continue;
+        }
+        if let Some(j) = r
+            .cells
+            .iter()
+            .position(|b| b.modality == m.modality && b.controller != ControllerKind::Unibidex)
+        {
+            out.push((i, j));
+        }
+    }
+    out
+}
+
+fn compare(
+    m: &CellResult,
+    b: &CellResult,
+    subtask: String,
+    ok: &dyn Fn(&crate::suite::TrialResult) -> bool,
+) -> Comparison {
+    // Pairs: the same trial (same trial seed) in both cells.
+    let (mut both, mut mo, mut bo, mut neither) = (0usize, 0usize, 0usize, 0usize);
+    for (tm, tb) in m.trials.iter().zip(&b.trials) {
+        debug_assert_eq!(tm.seed, tb.seed, "paired trials share their seed");
+        match (ok(tm), ok(tb)) {
+            (true, true) => both += 1,
+            (true, false) => mo += 1,
+            (false, true) => bo += 1,
+            (false, false) => neither += 1,
+        }
+    }
+    let n = both + mo + bo + neither;
+    let (ms, bs) = (both + mo, both + bo);
+    let nf = n.max(1) as f64;
+    let (p10, p01) = (mo as f64 / nf, bo as f64 / nf);
+    let mcnemar_p = stats::mcnemar_exact(mo as u64, bo as u64);
+    Comparison {
+        modality: m.modality.name().to_string(),
+        method: m.controller.name().to_string(),
+        baseline: b.controller.name().to_string(),
+        subtask,
+        trials: n,
+        method_successes: ms,
+        baseline_successes: bs,
+        difference: round6((ms as f64 - bs as f64) / nf),
+        both,
+        method_only: mo,
+        baseline_only: bo,
+        neither,
+        mcnemar_p: round_p(mcnemar_p),
+        mcnemar_p_holm: 1.0,
+        fisher_p: round_p(stats::fisher_exact(
+            ms as u64,
+            (n - ms) as u64,
+            bs as u64,
+            (n - bs) as u64,
+        )),
+        significant: false,
+        significant_uncorrected: mcnemar_p <= ALPHA,
+        power: round6(stats::mcnemar_power(n as u64, p10, p01, ALPHA)),
+        trials_for_80pct_power: stats::trials_for_power(p10, p01, ALPHA, 0.8, 10_000),
+    }
+}
+
+/// p-values to 8 significant digits (small ones keep their exponent).
+fn round_p(p: f64) -> f64 {
+    if p <= 0.0 || !p.is_finite() {
+        return p.max(0.0);
+    }
+    let e = p.log10().floor() as i32;
+    let scale = 10f64.powi(7 - e);
+    (p * scale).round() / scale
+}
+
+/// The comparisons of a run (every method against its baseline, per subtask and overall), with
+/// Holm's correction over all of them.
+pub fn comparisons(r: &SuiteResult) -> Vec<Comparison> {
+    let mut out = vec![];
+    for (i, j) in pairs_of_cells(r) {
+        let (m, b) = (&r.cells[i], &r.cells[j]);
+        for (k, t) in r.subtasks.iter().enumerate() {
+            out.push(compare(m, b, t.name().to_string(), &|tr| {
+                tr.subtasks.get(k).is_some_and(|o| o.success)
+            }));
+        }
+        out.push(compare(m, b, "overall".to_string(), &|tr| tr.success()));
+    }
+    let ps: Vec<f64> = out.iter().map(|c| c.mcnemar_p).collect();
+    for (c, adj) in out.iter_mut().zip(stats::holm(&ps)) {
+        c.mcnemar_p_holm = round_p(adj);
+        c.significant = adj <= ALPHA;
+    }
+    out
+}
+
+fn spread(per_seed: &[SeedSummary]) -> Vec<Spread> {
+    let Some(first) = per_seed.first() else {
+        return vec![];
+    };
+    let mut out = vec![];
+    for (ci, c) in first.results.iter().enumerate() {
+        let names: Vec<String> = c
+            .subtasks
+            .iter()
+            .map(|s| s.name.clone())
+            .chain(std::iter::once("overall".to_string()))
+            .collect();
+        for (k, name) in names.into_iter().enumerate() {
+            let rates: Vec<f64> = per_seed
+                .iter()
+                .filter_map(|s| s.results.get(ci))
+                .map(|cs| cs.subtasks.get(k).map_or(cs.overall.rate, |st| st.rate))
+                .collect();
+            let ms = MeanStd::of(&rates);
+            out.push(Spread {
+                modality: c.modality.clone(),
+                controller: c.controller.clone(),
+                subtask: name,
+                rate_mean: ms.mean.unwrap_or(0.0),
+                rate_std: ms.std.unwrap_or(0.0),
+                rate_min: rates.iter().copied().fold(f64::INFINITY, f64::min),
+                rate_max: rates.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+            });
+        }
+    }
+    out
+}
+
+/// The summary of a run (the JSON form): all seeds pooled, and per seed with the spread across
+/// seeds when the run has more than one.
 pub fn summarize(r: &SuiteResult) -> Summary {
+    let per_seed: Vec<SeedSummary> = if r.seeds.len() > 1 {
+        r.seeds
+            .iter()
+            .filter_map(|&s| r.of_seed(s))
+            .map(|rs| SeedSummary {
+                seed: rs.seed,
+                trials: rs.trials,
+                results: rs
+                    .cells
+                    .iter()
+                    .map(|c| summarize_cell(c, &rs.subtasks))
+                    .collect(),
+                comparisons: comparisons(&rs),
+            })
+            .collect()
+    } else {
+        vec![]
+    };
     Summary {
         trials: r.trials,
         seed: r.seed,
+        seeds: r.seeds.clone(),
+        alpha: ALPHA,
+        correction: "holm".to_string(),
         results: r
             .cells
             .iter()
             .map(|c| summarize_cell(c, &r.subtasks))
             .collect(),
+        comparisons: comparisons(r),
+        spread: spread(&per_seed),
+        per_seed,
     }
 }
 
@@ -240,8 +530,9 @@ pub fn markdown(s: &Summary, subtasks: &[Subtask]) -> String {
     let mut out = String::new();
     let _ = writeln!(
         out,
-        "Completion time (s, simulated, mean ± std over successful trials) and successes per subtask and overall ({} trials per method, seed {}).\n",
-        s.trials, s.seed
+        "Completion time (s, simulated, mean ± std over successful trials) and successes per subtask and overall with their 95 % Wilson intervals ({} trials per method, {}).\n",
+        s.trials,
+        seeds_text(&s.seeds)
     );
     let mut head = String::from("| Method |");
     let mut sep = String::from("|---|");
@@ -271,21 +562,23 @@ pub fn markdown(s: &Summary, subtasks: &[Subtask]) -> String {
             for st in &c.subtasks {
                 let _ = write!(
                     line,
-                    " {} | {}/{} |",
+                    " {} | {} |",
                     fmt_time(&st.time_s),
-                    st.successes,
-                    st.trials
+                    fmt_succ(st.successes, st.trials, &st.ci95)
                 );
             }
             let _ = write!(
                 line,
-                " {} | {}/{} |",
+                " {} | {} |",
                 fmt_time(&c.overall.time_s),
-                c.overall.successes,
-                c.overall.trials
+                fmt_succ(c.overall.successes, c.overall.trials, &c.overall.ci95)
             );
             let _ = writeln!(out, "{line}");
         }
+    }
+    comparisons_markdown(&mut out, &s.comparisons, s.alpha, "");
+    if !s.per_seed.is_empty() {
+        per_seed_markdown(&mut out, s);
     }
     let _ = writeln!(
         out,
@@ -319,6 +612,185 @@ pub fn markdown(s: &Summary, subtasks: &[Subtask]) -> String {
         );
     }
     out
+}
+
+fn seeds_text(seeds: &[u64]) -> String {
+    match seeds {
+        [s] => format!("seed {s}"),
+        [a, .., b] if seeds.windows(2).all(|w| w[1] == w[0] + 1) => {
+            format!("suite seeds {a}..{b} pooled")
+        }
+        _ => format!(
+            "suite seeds {} pooled",
+            seeds
+                .iter()
+                .map(u64::to_string)
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
+    }
+}
+
+fn fmt_succ(k: usize, n: usize, ci: &Interval) -> String {
+    format!("{k}/{n} ({:.0}–{:.0} %)", ci.lo * 100.0, ci.hi * 100.0)
+}
+
+fn fmt_p(p: f64) -> String {
+    if p >= 0.001 {
+        format!("{p:.3}")
+    } else {
+        format!("{p:.1e}")
+    }
+}
+
+fn subtask_title(name: &str) -> String {
+    Subtask::ALL
+        .iter()
+        .find(|t| t.name() == name)
+        .map_or_else(|| "Overall".to_string(), |t| t.title().to_string())
+}
+
+fn controller_title(name: &str, modality: &str) -> String {
+    match (name, modality) {
+        ("unibidex", "vr") => "UniBiDex (VR)".into(),
+        ("unibidex", "lf") => "UniBiDex (LF)".into(),
+        ("naive-vr", _) => "Naive VR".into(),
+        ("naive-lf", _) => "Naive LF".into(),
+        (c, m) => format!("{c} ({m})"),
+    }
+}
+
+/// The comparisons table: each difference with its paired counts, the exact McNemar p-value
+/// (raw and Holm-adjusted), Fisher's p-value, significance and power.
+fn comparisons_markdown(out: &mut String, cs: &[Comparison], alpha: f64, indent: &str) {
+    if cs.is_empty() {
+        return;
+    }
+    let _ = writeln!(
+        out,
+        "\n{indent}Differences, method − baseline, on the paired trials (both controllers meet the same trial seeds). Primary test: exact McNemar on the discordant pairs; *significant* = Holm-adjusted p ≤ {alpha} over the {} comparisons of this table; Fisher's exact (unpaired) for reference. Power: of the exact McNemar test at these trials if the true discordance rates were the observed ones.\n",
+        cs.len()
+    );
+    let _ = writeln!(
+        out,
+        "{indent}| Comparison | Subtask | Method | Baseline | Δ (pp) | both / only method / only baseline / neither | McNemar p | Holm p | Fisher p | significant | power | trials for 80 % power |\n{indent}|---|---|---:|---:|---:|---:|---:|---:|---:|---|---:|---:|"
+    );
+    for c in cs {
+        let sig = if c.significant {
+            "**yes**"
+        } else if c.significant_uncorrected {
+            "no (yes uncorrected)"
+        } else {
+            "no"
+        };
+        let need = c
+            .trials_for_80pct_power
+            .map_or_else(|| "–".to_string(), |n| n.to_string());
+        let _ = writeln!(
+            out,
+            "{indent}| {} vs {} | {} | {}/{} | {}/{} | {:+.1} | {} / {} / {} / {} | {} | {} | {} | {} | {:.2} | {} |",
+            controller_title(&c.method, &c.modality),
+            controller_title(&c.baseline, &c.modality),
+            subtask_title(&c.subtask),
+            c.method_successes,
+            c.trials,
+            c.baseline_successes,
+            c.trials,
+            c.difference * 100.0,
+            c.both,
+            c.method_only,
+            c.baseline_only,
+            c.neither,
+            fmt_p(c.mcnemar_p),
+            fmt_p(c.mcnemar_p_holm),
+            fmt_p(c.fisher_p),
+            sig,
+            c.power,
+            need
+        );
+    }
+}
+
+/// Per suite seed: each cell's overall successes and each overall difference's p-value, then the
+/// spread of the overall rates across the seeds.
+fn per_seed_markdown(out: &mut String, s: &Summary) {
+    let Some(first) = s.per_seed.first() else {
+        return;
+    };
+    let _ = writeln!(
+        out,
+        "\nOverall successes per suite seed (the overall differences tested within each seed, exact McNemar p, uncorrected):\n"
+    );
+    let mut head = String::from("| Seed |");
+    let mut sep = String::from("|---:|");
+    for c in &first.results {
+        let _ = write!(head, " {} |", method_name(c));
+        sep.push_str("---:|");
+    }
+    let overall: Vec<&Comparison> = first
+        .comparisons
+        .iter()
+        .filter(|c| c.subtask == "overall")
+        .collect();
+    for c in &overall {
+        let _ = write!(
+            head,
+            " Δ {} (p) |",
+            controller_title(&c.method, &c.modality)
+        );
+        sep.push_str("---:|");
+    }
+    let _ = writeln!(out, "{head}\n{sep}");
+    for ps in &s.per_seed {
+        let mut line = format!("| {} |", ps.seed);
+        for c in &ps.results {
+            let _ = write!(line, " {}/{} |", c.overall.successes, c.overall.trials);
+        }
+        for c in ps.comparisons.iter().filter(|c| c.subtask == "overall") {
+            let _ = write!(
+                line,
+                " {:+.1} pp ({}) |",
+                c.difference * 100.0,
+                fmt_p(c.mcnemar_p)
+            );
+        }
+        let _ = writeln!(out, "{line}");
+    }
+    let mut line = String::from("| mean ± std (min–max), % |");
+    for c in &first.results {
+        if let Some(sp) = s.spread.iter().find(|x| {
+            x.modality == c.modality && x.controller == c.controller && x.subtask == "overall"
+        }) {
+            let _ = write!(
+                line,
+                " {:.1} ± {:.1} ({:.0}–{:.0}) |",
+                sp.rate_mean * 100.0,
+                sp.rate_std * 100.0,
+                sp.rate_min * 100.0,
+                sp.rate_max * 100.0
+            );
+        }
+    }
+    for c in &overall {
+        let ds: Vec<f64> = s
+            .per_seed
+            .iter()
+            .flat_map(|ps| {
+                ps.comparisons
+                    .iter()
+                    .filter(|x| x.subtask == "overall" && x.modality == c.modality)
+                    .map(|x| x.difference * 100.0)
+            })
+            .collect();
+        let ms = MeanStd::of(&ds);
+        let _ = write!(
+            line,
+            " {:+.1} ± {:.1} pp |",
+            ms.mean.unwrap_or(0.0),
+            ms.std.unwrap_or(0.0)
+        );
+    }
+    let _ = writeln!(out, "{line}");
 }
 
 const COLORS: [&str; 4] = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728"];

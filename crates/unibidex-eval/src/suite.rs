@@ -57,6 +57,8 @@ pub fn default_threads() -> usize {
 /// One trial of the routine: the subtasks in order.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct TrialResult {
+    /// The seed of the suite run the trial belongs to.
+    pub suite_seed: u64,
     /// The trial's seed.
     pub seed: u64,
     /// One outcome per subtask.
@@ -89,10 +91,12 @@ pub struct CellResult {
 /// A whole run.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SuiteResult {
-    /// Trials per cell.
+    /// Trials per cell (over all suite seeds).
     pub trials: usize,
-    /// Suite seed.
+    /// Suite seed (the first one of [`SuiteResult::seeds`]).
     pub seed: u64,
+    /// The suite seeds whose trials this holds, in order (one for a single run).
+    pub seeds: Vec<u64>,
     /// The subtasks run.
     pub subtasks: Vec<Subtask>,
     /// One result per cell.
@@ -153,7 +157,11 @@ pub fn run_suite(
                             Ok(o)
                         })
                         .collect::<Result<Vec<_>, EvalError>>()
-                        .map(|subtasks| TrialResult { seed, subtasks });
+                        .map(|subtasks| TrialResult {
+                            suite_seed: opts.seed,
+                            seed,
+                            subtasks,
+                        });
                     if let Ok(mut v) = slots.lock() {
                         v[i] = Some(r);
                     }
@@ -180,7 +188,67 @@ pub fn run_suite(
     Ok(SuiteResult {
         trials: opts.trials,
         seed: opts.seed,
+        seeds: vec![opts.seed],
         subtasks: opts.subtasks.clone(),
         cells,
     })
+}
+
+impl SuiteResult {
+    /// The runs of several suite seeds pooled into one result: each cell's trials of every run,
+    /// in the runs' order (the runs must have the same cells and subtasks). Trials of different
+    /// suite seeds have different trial seeds, so the pooled trials are independent draws and
+    /// the pairing of the controllers (same trial seed) is kept.
+    pub fn pooled(runs: Vec<SuiteResult>) -> Result<SuiteResult, EvalError> {
+        let mut it = runs.into_iter();
+        let Some(mut out) = it.next() else {
+            return Err(EvalError::Scene("no suite run to pool"));
+        };
+        for r in it {
+            let same_cells = r.cells.len() == out.cells.len()
+                && r.cells
+                    .iter()
+                    .zip(&out.cells)
+                    .all(|(a, b)| a.modality == b.modality && a.controller == b.controller);
+            if !same_cells || r.subtasks != out.subtasks {
+                return Err(EvalError::Scene(
+                    "suite runs with different cells or subtasks cannot be pooled",
+                ));
+            }
+            out.trials += r.trials;
+            out.seeds.extend(r.seeds);
+            for (c, rc) in out.cells.iter_mut().zip(r.cells) {
+                c.trials.extend(rc.trials);
+            }
+        }
+        Ok(out)
+    }
+
+    /// The trials of one suite seed only (`None` when the seed is not among [`Self::seeds`]).
+    pub fn of_seed(&self, seed: u64) -> Option<SuiteResult> {
+        if !self.seeds.contains(&seed) {
+            return None;
+        }
+        let cells: Vec<CellResult> = self
+            .cells
+            .iter()
+            .map(|c| CellResult {
+                modality: c.modality,
+                controller: c.controller,
+                trials: c
+                    .trials
+                    .iter()
+                    .filter(|t| t.suite_seed == seed)
+                    .cloned()
+                    .collect(),
+            })
+            .collect();
+        Some(SuiteResult {
+            trials: cells.first().map_or(0, |c| c.trials.len()),
+            seed,
+            seeds: vec![seed],
+            subtasks: self.subtasks.clone(),
+            cells,
+        })
+    }
 }

@@ -4,7 +4,7 @@ use anyhow::Context;
 use clap::Args;
 use std::path::PathBuf;
 use unibidex_eval::report::{markdown, summarize, write_report};
-use unibidex_eval::{Subtask, SuiteOptions, run_suite};
+use unibidex_eval::{Subtask, SuiteOptions, SuiteResult, run_suite};
 
 /// Arguments of `unibidex eval`.
 #[derive(Debug, Args)]
@@ -16,8 +16,13 @@ pub struct EvalArgs {
     #[arg(long)]
     pub quick: bool,
     /// Suite seed (same seed, same results).
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = 0, conflicts_with = "seeds")]
     pub seed: u64,
+    /// Several suite seeds in one run: `A..B` (A to B, both included) or a list `1,5,9`. Each
+    /// seed runs `--trials` trials per cell; the table pools them (the tests on the pooled
+    /// trials) and lists each seed's overall results with the spread across seeds.
+    #[arg(long, value_parser = parse_seeds)]
+    pub seeds: Option<SeedList>,
     /// Print the JSON summary instead of the Markdown table.
     #[arg(long)]
     pub json: bool,
@@ -35,6 +40,38 @@ pub struct EvalArgs {
     /// Hide the progress bar.
     #[arg(long)]
     pub no_progress: bool,
+}
+
+/// The suite seeds of `--seeds`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SeedList(pub Vec<u64>);
+
+fn parse_seeds(s: &str) -> Result<SeedList, String> {
+    let num = |t: &str| {
+        t.trim()
+            .parse::<u64>()
+            .map_err(|_| format!("`{t}` is not a seed (a whole number ≥ 0)"))
+    };
+    let seeds: Vec<u64> = if let Some((a, b)) = s.split_once("..") {
+        let (a, b) = (num(a)?, num(b.trim_start_matches('='))?);
+        if b < a {
+            return Err(format!("empty seed range `{s}`"));
+        }
+        if b - a >= 1000 {
+            return Err(format!("`{s}`: at most 1000 seeds"));
+        }
+        (a..=b).collect()
+    } else {
+        s.split(',').map(num).collect::<Result<_, _>>()?
+    };
+    let mut seen = std::collections::BTreeSet::new();
+    if let Some(d) = seeds.iter().find(|x| !seen.insert(**x)) {
+        return Err(format!("seed {d} is listed twice"));
+    }
+    if seeds.is_empty() {
+        return Err("no seed given".into());
+    }
+    Ok(SeedList(seeds))
 }
 
 fn parse_subtask(s: &str) -> Result<Subtask, String> {
@@ -63,7 +100,8 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
             .filter(|t| args.subtasks.contains(t))
             .collect();
     }
-    let total = (opts.cells.len() * trials) as u64;
+    let seeds = args.seeds.clone().map_or_else(|| vec![args.seed], |s| s.0);
+    let total = (opts.cells.len() * trials * seeds.len()) as u64;
     let bar = if args.no_progress {
         indicatif::ProgressBar::hidden()
     } else {
@@ -76,8 +114,17 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         .context("progress bar template")?,
     );
     let started = std::time::Instant::now();
-    let result = run_suite(&opts, &|done, _| bar.set_position(done as u64))?;
+    let per_run = (opts.cells.len() * trials) as u64;
+    let mut runs = Vec::with_capacity(seeds.len());
+    for (i, &seed) in seeds.iter().enumerate() {
+        opts.seed = seed;
+        let before = i as u64 * per_run;
+        runs.push(run_suite(&opts, &|done, _| {
+            bar.set_position(before + done as u64)
+        })?);
+    }
     bar.finish_and_clear();
+    let result = SuiteResult::pooled(runs)?;
     tracing::info!(
         wall_s = started.elapsed().as_secs_f64(),
         "evaluation finished"
