@@ -7,6 +7,8 @@ pub mod camera;
 pub mod camera_render;
 pub mod cameras;
 pub mod common;
+#[cfg(test)]
+mod config_corpus;
 pub mod eval;
 pub mod leader;
 pub mod model;
