@@ -17,5 +17,6 @@ pub mod record;
 pub mod settings;
 pub mod sim;
 pub mod teleop;
+pub mod view;
 pub mod vr;
 pub mod xarm;

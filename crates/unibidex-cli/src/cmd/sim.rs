@@ -90,6 +90,9 @@ pub struct SimArgs {
     /// input, or by a signal) instead of saving it marked as cut off.
     #[arg(long)]
     pub drop_partial: bool,
+    /// The live 3D view.
+    #[command(flatten)]
+    pub view: super::view::ViewArgs,
 }
 
 /// Parses a controller name.
@@ -179,6 +182,14 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
         Some(_) => args.cameras.pick(cfg.camera_configs()?)?,
         None => Vec::new(),
     };
+    let title = format!("sim · {} · {}", controller.name(), modality.name());
+    let mut view = super::view::start(
+        &args.view,
+        scene.as_deref(),
+        &session.pipeline,
+        &title,
+        args.record.is_some(),
+    )?;
     let period = std::time::Duration::from_secs_f64(session.pipeline.config().dt());
     let mut cameras = super::cameras::SessionCameras::start(&cams, scene, period, !realtime)?;
     let pedal = super::common::open_pedal(args.pedal.as_deref(), &cfg, args.record.is_some())?;
@@ -204,6 +215,9 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
     if let Some(r) = record_obs.as_mut() {
         observers.push(r);
     }
+    if let Some(v) = view.as_mut() {
+        observers.push(&mut v.observer);
+    }
     let bar = progress_bar(duration);
     let (summary, report) = session.run(
         SessionOptions {
@@ -214,6 +228,9 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
         &mut |t| bar.set_position((t * 1000.0) as u64),
     )?;
     bar.finish_and_clear();
+    if let Some(v) = view {
+        v.finish();
+    }
     drop(input.keep);
     drop(record_obs);
     let render = cameras.finish();

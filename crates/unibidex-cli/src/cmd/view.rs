@@ -1,0 +1,82 @@
+//! `--view` on `sim`, `teleop` and `replay`: the live 3D view of the session in a browser
+//! (crates/unibidex-view), on its own port, read-only.
+//!
+//! The view is opt-in: it opens a port on the lab's network and shows the robots' state to
+//! anyone who can reach it, which a batch run (an evaluation, a CI job, a replay on a shared
+//! host) should not do unasked, and two sessions on one host would otherwise fight over the
+//! port.
+
+use anyhow::Context;
+use clap::Args;
+use std::net::{IpAddr, Ipv4Addr};
+use unibidex_camera::render::SceneModel;
+use unibidex_pipeline::Pipeline;
+use unibidex_view::{SceneDesc, ViewConfig, ViewObserver, ViewServer};
+
+/// The view's options, shared by `sim`, `teleop` and `replay`.
+#[derive(Debug, Clone, Args)]
+pub struct ViewArgs {
+    /// Serve a live 3D view of the cell (read-only) and print its address: arms, grippers,
+    /// targets and tracking error, inter-arm distance, engaged/watchdog/recording state.
+    #[arg(long)]
+    pub view: bool,
+    /// Port of the live view (0: any free port).
+    #[arg(long, default_value_t = 8090, value_name = "PORT")]
+    pub view_port: u16,
+    /// Address the live view listens on (default: every interface, so the lab's network
+    /// reaches it; 127.0.0.1 keeps it on this machine).
+    #[arg(long, value_name = "IP")]
+    pub view_bind: Option<IpAddr>,
+}
+
+/// A running view: the server and the observer the session feeds.
+pub struct View {
+    server: ViewServer,
+    /// The control-loop side: add it to the session's observers.
+    pub observer: ViewObserver,
+}
+
+impl View {
+    /// Stops the server (closing every viewer).
+    pub fn finish(self) {
+        let viewers = self.server.viewers();
+        let contended = self.server.contended();
+        tracing::info!(viewers, contended, "view: stopping");
+        self.server.shutdown();
+    }
+}
+
+/// Starts the view when `--view` is given and prints its addresses on stderr. `scene` is the
+/// cell's geometry (the simulated cell has one; other followers show tool frames and targets
+/// only).
+pub fn start(
+    args: &ViewArgs,
+    scene: Option<&SceneModel>,
+    pipeline: &Pipeline,
+    title: &str,
+    recording: bool,
+) -> anyhow::Result<Option<View>> {
+    if !args.view {
+        return Ok(None);
+    }
+    let bases = *pipeline.bases();
+    let safety = &pipeline.config().safety;
+    let (slow, stop) = (safety.inter_arm_slow_m, safety.inter_arm_stop_m);
+    let desc = match scene {
+        Some(m) => SceneDesc::from_model(m, bases, slow, stop),
+        None => SceneDesc::empty(bases, slow, stop),
+    }
+    .with_title(title);
+    let cfg = ViewConfig {
+        bind: args.view_bind.unwrap_or(IpAddr::V4(Ipv4Addr::UNSPECIFIED)),
+        port: args.view_port,
+        ..ViewConfig::default()
+    };
+    let (server, mut observer) =
+        ViewServer::start(&cfg, &desc, bases).context("starting the live view (--view)")?;
+    observer.set_recording(recording);
+    for url in server.urls() {
+        eprintln!("view: {url} (live 3D view, read-only)");
+    }
+    Ok(Some(View { server, observer }))
+}

@@ -1,0 +1,242 @@
+// The unibidex live view: draws the cell from /scene.json once, then poses it from the state
+// stream on /ws. Read-only: the page sends nothing but its connection.
+import * as THREE from 'three';
+import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
+
+const $ = (id) => document.getElementById(id);
+const params = new URLSearchParams(location.search);
+const hz = Math.min(60, Math.max(1, Number(params.get('hz')) || 30));
+
+const canvas = $('view');
+const renderer = new THREE.WebGLRenderer({ canvas, antialias: true, preserveDrawingBuffer: true });
+renderer.setPixelRatio(Math.min(window.devicePixelRatio || 1, 2));
+const scene = new THREE.Scene();
+const camera = new THREE.PerspectiveCamera(50, 1, 0.02, 50);
+camera.up.set(0, 0, 1); // the cell's world frame: z up
+const controls = new OrbitControls(camera, canvas);
+controls.enableDamping = true;
+controls.screenSpacePanning = true;
+
+scene.add(new THREE.HemisphereLight(0xf4f6fa, 0x5a5e66, 1.6));
+const sun = new THREE.DirectionalLight(0xffffff, 1.6);
+sun.position.set(1.5, 1.0, 3.0);
+scene.add(sun);
+
+const api = {
+  ready: false, fps: 0, updates: 0, updatesPerS: 0, frames: 0, lastTick: -1, state: null,
+  bodies: [], error: null,
+};
+window.unibidexView = api;
+
+const rgb = (c) => new THREE.Color(c[0] / 255, c[1] / 255, c[2] / 255);
+
+function geometry(m) {
+  const g = new THREE.BufferGeometry();
+  g.setAttribute('position', new THREE.Float32BufferAttribute(m.positions, 3));
+  g.setIndex(m.indices);
+  const flat = g.toNonIndexed(); // flat shading: one normal per face
+  flat.computeVertexNormals();
+  return flat;
+}
+
+const bodies = []; // { obj, kind, arm, material }
+const armMaterials = { left: [], right: [] };
+const pose = (obj, a, k) => {
+  if (a[k] == null || a[k + 6] == null) return;
+  obj.position.set(a[k], a[k + 1], a[k + 2]);
+  obj.quaternion.set(a[k + 3], a[k + 4], a[k + 5], a[k + 6]);
+};
+
+// Per arm: the measured tool frame, the target (a frame and a ghost sphere), the line between.
+const markers = {};
+for (const arm of ['left', 'right']) {
+  const tool = new THREE.AxesHelper(0.06);
+  const target = new THREE.Group();
+  target.add(new THREE.AxesHelper(0.1));
+  const ghost = new THREE.Mesh(
+    new THREE.SphereGeometry(0.018, 16, 12),
+    new THREE.MeshBasicMaterial({ color: 0x22c4ff, transparent: true, opacity: 0.45, depthWrite: false }),
+  );
+  target.add(ghost);
+  const lineGeom = new THREE.BufferGeometry().setFromPoints([new THREE.Vector3(), new THREE.Vector3()]);
+  const line = new THREE.Line(lineGeom, new THREE.LineBasicMaterial({ color: 0x22c4ff }));
+  for (const o of [tool, target, line]) { o.visible = false; scene.add(o); }
+  markers[arm] = { tool, target, ghost, line };
+}
+
+let desc = null;
+let lookAt = new THREE.Vector3(0.35, 0, 0.05);
+function views() {
+  const b = desc ? desc.bases : { left: [0, 0.3, 0], right: [0, -0.3, 0] };
+  const cx = 0.5 * (b.left[0] + b.right[0]);
+  const cy = 0.5 * (b.left[1] + b.right[1]);
+  const cz = 0.5 * (b.left[2] + b.right[2]);
+  return {
+    // Behind the two bases, at a standing operator's eye height, looking over the arms to the table.
+    operator: { eye: [cx - 1.05, cy, cz + 0.85], at: [cx + 0.45, cy, cz] },
+    overview: { eye: [cx + 1.55, cy + 1.25, cz + 1.15], at: [cx + 0.35, cy, cz + 0.05] },
+  };
+}
+function setView(name) {
+  const v = views()[name];
+  if (!v) return false;
+  camera.position.set(...v.eye);
+  lookAt = new THREE.Vector3(...v.at);
+  controls.target.copy(lookAt);
+  camera.lookAt(lookAt);
+  controls.update();
+  return true;
+}
+api.setView = setView;
+$('operator').onclick = () => setView('operator');
+$('overview').onclick = () => setView('overview');
+
+function build(d) {
+  desc = d;
+  scene.background = rgb(d.background);
+  if (d.title) $('title').textContent = `unibidex · ${d.title} · read-only`;
+  for (const b of d.bodies) {
+    const material = new THREE.MeshLambertMaterial({ color: rgb(b.mesh.color), flatShading: true });
+    const obj = new THREE.Mesh(geometry(b.mesh), material);
+    obj.visible = false; // until the first pose arrives
+    scene.add(obj);
+    bodies.push({ obj, kind: b.kind, arm: b.arm, label: b.label, material });
+    if (b.arm && (b.kind === 'link' || b.kind === 'gripper')) armMaterials[b.arm].push(material);
+  }
+  for (const s of d.statics) {
+    scene.add(new THREE.Mesh(geometry(s), new THREE.MeshLambertMaterial({ color: rgb(s.color), flatShading: true })));
+  }
+  if (d.bodies.length === 0) {
+    // A follower without cell geometry: mark the bases; the targets and tool frames still show.
+    for (const arm of ['left', 'right']) {
+      const m = new THREE.Mesh(new THREE.CylinderGeometry(0.06, 0.06, 0.04, 24), new THREE.MeshLambertMaterial({ color: 0x5a5e66 }));
+      m.rotation.x = Math.PI / 2;
+      pose(m, d.bases[arm], 0);
+      scene.add(m);
+    }
+    $('status').textContent = 'this follower has no cell geometry: tool frames and targets only';
+  }
+  api.bodies = d.bodies.map((b) => b.label);
+  setView('overview');
+}
+
+function badge(text, cls) { return `<span class="badge ${cls}">${text}</span>`; }
+const mm = (m) => (m == null ? '–' : `${(m * 1000).toFixed(1)} mm`);
+const deg = (r) => (r == null ? '–' : `${(r * 180 / Math.PI).toFixed(2)}°`);
+
+const warnColor = new THREE.Color(0xff2a1a);
+function apply(s) {
+  api.state = s;
+  api.lastTick = s.tick;
+  const p = s.poses;
+  for (let i = 0; i < bodies.length && 7 * i + 6 < p.length; i++) {
+    pose(bodies[i].obj, p, 7 * i);
+    bodies[i].obj.visible = true;
+  }
+  ['left', 'right'].forEach((arm, i) => {
+    const a = s.arms[i];
+    const m = markers[arm];
+    pose(m.tool, a.tool, 0);
+    pose(m.target, a.target, 0);
+    m.tool.visible = true;
+    m.target.visible = true;
+    m.line.visible = true;
+    m.line.geometry.setFromPoints([m.tool.position, m.target.position]);
+    const bad = Math.min(1, (a.err_m || 0) / 0.02);
+    const c = new THREE.Color(0x22c4ff).lerp(new THREE.Color(0xff3020), bad);
+    m.line.material.color.copy(c);
+    m.ghost.material.color.copy(c);
+    m.ghost.material.opacity = a.engaged ? 0.5 : 0.18;
+    $(`err-${arm}`).textContent = a.engaged ? `${mm(a.err_m)} · ${deg(a.err_rad)}` : 'not engaged';
+    $(`grip-${arm}`).textContent = a.gripper == null ? '–' : `${((1 - a.gripper) * 100).toFixed(0)} % open`;
+  });
+  // Inter-arm distance: orange below the slow-down distance, red at the stop distance.
+  const d = s.inter_arm_m;
+  const slow = desc ? desc.inter_arm_slow_m : 0.1;
+  const stop = desc ? desc.inter_arm_stop_m : 0.02;
+  const k = d == null ? 0 : Math.min(1, Math.max(0, (slow - d) / Math.max(1e-6, slow - stop)));
+  const cls = d == null ? '' : d <= stop * 1.25 ? 'bad' : d < slow ? 'warn' : 'on';
+  $('dist').innerHTML = d == null ? '–' : badge(`${(d * 1000).toFixed(0)} mm`, cls) + `<span class="k">stop ${(stop * 1000).toFixed(0)} mm</span>`;
+  for (const arm of ['left', 'right']) {
+    for (const mat of armMaterials[arm]) mat.emissive.copy(warnColor).multiplyScalar(0.85 * k);
+  }
+  const hits = s.arms.some((a) => a.hits.some((h) => h > 0));
+  $('badges').innerHTML =
+    badge('L ' + (s.arms[0].engaged ? 'engaged' : 'idle'), s.arms[0].engaged ? 'on' : '') +
+    badge('R ' + (s.arms[1].engaged ? 'engaged' : 'idle'), s.arms[1].engaged ? 'on' : '') +
+    (s.watchdog ? badge('WATCHDOG', 'bad') : badge(`watchdog ok · ${s.trips} trips`, s.trips ? 'warn' : '')) +
+    (s.recording ? badge('REC', 'bad') : '') +
+    (hits ? badge('limit', 'warn') : '');
+  $('clock').textContent = `t ${s.t == null ? '–' : s.t.toFixed(2)} s · tick ${s.tick} · ${s.viewers} viewer${s.viewers === 1 ? '' : 's'}${s.ended ? ' · ended' : ''}`;
+}
+
+let pending = null;
+function connect() {
+  const ws = new WebSocket(`${location.protocol === 'https:' ? 'wss' : 'ws'}://${location.host}/ws?hz=${hz}`);
+  ws.onopen = () => { $('status').textContent = `live · ${hz} Hz updates`; };
+  ws.onmessage = (ev) => {
+    try { pending = JSON.parse(ev.data); api.updates++; } catch (e) { api.error = String(e); }
+  };
+  ws.onclose = () => {
+    const ended = api.state && api.state.ended;
+    $('status').textContent = ended ? 'the session has ended' : 'disconnected: retrying…';
+    if (!ended) setTimeout(connect, 1000);
+  };
+}
+
+function resize() {
+  const w = canvas.clientWidth, h = canvas.clientHeight;
+  if (canvas.width !== Math.floor(w * renderer.getPixelRatio()) || canvas.height !== Math.floor(h * renderer.getPixelRatio())) {
+    renderer.setSize(w, h, false);
+    camera.aspect = w / Math.max(1, h);
+    camera.updateProjectionMatrix();
+  }
+}
+
+let windowStart = performance.now(), windowFrames = 0, windowUpdates = 0;
+function frame(now) {
+  requestAnimationFrame(frame);
+  resize();
+  if (pending) { apply(pending); pending = null; }
+  controls.update();
+  renderer.render(scene, camera);
+  api.frames++;
+  windowFrames++;
+  if (now - windowStart >= 1000) {
+    api.fps = (1000 * windowFrames) / (now - windowStart);
+    api.updatesPerS = (1000 * (api.updates - windowUpdates)) / (now - windowStart);
+    windowUpdates = api.updates;
+    windowFrames = 0;
+    windowStart = now;
+    $('fps').textContent = `${api.fps.toFixed(0)} fps · ${api.updatesPerS.toFixed(0)} updates/s`;
+  }
+}
+
+// For tests and tools: where a body is on the screen (CSS pixels), and the canvas's pixels.
+api.bodyScreen = (label) => {
+  const b = bodies.find((x) => x.label === label);
+  if (!b) return null;
+  const v = new THREE.Vector3().setFromMatrixPosition(b.obj.matrixWorld).project(camera);
+  return { x: (v.x + 1) * 0.5 * canvas.clientWidth, y: (1 - v.y) * 0.5 * canvas.clientHeight, visible: b.obj.visible };
+};
+api.readPixels = (x, y, w, h) => {
+  // (x, y): top-left corner in CSS pixels.
+  const gl = renderer.getContext();
+  const r = renderer.getPixelRatio();
+  const px = Math.round(x * r), py = Math.round(canvas.height - (y + h) * r);
+  const pw = Math.round(w * r), ph = Math.round(h * r);
+  const out = new Uint8Array(pw * ph * 4);
+  gl.readPixels(px, py, pw, ph, gl.RGBA, gl.UNSIGNED_BYTE, out);
+  return Array.from(out);
+};
+
+fetch('/scene.json')
+  .then((r) => { if (!r.ok) throw new Error(`scene: HTTP ${r.status}`); return r.json(); })
+  .then((d) => {
+    build(d);
+    api.renderer = renderer.getContext() instanceof WebGL2RenderingContext ? 'webgl2' : 'webgl';
+    api.ready = true;
+    connect();
+    requestAnimationFrame(frame);
+  })
+  .catch((e) => { api.error = String(e); $('status').textContent = `cannot load the scene: ${e}`; });

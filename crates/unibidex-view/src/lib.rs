@@ -1,0 +1,24 @@
+//! The live view of the cell: a page served by the binary that draws, in 3D and live, both arms
+//! in their measured joints (the cell's own collider geometry), the grippers, each arm's target
+//! pose and tracking error, the inter-arm distance against its stop distance, the engaged,
+//! watchdog and recording state, and in the simulated cell the table, fixtures and items.
+//!
+//! ```text
+//! control thread ──ViewObserver (CycleObserver)──▶ Slot (latest value) ◀── one task per viewer ──WebSocket──▶ browser (three.js)
+//! ```
+//!
+//! The control thread never waits on a viewer (see [`slot`]); any number of read-only viewers
+//! (up to [`ViewConfig::max_viewers`]) may watch, each at its own rate. three.js 0.187.0 (MIT)
+//! is embedded in the binary, so nothing is fetched from the internet.
+
+pub mod assets;
+pub mod encode;
+mod error;
+pub mod scene;
+mod server;
+pub mod slot;
+
+pub use error::ViewError;
+pub use scene::{BodyDesc, BodyKind, MeshDesc, SceneDesc};
+pub use server::{MAX_RATE_HZ, ViewConfig, ViewServer};
+pub use slot::{Snapshot, ViewObserver};

@@ -1,0 +1,427 @@
+//! The view server: plain HTTP and a WebSocket on its own port and runtime thread.
+//!
+//! Routes: `/` (the page), `/view.js`, `/vendor/*.js` (three.js), `/scene.json` (the one-time
+//! scene description) and `/ws` (the state stream, server to viewer only). Each viewer has its
+//! own task that samples the [`Slot`] at the viewer's rate (`/ws?hz=N`, 1–60, default the
+//! server's rate) and sends the newest state; a send that has not completed holds that viewer's
+//! next sample back, so a slow viewer gets fewer updates, never a queue. Messages a viewer sends
+//! are read and dropped: viewing never grants control.
+
+use crate::encode::encode;
+use crate::error::ViewError;
+use crate::scene::SceneDesc;
+use crate::slot::{Slot, ViewObserver};
+use axum::Router;
+use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
+use axum::extract::{ConnectInfo, Query, State};
+use axum::http::{HeaderMap, StatusCode, header};
+use axum::response::{IntoResponse, Response};
+use axum::routing::get;
+use serde::Deserialize;
+use std::net::{IpAddr, Ipv4Addr, SocketAddr};
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
+use std::time::Duration;
+use unibidex_core::{Bimanual, Pose};
+
+/// Settings of the view server.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ViewConfig {
+    /// Address to listen on (default `0.0.0.0`: every interface, so the lab's network reaches it).
+    pub bind: IpAddr,
+    /// Port (0 = any free port). Default 8090.
+    pub port: u16,
+    /// Default update rate per viewer, Hz (a viewer may ask for 1–60). Default 30.
+    pub rate_hz: f64,
+    /// Most viewers at once; more are refused with 503. Default 32.
+    pub max_viewers: usize,
+    /// A viewer whose send has not completed for this long is dropped. Default 10 s.
+    pub stall_timeout: Duration,
+}
+
+impl Default for ViewConfig {
+    fn default() -> Self {
+        Self {
+            bind: IpAddr::V4(Ipv4Addr::UNSPECIFIED),
+            port: 8090,
+            rate_hz: 30.0,
+            max_viewers: 32,
+            stall_timeout: Duration::from_secs(10),
+        }
+    }
+}
+
+/// Highest rate a viewer may ask for, Hz (also the observer's publication rate).
+pub const MAX_RATE_HZ: f64 = 60.0;
+
+impl ViewConfig {
+    /// Checks the ranges.
+    pub fn validate(&self) -> Result<(), ViewError> {
+        if !(1.0..=MAX_RATE_HZ).contains(&self.rate_hz) {
+            return Err(ViewError::Config(format!(
+                "rate {} Hz outside [1, {MAX_RATE_HZ}] Hz",
+                self.rate_hz
+            )));
+        }
+        if self.max_viewers == 0 || self.max_viewers > 1024 {
+            return Err(ViewError::Config(format!(
+                "max_viewers {} outside [1, 1024]",
+                self.max_viewers
+            )));
+        }
+        Ok(())
+    }
+}
+
+#[derive(Debug)]
+struct Inner {
+    slot: Arc<Slot>,
+    scene_json: String,
+    cfg: ViewConfig,
+    shutdown: tokio::sync::watch::Receiver<bool>,
+}
+
+/// The running view server. Dropping it stops the server and closes every viewer.
+#[derive(Debug)]
+pub struct ViewServer {
+    addr: SocketAddr,
+    slot: Arc<Slot>,
+    stop: tokio::sync::watch::Sender<bool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+fn page(content_type: &'static str, body: &'static str) -> Response {
+    (
+        [
+            (header::CONTENT_TYPE, content_type),
+            (header::CACHE_CONTROL, "no-store"),
+        ],
+        body,
+    )
+        .into_response()
+}
+
+async fn scene(State(inner): State<Arc<Inner>>) -> Response {
+    (
+        [
+            (header::CONTENT_TYPE, "application/json"),
+            (header::CACHE_CONTROL, "no-store"),
+        ],
+        inner.scene_json.clone(),
+    )
+        .into_response()
+}
+
+#[derive(Debug, Deserialize)]
+struct WsQuery {
+    hz: Option<f64>,
+}
+
+/// A cross-site page must not read the robot's state: when the browser sends an `Origin`, its
+/// host must be the one the page was served from.
+fn same_origin(h: &HeaderMap) -> bool {
+    let origin = match h.get(header::ORIGIN).map(|v| v.to_str()) {
+        None => return true,
+        Some(Ok(o)) => o,
+        Some(Err(_)) => return false,
+    };
+    let Some(host) = h.get(header::HOST).and_then(|v| v.to_str().ok()) else {
+        return false;
+    };
+    origin
+        .strip_prefix("http://")
+        .or_else(|| origin.strip_prefix("https://"))
+        .is_some_and(|o| o.eq_ignore_ascii_case(host))
+}
+
+async fn ws(
+    State(inner): State<Arc<Inner>>,
+    ConnectInfo(peer): ConnectInfo<SocketAddr>,
+    headers: HeaderMap,
+    Query(q): Query<WsQuery>,
+    up: WebSocketUpgrade,
+) -> Response {
+    if !same_origin(&headers) {
+        tracing::warn!(%peer, "view: WebSocket from another origin refused");
+        return (StatusCode::FORBIDDEN, "cross-origin viewer refused\n").into_response();
+    }
+    if inner.slot.viewers() >= inner.cfg.max_viewers {
+        tracing::warn!(%peer, max = inner.cfg.max_viewers, "view: viewer refused, too many");
+        return (StatusCode::SERVICE_UNAVAILABLE, "too many viewers\n").into_response();
+    }
+    let hz =
+        q.hz.filter(|h| h.is_finite())
+            .unwrap_or(inner.cfg.rate_hz)
+            .clamp(1.0, MAX_RATE_HZ);
+    // Viewers send nothing useful: keep what they may send small.
+    up.max_message_size(4096)
+        .max_frame_size(4096)
+        .on_upgrade(move |socket| viewer(socket, inner, peer, hz))
+}
+
+/// Counts a viewer while it is connected.
+struct Counted(Arc<Slot>);
+
+impl Counted {
+    fn new(slot: &Arc<Slot>) -> Self {
+        slot.viewers.fetch_add(1, Ordering::Relaxed);
+        Self(slot.clone())
+    }
+}
+
+impl Drop for Counted {
+    fn drop(&mut self) {
+        self.0.viewers.fetch_sub(1, Ordering::Relaxed);
+    }
+}
+
+async fn viewer(mut socket: WebSocket, inner: Arc<Inner>, peer: SocketAddr, hz: f64) {
+    let _counted = Counted::new(&inner.slot);
+    tracing::info!(%peer, hz, "view: viewer connected");
+    let mut every = tokio::time::interval(Duration::from_secs_f64(1.0 / hz));
+    every.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    let mut shutdown = inner.shutdown.clone();
+    let mut last = (0u64, false);
+    let mut buf = String::with_capacity(16 * 1024);
+    let mut sent = 0u64;
+    let why = loop {
+        tokio::select! {
+            m = socket.recv() => match m {
+                None | Some(Ok(Message::Close(_))) => break "closed by the viewer",
+                Some(Err(_)) => break "connection error",
+                Some(Ok(_)) => {} // read-only: anything a viewer sends is dropped
+            },
+            _ = shutdown.changed() => {
+                let _ = tokio::time::timeout(Duration::from_millis(200), socket.send(Message::Close(None))).await;
+                break "server stopped";
+            }
+            _ = every.tick() => {
+                let Some(s) = inner.slot.latest() else { break "state slot poisoned" };
+                let ended = inner.slot.ended.load(Ordering::Acquire);
+                if s.seq == 0 || (s.seq, ended) == last {
+                    continue;
+                }
+                last = (s.seq, ended);
+                encode(&s, inner.slot.viewers(), ended, &mut buf);
+                match tokio::time::timeout(inner.cfg.stall_timeout, socket.send(Message::Text(buf.as_str().into()))).await {
+                    Ok(Ok(())) => sent += 1,
+                    Ok(Err(_)) => break "connection error",
+                    Err(_) => break "stalled",
+                }
+            }
+        }
+    };
+    tracing::info!(%peer, sent, why, "view: viewer gone");
+}
+
+fn router(inner: Arc<Inner>) -> Router {
+    use crate::assets::*;
+    Router::new()
+        .route(
+            "/",
+            get(|| async { page("text/html; charset=utf-8", INDEX_HTML) }),
+        )
+        .route(
+            "/view.js",
+            get(|| async { page("text/javascript; charset=utf-8", VIEW_JS) }),
+        )
+        .route(
+            "/vendor/three.module.js",
+            get(|| async { page("text/javascript; charset=utf-8", THREE_MODULE_JS) }),
+        )
+        .route(
+            "/vendor/three.core.js",
+            get(|| async { page("text/javascript; charset=utf-8", THREE_CORE_JS) }),
+        )
+        .route(
+            "/vendor/OrbitControls.js",
+            get(|| async { page("text/javascript; charset=utf-8", ORBIT_CONTROLS_JS) }),
+        )
+        .route("/scene.json", get(scene))
+        .route("/ws", get(ws))
+        .with_state(inner)
+}
+
+impl ViewServer {
+    /// Opens the port, starts the server on its own thread, and returns it with the observer
+    /// the control loop feeds. `bases` are the arms' base poses in the world.
+    pub fn start(
+        cfg: &ViewConfig,
+        scene: &SceneDesc,
+        bases: Bimanual<Pose>,
+    ) -> Result<(ViewServer, ViewObserver), ViewError> {
+        cfg.validate()?;
+        let want = SocketAddr::new(cfg.bind, cfg.port);
+        let listener = std::net::TcpListener::bind(want)
+            .and_then(|l| l.set_nonblocking(true).map(|()| l))
+            .map_err(|source| ViewError::Bind { addr: want, source })?;
+        let addr = listener
+            .local_addr()
+            .map_err(|source| ViewError::Bind { addr: want, source })?;
+        let slot = Arc::new(Slot::default());
+        let (stop, shutdown) = tokio::sync::watch::channel(false);
+        let inner = Arc::new(Inner {
+            slot: slot.clone(),
+            scene_json: serde_json::to_string(scene)?,
+            cfg: cfg.clone(),
+            shutdown: shutdown.clone(),
+        });
+        let rt = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+            .map_err(ViewError::Runtime)?;
+        let app = router(inner);
+        let mut done = shutdown;
+        let thread = std::thread::Builder::new()
+            .name("unibidex-view".into())
+            .spawn(move || {
+                rt.block_on(async move {
+                    let listener = match tokio::net::TcpListener::from_std(listener) {
+                        Ok(l) => l,
+                        Err(e) => {
+                            tracing::error!("view server: {e}");
+                            return;
+                        }
+                    };
+                    let mut graceful = done.clone();
+                    let serve = axum::serve(
+                        listener,
+                        app.into_make_service_with_connect_info::<SocketAddr>(),
+                    )
+                    .with_graceful_shutdown(async move {
+                        let _ = graceful.changed().await;
+                    });
+                    // Stop at most a second after being asked, whatever a connection does.
+                    let deadline = async {
+                        let _ = done.changed().await;
+                        tokio::time::sleep(Duration::from_secs(1)).await;
+                    };
+                    tokio::select! {
+                        r = serve => if let Err(e) = r {
+                            tracing::error!("view server stopped: {e}");
+                        },
+                        () = deadline => {}
+                    }
+                });
+            })
+            .map_err(ViewError::Runtime)?;
+        let observer = ViewObserver::new(slot.clone(), bases, MAX_RATE_HZ);
+        Ok((
+            ViewServer {
+                addr,
+                slot,
+                stop,
+                thread: Some(thread),
+            },
+            observer,
+        ))
+    }
+
+    /// The address the server listens on.
+    pub fn local_addr(&self) -> SocketAddr {
+        self.addr
+    }
+
+    /// The page's URLs: one per IPv4 address of this machine's network interfaces when listening
+    /// on every interface (the loopback one last), else the one address.
+    pub fn urls(&self) -> Vec<String> {
+        let port = self.addr.port();
+        let ip = self.addr.ip();
+        if ip.is_unspecified() {
+            let mut v: Vec<String> = if_addrs::get_if_addrs()
+                .unwrap_or_default()
+                .into_iter()
+                .map(|i| i.ip())
+                .filter(|ip| ip.is_ipv4() && !ip.is_loopback())
+                .map(|ip| format!("http://{ip}:{port}/"))
+                .collect();
+            v.push(format!("http://localhost:{port}/"));
+            v
+        } else {
+            match ip {
+                IpAddr::V6(v6) => vec![format!("http://[{v6}]:{port}/")],
+                IpAddr::V4(v4) => vec![format!("http://{v4}:{port}/")],
+            }
+        }
+    }
+
+    /// Viewers connected now.
+    pub fn viewers(&self) -> usize {
+        self.slot.viewers()
+    }
+
+    /// Ticks that were not published because a viewer was copying the slot at that instant.
+    pub fn contended(&self) -> u64 {
+        self.slot.contended()
+    }
+
+    /// Stops the server, closes every viewer and waits for its thread.
+    pub fn shutdown(mut self) {
+        self.stop_now();
+    }
+
+    fn stop_now(&mut self) {
+        let _ = self.stop.send(true);
+        if let Some(t) = self.thread.take()
+            && t.join().is_err()
+        {
+            tracing::error!("the view server thread panicked");
+        }
+    }
+}
+
+impl Drop for ViewServer {
+    fn drop(&mut self) {
+        self.stop_now();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn headers(origin: Option<&str>, host: &str) -> HeaderMap {
+        let mut h = HeaderMap::new();
+        h.insert(
+            header::HOST,
+            host.parse()
+                .unwrap_or(header::HeaderValue::from_static("x")),
+        );
+        if let Some(o) = origin {
+            h.insert(
+                header::ORIGIN,
+                o.parse().unwrap_or(header::HeaderValue::from_static("x")),
+            );
+        }
+        h
+    }
+
+    #[test]
+    fn only_same_origin_viewers() {
+        assert!(same_origin(&headers(None, "10.0.0.2:8090")));
+        assert!(same_origin(&headers(
+            Some("http://10.0.0.2:8090"),
+            "10.0.0.2:8090"
+        )));
+        assert!(!same_origin(&headers(
+            Some("http://evil.example"),
+            "10.0.0.2:8090"
+        )));
+        assert!(!same_origin(&headers(Some("null"), "10.0.0.2:8090")));
+    }
+
+    #[test]
+    fn settings_have_ranges() {
+        assert!(ViewConfig::default().validate().is_ok());
+        let bad = ViewConfig {
+            rate_hz: 0.5,
+            ..ViewConfig::default()
+        };
+        assert!(bad.validate().is_err());
+        let bad = ViewConfig {
+            max_viewers: 0,
+            ..ViewConfig::default()
+        };
+        assert!(bad.validate().is_err());
+    }
+}

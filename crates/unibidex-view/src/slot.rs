@@ -1,0 +1,281 @@
+//! The latest-value slot between the control thread and the view server.
+//!
+//! ```text
+//! control thread ──ViewObserver: fill a scratch Snapshot, try_lock + copy──▶ [Slot] ◀── viewer tasks: lock + copy at their rate
+//! ```
+//!
+//! The control thread fills its own preallocated [`Snapshot`] and copies it into the slot with
+//! `try_lock`: it never waits (if a viewer task holds the lock for its copy, that tick is simply
+//! not published and the next one is) and never allocates. A viewer task holds the lock only for
+//! the copy of one snapshot (a few kB). Nothing queues: a viewer that reads slowly sees fewer,
+//! newer states. With no viewer connected the observer does nothing at all.
+
+use crate::scene::pose7;
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
+use unibidex_core::{Arm, Bimanual, CycleRecord, DOF, Pose, SceneState};
+
+/// One arm's part of a [`Snapshot`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ArmSnapshot {
+    /// Measured joints, rad.
+    pub q: [f64; DOF],
+    /// Measured gripper state (the follower's unit: 0 open … 1 closed).
+    pub gripper: f64,
+    /// Tool pose from FK of the measured joints, world frame, `[x, y, z, qx, qy, qz, qw]`.
+    pub tool: [f32; 7],
+    /// Target tool pose, world frame, `[x, y, z, qx, qy, qz, qw]`.
+    pub target: [f32; 7],
+    /// Whether the arm follows its target.
+    pub engaged: bool,
+    /// Tracking error, m.
+    pub tracking_error_m: f64,
+    /// Tracking error, rad.
+    pub tracking_error_rad: f64,
+    /// Joints clamped at a position, velocity or acceleration limit this tick.
+    pub limit_hits: [u32; 3],
+}
+
+impl Default for ArmSnapshot {
+    fn default() -> Self {
+        Self {
+            q: [0.0; DOF],
+            gripper: 0.0,
+            tool: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0],
+            target: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0],
+            engaged: false,
+            tracking_error_m: 0.0,
+            tracking_error_rad: 0.0,
+            limit_hits: [0; 3],
+        }
+    }
+}
+
+/// What a viewer sees of one control tick. `Copy` and fixed-size, so publishing never
+/// allocates.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Snapshot {
+    /// Publication counter (0: nothing published yet).
+    pub seq: u64,
+    /// The control tick.
+    pub tick: u64,
+    /// Control-loop time of the tick, ns.
+    pub stamp_ns: u64,
+    /// The cell's body poses (empty when the follower has no scene).
+    pub scene: SceneState,
+    /// Per arm.
+    pub arms: Bimanual<ArmSnapshot>,
+    /// Whether the watchdog holds the arms.
+    pub watchdog: bool,
+    /// Watchdog trips so far.
+    pub watchdog_trips: u32,
+    /// Closest distance between the arms' link capsules, m.
+    pub inter_arm_distance_m: f64,
+    /// Whether the session records.
+    pub recording: bool,
+}
+
+impl Default for Snapshot {
+    fn default() -> Self {
+        Self {
+            seq: 0,
+            tick: 0,
+            stamp_ns: 0,
+            scene: SceneState::default(),
+            arms: Bimanual::new(ArmSnapshot::default(), ArmSnapshot::default()),
+            watchdog: false,
+            watchdog_trips: 0,
+            inter_arm_distance_m: f64::INFINITY,
+            recording: false,
+        }
+    }
+}
+
+/// The latest-value slot, shared by the observer and the server.
+#[derive(Debug, Default)]
+pub struct Slot {
+    latest: Mutex<Snapshot>,
+    /// Connected viewers (the observer publishes only while there is one).
+    pub(crate) viewers: AtomicUsize,
+    /// Ticks not published because a viewer held the slot at that instant.
+    pub(crate) contended: AtomicU64,
+    /// Set when the session has ended.
+    pub(crate) ended: AtomicBool,
+}
+
+impl Slot {
+    /// A copy of the newest snapshot (`None` if the lock was poisoned).
+    pub fn latest(&self) -> Option<Snapshot> {
+        self.latest.lock().ok().map(|g| *g)
+    }
+
+    /// Number of viewers connected now.
+    pub fn viewers(&self) -> usize {
+        self.viewers.load(Ordering::Relaxed)
+    }
+
+    /// Ticks that were not published because a viewer was copying the slot.
+    pub fn contended(&self) -> u64 {
+        self.contended.load(Ordering::Relaxed)
+    }
+
+    /// Publishes `s` if the slot is free; never waits. Returns whether it was published.
+    pub fn try_publish(&self, s: &Snapshot) -> bool {
+        match self.latest.try_lock() {
+            Ok(mut g) => {
+                *g = *s;
+                true
+            }
+            Err(_) => {
+                self.contended.fetch_add(1, Ordering::Relaxed);
+                false
+            }
+        }
+    }
+}
+
+/// The [`unibidex_runtime::CycleObserver`] that feeds the view from the control thread.
+#[derive(Debug)]
+pub struct ViewObserver {
+    slot: std::sync::Arc<Slot>,
+    scratch: Box<Snapshot>,
+    bases: Bimanual<Pose>,
+    recording: bool,
+    /// Shortest interval between two publications, ns.
+    min_interval_ns: u64,
+    last_published_ns: Option<u64>,
+}
+
+impl ViewObserver {
+    /// An observer publishing into `slot`; `bases` are the arms' base poses in the world (the
+    /// cycle records' tool and target poses are in the base frames).
+    pub(crate) fn new(slot: std::sync::Arc<Slot>, bases: Bimanual<Pose>, max_rate_hz: f64) -> Self {
+        Self {
+            slot,
+            scratch: Box::default(),
+            bases,
+            recording: false,
+            min_interval_ns: (1e9 / max_rate_hz.max(1.0)) as u64,
+            last_published_ns: None,
+        }
+    }
+
+    /// Shows the session as recording (or not).
+    pub fn set_recording(&mut self, on: bool) {
+        self.recording = on;
+    }
+
+    fn fill(&mut self, rec: &CycleRecord) {
+        let s = &mut *self.scratch;
+        s.seq = s.seq.wrapping_add(1);
+        s.tick = rec.tick;
+        s.stamp_ns = rec.stamp.0;
+        for arm in Arm::BOTH {
+            let r = &rec.arms[arm];
+            let b = &self.bases[arm];
+            let a = &mut s.arms[arm];
+            for (d, v) in a.q.iter_mut().zip(r.state.q.iter()) {
+                *d = *v;
+            }
+            a.gripper = r.state.gripper;
+            a.tool = pose7(&(b * r.tool));
+            a.target = pose7(&(b * r.target));
+            a.engaged = r.engaged;
+            a.tracking_error_m = r.tracking_error_m;
+            a.tracking_error_rad = r.tracking_error_rad;
+            a.limit_hits = [
+                r.joint_limit_hits,
+                r.velocity_limit_hits,
+                r.acceleration_limit_hits,
+            ];
+        }
+        s.watchdog = rec.watchdog;
+        s.watchdog_trips = rec.watchdog_trips;
+        s.inter_arm_distance_m = rec.inter_arm_distance_m;
+        s.recording = self.recording;
+    }
+
+    fn due(&mut self, stamp_ns: u64) -> bool {
+        if self.slot.viewers.load(Ordering::Relaxed) == 0 {
+            return false;
+        }
+        match self.last_published_ns {
+            Some(t) if stamp_ns >= t && stamp_ns - t < self.min_interval_ns => false,
+            _ => {
+                self.last_published_ns = Some(stamp_ns);
+                true
+            }
+        }
+    }
+}
+
+impl unibidex_runtime::CycleObserver for ViewObserver {
+    fn on_cycle(&mut self, rec: &CycleRecord) {
+        if !self.due(rec.stamp.0) {
+            return;
+        }
+        self.fill(rec);
+        self.scratch.scene.len = 0;
+        self.slot.try_publish(&self.scratch);
+    }
+
+    fn on_cycle_with(&mut self, rec: &CycleRecord, follower: &dyn unibidex_hal::BimanualFollower) {
+        if !self.due(rec.stamp.0) {
+            return;
+        }
+        self.fill(rec);
+        if !follower.scene_state(&mut self.scratch.scene) {
+            self.scratch.scene.len = 0;
+        }
+        self.slot.try_publish(&self.scratch);
+    }
+
+    fn finish(&mut self) -> Result<(), unibidex_runtime::RuntimeError> {
+        self.slot.ended.store(true, Ordering::Release);
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::Arc;
+    use unibidex_runtime::CycleObserver;
+
+    #[test]
+    fn publishes_only_with_viewers_and_at_most_at_its_rate() {
+        let slot = Arc::new(Slot::default());
+        let mut obs = ViewObserver::new(slot.clone(), Bimanual::splat(Pose::identity()), 100.0);
+        let mut rec = CycleRecord::default();
+        obs.on_cycle(&rec);
+        assert_eq!(slot.latest().map(|s| s.seq), Some(0), "no viewer: nothing");
+        slot.viewers.store(1, Ordering::Relaxed);
+        for k in 0..25 {
+            rec.tick = k;
+            rec.stamp = unibidex_core::Nanos(k * 4_000_000);
+            obs.on_cycle(&rec);
+        }
+        let s = slot.latest().unwrap_or_default();
+        // 25 ticks of 4 ms at most every 10 ms: ticks 0, 3, 6, … 24.
+        assert_eq!(s.seq, 9);
+        assert_eq!(s.tick, 24);
+    }
+
+    #[test]
+    fn a_held_slot_is_skipped_not_waited_for() {
+        let slot = Arc::new(Slot::default());
+        slot.viewers.store(1, Ordering::Relaxed);
+        let mut obs = ViewObserver::new(slot.clone(), Bimanual::splat(Pose::identity()), 1e9);
+        let rec = CycleRecord::default();
+        let guard = slot.latest.lock();
+        obs.on_cycle(&rec);
+        assert_eq!(slot.contended(), 1);
+        drop(guard);
+        obs.on_cycle(&CycleRecord {
+            tick: 1,
+            stamp: unibidex_core::Nanos(1),
+            ..CycleRecord::default()
+        });
+        assert_eq!(slot.latest().map(|s| s.tick), Some(1));
+    }
+}
