@@ -171,35 +171,13 @@ where
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn the_default_config_is_valid() {
-        FileConfig::default().validate().expect("defaults");
-    }
-
-    #[test]
-    fn flag_parsers_refuse_nan_and_out_of_range_values() {
-        let p = f64_in(Range::open_closed(0.0, 10.0).unit("Hz"));
-        assert_eq!(p("5"), Ok(5.0));
-        assert!(p("nan").unwrap_err().contains("must be within (0, 10] Hz"));
-        assert!(p("x").unwrap_err().contains("not a number"));
-        let n = int_in::<u32>(1, 100, "");
-        assert_eq!(n("7"), Ok(7));
-        assert!(n("0").unwrap_err().contains("[1, 100]"));
-        assert!(n("-1").unwrap_err().contains("not a whole number"));
-    }
-}
-
 /// A TOML parse error in one line: `line L, column C: what` (the parser's own text spans
 /// several lines, with a drawing of the place).
 pub fn toml_error(text: &str, e: &toml::de::Error) -> String {
     let what = e.message().trim().replace('\n', " ");
     match e.span() {
         Some(span) => {
-            let before = &text[..span.start.min(text.len())];
+            let before = text.get(..span.start).unwrap_or(text);
             let line = before.matches('\n').count() + 1;
             let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
             format!("line {line}, column {column}: {what}")
@@ -283,4 +261,26 @@ pub fn error_line(e: &anyhow::Error) -> String {
         line.push_str(&text);
     }
     line
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_default_config_is_valid() {
+        FileConfig::default().validate().expect("defaults");
+    }
+
+    #[test]
+    fn flag_parsers_refuse_nan_and_out_of_range_values() {
+        let p = f64_in(Range::open_closed(0.0, 10.0).unit("Hz"));
+        assert_eq!(p("5"), Ok(5.0));
+        assert!(p("nan").unwrap_err().contains("must be within (0, 10] Hz"));
+        assert!(p("x").unwrap_err().contains("not a number"));
+        let n = int_in::<u32>(1, 100, "");
+        assert_eq!(n("7"), Ok(7));
+        assert!(n("0").unwrap_err().contains("[1, 100]"));
+        assert!(n("-1").unwrap_err().contains("not a whole number"));
+    }
 }
