@@ -53,3 +53,34 @@ def test_lerobot_loads_a_dataset_with_unibidex_provenance(cli, tmp_path):
     sources = list(eps["unibidex/source_log"])
     assert sources[0] == sources[1] != sources[2]
     assert all(len(s) == 32 for s in sources)
+
+
+def test_lerobot_loads_an_older_dataset_appended_to(cli, tmp_path):
+    """A dataset written before the columns existed, appended to: its old episodes file gets the
+    columns (empty), so LeRobot, which loads every episodes file as one table, still opens it."""
+    import pyarrow.parquet as pq
+
+    root = tmp_path / "ds"
+    run(cli, "sim", "--follower", "kinematic", "--record", root, "--duration", "5")
+    old = next((root / "meta/episodes").glob("*/*.parquet"))
+    t = pq.read_table(old)
+    pq.write_table(t.drop([c for c in t.column_names if c.startswith("unibidex/")]), old)
+    info = json.loads((root / "meta/info.json").read_text())
+    del info["unibidex"]
+    (root / "meta/info.json").write_text(json.dumps(info, indent=2))
+
+    run(cli, "sim", "--follower", "kinematic", "--record", root, "--duration", "5")
+    files = sorted((root / "meta/episodes").glob("*/*.parquet"))
+    assert len(files) == 2
+    for f in files:
+        assert "unibidex/source_log" in pq.read_schema(f).names, f
+
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    ds = LeRobotDataset("unibidex/older", root=root)
+    assert ds.meta.total_episodes == 4
+    assert len(ds) == ds.meta.total_frames
+    for i in range(len(ds)):
+        ds[i]
+    sources = list(ds.meta.episodes["unibidex/source_log"])
+    assert sources[:2] == [None, None] and all(sources[2:])
