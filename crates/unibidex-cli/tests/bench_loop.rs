@@ -42,3 +42,37 @@ fn bench_loop_refuses_a_bad_duration() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("out of range"), "{err}");
 }
+
+/// `[loop]` of the config: a pinned control CPU is reported, a CPU the process cannot use and a
+/// priority outside 1–99 are refused before anything runs.
+#[test]
+fn loop_settings_pin_the_control_thread_or_are_refused() {
+    let dir = std::env::temp_dir().join(format!("unibidex-loop-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let run = |toml: &str| {
+        let p = dir.join("loop.toml");
+        std::fs::write(&p, toml).unwrap();
+        Command::new(env!("CARGO_BIN_EXE_unibidex"))
+            .args(["sim", "--realtime", "--follower", "kinematic", "--duration", "0.5", "--json"])
+            .arg("--config")
+            .arg(&p)
+            .output()
+            .unwrap()
+    };
+    let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
+    if cpus >= 2 {
+        let out = run("[loop]\ncpu = 1\n");
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let text = String::from_utf8_lossy(&out.stdout);
+        let v: serde_json::Value = serde_json::from_str(text.lines().last().unwrap()).unwrap();
+        let sched = v["loop"]["scheduling"].as_str().unwrap();
+        assert!(sched.ends_with(", CPU 1"), "{sched}");
+    }
+    let out = run("[loop]\ncpu = 4096\n");
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("loop.cpu = 4096") && err.lines().count() == 1, "{err}");
+    let out = run("[loop]\npriority = 100\n");
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("loop.priority = 100"));
+}

@@ -49,3 +49,164 @@ pub fn lower_control_thread() {
     // SAFETY: as in `raise_control_thread`; SCHED_OTHER takes priority 0.
     let _ = unsafe { libc::sched_setscheduler(0, libc::SCHED_OTHER, &param) };
 }
+
+/// The `[loop]` table of the config: how a real-time session's control thread runs.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LoopSettings {
+    /// `SCHED_FIFO` priority of the control thread, 1–99.
+    pub priority: i32,
+    /// Pin the control thread to this CPU (0-based), and keep every other thread of the process
+    /// (cameras, encoders, recorder, servers) and the encoders it starts off it. Worth it where
+    /// a core can be spared: on 2 cores, three simulated cameras then share one core and may not
+    /// keep up. `None` (the default): no pinning.
+    pub cpu: Option<usize>,
+    /// Lock the process's memory (`mlockall`), so no page of it is paged out or faulted in
+    /// while the session runs. Only where the memory-lock limit is unlimited (root, or
+    /// `ulimit -l unlimited`); otherwise it says so and runs unlocked.
+    pub lock_memory: bool,
+}
+
+impl Default for LoopSettings {
+    fn default() -> Self {
+        Self {
+            priority: CONTROL_PRIORITY,
+            cpu: None,
+            lock_memory: false,
+        }
+    }
+}
+
+/// Why `[loop]` settings cannot be applied.
+#[derive(Debug, thiserror::Error, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum LoopSettingsError {
+    /// The priority is outside 1–99.
+    #[error("loop.priority = {0} is out of range: must be a whole number within [1, 99]")]
+    Priority(i32),
+    /// The CPU is not one this process may run on, or it is the only one.
+    #[error(
+        "loop.cpu = {cpu}: this process may run on CPUs {allowed:?}; pinning needs one of them and another left for everything else"
+    )]
+    Cpu {
+        /// The CPU asked for.
+        cpu: usize,
+        /// The CPUs the process may use.
+        allowed: Vec<usize>,
+    },
+}
+
+/// The CPU the control thread is pinned to (`usize::MAX`: none).
+static CONTROL_CPU: std::sync::atomic::AtomicUsize =
+    std::sync::atomic::AtomicUsize::new(usize::MAX);
+/// Whether the control thread locks memory when it is raised.
+static LOCK_MEMORY: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+/// The priority the control thread asks for.
+static PRIORITY: std::sync::atomic::AtomicI32 = std::sync::atomic::AtomicI32::new(CONTROL_PRIORITY);
+
+/// The CPUs the calling thread may run on.
+fn allowed_cpus() -> Vec<usize> {
+    // SAFETY: a zeroed cpu_set_t is a valid empty set; the call writes at most its size.
+    let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
+    let rc =
+        unsafe { libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) };
+    if rc != 0 {
+        return Vec::new();
+    }
+    (0..libc::CPU_SETSIZE as usize)
+        // SAFETY: `i` is below CPU_SETSIZE.
+        .filter(|&i| unsafe { libc::CPU_ISSET(i, &set) })
+        .collect()
+}
+
+/// Sets the calling thread's CPUs.
+fn set_cpus(cpus: &[usize]) -> std::io::Result<()> {
+    // SAFETY: as in `allowed_cpus`; every index is below CPU_SETSIZE (they come from it).
+    let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
+    for &c in cpus {
+        unsafe { libc::CPU_SET(c, &mut set) };
+    }
+    let rc = unsafe { libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) };
+    if rc == 0 {
+        Ok(())
+    } else {
+        Err(std::io::Error::last_os_error())
+    }
+}
+
+/// Checks `[loop]` and applies it to the process. Call it on the thread that later runs the
+/// session, before any other thread (camera, encoder, recorder, server) is started: with a
+/// `cpu`, this thread and every thread and process started from it afterwards leave that CPU
+/// to the control thread, which takes it when the session starts.
+pub fn apply_loop_settings(s: &LoopSettings) -> Result<(), LoopSettingsError> {
+    use std::sync::atomic::Ordering;
+    if !(1..=99).contains(&s.priority) {
+        return Err(LoopSettingsError::Priority(s.priority));
+    }
+    PRIORITY.store(s.priority, Ordering::Relaxed);
+    LOCK_MEMORY.store(s.lock_memory, Ordering::Relaxed);
+    if let Some(cpu) = s.cpu {
+        let allowed = allowed_cpus();
+        if !allowed.contains(&cpu) || allowed.len() < 2 {
+            return Err(LoopSettingsError::Cpu { cpu, allowed });
+        }
+        let others: Vec<usize> = allowed.iter().copied().filter(|&c| c != cpu).collect();
+        if let Err(e) = set_cpus(&others) {
+            tracing::warn!("cannot keep other threads off CPU {cpu} ({e}): not pinned");
+            return Ok(());
+        }
+        CONTROL_CPU.store(cpu, Ordering::Relaxed);
+        tracing::info!(cpu, "the control thread gets CPU {cpu} to itself");
+    }
+    Ok(())
+}
+
+/// The priority `[loop]` asks for ([`CONTROL_PRIORITY`] by default).
+pub fn configured_priority() -> i32 {
+    PRIORITY.load(std::sync::atomic::Ordering::Relaxed)
+}
+
+/// Pins the calling (control) thread to the `[loop]` CPU and locks memory if asked; says once
+/// what could not be done. Returns the CPU pinned to.
+pub fn prepare_control_thread() -> Option<usize> {
+    use std::sync::atomic::Ordering;
+    if LOCK_MEMORY.load(Ordering::Relaxed) {
+        lock_memory();
+    }
+    let cpu = CONTROL_CPU.load(Ordering::Relaxed);
+    if cpu == usize::MAX {
+        return None;
+    }
+    match set_cpus(&[cpu]) {
+        Ok(()) => Some(cpu),
+        Err(e) => {
+            tracing::warn!("control thread not pinned to CPU {cpu}: {e}");
+            None
+        }
+    }
+}
+
+/// `mlockall` of present and future memory, where the limit allows all of it.
+fn lock_memory() {
+    // SAFETY: getrlimit writes into a valid struct; mlockall takes flags only.
+    let mut lim = libc::rlimit {
+        rlim_cur: 0,
+        rlim_max: 0,
+    };
+    let unlimited = unsafe { libc::getrlimit(libc::RLIMIT_MEMLOCK, &mut lim) } == 0
+        && lim.rlim_cur == libc::RLIM_INFINITY;
+    if !unlimited {
+        // A limited lock would make later allocations fail once the limit is reached.
+        tracing::warn!(
+            "loop.lock_memory: the memory-lock limit is not unlimited (ulimit -l): memory stays unlocked"
+        );
+        return;
+    }
+    let rc = unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) };
+    if rc != 0 {
+        let e = std::io::Error::last_os_error();
+        tracing::warn!("loop.lock_memory: mlockall failed ({e}): memory stays unlocked");
+    } else {
+        tracing::info!("process memory locked");
+    }
+}

@@ -96,10 +96,15 @@ impl Session {
         let mut tick: u64 = 0;
         let progress_every = ((0.05 / dt).round() as u64).max(1);
         if opts.realtime {
-            report.scheduling = match crate::rt::raise_control_thread(crate::rt::CONTROL_PRIORITY) {
-                crate::rt::Scheduling::Fifo(p) => format!("SCHED_FIFO {p}"),
-                crate::rt::Scheduling::Normal => "normal".to_string(),
-            };
+            let cpu = crate::rt::prepare_control_thread();
+            report.scheduling =
+                match crate::rt::raise_control_thread(crate::rt::configured_priority()) {
+                    crate::rt::Scheduling::Fifo(p) => format!("SCHED_FIFO {p}"),
+                    crate::rt::Scheduling::Normal => "normal".to_string(),
+                };
+            if let Some(c) = cpu {
+                report.scheduling.push_str(&format!(", CPU {c}"));
+            }
         }
         tracing::info!(realtime = opts.realtime, "session running");
         // The schedule starts now, after the setup above: the first tick is due at once.

@@ -20,7 +20,10 @@ use unibidex_core::Modality;
 use unibidex_core::setting::Range;
 use unibidex_pipeline::ControllerKind;
 use unibidex_runtime::lateness::{Lateness, LatenessQuantiles, floor_loop};
-use unibidex_runtime::rt::{CONTROL_PRIORITY, Scheduling, lower_control_thread, raise_control_thread};
+use unibidex_runtime::rt::{
+    Scheduling, apply_loop_settings, configured_priority, lower_control_thread,
+    prepare_control_thread, raise_control_thread,
+};
 use unibidex_runtime::{Session, SessionOptions};
 
 /// What runs beside the two loops.
@@ -133,6 +136,7 @@ fn row(name: &str, q: &LatenessQuantiles) -> String {
 /// Runs `unibidex bench loop`.
 pub fn run(args: LoopArgs) -> anyhow::Result<()> {
     let cfg = FileConfig::load(args.config.as_deref())?;
+    apply_loop_settings(&cfg.loop_settings)?;
     let period = Duration::from_secs_f64(cfg.pipeline.dt());
     let mut load = match args.load {
         Load::None => None,
@@ -146,7 +150,8 @@ pub fn run(args: LoopArgs) -> anyhow::Result<()> {
         if unibidex_runtime::stop::stop_requested() {
             break;
         }
-        let raised = raise_control_thread(CONTROL_PRIORITY);
+        prepare_control_thread();
+        let raised = raise_control_thread(configured_priority());
         floor_loop(period, Duration::from_secs_f64(args.block), &mut floor);
         if matches!(raised, Scheduling::Fifo(_)) {
             lower_control_thread();

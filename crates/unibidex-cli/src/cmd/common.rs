@@ -61,6 +61,10 @@ pub struct FileConfig {
     pub cameras: Option<Vec<unibidex_camera::config::CameraToml>>,
     /// How camera videos are encoded (`[video]`: `codec` = "h264" or "av1", `crf`, `preset`).
     pub video: VideoToml,
+    /// How a real-time session's control thread runs (`[loop]`: `priority`, `cpu`,
+    /// `lock_memory`).
+    #[serde(rename = "loop")]
+    pub loop_settings: unibidex_runtime::rt::LoopSettings,
 }
 
 /// The `[video]` table.
@@ -136,6 +140,7 @@ impl Default for FileConfig {
             pedal: unibidex_record::PedalConfig::default(),
             cameras: None,
             video: VideoToml::default(),
+            loop_settings: unibidex_runtime::rt::LoopSettings::default(),
         }
     }
 }

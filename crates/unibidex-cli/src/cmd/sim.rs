@@ -146,6 +146,8 @@ pub fn build_follower_with_scene(
 /// Runs `unibidex sim`.
 pub fn run(args: SimArgs) -> anyhow::Result<()> {
     let cfg = FileConfig::load(args.config.as_deref())?;
+    // Before any thread starts: a pinned control CPU is kept free of them.
+    unibidex_runtime::rt::apply_loop_settings(&cfg.loop_settings)?;
     let controller = cfg.controller(args.controller);
     super::settings::check_input_combination(&args.input, controller, args.modality)?;
     let seed = cfg.seed(args.seed);

@@ -102,6 +102,8 @@ pub struct TeleopArgs {
 /// Runs `unibidex teleop`.
 pub fn run(args: TeleopArgs) -> anyhow::Result<()> {
     let cfg = FileConfig::load(args.config.as_deref())?;
+    // Before any thread starts: a pinned control CPU is kept free of them.
+    unibidex_runtime::rt::apply_loop_settings(&cfg.loop_settings)?;
     let controller = cfg.controller(args.controller);
     super::settings::check_input_combination(&args.input, controller, args.modality)?;
     if args.follower == TeleopFollower::Xarm {
