@@ -5,7 +5,15 @@ use std::process::Command;
 #[test]
 fn bench_loop_reports_the_floor_and_our_loop() {
     let out = Command::new(env!("CARGO_BIN_EXE_unibidex"))
-        .args(["bench", "loop", "--seconds", "1", "--block", "0.5", "--json"])
+        .args([
+            "bench",
+            "loop",
+            "--seconds",
+            "1",
+            "--block",
+            "0.5",
+            "--json",
+        ])
         .output()
         .unwrap();
     assert!(
@@ -25,7 +33,10 @@ fn bench_loop_reports_the_floor_and_our_loop() {
             q["p999"].as_f64().unwrap(),
             q["max"].as_f64().unwrap(),
         );
-        assert!(p50 > 0.0 && p50 <= p99 && p99 <= p999 && p999 <= max, "{side}: {q}");
+        assert!(
+            p50 > 0.0 && p50 <= p99 && p99 <= p999 && p999 <= max,
+            "{side}: {q}"
+        );
     }
     assert_eq!(v["period_ns"], 4_000_000);
     assert_eq!(v["load"], "none");
@@ -53,7 +64,15 @@ fn loop_settings_pin_the_control_thread_or_are_refused() {
         let p = dir.join("loop.toml");
         std::fs::write(&p, toml).unwrap();
         Command::new(env!("CARGO_BIN_EXE_unibidex"))
-            .args(["sim", "--realtime", "--follower", "kinematic", "--duration", "0.5", "--json"])
+            .args([
+                "sim",
+                "--realtime",
+                "--follower",
+                "kinematic",
+                "--duration",
+                "0.5",
+                "--json",
+            ])
             .arg("--config")
             .arg(&p)
             .output()
@@ -62,7 +81,11 @@ fn loop_settings_pin_the_control_thread_or_are_refused() {
     let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
     if cpus >= 2 {
         let out = run("[loop]\ncpu = 1\n");
-        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
         let text = String::from_utf8_lossy(&out.stdout);
         let v: serde_json::Value = serde_json::from_str(text.lines().last().unwrap()).unwrap();
         let sched = v["loop"]["scheduling"].as_str().unwrap();
@@ -71,7 +94,10 @@ fn loop_settings_pin_the_control_thread_or_are_refused() {
     let out = run("[loop]\ncpu = 4096\n");
     assert_eq!(out.status.code(), Some(1));
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("loop.cpu = 4096") && err.lines().count() == 1, "{err}");
+    assert!(
+        err.contains("loop.cpu = 4096") && err.lines().count() == 1,
+        "{err}"
+    );
     let out = run("[loop]\npriority = 100\n");
     assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stderr).contains("loop.priority = 100"));

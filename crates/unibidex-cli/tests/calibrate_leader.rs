@@ -23,7 +23,14 @@ fn temp_dir(name: &str) -> PathBuf {
 /// `calibrate --input leader:EMULATED` with piped stdin and its stderr lines on a channel.
 fn start(out: &std::path::Path, extra: &[&str]) -> (Child, ChildStdin, Receiver<String>) {
     let mut child = Command::new(env!("CARGO_BIN_EXE_unibidex"))
-        .args(["calibrate", "--input", "leader:EMULATED", "--pairs", "5", "-o"])
+        .args([
+            "calibrate",
+            "--input",
+            "leader:EMULATED",
+            "--pairs",
+            "5",
+            "-o",
+        ])
         .arg(out)
         .args(extra)
         .env("UNIBIDEX_NO_RT", "1")
@@ -65,7 +72,11 @@ fn take(rx: &Receiver<String>, n: usize, mut ask: impl FnMut()) {
     let end = Instant::now() + Duration::from_secs(60);
     while Instant::now() < end {
         ask();
-        if wait_for(rx, &format!("pair {n} of 5 taken"), Duration::from_millis(700)) {
+        if wait_for(
+            rx,
+            &format!("pair {n} of 5 taken"),
+            Duration::from_millis(700),
+        ) {
             return;
         }
     }
@@ -116,7 +127,11 @@ fn leader_pairs_are_taken_from_the_terminal() {
         std::thread::sleep(Duration::from_millis(800));
     }
     writeln!(stdin, "u").unwrap();
-    assert!(wait_for(&rx, "pair-3 taken back (2 left)", Duration::from_secs(10)));
+    assert!(wait_for(
+        &rx,
+        "pair-3 taken back (2 left)",
+        Duration::from_secs(10)
+    ));
     finish(child, stdin, &rx);
     let pairs = pairs_in(&out);
     assert_eq!(pairs.len(), 2);
@@ -157,7 +172,11 @@ fn leader_pairs_are_taken_with_a_foot_pedal() {
     // Opening a FIFO for writing waits for its reader (the pedal thread).
     let mut pedal = std::fs::OpenOptions::new().write(true).open(&fifo).unwrap();
     assert!(
-        wait_for(&rx, "take it with the pedal or Enter", Duration::from_secs(60)),
+        wait_for(
+            &rx,
+            "take it with the pedal or Enter",
+            Duration::from_secs(60)
+        ),
         "no prompt"
     );
     let mut t_ms = 0;
@@ -172,7 +191,11 @@ fn leader_pairs_are_taken_with_a_foot_pedal() {
     t_ms += 1000;
     pedal.write_all(&press(t_ms, LEFT)).unwrap();
     pedal.flush().unwrap();
-    assert!(wait_for(&rx, "pair-3 taken back (2 left)", Duration::from_secs(10)));
+    assert!(wait_for(
+        &rx,
+        "pair-3 taken back (2 left)",
+        Duration::from_secs(10)
+    ));
     finish(child, stdin, &rx);
     assert_eq!(pairs_in(&out).len(), 2);
 }

@@ -59,9 +59,7 @@ impl Taker {
     /// engaged.
     fn take(&mut self, rec: &CycleRecord, name: String, live: bool) {
         if live && !(rec.arms.left.engaged && rec.arms.right.engaged) {
-            eprintln!(
-                "not taken: both arms must follow the device (engaged) when a pair is taken"
-            );
+            eprintln!("not taken: both arms must follow the device (engaged) when a pair is taken");
             return;
         }
         self.pairs.push(QRefPair {
