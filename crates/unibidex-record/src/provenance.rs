@@ -159,24 +159,53 @@ impl LogIdentity {
 }
 
 /// The session metadata record of a raw log, if it has one. Walks the top-level records from
-/// the start (chunks are not decompressed) up to the record or a cut, so a log cut short is
-/// fine: the recorder writes the record at the start of the log.
+/// the start (chunks are skipped, not decompressed) up to the record, the footer or damage, so a
+/// log cut short is fine: the recorder writes the record at the start of the log. Every length
+/// is checked against the bytes that are there; nothing is allocated from a length field.
 pub fn read_session(bytes: &[u8]) -> Option<SessionInfo> {
-    let reader = mcap::read::LinearReader::new_with_options(
-        bytes,
-        enumset::EnumSet::only(mcap::read::Options::IgnoreEndMagic),
-    )
-    .ok()?;
-    for rec in reader {
-        match rec {
-            Ok(mcap::records::Record::Metadata(m)) if m.name == SESSION_METADATA => {
-                return SessionInfo::from_map(&m.metadata);
+    const METADATA: u8 = 0x0C;
+    const FOOTER: u8 = 0x02;
+    let mut rest = bytes.strip_prefix(mcap::MAGIC)?;
+    while let Some((head, tail)) = rest.split_at_checked(9) {
+        let op = head[0];
+        let len = usize::try_from(u64::from_le_bytes(head[1..9].try_into().ok()?)).ok()?;
+        let (body, after) = tail.split_at_checked(len)?;
+        match op {
+            FOOTER => return None,
+            METADATA => {
+                if let Some(m) = parse_metadata(body)
+                    && m.0 == SESSION_METADATA
+                {
+                    return SessionInfo::from_map(&m.1);
+                }
             }
-            Ok(_) => {}
-            Err(_) => return None,
+            _ => {}
         }
+        rest = after;
     }
     None
+}
+
+/// A metadata record's body: its name and its key/value map.
+fn parse_metadata(body: &[u8]) -> Option<(&str, BTreeMap<String, String>)> {
+    fn string(b: &[u8]) -> Option<(&str, &[u8])> {
+        let (n, rest) = b.split_at_checked(4)?;
+        let n = usize::try_from(u32::from_le_bytes(n.try_into().ok()?)).ok()?;
+        let (s, rest) = rest.split_at_checked(n)?;
+        Some((std::str::from_utf8(s).ok()?, rest))
+    }
+    let (name, rest) = string(body)?;
+    let (n, rest) = rest.split_at_checked(4)?;
+    let n = usize::try_from(u32::from_le_bytes(n.try_into().ok()?)).ok()?;
+    let (mut map, _) = rest.split_at_checked(n)?;
+    let mut out = BTreeMap::new();
+    while !map.is_empty() {
+        let (k, r) = string(map)?;
+        let (v, r) = string(r)?;
+        out.insert(k.to_string(), v.to_string());
+        map = r;
+    }
+    Some((name, out))
 }
 
 /// A new session id: 128 random bits from the kernel, as 32 hex digits (from the clock and the
@@ -195,4 +224,89 @@ pub fn new_session_id() -> String {
         b = mixed.to_le_bytes();
     }
     b.iter().map(|x| format!("{x:02x}")).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn record(op: u8, body: &[u8]) -> Vec<u8> {
+        let mut v = vec![op];
+        v.extend_from_slice(&(body.len() as u64).to_le_bytes());
+        v.extend_from_slice(body);
+        v
+    }
+
+    fn string(s: &str) -> Vec<u8> {
+        let mut v = (s.len() as u32).to_le_bytes().to_vec();
+        v.extend_from_slice(s.as_bytes());
+        v
+    }
+
+    fn metadata(name: &str, kv: &[(&str, &str)]) -> Vec<u8> {
+        let mut map = Vec::new();
+        for (k, v) in kv {
+            map.extend(string(k));
+            map.extend(string(v));
+        }
+        let mut body = string(name);
+        body.extend_from_slice(&(map.len() as u32).to_le_bytes());
+        body.extend(map);
+        record(0x0C, &body)
+    }
+
+    fn log(records: &[Vec<u8>]) -> Vec<u8> {
+        let mut v = mcap::MAGIC.to_vec();
+        for r in records {
+            v.extend_from_slice(r);
+        }
+        v
+    }
+
+    #[test]
+    fn the_session_record_is_found_after_other_records() {
+        let bytes = log(&[
+            record(0x01, &string("header")),
+            record(0x06, &[0u8; 40]),
+            metadata("other", &[("session_id", "nope")]),
+            metadata(
+                SESSION_METADATA,
+                &[("session_id", "abc"), ("controller", "naive-lf")],
+            ),
+        ]);
+        let s = read_session(&bytes).unwrap();
+        assert_eq!(s.session_id, "abc");
+        assert_eq!(s.controller.as_deref(), Some("naive-lf"));
+        assert_eq!(s.modality, None);
+    }
+
+    #[test]
+    fn damaged_or_hostile_bytes_are_no_session() {
+        assert_eq!(read_session(b""), None);
+        assert_eq!(read_session(b"not an mcap file at all"), None);
+        // A record longer than the file, a map longer than its record, strings longer than the
+        // map, a session record without an id, and a footer before the record.
+        let mut huge = vec![0x0C];
+        huge.extend_from_slice(&u64::MAX.to_le_bytes());
+        assert_eq!(read_session(&log(&[huge])), None);
+        let mut body = string(SESSION_METADATA);
+        body.extend_from_slice(&u32::MAX.to_le_bytes());
+        assert_eq!(read_session(&log(&[record(0x0C, &body)])), None);
+        let mut body = string(SESSION_METADATA);
+        body.extend_from_slice(&8u32.to_le_bytes());
+        body.extend_from_slice(&1000u32.to_le_bytes());
+        body.extend_from_slice(&[0; 4]);
+        assert_eq!(read_session(&log(&[record(0x0C, &body)])), None);
+        assert_eq!(
+            read_session(&log(&[metadata(SESSION_METADATA, &[("controller", "x")])])),
+            None
+        );
+        assert_eq!(
+            read_session(&log(&[
+                record(0x02, &[0; 20]),
+                metadata(SESSION_METADATA, &[("session_id", "abc")]),
+            ])),
+            None
+        );
+    }
 }
