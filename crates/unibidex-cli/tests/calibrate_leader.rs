@@ -7,8 +7,9 @@ use std::path::PathBuf;
 use std::process::{Child, ChildStdin, Command, Stdio};
 use std::sync::mpsc::{Receiver, RecvTimeoutError, channel};
 use std::time::{Duration, Instant};
-use unibidex_record::pedal::InputEvent;
-use unibidex_record::pedal::event::{KEY_PRESS, KEY_RELEASE};
+mod support;
+
+use support::press;
 
 const LEFT: u16 = 30; // KEY_A: discard = take back
 const MIDDLE: u16 = 48; // KEY_B: start / stop = take
@@ -143,27 +144,11 @@ fn leader_pairs_are_taken_from_the_terminal() {
     );
 }
 
-/// Press and release of `code` at `t_ms` (event time), as a keyboard-class device reports them.
-fn press(t_ms: i64, code: u16) -> Vec<u8> {
-    let us = 1_700_000_000_000_000 + t_ms * 1000;
-    [
-        InputEvent::key(us, code, KEY_PRESS),
-        InputEvent::syn(us),
-        InputEvent::key(us + 90_000, code, KEY_RELEASE),
-        InputEvent::syn(us + 90_000),
-    ]
-    .iter()
-    .flat_map(|e| e.encode())
-    .collect()
-}
-
 #[test]
 fn leader_pairs_are_taken_with_a_foot_pedal() {
     let dir = temp_dir("pedal");
     let fifo = dir.join("pedal");
-    let made = Command::new("mkfifo").arg(&fifo).status();
-    if !made.is_ok_and(|s| s.success()) {
-        eprintln!("mkfifo is not available: skipped");
+    if !support::mkfifo(&fifo) {
         return;
     }
     let out = dir.join("qref.toml");

@@ -2,12 +2,15 @@
 //! The pedal is a FIFO fed with Linux `input_event` records as a USB foot switch sends them
 //! (press, release, autorepeat, a bounce, a malformed record, a record split across writes).
 
+mod support;
+
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 use unibidex_record::pedal::InputEvent;
-use unibidex_record::pedal::event::{KEY_PRESS, KEY_RELEASE, KEY_REPEAT};
+use support::press;
+use unibidex_record::pedal::event::KEY_REPEAT;
 use unibidex_record::rawlog::{LogEvent, read_log};
 
 fn bin() -> Command {
@@ -41,27 +44,11 @@ fn input_log(dir: &Path) -> PathBuf {
     log
 }
 
-/// Press and release of `code` at `t_ms` (event time), as a keyboard-class device reports them.
-fn press(t_ms: i64, code: u16) -> Vec<u8> {
-    let us = 1_700_000_000_000_000 + t_ms * 1000;
-    [
-        InputEvent::key(us, code, KEY_PRESS),
-        InputEvent::syn(us),
-        InputEvent::key(us + 90_000, code, KEY_RELEASE),
-        InputEvent::syn(us + 90_000),
-    ]
-    .iter()
-    .flat_map(|e| e.encode())
-    .collect()
-}
-
 #[test]
 fn a_pedal_starts_stops_and_discards_recorded_episodes() {
     let dir = temp_dir("e2e");
     let fifo = dir.join("pedal");
-    let made = Command::new("mkfifo").arg(&fifo).status();
-    if !made.is_ok_and(|s| s.success()) {
-        eprintln!("mkfifo is not available: skipped");
+    if !support::mkfifo(&fifo) {
         return;
     }
     let log = input_log(&dir);

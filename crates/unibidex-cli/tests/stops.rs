@@ -6,6 +6,8 @@
 //! summary never reads as success when no arm was engaged; replayed logs with bad timestamps
 //! are skipped with a count or refused.
 
+mod support;
+
 use std::io::{BufRead, BufReader, Read, Write};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
@@ -589,9 +591,7 @@ fn sigint_on_calibrate_before_any_pair_writes_nothing() {
 fn a_second_signal_quits_at_once_while_the_first_stop_is_stuck_and_loses_nothing_on_disk() {
     let dir = temp_dir("twice");
     let fifo = dir.join("trace");
-    let made = Command::new("mkfifo").arg(&fifo).status();
-    if !made.is_ok_and(|s| s.success()) {
-        eprintln!("mkfifo is not available: skipped");
+    if !support::mkfifo(&fifo) {
         return;
     }
     // A trace reader that opens the FIFO and never reads: the trace writer blocks once the
