@@ -384,6 +384,18 @@ const CASES: &[Case] = &[
         "2 is out of range: must be within [0, 1]",
     ),
     case(
+        "a NaN joint for the emulated xArm",
+        &["xarm-emulator", "--initial-q=nan,0,0,0,0,0,0"],
+        2,
+        "NaN is out of range: must be within [-7, 7] rad",
+    ),
+    case(
+        "a servo return delay beyond the Dynamixel range",
+        &["dxl-emulator", "--return-delay-us", "9999"],
+        2,
+        "9999 is out of range: must be a whole number within [0, 508] µs",
+    ),
+    case(
         "a vibration stronger than full",
         &["vr", "buzz", "--intensity", "5"],
         2,
