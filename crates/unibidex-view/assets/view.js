@@ -40,6 +40,26 @@ function geometry(m) {
 }
 
 const bodies = []; // { obj, kind, arm, material }
+const chains = {}; // per arm, for followers without cell geometry: { segs, joints }
+// Capsule segments between the chain's points: the base, joint origins 1-7, then the tool.
+const CHAIN_SEGMENTS = [[0, 1], [1, 2], [2, 3], [3, 4], [4, 5], [5, 7], [7, 8]];
+const yAxis = new THREE.Vector3(0, 1, 0);
+function drawChain(c, chain) {
+  const pts = c.base.concat(chain);
+  const P = (i) => new THREE.Vector3(pts[3 * i], pts[3 * i + 1], pts[3 * i + 2]);
+  c.joints.forEach((j, i) => { j.position.copy(P(i)); j.visible = true; });
+  CHAIN_SEGMENTS.forEach(([a, b], k) => {
+    const pa = P(a), pb = P(b);
+    const dir = pb.clone().sub(pa);
+    const len = dir.length();
+    const seg = c.segs[k];
+    seg.visible = len > 1e-6;
+    if (!seg.visible) return;
+    seg.position.copy(pa).add(pb).multiplyScalar(0.5);
+    seg.quaternion.setFromUnitVectors(yAxis, dir.divideScalar(len));
+    seg.scale.set(1, len, 1);
+  });
+}
 const armMaterials = { left: [], right: [] };
 const pose = (obj, a, k) => {
   if (a[k] == null || a[k + 6] == null) return;
@@ -107,14 +127,36 @@ function build(d) {
     scene.add(new THREE.Mesh(geometry(s), new THREE.MeshLambertMaterial({ color: rgb(s.color), flatShading: true })));
   }
   if (d.bodies.length === 0) {
-    // A follower without cell geometry: mark the bases; the targets and tool frames still show.
+    // A follower without cell geometry (real arms, the kinematic cell): each arm is the robot
+    // model's capsule chain at its measured joints (joint origins 1-7 and the tool), with the
+    // link radius the inter-arm distance uses; a pedestal marks each base.
+    const r = d.link_radius_m || 0.05;
     for (const arm of ['left', 'right']) {
-      const m = new THREE.Mesh(new THREE.CylinderGeometry(0.06, 0.06, 0.04, 24), new THREE.MeshLambertMaterial({ color: 0x5a5e66 }));
+      const m = new THREE.Mesh(new THREE.CylinderGeometry(0.09, 0.09, 0.04, 24), new THREE.MeshLambertMaterial({ color: 0x5a5e66 }));
       m.rotation.x = Math.PI / 2;
-      pose(m, d.bases[arm], 0);
+      m.position.set(d.bases[arm][0], d.bases[arm][1], d.bases[arm][2] - 0.02);
       scene.add(m);
+      const material = new THREE.MeshLambertMaterial({ color: 0xd0d2d6, flatShading: true });
+      armMaterials[arm].push(material);
+      const segs = CHAIN_SEGMENTS.map(() => {
+        const c = new THREE.Mesh(new THREE.CylinderGeometry(r, r, 1, 20, 1, true), material);
+        c.visible = false;
+        scene.add(c);
+        return c;
+      });
+      const joints = Array.from({ length: 9 }, () => {
+        const j = new THREE.Mesh(new THREE.SphereGeometry(r, 20, 12), material);
+        j.visible = false;
+        scene.add(j);
+        return j;
+      });
+      chains[arm] = { segs, joints, base: d.bases[arm].slice(0, 3) };
     }
-    $('status').textContent = 'this follower has no cell geometry: tool frames and targets only';
+    const grid = new THREE.GridHelper(2, 20, 0x7a828c, 0xa4acb6);
+    grid.rotation.x = Math.PI / 2; // in the bases' plane (z up)
+    grid.position.set(0.4, 0.5 * (d.bases.left[1] + d.bases.right[1]), d.bases.left[2]);
+    scene.add(grid);
+    $('status').textContent = 'no cell geometry for this follower: arms drawn as the model\'s link capsules';
   }
   api.bodies = d.bodies.map((b) => b.label);
   setView('overview');
@@ -132,6 +174,9 @@ function apply(s) {
   for (let i = 0; i < bodies.length && 7 * i + 6 < p.length; i++) {
     pose(bodies[i].obj, p, 7 * i);
     bodies[i].obj.visible = true;
+  }
+  if (s.chain) {
+    ['left', 'right'].forEach((arm, i) => { if (chains[arm]) drawChain(chains[arm], s.chain[i]); });
   }
   ['left', 'right'].forEach((arm, i) => {
     const a = s.arms[i];
@@ -214,8 +259,10 @@ function frame(now) {
 
 // For tests and tools: where a body is on the screen (CSS pixels), and the canvas's pixels.
 api.bodyScreen = (label) => {
-  const b = bodies.find((x) => x.label === label);
-  if (!b) return null;
+  // A cell body by its label, or a point of a capsule chain: `left chain 6`.
+  const c = /^(left|right) chain (\d)$/.exec(label); // 0: the base, 1-7: joints, 8: the tool
+  const b = c ? (chains[c[1]] && { obj: chains[c[1]].joints[Number(c[2])] }) : bodies.find((x) => x.label === label);
+  if (!b || !b.obj) return null;
   const v = new THREE.Vector3().setFromMatrixPosition(b.obj.matrixWorld).project(camera);
   return { x: (v.x + 1) * 0.5 * canvas.clientWidth, y: (1 - v.y) * 0.5 * canvas.clientHeight, visible: b.obj.visible };
 };

@@ -77,7 +77,18 @@ pub fn encode(s: &Snapshot, viewers: usize, ended: bool, out: &mut String) {
             num(out, f64::from(v), 4);
         }
     }
-    out.push_str("]}");
+    out.push(']');
+    if s.has_chain {
+        out.push_str(",\"chain\":[");
+        for (i, arm) in Arm::BOTH.into_iter().enumerate() {
+            if i > 0 {
+                out.push(',');
+            }
+            list(out, s.chain[arm].iter().flatten().map(|&v| f64::from(v)), 4);
+        }
+        out.push(']');
+    }
+    out.push('}');
 }
 
 #[cfg(test)]

@@ -66,6 +66,9 @@ pub struct SceneDesc {
     pub inter_arm_stop_m: f64,
     /// A line about the session for the page's header (controller, modality, input).
     pub title: String,
+    /// Radius of the link capsules the inter-arm distance uses, m (the page draws the capsule
+    /// chain with it for followers without cell geometry).
+    pub link_radius_m: f64,
 }
 
 /// Rounds to 0.1 mm, which keeps the JSON short without visible loss.
@@ -127,6 +130,7 @@ impl SceneDesc {
             inter_arm_slow_m: slow_m,
             inter_arm_stop_m: stop_m,
             title: String::new(),
+            link_radius_m: 0.05,
         }
     }
 
@@ -151,6 +155,12 @@ impl SceneDesc {
             .collect();
         d.statics = model.statics.iter().map(MeshDesc::from_mesh).collect();
         d
+    }
+
+    /// Sets the capsule radius of the links, m.
+    pub fn with_link_radius(mut self, r: f64) -> Self {
+        self.link_radius_m = r;
+        self
     }
 
     /// Sets the header line.

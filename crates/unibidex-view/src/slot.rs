@@ -73,6 +73,11 @@ pub struct Snapshot {
     pub inter_arm_distance_m: f64,
     /// Whether the session records.
     pub recording: bool,
+    /// Whether `chain` holds this tick's capsule chains (followers without cell geometry).
+    pub has_chain: bool,
+    /// Per arm, world positions of joint origins 1–7 and of the tool (the robot model's capsule
+    /// chain, as the inter-arm distance sees it), m.
+    pub chain: Bimanual<[[f32; 3]; 8]>,
 }
 
 impl Default for Snapshot {
@@ -87,6 +92,8 @@ impl Default for Snapshot {
             watchdog_trips: 0,
             inter_arm_distance_m: f64::INFINITY,
             recording: false,
+            has_chain: false,
+            chain: Bimanual::splat([[0.0; 3]; 8]),
         }
     }
 }
@@ -144,6 +151,15 @@ pub struct ViewObserver {
     /// Shortest interval between two publications, ns.
     min_interval_ns: u64,
     last_published_ns: Option<u64>,
+    kinematics: Option<Box<Kinematics>>,
+}
+
+/// The robot model and its scratch data, for the capsule chains of followers without cell
+/// geometry.
+#[derive(Debug)]
+struct Kinematics {
+    model: unibidex_model::Model,
+    data: unibidex_model::Data<DOF>,
 }
 
 impl ViewObserver {
@@ -157,7 +173,45 @@ impl ViewObserver {
             recording: false,
             min_interval_ns: (1e9 / max_rate_hz.max(1.0)) as u64,
             last_published_ns: None,
+            kinematics: None,
         }
+    }
+
+    /// Draws followers without cell geometry (real arms, the kinematic cell) as the robot
+    /// model's capsule chain at their measured joints. Fails if the model has not 7 joints.
+    pub fn set_model(&mut self, model: &unibidex_model::Model) -> Result<(), crate::ViewError> {
+        let data = unibidex_model::Data::<DOF>::new(model)
+            .map_err(|e| crate::ViewError::Config(format!("robot model: {e}")))?;
+        self.kinematics = Some(Box::new(Kinematics {
+            model: model.clone(),
+            data,
+        }));
+        Ok(())
+    }
+
+    /// Fills the capsule chains from the measured joints (forward kinematics into preallocated
+    /// data: no allocation).
+    fn fill_chain(&mut self) {
+        let s = &mut *self.scratch;
+        let Some(k) = self.kinematics.as_deref_mut() else {
+            s.has_chain = false;
+            return;
+        };
+        for arm in Arm::BOTH {
+            let q = unibidex_core::JointVec::from(s.arms[arm].q);
+            unibidex_model::forward_kinematics(&k.model, &mut k.data, &q);
+            let b = &self.bases[arm];
+            let out = &mut s.chain[arm];
+            let world = |p: &nalgebra::Isometry3<f64>| {
+                let w = b * nalgebra::Point3::from(p.translation.vector);
+                [w.x as f32, w.y as f32, w.z as f32]
+            };
+            for (o, f) in out.iter_mut().zip(k.data.joint_frames.iter()) {
+                *o = world(f);
+            }
+            out[7] = world(&k.data.tip);
+        }
+        s.has_chain = true;
     }
 
     /// Shows the session as recording (or not).
@@ -216,6 +270,7 @@ impl unibidex_runtime::CycleObserver for ViewObserver {
         }
         self.fill(rec);
         self.scratch.scene.len = 0;
+        self.fill_chain();
         self.slot.try_publish(&self.scratch);
     }
 
@@ -224,8 +279,11 @@ impl unibidex_runtime::CycleObserver for ViewObserver {
             return;
         }
         self.fill(rec);
-        if !follower.scene_state(&mut self.scratch.scene) {
+        if follower.scene_state(&mut self.scratch.scene) {
+            self.scratch.has_chain = false;
+        } else {
             self.scratch.scene.len = 0;
+            self.fill_chain();
         }
         self.slot.try_publish(&self.scratch);
     }
@@ -277,5 +335,32 @@ mod tests {
             ..CycleRecord::default()
         });
         assert_eq!(slot.latest().map(|s| s.tick), Some(1));
+    }
+
+    #[test]
+    fn followers_without_geometry_get_the_model_chain_at_their_joints() {
+        let slot = Arc::new(Slot::default());
+        slot.viewers.store(1, Ordering::Relaxed);
+        let base = Pose::translation(0.0, 0.3, 0.0);
+        let mut obs = ViewObserver::new(slot.clone(), Bimanual::splat(base), 1e9);
+        let model = unibidex_model::Model::xarm7(&unibidex_model::Xarm7Options::default());
+        assert!(obs.set_model(&model).is_ok());
+        let mut rec = CycleRecord::default();
+        obs.on_cycle(&rec);
+        let a = slot.latest().unwrap_or_default();
+        assert!(a.has_chain);
+        // Joint 1 sits on the base, the tool above it (all joints at zero: arm stretched up/out).
+        let c = a.chain.left;
+        assert!((c[0][1] - 0.3).abs() < 1e-4, "{c:?}");
+        assert!(c.iter().flatten().all(|v| v.is_finite()));
+        rec.stamp = unibidex_core::Nanos(1);
+        rec.arms.left.state.q[1] = 0.8;
+        obs.on_cycle(&rec);
+        let b = slot.latest().unwrap_or_default();
+        assert_ne!(
+            b.chain.left[7], a.chain.left[7],
+            "the tool moved with joint 2"
+        );
+        assert_eq!(b.chain.right, a.chain.right, "the other arm did not");
     }
 }

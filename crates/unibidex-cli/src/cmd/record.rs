@@ -15,7 +15,9 @@ use unibidex_record::{
 use unibidex_runtime::{CycleObserver, Session, SessionOptions};
 
 use super::common::{FileConfig, build_pipeline};
-use super::sim::{FollowerKind, build_follower, parse_controller, print_summary, progress_bar};
+use super::sim::{
+    FollowerKind, build_follower_with_scene, parse_controller, print_summary, progress_bar,
+};
 
 /// Arguments of `unibidex replay`.
 #[derive(Debug, Args)]
@@ -56,6 +58,9 @@ pub struct ReplayArgs {
     /// off.
     #[arg(long)]
     pub drop_partial: bool,
+    /// The live 3D view.
+    #[command(flatten)]
+    pub view: super::view::ViewArgs,
 }
 
 /// Dataset subcommands.
@@ -191,7 +196,7 @@ pub fn run_replay(args: ReplayArgs) -> anyhow::Result<()> {
     let seed = cfg.seed(args.seed);
     let modality = unibidex_hal::InputDevice::modality(&input);
     let pipeline = build_pipeline(&cfg, controller, modality)?;
-    let follower = build_follower(args.follower, &cfg, seed)?;
+    let (follower, scene) = build_follower_with_scene(args.follower, &cfg, seed)?;
     let mut session = Session {
         pipeline,
         input: Box::new(input),
@@ -213,9 +218,20 @@ pub fn run_replay(args: ReplayArgs) -> anyhow::Result<()> {
     let mut observer = recorder.as_ref().map(|r| {
         RecorderObserver::new(r, schedule(r, &events)).with_on_interrupt(args.on_interrupt)
     });
+    let title = format!("replay · {} · {}", controller.name(), modality.name());
+    let mut view = super::view::start(
+        &args.view,
+        scene.as_deref(),
+        &session.pipeline,
+        &title,
+        args.record.is_some(),
+    )?;
     let mut observers: Vec<&mut dyn CycleObserver> = vec![];
     if let Some(o) = observer.as_mut() {
         observers.push(o);
+    }
+    if let Some(v) = view.as_mut() {
+        observers.push(&mut v.observer);
     }
     let bar = progress_bar(None);
     let (summary, report) = session.run(
@@ -228,6 +244,9 @@ pub fn run_replay(args: ReplayArgs) -> anyhow::Result<()> {
     )?;
     bar.finish_and_clear();
     drop(observers);
+    if let Some(v) = view {
+        v.finish();
+    }
     drop(observer);
     let rec_status = match recorder.take() {
         Some(r) => Some(r.finish().context("finishing the recording")?),

@@ -97,6 +97,9 @@ pub struct TeleopArgs {
     /// instead of saving it marked as cut off.
     #[arg(long)]
     pub drop_partial: bool,
+    /// The live 3D view.
+    #[command(flatten)]
+    pub view: super::view::ViewArgs,
 }
 
 /// Runs `unibidex teleop`.
@@ -176,12 +179,23 @@ pub fn run(args: TeleopArgs) -> anyhow::Result<()> {
             .with_pedal(pedal)
             .with_on_interrupt(args.on_interrupt)
     });
+    let title = format!("teleop · {} · {}", controller.name(), modality.name());
+    let mut view = super::view::start(
+        &args.view,
+        None,
+        &session.pipeline,
+        &title,
+        args.record.is_some(),
+    )?;
     let mut observers: Vec<&mut dyn CycleObserver> = vec![];
     if let Some(t) = trace.as_mut() {
         observers.push(t);
     }
     if let Some(r) = record_obs.as_mut() {
         observers.push(r);
+    }
+    if let Some(v) = view.as_mut() {
+        observers.push(&mut v.observer);
     }
     let (summary, report) = session.run(
         SessionOptions {
@@ -191,6 +205,9 @@ pub fn run(args: TeleopArgs) -> anyhow::Result<()> {
         &mut observers,
         &mut |_| {},
     )?;
+    if let Some(v) = view {
+        v.finish();
+    }
     drop(input.keep);
     drop(record_obs);
     let render = cameras.finish();

@@ -66,7 +66,8 @@ pub fn start(
         Some(m) => SceneDesc::from_model(m, bases, slow, stop),
         None => SceneDesc::empty(bases, slow, stop),
     }
-    .with_title(title);
+    .with_title(title)
+    .with_link_radius(safety.link_radius_m);
     let cfg = ViewConfig {
         bind: args.view_bind.unwrap_or(IpAddr::V4(Ipv4Addr::UNSPECIFIED)),
         port: args.view_port,
@@ -75,6 +76,11 @@ pub fn start(
     let (server, mut observer) =
         ViewServer::start(&cfg, &desc, bases).context("starting the live view (--view)")?;
     observer.set_recording(recording);
+    if scene.is_none() {
+        observer
+            .set_model(pipeline.model())
+            .context("the live view's arm model")?;
+    }
     for url in server.urls() {
         eprintln!("view: {url} (live 3D view, read-only)");
     }
