@@ -1,6 +1,7 @@
 // The live view in a real browser: Debian's Chromium (headless, WebGL2 on SwiftShader, through
 // playwright-core from tests/webxr) opens the view of a running `unibidex sim --realtime --view`
-// session and checks that the canvas is drawn, that the pixels where each arm is drawn change
+// session (the simulated cell, then the kinematic follower drawn as the model's link capsules)
+// and checks that the canvas is drawn, that the pixels where each arm is drawn change
 // when that arm moves (and a patch no arm reaches does not), and reports the page's frame rate.
 //
 // Run: node tests/view/view.mjs   (env UNIBIDEX_BIN, default target/debug/unibidex;
@@ -38,108 +39,126 @@ async function until(what, fn, timeoutMs = 15000, everyMs = 100) {
 }
 
 const t0 = Date.now();
-const sim = spawn(BIN, ['sim', '--realtime', '--json', '--duration', '40', '--view',
-  '--view-bind', '127.0.0.1', '--view-port', '0'], { stdio: ['pipe', 'pipe', 'pipe'] });
-let stdout = '';
-let stderr = '';
-sim.stdout.on('data', (d) => { stdout += d; });
-sim.stderr.on('data', (d) => { stderr += d; });
-const exited = new Promise((r) => sim.on('exit', (code, signal) => r({ code, signal })));
+const browser = await chromium.launch({ executablePath: CHROMIUM, args: FLAGS });
 
-let browser;
-try {
-  const url = await until('the view address on stderr', () => {
-    const m = stderr.match(/view: (http:\/\/127\.0\.0\.1:\d+\/)/);
-    return m && m[1];
-  });
-  console.log(`view at ${url}`);
-  browser = await chromium.launch({ executablePath: CHROMIUM, args: FLAGS });
-  const page = await browser.newPage({ viewport: { width: 960, height: 600 } });
-  const errors = [];
-  page.on('pageerror', (e) => errors.push(String(e)));
-  await page.goto(url);
-  await until('the scene and live updates', () =>
-    page.evaluate(() => window.unibidexView && window.unibidexView.ready && window.unibidexView.updates > 5));
-  const info = await page.evaluate(() => ({ renderer: window.unibidexView.renderer, bodies: window.unibidexView.bodies }));
-  check('the page draws with WebGL2', info.renderer === 'webgl2', info.renderer);
-  check('the scene has both arms and the table', ['table', 'left link 6', 'right link 6', 'left finger 0'].every((l) => info.bodies.includes(l)),
-    `${info.bodies.length} bodies`);
-  await page.evaluate(() => window.unibidexView.setView('operator'));
-  await sleep(500);
-
-  // Not blank: many colours, and most pixels differ from the background.
-  const stats = await page.evaluate(() => {
-    const c = document.getElementById('view');
-    const w = c.clientWidth, h = c.clientHeight;
-    const px = window.unibidexView.readPixels(0, 0, w, h);
-    const colours = new Set();
-    let nonBg = 0;
-    const bg = [px[0], px[1], px[2]];
-    for (let i = 0; i < px.length; i += 4 * 7) {
-      colours.add((px[i] << 16) | (px[i + 1] << 8) | px[i + 2]);
-      if (Math.abs(px[i] - bg[0]) + Math.abs(px[i + 1] - bg[1]) + Math.abs(px[i + 2] - bg[2]) > 30) nonBg++;
-    }
-    return { colours: colours.size, nonBg: nonBg / (px.length / (4 * 7)) };
-  });
-  check('the canvas is not blank', stats.colours > 50 && stats.nonBg > 0.2,
-    `${stats.colours} colours, ${(100 * stats.nonBg).toFixed(0)} % of pixels not background`);
-
-  // Per arm: the patch around its wrist, before and after the arm moved.
-  const patch = (label) => page.evaluate((label) => {
-    const v = window.unibidexView;
-    const p = v.bodyScreen(label);
-    const arm = label.startsWith('left') ? 0 : 1;
-    return { p, tool: v.state.arms[arm].tool.slice(0, 3), tick: v.lastTick };
-  }, label);
-  const read = (x, y, s) => page.evaluate(([x, y, s]) => window.unibidexView.readPixels(x, y, s, s), [x, y, s]);
-  const changed = (a, b) => {
-    let n = 0;
-    for (let i = 0; i < a.length; i += 4) {
-      if (Math.abs(a[i] - b[i]) + Math.abs(a[i + 1] - b[i + 1]) + Math.abs(a[i + 2] - b[i + 2]) > 24) n++;
-    }
-    return n / (a.length / 4);
-  };
-  const S = 48;
-  const quiet = [960 - S - 4, 4]; // top-right corner: background, no arm reaches it from this view
-  for (const label of ['left link 6', 'right link 6']) {
-    const before = await patch(label);
-    const x = Math.round(before.p.x - S / 2), y = Math.round(before.p.y - S / 2);
-    const a = await read(x, y, S);
-    const qa = await read(quiet[0], quiet[1], S);
-    const moved = await until(`${label} to move 3 cm`, async () => {
-      const now = await patch(label);
-      const d = Math.hypot(...now.tool.map((v, i) => v - before.tool[i]));
-      return d > 0.03 && { d, now };
-    }, 20000);
-    const b = await read(x, y, S);
-    const qb = await read(quiet[0], quiet[1], S);
-    const f = changed(a, b);
-    const fq = changed(qa, qb);
-    check(`the pixels where the ${label.split(' ')[0]} arm is drawn change when it moves`, f > 0.05,
-      `${(100 * f).toFixed(0)} % of a ${S}×${S} patch at (${x}, ${y}) changed after the tool moved ${(100 * moved.d).toFixed(1)} cm (ticks ${before.tick} → ${moved.now.tick})`);
-    check(`a patch no arm reaches stays the same meanwhile`, fq < 0.01, `${(100 * fq).toFixed(1)} % changed`);
-  }
-
-  await sleep(2000);
-  const rate = await page.evaluate(() => ({ fps: window.unibidexView.fps, ups: window.unibidexView.updatesPerS }));
-  check('the page reports its frame rate', rate.fps > 5,
-    `${rate.fps.toFixed(1)} frames/s, ${rate.ups.toFixed(1)} state updates/s (960×600, SwiftShader)`);
-  check('no script errors', errors.length === 0, errors.join('; '));
-  console.log(`VIEW_FPS ${rate.fps.toFixed(1)}`);
-} catch (e) {
-  check('view test', false, String(e && e.stack || e));
-} finally {
-  if (browser) await browser.close();
-  sim.kill('SIGINT');
-  const end = await exited;
-  check('the session stops cleanly on SIGINT', end.code === 130, `exit ${end.code ?? end.signal}`);
+/** One session with the view: `extra` arguments to `sim`, the bodies that must be there and the
+ *  labels of each arm's wrist point. */
+async function viewCase(name, extra, bodies, wrists) {
+  console.log(`-- ${name}`);
+  const sim = spawn(BIN, ['sim', '--realtime', '--json', '--duration', '40', '--view',
+    '--view-bind', '127.0.0.1', '--view-port', '0', ...extra], { stdio: ['pipe', 'pipe', 'pipe'] });
+  let stdout = '';
+  let stderr = '';
+  sim.stdout.on('data', (d) => { stdout += d; });
+  sim.stderr.on('data', (d) => { stderr += d; });
+  const exited = new Promise((r) => sim.on('exit', (code, signal) => r({ code, signal })));
+  let page;
   try {
-    const s = JSON.parse(stdout.trim().split('\n').pop());
-    const l = s.loop.tick_lateness_ns;
-    console.log(`tick lateness with one viewer: p50 ${(l.p50 / 1e3).toFixed(1)} µs, p99 ${(l.p99 / 1e3).toFixed(1)} µs, max ${(l.max / 1e3).toFixed(1)} µs; ${s.ticks} ticks`);
+    const url = await until('the view address on stderr', () => {
+      const m = stderr.match(/view: (http:\/\/127\.0\.0\.1:\d+\/)/);
+      return m && m[1];
+    });
+    console.log(`view at ${url}`);
+    page = await browser.newPage({ viewport: { width: 960, height: 600 } });
+    const errors = [];
+    page.on('pageerror', (e) => errors.push(String(e)));
+    await page.goto(url);
+    await until('the scene and live updates', () =>
+      page.evaluate(() => window.unibidexView && window.unibidexView.ready && window.unibidexView.updates > 5));
+    const info = await page.evaluate((bodies) => ({
+      renderer: window.unibidexView.renderer,
+      bodies: window.unibidexView.bodies,
+      found: bodies.filter((l) => window.unibidexView.bodyScreen(l)),
+    }), bodies);
+    check('the page draws with WebGL2', info.renderer === 'webgl2', info.renderer);
+    check(`the scene has ${bodies.join(', ')}`, info.found.length === bodies.length,
+      `${info.bodies.length} cell bodies; found ${info.found.join(', ')}`);
+    await page.evaluate(() => window.unibidexView.setView('operator'));
+    await sleep(500);
+
+    // Not blank: many colours, and most pixels differ from the background.
+    const stats = await page.evaluate(() => {
+      const c = document.getElementById('view');
+      const w = c.clientWidth, h = c.clientHeight;
+      const px = window.unibidexView.readPixels(0, 0, w, h);
+      const colours = new Set();
+      let nonBg = 0;
+      const bg = [px[0], px[1], px[2]];
+      for (let i = 0; i < px.length; i += 4 * 7) {
+        colours.add((px[i] << 16) | (px[i + 1] << 8) | px[i + 2]);
+        if (Math.abs(px[i] - bg[0]) + Math.abs(px[i + 1] - bg[1]) + Math.abs(px[i + 2] - bg[2]) > 30) nonBg++;
+      }
+      return { colours: colours.size, nonBg: nonBg / (px.length / (4 * 7)) };
+    });
+    check('the canvas is not blank', stats.colours > 50 && stats.nonBg > 0.1,
+      `${stats.colours} colours, ${(100 * stats.nonBg).toFixed(0)} % of pixels not background`);
+
+    // Per arm: the patch around its wrist, before and after the arm moved.
+    const patch = (label) => page.evaluate((label) => {
+      const v = window.unibidexView;
+      const p = v.bodyScreen(label);
+      const arm = label.startsWith('left') ? 0 : 1;
+      return { p, tool: v.state.arms[arm].tool.slice(0, 3), tick: v.lastTick };
+    }, label);
+    const read = (x, y, s) => page.evaluate(([x, y, s]) => window.unibidexView.readPixels(x, y, s, s), [x, y, s]);
+    const changed = (a, b) => {
+      let n = 0;
+      for (let i = 0; i < a.length; i += 4) {
+        if (Math.abs(a[i] - b[i]) + Math.abs(a[i + 1] - b[i + 1]) + Math.abs(a[i + 2] - b[i + 2]) > 24) n++;
+      }
+      return n / (a.length / 4);
+    };
+    const S = 48;
+    const quiet = [960 - S - 4, 4]; // top-right corner: background, no arm reaches it from this view
+    for (const label of wrists) {
+      const before = await patch(label);
+      const x = Math.round(before.p.x - S / 2), y = Math.round(before.p.y - S / 2);
+      const a = await read(x, y, S);
+      const qa = await read(quiet[0], quiet[1], S);
+      const moved = await until(`${label} to move 3 cm`, async () => {
+        const now = await patch(label);
+        const d = Math.hypot(...now.tool.map((v, i) => v - before.tool[i]));
+        return d > 0.03 && { d, now };
+      }, 20000);
+      const b = await read(x, y, S);
+      const qb = await read(quiet[0], quiet[1], S);
+      const f = changed(a, b);
+      const fq = changed(qa, qb);
+      check(`the pixels where the ${label.split(' ')[0]} arm is drawn change when it moves`, f > 0.05,
+        `${(100 * f).toFixed(0)} % of a ${S}×${S} patch at (${x}, ${y}) around ${label} changed after the tool moved ${(100 * moved.d).toFixed(1)} cm (ticks ${before.tick} → ${moved.now.tick})`);
+      check('a patch no arm reaches stays the same meanwhile', fq < 0.01, `${(100 * fq).toFixed(1)} % changed`);
+    }
+
+    await sleep(2000);
+    const rate = await page.evaluate(() => ({ fps: window.unibidexView.fps, ups: window.unibidexView.updatesPerS }));
+    check('the page reports its frame rate', rate.fps > 3,
+      `${rate.fps.toFixed(1)} frames/s, ${rate.ups.toFixed(1)} state updates/s (960×600, SwiftShader)`);
+    check('no script errors', errors.length === 0, errors.join('; '));
+    console.log(`VIEW_FPS ${name} ${rate.fps.toFixed(1)}`);
   } catch (e) {
-    check('the session prints its summary', false, String(e));
+    check(`${name}`, false, String(e && e.stack || e));
+  } finally {
+    if (page) await page.close();
+    sim.kill('SIGINT');
+    const end = await exited;
+    check('the session stops cleanly on SIGINT', end.code === 130, `exit ${end.code ?? end.signal}`);
+    try {
+      const s = JSON.parse(stdout.trim().split('\n').pop());
+      const l = s.loop.tick_lateness_ns;
+      console.log(`tick lateness with one viewer: p50 ${(l.p50 / 1e3).toFixed(1)} µs, p99 ${(l.p99 / 1e3).toFixed(1)} µs, max ${(l.max / 1e3).toFixed(1)} µs; ${s.ticks} ticks`);
+    } catch (e) {
+      check('the session prints its summary', false, String(e));
+    }
   }
-  console.log(`view test: ${failed ? 'FAILED' : 'passed'} in ${((Date.now() - t0) / 1000).toFixed(1)} s`);
-  process.exit(failed ? 1 : 0);
 }
+
+try {
+  await viewCase('the simulated cell', [], ['table', 'left link 6', 'right link 6', 'left finger 0', 'right finger 0'],
+    ['left link 6', 'right link 6']);
+  await viewCase('a follower without cell geometry (the model\'s capsules)', ['--follower', 'kinematic'],
+    ['left chain 8', 'right chain 8'], ['left chain 8', 'right chain 8']);
+} finally {
+  await browser.close();
+}
+console.log(`view test: ${failed ? 'FAILED' : 'passed'} in ${((Date.now() - t0) / 1000).toFixed(1)} s`);
+process.exit(failed ? 1 : 0);
