@@ -87,11 +87,18 @@ fn main() -> std::process::ExitCode {
         // Colour codes only on a terminal: a log redirected to a file stays plain text.
         .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .init();
-    // Commands that run a control session stop cleanly on SIGINT, SIGTERM and SIGHUP (see
-    // `unibidex_runtime::stop`); the others keep the default action of these signals.
+    // Commands that run a control session, the loop benchmark and the emulators stop cleanly on
+    // SIGINT, SIGTERM and SIGHUP (see `unibidex_runtime::stop`); the others keep the default
+    // action of these signals.
     if matches!(
         cli.command,
-        Command::Sim(_) | Command::Teleop(_) | Command::Calibrate(_) | Command::Replay(_)
+        Command::Sim(_)
+            | Command::Teleop(_)
+            | Command::Calibrate(_)
+            | Command::Replay(_)
+            | Command::XarmEmulator(_)
+            | Command::DxlEmulator(_)
+            | Command::Bench(cmd::bench::BenchArgs { what: Some(_), .. })
     ) && let Err(e) = unibidex_runtime::stop::install_signal_handlers()
     {
         eprintln!("error: installing the signal handlers: {e}");

@@ -8,8 +8,8 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
-use unibidex_record::pedal::InputEvent;
 use support::press;
+use unibidex_record::pedal::InputEvent;
 use unibidex_record::pedal::event::KEY_REPEAT;
 use unibidex_record::rawlog::{LogEvent, read_log};
 

@@ -454,6 +454,16 @@ pub fn run_emulator(a: DxlEmulatorArgs) -> anyhow::Result<()> {
     );
     std::io::stdout().flush()?;
     let stop = Arc::new(AtomicBool::new(false));
+    {
+        // A stop signal ends the emulator (exit status 128 + the signal).
+        let s = stop.clone();
+        std::thread::spawn(move || {
+            while !unibidex_runtime::stop::stop_requested() {
+                std::thread::sleep(Duration::from_millis(50));
+            }
+            s.store(true, std::sync::atomic::Ordering::Relaxed);
+        });
+    }
     if let Some(d) = a.duration_s {
         let s = stop.clone();
         std::thread::spawn(move || {

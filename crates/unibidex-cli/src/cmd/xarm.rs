@@ -252,7 +252,8 @@ pub fn run_emulator(args: EmulatorArgs) -> anyhow::Result<()> {
         serde_json::json!({ "listening": { "command": a.command.to_string(), "reports": reports } })
     );
     let start = Instant::now();
-    loop {
+    // Until `--duration` ends or a stop signal (then the exit status is 128 + the signal).
+    while !unibidex_runtime::stop::stop_requested() {
         std::thread::sleep(Duration::from_millis(100));
         if let Some(d) = args.duration
             && start.elapsed().as_secs_f64() >= d
