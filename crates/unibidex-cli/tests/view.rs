@@ -16,9 +16,12 @@ const DURATION_S: f64 = 6.0;
 
 fn bin() -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_unibidex"));
-    c.env("RUST_LOG", "warn")
-        .env("UNIBIDEX_NO_RT", "1")
-        .env("NO_COLOR", "1");
+    c.env("RUST_LOG", "warn").env("NO_COLOR", "1");
+    // Real-time priority is not asked for (the same as root and as a user), unless
+    // UNIBIDEX_VIEW_TEST_RT is set to measure the lateness as a lab session runs.
+    if std::env::var_os("UNIBIDEX_VIEW_TEST_RT").is_none() {
+        c.env("UNIBIDEX_NO_RT", "1");
+    }
     c
 }
 

@@ -8,7 +8,8 @@ const params = new URLSearchParams(location.search);
 const hz = Math.min(60, Math.max(1, Number(params.get('hz')) || 30));
 
 const canvas = $('view');
-const renderer = new THREE.WebGLRenderer({ canvas, antialias: true, preserveDrawingBuffer: true });
+// `?aa=0` turns multisampling off (cheaper on a software renderer).
+const renderer = new THREE.WebGLRenderer({ canvas, antialias: params.get('aa') !== '0', preserveDrawingBuffer: true });
 renderer.setPixelRatio(Math.min(window.devicePixelRatio || 1, 2));
 const scene = new THREE.Scene();
 const camera = new THREE.PerspectiveCamera(50, 1, 0.02, 50);
