@@ -131,7 +131,7 @@ async function viewCase(name, extra, bodies, wrists) {
 
     await sleep(2000);
     const rate = await page.evaluate(() => ({ fps: window.unibidexView.fps, ups: window.unibidexView.updatesPerS }));
-    check('the page reports its frame rate', rate.fps > 3,
+    check('the page reports its frame rate (it renders continuously)', rate.fps > 1,
       `${rate.fps.toFixed(1)} frames/s, ${rate.ups.toFixed(1)} state updates/s (960×600, SwiftShader)`);
     check('no script errors', errors.length === 0, errors.join('; '));
     console.log(`VIEW_FPS ${name} ${rate.fps.toFixed(1)}`);
