@@ -538,6 +538,21 @@ impl SimArm {
         Ok(())
     }
 
+    /// Mode 0: the point of a planned joint move for this instant. The emulator's motion
+    /// planner supplies one per physics step (with speed and acceleration within the limits);
+    /// the arm follows it like a servo target and reports state 1 (moving) while it does.
+    pub fn track_planned(&mut self, q: [f64; 7]) -> Result<(), Refusal> {
+        if !self.ready() || self.mode != MODE_POSITION {
+            return Err(Refusal::NotReady);
+        }
+        if q.iter().any(|v| !v.is_finite()) {
+            return Err(Refusal::NotReady);
+        }
+        self.servo_target = Some(q);
+        self.state = STATE_MOVING;
+        Ok(())
+    }
+
     /// `vc_set_joint_velocity(dq, duration)`: mode 4 only; `duration` > 0 stops the arm that many
     /// seconds later unless a new command arrives; 0 or `None` runs until the next command.
     pub fn joint_velocity(&mut self, dq: [f64; 7], duration: Option<f64>) -> Result<(), Refusal> {
@@ -584,7 +599,9 @@ impl SimArm {
             let vmax = self.cfg.max_speed[i];
             let amax = self.cfg.max_acc[i] * dt;
             let v = match (active, self.mode, self.servo_target) {
-                (true, MODE_SERVO, Some(t)) => ((t[i] - self.q[i]) / dt).clamp(-vmax, vmax),
+                (true, MODE_SERVO | MODE_POSITION, Some(t)) => {
+                    ((t[i] - self.q[i]) / dt).clamp(-vmax, vmax)
+                }
                 (true, MODE_JOINT_VELOCITY, _) => {
                     let want = self.vel_cmd[i];
                     self.dq[i] + (want - self.dq[i]).clamp(-amax, amax)

@@ -1,9 +1,20 @@
 //! Register semantics of the emulated controller: one request in, one reply out.
 
-use crate::codec::codes::WARN_NO_COMMAND;
-use crate::codec::command::ParamWriter;
-use crate::codec::{Command, PROT_STANDARD, RequestFrame, encode_response, reg};
-use crate::sim_arm::{Refusal, SimArm};
+use super::motion::{JointMove, Planner};
+use super::registers;
+use crate::codec::codes::{ERR_JOINT_LIMIT, WARN_NO_COMMAND, WARN_PARAM};
+use crate::codec::command::{ParamReader, ParamWriter};
+use crate::codec::{Command, PROT_STANDARD, RequestFrame, StatusByte, encode_response, reg};
+use crate::sim_arm::{MODE_POSITION, SimArm};
+
+/// Warning code: command cache full.
+const WARN_CACHE_FULL: u8 = 11;
+/// Register 23: `set_servo_angle` (MOVE_JOINT).
+const REG_MOVE_JOINT: u8 = 23;
+/// Register 25: `move_gohome` (MOVE_HOME).
+const REG_MOVE_HOME: u8 = 25;
+/// Register 45: `is_joint_limit` (IS_JOINT_LIMIT).
+const REG_IS_JOINT_LIMIT: u8 = 45;
 
 /// Identity strings the emulated controller reports.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -34,94 +45,286 @@ fn put_fixed_ascii(w: &mut ParamWriter<'_>, s: &str, len: usize) {
     }
 }
 
+/// Zero bytes a refusal carries after its status byte. The SDK parses a reply's data before it
+/// looks at the code, so a refusal is padded to the longest reply it parses
+/// (`FTSENSOR_GET_CONFIG`, 280 bytes): whatever was asked, the SDK returns the code instead of
+/// raising on a short reply.
+pub const REFUSAL_DATA_LEN: usize = 280;
+
+/// Standard Modbus-TCP exception code: illegal function.
+pub const MODBUS_ILLEGAL_FUNCTION: u8 = 0x01;
+
+/// Protocol id of the heartbeat frame (`00 00 00 01 00 02 00 00`).
+const PROT_HEARTBEAT: u16 = 0x0001;
+
+/// Tool RS485 baud-rate register of the tool GPIO board (the SDK reads 0x0A0B, writes 0x1A0B).
+const TGPIO_BAUD_ADDR: u16 = 0x0A0B;
+
+/// The baud index the tool bus starts with: 2 000 000 bps (the xArm Gripper's rate).
+const TGPIO_BAUD_DEFAULT: u8 = 11;
+
+/// Controller state beyond the arm itself.
+#[derive(Debug)]
+pub struct ControllerState {
+    /// The mode-0 motion queue.
+    pub planner: Planner,
+    /// Baud index of the tool RS485 bus.
+    tool_baud: u8,
+}
+
+impl Default for ControllerState {
+    fn default() -> Self {
+        Self {
+            planner: Planner::default(),
+            tool_baud: TGPIO_BAUD_DEFAULT,
+        }
+    }
+}
+
+/// Why a request was refused.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Refusal {
+    /// A register the real controller has, whose effect the emulator does not reproduce.
+    NotEmulated,
+    /// A register the controller does not define (also raises warning 13).
+    UnknownRegister,
+    /// A value the emulator does not reproduce (a mode, a per-joint enable, a check-only move,
+    /// a tool register other than the baud rate).
+    UnsupportedValue(&'static str),
+    /// Malformed or out-of-range parameters (also raises warning 12).
+    BadParameters,
+    /// The motion queue is full (also raises warning 11).
+    QueueFull,
+}
+
+/// What became of a request.
+enum Outcome {
+    Done,
+    Refused(Refusal),
+}
+
 /// Handles one request; writes the reply into `out` and returns its length, or `None` when the
-/// request gets no reply (the heartbeat frame, or standard Modbus-TCP that is not emulated).
+/// request gets no reply (the heartbeat frame, which the SDK does not wait for).
+///
+/// A request the emulator does not emulate is never answered with success: its reply carries
+/// the status bit 0x08 (the SDK's code 10, "result invalid") and [`REFUSAL_DATA_LEN`] zero
+/// bytes, and a warning line names it in the log. Standard Modbus-TCP requests (protocol 0) get
+/// the Modbus exception "illegal function".
 pub fn handle_request(
     arm: &mut SimArm,
+    ctl: &mut ControllerState,
     id: &Identity,
     req: &RequestFrame<'_>,
     out: &mut [u8],
 ) -> Option<usize> {
-    if req.prot == PROT_STANDARD || req.prot == 0x0001 {
-        // Heartbeat (`00 00 00 01 00 02 00 00`) and standard Modbus-TCP: no reply.
+    if req.prot == PROT_HEARTBEAT {
         return None;
     }
-    let mut data = [0u8; 128];
-    let mut w = ParamWriter::new(&mut data);
-    match Command::decode(req.reg, req.params) {
-        Ok(cmd) => {
-            tracing::trace!(tid = req.tid, prot = req.prot, ?cmd, "emulator: request");
-            apply(arm, id, &cmd, &mut w)
-        }
-        Err(e) => {
-            match e {
-                crate::CodecError::UnknownRegister(r) => {
-                    tracing::debug!(reg = r, "emulator: register not emulated");
-                    extra_register(arm, r, req.params, &mut w);
-                }
-                other => {
-                    tracing::debug!(reg = req.reg, error = %other, "emulator: bad parameters");
-                    arm.raise_warning(crate::codec::codes::WARN_PARAM);
-                }
-            };
-        }
+    if req.prot == PROT_STANDARD {
+        // MBAP header with the unit id in REG; the function code is the first PDU byte.
+        let function = req.params.first().copied().unwrap_or(0);
+        tracing::warn!(
+            unit = req.reg,
+            function,
+            "emulator: standard Modbus-TCP is not emulated; replied with exception 1 (illegal function)"
+        );
+        return encode_response(
+            req.tid,
+            req.prot,
+            req.reg,
+            StatusByte(function | 0x80),
+            &[MODBUS_ILLEGAL_FUNCTION],
+            out,
+        )
+        .ok();
     }
-    let n = w.finish().unwrap_or(0);
+    let mut data = [0u8; REFUSAL_DATA_LEN];
+    let (outcome, n) = {
+        let mut w = ParamWriter::new(&mut data);
+        let outcome = match Command::decode(req.reg, req.params) {
+            Ok(cmd) => {
+                tracing::trace!(tid = req.tid, prot = req.prot, ?cmd, "emulator: request");
+                apply(arm, ctl, id, &cmd, &mut w)
+            }
+            Err(crate::CodecError::UnknownRegister(r)) => {
+                extra_register(arm, ctl, r, req.params, &mut w)
+            }
+            Err(other) => {
+                tracing::debug!(reg = req.reg, error = %other, "emulator: bad parameters");
+                Outcome::Refused(Refusal::BadParameters)
+            }
+        };
+        (outcome, w.finish().unwrap_or(0))
+    };
+    let (status, n) = match outcome {
+        Outcome::Done => (arm.status(), n),
+        Outcome::Refused(why) => {
+            match why {
+                Refusal::UnknownRegister => arm.raise_warning(WARN_NO_COMMAND),
+                Refusal::BadParameters => arm.raise_warning(WARN_PARAM),
+                Refusal::QueueFull => arm.raise_warning(WARN_CACHE_FULL),
+                Refusal::NotEmulated | Refusal::UnsupportedValue(_) => {}
+            }
+            tracing::warn!(
+                reg = req.reg,
+                name = registers::name(req.reg).unwrap_or("(no such register)"),
+                reason = ?why,
+                "emulator: request not emulated, refused (status 0x08, SDK code 10)"
+            );
+            data.fill(0);
+            (
+                StatusByte(arm.status().0 | StatusByte::INVALID),
+                REFUSAL_DATA_LEN,
+            )
+        }
+    };
     // The status byte reflects the arm after the command.
-    let status = arm.status();
     encode_response(req.tid, req.prot, req.reg, status, &data[..n], out).ok()
 }
 
-fn extra_register(arm: &mut SimArm, r: u8, params: &[u8], w: &mut ParamWriter<'_>) {
+fn parse_move(params: &[u8], joints: bool) -> Result<([f64; 7], f64, f64, Option<u8>), Refusal> {
+    let mut r = ParamReader::new(params);
+    let target = if joints {
+        r.f32s::<7>()
+            .map_err(|_| Refusal::BadParameters)?
+            .map(f64::from)
+    } else {
+        [0.0; 7]
+    };
+    let [speed, acc, _mvtime] = r.f32s::<3>().map_err(|_| Refusal::BadParameters)?;
+    let check = if r.remaining() > 0 {
+        Some(r.u8().map_err(|_| Refusal::BadParameters)?)
+    } else {
+        None
+    };
+    Ok((target, f64::from(speed), f64::from(acc), check))
+}
+
+/// `set_servo_angle` (register 23) and `move_gohome` (25) in mode 0.
+fn joint_move(arm: &mut SimArm, ctl: &mut ControllerState, params: &[u8], home: bool) -> Outcome {
+    let (target, speed, acc, check) = match parse_move(params, !home) {
+        Ok(m) => m,
+        Err(r) => return Outcome::Refused(r),
+    };
+    if check.is_some_and(|c| c != 0) {
+        return Outcome::Refused(Refusal::UnsupportedValue(
+            "check-only move (only_check_type)",
+        ));
+    }
+    if !(speed.is_finite() && speed > 0.0 && acc.is_finite() && acc > 0.0)
+        || target.iter().any(|v| v.is_nan())
+    {
+        return Outcome::Refused(Refusal::BadParameters);
+    }
+    if !arm.ready() {
+        // The status byte says "not ready to move"; the SDK returns 9.
+        return Outcome::Done;
+    }
+    if arm.snapshot().mode != MODE_POSITION {
+        return Outcome::Refused(Refusal::UnsupportedValue("position move outside mode 0"));
+    }
+    let cfg = *arm.config();
+    for (i, &t) in target.iter().enumerate() {
+        // An infinite entry keeps that joint where it is (the SDK's single-joint move).
+        if t.is_finite() && (t < cfg.lower[i] || t > cfg.upper[i]) {
+            arm.raise_error(ERR_JOINT_LIMIT);
+            ctl.planner.clear();
+            return Outcome::Done;
+        }
+    }
+    let was_idle = !ctl.planner.busy();
+    if !ctl.planner.push(JointMove { target, speed, acc }) {
+        return Outcome::Refused(Refusal::QueueFull);
+    }
+    if was_idle {
+        // State 1 from the moment the move is accepted: `wait=True` polls for it.
+        let _ = arm.track_planned(arm.snapshot().q);
+    }
+    Outcome::Done
+}
+
+fn extra_register(
+    arm: &mut SimArm,
+    ctl: &mut ControllerState,
+    r: u8,
+    params: &[u8],
+    w: &mut ParamWriter<'_>,
+) -> Outcome {
     match r {
-        // Tool GPIO register read: the SDK's tool-485 baud check reads 0x0A0B and expects the
-        // index of 2 000 000 bps (11).
-        reg::TGPIO_R16B => {
-            let addr = if params.len() >= 3 {
-                u16::from_be_bytes([params[1], params[2]])
-            } else {
-                0
+        REG_MOVE_JOINT => joint_move(arm, ctl, params, false),
+        REG_MOVE_HOME => joint_move(arm, ctl, params, true),
+        REG_IS_JOINT_LIMIT => {
+            let Ok(q) = ParamReader::new(params).f32s::<7>() else {
+                return Outcome::Refused(Refusal::BadParameters);
             };
-            let v: i32 = if addr == 0x0A0B { 11 } else { 0 };
-            w.bytes(&v.to_be_bytes());
+            let cfg = arm.config();
+            let outside = (0..7).any(|i| {
+                let v = f64::from(q[i]);
+                !(v >= cfg.lower[i] && v <= cfg.upper[i])
+            });
+            w.u8(u8::from(outside));
+            Outcome::Done
         }
-        // Tool GPIO register write: accepted.
-        reg::TGPIO_W16B => {}
-        // Registers that exist on the real controller but have no emulated effect reply with
-        // their usual zero data; anything else raises warning 13 (command does not exist).
-        3
-        | 4
-        | 6..=9
-        | 18
-        | 20..=28
-        | 31..=40
-        | 43..=54
-        | 56..=69
-        | 71..=80
-        | 83..=123
-        | 125
-        | 126
-        | 129..=255 => {
-            tracing::debug!(reg = r, "emulator: accepted without effect");
+        // Tool GPIO registers: the baud rate of the tool RS485 bus (which the SDK checks before
+        // it talks to a gripper) is kept; no other tool register is emulated.
+        reg::TGPIO_R16B | reg::TGPIO_W16B => {
+            let mut p = ParamReader::new(params);
+            let (Ok(_bid), Ok(addr)) = (p.u8(), p.u16_be()) else {
+                return Outcome::Refused(Refusal::BadParameters);
+            };
+            if addr & 0x0FFF != TGPIO_BAUD_ADDR {
+                return Outcome::Refused(Refusal::UnsupportedValue("tool GPIO register"));
+            }
+            if r == reg::TGPIO_R16B {
+                w.bytes(&i32::from(ctl.tool_baud).to_be_bytes());
+                return Outcome::Done;
+            }
+            let Ok(v) = p.f32() else {
+                return Outcome::Refused(Refusal::BadParameters);
+            };
+            if !(v.is_finite() && v.fract() == 0.0 && (0.0..=15.0).contains(&v)) {
+                return Outcome::Refused(Refusal::BadParameters);
+            }
+            ctl.tool_baud = v as u8;
+            Outcome::Done
         }
-        _ => arm.raise_warning(WARN_NO_COMMAND),
+        _ if registers::name(r).is_some() => Outcome::Refused(Refusal::NotEmulated),
+        _ => Outcome::Refused(Refusal::UnknownRegister),
     }
 }
 
-fn apply(arm: &mut SimArm, id: &Identity, cmd: &Command, w: &mut ParamWriter<'_>) {
+fn apply(
+    arm: &mut SimArm,
+    ctl: &mut ControllerState,
+    id: &Identity,
+    cmd: &Command,
+    w: &mut ParamWriter<'_>,
+) -> Outcome {
     match *cmd {
         Command::GetVersion => put_fixed_ascii(w, &id.version, 40),
         Command::GetRobotSn => put_fixed_ascii(w, &id.robot_sn, 40),
         Command::GetReportTauOrI => {
             w.u8(u8::from(arm.snapshot().report_current));
         }
-        Command::MotionEnable { servo_id, enable } => arm.motion_enable(servo_id, enable),
-        Command::SetState(s) => arm.set_state(s),
+        Command::MotionEnable { servo_id, enable } => match servo_id {
+            8 => {
+                ctl.planner.clear();
+                arm.motion_enable(servo_id, enable);
+            }
+            1..=7 => {
+                return Outcome::Refused(Refusal::UnsupportedValue("per-joint motion enable"));
+            }
+            _ => return Outcome::Refused(Refusal::BadParameters),
+        },
+        Command::SetState(s) => match s {
+            0 | 3 | 4 | 6 => arm.set_state(s),
+            _ => return Outcome::Refused(Refusal::BadParameters),
+        },
         Command::GetState => {
             w.u8(arm.state());
         }
         Command::GetCmdnum => {
-            w.u16_be(arm.snapshot().cmdnum);
+            w.u16_be(ctl.planner.cmdnum());
         }
         Command::GetErrWarn => {
             let s = arm.snapshot();
@@ -129,12 +332,22 @@ fn apply(arm: &mut SimArm, id: &Identity, cmd: &Command, w: &mut ParamWriter<'_>
         }
         Command::CleanError => arm.clean_error(),
         Command::CleanWarn => arm.clean_warn(),
-        Command::SetMode { mode, .. } => arm.set_mode(mode),
+        Command::SetMode { mode, .. } => match mode {
+            0 | 1 | 4 => {
+                ctl.planner.clear();
+                arm.set_mode(mode);
+            }
+            2 | 5 | 6 | 7 => {
+                return Outcome::Refused(Refusal::UnsupportedValue(
+                    "mode 2 (teach), 5 (Cartesian velocity), 6/7 (online planning)",
+                ));
+            }
+            _ => return Outcome::Refused(Refusal::BadParameters),
+        },
         Command::ServoJ { q, .. } => {
             let target = q.map(f64::from);
-            match arm.servo_j(target) {
-                Ok(()) | Err(Refusal::NotReady) | Err(Refusal::Fault(_)) => {}
-            }
+            // A refusal shows in the status byte (not ready, or the error it raised).
+            let _ = arm.servo_j(target);
         }
         Command::GetPosition => {
             for v in crate::emulator::tcp_pose_of(&arm.snapshot()) {
@@ -172,5 +385,183 @@ fn apply(arm: &mut SimArm, id: &Identity, cmd: &Command, w: &mut ParamWriter<'_>
             let n = arm.tool_rtu(&frame, &mut reply);
             w.bytes(&reply[..n]);
         }
+    }
+    Outcome::Done
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::codec::{PROT_PRIVATE_V3, decode_response};
+    use crate::sim_arm::{NoGravity, STATE_MOVING, SimArmConfig};
+
+    struct Rig {
+        arm: SimArm,
+        ctl: ControllerState,
+        id: Identity,
+    }
+
+    impl Rig {
+        fn new() -> Self {
+            Self {
+                arm: SimArm::new(SimArmConfig::default(), Box::new(NoGravity)),
+                ctl: ControllerState::default(),
+                id: Identity::default(),
+            }
+        }
+
+        /// Sends one request; returns (status byte, data) of the reply.
+        fn call_prot(&mut self, prot: u16, reg: u8, params: &[u8]) -> Option<(u8, Vec<u8>)> {
+            let req = RequestFrame {
+                tid: 7,
+                prot,
+                reg,
+                params,
+            };
+            let mut out = [0u8; 512];
+            let n = handle_request(&mut self.arm, &mut self.ctl, &self.id, &req, &mut out)?;
+            let r = decode_response(&out[..n]).expect("reply decodes");
+            assert_eq!((r.tid, r.prot, r.reg), (7, prot, reg));
+            Some((r.status.0, r.data.to_vec()))
+        }
+
+        fn call(&mut self, reg: u8, params: &[u8]) -> (u8, Vec<u8>) {
+            self.call_prot(PROT_PRIVATE_V3, reg, params)
+                .expect("a private request is answered")
+        }
+
+        fn ready_in_mode(&mut self, mode: u8) {
+            assert_eq!(
+                self.call(reg::MOTION_ENABLE, &[8, 1]).0 & StatusByte::INVALID,
+                0
+            );
+            assert_eq!(
+                self.call(reg::SET_MODE, &[mode, 0]).0 & StatusByte::INVALID,
+                0
+            );
+            self.call(reg::SET_STATE, &[0]);
+            assert!(self.arm.ready());
+        }
+    }
+
+    fn fp32s(v: &[f32]) -> Vec<u8> {
+        v.iter().flat_map(|x| x.to_le_bytes()).collect()
+    }
+
+    fn sdk_code(status: u8) -> i32 {
+        StatusByte(status).sdk_code()
+    }
+
+    #[test]
+    fn a_real_register_that_is_not_emulated_is_refused_with_code_10() {
+        let mut r = Rig::new();
+        // set_tcp_offset, get_inverse_kinematics, set_reduced_mode, controller GPIO.
+        for (reg, params) in [
+            (35u8, fp32s(&[0.0, 0.0, 172.0, 0.0, 0.0, 0.0])),
+            (43, fp32s(&[300.0, 0.0, 300.0, 3.0, 0.0, 0.0])),
+            (50, vec![1]),
+            (131, vec![]),
+            (
+                21,
+                fp32s(&[300.0, 0.0, 300.0, 3.0, 0.0, 0.0, 100.0, 2000.0, 0.0]),
+            ),
+        ] {
+            let (status, data) = r.call(reg, &params);
+            assert_ne!(status & StatusByte::INVALID, 0, "reg {reg}");
+            assert_eq!(sdk_code(status), 10);
+            assert_eq!(data.len(), REFUSAL_DATA_LEN);
+            assert!(data.iter().all(|&b| b == 0));
+        }
+        // A register the controller has raises no warning...
+        assert_eq!(r.arm.snapshot().warn_code, 0);
+        // ...one it does not define raises warning 13 (command does not exist).
+        let (status, _) = r.call(20, &[]);
+        assert_eq!(sdk_code(status), 10);
+        assert_eq!(r.arm.snapshot().warn_code, WARN_NO_COMMAND);
+    }
+
+    #[test]
+    fn no_register_is_answered_with_plain_success_unless_emulated() {
+        let emulated = [
+            1u8, 2, 5, 11, 12, 13, 14, 15, 16, 17, 19, 23, 25, 29, 41, 42, 45, 55, 70, 81, 124,
+            127, 128,
+        ];
+        for reg in 0..=255u8 {
+            if emulated.contains(&reg) {
+                continue;
+            }
+            let mut r = Rig::new();
+            let (status, _) = r.call(reg, &[0; 64]);
+            assert_eq!(sdk_code(status), 10, "register {reg} was not refused");
+        }
+    }
+
+    #[test]
+    fn unsupported_values_are_refused_and_change_nothing() {
+        let mut r = Rig::new();
+        r.ready_in_mode(1);
+        for mode in [2u8, 5, 6, 7] {
+            let (status, _) = r.call(reg::SET_MODE, &[mode, 0]);
+            assert_eq!(sdk_code(status), 10, "mode {mode}");
+            assert_eq!(r.arm.snapshot().mode, 1);
+        }
+        let (status, _) = r.call(reg::MOTION_ENABLE, &[3, 0]);
+        assert_eq!(sdk_code(status), 10);
+        assert!(r.arm.snapshot().enabled);
+        let (status, _) = r.call(reg::SET_STATE, &[9]);
+        assert_eq!(sdk_code(status), 10);
+        assert_eq!(r.arm.snapshot().warn_code, WARN_PARAM);
+        // Tool GPIO: only the RS485 baud rate is kept.
+        let (status, _) = r.call(reg::TGPIO_R16B, &[9, 0x0A, 0x0C]);
+        assert_eq!(sdk_code(status), 10);
+    }
+
+    #[test]
+    fn standard_modbus_gets_illegal_function_and_the_heartbeat_no_reply() {
+        let mut r = Rig::new();
+        // Unit 1, read holding registers 0..2.
+        let (status, data) = r
+            .call_prot(PROT_STANDARD, 1, &[0x03, 0, 0, 0, 2])
+            .expect("answered");
+        assert_eq!(status, 0x83);
+        assert_eq!(data, [MODBUS_ILLEGAL_FUNCTION]);
+        assert!(r.call_prot(PROT_HEARTBEAT, 0, &[0]).is_none());
+    }
+
+    #[test]
+    fn joint_move_is_queued_in_mode_0_and_limits_raise_error_23() {
+        let mut r = Rig::new();
+        r.ready_in_mode(0);
+        let mut p = fp32s(&[0.2, -0.5, 0.0, 0.7, 0.0, 1.2, 0.0]);
+        p.extend(fp32s(&[0.5, 5.0, 0.0]));
+        let (status, _) = r.call(REG_MOVE_JOINT, &p);
+        assert_eq!(sdk_code(status), 0);
+        assert_eq!(r.arm.state(), STATE_MOVING);
+        assert_eq!(r.call(reg::GET_CMDNUM, &[]).1, [0, 1]);
+        assert_eq!(r.call(reg::GET_STATE, &[]).1, [STATE_MOVING]);
+        // is_joint_limit: inside, then J4 below its lower limit.
+        assert_eq!(r.call(REG_IS_JOINT_LIMIT, &p[..28]).1, [0]);
+        let mut bad = fp32s(&[0.0, 0.0, 0.0, -0.5, 0.0, 0.0, 0.0]);
+        assert_eq!(r.call(REG_IS_JOINT_LIMIT, &bad).1, [1]);
+        bad.extend(fp32s(&[0.5, 5.0, 0.0]));
+        let (status, _) = r.call(REG_MOVE_JOINT, &bad);
+        assert_ne!(status & StatusByte::ERROR, 0);
+        assert_eq!(r.arm.snapshot().error_code, ERR_JOINT_LIMIT);
+        assert_eq!(r.call(reg::GET_CMDNUM, &[]).1, [0, 0]);
+        // Outside mode 0 a position move is refused, not ignored.
+        r.call(reg::CLEAN_ERROR, &[]);
+        r.ready_in_mode(1);
+        let (status, _) = r.call(REG_MOVE_HOME, &fp32s(&[0.5, 5.0, 0.0]));
+        assert_eq!(sdk_code(status), 10);
+    }
+
+    #[test]
+    fn tool_baud_rate_is_kept() {
+        let mut r = Rig::new();
+        assert_eq!(r.call(reg::TGPIO_R16B, &[9, 0x0A, 0x0B]).1, [0, 0, 0, 11]);
+        let mut w = vec![9, 0x1A, 0x0B];
+        w.extend(fp32s(&[7.0]));
+        assert_eq!(sdk_code(r.call(reg::TGPIO_W16B, &w).0), 0);
+        assert_eq!(r.call(reg::TGPIO_R16B, &[9, 0x0A, 0x0B]).1, [0, 0, 0, 7]);
     }
 }

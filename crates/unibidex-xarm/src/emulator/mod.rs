@@ -6,10 +6,12 @@
 //! picks a free port (see [`EmulatorHandle::addrs`]).
 
 pub mod controller;
+pub mod motion;
+pub mod registers;
 
 use crate::codec::{Report, ReportKind, RichStatic, decode_request, encode_report, frame_len};
 use crate::sim_arm::{ArmModel, ArmSnapshot, NoGravity, SimArm, SimArmConfig, Xarm7Model};
-pub use controller::Identity;
+pub use controller::{ControllerState, Identity};
 use std::io::{ErrorKind, Read, Write};
 use std::net::{IpAddr, Ipv4Addr, SocketAddr, TcpListener, TcpStream};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -118,6 +120,8 @@ struct Counters {
 
 struct Shared {
     arm: Mutex<SimArm>,
+    /// Locked after `arm`, never before it.
+    ctl: Mutex<ControllerState>,
     identity: Identity,
     stop: AtomicBool,
     counters: Counters,
@@ -127,6 +131,10 @@ impl Shared {
     fn arm(&self) -> MutexGuard<'_, SimArm> {
         // A panic while holding the lock leaves a usable arm; keep serving.
         self.arm.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    fn ctl(&self) -> MutexGuard<'_, ControllerState> {
+        self.ctl.lock().unwrap_or_else(|p| p.into_inner())
     }
 }
 
@@ -168,6 +176,7 @@ pub fn start(cfg: EmulatorConfig) -> Result<EmulatorHandle, EmulatorError> {
     };
     let shared = Arc::new(Shared {
         arm: Mutex::new(SimArm::new(cfg.arm, model)),
+        ctl: Mutex::new(ControllerState::default()),
         identity: cfg.identity.clone(),
         stop: AtomicBool::new(false),
         counters: Counters::default(),
@@ -306,7 +315,9 @@ fn physics_loop(sh: &Shared, hz: f64) {
         if next < now {
             next = now + period;
         }
-        sh.arm().step(dt);
+        let mut arm = sh.arm();
+        sh.ctl().planner.drive(&mut arm, dt);
+        arm.step(dt);
     }
 }
 
@@ -387,7 +398,8 @@ fn serve_command(sh: &Shared, mut s: TcpStream) {
                 Ok(req) => {
                     sh.counters.requests.fetch_add(1, Ordering::Relaxed);
                     let mut arm = sh.arm();
-                    controller::handle_request(&mut arm, &sh.identity, &req, &mut out)
+                    let mut ctl = sh.ctl();
+                    controller::handle_request(&mut arm, &mut ctl, &sh.identity, &req, &mut out)
                 }
                 Err(e) => {
                     tracing::debug!(error = %e, "emulator: undecodable request dropped");
@@ -409,14 +421,14 @@ fn serve_command(sh: &Shared, mut s: TcpStream) {
     }
 }
 
-fn report_of(arm: &SimArm, start: Instant) -> Report {
+fn report_of(arm: &SimArm, cmdnum: u16, start: Instant) -> Report {
     let s = arm.snapshot();
     let effort = arm.reported_effort();
     let current = s.tau.map(|t| (t / crate::sim_arm::TORQUE_CONSTANT) as f32);
     Report {
         state: s.state,
         mode: s.mode,
-        cmdnum: s.cmdnum,
+        cmdnum,
         q: s.q.map(|v| v as f32),
         dq: Some(s.dq.map(|v| v as f32)),
         tau: effort.map(|v| v as f32),
@@ -461,7 +473,7 @@ fn serve_report(sh: &Shared, mut s: TcpStream, kind: ReportKind) {
             let arm = sh.arm();
             let c = arm.config();
             (
-                report_of(&arm, start),
+                report_of(&arm, sh.ctl().planner.cmdnum(), start),
                 c.max_speed[0] as f32,
                 c.max_acc[0] as f32,
             )

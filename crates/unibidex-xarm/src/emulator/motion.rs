@@ -1,0 +1,340 @@
+//! Position control in mode 0: the controller's queue of joint moves (`set_servo_angle`,
+//! `move_gohome`), each a synchronised trapezoidal profile in joint space.
+//!
+//! Every joint starts and stops together: the joint that travels farthest runs the trapezoid
+//! with the commanded speed and acceleration (capped at the arm's joint limits), the others are
+//! scaled to arrive at the same time. The queue holds up to [`QUEUE_CAPACITY`] moves; its length
+//! is the `cmdnum` the controller reports. A stop (`set_state(4)`), an error or a mode change
+//! empties it; a pause (`set_state(3)`) freezes the move in progress until `set_state(0)`.
+
+use crate::sim_arm::{MODE_POSITION, STATE_PAUSED, SimArm};
+use std::collections::VecDeque;
+
+/// Moves the controller queues before it refuses more (warning 11, command cache full).
+pub const QUEUE_CAPACITY: usize = 256;
+
+/// One queued joint move.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JointMove {
+    /// Targets, rad; a non-finite entry keeps that joint where the move starts.
+    pub target: [f64; 7],
+    /// Joint speed of the farthest-travelling joint, rad/s (> 0).
+    pub speed: f64,
+    /// Joint acceleration, rad/s² (> 0).
+    pub acc: f64,
+}
+
+/// A trapezoidal (or triangular) profile of path length `d` from 0 to `d`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Profile {
+    d: f64,
+    v: f64,
+    a: f64,
+    /// Acceleration time.
+    ta: f64,
+    /// Total time.
+    t: f64,
+}
+
+impl Profile {
+    fn new(d: f64, v: f64, a: f64) -> Self {
+        if d <= 0.0 {
+            return Self {
+                d: 0.0,
+                v,
+                a,
+                ta: 0.0,
+                t: 0.0,
+            };
+        }
+        if d < v * v / a {
+            // Triangular: never reaches the commanded speed.
+            let ta = (d / a).sqrt();
+            Self {
+                d,
+                v: a * ta,
+                a,
+                ta,
+                t: 2.0 * ta,
+            }
+        } else {
+            let ta = v / a;
+            Self {
+                d,
+                v,
+                a,
+                ta,
+                t: 2.0 * ta + (d - v * ta) / v,
+            }
+        }
+    }
+
+    /// Path position at time `t` (0 … `d`).
+    fn at(&self, t: f64) -> f64 {
+        if t <= 0.0 || self.t <= 0.0 {
+            return 0.0;
+        }
+        if t >= self.t {
+            return self.d;
+        }
+        if t < self.ta {
+            0.5 * self.a * t * t
+        } else if t <= self.t - self.ta {
+            0.5 * self.a * self.ta * self.ta + self.v * (t - self.ta)
+        } else {
+            let r = self.t - t;
+            self.d - 0.5 * self.a * r * r
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Active {
+    start: [f64; 7],
+    target: [f64; 7],
+    profile: Profile,
+    elapsed: f64,
+}
+
+impl Active {
+    fn start(arm: &SimArm, mv: &JointMove) -> Self {
+        let cfg = *arm.config();
+        let start = arm.snapshot().q;
+        let mut target = start;
+        for (t, &m) in target.iter_mut().zip(&mv.target) {
+            if m.is_finite() {
+                *t = m;
+            }
+        }
+        let d = (0..7)
+            .map(|i| (target[i] - start[i]).abs())
+            .fold(0.0, f64::max);
+        // The farthest joint runs at the commanded speed; no joint may exceed its own limits,
+        // so the common profile is capped by the tightest joint.
+        let mut v = mv.speed;
+        let mut a = mv.acc;
+        if d > 0.0 {
+            for i in 0..7 {
+                let share = (target[i] - start[i]).abs() / d;
+                if share > 0.0 {
+                    v = v.min(cfg.max_speed[i] / share);
+                    a = a.min(cfg.max_acc[i] / share);
+                }
+            }
+        }
+        Self {
+            start,
+            target,
+            profile: Profile::new(d, v, a),
+            elapsed: 0.0,
+        }
+    }
+
+    fn point(&self) -> [f64; 7] {
+        let p = &self.profile;
+        if p.d <= 0.0 {
+            return self.target;
+        }
+        let s = p.at(self.elapsed) / p.d;
+        let mut q = self.start;
+        for (i, v) in q.iter_mut().enumerate() {
+            *v += (self.target[i] - self.start[i]) * s;
+        }
+        q
+    }
+
+    fn done(&self) -> bool {
+        self.elapsed >= self.profile.t
+    }
+}
+
+/// The controller's mode-0 motion queue.
+#[derive(Debug, Default)]
+pub struct Planner {
+    queue: VecDeque<JointMove>,
+    active: Option<Active>,
+}
+
+impl Planner {
+    /// Moves queued or running (the controller's `cmdnum`).
+    pub fn cmdnum(&self) -> u16 {
+        let n = self.queue.len() + usize::from(self.active.is_some());
+        u16::try_from(n).unwrap_or(u16::MAX)
+    }
+
+    /// `true` while a move runs or waits.
+    pub fn busy(&self) -> bool {
+        self.active.is_some() || !self.queue.is_empty()
+    }
+
+    /// Queues a move; `false` when the queue is full.
+    pub fn push(&mut self, mv: JointMove) -> bool {
+        if self.queue.len() + usize::from(self.active.is_some()) >= QUEUE_CAPACITY {
+            return false;
+        }
+        self.queue.push_back(mv);
+        true
+    }
+
+    /// Drops every move.
+    pub fn clear(&mut self) {
+        self.queue.clear();
+        self.active = None;
+    }
+
+    /// Advances the move in progress by `dt` and hands the arm its next path point. Call once
+    /// per physics step, before [`SimArm::step`].
+    pub fn drive(&mut self, arm: &mut SimArm, dt: f64) {
+        if !self.busy() {
+            return;
+        }
+        let s = arm.snapshot();
+        if s.mode != MODE_POSITION {
+            self.clear();
+            return;
+        }
+        if s.state == STATE_PAUSED && s.error_code == 0 {
+            return;
+        }
+        if !arm.ready() {
+            // Stopped, disabled or in error: the controller drops its queue.
+            self.clear();
+            return;
+        }
+        if self.active.is_none() {
+            match self.queue.pop_front() {
+                Some(mv) => self.active = Some(Active::start(arm, &mv)),
+                None => return,
+            }
+        }
+        let Some(active) = self.active.as_mut() else {
+            return;
+        };
+        if dt.is_finite() && dt > 0.0 {
+            active.elapsed += dt;
+        }
+        let point = active.point();
+        let finished = active.done();
+        let _ = arm.track_planned(point);
+        if finished {
+            self.active = None;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim_arm::{NoGravity, STATE_MOVING, STATE_SLEEPING, SimArmConfig};
+
+    fn arm_in_mode0() -> SimArm {
+        let mut a = SimArm::new(SimArmConfig::default(), Box::new(NoGravity));
+        a.motion_enable(8, true);
+        a.set_mode(MODE_POSITION);
+        a.set_state(0);
+        assert!(a.ready());
+        a
+    }
+
+    fn run(p: &mut Planner, a: &mut SimArm, seconds: f64) -> f64 {
+        let dt = 0.002;
+        let mut t = 0.0;
+        while t < seconds {
+            p.drive(a, dt);
+            a.step(dt);
+            t += dt;
+        }
+        t
+    }
+
+    #[test]
+    fn profile_is_trapezoidal_or_triangular() {
+        let p = Profile::new(1.0, 0.5, 1.0);
+        assert!((p.ta - 0.5).abs() < 1e-12);
+        assert!((p.t - 2.5).abs() < 1e-12);
+        assert!((p.at(p.t) - 1.0).abs() < 1e-12);
+        assert!((p.at(1.25) - 0.5).abs() < 1e-12);
+        let tri = Profile::new(0.01, 1.0, 1.0);
+        assert!((tri.t - 0.2).abs() < 1e-12);
+        assert!(tri.v < 1.0);
+    }
+
+    #[test]
+    fn joint_move_reaches_the_target_in_the_profile_time() {
+        let mut a = arm_in_mode0();
+        let mut p = Planner::default();
+        let q0 = a.snapshot().q;
+        let mut target = q0;
+        target[0] += 0.5;
+        target[3] += 0.25;
+        assert!(p.push(JointMove {
+            target,
+            speed: 0.5,
+            acc: 2.0
+        }));
+        // d = 0.5 rad at 0.5 rad/s, 2 rad/s²: 0.25 s ramps, 1.25 s in all.
+        run(&mut p, &mut a, 0.6);
+        let s = a.snapshot();
+        assert_eq!(s.state, STATE_MOVING);
+        assert!((s.dq[0] - 0.5).abs() < 1e-6, "{:?}", s.dq);
+        // Joints are synchronised: J4 runs at half the speed of J1.
+        assert!((s.dq[3] - 0.25).abs() < 1e-6);
+        run(&mut p, &mut a, 0.7);
+        assert!(!p.busy());
+        run(&mut p, &mut a, 0.01);
+        let s = a.snapshot();
+        assert_eq!(s.state, STATE_SLEEPING);
+        for (q, t) in s.q.iter().zip(&target) {
+            assert!((q - t).abs() < 1e-9, "{:?}", s.q);
+        }
+    }
+
+    #[test]
+    fn speed_is_capped_at_the_joint_limit_and_stop_clears_the_queue() {
+        let mut a = arm_in_mode0();
+        let mut p = Planner::default();
+        let mut target = a.snapshot().q;
+        target[0] += 3.0;
+        p.push(JointMove {
+            target,
+            speed: 100.0,
+            acc: 1000.0,
+        });
+        p.push(JointMove {
+            target: [f64::INFINITY; 7],
+            speed: 1.0,
+            acc: 1.0,
+        });
+        assert_eq!(p.cmdnum(), 2);
+        run(&mut p, &mut a, 0.5);
+        let s = a.snapshot();
+        assert!(s.dq[0] <= a.config().max_speed[0] + 1e-9);
+        a.set_state(4);
+        run(&mut p, &mut a, 0.01);
+        assert_eq!(p.cmdnum(), 0);
+    }
+
+    #[test]
+    fn pause_freezes_the_move_and_resume_finishes_it() {
+        let mut a = arm_in_mode0();
+        let mut p = Planner::default();
+        let mut target = a.snapshot().q;
+        target[2] -= 0.4;
+        p.push(JointMove {
+            target,
+            speed: 1.0,
+            acc: 5.0,
+        });
+        run(&mut p, &mut a, 0.2);
+        a.set_state(3);
+        run(&mut p, &mut a, 0.3);
+        assert!(p.busy());
+        let paused = a.snapshot().q[2];
+        run(&mut p, &mut a, 0.2);
+        assert_eq!(a.snapshot().q[2], paused);
+        a.set_state(0);
+        run(&mut p, &mut a, 1.0);
+        assert!(!p.busy());
+        assert!((a.snapshot().q[2] - target[2]).abs() < 1e-9);
+    }
+}

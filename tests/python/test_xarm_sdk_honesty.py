@@ -1,0 +1,140 @@
+"""The official xarm-python-sdk against `unibidex xarm-emulator`: what the emulator does not
+emulate is refused with a code the SDK reports (never 0), and position control in mode 0
+(`set_servo_angle`, `move_gohome`) really moves the arm, with `wait=True` returning only after
+the motion.
+
+Uses the `Emulator` helper of test_xarm_sdk.py (one emulator per loopback address, at the real
+ports; needs root for port 502, otherwise skipped).
+"""
+
+import math
+import os
+import time
+
+import pytest
+
+from test_xarm_sdk import Emulator
+
+pytestmark = pytest.mark.skipif(
+    os.geteuid() != 0, reason="the SDK only talks to port 502, which needs root to bind"
+)
+
+INVALID = 10  # XCONF.UxbusState.INVALID: status bit 0x08, "result invalid"
+
+
+@pytest.fixture(scope="module")
+def emulator():
+    e = Emulator()
+    yield e
+    e.close()
+
+
+@pytest.fixture()
+def arm(emulator):
+    a = emulator.api()
+    yield a
+    a.disconnect()
+
+
+def ready(arm, mode):
+    assert arm.clean_error() == 0
+    assert arm.clean_warn() == 0
+    assert arm.motion_enable(True) == 0
+    assert arm.set_mode(mode) == 0
+    assert arm.set_state(0) == 0
+    time.sleep(0.05)
+    code, state = arm.get_state()
+    assert code == 0 and state in (1, 2), state
+
+
+def test_requests_not_emulated_are_refused_not_acknowledged(arm):
+    ready(arm, 0)
+    pose = [300.0, 0.0, 300.0, math.pi, 0.0, 0.0]
+    refused = {
+        "set_tcp_offset": lambda: arm.set_tcp_offset([0, 0, 172, 0, 0, 0]),
+        "set_tcp_load": lambda: arm.set_tcp_load(0.8, [0, 0, 60]),
+        "set_collision_sensitivity": lambda: arm.set_collision_sensitivity(3),
+        "set_reduced_mode": lambda: arm.set_reduced_mode(True),
+        "get_inverse_kinematics": lambda: arm.get_inverse_kinematics(pose)[0],
+        "get_forward_kinematics": lambda: arm.get_forward_kinematics([0.0] * 7)[0],
+        "get_cgpio_digital": lambda: arm.get_cgpio_digital()[0],
+        "set_cgpio_digital": lambda: arm.set_cgpio_digital(0, 1),
+        "get_trajectory_rw_status": lambda: arm.get_trajectory_rw_status()[0],
+        "set_position": lambda: arm.set_position(*pose, speed=50, wait=False),
+        "move_circle": lambda: arm.move_circle(pose, [310, 10, 300, math.pi, 0, 0], 50, wait=False),
+        "set_mode(5)": lambda: arm.set_mode(5),
+        "set_mode(2)": lambda: arm.set_mode(2),
+    }
+    for name, call in refused.items():
+        code = call()
+        assert code != 0, f"{name} answered 0 but is not emulated"
+        assert code == INVALID, (name, code)
+    # Nothing of the above changed the arm: still mode 0, no error.
+    time.sleep(0.1)
+    assert arm.mode == 0
+    code, (err, warn) = arm.get_err_warn_code()
+    assert code == 0 and err == 0
+
+
+def test_set_servo_angle_moves_and_wait_returns_after_the_motion(arm):
+    ready(arm, 0)
+    code, q0 = arm.get_servo_angle(is_radian=True)
+    assert code == 0
+    target = list(q0)
+    target[0] += 0.6
+    target[2] -= 0.3
+    speed, acc = 0.6, 3.0
+    # Synchronised trapezoid on the farthest joint (0.6 rad): 0.2 s ramps, 1.2 s in all.
+    expected = 0.6 / speed + speed / acc
+    t0 = time.monotonic()
+    code = arm.set_servo_angle(angle=target, speed=speed, mvacc=acc, is_radian=True, wait=True)
+    elapsed = time.monotonic() - t0
+    assert code == 0
+    assert expected - 0.05 <= elapsed <= expected + 0.6, (elapsed, expected)
+    code, q = arm.get_servo_angle(is_radian=True)
+    for a, b in zip(q, target):
+        assert abs(a - b) < 1e-4, (q, target)
+    code, state = arm.get_state()
+    assert code == 0 and state == 2
+
+
+def test_without_wait_the_arm_reports_moving_then_ready(arm):
+    ready(arm, 0)
+    code, q0 = arm.get_servo_angle(is_radian=True)
+    target = list(q0)
+    target[5] -= 0.4
+    t0 = time.monotonic()
+    assert arm.set_servo_angle(angle=target, speed=0.8, mvacc=4.0, is_radian=True, wait=False) == 0
+    assert time.monotonic() - t0 < 0.3
+    code, state = arm.get_state()
+    assert code == 0 and state == 1
+    code, q_mid = arm.get_servo_angle(is_radian=True)
+    assert q0[5] - 0.4 < q_mid[5] < q0[5] + 1e-6
+    deadline = time.monotonic() + 5
+    while arm.get_state()[1] == 1 and time.monotonic() < deadline:
+        time.sleep(0.02)
+    assert arm.get_state()[1] == 2
+    assert abs(arm.get_servo_angle(is_radian=True)[1][5] - target[5]) < 1e-4
+
+
+def test_move_gohome_reaches_zero(arm):
+    ready(arm, 0)
+    assert arm.move_gohome(speed=1.5, mvacc=10.0, is_radian=True, wait=True) == 0
+    code, q = arm.get_servo_angle(is_radian=True)
+    assert code == 0 and max(abs(v) for v in q) < 1e-4, q
+
+
+def test_joint_limits_are_refused(arm, emulator):
+    ready(arm, 0)
+    code, q0 = arm.get_servo_angle(is_radian=True)
+    beyond = list(q0)
+    beyond[3] = -0.5  # J4 lower limit -0.19198 rad
+    # The SDK's own range check refuses before sending (-8, out of range)...
+    assert arm.set_servo_angle(angle=beyond, speed=0.5, is_radian=True, wait=True) == -8
+    # ...and the controller answers its limit check: outside.
+    code, limit = arm.is_joint_limit(beyond, is_radian=True)
+    assert code == 0 and limit is True
+    code, limit = arm.is_joint_limit(q0, is_radian=True)
+    assert code == 0 and limit is False
+    code, q = arm.get_servo_angle(is_radian=True)
+    assert q == q0
