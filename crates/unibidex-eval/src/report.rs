@@ -824,7 +824,8 @@ fn legend(out: &mut String, names: &[String], x: f64, y: f64) {
     }
 }
 
-/// Grouped bars: successes per subtask (and overall) per method.
+/// Grouped bars: successes per subtask (and overall) per method, with their 95 % Wilson
+/// intervals as whiskers.
 pub fn success_svg(s: &Summary, subtasks: &[Subtask]) -> String {
     let (w, h) = (900.0, 420.0);
     let (x0, y0, pw, ph) = (60.0, 40.0, 680.0, 320.0);
@@ -859,11 +860,12 @@ pub fn success_svg(s: &Summary, subtasks: &[Subtask]) -> String {
     let bw = gw * 0.8 / cells;
     for (g, name) in groups.iter().enumerate() {
         for (ci, c) in s.results.iter().enumerate() {
-            let k = if g < c.subtasks.len() {
-                c.subtasks[g].successes
+            let (k, iv) = if g < c.subtasks.len() {
+                (c.subtasks[g].successes, c.subtasks[g].ci95)
             } else {
-                c.overall.successes
-            } as f64;
+                (c.overall.successes, c.overall.ci95)
+            };
+            let k = k as f64;
             let bh = ph * k / n;
             let x = x0 + g as f64 * gw + gw * 0.1 + ci as f64 * bw;
             let _ = writeln!(
@@ -873,6 +875,14 @@ pub fn success_svg(s: &Summary, subtasks: &[Subtask]) -> String {
                 bw * 0.95,
                 COLORS[ci % COLORS.len()],
                 xml(&method_name(c))
+            );
+            // The 95 % Wilson interval as a whisker.
+            let xm = x + bw * 0.475;
+            let _ = writeln!(
+                out,
+                "<line x1=\"{xm:.1}\" y1=\"{:.1}\" x2=\"{xm:.1}\" y2=\"{:.1}\" stroke=\"black\" stroke-width=\"1\"/>",
+                y0 + ph - ph * iv.lo,
+                y0 + ph - ph * iv.hi
             );
         }
         let _ = writeln!(

@@ -19,6 +19,13 @@ pub const CELLS: [(Modality, ControllerKind); 4] = [
     (Modality::Lf, ControllerKind::NaiveLf),
 ];
 
+/// Trials per cell of the default suite. A 40-trial pilot (seed 0) saw the leader-arm overall
+/// difference as 8 against 4 discordant trials (UniBiDex LF alone 20 %, Naive LF alone 10 %); at
+/// those rates the exact McNemar test has about 70 % power at α = 0.05 with 200 paired trials
+/// (80 % needs about 250), and 200 trials per cell run in under 10 minutes on 2 cores. The VR
+/// pilot showed no overall difference (4 against 4): no number of trials gives power for that.
+pub const DEFAULT_TRIALS: usize = 200;
+
 /// Settings of a suite run.
 #[derive(Debug, Clone)]
 pub struct SuiteOptions {
@@ -39,7 +46,7 @@ pub struct SuiteOptions {
 impl Default for SuiteOptions {
     fn default() -> Self {
         Self {
-            trials: 40,
+            trials: DEFAULT_TRIALS,
             seed: 0,
             threads: default_threads(),
             subtasks: Subtask::ALL.to_vec(),

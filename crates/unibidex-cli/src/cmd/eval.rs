@@ -9,8 +9,10 @@ use unibidex_eval::{Subtask, SuiteOptions, SuiteResult, run_suite};
 /// Arguments of `unibidex eval`.
 #[derive(Debug, Args)]
 pub struct EvalArgs {
-    /// Seeded trials per (modality, controller) cell.
-    #[arg(long, default_value_t = 40, value_parser = super::settings::int_in::<usize>(1, 100_000, ""))]
+    /// Seeded trials per (modality, controller) cell (per suite seed). The default, 200, gives
+    /// the exact McNemar test about 70 % power for the leader-arm overall difference seen in a
+    /// 40-trial pilot, and runs in under 10 minutes on 2 cores.
+    #[arg(long, default_value_t = unibidex_eval::suite::DEFAULT_TRIALS, value_parser = super::settings::int_in::<usize>(1, 100_000, ""))]
     pub trials: usize,
     /// A quick run for CI: 2 trials per cell (overrides `--trials`).
     #[arg(long)]
