@@ -4,6 +4,29 @@
 //! Every socket is served from its own thread; the arm is stepped by a physics thread. Any bind
 //! address works (two emulators on 127.0.0.1 and 127.0.0.2 at the real port numbers), and port 0
 //! picks a free port (see [`EmulatorHandle::addrs`]).
+//!
+//! # What is emulated, what is refused
+//!
+//! The emulator answers only what it emulates. Every other request is refused, never
+//! acknowledged: the reply sets the status bit 0x08, which the official SDK reports as code 10
+//! (the warning and not-ready bits would not do: the SDK turns codes 1, 2 and 9 into 0 for every
+//! request that is not a move), and carries [`controller::REFUSAL_DATA_LEN`] zero bytes so that
+//! the SDK's reply parser never runs short.
+//!
+//! | request (register) | answer |
+//! |---|---|
+//! | `get_version` (1), `get_robot_sn` (2), `motion_enable` of all joints (11), `set_state` 0/3/4/6 (12), `get_state` (13), `get_cmdnum` (14), `get_err_warn_code` (15), `clean_error`/`clean_warn` (16/17), `set_mode` 0/1/4 (19), `get_position` (41), `get_servo_angle` (42), `get_joints_torque` (55), `get/set_report_tau_or_i` (5/70) | emulated |
+//! | `set_servo_angle_j` (29, mode 1), `vc_set_joint_velocity` (81, mode 4) | emulated |
+//! | `set_servo_angle` (23), `move_gohome` (25), mode 0 | emulated: a queue (`cmdnum`, up to 256) of joint moves, each a synchronised trapezoid at the commanded speed and acceleration (capped at 180°/s, 20 rad/s²), state 1 while moving, 2 when done; a target beyond a joint limit raises error 23 (SDK code 1); outside mode 0: refused, code 10 |
+//! | `is_joint_limit` (45) | emulated |
+//! | tool RS485 (124: the xArm Gripper), tool baud register 0x0A0B (127/128) | emulated |
+//! | every other register the controller defines: `set_position`, arcs, circles, relative and tool moves, servo Cartesian, Cartesian velocity, TCP offset and load, sensitivities, FK/IK, reduced mode, controller GPIO, trajectories, feedback type, F/T sensor, … | refused: status bit 0x08 (SDK code 10, "result invalid"), 280 zero data bytes, a warning line naming the register |
+//! | `set_mode` 2/5/6/7, `motion_enable` of one joint, check-only moves, other tool GPIO registers | refused, code 10 |
+//! | bad parameters (`set_state(9)`, `set_mode(3)`, malformed) | refused, code 10, warning 12 |
+//! | a register the controller does not define | refused, code 10, warning 13 |
+//! | a move on a full queue | refused, code 10, warning 11 |
+//! | standard Modbus-TCP (protocol 0) | Modbus exception 1, illegal function (SDK code 0x81) |
+//! | heartbeat (protocol 1) | no reply (the SDK reads none) |
 
 pub mod controller;
 pub mod motion;
