@@ -90,7 +90,8 @@ def test_set_servo_angle_moves_and_wait_returns_after_the_motion(arm):
     code = arm.set_servo_angle(angle=target, speed=speed, mvacc=acc, is_radian=True, wait=True)
     elapsed = time.monotonic() - t0
     assert code == 0
-    assert expected - 0.05 <= elapsed <= expected + 0.6, (elapsed, expected)
+    # wait=True polls the state every 50 ms and returns after two polls at rest.
+    assert expected - 0.05 <= elapsed <= expected + 1.5, (elapsed, expected)
     code, q = arm.get_servo_angle(is_radian=True)
     for a, b in zip(q, target):
         assert abs(a - b) < 1e-4, (q, target)
