@@ -4,7 +4,7 @@
 #
 #   scripts/fuzz.sh                  # every target, 10 million inputs each
 #   scripts/fuzz.sh jpeg 1000000     # one target, a million inputs
-#   FUZZ_MERGE=1 scripts/fuzz.sh     # afterwards, add inputs with new coverage to the kept corpus
+#   FUZZ_MERGE=1 scripts/fuzz.sh     # afterwards, add inputs with new edge coverage to the kept corpus
 #
 # Targets (bodies in crates/unibidex-fuzz/src/lib.rs): webxr_frame webxr_control xarm dynamixel
 # urdf config replay pedal mcap jpeg. Each run starts from the kept corpus fuzz/corpus/<target>/
@@ -77,7 +77,10 @@ for t in "${targets[@]}"; do
     echo "$line"
     summary+=("$line")
     if [[ "${FUZZ_MERGE:-0}" == 1 && $rc -eq 0 ]]; then
-        nice -n 19 "$bin_dir/$t" -merge=1 -timeout="$timeout" -malloc_limit_mb="$malloc_mb" \
+        # Only inputs that add edge coverage (set cover, without hit counters), so that the
+        # kept corpus stays small.
+        nice -n 19 "$bin_dir/$t" -set_cover_merge=1 -use_counters=0 -timeout="$timeout" \
+            -malloc_limit_mb="$malloc_mb" "${max_len[@]}" \
             "fuzz/corpus/$t" "fuzz/corpus-work/$t" >"fuzz/artifacts/$t/merge.log" 2>&1
     fi
 done

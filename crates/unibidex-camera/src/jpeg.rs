@@ -108,6 +108,10 @@ pub fn encode_rgb(
     Ok(out)
 }
 
+/// Largest frame [`decode_to_rgb`] decodes, pixels: DCI 4K (4096×2160), the largest UVC MJPEG
+/// mode.
+pub const MAX_DECODE_PIXELS: u64 = 4096 * 2160;
+
 /// Decodes a JPEG (baseline or progressive, any chroma subsampling, greyscale included) to
 /// `RGB8` row-major: `(pixels, width, height)`.
 pub fn decode_to_rgb(jpeg: &[u8]) -> Result<(Vec<u8>, u32, u32), CameraError> {
@@ -116,6 +120,18 @@ pub fn decode_to_rgb(jpeg: &[u8]) -> Result<(Vec<u8>, u32, u32), CameraError> {
         .set_max_width(8192)
         .set_max_height(8192);
     let mut dec = JpegDecoder::new_with_options(ZCursor::new(jpeg), opts);
+    // The frame size is read before anything is decoded: a few hundred bytes can declare an
+    // 8192×8192 frame, whose decoding takes seconds and hundreds of MB.
+    dec.decode_headers()
+        .map_err(|e| codec(JpegError::Decode(format!("{e:?}"))))?;
+    if let Some(info) = dec.info() {
+        let (w, h) = (u32::from(info.width), u32::from(info.height));
+        if u64::from(w) * u64::from(h) > MAX_DECODE_PIXELS {
+            return Err(codec(JpegError::Decode(format!(
+                "a {w}×{h} frame is larger than the {MAX_DECODE_PIXELS} pixels decoded"
+            ))));
+        }
+    }
     let rgb = dec
         .decode()
         .map_err(|e| codec(JpegError::Decode(format!("{e:?}"))))?;
@@ -171,6 +187,21 @@ mod tests {
         assert!(encode_rgb(&[], 0, 0, 90).is_err());
         assert!(encode_rgb(&[0; 3], 70_000, 1, 90).is_err());
         assert!(decode_to_rgb(b"not a jpeg").is_err());
+        // Found by fuzzing: a few hundred bytes declaring a 6144×8192 frame took seconds (over
+        // 10 s on a busy host) to decode into 150 MB; such a frame is refused from its header.
+        let mut small = encode_rgb(&[0u8; 8 * 8 * 3], 8, 8, 90).expect("encode");
+        let sof = small
+            .windows(2)
+            .position(|w| w == [0xFF, 0xC0])
+            .expect("SOF0");
+        small[sof + 5..sof + 9].copy_from_slice(&[0x20, 0x00, 0x18, 0x00]);
+        let t = std::time::Instant::now();
+        assert!(decode_to_rgb(&small).is_err());
+        assert!(
+            t.elapsed() < std::time::Duration::from_millis(500),
+            "{:?}",
+            t.elapsed()
+        );
         assert!(decode_to_rgb(&[]).is_err());
     }
 }
