@@ -12,9 +12,11 @@ pub struct ArmRecord {
     pub state: FollowerState,
     /// The command sent this tick.
     pub command: JointCommand,
-    /// Tool pose from FK of the measured joints (robot base frame).
+    /// Tool pose from FK of the measured joints (robot base frame). NaN in every component on a
+    /// tick where a follower was offline (no kinematics ran).
     pub tool: Pose,
-    /// Desired tool pose (robot base frame).
+    /// Desired tool pose (robot base frame). NaN in every component on a tick where a follower
+    /// was offline.
     pub target: Pose,
     /// Whether this arm was engaged (following its target).
     pub engaged: bool,
@@ -24,7 +26,8 @@ pub struct ArmRecord {
     pub tracking_error_m: f64,
     /// Tracking error of the tool vs. target: rotation (rad).
     pub tracking_error_rad: f64,
-    /// Yoshikawa manipulability `sqrt(det(J Jᵀ))` at the measured configuration.
+    /// Yoshikawa manipulability `sqrt(det(J Jᵀ))` at the measured configuration. NaN on a tick
+    /// where a follower was offline.
     pub manipulability: f64,
     /// Number of joints clamped at a position limit this tick.
     pub joint_limit_hits: u32,
@@ -71,13 +74,14 @@ pub struct CycleRecord {
     /// Per-arm records.
     pub arms: Bimanual<ArmRecord>,
     /// Index into Q_ref of the reference pair chosen this tick (`None` when the controller does not
-    /// use Q_ref).
+    /// use Q_ref, or on a tick where a follower was offline).
     pub qref_index: Option<u16>,
     /// `true` while the watchdog holds the arms.
     pub watchdog: bool,
     /// Total watchdog trips so far.
     pub watchdog_trips: u32,
-    /// Minimum distance between the two arms' link capsules this tick, m.
+    /// Minimum distance between the two arms' link capsules this tick, m. NaN on a tick where a
+    /// follower was offline (`arms[arm].state.online` is `false` for at least one arm).
     pub inter_arm_distance_m: f64,
     /// Time the control step took, ns.
     pub step_ns: u64,

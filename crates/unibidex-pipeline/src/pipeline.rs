@@ -108,6 +108,20 @@ pub fn arm_limits(model: &Model, acceleration: f64) -> Result<ArmLimits, Pipelin
     })
 }
 
+/// The pose written into a cycle record for a tick on which it was not computed: every
+/// component NaN.
+fn unknown_pose() -> Pose {
+    Pose::from_parts(
+        Translation3::new(f64::NAN, f64::NAN, f64::NAN),
+        UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(
+            f64::NAN,
+            f64::NAN,
+            f64::NAN,
+            f64::NAN,
+        )),
+    )
+}
+
 impl Pipeline {
     /// Builds the pipeline for two arms of `model` placed by `geometry`, fed by a device of the
     /// given modality.
@@ -195,7 +209,10 @@ impl Pipeline {
         let pre = self.pre.step(now, sample, fresh, dt);
         if !(state.left.online && state.right.online) {
             // A follower is not reporting: hold both arms, forget the controller's history, and
-            // re-anchor once both are back.
+            // re-anchor once both are back. The record of such a tick has no kinematics: its tool
+            // and target poses, manipulability and inter-arm distance are NaN, its Q_ref index is
+            // `None`, its tracking errors, IK residual and limit counts are 0, and
+            // `state.online` of at least one arm is `false`.
             self.control.reset();
             self.retarget.request_reanchor();
             let hold = Bimanual::splat(JointCommand::hold());
@@ -206,10 +223,16 @@ impl Pipeline {
             rec.input_fresh = pre.fresh;
             rec.watchdog = false;
             rec.watchdog_trips = self.control.watchdog_trips();
+            // Nothing below was computed this tick: no value of an earlier tick is kept.
+            rec.qref_index = None;
+            rec.inter_arm_distance_m = f64::NAN;
             for arm in Arm::BOTH {
                 let a = &mut rec.arms[arm];
                 a.state = state[arm];
                 a.command = hold[arm];
+                a.tool = unknown_pose();
+                a.target = unknown_pose();
+                a.manipulability = f64::NAN;
                 a.engaged = false;
                 a.tracking_error_m = 0.0;
                 a.tracking_error_rad = 0.0;
@@ -305,5 +328,98 @@ impl Pipeline {
             rec.arms[arm].haptic = cues[arm];
         }
         cues
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use unibidex_model::Xarm7Options;
+
+    fn pipeline(kind: crate::ControllerKind) -> Pipeline {
+        let cfg = PipelineConfig {
+            controller: kind,
+            ..PipelineConfig::default()
+        };
+        Pipeline::new(
+            &cfg,
+            Model::xarm7(&Xarm7Options::default()),
+            QRefSet::default_xarm7(),
+            &CellGeometry::default(),
+            Modality::Vr,
+        )
+        .expect("default pipeline")
+    }
+
+    fn state(online: bool) -> FollowerState {
+        FollowerState {
+            q: JointVec::from([0.0, -0.2, 0.0, 0.8, 0.0, 1.0, 0.0]),
+            online,
+            ..FollowerState::default()
+        }
+    }
+
+    fn all_nan(p: &Pose) -> bool {
+        let t = p.translation.vector;
+        let r = p.rotation.coords;
+        t.iter().chain(r.iter()).all(|v| v.is_nan())
+    }
+
+    fn all_finite(p: &Pose) -> bool {
+        let t = p.translation.vector;
+        let r = p.rotation.coords;
+        t.iter().chain(r.iter()).all(|v| v.is_finite())
+    }
+
+    #[test]
+    fn an_offline_tick_keeps_nothing_of_the_tick_before() {
+        for offline in [Arm::Left, Arm::Right] {
+            let mut p = pipeline(crate::ControllerKind::Unibidex);
+            let sample = Sample::default();
+            let mut rec = CycleRecord::default();
+            let both = Bimanual::splat(state(true));
+            let dt = p.config().dt();
+            let at = |k: u64| Nanos::from_secs_f64(k as f64 * dt);
+            p.step(at(0), &sample, false, &both, &mut rec);
+            // An online tick fills every field with this tick's values.
+            assert!(rec.qref_index.is_some());
+            assert!(rec.inter_arm_distance_m.is_finite());
+            for arm in Arm::BOTH {
+                let a = &rec.arms[arm];
+                assert!(all_finite(&a.tool) && all_finite(&a.target));
+                assert!(a.manipulability.is_finite() && a.manipulability > 0.0);
+            }
+            let mut half = both;
+            half[offline].online = false;
+            let cmds = p.step(at(1), &sample, false, &half, &mut rec);
+            assert_eq!(rec.tick, 1);
+            assert_eq!(rec.stamp, at(1));
+            assert_eq!(rec.qref_index, None);
+            assert!(rec.inter_arm_distance_m.is_nan());
+            assert!(!rec.arms[offline].state.online);
+            for arm in Arm::BOTH {
+                let a = &rec.arms[arm];
+                assert!(all_nan(&a.tool), "{arm:?} tool {:?}", a.tool);
+                assert!(all_nan(&a.target), "{arm:?} target {:?}", a.target);
+                assert!(a.manipulability.is_nan());
+                assert!(!a.engaged);
+                assert_eq!(a.tracking_error_m, 0.0);
+                assert_eq!(a.tracking_error_rad, 0.0);
+                assert_eq!(a.ik_residual, 0.0);
+                assert_eq!(a.joint_limit_hits + a.velocity_limit_hits, 0);
+                assert_eq!(a.acceleration_limit_hits, 0);
+                assert_eq!(a.command, JointCommand::hold());
+                assert_eq!(cmds[arm], JointCommand::hold());
+                assert_eq!(a.state, half[arm]);
+            }
+            // Back online: this tick's values again.
+            p.step(at(2), &sample, false, &both, &mut rec);
+            assert!(rec.qref_index.is_some());
+            assert!(rec.inter_arm_distance_m.is_finite());
+            for arm in Arm::BOTH {
+                assert!(all_finite(&rec.arms[arm].tool));
+                assert!(rec.arms[arm].manipulability.is_finite());
+            }
+        }
     }
 }
