@@ -8,6 +8,12 @@
 
 use unibidex_core::{Bimanual, FollowerState, HapticCue, JointCommand, Modality, Nanos, Sample};
 
+pub mod limiter;
+
+pub use limiter::{
+    CommandLimiter, FollowerLimits, Intervention, InterventionCounts, LimiterCounts, LimiterReport,
+};
+
 /// Errors a device can report to the control loop. `Copy` with static text so that reporting
 /// never allocates.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
@@ -93,6 +99,33 @@ pub trait BimanualFollower: Send {
     /// cameras) and returns `true`; followers without a scene (hardware) return `false`.
     fn scene_state(&self, _out: &mut unibidex_core::SceneState) -> bool {
         false
+    }
+}
+
+/// A boxed follower is a follower (so that wrappers such as [`CommandLimiter`] take one).
+impl<F: BimanualFollower + ?Sized> BimanualFollower for Box<F> {
+    fn read(&mut self, out: &mut Bimanual<FollowerState>) -> Result<(), DeviceError> {
+        (**self).read(out)
+    }
+
+    fn command(&mut self, cmd: &Bimanual<JointCommand>) -> Result<(), DeviceError> {
+        (**self).command(cmd)
+    }
+
+    fn advance(&mut self, dt: f64) {
+        (**self).advance(dt);
+    }
+
+    fn hold(&mut self) {
+        (**self).hold();
+    }
+
+    fn estop(&mut self) {
+        (**self).estop();
+    }
+
+    fn scene_state(&self, out: &mut unibidex_core::SceneState) -> bool {
+        (**self).scene_state(out)
     }
 }
 
