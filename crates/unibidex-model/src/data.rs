@@ -4,6 +4,7 @@ use nalgebra::{Isometry3, Matrix3, SMatrix, SVector, Vector3};
 
 use crate::error::ModelError;
 use crate::model::Model;
+use crate::spatial::{BodyInertia, Force, Motion};
 
 /// Results and scratch of the algorithms for a model with `N` movable joints.
 ///
@@ -20,6 +21,14 @@ pub struct Data<const N: usize> {
     pub gravity: SVector<f64, N>,
     /// Joint-space mass matrix M(q).
     pub mass: SMatrix<f64, N, N>,
+    /// Inverse-dynamics torque `M(q) q̈ + C(q, q̇) q̇ + g(q)` (see [`crate::rnea`]).
+    pub tau: SVector<f64, N>,
+    /// Coriolis matrix `C(q, q̇)`, with `Ṁ = C + Cᵀ` (see [`crate::coriolis_matrix`]).
+    pub coriolis: SMatrix<f64, N, N>,
+    /// Generalised momentum `M(q) q̇` (see [`crate::momentum_terms`]).
+    pub momentum: SVector<f64, N>,
+    /// `C(q, q̇)ᵀ q̇` (see [`crate::momentum_terms`]).
+    pub coriolis_t_v: SVector<f64, N>,
     /// Base pose of every link frame, in the order of [`Model::frames`].
     pub(crate) link_frames: Vec<Isometry3<f64>>,
     /// Joint axes in base axes.
@@ -30,6 +39,16 @@ pub struct Data<const N: usize> {
     pub(crate) sub_moment: [Vector3<f64>; N],
     /// Composite rotational inertia about the base origin of bodies `i..`.
     pub(crate) sub_inertia: [Matrix3<f64>; N],
+    /// Spatial inertia of each body about the base origin.
+    pub(crate) body_inertia: [BodyInertia; N],
+    /// Motion axis `Sᵢ` of each joint.
+    pub(crate) subspace: [Motion; N],
+    /// `Ṡᵢ = Vᵢ ×ₘ Sᵢ`.
+    pub(crate) subspace_dot: [Motion; N],
+    /// Spatial velocity `Vᵢ` of each body.
+    pub(crate) velocity: [Motion; N],
+    /// Net spatial force on each body (RNEA).
+    pub(crate) force: [Force; N],
 }
 
 impl<const N: usize> Data<N> {
@@ -52,6 +71,15 @@ impl<const N: usize> Data<N> {
             sub_mass: [0.0; N],
             sub_moment: [Vector3::zeros(); N],
             sub_inertia: [Matrix3::zeros(); N],
+            tau: SVector::zeros(),
+            coriolis: SMatrix::zeros(),
+            momentum: SVector::zeros(),
+            coriolis_t_v: SVector::zeros(),
+            body_inertia: [BodyInertia::ZERO; N],
+            subspace: [Motion::ZERO; N],
+            subspace_dot: [Motion::ZERO; N],
+            velocity: [Motion::ZERO; N],
+            force: [Force::ZERO; N],
         })
     }
 

@@ -149,6 +149,10 @@ pub enum ModelError {
         /// Degrees of freedom of the `Data<N>` type.
         data: usize,
     },
+    /// A payload with a non-finite or negative mass, centre of mass or inertia, or a model
+    /// without a movable joint to carry it.
+    #[error("invalid payload: {0}")]
+    InvalidPayload(&'static str),
     /// The URDF file could not be read.
     #[error("cannot read {path}: {source}")]
     Io {

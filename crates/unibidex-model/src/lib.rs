@@ -1,5 +1,5 @@
-//! Robot model of unibidex: URDF loading, forward kinematics, Jacobians, gravity (RNEA), mass
-//! matrix (CRBA), SE(3).
+//! Robot model of unibidex: URDF loading, forward kinematics, Jacobians, gravity, inverse dynamics
+//! (RNEA), mass matrix (CRBA), Coriolis terms and generalised momentum, SE(3).
 //!
 //! The layout follows Pinocchio: an immutable [`Model`] (built from URDF or the built-in
 //! [`Model::xarm7`]) and a per-arm [`Data`] that holds every result and scratch buffer, allocated
@@ -25,7 +25,9 @@ mod inertia;
 mod kinematics;
 mod lanes;
 mod model;
+mod rnea;
 pub mod se3;
+mod spatial;
 pub mod trig;
 mod urdf;
 mod xarm7;
@@ -42,6 +44,7 @@ pub use kinematics::{
     joint_kinematics_and_jacobian_pair,
 };
 pub use model::{DEFAULT_GRAVITY, FrameInfo, JointInfo, JointKind, Model};
+pub use rnea::{coriolis_matrix, momentum_terms, rnea};
 pub use xarm7::{
     GRIPPER_BASE_MASS, GRIPPER_COM, GRIPPER_FINGERS_MASS, TCP_OFFSET_Z, Xarm7Options, Xarm7Tip,
 };

@@ -188,6 +188,57 @@ impl Model {
         Ok(self)
     }
 
+    /// The same model carrying a rigid payload (a tool, a held object) on the body of the last
+    /// movable joint, e.g. the xArm-7's flange. `payload` is expressed in that joint's frame (for
+    /// the xArm-7, the flange frame `link7`). The payload joins every dynamics algorithm (gravity,
+    /// mass matrix, Coriolis terms) and is written to URDF as link `name`, fixed to that body.
+    pub fn with_payload(mut self, name: &str, payload: &Inertia) -> Result<Self, ModelError> {
+        let finite = payload.mass.is_finite()
+            && payload.com.iter().all(|v| v.is_finite())
+            && payload.inertia.iter().all(|v| v.is_finite());
+        if !finite || payload.mass < 0.0 {
+            return Err(ModelError::InvalidPayload(
+                "mass, centre of mass and inertia must be finite, the mass not negative",
+            ));
+        }
+        let last = self
+            .joints
+            .len()
+            .checked_sub(1)
+            .ok_or(ModelError::InvalidPayload("the model has no movable joint"))?;
+        if self.frame_index(name).is_some() {
+            return Err(ModelError::DuplicateName {
+                kind: "link",
+                name: name.to_string(),
+                at: Location::default(),
+            });
+        }
+        let parent = self
+            .frames
+            .iter()
+            .position(|f| f.movable == Some(last))
+            .ok_or(ModelError::InvalidPayload("the last joint has no link"))?;
+        self.frames.push(FrameInfo {
+            name: name.to_string(),
+            parent_joint: Some(last),
+            offset: Isometry3::identity(),
+            parent_link: Some(parent),
+            joint_name: Some(format!("{name}_fix")),
+            origin_xyz: Vector3::zeros(),
+            origin_rpy: Vector3::zeros(),
+            movable: None,
+            inertial: Some(*payload),
+        });
+        let body = self.bodies[last].combined(payload);
+        self.bodies[last] = body;
+        let c = &mut self.chain[last];
+        c.mass = body.mass;
+        c.first_moment = body.com * body.mass;
+        c.com = body.com;
+        c.inertia = body.inertia;
+        Ok(self)
+    }
+
     /// Checks that the inertias make the mass matrix well defined: every joint must move some mass
     /// or rotational inertia.
     pub fn check_dynamics(&self) -> Result<(), ModelError> {

@@ -5,8 +5,8 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 use nalgebra::SVector;
 use unibidex_model::{
-    Data, Model, Xarm7Options, Xarm7Tip, fk_and_jacobian, forward_kinematics, gravity_torque,
-    mass_matrix, se3,
+    Data, Model, Xarm7Options, Xarm7Tip, coriolis_matrix, fk_and_jacobian, forward_kinematics,
+    gravity_torque, mass_matrix, momentum_terms, rnea, se3,
 };
 
 struct Counting;
@@ -47,6 +47,11 @@ fn algorithms_do_not_allocate() {
         acc += gravity_torque(&model, &mut data, &q)[1];
         acc += mass_matrix(&model, &mut data, &q)[(0, 0)];
         acc += se3::log(&se3::exp(&se3::log(&data.tip)))[0];
+        let v = q * 0.5;
+        acc += rnea(&model, &mut data, &q, &v, &q)[2];
+        acc += coriolis_matrix(&model, &mut data, &q, &v)[(1, 2)];
+        momentum_terms(&model, &mut data, &q, &v);
+        acc += data.momentum[0] + data.coriolis_t_v[3];
     }
     let after = ALLOCATIONS.load(Ordering::SeqCst);
     assert!(acc.is_finite());
