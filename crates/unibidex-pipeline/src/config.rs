@@ -113,6 +113,14 @@ impl PipelineConfig {
         self.safety.validate().map_err(|e| e.within("safety"))?;
         self.watchdog.validate().map_err(|e| e.within("watchdog"))?;
         self.haptics.validate().map_err(|e| e.within("haptics"))?;
+        // The discrete momentum observer settles without ringing only for K_O · dt ≤ 1.
+        if self.haptics.observer_gain > self.rate_hz {
+            return Err(rule(
+                "haptics.observer_gain",
+                self.haptics.observer_gain,
+                format!("must be at most rate_hz = {} (K_O · dt ≤ 1)", self.rate_hz),
+            ));
+        }
         Ok(())
     }
 }
@@ -333,6 +341,36 @@ impl HapticsConfig {
             "vibration_full_scale_nm",
             self.vibration_full_scale_nm,
             Range::open_closed(0.0, 1000.0).unit("N·m"),
+        )?;
+        check(
+            "observer_gain",
+            self.observer_gain,
+            Range::closed(1.0, 1000.0).unit("1/s"),
+        )?;
+        check_each(
+            "friction_coulomb_nm",
+            &self.friction_coulomb_nm,
+            Range::closed(0.0, 50.0).unit("N·m"),
+        )?;
+        check_each(
+            "friction_viscous_nm_s",
+            &self.friction_viscous_nm_s,
+            Range::closed(0.0, 100.0).unit("N·m·s/rad"),
+        )?;
+        check(
+            "friction_velocity_rad_s",
+            self.friction_velocity_rad_s,
+            Range::open_closed(0.0, 1.0).unit("rad/s"),
+        )?;
+        check(
+            "payload_mass_kg",
+            self.payload_mass_kg,
+            Range::closed(0.0, 20.0).unit("kg"),
+        )?;
+        check_each(
+            "payload_com_m",
+            &self.payload_com_m,
+            Range::closed(-1.0, 1.0).unit("m"),
         )
     }
 }
@@ -643,6 +681,47 @@ pub struct HapticsConfig {
     ///
     /// Valid: `(0, 1000]` N·m.
     pub vibration_full_scale_nm: f64,
+    /// How the external torque is estimated: `"momentum"` (the generalised-momentum observer on
+    /// the model's dynamics, the default) or `"static"` (the paper's `τ_meas − g(q)`, exact only at
+    /// rest).
+    pub estimator: HapticsEstimator,
+    /// Gain `K_O` of the momentum observer, 1/s: the estimate follows the external torque as a
+    /// first-order filter with time constant `1/K_O` (default 40/s: 25 ms).
+    ///
+    /// Valid: `[1, 1000]` 1/s, and at most the control rate (`K_O · dt ≤ 1`).
+    pub observer_gain: f64,
+    /// Coulomb friction of each follower joint (smooth sign), N·m.
+    ///
+    /// Valid: each within `[0, 50]` N·m.
+    pub friction_coulomb_nm: [f64; 7],
+    /// Viscous friction of each follower joint, N·m·s/rad.
+    ///
+    /// Valid: each within `[0, 100]` N·m·s/rad.
+    pub friction_viscous_nm_s: [f64; 7],
+    /// Velocity scale `v_s` of the Coulomb term's smooth sign `tanh(q̇ / v_s)`, rad/s.
+    ///
+    /// Valid: `(0, 1]` rad/s.
+    pub friction_velocity_rad_s: f64,
+    /// Payload carried beyond the follower model's own (the model includes the gripper when one
+    /// is mounted), kg; a point mass at `payload_com_m`.
+    ///
+    /// Valid: `[0, 20]` kg.
+    pub payload_mass_kg: f64,
+    /// The payload's centre of mass in the flange frame, m.
+    ///
+    /// Valid: each within `[-1, 1]` m.
+    pub payload_com_m: [f64; 3],
+}
+
+/// How [`HapticsConfig`] estimates the external joint torque.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum HapticsEstimator {
+    /// Generalised-momentum observer on the model's dynamics and the friction model.
+    #[default]
+    Momentum,
+    /// `τ_meas − g(q)`: reports the arm's own inertia, Coriolis forces and friction in motion.
+    Static,
 }
 
 impl Default for HapticsConfig {
@@ -655,6 +734,13 @@ impl Default for HapticsConfig {
             leader_gain: 0.05,
             leader_max_nm: 0.4,
             vibration_full_scale_nm: 8.0,
+            estimator: HapticsEstimator::Momentum,
+            observer_gain: 40.0,
+            friction_coulomb_nm: [0.0; 7],
+            friction_viscous_nm_s: [0.0; 7],
+            friction_velocity_rad_s: 0.02,
+            payload_mass_kg: 0.0,
+            payload_com_m: [0.0; 3],
         }
     }
 }

@@ -1,15 +1,34 @@
 //! Module 4, haptic feedback.
 //!
-//! The follower's external joint torque is estimated as the measured joint torque (from motor
-//! currents on the real arm) minus the model's gravity torque `g(q)`:
-//! `τ_ext = s ⊙ τ_meas − g(q) − offset` (per-joint calibration `s`, `offset`), with a deadband and a
-//! light low-pass. In a static contact `τ_meas = g(q) − Jᵀ f_env`, so `τ_ext = −Jᵀ f_env`. For the
-//! operator to feel the environment's force on an isomorphic leader, the leader renders
-//! `τ_leader = −k τ_ext = k Jᵀ f_env` (clamped), and the VR controller vibrates with an intensity
-//! proportional to `|τ_ext|`.
+//! The follower's external joint torque is estimated by a generalised-momentum observer built on
+//! the model's dynamics ([`observer`]), so that it holds in motion: the arm's own inertia,
+//! Coriolis forces, gravity and joint friction ([`friction`]) are accounted for, and what remains
+//! is the environment's. The motor torque the observer is given is the measured joint torque
+//! (from motor currents on the real arm) with the per-joint calibration,
+//! `τ_m = s ⊙ τ_meas − offset`. The payload beyond the model's own (a tool, a held object) is set
+//! in the configuration or with [`Haptics::set_payload`].
+//!
+//! The sign follows the paper's formula `τ_ext = τ_meas − g(q)`: `τ_ext` is the torque the motors
+//! spend against the environment, `−Jᵀ f_env` for a force `f_env` on the tool. The static formula
+//! is still available ([`HapticsEstimator::Static`]); it is exact only at rest.
+//!
+//! A deadband and a light low-pass follow. For the operator to feel the environment's force on an
+//! isomorphic leader, the leader renders `τ_leader = −k τ_ext = k Jᵀ f_env` (clamped), and the VR
+//! controller vibrates with an intensity proportional to `|τ_ext|`.
 
-use crate::config::HapticsConfig;
+pub mod friction;
+pub mod observer;
+
+use crate::PipelineError;
+use crate::config::{HapticsConfig, HapticsEstimator};
+use friction::Friction;
+use nalgebra::{Matrix3, Vector3};
+use observer::MomentumObserver;
 use unibidex_core::{HapticCue, JointVec};
+use unibidex_model::{Data, Inertia, Model, gravity_torque, momentum_terms};
+
+/// Name of the configured payload's link in the haptics model.
+const PAYLOAD_LINK: &str = "haptics_payload";
 
 /// The haptics stage for one arm.
 #[derive(Debug, Clone)]
@@ -17,21 +36,123 @@ pub struct Haptics {
     c: HapticsConfig,
     dt: f64,
     filtered: JointVec,
+    /// The follower model without the configured payload.
+    base: Model,
+    /// The follower model with the configured payload: what the estimate is computed with.
+    model: Model,
+    data: Data<7>,
+    observer: MomentumObserver,
+    friction: Friction,
+    raw: JointVec,
+}
+
+fn payload_model(base: &Model, mass: f64, com: &Vector3<f64>) -> Result<Model, PipelineError> {
+    if mass == 0.0 {
+        return Ok(base.clone());
+    }
+    let payload = Inertia {
+        mass,
+        com: *com,
+        inertia: Matrix3::zeros(),
+    };
+    Ok(base.clone().with_payload(PAYLOAD_LINK, &payload)?)
 }
 
 impl Haptics {
-    /// A haptics stage running at period `dt`.
-    pub fn new(config: &HapticsConfig, dt: f64) -> Self {
-        Self {
+    /// A haptics stage running at period `dt` for an arm of `model` (7 joints; the payload of the
+    /// configuration is added to it).
+    pub fn new(config: &HapticsConfig, dt: f64, model: &Model) -> Result<Self, PipelineError> {
+        let com = Vector3::from(config.payload_com_m);
+        let with_payload = payload_model(model, config.payload_mass_kg, &com)?;
+        let data = Data::<7>::new(&with_payload)?;
+        Ok(Self {
             c: config.clone(),
             dt,
             filtered: JointVec::zeros(),
-        }
+            base: model.clone(),
+            model: with_payload,
+            data,
+            observer: MomentumObserver::new(config.observer_gain, dt),
+            friction: Friction {
+                coulomb: JointVec::from(config.friction_coulomb_nm),
+                viscous: JointVec::from(config.friction_viscous_nm_s),
+                velocity_scale: config.friction_velocity_rad_s,
+            },
+            raw: JointVec::zeros(),
+        })
     }
 
-    /// Computes one tick's cue from the measured torque and the model gravity at the measured
-    /// configuration.
-    pub fn step(&mut self, tau_measured: &JointVec, gravity: &JointVec) -> HapticCue {
+    /// Sets the payload carried beyond the model's own: `mass` kg with its centre of mass `com`
+    /// in the frame of the last joint (the flange), as a point mass. Rebuilds the model (this
+    /// allocates: not for the control thread) and restarts the observer.
+    pub fn set_payload(&mut self, mass: f64, com: &Vector3<f64>) -> Result<(), PipelineError> {
+        let model = payload_model(&self.base, mass, com)?;
+        self.data = Data::<7>::new(&model)?;
+        self.model = model;
+        self.reset();
+        Ok(())
+    }
+
+    /// Sets the joint friction model (e.g. identified from free-space sweeps).
+    pub fn set_friction(&mut self, friction: Friction) {
+        self.friction = friction;
+    }
+
+    /// The joint friction model in use.
+    pub fn friction(&self) -> &Friction {
+        &self.friction
+    }
+
+    /// The model the estimate uses (the follower model with the payload).
+    pub fn model(&self) -> &Model {
+        &self.model
+    }
+
+    /// Forgets the estimator's and the filter's history (e.g. after the follower was offline).
+    pub fn reset(&mut self) {
+        self.observer.reset();
+        self.filtered = JointVec::zeros();
+        self.raw = JointVec::zeros();
+    }
+
+    /// The last external-torque estimate before the deadband and the low-pass, N·m.
+    pub fn raw_estimate(&self) -> &JointVec {
+        &self.raw
+    }
+
+    /// The external-torque estimate before the deadband and the low-pass, from the measured
+    /// joint positions, velocities and torques. Non-finite inputs give zero (and restart the
+    /// observer). Allocates nothing.
+    pub fn estimate(&mut self, q: &JointVec, dq: &JointVec, tau_measured: &JointVec) -> JointVec {
+        let c = &self.c;
+        let motor =
+            JointVec::from_fn(|i, _| tau_measured[i] * c.torque_scale[i] - c.torque_offset[i]);
+        let finite = |v: &JointVec| v.iter().all(|x| x.is_finite());
+        self.raw = match c.estimator {
+            HapticsEstimator::Static => {
+                let g = *gravity_torque(&self.model, &mut self.data, q);
+                (motor - g).map(|t| if t.is_finite() { t } else { 0.0 })
+            }
+            HapticsEstimator::Momentum => {
+                if !(finite(q) && finite(dq) && finite(&motor)) {
+                    self.observer.reset();
+                    JointVec::zeros()
+                } else {
+                    momentum_terms(&self.model, &mut self.data, q, dq);
+                    let p = self.data.momentum;
+                    let ctv = self.data.coriolis_t_v;
+                    let g = *gravity_torque(&self.model, &mut self.data, q);
+                    let input = motor + ctv - g - self.friction.torque(dq);
+                    -*self.observer.update(&p, &input)
+                }
+            }
+        };
+        self.raw
+    }
+
+    /// Computes one tick's cue from the measured joint positions, velocities and torques.
+    pub fn step(&mut self, q: &JointVec, dq: &JointVec, tau_measured: &JointVec) -> HapticCue {
+        let raw = self.estimate(q, dq, tau_measured);
         let c = &self.c;
         let a = if c.smoothing_s > 0.0 {
             self.dt / (c.smoothing_s + self.dt)
@@ -40,12 +161,9 @@ impl Haptics {
         };
         let mut ext = JointVec::zeros();
         for i in 0..7 {
-            let mut t = tau_measured[i] * c.torque_scale[i] - gravity[i] - c.torque_offset[i];
-            if !t.is_finite() {
-                t = 0.0;
-            }
+            let t = raw[i];
             // Deadband without a step at its edge.
-            t = if t.abs() <= c.deadband_nm {
+            let t = if t.abs() <= c.deadband_nm {
                 0.0
             } else {
                 t - c.deadband_nm * t.signum()
@@ -71,31 +189,116 @@ impl Haptics {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use unibidex_model::{Xarm7Options, rnea};
+
+    fn model() -> Model {
+        Model::xarm7(&Xarm7Options::default())
+    }
+
+    fn config(estimator: HapticsEstimator) -> HapticsConfig {
+        HapticsConfig {
+            estimator,
+            ..HapticsConfig::default()
+        }
+    }
 
     #[test]
     fn gravity_alone_gives_no_cue_and_contact_gives_an_opposing_leader_torque() {
-        let mut h = Haptics::new(&HapticsConfig::default(), 0.004);
-        let g = JointVec::from([0.0, -7.39, 0.0, 4.3, 0.0, -0.97, 0.0]);
-        let mut cue = HapticCue::default();
-        for _ in 0..100 {
-            cue = h.step(&g, &g);
+        for estimator in [HapticsEstimator::Static, HapticsEstimator::Momentum] {
+            let m = model();
+            let mut h = Haptics::new(&config(estimator), 0.004, &m).unwrap();
+            let q = JointVec::zeros();
+            let dq = JointVec::zeros();
+            let g = JointVec::from([0.0, -7.39, 0.0, 4.298, 0.0, -0.968, 0.0]);
+            let mut cue = HapticCue::default();
+            for _ in 0..100 {
+                cue = h.step(&q, &dq, &g);
+            }
+            assert_eq!(cue.tau_ext, JointVec::zeros(), "{estimator:?}");
+            assert_eq!(cue.vibration, 0.0);
+            let mut push = g;
+            push[1] += 5.0;
+            for _ in 0..400 {
+                cue = h.step(&q, &dq, &push);
+            }
+            assert!(
+                (cue.tau_ext[1] - (5.0 - 0.3)).abs() < 1e-2,
+                "{estimator:?}: {}",
+                cue.tau_ext[1]
+            );
+            assert!(cue.leader_torque[1] < 0.0);
+            assert!(cue.vibration > 0.0);
+            let nan = JointVec::repeat(f64::NAN);
+            let cue = h.step(&q, &dq, &nan);
+            assert!(cue.tau_ext.iter().all(|v| v.is_finite()));
+            let cue = h.step(&nan, &nan, &g);
+            assert!(cue.tau_ext.iter().all(|v| v.is_finite()));
         }
-        assert_eq!(cue.tau_ext, JointVec::zeros());
-        assert_eq!(cue.vibration, 0.0);
-        let mut push = g;
-        push[1] += 5.0;
-        for _ in 0..200 {
-            cue = h.step(&push, &g);
+    }
+
+    /// An exactly integrated free motion of the model: the observer sees nothing, the static
+    /// formula sees the inertia.
+    #[test]
+    fn the_observer_ignores_the_arms_own_dynamics_and_the_static_formula_does_not() {
+        let m = model();
+        let mut data = Data::<7>::new(&m).unwrap();
+        let dt = 0.004;
+        let mut obs = Haptics::new(&config(HapticsEstimator::Momentum), dt, &m).unwrap();
+        let mut stat = Haptics::new(&config(HapticsEstimator::Static), dt, &m).unwrap();
+        let (mut worst_obs, mut worst_static) = (0.0f64, 0.0f64);
+        // q(t) = A sin(ωt) per joint: the inverse dynamics give the torque that moves the arm.
+        let amp = JointVec::from([0.8, 0.5, 0.7, 0.6, 0.9, 0.7, 1.0]);
+        let w = 3.0;
+        for k in 0..1000 {
+            let t = k as f64 * dt;
+            let q = amp * (w * t).sin() + JointVec::from([0.0, 0.0, 0.0, 1.0, 0.0, 0.5, 0.0]);
+            let dq = amp * (w * (w * t).cos());
+            let ddq = amp * (-w * w * (w * t).sin());
+            let tau = *rnea(&m, &mut data, &q, &dq, &ddq);
+            let a = obs.estimate(&q, &dq, &tau);
+            let b = stat.estimate(&q, &dq, &tau);
+            if k > 10 {
+                worst_obs = worst_obs.max(a.amax());
+                worst_static = worst_static.max(b.amax());
+            }
+        }
+        assert!(worst_obs < 0.05, "observer {worst_obs}");
+        assert!(worst_static > 1.0, "static {worst_static}");
+    }
+
+    #[test]
+    fn a_payload_is_absorbed_once_it_is_set() {
+        let m = model();
+        let mut h = Haptics::new(&config(HapticsEstimator::Momentum), 0.004, &m).unwrap();
+        let mut loaded_model = m.clone();
+        let com = Vector3::new(0.0, 0.0, 0.08);
+        loaded_model = loaded_model
+            .with_payload(
+                "box",
+                &Inertia {
+                    mass: 1.2,
+                    com,
+                    inertia: Matrix3::zeros(),
+                },
+            )
+            .unwrap();
+        let mut data = Data::<7>::new(&loaded_model).unwrap();
+        let q = JointVec::from([0.3, 0.4, -0.2, 1.1, 0.3, 0.8, 0.0]);
+        let dq = JointVec::zeros();
+        let tau = *gravity_torque(&loaded_model, &mut data, &q);
+        let mut raw = JointVec::zeros();
+        for _ in 0..500 {
+            raw = h.estimate(&q, &dq, &tau);
         }
         assert!(
-            (cue.tau_ext[1] - (5.0 - 0.3)).abs() < 1e-3,
-            "{}",
-            cue.tau_ext[1]
+            raw.amax() > 1.0,
+            "the unknown payload shows as contact: {raw}"
         );
-        assert!(cue.leader_torque[1] < 0.0);
-        assert!(cue.vibration > 0.0);
-        let nan = JointVec::repeat(f64::NAN);
-        let cue = h.step(&nan, &g);
-        assert!(cue.tau_ext.iter().all(|v| v.is_finite()));
+        h.set_payload(1.2, &com).unwrap();
+        for _ in 0..500 {
+            raw = h.estimate(&q, &dq, &tau);
+        }
+        assert!(raw.amax() < 1e-6, "{raw}");
+        assert!(h.set_payload(f64::NAN, &com).is_err());
     }
 }

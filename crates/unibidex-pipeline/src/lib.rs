@@ -18,7 +18,7 @@ pub mod pipeline;
 pub mod preprocess;
 pub mod retarget;
 
-pub use config::{ControllerKind, PipelineConfig};
+pub use config::{ControllerKind, HapticsEstimator, PipelineConfig};
 pub use control::qref::{QRefFile, QRefPair, QRefSet};
 pub use pipeline::{CellGeometry, Pipeline};
 

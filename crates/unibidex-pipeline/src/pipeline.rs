@@ -13,7 +13,7 @@ use unibidex_core::{
     Arm, ArmLimits, Bimanual, CycleRecord, FollowerState, HapticCue, JointCommand, JointVec,
     Modality, Nanos, Pose, Sample,
 };
-use unibidex_model::{Data, Model, gravity_torque, joint_kinematics_and_jacobian_pair};
+use unibidex_model::{Data, Model, joint_kinematics_and_jacobian_pair};
 
 /// Where the two arms stand in the world.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -155,7 +155,7 @@ impl Pipeline {
                 Bimanual::splat(limits),
                 qref,
             ),
-            haptics: Bimanual::splat(Haptics::new(&config.haptics, dt)),
+            haptics: Bimanual::splat(Haptics::new(&config.haptics, dt, &model)?),
             last_good_q: Bimanual::default(),
             last_q: Bimanual::default(),
             capsules: Bimanual::splat(ArmCapsules::new(
@@ -317,17 +317,30 @@ impl Pipeline {
     }
 
     /// Module 4 for the tick that [`Pipeline::step`] just ran: the external-torque estimate
-    /// `τ_meas − g(q)` and the haptic cues, written into `rec` and returned. Kept apart from
-    /// `step` so the commands leave before the haptics are computed.
+    /// (see [`crate::haptics`]) and the haptic cues, written into `rec` and returned. Kept apart
+    /// from `step` so the commands leave before the haptics are computed. While a follower is
+    /// offline its estimate restarts.
     pub fn haptics_step(&mut self, rec: &mut CycleRecord) -> Bimanual<HapticCue> {
         let mut cues = Bimanual::<HapticCue>::default();
         for arm in Arm::BOTH {
-            let q = self.last_q[arm];
-            let g = *gravity_torque(&self.model, &mut self.data[arm], &q);
-            cues[arm] = self.haptics[arm].step(&rec.arms[arm].state.tau, &g);
+            let state = &rec.arms[arm].state;
+            let h = &mut self.haptics[arm];
+            cues[arm] = if state.online {
+                let q = self.last_q[arm];
+                let dq = state.dq.map(|v| if v.is_finite() { v } else { 0.0 });
+                h.step(&q, &dq, &state.tau)
+            } else {
+                h.reset();
+                HapticCue::default()
+            };
             rec.arms[arm].haptic = cues[arm];
         }
         cues
+    }
+
+    /// The haptics stage of `arm` (to set an identified friction model or a payload).
+    pub fn haptics_mut(&mut self, arm: Arm) -> &mut Haptics {
+        &mut self.haptics[arm]
     }
 }
 
