@@ -73,6 +73,44 @@ pub const PRESENT_POSITION: u16 = 132;
 pub const PRESENT_INPUT_VOLTAGE: u16 = 144;
 /// Present Temperature, °C (1 byte, read-only).
 pub const PRESENT_TEMPERATURE: u16 = 146;
+/// Moving Threshold, 0.229 rpm units (4 bytes): the speed above which Moving (122) is 1.
+pub const MOVING_THRESHOLD: u16 = 24;
+/// Registered Instruction (1 byte, read-only): 1 while a Reg Write waits for Action.
+pub const REGISTERED_INSTRUCTION: u16 = 69;
+/// Velocity Trajectory, 0.229 rpm units (4 bytes, read-only): the profile's velocity.
+pub const VELOCITY_TRAJECTORY: u16 = 136;
+/// Position Trajectory, ticks (4 bytes, read-only): the profile's position.
+pub const POSITION_TRAJECTORY: u16 = 140;
+/// Indirect Address 1 (2 bytes each, then Indirect Address 2, 3, …) on the X series.
+pub const INDIRECT_ADDRESS_1: u16 = 168;
+
+/// Drive Mode bit 2: the profile is time-based (Profile Velocity and Acceleration in ms).
+pub const DRIVE_MODE_TIME_BASED: u8 = 0x04;
+
+/// One block of indirect addressing: `count` Indirect Address fields (2 bytes each) from
+/// `address`, and the `count` one-byte Indirect Data fields they redirect, from `data`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct IndirectBlock {
+    /// Address of the block's first Indirect Address.
+    pub address: u16,
+    /// Address of the block's first Indirect Data.
+    pub data: u16,
+    /// Number of entries.
+    pub count: u16,
+}
+
+impl IndirectBlock {
+    /// The entry whose Indirect Data byte is at `addr`.
+    pub fn data_index(&self, addr: u16) -> Option<u16> {
+        (addr >= self.data && addr < self.data + self.count).then(|| addr - self.data)
+    }
+
+    /// The entry whose Indirect Address field contains `addr`.
+    pub fn address_index(&self, addr: u16) -> Option<u16> {
+        (addr >= self.address && addr < self.address + 2 * self.count)
+            .then(|| (addr - self.address) / 2)
+    }
+}
 
 /// Operating modes (address 11).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -127,6 +165,16 @@ pub struct ServoModel {
     pub voltage_dv: u16,
     /// Highest valid Baud index (6 = 4 Mbps; 7 = 4.5 Mbps on XM430).
     pub max_baud_index: u8,
+    /// Factory Velocity Limit (address 44), 0.229 rpm units.
+    pub velocity_limit: u32,
+    /// No-load speed at the rated voltage, rpm: the top speed whatever the profile asks.
+    pub top_speed_rpm: f64,
+    /// Acceleration of the motor when no profile limits it (Profile Acceleration 0), rpm/s.
+    pub max_accel_rpm_s: f64,
+    /// The indirect-addressing blocks of the control table (e-Manual).
+    pub indirect: &'static [IndirectBlock],
+    /// One past the last address of the control table; reads and writes beyond are refused.
+    pub table_end: u16,
 }
 
 /// XL330-M288-T (GELLO joints).
@@ -139,6 +187,17 @@ pub const XL330_M288: ServoModel = ServoModel {
     torque_constant_nm_per_a: 0.52 / 1.47,
     voltage_dv: 50,
     max_baud_index: 6,
+    velocity_limit: 445,
+    top_speed_rpm: 103.0,
+    // Top speed in about 50 ms (an assumption: the e-Manual gives no figure).
+    max_accel_rpm_s: 2060.0,
+    // XL330-M288 e-Manual: Indirect Address 1–20 at 168–206, Indirect Data 1–20 at 208–227.
+    indirect: &[IndirectBlock {
+        address: 168,
+        data: 208,
+        count: 20,
+    }],
+    table_end: 228,
 };
 
 /// XM430-W350 (heavier leader joints).
@@ -151,6 +210,25 @@ pub const XM430_W350: ServoModel = ServoModel {
     torque_constant_nm_per_a: 4.1 / 2.3,
     voltage_dv: 120,
     max_baud_index: 7,
+    velocity_limit: 350,
+    top_speed_rpm: 46.0,
+    // Top speed in about 50 ms (an assumption: the e-Manual gives no figure).
+    max_accel_rpm_s: 920.0,
+    // XM430-W350 e-Manual: Indirect Address 1–28 at 168–222, Indirect Data 1–28 at 224–251;
+    // Indirect Address 29–56 at 578–632, Indirect Data 29–56 at 634–661.
+    indirect: &[
+        IndirectBlock {
+            address: 168,
+            data: 224,
+            count: 28,
+        },
+        IndirectBlock {
+            address: 578,
+            data: 634,
+            count: 28,
+        },
+    ],
+    table_end: 662,
 };
 
 /// The known models.
@@ -205,6 +283,16 @@ pub fn rad_to_ticks(rad: f64) -> i32 {
     (rad * 2048.0 / PI)
         .round()
         .clamp(i32::MIN as f64, i32::MAX as f64) as i32
+}
+
+/// Velocity register units (0.229 rpm) → ticks per second.
+pub fn velocity_units_to_ticks_s(units: f64) -> f64 {
+    units * 0.229 / 60.0 * TICKS_PER_TURN
+}
+
+/// Profile Acceleration units (214.577 rev/min²) → ticks per second².
+pub fn accel_units_to_ticks_s2(units: f64) -> f64 {
+    units * 214.577 / 3600.0 * TICKS_PER_TURN
 }
 
 /// Present Velocity units → rad/s (0.229 rpm per unit).

@@ -2,13 +2,16 @@
 //! replies with the bus timing of the line's baud rate.
 
 use super::motion::{ArmFrame, Motion};
-use super::servo::{EmulatedServo, Mounting, Shaft};
+use super::servo::{DATA_LENGTH_ERROR, EmulatedServo, INSTRUCTION_ERROR, Mounting, Shaft};
 use crate::control_table::{self as ct, ServoModel};
 use crate::crc;
 use crate::packet::{self, BROADCAST_ID, Instruction, Scan, StatusError};
 use crate::transport::wire_time;
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
+
+/// The parameters of Clear Multi-turn (Clear, option 0x01 and its fixed key).
+const CLEAR_MULTI_TURN: [u8; 5] = [0x01, 0x44, 0x58, 0x4C, 0x22];
 
 /// Faults to inject.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -310,15 +313,18 @@ impl BusEmulator {
         let rdt = Duration::from_micros(u64::from(s.return_delay_us()));
         self.scratch2.clear();
         match data_from {
-            Some((addr, len)) => match s.read(addr, len) {
-                Ok(d) => self.scratch2.extend_from_slice(d),
-                Err(e) => {
+            Some((addr, len)) => {
+                let mut d = std::mem::take(&mut self.scratch2);
+                let r = s.read_into(addr, len, &mut d);
+                self.scratch2 = d;
+                if let Err(e) = r {
+                    tracing::debug!(id, addr, len, error = e.0, "emulated servo: read refused");
                     let mut bytes = Vec::new();
                     let _ = packet::encode_status(&mut bytes, id, e, &[], &mut self.scratch);
                     self.schedule(bytes, rdt, t, faults, out);
                     return;
                 }
-            },
+            }
             None => self.scratch2.extend_from_slice(data),
         }
         let mut bytes = Vec::with_capacity(packet::status_len(self.scratch2.len()) + 4);
@@ -429,7 +435,7 @@ impl BusEmulator {
                     let err = if inst == Instruction::Write {
                         self.servos[i].write(a, data)
                     } else {
-                        StatusError(0)
+                        self.servos[i].reg_write(a, data)
                     };
                     if id != BROADCAST_ID && self.servos[i].status_return_level() >= 2 {
                         // The reply comes from the old ID at the old baud.
@@ -449,10 +455,69 @@ impl BusEmulator {
                 self.push_reply(i, StatusError(0), None, &[], &mut t, &faults, out);
                 self.servos[i].power_cycle();
             }
-            Instruction::FactoryReset | Instruction::Clear | Instruction::Action => {
-                if let Some(i) = self.answering(id, &faults.silent) {
-                    self.push_reply(i, StatusError(0), None, &[], &mut t, &faults, out);
+            Instruction::Action => {
+                let targets: Vec<usize> = if id == BROADCAST_ID {
+                    (0..self.servos.len()).collect()
+                } else {
+                    self.answering(id, &faults.silent).into_iter().collect()
+                };
+                for i in targets {
+                    let err = self.servos[i].action();
+                    if id != BROADCAST_ID && self.servos[i].status_return_level() >= 2 {
+                        self.push_reply(i, err, None, &[], &mut t, &faults, out);
+                    }
                 }
+            }
+            Instruction::FactoryReset => {
+                let option = params.first().copied().unwrap_or(0xFF);
+                if id == BROADCAST_ID {
+                    // A broadcast Reset All is not executed (it would give every servo ID 1).
+                    if option != 0xFF {
+                        for s in &mut self.servos {
+                            let _ = s.factory_reset(option);
+                        }
+                    } else {
+                        tracing::debug!("emulator: broadcast factory reset 0xFF ignored");
+                    }
+                    return t;
+                }
+                let Some(i) = self.answering(id, &faults.silent) else {
+                    return t;
+                };
+                if params.len() != 1 {
+                    self.push_reply(i, DATA_LENGTH_ERROR, None, &[], &mut t, &faults, out);
+                    return t;
+                }
+                // The status comes from the old ID at the old baud rate, then the servo resets.
+                let mut probe = self.servos[i].clone();
+                match probe.factory_reset(option) {
+                    Ok(()) => {
+                        self.push_reply(i, StatusError(0), None, &[], &mut t, &faults, out);
+                        self.servos[i] = probe;
+                    }
+                    Err(e) => self.push_reply(i, e, None, &[], &mut t, &faults, out),
+                }
+            }
+            Instruction::Clear => {
+                let Some(i) = self.answering(id, &faults.silent) else {
+                    if id == BROADCAST_ID && params == CLEAR_MULTI_TURN {
+                        for s in &mut self.servos {
+                            let _ = s.clear_multi_turn();
+                        }
+                    }
+                    return t;
+                };
+                let err = if params == CLEAR_MULTI_TURN {
+                    match self.servos[i].clear_multi_turn() {
+                        Ok(()) => StatusError(0),
+                        Err(e) => e,
+                    }
+                } else {
+                    // Other Clear options (error clear on newer models) are not on these.
+                    tracing::warn!(id, ?params, "emulator: Clear option refused");
+                    INSTRUCTION_ERROR
+                };
+                self.push_reply(i, err, None, &[], &mut t, &faults, out);
             }
             Instruction::SyncRead | Instruction::FastSyncRead => {
                 let (Some(a), Some(l)) = (u16_at(&params, 0), u16_at(&params, 2)) else {
@@ -480,17 +545,32 @@ impl BusEmulator {
                         }
                     }
                 } else {
-                    self.fast_sync_reply(&ids, a, l, &mut t, &faults, out);
+                    let reqs: Vec<(u8, u16, u16)> = ids.iter().map(|&i| (i, a, l)).collect();
+                    self.fast_reply(&reqs, &mut t, &faults, out);
                 }
             }
-            Instruction::BulkRead => {
+            Instruction::BulkRead | Instruction::FastBulkRead => {
                 if id != BROADCAST_ID {
                     return t;
                 }
-                for chunk in params.chunks_exact(5) {
-                    let sid = chunk[0];
-                    let a = u16::from_le_bytes([chunk[1], chunk[2]]);
-                    let l = u16::from_le_bytes([chunk[3], chunk[4]]);
+                let reqs: Vec<(u8, u16, u16)> = params
+                    .chunks_exact(5)
+                    .map(|c| {
+                        (
+                            c[0],
+                            u16::from_le_bytes([c[1], c[2]]),
+                            u16::from_le_bytes([c[3], c[4]]),
+                        )
+                    })
+                    .collect();
+                if params.len() % 5 != 0 || reqs.is_empty() {
+                    return t;
+                }
+                if inst == Instruction::FastBulkRead {
+                    self.fast_reply(&reqs, &mut t, &faults, out);
+                    return t;
+                }
+                for (sid, a, l) in reqs {
                     if let Some(i) = self.answering(sid, &faults.silent) {
                         self.push_reply(i, StatusError(0), Some((a, l)), &[], &mut t, &faults, out);
                     } else {
@@ -527,29 +607,29 @@ impl BusEmulator {
                     k += 5 + l;
                 }
             }
-            Instruction::Status | Instruction::FastBulkRead => {}
+            // A status packet on the line is another servo's reply: servos ignore it.
+            Instruction::Status => {}
         }
         t
     }
 
-    fn fast_sync_reply(
+    /// The one reply of Fast Sync Read and Fast Bulk Read, from ID 0xFE:
+    /// `55 [ERR ID DATA CRC]×n`, each CRC the running CRC of the packet so far, the last one the
+    /// packet CRC. Every listed servo must answer; a servo that refuses its read sends its error
+    /// with zeros.
+    fn fast_reply(
         &mut self,
-        ids: &[u8],
-        addr: u16,
-        len: u16,
+        reqs: &[(u8, u16, u16)],
         t: &mut Duration,
         faults: &Faults,
         out: &mut Vec<Reply>,
     ) {
-        // One packet from ID 0xFE: 55 [ERR ID DATA CRC]×n; each CRC is the running CRC of the
-        // packet so far, the last one is the packet CRC. Every listed servo must answer.
-        let l = len as usize;
-        let total = packet::fast_sync_reply_len(ids.len(), l);
-        if ids.is_empty() || total > packet::MAX_PACKET_LEN {
+        let total = 8 + reqs.iter().map(|r| r.2 as usize + 4).sum::<usize>();
+        if reqs.is_empty() || total > packet::MAX_PACKET_LEN {
             return;
         }
-        let mut idx = Vec::with_capacity(ids.len());
-        for &sid in ids {
+        let mut idx = Vec::with_capacity(reqs.len());
+        for &(sid, _, _) in reqs {
             match self.answering(sid, &faults.silent) {
                 Some(i) => idx.push(i),
                 None => return,
@@ -562,18 +642,26 @@ impl BusEmulator {
         bytes.extend_from_slice(&plen.to_le_bytes());
         bytes.push(Instruction::Status as u8);
         let mut rdt = Duration::ZERO;
-        for &i in &idx {
+        let mut data = std::mem::take(&mut self.scratch2);
+        for (&i, &(_, addr, len)) in idx.iter().zip(reqs) {
             let s = &self.servos[i];
             rdt += Duration::from_micros(u64::from(s.return_delay_us()));
-            bytes.push(0);
-            bytes.push(s.id());
-            match s.read(addr, len) {
-                Ok(d) => bytes.extend_from_slice(d),
-                Err(_) => bytes.extend(std::iter::repeat_n(0, l)),
+            match s.read_into(addr, len, &mut data) {
+                Ok(()) => {
+                    bytes.push(0);
+                    bytes.push(s.id());
+                    bytes.extend_from_slice(&data);
+                }
+                Err(e) => {
+                    bytes.push(e.0);
+                    bytes.push(s.id());
+                    bytes.extend(std::iter::repeat_n(0, len as usize));
+                }
             }
             let c = crc::crc16(&bytes);
             bytes.extend_from_slice(&c.to_le_bytes());
         }
+        self.scratch2 = data;
         self.schedule(bytes, rdt, t, faults, out);
     }
 }
