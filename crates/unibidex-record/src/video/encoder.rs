@@ -1,5 +1,6 @@
-//! One video encoder: an `ffmpeg` process fed raw RGB frames on its standard input, writing a
-//! constant-frame-rate mp4 whose presentation times are exactly `k / fps`.
+//! One video encoder: an `ffmpeg` process fed raw `yuv420p` frames (converted from the cameras'
+//! RGB here, [`super::yuv`]) on its standard input, writing a constant-frame-rate mp4 whose
+//! presentation times are exactly `k / fps`.
 //!
 //! Frames are streamed while the episode runs, so stopping an episode only waits for the frames
 //! still in the encoder's pipe, not for a whole encode.
@@ -123,7 +124,11 @@ pub struct EpisodeEncoder {
     child: Child,
     stdin: Option<ChildStdin>,
     path: PathBuf,
+    width: usize,
+    height: usize,
     frame_bytes: usize,
+    /// The frame being written, converted to `yuv420p` (reused from frame to frame).
+    yuv: Vec<u8>,
     frames: u64,
 }
 
@@ -141,7 +146,7 @@ impl EpisodeEncoder {
         }
         let mut cmd = Command::new(&settings.ffmpeg);
         cmd.args(["-hide_banner", "-loglevel", "error", "-y"])
-            .args(["-f", "rawvideo", "-pix_fmt", "rgb24"])
+            .args(["-f", "rawvideo", "-pix_fmt", "yuv420p"])
             .args(["-s", &format!("{width}x{height}")])
             .args(["-framerate", &fps.to_string()])
             .args(["-i", "pipe:0", "-an"])
@@ -180,7 +185,10 @@ impl EpisodeEncoder {
             child,
             stdin,
             path: path.to_path_buf(),
+            width: width as usize,
+            height: height as usize,
             frame_bytes: width as usize * height as usize * 3,
+            yuv: Vec::with_capacity(super::yuv::yuv420p_len(width as usize, height as usize)),
             frames: 0,
         })
     }
@@ -195,7 +203,7 @@ impl EpisodeEncoder {
         self.frames
     }
 
-    /// Writes one RGB frame (blocks while the encoder's pipe is full).
+    /// Writes one RGB frame, converted to `yuv420p` (blocks while the encoder's pipe is full).
     pub fn push(&mut self, rgb: &[u8]) -> Result<()> {
         if rgb.len() != self.frame_bytes {
             return Err(RecordError::Encoder(format!(
@@ -207,7 +215,8 @@ impl EpisodeEncoder {
         let Some(stdin) = self.stdin.as_mut() else {
             return Err(RecordError::Encoder("the encoder's input is closed".into()));
         };
-        if let Err(e) = stdin.write_all(rgb) {
+        super::yuv::rgb_to_yuv420p(rgb, self.width, self.height, &mut self.yuv);
+        if let Err(e) = stdin.write_all(&self.yuv) {
             let why = self.stderr_tail();
             return Err(RecordError::Encoder(format!(
                 "the video encoder for {} stopped taking frames ({e}){why}",

@@ -4,6 +4,7 @@
 pub mod encoder;
 pub mod stats;
 pub mod track;
+pub mod yuv;
 
 pub use encoder::{EpisodeEncoder, VideoCodec, VideoSettings};
 pub use track::{Feed, LogFrame, RowFrame, TrackConfig, TrackEpisode, VideoTrack};
