@@ -11,6 +11,7 @@ pub mod common;
 mod config_corpus;
 pub mod eval;
 pub mod leader;
+pub mod limiter;
 pub mod model;
 pub mod pair_keys;
 pub mod record;

@@ -162,6 +162,7 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
     let modality = input.device.modality();
     let pipeline = build_pipeline(&cfg, controller, modality)?;
     let (follower, scene) = build_follower_with_scene(args.follower, &cfg, seed)?;
+    let (follower, limiter) = super::limiter::wrap(follower, &pipeline)?;
     let realtime = args.realtime || input.live;
     let duration = args.duration.or(input.duration_s);
     let mut session = Session {
@@ -252,12 +253,16 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
     }
     if args.json {
         let mut v = serde_json::to_value(&summary)?;
-        if realtime && let Some(o) = v.as_object_mut() {
-            o.insert("loop".into(), serde_json::to_value(report)?);
+        if let Some(o) = v.as_object_mut() {
+            if realtime {
+                o.insert("loop".into(), serde_json::to_value(report)?);
+            }
+            o.insert("limiter".into(), serde_json::to_value(limiter.report())?);
         }
         println!("{}", serde_json::to_string(&v)?);
     } else {
         print_summary(&summary);
+        super::limiter::print_report(&limiter.report());
         if realtime {
             println!(
                 "tick lateness          p50 {:.1} µs, p99 {:.1} µs ({} overruns)",

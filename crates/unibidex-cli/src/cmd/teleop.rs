@@ -146,6 +146,8 @@ pub fn run(args: TeleopArgs) -> anyhow::Result<()> {
             Box::new(pair)
         }
     };
+    // Every command passes the last-line limiter just before it leaves.
+    let (follower, limiter) = super::limiter::wrap(follower, &pipeline)?;
     let mut session = Session {
         pipeline,
         input: input.device,
@@ -226,10 +228,12 @@ pub fn run(args: TeleopArgs) -> anyhow::Result<()> {
         let mut v = serde_json::to_value(&summary)?;
         if let Some(o) = v.as_object_mut() {
             o.insert("loop".into(), serde_json::to_value(report)?);
+            o.insert("limiter".into(), serde_json::to_value(limiter.report())?);
         }
         println!("{}", serde_json::to_string(&v)?);
     } else {
         print_summary(&summary);
+        super::limiter::print_report(&limiter.report());
         println!(
             "tick lateness          p50 {:.1} µs, p99 {:.1} µs ({} overruns)",
             report.tick_lateness_ns.p50 / 1e3,
