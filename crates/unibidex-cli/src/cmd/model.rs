@@ -8,7 +8,8 @@ use clap::{Args, Subcommand, ValueEnum};
 use nalgebra::SVector;
 use serde_json::{Value, json};
 use unibidex_model::{
-    Data, JointKind, Model, Xarm7Options, Xarm7Tip, fk_and_jacobian, gravity_torque, mass_matrix,
+    Data, JointKind, Model, Xarm7Options, Xarm7Tip, coriolis_matrix, fk_and_jacobian,
+    gravity_torque, mass_matrix, momentum_terms, rnea,
 };
 
 /// Model subcommands.
@@ -16,7 +17,8 @@ use unibidex_model::{
 pub enum ModelCmd {
     /// Print joints, limits, masses and frames.
     Info(InfoArgs),
-    /// Evaluate kinematics and dynamics for JSON lines `{"q":[...]}` read on stdin.
+    /// Evaluate kinematics and dynamics for JSON lines `{"q":[...]}` read on stdin; with `"v"`
+    /// (and optionally `"a"`, default zero) also the momentum, `C(q, v)`, `C(q, v)ᵀ v` and RNEA.
     Eval(RobotArgs),
     /// Print the model as URDF.
     Urdf(RobotArgs),
@@ -225,7 +227,14 @@ fn info(model: &Model, as_json: bool) -> anyhow::Result<()> {
 
 /// Evaluation for one fixed number of joints.
 trait Evaluate {
-    fn evaluate(&mut self, model: &Model, q: &[f64]) -> Value;
+    fn evaluate(&mut self, model: &Model, s: &State) -> Value;
+}
+
+/// One input line: a configuration, optionally a velocity and an acceleration.
+struct State {
+    q: Vec<f64>,
+    v: Option<Vec<f64>>,
+    a: Option<Vec<f64>>,
 }
 
 struct Fixed<const N: usize> {
@@ -239,8 +248,8 @@ fn rows<const R: usize, const C: usize>(m: &nalgebra::SMatrix<f64, R, C>) -> Vec
 }
 
 impl<const N: usize> Evaluate for Fixed<N> {
-    fn evaluate(&mut self, model: &Model, q: &[f64]) -> Value {
-        let q = SVector::<f64, N>::from_iterator(q.iter().copied());
+    fn evaluate(&mut self, model: &Model, s: &State) -> Value {
+        let q = SVector::<f64, N>::from_iterator(s.q.iter().copied());
         fk_and_jacobian(model, &mut self.data, &q);
         let tip = self.data.tip;
         let jacobian = self.data.jacobian;
@@ -252,14 +261,30 @@ impl<const N: usize> Evaluate for Fixed<N> {
             quat = -quat;
         }
         let rot = tip.rotation.to_rotation_matrix().into_inner();
-        json!({
+        let vec = |v: &SVector<f64, N>| v.iter().copied().collect::<Vec<f64>>();
+        let mut out = json!({
             "position": [p.x, p.y, p.z],
             "quaternion_wxyz": [quat.w, quat.i, quat.j, quat.k],
             "rotation": rows(&rot),
             "jacobian": rows(&jacobian),
             "gravity": gravity.iter().copied().collect::<Vec<f64>>(),
             "mass_matrix": rows(&mass),
-        })
+        });
+        if let (Some(v), Some(o)) = (&s.v, out.as_object_mut()) {
+            let v = SVector::<f64, N>::from_iterator(v.iter().copied());
+            let a =
+                s.a.as_ref()
+                    .map(|a| SVector::<f64, N>::from_iterator(a.iter().copied()))
+                    .unwrap_or_else(SVector::zeros);
+            let tau = *rnea(model, &mut self.data, &q, &v, &a);
+            let c = *coriolis_matrix(model, &mut self.data, &q, &v);
+            momentum_terms(model, &mut self.data, &q, &v);
+            o.insert("rnea".into(), json!(vec(&tau)));
+            o.insert("coriolis".into(), json!(rows(&c)));
+            o.insert("coriolis_t_v".into(), json!(vec(&self.data.coriolis_t_v)));
+            o.insert("momentum".into(), json!(vec(&self.data.momentum)));
+        }
+        out
     }
 }
 
@@ -272,23 +297,46 @@ macro_rules! evaluator {
     };
 }
 
+#[cfg(test)]
 fn parse_q(line: &str, dof: usize) -> Result<Vec<f64>, String> {
+    parse_state(line, dof).map(|s| s.q)
+}
+
+fn parse_state(line: &str, dof: usize) -> Result<State, String> {
     let value: Value = serde_json::from_str(line).map_err(|e| format!("not JSON: {e}"))?;
-    let q = value
-        .get("q")
-        .and_then(Value::as_array)
-        .ok_or("expected an object with an array \"q\"")?;
-    if q.len() != dof {
+    let q = match value.get("q") {
+        Some(q) => joint_array("q", q, dof)?,
+        None => return Err("expected an object with an array \"q\"".to_string()),
+    };
+    let v = value
+        .get("v")
+        .map(|v| joint_array("v", v, dof))
+        .transpose()?;
+    let a = value
+        .get("a")
+        .map(|a| joint_array("a", a, dof))
+        .transpose()?;
+    if a.is_some() && v.is_none() {
+        return Err("\"a\" needs \"v\"".to_string());
+    }
+    Ok(State { q, v, a })
+}
+
+fn joint_array(key: &str, value: &Value, dof: usize) -> Result<Vec<f64>, String> {
+    let arr = value
+        .as_array()
+        .ok_or_else(|| format!("expected an object with an array \"{key}\""))?;
+    if arr.len() != dof {
         return Err(format!(
-            "q has {} entries, the model has {dof} joints",
-            q.len()
+            "{key} has {} entries, the model has {dof} joints",
+            arr.len()
         ));
     }
-    q.iter()
+    arr.iter()
         .enumerate()
         .map(|(i, v)| match v.as_f64() {
             Some(x) if x.is_finite() => Ok(x),
-            _ => Err(format!("q[{i}] is not a finite number")),
+            _ => Err(format!("{key}[{i}] is not a finite number")),
         })
         .collect()
 }
@@ -317,8 +365,8 @@ fn eval(model: &Model) -> anyhow::Result<()> {
         if line.trim().is_empty() {
             continue;
         }
-        let v = match parse_q(&line, model.dof()) {
-            Ok(q) => evaluator.evaluate(model, &q),
+        let v = match parse_state(&line, model.dof()) {
+            Ok(s) => evaluator.evaluate(model, &s),
             Err(msg) => json!({"error": format!("line {}: {msg}", n + 1), "line": n + 1}),
         };
         if emit(&mut out, &v)? {
@@ -357,5 +405,10 @@ mod tests {
         assert!(parse_q("[1,2]", 2).is_err());
         assert!(parse_q("{\"q\":[1e999,0]}", 2).is_err());
         assert!(parse_q("garbage", 2).is_err());
+        let s = parse_state("{\"q\":[1,2],\"v\":[0,1],\"a\":[3,4]}", 2).unwrap();
+        assert_eq!((s.v, s.a), (Some(vec![0.0, 1.0]), Some(vec![3.0, 4.0])));
+        assert!(parse_state("{\"q\":[1,2],\"a\":[3,4]}", 2).is_err());
+        assert!(parse_state("{\"q\":[1,2],\"v\":[0]}", 2).is_err());
+        assert!(parse_state("{\"q\":[1,2],\"v\":[0,NaN]}", 2).is_err());
     }
 }
