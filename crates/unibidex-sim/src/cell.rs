@@ -195,6 +195,10 @@ impl SimCell {
         for arm in Arm::BOTH {
             arms[arm].refresh_multibody(&world)?;
             arms[arm].read_joints(&world);
+            // Before the first step the servo holds the arm against gravity: report that torque,
+            // as after a reset, rather than zero.
+            let q = arms[arm].q;
+            arms[arm].tau = arms[arm].gravity_torque(&q);
         }
         tracing::debug!(substep = cfg.physics.substep, "simulated cell built");
         let scene_order = world.colliders.iter().map(|(h, _)| h).collect();
