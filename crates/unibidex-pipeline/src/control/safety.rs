@@ -408,3 +408,259 @@ impl SafetyLayer {
         *st
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Point3;
+    use unibidex_core::Pose;
+
+    const DT: f64 = 0.004;
+
+    fn limits() -> ArmLimits {
+        ArmLimits {
+            lower: JointVec::repeat(-2.0),
+            upper: JointVec::repeat(2.0),
+            velocity: JointVec::repeat(3.0),
+            acceleration: JointVec::repeat(50.0),
+            effort: JointVec::repeat(50.0),
+        }
+    }
+
+    fn layer(w: WatchdogConfig) -> SafetyLayer {
+        SafetyLayer::new(&SafetyConfig::default(), &w, DT, Bimanual::splat(limits()))
+    }
+
+    /// A straight arm along z at `y`, leaning `lean` m in y per 0.1 m of height; every joint axis x.
+    fn capsules(y: f64, lean: f64) -> ArmCapsules {
+        let p = |i: usize| Point3::new(0.0, y + lean * i as f64, 0.1 * i as f64);
+        ArmCapsules::new(std::array::from_fn(p), [Vector3::x(); 7], p(7))
+    }
+
+    struct Cell {
+        tool: Pose,
+        jacobian: Jacobian,
+        capsules: Bimanual<ArmCapsules>,
+    }
+
+    impl Cell {
+        fn new(gap_m: f64) -> Self {
+            // Left tip at y = 0.21; the right arm's links `gap_m` beyond it (capsule surfaces).
+            let r = SafetyConfig::default().link_radius_m;
+            Self {
+                tool: Pose::identity(),
+                jacobian: Jacobian::zeros(),
+                capsules: Bimanual::new(capsules(0.0, 0.03), capsules(0.21 + 2.0 * r + gap_m, 0.0)),
+            }
+        }
+
+        fn kin(&self, q: Bimanual<JointVec>) -> Bimanual<ArmKinematics<'_>> {
+            Bimanual::from_fn(|arm| ArmKinematics {
+                q: q[arm],
+                dq: JointVec::zeros(),
+                tool: &self.tool,
+                jacobian: &self.jacobian,
+                capsules: &self.capsules[arm],
+            })
+        }
+    }
+
+    const VALID: LawStep = LawStep {
+        step: 0.0,
+        valid: true,
+    };
+
+    #[test]
+    fn acceleration_then_velocity_limits() {
+        let mut s = layer(WatchdogConfig::default());
+        let a = SafetyConfig::default().acceleration_limit.min(50.0);
+        let q = JointVec::zeros();
+        let mut v_sent = JointVec::zeros();
+        let mut saw_velocity_hits = false;
+        for tick in 0..2000 {
+            let mut v = JointVec::repeat(100.0);
+            let h = s.limit_joints(Arm::Left, &mut v, &q);
+            for i in 0..7 {
+                assert!(
+                    (v[i] - v_sent[i]).abs() <= a * DT * (1.0 + 1e-12),
+                    "tick {tick}"
+                );
+                assert!(v[i].abs() <= 3.0);
+            }
+            assert_eq!(h.position, 0);
+            saw_velocity_hits |= h.velocity == 7;
+            if tick == 0 {
+                assert_eq!(h.acceleration, 7);
+                assert!((v[0] - a * DT).abs() < 1e-12);
+            }
+            s.commit(Arm::Left, &q, &v, false);
+            v_sent = v;
+        }
+        assert!(saw_velocity_hits);
+        assert_eq!(v_sent, JointVec::repeat(3.0));
+        // A non-finite request counts as zero, and a hold restarts from standing still.
+        let mut v = JointVec::repeat(f64::NAN);
+        s.limit_joints(Arm::Left, &mut v, &q);
+        assert!((v[0] - (3.0 - a * DT)).abs() < 1e-12);
+        s.commit(Arm::Left, &q, &v, true);
+        let mut v = JointVec::repeat(1.0);
+        s.limit_joints(Arm::Left, &mut v, &q);
+        assert!((v[0] - a * DT).abs() < 1e-12);
+    }
+
+    #[test]
+    fn braking_keeps_every_joint_inside_its_margin() {
+        let cfg = SafetyConfig::default();
+        let mut s = layer(WatchdogConfig::default());
+        let hi = 2.0 - cfg.joint_margin_rad;
+        let mut q = JointVec::repeat(1.0);
+        let mut pos_hits = 0;
+        for _ in 0..3000 {
+            let mut v = JointVec::repeat(3.0);
+            pos_hits += s.limit_joints(Arm::Left, &mut v, &q).position;
+            s.commit(Arm::Left, &q, &v, false);
+            q += v * DT;
+            assert!(q.iter().all(|x| *x <= hi + 1e-12), "{q:?}");
+        }
+        assert!(pos_hits > 0);
+        assert!(
+            (q[0] - hi).abs() < 1e-6,
+            "the joint stops at the margin: {q:?}"
+        );
+    }
+
+    #[test]
+    fn tool_speed_is_scaled_to_the_limit_with_the_lag_predicted() {
+        let lim = SafetyConfig::default().max_tool_speed_m_s;
+        let mut s = layer(WatchdogConfig::default());
+        let mut j = Jacobian::zeros();
+        j[(0, 0)] = 1.0;
+        j[(1, 1)] = 1.0;
+        let mut v = JointVec::from([2.0 * lim, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+        assert!(s.limit_tool_speed(Arm::Left, &mut v, &j, &JointVec::zeros()));
+        assert!((v[0] - lim).abs() < 1e-12);
+        let mut slow = JointVec::from([0.0, 0.5 * lim, 0.0, 0.0, 0.0, 0.0, 0.3]);
+        let before = slow;
+        assert!(!s.limit_tool_speed(Arm::Left, &mut slow, &j, &JointVec::zeros()));
+        assert_eq!(slow, before);
+        // A follower catching up (measured faster than commanded, and accelerating) is already
+        // near the limit by itself: the command is scaled down so that the predicted tool speed
+        // stays within it.
+        let mut s = layer(WatchdogConfig::default());
+        let dq = JointVec::from([0.4 * lim, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+        let mut v = JointVec::from([0.5 * lim, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+        assert!(s.limit_tool_speed(Arm::Left, &mut v, &j, &dq));
+        let d = 2.0 * dq[0];
+        assert!(v[0] + d <= lim * (1.0 + 1e-12), "{v:?}");
+        assert!(v[0] >= 0.0);
+    }
+
+    #[test]
+    fn approaching_arms_slow_down_then_stop() {
+        let cfg = SafetyConfig::default();
+        let toward = Bimanual::new(JointVec::repeat(-1.0), JointVec::zeros());
+        let away = Bimanual::new(JointVec::repeat(1.0), JointVec::zeros());
+        for (gap, k) in [
+            (0.5 * cfg.inter_arm_stop_m, 0.0),
+            (0.5 * (cfg.inter_arm_stop_m + cfg.inter_arm_slow_m), 0.5),
+            (2.0 * cfg.inter_arm_slow_m, 1.0),
+        ] {
+            let cell = Cell::new(gap);
+            let (l, r) = (&cell.capsules.left, &cell.capsules.right);
+            let mut s = layer(WatchdogConfig::default());
+            let mut v = toward;
+            let d = s.limit_inter_arm(l, r, &mut v);
+            assert!((d - gap).abs() < 1e-9, "{d} vs {gap}");
+            assert!((v.left[0] - (-k)).abs() < 1e-9, "gap {gap}: {v:?}");
+            let mut v = away;
+            s.limit_inter_arm(l, r, &mut v);
+            assert_eq!(v.left, away.left, "moving apart is never slowed");
+        }
+    }
+
+    #[test]
+    fn the_watchdog_holds_both_arms_then_resumes_once() {
+        let w = WatchdogConfig::default();
+        let cell = Cell::new(1.0);
+        let q = Bimanual::splat(JointVec::zeros());
+        let kin = cell.kin(q);
+        let mut s = layer(w.clone());
+        let steps = Bimanual::splat(VALID);
+        let mut v = Bimanual::new(JointVec::repeat(f64::NAN), JointVec::zeros());
+        let out = s.apply(&kin, &mut v, &steps);
+        // The joint limits zero the NaN; the law's step beyond the threshold trips instead.
+        assert!(!out.watchdog.tripped);
+        let big = Bimanual::new(
+            VALID,
+            LawStep {
+                step: 2.0 * w.max_ik_step_rad,
+                valid: true,
+            },
+        );
+        let mut v = Bimanual::splat(JointVec::zeros());
+        let out = s.apply(&kin, &mut v, &big);
+        assert!(out.watchdog.tripped && out.watchdog.holding);
+        assert_eq!(out.watchdog.last_trip, Some(TripReason::IkStep));
+        assert_eq!(out.watchdog.trips, 1);
+        let hold_ticks = (w.hold_s / DT).round() as usize;
+        let mut resumed = 0;
+        let mut held = 1;
+        for _ in 0..2 * hold_ticks {
+            let mut v = Bimanual::splat(JointVec::zeros());
+            let out = s.apply(&kin, &mut v, &steps);
+            held += usize::from(out.watchdog.holding);
+            resumed += usize::from(out.watchdog.resume);
+            assert!(!out.watchdog.tripped);
+        }
+        assert_eq!(resumed, 1);
+        assert!(held.abs_diff(hold_ticks) <= 1, "{held} vs {hold_ticks}");
+        assert_eq!(s.watchdog_trips(), 1);
+        // A measured jump trips it; a failed law (infinite step) too.
+        s.commit(Arm::Left, &q.left, &JointVec::zeros(), false);
+        let jumped = cell.kin(Bimanual::new(
+            JointVec::repeat(2.0 * w.max_measured_jump_rad),
+            q.right,
+        ));
+        let out = s.apply(&jumped, &mut Bimanual::splat(JointVec::zeros()), &steps);
+        assert_eq!(out.watchdog.last_trip, Some(TripReason::MeasuredJump));
+        assert_eq!(out.watchdog.trips, 2);
+        let mut off = layer(WatchdogConfig {
+            enabled: false,
+            ..w
+        });
+        let failed = Bimanual::splat(LawStep {
+            step: f64::INFINITY,
+            valid: false,
+        });
+        let out = off.apply(&kin, &mut Bimanual::splat(JointVec::zeros()), &failed);
+        assert!(!out.watchdog.tripped && !out.watchdog.holding);
+        assert_eq!(out.hits, Bimanual::default());
+    }
+
+    #[test]
+    fn a_failed_law_is_sent_a_stop_without_the_limits() {
+        let cell = Cell::new(1.0);
+        let kin = cell.kin(Bimanual::splat(JointVec::zeros()));
+        let mut s = layer(WatchdogConfig {
+            enabled: false,
+            ..WatchdogConfig::default()
+        });
+        // Moving at 1 rad/s, then the left law fails: its zero is sent as is, the right arm's
+        // request is acceleration-limited.
+        for arm in Arm::BOTH {
+            s.commit(arm, &JointVec::zeros(), &JointVec::repeat(1.0), false);
+        }
+        let steps = Bimanual::new(
+            LawStep {
+                step: f64::INFINITY,
+                valid: false,
+            },
+            VALID,
+        );
+        let mut v = Bimanual::splat(JointVec::zeros());
+        let out = s.apply(&kin, &mut v, &steps);
+        assert_eq!(v.left, JointVec::zeros());
+        assert_eq!(out.hits.left, LimitHits::default());
+        assert!(v.right[0] > 0.9 && out.hits.right.acceleration == 7);
+    }
+}
