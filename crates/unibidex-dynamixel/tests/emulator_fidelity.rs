@@ -345,3 +345,47 @@ fn a_full_turn_takes_the_physical_time() {
     );
     assert!((1.4..1.55).contains(&t), "time-based move in {t:.3} s");
 }
+
+#[test]
+fn velocity_and_pwm_modes_turn_the_shaft() {
+    for (mode, addr, value, want_units) in [
+        // Goal Velocity 100 × 0.229 rpm.
+        (1u8, ct::GOAL_VELOCITY, 100i32, 100.0),
+        // Goal PWM 442 of 885: half the no-load speed, 51.5 rpm = 225 units.
+        (16, ct::GOAL_PWM, 442, 224.8),
+    ] {
+        let mut s = EmulatedServo::new(
+            XL330_M288,
+            1,
+            1,
+            Shaft::Gripper {
+                open_deg: 0.0,
+                closed_deg: 0.0,
+            },
+        );
+        let f = ArmFrame::default();
+        s.refresh(0.0, &f);
+        assert_eq!(s.write(ct::OPERATING_MODE, &[mode]).0, 0);
+        assert_eq!(s.write(ct::TORQUE_ENABLE, &[1]).0, 0);
+        let w = if addr == ct::GOAL_PWM {
+            s.write(addr, &(value as i16).to_le_bytes())
+        } else {
+            s.write(addr, &value.to_le_bytes())
+        };
+        assert_eq!(w.0, 0);
+        s.refresh(0.5, &f);
+        let p0 = s.read(ct::PRESENT_POSITION, 4).expect("reads");
+        s.refresh(1.5, &f);
+        let p1 = s.read(ct::PRESENT_POSITION, 4).expect("reads");
+        let v = s.read(ct::PRESENT_VELOCITY, 4).expect("reads");
+        let v = i32::from_le_bytes([v[0], v[1], v[2], v[3]]);
+        assert!((f64::from(v) - want_units).abs() <= 1.0, "mode {mode}: {v}");
+        let moved = i32::from_le_bytes([p1[0], p1[1], p1[2], p1[3]])
+            - i32::from_le_bytes([p0[0], p0[1], p0[2], p0[3]]);
+        let want = ct::velocity_units_to_ticks_s(want_units);
+        assert!(
+            (f64::from(moved) - want).abs() < 0.01 * want,
+            "mode {mode}: {moved}"
+        );
+    }
+}

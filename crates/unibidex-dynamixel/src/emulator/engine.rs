@@ -490,12 +490,16 @@ impl BusEmulator {
                 }
                 // The status comes from the old ID at the old baud rate, then the servo resets.
                 let mut probe = self.servos[i].clone();
+                let answers = self.servos[i].status_return_level() >= 2;
                 match probe.factory_reset(option) {
                     Ok(()) => {
-                        self.push_reply(i, StatusError(0), None, &[], &mut t, &faults, out);
+                        if answers {
+                            self.push_reply(i, StatusError(0), None, &[], &mut t, &faults, out);
+                        }
                         self.servos[i] = probe;
                     }
-                    Err(e) => self.push_reply(i, e, None, &[], &mut t, &faults, out),
+                    Err(e) if answers => self.push_reply(i, e, None, &[], &mut t, &faults, out),
+                    Err(_) => {}
                 }
             }
             Instruction::Clear => {
@@ -517,7 +521,9 @@ impl BusEmulator {
                     tracing::warn!(id, ?params, "emulator: Clear option refused");
                     INSTRUCTION_ERROR
                 };
-                self.push_reply(i, err, None, &[], &mut t, &faults, out);
+                if self.servos[i].status_return_level() >= 2 {
+                    self.push_reply(i, err, None, &[], &mut t, &faults, out);
+                }
             }
             Instruction::SyncRead | Instruction::FastSyncRead => {
                 let (Some(a), Some(l)) = (u16_at(&params, 0), u16_at(&params, 2)) else {

@@ -8,7 +8,8 @@
 //! * Position control (modes 3, 4 and 5 with the torque on) follows the e-Manual's profile:
 //!   velocity-based (Profile Velocity and Profile Acceleration, trapezoidal or rectangular) or
 //!   time-based (Drive Mode bit 2), never faster than the Velocity Limit and the model's no-load
-//!   speed. Velocity control (mode 1) ramps to Goal Velocity with Profile Acceleration.
+//!   speed. Velocity control (mode 1) ramps to Goal Velocity with Profile Acceleration; PWM
+//!   control (mode 16) turns at the duty times the no-load speed (an unloaded servo).
 //! * Factory Reset with its three options, Clear Multi-turn, Reg Write / Action.
 
 use crate::control_table::{self as ct, ServoModel};
@@ -512,16 +513,24 @@ impl EmulatedServo {
         let homing = f64::from(self.get_i32(ct::HOMING_OFFSET));
         let to_shaft = |reg: f64| sign * (reg - homing) + base as f64 * 4096.0;
         let mut profiled = false;
-        let (ticks, rate) = if self.torque_on() && matches!(mode, 1 | 3..=5) {
+        let (ticks, rate) = if self.torque_on() && matches!(mode, 1 | 3..=5 | 16) {
             let mut d = self.driven.unwrap_or(Drive {
                 p: human,
                 v: 0.0,
                 plan: None,
             });
-            if mode == 1 {
-                let gv = ct::velocity_units_to_ticks_s(f64::from(self.get_i32(ct::GOAL_VELOCITY)));
-                let top = self.top_speed();
-                let target = sign * gv.clamp(-top, top);
+            if mode == 1 || mode == 16 {
+                let target = if mode == 1 {
+                    let gv =
+                        ct::velocity_units_to_ticks_s(f64::from(self.get_i32(ct::GOAL_VELOCITY)));
+                    let top = self.top_speed();
+                    sign * gv.clamp(-top, top)
+                } else {
+                    // PWM: without load the speed is the duty times the no-load speed.
+                    let lim = f64::from(self.get_u16(ct::PWM_LIMIT).min(885));
+                    let duty = f64::from(self.get_i16(ct::GOAL_PWM)).clamp(-lim, lim) / 885.0;
+                    sign * duty * self.model.top_speed_rpm / 60.0 * ct::TICKS_PER_TURN
+                };
                 let (_, amax) = self.velocity_profile();
                 let v1 = d.v + (target - d.v).clamp(-amax * dt, amax * dt);
                 d.p += 0.5 * (d.v + v1) * dt;
