@@ -12,7 +12,8 @@ Each example is copied with its port name (DEVICENAME, SERIAL_PORT, DEVICENAME1/
 emulator's pseudo-terminal started at the example's own BAUDRATE; nothing else is changed unless
 `--patch-xl330-indirect` is given (the indirect example's addresses are the XM430's; the
 XL330-M288's Indirect Data 1 is at 208, so on a real XL330 the example needs that edit too).
-The examples are interactive: the harness answers their "Press any key" prompts through a pty
+`--sdk-latency-ms` lengthens the SDK's reply timeout on a loaded host. The examples are
+interactive: the harness answers their "Press any key" prompts through a pty
 on stdin (a key per move, then ESC) and, for clear_multi_turn, presses SPACE once the servo
 has turned a while.
 
@@ -101,13 +102,18 @@ class Emulator:
             self.proc.wait()
 
 
-def patch(src, name, ports, patch_indirect):
+def patch(src, name, ports, patch_indirect, latency_ms):
     for var, path in ports.items():
         src, n = re.subn(
             rf"^(\s*{var}\s*=\s*)['\"][^'\"]*['\"]", rf"\g<1>'{path}'", src, flags=re.M
         )
         if n == 0:
             raise RuntimeError(f"{name}: no {var} to point at the emulator")
+    if latency_ms is not None:
+        # The SDK waits 2 × LATENCY_TIMER (16 ms, the FTDI default) + the wire time for a reply;
+        # on a loaded host the emulator can be scheduled later than that.
+        prelude = f"import dynamixel_sdk.port_handler as _ph\n_ph.LATENCY_TIMER = {latency_ms}\n"
+        src = re.sub(r"^(from dynamixel_sdk import)", prelude + r"\1", src, count=1, flags=re.M)
     if patch_indirect and name == "indirect_address":
         # XL330-M288 e-Manual: Indirect Data 1 at 208 (the example's 224 is the XM430's).
         src = re.sub(r"(ADDR_INDIRECTDATA_FOR_WRITE\s*=\s*)224", r"\g<1>208", src, count=1)
@@ -131,7 +137,7 @@ def example_baud(src):
     return int(m.group(1)) if m else 57600
 
 
-def run_one(path, binary, joint_model, patch_indirect, timeout):
+def run_one(path, binary, joint_model, patch_indirect, latency_ms, timeout):
     name = path.stem
     src = path.read_text()
     vars_ = port_vars(src)
@@ -140,7 +146,8 @@ def run_one(path, binary, joint_model, patch_indirect, timeout):
     out = []
     t0 = time.monotonic()
     try:
-        code = patch(src, name, {v: e.path for v, e in zip(vars_, emus)}, patch_indirect)
+        ports = {v: e.path for v, e in zip(vars_, emus)}
+        code = patch(src, name, ports, patch_indirect, latency_ms)
         with tempfile.TemporaryDirectory() as d:
             script = Path(d) / f"{name}.py"
             script.write_text(code)
@@ -240,6 +247,12 @@ def main():
     )
     ap.add_argument("--joint-model", default="xl330-m288", choices=["xl330-m288", "xm430-w350"])
     ap.add_argument("--patch-xl330-indirect", action="store_true")
+    ap.add_argument(
+        "--sdk-latency-ms",
+        type=float,
+        default=None,
+        help="set the SDK's LATENCY_TIMER (default 16 ms) for a loaded host",
+    )
     ap.add_argument("--only", nargs="*", default=None)
     ap.add_argument("--timeout", type=float, default=60.0)
     ap.add_argument("--json", action="store_true")
@@ -250,7 +263,9 @@ def main():
         if not p.exists():
             print(f"{name}: missing in {a.examples}", file=sys.stderr)
             continue
-        r = run_one(p, a.bin, a.joint_model, a.patch_xl330_indirect, a.timeout)
+        r = run_one(
+            p, a.bin, a.joint_model, a.patch_xl330_indirect, a.sdk_latency_ms, a.timeout
+        )
         results.append(r)
         mark = "pass" if r["passed"] else "FAIL"
         print(f"{mark} {name:18} {r['seconds']:6.2f} s  {r['why']}", flush=True)
