@@ -6,6 +6,9 @@ use unibidex_hal::{BimanualFollower, CommandLimiter, DeviceError, FollowerLimits
 
 const DT: f64 = 0.004;
 
+#[global_allocator]
+static ALLOC: unibidex_testalloc::Counting = unibidex_testalloc::Counting;
+
 fn limits() -> FollowerLimits {
     let arm = ArmLimits {
         lower: JointVec::from([-6.0, -2.0, -6.0, -0.1, -6.0, -1.6, -6.0]),
@@ -262,4 +265,45 @@ fn a_refused_command_becomes_a_hold_at_the_last_good_one() {
         f.inner().received.last().expect("sent").right.mode,
         CommandMode::Hold
     );
+}
+
+#[test]
+fn checking_and_holding_do_not_allocate() {
+    let mut f = CommandLimiter::new(
+        Recording {
+            q: Bimanual::splat(home()),
+            received: Vec::with_capacity(4_000),
+        },
+        limits(),
+    );
+    let counts = f.counts();
+    let mut state = Bimanual::<FollowerState>::default();
+    let mut r = rng(5);
+    let mut v = Bimanual::splat(JointVec::zeros());
+    // Warm-up: the first intervention's log line.
+    f.read(&mut state).expect("read");
+    f.command(&Bimanual::splat(JointCommand {
+        velocity: JointVec::repeat(f64::NAN),
+        ..sound(0, &home(), &JointVec::zeros())
+    }))
+    .expect("command");
+    let ((), n) = unibidex_testalloc::count(|| {
+        for k in 0..3_000 {
+            f.read(&mut state).expect("read");
+            let cmd = Bimanual::from_fn(|arm| broken(k, &state[arm].q, &v[arm], &mut r));
+            v = cmd.map(|c| {
+                c.velocity.map(|x| {
+                    if x.is_finite() {
+                        x.clamp(-2.9, 2.9)
+                    } else {
+                        0.0
+                    }
+                })
+            });
+            f.command(&cmd).expect("command");
+            std::hint::black_box(counts.report());
+        }
+    });
+    assert_eq!(n, 0, "{n} allocations");
+    assert!(counts.report().held() > 0);
 }

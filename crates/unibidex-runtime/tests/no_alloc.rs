@@ -1,8 +1,6 @@
 //! The control step allocates nothing: a counting global allocator around whole ticks of every
 //! controller, in both modalities, including spikes, NaNs and dropouts.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicU64, Ordering};
 use unibidex_core::{Bimanual, CycleRecord, JointVec, Modality, Nanos};
 use unibidex_model::{Model, Xarm7Options};
 use unibidex_pipeline::{CellGeometry, ControllerKind, Pipeline, PipelineConfig, QRefSet};
@@ -10,25 +8,8 @@ use unibidex_runtime::bench::record_ticks;
 use unibidex_runtime::kinematic::KinematicCell;
 use unibidex_runtime::scripted::{ScriptedConfig, ScriptedOperator};
 
-struct Counting;
-static ALLOCS: AtomicU64 = AtomicU64::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
-        unsafe { System.alloc(l) }
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        unsafe { System.dealloc(p, l) }
-    }
-    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
-        unsafe { System.realloc(p, l, n) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static ALLOC: unibidex_testalloc::Counting = unibidex_testalloc::Counting;
 
 fn home() -> Bimanual<JointVec> {
     Bimanual::splat(JointVec::from([0.0, -0.2, 0.0, 0.8, 0.0, 1.0, 0.0]))
@@ -94,13 +75,13 @@ fn the_control_step_does_not_allocate() {
             for t in &ticks[..50] {
                 p.step(t.now, &t.sample, t.fresh, &t.state, &mut rec);
             }
-            let before = ALLOCS.load(Ordering::Relaxed);
+            let before = unibidex_testalloc::total();
             for t in &ticks[50..] {
                 let c = p.step(t.now, &t.sample, t.fresh, &t.state, &mut rec);
                 std::hint::black_box(c);
                 std::hint::black_box(p.haptics_step(&mut rec));
             }
-            let after = ALLOCS.load(Ordering::Relaxed);
+            let after = unibidex_testalloc::total();
             assert_eq!(
                 after - before,
                 0,

@@ -1,28 +1,11 @@
 //! `read` and `command` are called every control tick: they must not allocate.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
-
 use unibidex_core::{Bimanual, FollowerState, JointCommand, JointVec};
 use unibidex_hal::BimanualFollower;
 use unibidex_sim::{SimCell, SimConfig};
 
-struct Counting;
-
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static ALLOC: unibidex_testalloc::Counting = unibidex_testalloc::Counting;
 
 #[test]
 fn read_and_command_do_not_allocate() {
@@ -34,11 +17,11 @@ fn read_and_command_do_not_allocate() {
     let mut cmd = Bimanual::splat(JointCommand::default());
     cmd.left.velocity = JointVec::repeat(0.1);
     cell.advance(0.004);
-    let before = ALLOCS.load(Ordering::Relaxed);
+    let before = unibidex_testalloc::total();
     for _ in 0..100 {
         cell.command(&cmd).expect("command");
         cell.read(&mut state).expect("read");
     }
-    let after = ALLOCS.load(Ordering::Relaxed);
+    let after = unibidex_testalloc::total();
     assert_eq!(after - before, 0, "read/command allocated");
 }

@@ -1,8 +1,6 @@
 //! The cell as the simulated cameras see it: scene model, scene state, renders of the default
 //! cameras (written as PNGs under the target directory for a visual check).
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 use std::path::PathBuf;
 use unibidex_camera::render::{Renderer, SceneModel, camera_view};
 use unibidex_camera::{CameraConfig, jpeg};
@@ -10,35 +8,10 @@ use unibidex_core::{Arm, SceneState};
 use unibidex_hal::BimanualFollower;
 use unibidex_sim::{ObjectSpec, Shape, SimCell, SimConfig, at};
 
-struct Counting;
-
-thread_local! {
-    static COUNT: Cell<bool> = const { Cell::new(false) };
-    static ALLOCS: Cell<u64> = const { Cell::new(0) };
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        if COUNT.with(|c| c.get()) {
-            ALLOCS.with(|a| a.set(a.get() + 1));
-        }
-        unsafe { System.alloc(l) }
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        unsafe { System.dealloc(p, l) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static ALLOC: unibidex_testalloc::Counting = unibidex_testalloc::Counting;
 
-fn allocations<R>(f: impl FnOnce() -> R) -> (R, u64) {
-    ALLOCS.with(|a| a.set(0));
-    COUNT.with(|c| c.set(true));
-    let r = f();
-    COUNT.with(|c| c.set(false));
-    (r, ALLOCS.with(|a| a.get()))
-}
+use unibidex_testalloc::count as allocations;
 
 fn cell_with_items() -> SimCell {
     let mut cell = SimCell::new(SimConfig::default()).expect("cell");

@@ -1,8 +1,6 @@
 //! The control-loop side of the driver (`command`, `read`, the `BimanualFollower` calls)
 //! allocates nothing: a counting allocator watches the calling thread.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 use std::net::{IpAddr, Ipv4Addr};
 use std::time::Duration;
 use unibidex_core::{Bimanual, CommandMode, FollowerState, JointCommand};
@@ -11,31 +9,8 @@ use unibidex_xarm::codec::ReportKind;
 use unibidex_xarm::emulator::{self, EmulatorConfig};
 use unibidex_xarm::{XarmEndpoint, XarmOptions, XarmPair};
 
-struct Counting;
-
-thread_local! {
-    static WATCH: Cell<bool> = const { Cell::new(false) };
-    static COUNT: Cell<u64> = const { Cell::new(0) };
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        let _ = WATCH.try_with(|w| {
-            if w.get() {
-                let _ = COUNT.try_with(|c| c.set(c.get() + 1));
-            }
-        });
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
 #[global_allocator]
-static ALLOC: Counting = Counting;
+static ALLOC: unibidex_testalloc::Counting = unibidex_testalloc::Counting;
 
 #[test]
 fn command_and_read_do_not_allocate() {
@@ -57,20 +32,17 @@ fn command_and_read_do_not_allocate() {
         mode: CommandMode::JointVelocity,
         ..JointCommand::default()
     });
-    WATCH.with(|w| w.set(true));
-    for i in 0..500 {
-        cmd.left.velocity[0] = 0.1 * f64::from(i % 3);
-        let _ = pair.read(&mut st);
-        let _ = pair.command(&cmd);
-        std::thread::sleep(Duration::from_millis(1));
-    }
-    WATCH.with(|w| w.set(false));
-    let n = COUNT.with(Cell::get);
+    let ((), n) = unibidex_testalloc::count(|| {
+        for i in 0..500 {
+            cmd.left.velocity[0] = 0.1 * f64::from(i % 3);
+            let _ = pair.read(&mut st);
+            let _ = pair.command(&cmd);
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    });
     assert_eq!(n, 0, "{n} allocations on the control thread");
     assert!(pair.arms.left.stats().commands_sent > 100);
     // Control: the counter does see an allocation on this thread.
-    WATCH.with(|w| w.set(true));
-    std::hint::black_box(vec![0u8; 16]);
-    WATCH.with(|w| w.set(false));
-    assert_eq!(COUNT.with(Cell::get), 1);
+    let (_, n) = unibidex_testalloc::count(|| std::hint::black_box(vec![0u8; 16]));
+    assert_eq!(n, 1);
 }
