@@ -1,35 +1,14 @@
 //! The software rasteriser and the simulated camera threads.
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 use std::sync::Arc;
 use unibidex_camera::render::{Mesh, Renderer, SceneModel, View, camera_view};
 use unibidex_camera::sim::SimCameras;
 use unibidex_camera::{CameraConfig, CameraMsg, CameraSource, Mount, camera_channel, jpeg};
 use unibidex_core::{Nanos, ScenePose, SceneState};
 
-struct Counting;
-
-thread_local! {
-    static COUNT: Cell<bool> = const { Cell::new(false) };
-    static ALLOCS: Cell<u64> = const { Cell::new(0) };
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        if COUNT.with(|c| c.get()) {
-            ALLOCS.with(|a| a.set(a.get() + 1));
-        }
-        unsafe { System.alloc(l) }
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        unsafe { System.dealloc(p, l) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static ALLOC: unibidex_testalloc::Counting = unibidex_testalloc::Counting;
 
 const W: u32 = 160;
 const H: u32 = 120;
@@ -164,12 +143,9 @@ fn renders_are_deterministic_and_allocation_free() {
     let mut a = vec![0u8; r.rgb_len()];
     let mut b = vec![0u8; r.rgb_len()];
     r.render(&m, &s, &v, &mut a).expect("render");
-    ALLOCS.with(|c| c.set(0));
-    COUNT.with(|c| c.set(true));
-    let res = r.render(&m, &s, &v, &mut b);
-    COUNT.with(|c| c.set(false));
+    let (res, n) = unibidex_testalloc::count(|| r.render(&m, &s, &v, &mut b));
     res.expect("render");
-    assert_eq!(ALLOCS.with(|c| c.get()), 0, "a second render allocated");
+    assert_eq!(n, 0, "a second render allocated");
     assert!(a == b);
     assert!(
         render(&m, &s, &v) == a,

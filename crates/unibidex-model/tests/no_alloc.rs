@@ -1,34 +1,13 @@
 //! The control-path algorithms allocate nothing: a counting global allocator checks it.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
-
 use nalgebra::SVector;
 use unibidex_model::{
     Data, Model, Xarm7Options, Xarm7Tip, coriolis_matrix, fk_and_jacobian, forward_kinematics,
     gravity_torque, mass_matrix, momentum_terms, rnea, se3,
 };
 
-struct Counting;
-
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static ALLOC: unibidex_testalloc::Counting = unibidex_testalloc::Counting;
 
 #[test]
 fn algorithms_do_not_allocate() {
@@ -38,7 +17,7 @@ fn algorithms_do_not_allocate() {
     });
     let mut data = Data::<7>::new(&model).unwrap();
     let mut q = SVector::<f64, 7>::from([0.1, -0.5, 0.3, 1.2, -0.7, 0.4, 2.0]);
-    let before = ALLOCATIONS.load(Ordering::SeqCst);
+    let before = unibidex_testalloc::total();
     let mut acc = 0.0;
     for k in 0..1000 {
         q[k % 7] += 0.01;
@@ -53,7 +32,7 @@ fn algorithms_do_not_allocate() {
         momentum_terms(&model, &mut data, &q, &v);
         acc += data.momentum[0] + data.coriolis_t_v[3];
     }
-    let after = ALLOCATIONS.load(Ordering::SeqCst);
+    let after = unibidex_testalloc::total();
     assert!(acc.is_finite());
     assert_eq!(after - before, 0, "allocations on the control path");
 }

@@ -1,33 +1,10 @@
 //! The control thread's side of the recorder never allocates.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-use std::sync::atomic::{AtomicU64, Ordering};
 use unibidex_record::synth::record;
 use unibidex_record::{CycleSink, EpisodeCmd, Recorder, RecorderConfig};
 
-struct Counting;
-
-static ALLOCS: AtomicU64 = AtomicU64::new(0);
-
-thread_local! {
-    static WATCH: Cell<bool> = const { Cell::new(false) };
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if WATCH.with(Cell::get) {
-            ALLOCS.fetch_add(1, Ordering::Relaxed);
-        }
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
 #[global_allocator]
-static A: Counting = Counting;
+static ALLOC: unibidex_testalloc::Counting = unibidex_testalloc::Counting;
 
 #[test]
 fn push_and_episode_commands_do_not_allocate() {
@@ -38,18 +15,18 @@ fn push_and_episode_commands_do_not_allocate() {
     let task = rec.intern_task("pick");
     let mut sink = rec.sink();
     let records: Vec<_> = (0..5000).map(record).collect();
-    WATCH.with(|w| w.set(true));
-    sink.episode(EpisodeCmd::Start(task));
-    for (i, r) in records.iter().enumerate() {
-        sink.push(r);
-        if i % 1000 == 999 {
-            sink.episode(EpisodeCmd::Stop);
-            sink.episode(EpisodeCmd::Start(task));
+    let ((), n) = unibidex_testalloc::count(|| {
+        sink.episode(EpisodeCmd::Start(task));
+        for (i, r) in records.iter().enumerate() {
+            sink.push(r);
+            if i % 1000 == 999 {
+                sink.episode(EpisodeCmd::Stop);
+                sink.episode(EpisodeCmd::Start(task));
+            }
         }
-    }
-    sink.episode(EpisodeCmd::Discard);
-    WATCH.with(|w| w.set(false));
-    assert_eq!(ALLOCS.load(Ordering::Relaxed), 0);
+        sink.episode(EpisodeCmd::Discard);
+    });
+    assert_eq!(n, 0, "{n} allocations on the control thread");
     drop(sink);
     let st = rec.finish().unwrap();
     // With a 64-slot queue and no pacing some records are dropped and counted, never blocked on.
@@ -74,13 +51,13 @@ fn taking_pedal_actions_on_the_control_thread_does_not_allocate() {
     }
     let mut control = ButtonControl::default();
     let mut cmds = 0;
-    WATCH.with(|w| w.set(true));
-    for _ in 0..100 {
-        while let Some(a) = pedal.try_action() {
-            cmds += usize::from(control.apply(a).is_some());
+    let ((), n) = unibidex_testalloc::count(|| {
+        for _ in 0..100 {
+            while let Some(a) = pedal.try_action() {
+                cmds += usize::from(control.apply(a).is_some());
+            }
         }
-    }
-    WATCH.with(|w| w.set(false));
-    assert_eq!(ALLOCS.load(Ordering::Relaxed), 0);
+    });
+    assert_eq!(n, 0, "{n} allocations on the control thread");
     assert_eq!(cmds, 20);
 }

@@ -1,40 +1,14 @@
 //! The control-path calls (`VrInput::poll`, `VrHaptics::render`) allocate nothing, while the
 //! server thread is receiving pose frames and publishing samples.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 use std::time::Duration;
 use unibidex_core::{Bimanual, HapticCue, Nanos, Sample};
 use unibidex_hal::{HapticOutput, InputDevice, Poll};
 use unibidex_webxr::protocol::{HandFrame, PoseFrame, encode_frame};
 use unibidex_webxr::{Transport, VrConfig, VrServer};
 
-struct Counting;
-
-thread_local! {
-    static ALLOCS: Cell<u64> = const { Cell::new(0) };
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        ALLOCS.with(|c| c.set(c.get() + 1));
-        unsafe { System.alloc(l) }
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        unsafe { System.dealloc(p, l) }
-    }
-    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
-        ALLOCS.with(|c| c.set(c.get() + 1));
-        unsafe { System.realloc(p, l, n) }
-    }
-}
-
 #[global_allocator]
-static A: Counting = Counting;
-
-fn allocs() -> u64 {
-    ALLOCS.with(|c| c.get())
-}
+static ALLOC: unibidex_testalloc::Counting = unibidex_testalloc::Counting;
 
 #[test]
 fn poll_and_render_do_not_allocate() {
@@ -95,7 +69,7 @@ fn poll_and_render_do_not_allocate() {
         std::thread::sleep(Duration::from_millis(1));
     }
     haptics.render(&cue);
-    let before = allocs();
+    let before = unibidex_testalloc::this_thread();
     let mut fresh = 0;
     for k in 0..1000 {
         if input.poll(Nanos(k), &mut s) == Poll::Fresh {
@@ -106,7 +80,7 @@ fn poll_and_render_do_not_allocate() {
         haptics.render(&cue);
         std::thread::sleep(Duration::from_micros(500));
     }
-    let during = allocs() - before;
+    let during = unibidex_testalloc::this_thread() - before;
     assert_eq!(during, 0, "allocations on the control path");
     assert!(
         fresh > 50,
