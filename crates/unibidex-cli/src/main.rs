@@ -87,9 +87,9 @@ fn main() -> std::process::ExitCode {
         // Colour codes only on a terminal: a log redirected to a file stays plain text.
         .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .init();
-    // Commands that run a control session, the loop benchmark and the emulators stop cleanly on
-    // SIGINT, SIGTERM and SIGHUP (see `unibidex_runtime::stop`); the others keep the default
-    // action of these signals.
+    // Commands that run a control session, the evaluation, the loop benchmark, the emulators,
+    // `vr serve`, `camera check` and `dataset export` stop cleanly on SIGINT, SIGTERM and SIGHUP
+    // (see `unibidex_runtime::stop`); the others keep the default action of these signals.
     if matches!(
         cli.command,
         Command::Sim(_)
@@ -98,6 +98,10 @@ fn main() -> std::process::ExitCode {
             | Command::Replay(_)
             | Command::XarmEmulator(_)
             | Command::DxlEmulator(_)
+            | Command::Eval(_)
+            | Command::Vr(cmd::vr::VrCmd::Serve(_))
+            | Command::Camera(cmd::camera::CameraCmd::Check { .. })
+            | Command::Dataset(cmd::record::DatasetCmd::Export { .. })
             | Command::Bench(cmd::bench::BenchArgs { what: Some(_), .. })
     ) && let Err(e) = unibidex_runtime::stop::install_signal_handlers()
     {
@@ -125,7 +129,12 @@ fn main() -> std::process::ExitCode {
         Ok(()) => std::process::ExitCode::from(unibidex_runtime::stop::exit_status()),
         Err(e) => {
             eprintln!("error: {}", cmd::settings::error_line(&e));
-            std::process::ExitCode::FAILURE
+            // A command a signal stopped says so in its status even when it could not finish
+            // (128 + the signal), as one that finished does.
+            match unibidex_runtime::stop::stop_signal() {
+                Some(_) => std::process::ExitCode::from(unibidex_runtime::stop::exit_status()),
+                None => std::process::ExitCode::FAILURE,
+            }
         }
     }
 }

@@ -893,3 +893,78 @@ fn sigterm_on_teleop_of_two_xarms_holds_them_and_reports() {
         assert!(dq_max < 1e-3, "{ip} still moving: {s}");
     }
 }
+
+#[test]
+fn sigint_on_eval_reports_the_whole_trials_so_far_and_exits_130() {
+    let mut p = Running::spawn(
+        bin()
+            .args([
+                "eval",
+                "--trials",
+                "200",
+                "--subtask",
+                "towel-folding",
+                "--no-progress",
+                "--json",
+            ])
+            .env("RUST_LOG", "warn,unibidex::cmd::eval=debug"),
+    );
+    // Wait until every cell has a finished trial (4 cells).
+    p.wait_for("done=4 ", 300);
+    p.signal("-INT");
+    let (st, out, err) = p.finish(120);
+    assert_eq!(st.code(), Some(130), "{err}");
+    assert!(err.contains("eval: stopped by SIGINT after"), "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).expect("json summary");
+    let trials = v["trials"].as_u64().expect("trials");
+    assert!((1..200).contains(&trials), "{v}");
+    let stopped = v["stopped"].as_str().expect("stopped");
+    assert!(
+        stopped.starts_with(&format!("SIGINT after {trials} of 200")),
+        "{stopped}"
+    );
+    for c in v["results"].as_array().expect("results") {
+        assert_eq!(c["overall"]["trials"].as_u64(), Some(trials), "{c}");
+    }
+}
+
+#[test]
+fn sigterm_on_eval_before_any_trial_finished_says_so_and_exits_143() {
+    let mut p = Running::spawn(
+        bin()
+            .args(["eval", "--trials", "200", "--no-progress"])
+            .env("RUST_LOG", "warn,unibidex::cmd::eval=debug"),
+    );
+    p.wait_for("evaluation running", 60);
+    p.signal("-TERM");
+    let (st, _out, err) = p.finish(120);
+    assert_eq!(st.code(), Some(143), "{err}");
+    assert!(err.contains("nothing to report"), "{err}");
+}
+
+#[test]
+fn sigint_on_vr_serve_prints_a_last_stats_line_and_exits_130() {
+    let dir = temp_dir("vr-serve-stop");
+    let cfg = dir.join("vr");
+    let p = Running::spawn(bin().args([
+        "vr",
+        "serve",
+        "--http",
+        "--port",
+        "0",
+        "--no-control",
+        "--bind",
+        "127.0.0.1",
+        "--json",
+        "--config-dir",
+        cfg.to_str().unwrap(),
+    ]));
+    // The first line on stdout is the `listening` event; give the server a moment after it.
+    std::thread::sleep(Duration::from_millis(1500));
+    p.signal("-INT");
+    let (st, out, err) = p.finish(30);
+    assert_eq!(st.code(), Some(130), "{err}");
+    let last: serde_json::Value =
+        serde_json::from_str(out.lines().last().expect("a line")).expect("json");
+    assert_eq!(last["event"], "stopped", "{out}");
+}

@@ -34,7 +34,7 @@ pub mod suite;
 pub mod task;
 pub mod trial;
 
-pub use suite::{CellResult, SuiteOptions, SuiteResult, run_suite};
+pub use suite::{CellResult, SuiteOptions, SuiteResult, run_suite, run_suite_until};
 pub use task::Subtask;
 pub use trial::{
     Probe, Sabotage, SubtaskOutcome, TrialOptions, run_subtask, run_subtask_from,
@@ -68,4 +68,7 @@ pub enum EvalError {
     /// A worker thread panicked.
     #[error("a trial worker thread panicked")]
     Worker,
+    /// The run was stopped before any trial of every cell had finished.
+    #[error("stopped before the first trial of every cell had finished: nothing to report")]
+    Interrupted,
 }

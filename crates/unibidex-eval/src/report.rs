@@ -229,6 +229,10 @@ pub struct Summary {
     /// The spread of the success rates across suite seeds (only with more than one seed).
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub spread: Vec<Spread>,
+    /// Set when the run was stopped before it finished (`SIGINT after 12 of 200 trials per
+    /// cell`): the results cover the trials that finished in every cell.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub stopped: Option<String>,
 }
 
 /// The significance level of the reports.
@@ -505,6 +509,7 @@ pub fn summarize(r: &SuiteResult) -> Summary {
         comparisons: comparisons(r),
         spread: spread(&per_seed),
         per_seed,
+        stopped: r.stopped.clone(),
     }
 }
 
@@ -528,6 +533,12 @@ fn fmt_time(t: &MeanStd) -> String {
 /// The Markdown table in the shape of the paper's Table I, followed by the metrics table.
 pub fn markdown(s: &Summary, subtasks: &[Subtask]) -> String {
     let mut out = String::new();
+    if let Some(why) = &s.stopped {
+        let _ = writeln!(
+            out,
+            "**Stopped early** ({why}): the table covers the trials that finished in every cell.\n"
+        );
+    }
     let _ = writeln!(
         out,
         "Completion time (s, simulated, mean ± std over successful trials) and successes per subtask and overall with their 95 % Wilson intervals ({} trials per method, {}).\n",

@@ -108,6 +108,9 @@ pub struct SuiteResult {
     pub subtasks: Vec<Subtask>,
     /// One result per cell.
     pub cells: Vec<CellResult>,
+    /// Why the run ended before every trial asked for had run (`SIGINT after 12 of 200 trials
+    /// per cell`), set by the front end that stopped it.
+    pub stopped: Option<String>,
 }
 
 /// The seed of trial `k` of a suite with seed `seed` (SplitMix64).
@@ -125,8 +128,23 @@ pub fn run_suite(
     opts: &SuiteOptions,
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<SuiteResult, EvalError> {
-    let jobs: Vec<(usize, usize)> = (0..opts.cells.len())
-        .flat_map(|c| (0..opts.trials).map(move |k| (c, k)))
+    run_suite_until(opts, progress, &|| false)
+}
+
+/// Runs the suite until `stop()` says so (a Ctrl-C): workers check it before each trial and
+/// take no new one once it is true. Trials run trial-major (trial 0 of every cell, then trial
+/// 1, …), so an interrupted run keeps the first `K` trials of every cell, paired as in a whole
+/// run (the same trial seeds meet every controller); trials after the first incomplete one are
+/// dropped, and [`SuiteResult::trials`] is `K`. A stopped run with no complete trial is an
+/// error ([`EvalError::Interrupted`]).
+pub fn run_suite_until(
+    opts: &SuiteOptions,
+    progress: &(dyn Fn(usize, usize) + Sync),
+    stop: &(dyn Fn() -> bool + Sync),
+) -> Result<SuiteResult, EvalError> {
+    let cells_n = opts.cells.len();
+    let jobs: Vec<(usize, usize)> = (0..opts.trials)
+        .flat_map(|k| (0..cells_n).map(move |c| (c, k)))
         .collect();
     let total = jobs.len();
     let slots: Mutex<Vec<Option<Result<TrialResult, EvalError>>>> =
@@ -138,6 +156,9 @@ pub fn run_suite(
         for _ in 0..threads {
             s.spawn(|| {
                 loop {
+                    if stop() {
+                        break;
+                    }
                     let i = next.fetch_add(1, Ordering::Relaxed);
                     let Some(&(c, k)) = jobs.get(i) else { break };
                     let (modality, controller) = opts.cells[c];
@@ -188,16 +209,29 @@ pub fn run_suite(
             trials: Vec::with_capacity(opts.trials),
         })
         .collect();
-    for (slot, &(c, _)) in slots.into_iter().zip(&jobs) {
+    // The complete trials: every cell's trial k, for k below the first trial some cell did not
+    // finish (only a stop leaves one unfinished).
+    let complete = slots
+        .chunks(cells_n.max(1))
+        .take_while(|t| t.iter().all(Option::is_some))
+        .count();
+    if complete < opts.trials && !stop() {
+        return Err(EvalError::Worker);
+    }
+    if complete == 0 && opts.trials > 0 && cells_n > 0 {
+        return Err(EvalError::Interrupted);
+    }
+    for (slot, &(c, _)) in slots.into_iter().zip(&jobs).take(complete * cells_n) {
         let r = slot.ok_or(EvalError::Worker)??;
         cells[c].trials.push(r);
     }
     Ok(SuiteResult {
-        trials: opts.trials,
+        trials: complete,
         seed: opts.seed,
         seeds: vec![opts.seed],
         subtasks: opts.subtasks.clone(),
         cells,
+        stopped: None,
     })
 }
 
@@ -256,6 +290,7 @@ impl SuiteResult {
             seeds: vec![seed],
             subtasks: self.subtasks.clone(),
             cells,
+            stopped: None,
         })
     }
 }

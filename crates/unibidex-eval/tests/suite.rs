@@ -76,3 +76,32 @@ fn same_seed_gives_identical_results_whatever_the_thread_count() {
     .expect("suite");
     assert_ne!(a, c);
 }
+
+#[test]
+fn a_stopped_run_keeps_whole_paired_trials_equal_to_a_shorter_run() {
+    // Stop once 5 trials (of 4 cells × 3) have finished, on one worker: trial 0 of every cell
+    // and trial 1 of the first cell are done, so one whole trial per cell is kept.
+    let opts = |trials| SuiteOptions {
+        trials,
+        seed: 5,
+        threads: 1,
+        subtasks: vec![Subtask::TowelFolding],
+        ..SuiteOptions::default()
+    };
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let r = unibidex_eval::run_suite_until(
+        &opts(3),
+        &|_, _| {
+            done.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+        },
+        &|| done.load(std::sync::atomic::Ordering::SeqCst) > CELLS.len(),
+    )
+    .expect("suite");
+    assert_eq!(r.trials, 1);
+    assert!(r.cells.iter().all(|c| c.trials.len() == 1));
+    // The kept trials are those a one-trial run gives: same seeds, same outcomes.
+    assert_eq!(r, run_suite(&opts(1), &|_, _| {}).expect("suite"));
+    // Stopped before anything finished: an error, not an empty table.
+    let none = unibidex_eval::run_suite_until(&opts(3), &|_, _| {}, &|| true);
+    assert!(matches!(none, Err(unibidex_eval::EvalError::Interrupted)));
+}

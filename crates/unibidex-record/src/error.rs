@@ -6,6 +6,9 @@ use std::path::PathBuf;
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum RecordError {
+    /// An export was stopped (a signal) before its first episode was written.
+    #[error("stopped before the first episode was written: nothing exported")]
+    Interrupted,
     /// A file operation failed.
     #[error("{op} {path}: {source}")]
     Io {

@@ -39,6 +39,11 @@ pub struct ExportReport {
     pub duplicates_skipped: u64,
     /// The log's id (its session id, or `sha1:<hex>` of a log without one).
     pub source_log: String,
+    /// The export was stopped (a signal) before the end of the log: the episodes written
+    /// before the stop are in the dataset, the one being built was dropped, and the rest of the
+    /// log was not read. Running the same export again adds the rest (the episodes already
+    /// written are skipped as duplicates).
+    pub stopped: bool,
     /// Reading the log.
     pub read: ReadReport,
 }
@@ -268,8 +273,27 @@ pub fn export_with(
     only: Option<&[u64]>,
     progress: impl FnMut(u64, u64),
 ) -> Result<ExportReport> {
+    export_until(log, root, opts, rules, only, progress, &|| false)
+}
+
+/// [`export_with`] that ends early when `stop()` turns true (checked between messages of the
+/// log): the episodes finished before are written, the one being built is dropped, and the
+/// report says [`ExportReport::stopped`]. A stop before the first episode was written leaves
+/// no dataset the export created ([`RecordError::Interrupted`]).
+pub fn export_until(
+    log: &Path,
+    root: &Path,
+    opts: DatasetOptions,
+    rules: ExportRules,
+    only: Option<&[u64]>,
+    progress: impl FnMut(u64, u64),
+    stop: &dyn Fn() -> bool,
+) -> Result<ExportReport> {
     let created = crate::storage::first_missing_ancestor(root);
-    let r = export_inner(log, root, opts, rules, only, progress);
+    let mut r = export_inner(log, root, opts, rules, only, progress, stop);
+    if r.as_ref().is_ok_and(|rep| rep.stopped && rep.episodes == 0) {
+        r = Err(RecordError::Interrupted);
+    }
     if r.is_err()
         && let Some(dir) = created
     {
@@ -285,6 +309,7 @@ fn export_inner(
     rules: ExportRules,
     only: Option<&[u64]>,
     mut progress: impl FnMut(u64, u64),
+    stop: &dyn Fn() -> bool,
 ) -> Result<ExportReport> {
     let mut report = ExportReport::default();
     let mut identity = LogIdentity::of_file(log)?;
@@ -297,8 +322,13 @@ fn export_inner(
     let mut cams: Vec<CamFrames> = Vec::new();
     let mut total = 0u64;
     let mut spill_err = None;
+    let mut stopped = false;
     read_log(log, |ev| {
         total += 1;
+        if stopped || (total.is_multiple_of(1024) && stop()) {
+            stopped = true;
+            return;
+        }
         if let LogEvent::Sample(s) = &ev
             && !saw_joints
         {
@@ -356,6 +386,10 @@ fn export_inner(
         let _ = std::fs::remove_dir_all(&scratch);
         return Err(e);
     }
+    if stopped {
+        let _ = std::fs::remove_dir_all(&scratch);
+        return Err(RecordError::Interrupted);
+    }
     if identity.session.is_none() && saw_sample {
         identity.inferred_modality = Some(if saw_joints { "lf" } else { "vr" }.to_string());
     }
@@ -386,6 +420,7 @@ fn export_inner(
         &scratch,
         total,
         &mut progress,
+        stop,
         &mut report,
     );
     let _ = std::fs::remove_dir_all(&scratch);
@@ -405,6 +440,7 @@ fn export_pass(
     scratch: &Path,
     total: u64,
     progress: &mut impl FnMut(u64, u64),
+    stop: &dyn Fn() -> bool,
     report: &mut ExportReport,
 ) -> Result<()> {
     let mut writer = DatasetWriter::open(root, opts.clone())?;
@@ -428,7 +464,11 @@ fn export_pass(
         if done.is_multiple_of(4096) {
             progress(done, total);
         }
-        if first_err.is_some() {
+        if first_err.is_some() || report.stopped {
+            return;
+        }
+        if done.is_multiple_of(1024) && stop() {
+            report.stopped = true;
             return;
         }
         match ev {
@@ -525,6 +565,13 @@ fn export_pass(
     if let Some(e) = first_err {
         videos.abort();
         return Err(e);
+    }
+    if report.stopped {
+        // The episode being built when the stop came is not written.
+        videos.abort();
+        let _ = builder.discard();
+        report.read = read;
+        return Ok(());
     }
     if let Some(ep) = builder.stop() {
         if rules.keep_partial {

@@ -28,7 +28,9 @@ pub mod video;
 pub use dataset::{DatasetOptions, DatasetWriter};
 pub use episode::{EpisodeAction, EpisodeCmd, TaskId};
 pub use error::{RecordError, Result};
-pub use export::{ExportReport, ExportRules, export_episodes, export_log, export_with};
+pub use export::{
+    ExportReport, ExportRules, export_episodes, export_log, export_until, export_with,
+};
 pub use features::FeatureSet;
 pub use pedal::{PedalConfig, PedalInput};
 pub use provenance::{EpisodeSource, LogIdentity, SessionInfo};

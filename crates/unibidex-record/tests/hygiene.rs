@@ -489,3 +489,77 @@ fn a_lossless_recorder_makes_the_sender_wait_instead_of_dropping() {
     assert_eq!(episodes(&root)[0].length, 600);
     assert_eq!(episodes(&root)[0].source.cut_off, Some(false));
 }
+
+#[test]
+fn a_stopped_export_keeps_whole_episodes_and_the_same_export_adds_the_rest() {
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    let tmp = tempfile::tempdir().unwrap();
+    let live = tmp.path().join("live");
+    let (log, _) = session(&live, 6, End::Stopped, true);
+    let opts = DatasetOptions::default;
+    // How often a whole export asks whether to stop (both passes over the log).
+    let calls = AtomicUsize::new(0);
+    let whole = tmp.path().join("whole");
+    let full = unibidex_record::export_until(
+        &log,
+        &whole,
+        opts(),
+        ExportRules::default(),
+        None,
+        |_, _| {},
+        &|| {
+            calls.fetch_add(1, Ordering::SeqCst);
+            false
+        },
+    )
+    .unwrap();
+    assert_eq!(full.episodes, 6);
+    assert!(!full.stopped);
+    let n = calls.load(Ordering::SeqCst);
+    assert!(n >= 8, "{n} checks");
+
+    // Stopped three quarters of the way: in the second pass, inside the episodes.
+    let out = tmp.path().join("out");
+    let asked = AtomicUsize::new(0);
+    let part = unibidex_record::export_until(
+        &log,
+        &out,
+        opts(),
+        ExportRules::default(),
+        None,
+        |_, _| {},
+        &|| asked.fetch_add(1, Ordering::SeqCst) + 1 >= n * 3 / 4,
+    )
+    .unwrap();
+    assert!(part.stopped);
+    assert!((1..6).contains(&part.episodes), "{}", part.episodes);
+    let kept = episodes(&out);
+    assert_eq!(kept.len() as u64, part.episodes);
+    // Every kept episode is whole: as long as in the full export.
+    let all = episodes(&whole);
+    for (a, b) in kept.iter().zip(&all) {
+        assert_eq!(a.length, b.length);
+    }
+    // The same export again adds the rest, and nothing twice.
+    let rest = export(&log, &out, ExportRules::default());
+    assert_eq!(rest.duplicates_skipped, part.episodes);
+    assert_eq!(rest.episodes, 6 - part.episodes);
+    assert_eq!(episodes(&out).len(), 6);
+
+    // Stopped before any episode was written: no dataset directory is left behind.
+    let none = tmp.path().join("none");
+    let r = unibidex_record::export_until(
+        &log,
+        &none,
+        opts(),
+        ExportRules::default(),
+        None,
+        |_, _| {},
+        &|| true,
+    );
+    assert!(
+        matches!(r, Err(unibidex_record::RecordError::Interrupted)),
+        "{r:?}"
+    );
+    assert!(!none.exists());
+}

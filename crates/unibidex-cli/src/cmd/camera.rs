@@ -285,10 +285,22 @@ fn check(name: &str, config: Option<&Path>, seconds: f64, json: bool) -> anyhow:
     let mut dropped = 0u64;
     let mut disconnects = 0usize;
     let mut after_gap = false;
-    let end = Instant::now() + Duration::from_secs_f64(seconds);
+    let began = Instant::now();
+    let end = began + Duration::from_secs_f64(seconds);
+    let mut seconds = seconds;
     loop {
         let now = Instant::now();
         if now >= end {
+            break;
+        }
+        if unibidex_runtime::stop::stop_requested() {
+            // Report what was measured so far, over the time it took.
+            seconds = now.duration_since(began).as_secs_f64();
+            eprintln!(
+                "camera check: stopped by {} after {seconds:.1} s",
+                unibidex_runtime::stop::stop_signal()
+                    .map_or("a stop request", unibidex_runtime::stop::signal_name)
+            );
             break;
         }
         match rx.recv_timeout((end - now).min(Duration::from_millis(200))) {

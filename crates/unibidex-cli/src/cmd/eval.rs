@@ -4,7 +4,7 @@ use anyhow::Context;
 use clap::Args;
 use std::path::PathBuf;
 use unibidex_eval::report::{markdown, summarize, write_report};
-use unibidex_eval::{Subtask, SuiteOptions, SuiteResult, run_suite};
+use unibidex_eval::{Subtask, SuiteOptions, SuiteResult, run_suite_until};
 
 /// Arguments of `unibidex eval`.
 #[derive(Debug, Args)]
@@ -118,19 +118,43 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     let started = std::time::Instant::now();
     let per_run = (opts.cells.len() * trials) as u64;
     let mut runs = Vec::with_capacity(seeds.len());
+    tracing::info!(trials, seeds = seeds.len(), "evaluation running");
+    let stop = || unibidex_runtime::stop::stop_requested();
     for (i, &seed) in seeds.iter().enumerate() {
+        if stop() {
+            break;
+        }
         opts.seed = seed;
         let before = i as u64 * per_run;
-        runs.push(run_suite(&opts, &|done, _| {
-            bar.set_position(before + done as u64)
-        })?);
+        match run_suite_until(
+            &opts,
+            &|done, of| {
+                tracing::debug!(seed, done, of, "trial finished");
+                bar.set_position(before + done as u64)
+            },
+            &stop,
+        ) {
+            Ok(r) => runs.push(r),
+            // Stopped before a trial of this seed finished: report the seeds before it.
+            Err(unibidex_eval::EvalError::Interrupted) if !runs.is_empty() => break,
+            Err(e) => return Err(stop_error(e)),
+        }
     }
     bar.finish_and_clear();
-    let result = SuiteResult::pooled(runs)?;
+    let complete = runs.iter().map(|r| r.trials).sum::<usize>();
+    let mut result = SuiteResult::pooled(runs)?;
     tracing::info!(
         wall_s = started.elapsed().as_secs_f64(),
         "evaluation finished"
     );
+    if stop() {
+        let why = unibidex_runtime::stop::stop_signal()
+            .map_or("a stop request", unibidex_runtime::stop::signal_name);
+        let asked = trials * seeds.len();
+        let line = format!("{why} after {complete} of {asked} trials per cell");
+        eprintln!("eval: stopped by {line}; the results cover those trials");
+        result.stopped = Some(line);
+    }
     let summary = summarize(&result);
     if let Some(dir) = &args.report {
         let files = write_report(dir, &result)?;
@@ -147,8 +171,19 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     }
     eprintln!(
         "{} trials in {:.1} s wall time",
-        total,
+        complete * result.cells.len(),
         started.elapsed().as_secs_f64()
     );
     Ok(())
+}
+
+/// A suite error, worded for a run stopped by a signal before any trial finished.
+fn stop_error(e: unibidex_eval::EvalError) -> anyhow::Error {
+    match (&e, unibidex_runtime::stop::stop_signal()) {
+        (unibidex_eval::EvalError::Interrupted, Some(sig)) => anyhow::anyhow!(
+            "stopped by {} before the first trial of every cell had finished: nothing to report",
+            unibidex_runtime::stop::signal_name(sig)
+        ),
+        _ => e.into(),
+    }
 }

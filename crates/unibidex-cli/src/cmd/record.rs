@@ -10,7 +10,7 @@ use unibidex_pipeline::ControllerKind;
 use unibidex_record::dataset::{DatasetOptions, DatasetWriter, summarize};
 use unibidex_record::{
     CycleSink, EpisodeCmd, ExportRules, McapInput, Recorder, RecorderConfig, RecorderSink,
-    ReplayEvent, export_with,
+    ReplayEvent, export_until,
 };
 use unibidex_runtime::{CycleObserver, Session, SessionOptions};
 
@@ -531,12 +531,30 @@ fn export(
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     bar.set_message("exporting");
-    let report = export_with(log, dir, opts, rules, None, |done, total| {
-        bar.set_length(total);
-        bar.set_position(done);
-    })
+    let report = export_until(
+        log,
+        dir,
+        opts,
+        rules,
+        None,
+        |done, total| {
+            bar.set_length(total);
+            bar.set_position(done);
+        },
+        &unibidex_runtime::stop::stop_requested,
+    )
     .with_context(|| format!("exporting {} into {}", log.display(), dir.display()))?;
     bar.finish_and_clear();
+    if report.stopped {
+        let why = unibidex_runtime::stop::stop_signal()
+            .map_or("a stop request", unibidex_runtime::stop::signal_name);
+        eprintln!(
+            "export stopped by {why}: {} holds the {} episodes written before it; the same \
+             command adds the rest (episodes already there are skipped)",
+            dir.display(),
+            report.episodes
+        );
+    }
     if report.duplicates_skipped > 0 {
         eprintln!(
             "{}: {} of its episodes are already in {} (exported or recorded there before): \

@@ -290,6 +290,27 @@ fn serve(a: ServeArgs) -> anyhow::Result<()> {
         {
             break;
         }
+        if unibidex_runtime::stop::stop_requested() {
+            // A last statistics line, then the server closes its connections.
+            let s = server.stats();
+            if a.json {
+                let mut v = serde_json::to_value(&s)?;
+                if let Some(o) = v.as_object_mut() {
+                    o.insert("event".into(), "stopped".into());
+                    o.insert("t_s".into(), start.elapsed().as_secs_f64().into());
+                }
+                println!("{v}");
+            } else {
+                println!("{}", human_line(&s));
+                eprintln!(
+                    "vr serve: stopped by {} after {:.1} s",
+                    unibidex_runtime::stop::stop_signal()
+                        .map_or("a stop request", unibidex_runtime::stop::signal_name),
+                    start.elapsed().as_secs_f64()
+                );
+            }
+            break;
+        }
         if now < next {
             std::thread::sleep((next - now).min(Duration::from_millis(50)));
             continue;
