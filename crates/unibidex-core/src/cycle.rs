@@ -85,4 +85,35 @@ pub struct CycleRecord {
     pub inter_arm_distance_m: f64,
     /// Time the control step took, ns.
     pub step_ns: u64,
+    /// Where this tick's time went, stage by stage (absent in older logs: all 0).
+    #[serde(default)]
+    pub stages: StageTimes,
 }
+
+/// The latency of one tick's stages, ns: the pipeline fills the step stages, the control loop the
+/// input ones. The step stages are timed on one tick in [`STAGE_TIMING_EVERY`] (`step_timed`;
+/// on the others they read 0), which keeps the clock reads' cost off most ticks. A stage that
+/// did not run on a timed tick (e.g. kinematics with a follower offline) reads 0.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(default)]
+pub struct StageTimes {
+    /// The input sample's origin (the XR frame time on the server clock, the start of the leader
+    /// bus read) to its arrival in this process (the server's receipt, the read's completion).
+    /// 0 for replayed and scripted input, by definition.
+    pub device_to_server_ns: u64,
+    /// The sample's arrival to the start of the tick that used it.
+    pub sample_age_ns: u64,
+    /// Preprocessing (filters, dropout, clutch).
+    pub preprocess_ns: u32,
+    /// Forward kinematics, Jacobians and link capsules of both arms.
+    pub kinematics_ns: u32,
+    /// Retargeting (device poses to tool targets).
+    pub retarget_ns: u32,
+    /// The control law, the PD term and the safety layer of both arms.
+    pub control_ns: u32,
+    /// Whether the step stages above were timed this tick.
+    pub step_timed: bool,
+}
+
+/// The pipeline times its stages on one tick in this many.
+pub const STAGE_TIMING_EVERY: u64 = 8;

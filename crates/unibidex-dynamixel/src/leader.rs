@@ -21,12 +21,12 @@ use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 use unibidex_core::{Arm, Bimanual, JointVec, Modality, Nanos, Pose, Sample};
-use unibidex_hal::{InputDevice, Poll};
+use unibidex_hal::{InputDevice, Poll, SampleTiming};
 use unibidex_model::{Data, Model, Xarm7Options, forward_kinematics};
 
 /// Words in a published arm reading: stamp, healthy, q[7], dq[7], gripper, reads, errors,
-/// current[7].
-const READING_WORDS: usize = 26;
+/// current[7], started.
+const READING_WORDS: usize = 27;
 /// Words in a haptic command: mode, currents[8].
 const HAPTIC_WORDS: usize = 9;
 
@@ -35,6 +35,8 @@ const HAPTIC_WORDS: usize = 9;
 pub struct ArmReading {
     /// When the read completed (process monotonic clock).
     pub stamp: Nanos,
+    /// When the read began: its instruction went out on the bus (process monotonic clock).
+    pub started: Nanos,
     /// Whether the bus is healthy.
     pub healthy: bool,
     /// Joint angles, rad.
@@ -67,12 +69,14 @@ impl ArmReading {
         for j in 0..7 {
             w[19 + j] = self.current[j] as u16 as u64;
         }
+        w[26] = self.started.0;
         w
     }
 
     fn from_words(w: &[u64; READING_WORDS]) -> Self {
         let mut r = ArmReading {
             stamp: Nanos(w[0]),
+            started: Nanos(w[26]),
             healthy: w[1] != 0,
             gripper: f64::from_bits(w[16]),
             reads: w[17],
@@ -231,6 +235,7 @@ fn worker<T: Transport>(
     let mut raw = [0.0; 7];
     while !stop.load(Ordering::Relaxed) {
         let t0 = Instant::now();
+        let started = unibidex_core::monotonic_now();
         // GELLO reads velocity + position (@128 ×8); two more bytes per servo bring Present
         // Current (@126) for the haptic loop.
         match bus.sync_read(ct::PRESENT_CURRENT, 10, &ALL_IDS, &mut buf) {
@@ -257,6 +262,7 @@ fn worker<T: Transport>(
                 reading.gripper = cal.gripper(grip_raw);
                 reading.reads += 1;
                 reading.healthy = true;
+                reading.started = started;
                 reading.stamp = unibidex_core::monotonic_now();
                 fails = 0;
                 shared.reading.write(&reading.to_words());
@@ -376,6 +382,8 @@ pub struct LeaderInput {
     calibrations: Bimanual<Calibration>,
     seq: u64,
     emulators: Option<Bimanual<EmulatorHandle>>,
+    /// The newest fresh sample's bus read: began, completed.
+    timing: Option<SampleTiming>,
 }
 
 impl std::fmt::Debug for LeaderInput {
@@ -406,6 +414,7 @@ impl LeaderInput {
             calibrations,
             seq: 0,
             emulators: None,
+            timing: None,
         })
     }
 
@@ -657,6 +666,11 @@ impl InputDevice for LeaderInput {
             a.tracked = r.healthy;
             if r.stamp > stamp {
                 stamp = r.stamp;
+                // The sample's newest reading: its read's start is where the sample began.
+                self.timing = Some(SampleTiming {
+                    origin: r.started.min(r.stamp),
+                    arrival: r.stamp,
+                });
             }
         }
         if fresh {
@@ -669,6 +683,11 @@ impl InputDevice for LeaderInput {
         } else {
             Poll::Stale
         }
+    }
+
+    /// The newest sample's bus read: its start (the instruction on the bus) to its completion.
+    fn sample_timing(&self) -> Option<SampleTiming> {
+        self.timing
     }
 }
 

@@ -65,6 +65,30 @@ pub trait InputDevice: Send {
     fn decode_counts(&self) -> DecodeCounts {
         DecodeCounts::default()
     }
+
+    /// Where the newest sample (the one the last fresh [`poll`](Self::poll) wrote) began and
+    /// when it reached this process, for the device → server latency. The default, `None`, is
+    /// for inputs whose samples begin where they arrive (scripted, replayed): zero by definition.
+    fn sample_timing(&self) -> Option<SampleTiming> {
+        None
+    }
+
+    /// The uncertainty of the device clock's offset that [`SampleTiming::origin`] carries
+    /// (e.g. half the best round trip of the clock probes). `None`: no device clock involved.
+    fn clock_offset_uncertainty(&self) -> Option<Nanos> {
+        None
+    }
+}
+
+/// The journey of one input sample into this process (see [`InputDevice::sample_timing`]), on
+/// the control loop's clock.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct SampleTiming {
+    /// When the sample began: the XR frame time of a VR page (through the clock offset), the
+    /// start of a leader arm's bus read.
+    pub origin: Nanos,
+    /// When it reached this process: the server's receipt, the bus read's completion.
+    pub arrival: Nanos,
 }
 
 /// Input a device read but could not turn into samples (see [`InputDevice::decode_counts`]).

@@ -108,6 +108,17 @@ pub fn arm_limits(model: &Model, acceleration: f64) -> Result<ArmLimits, Pipelin
     })
 }
 
+/// The time from `a` to `b`, ns (0 when either was not taken; saturates at `u32::MAX`, 4.3 s).
+#[inline]
+fn span_ns(a: Option<std::time::Instant>, b: Option<std::time::Instant>) -> u32 {
+    match (a, b) {
+        (Some(a), Some(b)) => {
+            u32::try_from(b.saturating_duration_since(a).as_nanos()).unwrap_or(u32::MAX)
+        }
+        _ => 0,
+    }
+}
+
 /// The pose written into a cycle record for a tick on which it was not computed: every
 /// component NaN.
 fn unknown_pose() -> Pose {
@@ -206,7 +217,18 @@ impl Pipeline {
         rec: &mut CycleRecord,
     ) -> Bimanual<JointCommand> {
         let dt = self.config.dt();
+        // Stage timing on one tick in `STAGE_TIMING_EVERY`: one clock read per stage boundary.
+        let timed = self
+            .tick
+            .is_multiple_of(unibidex_core::cycle::STAGE_TIMING_EVERY);
+        let t_start = timed.then(std::time::Instant::now);
         let pre = self.pre.step(now, sample, fresh, dt);
+        let t_pre = timed.then(std::time::Instant::now);
+        rec.stages.step_timed = timed;
+        rec.stages.preprocess_ns = span_ns(t_start, t_pre);
+        rec.stages.kinematics_ns = 0;
+        rec.stages.retarget_ns = 0;
+        rec.stages.control_ns = 0;
         if !(state.left.online && state.right.online) {
             // A follower is not reporting: hold both arms, forget the controller's history, and
             // re-anchor once both are back. The record of such a tick has no kinematics: its tool
@@ -274,7 +296,9 @@ impl Pipeline {
             }
             self.tools[arm] = d.tip;
         }
+        let t_kin = timed.then(std::time::Instant::now);
         let targets = *self.retarget.step(pre, &self.tools);
+        let t_retarget = timed.then(std::time::Instant::now);
         let view = |arm: Arm| ArmKinematics {
             q: q_now[arm],
             dq: dq_now[arm],
@@ -284,6 +308,10 @@ impl Pipeline {
         };
         let kin = Bimanual::new(view(Arm::Left), view(Arm::Right));
         let out = self.control.step(&kin, &pre.arms, &targets);
+        let t_control = timed.then(std::time::Instant::now);
+        rec.stages.kinematics_ns = span_ns(t_pre, t_kin);
+        rec.stages.retarget_ns = span_ns(t_kin, t_retarget);
+        rec.stages.control_ns = span_ns(t_retarget, t_control);
         if out.resume {
             self.retarget.request_reanchor();
         }

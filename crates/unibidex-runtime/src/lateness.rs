@@ -37,6 +37,12 @@ impl Lateness {
         self.hist.saturating_record(ns.clamp(1, HIGHEST_NS));
     }
 
+    /// Records one value given in ns (allocation-free; 0 is kept as 0).
+    #[inline]
+    pub fn record_ns(&mut self, ns: u64) {
+        self.hist.saturating_record(ns.min(HIGHEST_NS));
+    }
+
     /// Adds every tick of `other`.
     pub fn add(&mut self, other: &Lateness) {
         // Same bounds on both sides: `add` cannot fail.

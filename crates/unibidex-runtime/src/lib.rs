@@ -8,6 +8,7 @@
 //! - [`stats`]: percentiles and the end-of-run summary.
 //! - [`lateness`]: the tick-lateness histogram and the machine's floor (a bare `clock_nanosleep`
 //!   loop).
+//! - [`stages`]: latency per stage (device → server, sample age, the step's stages, command out).
 //! - [`stop`]: clean stops on SIGINT, SIGTERM and SIGHUP, and the exit status they give.
 
 pub mod bench;
@@ -17,6 +18,7 @@ pub mod replay;
 pub mod rt;
 pub mod scripted;
 pub mod session;
+pub mod stages;
 pub mod stats;
 pub mod stop;
 pub mod trace;

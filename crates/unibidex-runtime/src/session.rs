@@ -6,13 +6,14 @@
 //! spun), and reports its tick jitter.
 
 use crate::lateness::{Lateness, LatenessQuantiles};
+use crate::stages::{StageHistograms, StageLatency};
 use crate::stats::{StatsCollector, Summary};
 use crate::{CycleObserver, RuntimeError};
 use std::time::{Duration, Instant};
 use unibidex_core::{
     Bimanual, CycleRecord, FollowerState, HapticCue, Nanos, Sample, monotonic_now,
 };
-use unibidex_hal::{BimanualFollower, HapticOutput, InputDevice, Poll};
+use unibidex_hal::{BimanualFollower, HapticOutput, InputDevice, Poll, SampleTiming};
 use unibidex_pipeline::Pipeline;
 
 pub use crate::stop::{install_signal_handlers, request_stop};
@@ -49,6 +50,14 @@ pub struct LoopReport {
     /// The control thread's scheduling class in real time (`SCHED_FIFO 50`, `normal`).
     #[serde(default)]
     pub scheduling: String,
+    /// Latency per stage, ns (`count`, `p50`, `p99`, `p999`, `max` of each). Not serialised
+    /// with the loop report: the commands print it as the summary's `latency_ns`.
+    #[serde(skip)]
+    pub latency_ns: StageLatency,
+    /// The per-stage distributions (to merge runs and add the followers' stages; not
+    /// serialised).
+    #[serde(skip)]
+    pub stages: StageHistograms,
 }
 
 /// A control session.
@@ -87,6 +96,9 @@ impl Session {
         let upper: [f64; 7] = std::array::from_fn(|i| joints[i].upper);
         let mut stats = StatsCollector::new(expect, lower, upper);
         let mut lateness = Lateness::new();
+        let mut stages = StageHistograms::new();
+        // When the sample in use reached this process.
+        let mut arrival = Nanos(0);
         let mut report = LoopReport::default();
         let mut sample = Sample::default();
         let mut state = Bimanual::<FollowerState>::default();
@@ -146,9 +158,20 @@ impl Session {
                 break;
             }
             let fresh = poll == Poll::Fresh;
+            if fresh {
+                // Scripted and replayed samples begin where they arrive: device → server is 0.
+                let t = self.input.sample_timing().unwrap_or(SampleTiming {
+                    origin: sample.stamp,
+                    arrival: sample.stamp,
+                });
+                rec.stages.device_to_server_ns = t.arrival.saturating_sub(t.origin).0;
+                arrival = t.arrival;
+            }
+            rec.stages.sample_age_ns = now.saturating_sub(arrival).0;
             let t0 = Instant::now();
             let cmd = self.pipeline.step(now, &sample, fresh, &state, &mut rec);
             rec.step_ns = t0.elapsed().as_nanos() as u64;
+            stages.record_tick(&rec.stages, fresh, rec.step_ns);
             if fresh && sample.buttons.estop {
                 self.follower.estop();
                 report.estopped = true;
@@ -194,6 +217,10 @@ impl Session {
         summary.ended = ended.describe();
         report.tick_lateness_ns = lateness.quantiles();
         report.tick_lateness = lateness;
+        report.latency_ns = stages.report();
+        report.latency_ns.clock_offset_uncertainty =
+            self.input.clock_offset_uncertainty().map(|n| n.0);
+        report.stages = stages;
         Ok((summary, report))
     }
 }

@@ -5,7 +5,7 @@ use crate::slot::Shared;
 use std::sync::Arc;
 use std::sync::atomic::Ordering;
 use unibidex_core::{Arm, Buttons, Modality, Nanos, Sample};
-use unibidex_hal::{InputDevice, Poll};
+use unibidex_hal::{InputDevice, Poll, SampleTiming};
 
 /// Poses and buttons from the paired WebXR page. `poll` is lock-free and allocation-free: it
 /// reads an `arc-swap` latest-value slot and a few atomics.
@@ -18,6 +18,8 @@ use unibidex_hal::{InputDevice, Poll};
 pub struct VrInput {
     shared: Arc<Shared>,
     last_generation: u64,
+    /// The newest fresh sample: its XR frame time on the server clock, its receipt.
+    timing: Option<SampleTiming>,
 }
 
 impl VrInput {
@@ -25,6 +27,7 @@ impl VrInput {
         Self {
             shared,
             last_generation: 0,
+            timing: None,
         }
     }
 
@@ -58,6 +61,10 @@ impl InputDevice for VrInput {
         if fresh {
             self.last_generation = latest.generation;
             *out = latest.sample;
+            self.timing = Some(SampleTiming {
+                origin: latest.sample.stamp.min(latest.received),
+                arrival: latest.received,
+            });
         }
         let buttons = self.shared.take_buttons();
         out.buttons = Buttons {
@@ -73,6 +80,20 @@ impl InputDevice for VrInput {
             Poll::Fresh
         } else {
             Poll::Stale
+        }
+    }
+
+    /// The XR frame time (through the page clock's offset; the receipt itself until the first
+    /// clock probe came back) and the server's receipt.
+    fn sample_timing(&self) -> Option<SampleTiming> {
+        self.timing
+    }
+
+    /// Half the best round trip of the clock probes (`None` before the first came back).
+    fn clock_offset_uncertainty(&self) -> Option<Nanos> {
+        match self.shared.clock_uncertainty_ns.load(Ordering::Relaxed) {
+            0 => None,
+            n => Some(Nanos(n)),
         }
     }
 }

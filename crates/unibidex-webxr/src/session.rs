@@ -144,6 +144,11 @@ pub async fn run(socket: WebSocket, creds: Credentials, inner: Arc<Inner>, peer:
         s.snapshot.connected = true;
         s.reset_link();
     });
+    // A new page has a new clock: its offset is unknown until its first probe returns.
+    inner
+        .shared
+        .clock_uncertainty_ns
+        .store(0, Ordering::Relaxed);
     inner.shared.connected.store(true, Ordering::Release);
     let taken_over = serve(socket, &inner, &key, &kick, peer).await;
     if let Ok(mut p) = inner.pairing.lock() {
@@ -408,9 +413,17 @@ fn on_text(t: &str, inner: &Inner) -> Option<ServerMsg> {
         }
         PageMsg::Pong { s, c } => {
             let rx = clock::now().0;
-            inner.with_stats(|st| {
-                st.snapshot.rtt_ms = st.clock.record(s, c, rx).or(st.snapshot.rtt_ms)
+            let best = inner.with_stats(|st| {
+                st.snapshot.rtt_ms = st.clock.record(s, c, rx).or(st.snapshot.rtt_ms);
+                st.clock.best_rtt_ns()
             });
+            if let Some(b) = best {
+                let half = (b / 2.0).round() as u64;
+                inner
+                    .shared
+                    .clock_uncertainty_ns
+                    .store(half.max(1), Ordering::Relaxed);
+            }
         }
         PageMsg::HapticAck { hand, id, ok } => {
             let slot = inner.shared.haptics.get(hand);

@@ -56,6 +56,9 @@ pub struct Shared {
     pub recording: AtomicBool,
     /// Dropout timeout, ns.
     pub stale_ns: u64,
+    /// Half the best round trip of the clock probes, ns: the uncertainty of the page clock's
+    /// offset, hence of the samples' origin (0 before the first probe came back).
+    pub clock_uncertainty_ns: AtomicU64,
 }
 
 impl Shared {
@@ -70,6 +73,7 @@ impl Shared {
             next_generation: AtomicU64::new(1),
             recording: AtomicBool::new(false),
             stale_ns,
+            clock_uncertainty_ns: AtomicU64::new(0),
         }
     }
 

@@ -104,6 +104,14 @@ impl ClockSync {
         Some(page_ms * 1e6 + best.1)
     }
 
+    /// The shortest round trip among the last few, ns: the offset's uncertainty is half of it.
+    pub fn best_rtt_ns(&self) -> Option<f64> {
+        self.recent[..self.n]
+            .iter()
+            .map(|r| r.0)
+            .min_by(f64::total_cmp)
+    }
+
     /// Forgets all round trips (a new page connection has a new clock).
     pub fn reset(&mut self) {
         self.n = 0;

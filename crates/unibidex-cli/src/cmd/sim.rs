@@ -174,7 +174,8 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
     let mut trace = match &args.trace {
         Some(p) => Some(
             TraceWriter::create(p, !realtime)
-                .with_context(|| format!("opening the trace file {}", p.display()))?,
+                .with_context(|| format!("opening the trace file {}", p.display()))?
+                .with_limiter(limiter.clone()),
         ),
         None => None,
     };
@@ -254,6 +255,10 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
     if args.json {
         let mut v = serde_json::to_value(&summary)?;
         if let Some(o) = v.as_object_mut() {
+            o.insert(
+                "latency_ns".into(),
+                serde_json::to_value(report.latency_ns)?,
+            );
             if realtime {
                 o.insert("loop".into(), serde_json::to_value(report)?);
             }
@@ -263,6 +268,9 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
     } else {
         print_summary(&summary);
         super::limiter::print_report(&limiter.report());
+        for line in report.latency_ns.lines() {
+            println!("{line}");
+        }
         if realtime {
             println!(
                 "tick lateness          p50 {:.1} µs, p99 {:.1} µs ({} overruns)",

@@ -155,7 +155,7 @@ pub fn run(args: TeleopArgs) -> anyhow::Result<()> {
         haptics: input.haptics,
     };
     let mut trace = match &args.trace {
-        Some(p) => Some(TraceWriter::create(p, false)?),
+        Some(p) => Some(TraceWriter::create(p, false)?.with_limiter(limiter.clone())),
         None => None,
     };
     // Real followers have no simulated scene: only the config's V4L2 cameras are recorded.
@@ -227,6 +227,10 @@ pub fn run(args: TeleopArgs) -> anyhow::Result<()> {
     if args.json {
         let mut v = serde_json::to_value(&summary)?;
         if let Some(o) = v.as_object_mut() {
+            o.insert(
+                "latency_ns".into(),
+                serde_json::to_value(report.latency_ns)?,
+            );
             o.insert("loop".into(), serde_json::to_value(report)?);
             o.insert("limiter".into(), serde_json::to_value(limiter.report())?);
         }
@@ -234,6 +238,9 @@ pub fn run(args: TeleopArgs) -> anyhow::Result<()> {
     } else {
         print_summary(&summary);
         super::limiter::print_report(&limiter.report());
+        for line in report.latency_ns.lines() {
+            println!("{line}");
+        }
         println!(
             "tick lateness          p50 {:.1} µs, p99 {:.1} µs ({} overruns)",
             report.tick_lateness_ns.p50 / 1e3,

@@ -1,0 +1,273 @@
+//! Latency per stage: one HDR histogram per stage of the chain from the operator's device to the
+//! command bytes (device → server, sample age at the tick, the step's stages, command out),
+//! filled on the control thread from each tick's [`StageTimes`] without allocating (the
+//! histograms are allocated once, when the session starts).
+
+use crate::lateness::Lateness;
+use serde::{Deserialize, Serialize};
+use unibidex_core::cycle::StageTimes;
+
+/// The stages, in the order of the chain.
+pub const STAGES: [&str; 8] = [
+    "device_to_server",
+    "sample_age",
+    "preprocess",
+    "kinematics",
+    "retarget",
+    "control",
+    "step",
+    "command_out",
+];
+
+/// One histogram per stage, ns.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct StageHistograms {
+    /// The sample's origin to its arrival in this process (fresh samples only).
+    pub device_to_server: Lateness,
+    /// The sample's arrival to the tick that used it (fresh samples only: a stale sample's age
+    /// is the input's gap, not a wait).
+    pub sample_age: Lateness,
+    /// Preprocessing.
+    pub preprocess: Lateness,
+    /// Forward kinematics, Jacobians and capsules.
+    pub kinematics: Lateness,
+    /// Retargeting.
+    pub retarget: Lateness,
+    /// Control law, PD and safety layer.
+    pub control: Lateness,
+    /// The whole step (the stages above and the writing of the cycle record).
+    pub step: Lateness,
+    /// The tick's command handed to the follower to its bytes written to the socket or bus
+    /// (only followers that report it).
+    pub command_out: Lateness,
+}
+
+impl StageHistograms {
+    /// Empty histograms (the only allocation).
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Records one tick (allocation-free). `fresh`: the tick used a new sample; the input
+    /// stages are recorded only then. The step's stages are recorded on ticks the pipeline timed
+    /// (`s.step_timed`), the whole step (`step_ns`) on every tick.
+    #[inline]
+    pub fn record_tick(&mut self, s: &StageTimes, fresh: bool, step_ns: u64) {
+        if fresh {
+            self.device_to_server.record_ns(s.device_to_server_ns);
+            self.sample_age.record_ns(s.sample_age_ns);
+        }
+        if s.step_timed {
+            self.preprocess.record_ns(u64::from(s.preprocess_ns));
+            // A tick with a follower offline runs no kinematics, retargeting or control.
+            if s.kinematics_ns != 0 || s.control_ns != 0 {
+                self.kinematics.record_ns(u64::from(s.kinematics_ns));
+                self.retarget.record_ns(u64::from(s.retarget_ns));
+                self.control.record_ns(u64::from(s.control_ns));
+            }
+        }
+        self.step.record_ns(step_ns);
+    }
+
+    /// Records one command-out latency (allocation-free).
+    #[inline]
+    pub fn record_command_out(&mut self, ns: u64) {
+        self.command_out.record_ns(ns);
+    }
+
+    /// Adds every value of `other`.
+    pub fn add(&mut self, other: &StageHistograms) {
+        for (a, b) in self.each_mut().into_iter().zip(other.each()) {
+            a.add(b);
+        }
+    }
+
+    fn each(&self) -> [&Lateness; 8] {
+        [
+            &self.device_to_server,
+            &self.sample_age,
+            &self.preprocess,
+            &self.kinematics,
+            &self.retarget,
+            &self.control,
+            &self.step,
+            &self.command_out,
+        ]
+    }
+
+    fn each_mut(&mut self) -> [&mut Lateness; 8] {
+        [
+            &mut self.device_to_server,
+            &mut self.sample_age,
+            &mut self.preprocess,
+            &mut self.kinematics,
+            &mut self.retarget,
+            &mut self.control,
+            &mut self.step,
+            &mut self.command_out,
+        ]
+    }
+
+    /// The quantiles of every stage.
+    pub fn report(&self) -> StageLatency {
+        let q = |h: &Lateness| StageQuantiles::of(h);
+        StageLatency {
+            device_to_server: q(&self.device_to_server),
+            sample_age: q(&self.sample_age),
+            preprocess: q(&self.preprocess),
+            kinematics: q(&self.kinematics),
+            retarget: q(&self.retarget),
+            control: q(&self.control),
+            step: q(&self.step),
+            command_out: q(&self.command_out),
+            clock_offset_uncertainty: None,
+        }
+    }
+}
+
+/// Quantiles of one stage, ns (HDR values: 3 significant digits; all 0 when `count` is 0).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct StageQuantiles {
+    /// Values recorded.
+    pub count: u64,
+    /// Median, ns.
+    pub p50: u64,
+    /// 99th percentile, ns.
+    pub p99: u64,
+    /// 99.9th percentile, ns.
+    pub p999: u64,
+    /// Largest, ns.
+    pub max: u64,
+}
+
+impl StageQuantiles {
+    /// The quantiles of `h`.
+    pub fn of(h: &Lateness) -> Self {
+        let q = h.quantiles();
+        Self {
+            count: q.ticks,
+            p50: q.p50 as u64,
+            p99: q.p99 as u64,
+            p999: q.p999 as u64,
+            max: q.max as u64,
+        }
+    }
+}
+
+/// Every stage's quantiles: the `latency_ns` object of the session summary.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(default)]
+pub struct StageLatency {
+    /// The sample's origin to its arrival in this process (0 for replayed and scripted input).
+    pub device_to_server: StageQuantiles,
+    /// The sample's arrival to the tick that used it.
+    pub sample_age: StageQuantiles,
+    /// Preprocessing.
+    pub preprocess: StageQuantiles,
+    /// Forward kinematics, Jacobians and capsules.
+    pub kinematics: StageQuantiles,
+    /// Retargeting.
+    pub retarget: StageQuantiles,
+    /// Control law, PD and safety layer.
+    pub control: StageQuantiles,
+    /// The whole step.
+    pub step: StageQuantiles,
+    /// The tick's command to its bytes written (followers that report it; else `count` 0).
+    pub command_out: StageQuantiles,
+    /// The uncertainty of the device clock's offset, ns, that `device_to_server` carries (half
+    /// the best round trip of the clock probes; `None` where no clock offset is involved).
+    pub clock_offset_uncertainty: Option<u64>,
+}
+
+impl StageLatency {
+    /// `(name, quantiles)` of every stage, in the order of the chain.
+    pub fn stages(&self) -> [(&'static str, StageQuantiles); 8] {
+        let v = [
+            self.device_to_server,
+            self.sample_age,
+            self.preprocess,
+            self.kinematics,
+            self.retarget,
+            self.control,
+            self.step,
+            self.command_out,
+        ];
+        std::array::from_fn(|i| (STAGES[i], v[i]))
+    }
+
+    /// The text table of the summary: one line per stage that recorded something.
+    pub fn lines(&self) -> Vec<String> {
+        let us = |ns: u64| ns as f64 / 1e3;
+        let mut out = Vec::new();
+        for (name, q) in self.stages() {
+            if q.count == 0 {
+                continue;
+            }
+            out.push(format!(
+                "latency {:<17} p50 {:>9.2} µs  p99 {:>9.2} µs  p99.9 {:>9.2} µs  max {:>9.2} µs  ({} values)",
+                name,
+                us(q.p50),
+                us(q.p99),
+                us(q.p999),
+                us(q.max),
+                q.count
+            ));
+        }
+        if let Some(u) = self.clock_offset_uncertainty {
+            out.push(format!(
+                "latency device_to_server carries the device clock offset's uncertainty of ±{:.2} ms",
+                u as f64 / 1e6
+            ));
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_tick_fills_its_stages() {
+        let mut h = StageHistograms::new();
+        let s = StageTimes {
+            device_to_server_ns: 2_000_000,
+            sample_age_ns: 1_000_000,
+            preprocess_ns: 100,
+            kinematics_ns: 400,
+            retarget_ns: 200,
+            control_ns: 800,
+            step_timed: true,
+        };
+        h.record_tick(&s, true, 1_600);
+        h.record_tick(&s, false, 1_600);
+        // A tick with a follower offline: only preprocessing and the step.
+        let offline = StageTimes {
+            preprocess_ns: 50,
+            step_timed: true,
+            ..StageTimes::default()
+        };
+        h.record_tick(&offline, false, 90);
+        // An untimed tick: the whole step only.
+        h.record_tick(&StageTimes::default(), false, 1_500);
+        h.record_command_out(30_000);
+        let r = h.report();
+        assert_eq!(r.device_to_server.count, 1);
+        assert_eq!(r.sample_age.count, 1);
+        assert_eq!(r.kinematics.count, 2);
+        assert_eq!(r.preprocess.count, 3);
+        assert_eq!(r.step.count, 4);
+        assert_eq!(r.command_out.count, 1);
+        assert!(r.device_to_server.p50.abs_diff(2_000_000) <= 2_000);
+        assert!(r.control.p99.abs_diff(800) <= 1);
+        assert_eq!(r.step.max, 1_600);
+        let mut m = StageHistograms::new();
+        m.add(&h);
+        m.add(&h);
+        assert_eq!(m.report().step.count, 8);
+        let lines = r.lines();
+        assert!(lines.iter().any(|l| l.contains("command_out")));
+        let json = serde_json::to_value(r).expect("json");
+        assert_eq!(json["control"]["count"], 2);
+    }
+}
