@@ -490,6 +490,10 @@ impl InputDevice for GatedLeader {
         Modality::Lf
     }
 
+    fn sample_timing(&self) -> Option<unibidex_hal::SampleTiming> {
+        self.inner.sample_timing()
+    }
+
     fn observe(&mut self, now: Nanos, state: &Bimanual<unibidex_core::FollowerState>) {
         self.follower = state.map(|s| s.q);
         self.seen_follower = true;
