@@ -203,6 +203,36 @@ const CASES: &[Case] = &[
         status: 1,
         message: "the naive-lf controller copies leader-arm joints",
     },
+    config(
+        "an unknown key names its whole dotted path",
+        "[pipeline.safety]\nmax_tool_speed_mps = 1.0\n",
+        "line 2, column 1: pipeline.safety.max_tool_speed_mps: unknown field `max_tool_speed_mps`",
+    ),
+    config(
+        "a misspelt camera key names the camera table",
+        "[[cameras]]\nname = \"a\"\nwidht = 3\n",
+        "cameras[0].widht: unknown field `widht`",
+    ),
+    config(
+        "a value of the wrong type names its key",
+        "[pipeline.safety]\nmax_tool_speed_m_s = \"fast\"\n",
+        "pipeline.safety.max_tool_speed_m_s: invalid type: string \"fast\", expected f64",
+    ),
+    config(
+        "a VR message rate of zero",
+        "[vr]\nmax_messages_per_s = 0\n",
+        "[vr] max_messages_per_s 0 is outside 1..=100000",
+    ),
+    config(
+        "a VR message limit below one pose frame",
+        "[vr]\nmax_message_bytes = 8\n",
+        "[vr] max_message_bytes 8 is below a pose frame",
+    ),
+    config(
+        "one pedal key for two actions",
+        "[pedal]\ntoggle = [\"KEY_A\"]\n",
+        "pedal.toggle and pedal.discard both list KEY_A: give each pedal key one action",
+    ),
     Case {
         name: "a Q_ref joint outside the joint limits",
         args: &["sim", "--follower", "kinematic", "--config", "{config}"],

@@ -153,13 +153,8 @@ impl FileConfig {
         };
         let text = std::fs::read_to_string(path)
             .with_context(|| format!("reading the config file {}", path.display()))?;
-        let mut c: FileConfig = toml::from_str(&text).map_err(|e| {
-            anyhow::anyhow!(
-                "in the config file {}: {}",
-                path.display(),
-                super::settings::toml_error(&text, &e)
-            )
-        })?;
+        let mut c: FileConfig = super::settings::parse_toml(&text)
+            .map_err(|e| anyhow::anyhow!("in the config file {}: {e}", path.display()))?;
         if let Some(q) = &c.qref
             && q.is_relative()
             && let Some(dir) = path.parent()

@@ -31,11 +31,13 @@ impl FileConfig {
             ENGAGE_THRESHOLD_RAD,
         )?;
         self.check_vr()?;
+        self.vr.validate().map_err(anyhow::Error::msg)?;
         check(
             "pedal.debounce_ms",
             self.pedal.debounce_ms as f64,
             Range::closed(0.0, 10_000.0).unit("ms"),
         )?;
+        self.check_pedal_keys()?;
         // Keys that another key sets: refused rather than silently replaced.
         let defaults = unibidex_sim::SimConfig::default();
         if self.sim.mounts != defaults.mounts {
@@ -73,6 +75,28 @@ impl FileConfig {
         };
         qref.check_limits(&limits)
             .with_context(|| format!("in {file}"))?;
+        Ok(())
+    }
+
+    /// Each pedal key has one action: a key listed under two of `toggle`, `discard` and `next`
+    /// would do whichever the recorder happens to check first.
+    fn check_pedal_keys(&self) -> anyhow::Result<()> {
+        let p = &self.pedal;
+        let roles = [
+            ("toggle", &p.toggle),
+            ("discard", &p.discard),
+            ("next", &p.next),
+        ];
+        for (i, (a, keys_a)) in roles.iter().enumerate() {
+            for (b, keys_b) in &roles[i + 1..] {
+                if let Some(k) = keys_a.iter().find(|k| keys_b.contains(k)) {
+                    bail!(
+                        "pedal.{a} and pedal.{b} both list {}: give each pedal key one action",
+                        k.name()
+                    );
+                }
+            }
+        }
         Ok(())
     }
 
@@ -173,6 +197,27 @@ where
 
 /// A TOML parse error in one line: `line L, column C: what` (the parser's own text spans
 /// several lines, with a drawing of the place).
+/// Parses a TOML document into `T`; the error is one line with the line and column and, for a
+/// key or value the document's types refuse, the full dotted key
+/// (`line 2, column 1: pipeline.safety.max_tool_speed_mps: unknown field …`).
+pub fn parse_toml<T: serde::de::DeserializeOwned>(text: &str) -> Result<T, String> {
+    let de = toml::Deserializer::parse(text).map_err(|e| toml_error(text, &e))?;
+    serde_path_to_error::deserialize(de).map_err(|e| {
+        let path = e.path().to_string();
+        let inner = e.into_inner();
+        let line = toml_error(text, &inner);
+        // `.` is the document itself: nothing to add.
+        if path.is_empty() || path == "." {
+            return line;
+        }
+        match line.split_once(": ") {
+            Some((at, what)) if at.starts_with("line ") => format!("{at}: {path}: {what}"),
+            _ => format!("{path}: {line}"),
+        }
+    })
+}
+
+/// One line for a TOML error: where (line and column, from the error's span) and what.
 pub fn toml_error(text: &str, e: &toml::de::Error) -> String {
     let what = e.message().trim().replace('\n', " ");
     match e.span() {
