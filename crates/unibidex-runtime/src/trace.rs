@@ -4,13 +4,16 @@
 //! commanded joint velocities), `tool` and `target` (per arm `{position, quaternion_wxyz}` in that
 //! arm's base frame), `engaged` (true while any arm follows its target), `engaged_arms`
 //! (`[left, right]`), `watchdog` (true while the watchdog holds the arms), `qref_index`, `gripper`
-//! (commanded, `[left, right]`), `inter_arm_distance_m`.
+//! (commanded, `[left, right]`), `inter_arm_distance_m`, and, when the follower is behind the
+//! last-line command limiter ([`TraceWriter::with_limiter`]), `limiter_held` (`[left, right]`,
+//! commands the limiter replaced by a hold so far, this tick's included).
 
 use crate::{CycleObserver, RuntimeError};
 use serde_json::json;
 use std::io::Write;
 use std::sync::mpsc::{Receiver, SyncSender, TrySendError, sync_channel};
 use unibidex_core::{CycleRecord, Pose};
+use unibidex_hal::{LimiterCounts, LimiterReport};
 
 fn pose_json(p: &Pose) -> serde_json::Value {
     let q = p.rotation.quaternion();
@@ -23,6 +26,11 @@ fn pose_json(p: &Pose) -> serde_json::Value {
 
 /// One trace line for a record.
 pub fn trace_line(r: &CycleRecord) -> serde_json::Value {
+    trace_line_with(r, None)
+}
+
+/// One trace line for a record, with the command limiter's counts after that tick's command.
+pub fn trace_line_with(r: &CycleRecord, limiter: Option<&LimiterReport>) -> serde_json::Value {
     let q: Vec<f64> = r
         .arms
         .left
@@ -41,7 +49,7 @@ pub fn trace_line(r: &CycleRecord) -> serde_json::Value {
         .chain(r.arms.right.command.velocity.iter())
         .copied()
         .collect();
-    json!({
+    let mut line = json!({
         "t": r.stamp.as_secs_f64(),
         "q": q,
         "dq_cmd": v,
@@ -53,15 +61,23 @@ pub fn trace_line(r: &CycleRecord) -> serde_json::Value {
         "qref_index": r.qref_index,
         "gripper": [r.arms.left.command.gripper, r.arms.right.command.gripper],
         "inter_arm_distance_m": r.inter_arm_distance_m,
-    })
+    });
+    if let (Some(l), Some(o)) = (limiter, line.as_object_mut()) {
+        o.insert(
+            "limiter_held".into(),
+            json!([l.arms.left.held, l.arms.right.held]),
+        );
+    }
+    line
 }
 
 /// Writes the trace from a background thread.
 pub struct TraceWriter {
-    tx: Option<SyncSender<CycleRecord>>,
+    tx: Option<SyncSender<(CycleRecord, Option<LimiterReport>)>>,
     thread: Option<std::thread::JoinHandle<std::io::Result<u64>>>,
     lossless: bool,
     dropped: u64,
+    limiter: Option<LimiterCounts>,
 }
 
 impl TraceWriter {
@@ -72,14 +88,15 @@ impl TraceWriter {
             what: "creating the trace file",
             source: e,
         })?;
-        let (tx, rx): (SyncSender<CycleRecord>, Receiver<CycleRecord>) = sync_channel(8192);
+        type Line = (CycleRecord, Option<LimiterReport>);
+        let (tx, rx): (SyncSender<Line>, Receiver<Line>) = sync_channel(8192);
         let thread = std::thread::Builder::new()
             .name("unibidex-trace".into())
             .spawn(move || {
                 let mut w = std::io::BufWriter::new(f);
                 let mut n = 0;
-                for r in rx {
-                    serde_json::to_writer(&mut w, &trace_line(&r))?;
+                for (r, l) in rx {
+                    serde_json::to_writer(&mut w, &trace_line_with(&r, l.as_ref()))?;
                     w.write_all(b"\n")?;
                     n += 1;
                 }
@@ -95,18 +112,26 @@ impl TraceWriter {
             thread: Some(thread),
             lossless,
             dropped: 0,
+            limiter: None,
         })
+    }
+
+    /// Adds the command limiter's holds (read after each tick's command) to every line.
+    pub fn with_limiter(mut self, counts: LimiterCounts) -> Self {
+        self.limiter = Some(counts);
+        self
     }
 }
 
 impl CycleObserver for TraceWriter {
     fn on_cycle(&mut self, rec: &CycleRecord) {
         let Some(tx) = &self.tx else { return };
+        let line = (*rec, self.limiter.as_ref().map(LimiterCounts::report));
         if self.lossless {
-            if tx.send(*rec).is_err() {
+            if tx.send(line).is_err() {
                 self.dropped += 1;
             }
-        } else if let Err(TrySendError::Full(_) | TrySendError::Disconnected(_)) = tx.try_send(*rec)
+        } else if let Err(TrySendError::Full(_) | TrySendError::Disconnected(_)) = tx.try_send(line)
         {
             self.dropped += 1;
         }
@@ -130,5 +155,26 @@ impl CycleObserver for TraceWriter {
             tracing::warn!(dropped = self.dropped, "trace: records dropped");
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn limiter_holds_are_on_the_line_only_with_a_limiter() {
+        let r = CycleRecord::default();
+        let plain = trace_line(&r);
+        assert!(plain.get("limiter_held").is_none());
+        let mut rep = LimiterReport::default();
+        rep.arms.left.held = 3;
+        rep.arms.right.held = 1;
+        let with = trace_line_with(&r, Some(&rep));
+        assert_eq!(with["limiter_held"], json!([3, 1]));
+        // Everything else is the same line.
+        let mut stripped = with.clone();
+        stripped.as_object_mut().map(|o| o.remove("limiter_held"));
+        assert_eq!(stripped, plain);
     }
 }
