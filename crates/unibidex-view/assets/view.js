@@ -182,12 +182,16 @@ function apply(s) {
   ['left', 'right'].forEach((arm, i) => {
     const a = s.arms[i];
     const m = markers[arm];
-    pose(m.tool, a.tool, 0);
-    pose(m.target, a.target, 0);
-    m.tool.visible = true;
-    m.target.visible = true;
-    m.line.visible = true;
-    m.line.geometry.setFromPoints([m.tool.position, m.target.position]);
+    // A tick with a follower offline has no tool or target pose (null): hide the markers.
+    const known = [a.tool, a.target].every((v) => v && v.every((x) => x != null));
+    if (known) {
+      pose(m.tool, a.tool, 0);
+      pose(m.target, a.target, 0);
+      m.line.geometry.setFromPoints([m.tool.position, m.target.position]);
+    }
+    m.tool.visible = known;
+    m.target.visible = known;
+    m.line.visible = known;
     const bad = Math.min(1, (a.err_m || 0) / 0.02);
     const c = new THREE.Color(0x22c4ff).lerp(new THREE.Color(0xff3020), bad);
     m.line.material.color.copy(c);
