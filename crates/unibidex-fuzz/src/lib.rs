@@ -287,10 +287,12 @@ pub fn pedal(data: &[u8]) {
     }
 }
 
-/// A raw log (MCAP) as `replay`, `dataset export` and `dataset repair` read it: every message
+/// A raw log (MCAP) as `replay`, `dataset export` and `dataset repair` read it: its session
+/// record (provenance: controller, modality, version) found by the metadata scan, every message
 /// decoded and converted, and the samples replayed as an input device.
 pub fn mcap(data: &[u8]) {
     use unibidex_record::McapInput;
+    let _ = unibidex_record::provenance::read_session(data);
     use unibidex_record::rawlog::{LogEvent, read_log_bytes};
     let mut samples = Vec::new();
     let mut record = unibidex_core::CycleRecord::default();
