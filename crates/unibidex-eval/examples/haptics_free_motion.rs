@@ -1,12 +1,15 @@
 //! False external torque in free motion: the default scripted session (`unibidex sim` with the
 //! default config: VR scripted operator, the unibidex controller, the simulated cell with
 //! grippers), with the recorded `observation.tau_ext` from the pipeline's estimator and, on the
-//! same trajectory in the same run, what the static formula `τ_meas − g(q)` reports.
+//! same trajectory in the same run, what the static formula `τ_meas − g(q)` reports and what the
+//! observer reports once each arm's friction and offsets were identified by a free-space sweep
+//! ([`unibidex_eval::haptics::identify_friction`], on a separate cell).
 //!
 //! The session touches nothing, so every N·m reported is false. Run with
 //! `cargo run --release -p unibidex-eval --example haptics_free_motion [-- --json]`.
 
 use unibidex_core::{Arm, Bimanual, CycleRecord, FollowerState, JointVec, Modality, Nanos, Sample};
+use unibidex_eval::haptics::identify_friction;
 use unibidex_hal::{BimanualFollower, InputDevice, Poll};
 use unibidex_model::{Model, Xarm7Options, Xarm7Tip};
 use unibidex_pipeline::config::HapticsConfig;
@@ -15,6 +18,20 @@ use unibidex_pipeline::preprocess::Preprocessor;
 use unibidex_pipeline::{CellGeometry, HapticsEstimator, Pipeline, PipelineConfig, QRefSet};
 use unibidex_runtime::scripted::{ScriptedConfig, ScriptedOperator};
 use unibidex_sim::{SimCell, SimConfig};
+
+/// A cell without the table, the arms far apart, both at `home`: for the identification sweeps.
+fn free_space_cell(home: &Bimanual<JointVec>) -> Result<SimCell, unibidex_sim::SimError> {
+    let mut cfg = SimConfig {
+        home: home.map(|q| q.into()),
+        ..SimConfig::default()
+    };
+    cfg.table.enabled = false;
+    cfg.mounts.left.position = [0.0, 1.5, 0.0];
+    cfg.mounts.right.position = [0.0, -1.5, 0.0];
+    cfg.gripper.enabled = true;
+    cfg.seed = 101;
+    SimCell::new(cfg)
+}
 
 /// Per-joint RMS and maximum of |τ| over a run.
 #[derive(Default, Clone)]
@@ -83,6 +100,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         ..pcfg.haptics.clone()
     };
     let mut before = Bimanual::splat(Haptics::new(&static_cfg, dt, &model)?);
+    let mut identified = Bimanual::splat(Haptics::new(&pcfg.haptics, dt, &model)?);
+    let mut fits = Vec::new();
+    for arm in Arm::BOTH {
+        let mut free = free_space_cell(&home)?;
+        let fit = identify_friction(&mut free, arm, &mut identified[arm], home[arm], 20.0)?;
+        identified[arm].apply_fit(&fit);
+        fits.push(fit);
+    }
     let deadband = pcfg.haptics.deadband_nm;
 
     let ticks = (op.duration() / dt).round() as u64;
@@ -92,6 +117,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut st_before = Bimanual::<Stats>::default();
     let mut st_after = Bimanual::<Stats>::default();
     let mut raw_after = Bimanual::<Stats>::default();
+    let mut st_ident = Bimanual::<Stats>::default();
+    let mut raw_ident = Bimanual::<Stats>::default();
     let mut contact_ticks = Bimanual::<u64>::default();
     let mut peak_tool_speed: f64 = 0.0;
     let mut last_tool = Bimanual::splat(None::<nalgebra::Vector3<f64>>);
@@ -106,6 +133,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         for arm in Arm::BOTH {
             let s = &rec.arms[arm].state;
             let b = before[arm].step(&s.q, &s.dq, &s.tau);
+            let c = identified[arm].step(&s.q, &s.dq, &s.tau);
+            st_ident[arm].push(&c.tau_ext, 0.0);
+            raw_ident[arm].push(identified[arm].raw_estimate(), deadband);
             st_before[arm].push(&b.tau_ext, 0.0);
             st_after[arm].push(&cues[arm].tau_ext, 0.0);
             raw_after[arm].push(pipeline.haptics_mut(arm).raw_estimate(), deadband);
@@ -121,6 +151,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         cell.advance(dt);
     }
 
+    let fmt3 = |v: &[f64]| {
+        v.iter()
+            .map(|x| format!("{x:.3}"))
+            .collect::<Vec<_>>()
+            .join(" / ")
+    };
     let fmt = |v: [f64; 7]| {
         v.iter()
             .map(|x| format!("{x:.2}"))
@@ -134,6 +170,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 "observer_rms": st_after[arm].rms(), "observer_max": st_after[arm].max,
                 "observer_raw_rms": raw_after[arm].rms(), "observer_raw_max": raw_after[arm].max,
                 "observer_raw_ticks_above_deadband": raw_after[arm].above,
+                "identified_rms": st_ident[arm].rms(), "identified_max": st_ident[arm].max,
+                "identified_raw_rms": raw_ident[arm].rms(), "identified_raw_max": raw_ident[arm].max,
+                "identified_raw_ticks_above_deadband": raw_ident[arm].above,
+                "fit_coulomb": fits[arm.index()].friction.coulomb.as_slice(),
+                "fit_viscous": fits[arm.index()].friction.viscous.as_slice(),
+                "fit_offset": fits[arm.index()].offset.as_slice(),
+                "fit_residual_rms": fits[arm.index()].rms_after.as_slice(),
                 "environment_contact_ticks": contact_ticks[arm],
             })
         };
@@ -171,6 +214,22 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             fmt(raw_after[arm].max),
             raw_after[arm].above,
             raw_after[arm].n
+        );
+        println!("    observer, identified RMS {}", fmt(st_ident[arm].rms()));
+        println!("    observer, identified max {}", fmt(st_ident[arm].max));
+        println!(
+            "    identified, before the deadband: RMS {}, max {}; {} ticks above {deadband} N·m",
+            fmt(raw_ident[arm].rms()),
+            fmt(raw_ident[arm].max),
+            raw_ident[arm].above
+        );
+        let f = &fits[arm.index()];
+        println!(
+            "    identification: Coulomb {} N·m, viscous {} N·m·s/rad, offset {} N·m, fit residual RMS {}",
+            fmt3(f.friction.coulomb.as_slice()),
+            fmt3(f.friction.viscous.as_slice()),
+            fmt3(f.offset.as_slice()),
+            fmt3(f.rms_after.as_slice())
         );
     }
     Ok(())

@@ -26,6 +26,7 @@
 //! both grippers bring the halves together at the midline — and one block (the folded towel) for
 //! the placement subtask.
 
+pub mod haptics;
 pub mod ik;
 pub mod operator;
 pub mod report;

@@ -350,12 +350,12 @@ impl HapticsConfig {
         check_each(
             "friction_coulomb_nm",
             &self.friction_coulomb_nm,
-            Range::closed(0.0, 50.0).unit("N·m"),
+            Range::closed(-50.0, 50.0).unit("N·m"),
         )?;
         check_each(
             "friction_viscous_nm_s",
             &self.friction_viscous_nm_s,
-            Range::closed(0.0, 100.0).unit("N·m·s/rad"),
+            Range::closed(-100.0, 100.0).unit("N·m·s/rad"),
         )?;
         check(
             "friction_velocity_rad_s",
@@ -686,17 +686,22 @@ pub struct HapticsConfig {
     /// rest).
     pub estimator: HapticsEstimator,
     /// Gain `K_O` of the momentum observer, 1/s: the estimate follows the external torque as a
-    /// first-order filter with time constant `1/K_O` (default 40/s: 25 ms).
+    /// first-order filter with time constant `1/K_O`. A higher gain reacts faster but passes more
+    /// of the timing mismatch between the measured torques and velocities as false torque in fast
+    /// motion. Default 30/s (33 ms).
     ///
     /// Valid: `[1, 1000]` 1/s, and at most the control rate (`K_O · dt ≤ 1`).
     pub observer_gain: f64,
-    /// Coulomb friction of each follower joint (smooth sign), N·m.
+    /// Coulomb friction of each follower joint (smooth sign), N·m, as identified. A negative value
+    /// is not friction but a measurement bias of the same form, which it absorbs (the simulated
+    /// cell's servo-joint mode has one, of about −0.6 to −2 N·m on joints 1–4).
     ///
-    /// Valid: each within `[0, 50]` N·m.
+    /// Valid: each within `[-50, 50]` N·m.
     pub friction_coulomb_nm: [f64; 7],
-    /// Viscous friction of each follower joint, N·m·s/rad.
+    /// Viscous friction of each follower joint, N·m·s/rad, as identified (signed like
+    /// `friction_coulomb_nm`).
     ///
-    /// Valid: each within `[0, 100]` N·m·s/rad.
+    /// Valid: each within `[-100, 100]` N·m·s/rad.
     pub friction_viscous_nm_s: [f64; 7],
     /// Velocity scale `v_s` of the Coulomb term's smooth sign `tanh(q̇ / v_s)`, rad/s.
     ///
@@ -735,7 +740,7 @@ impl Default for HapticsConfig {
             leader_max_nm: 0.4,
             vibration_full_scale_nm: 8.0,
             estimator: HapticsEstimator::Momentum,
-            observer_gain: 40.0,
+            observer_gain: 30.0,
             friction_coulomb_nm: [0.0; 7],
             friction_viscous_nm_s: [0.0; 7],
             friction_velocity_rad_s: 0.02,

@@ -17,6 +17,7 @@
 //! controller vibrates with an intensity proportional to `|τ_ext|`.
 
 pub mod friction;
+pub mod identify;
 pub mod observer;
 
 use crate::PipelineError;
@@ -96,6 +97,20 @@ impl Haptics {
     /// Sets the joint friction model (e.g. identified from free-space sweeps).
     pub fn set_friction(&mut self, friction: Friction) {
         self.friction = friction;
+    }
+
+    /// Applies an identified friction model and adds its offsets to the torque offsets.
+    pub fn apply_fit(&mut self, fit: &identify::FrictionFit) {
+        self.friction = fit.friction;
+        for i in 0..7 {
+            self.c.torque_offset[i] += fit.offset[i];
+        }
+        self.reset();
+    }
+
+    /// The per-joint torque offsets in use (`torque_offset` plus identified offsets), N·m.
+    pub fn torque_offset(&self) -> [f64; 7] {
+        self.c.torque_offset
     }
 
     /// The joint friction model in use.

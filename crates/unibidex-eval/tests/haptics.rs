@@ -1,0 +1,254 @@
+//! The external-torque estimate against the simulator's truth: the simulated cell's measured
+//! joint torques (servo torque, with the arm's own inertia, Coriolis forces and gravity, and the
+//! default 0.05 N·m measurement noise) fed to the haptics stage; the arms in free space, a known
+//! force applied at the flange.
+
+use nalgebra::Vector3;
+use unibidex_core::{Arm, Bimanual, JointVec};
+use unibidex_eval::haptics::{DT, drive, identify_friction};
+use unibidex_model::{Data, Model, Xarm7Options, Xarm7Tip, fk_and_jacobian};
+use unibidex_pipeline::HapticsEstimator;
+use unibidex_pipeline::config::{HapticsConfig, SafetyConfig};
+use unibidex_pipeline::haptics::Haptics;
+use unibidex_sim::{SimCell, SimConfig};
+
+const HOME: [f64; 7] = [0.0, -0.3, 0.0, 1.0, 0.0, 1.3, 0.0];
+
+/// A cell without the table, the arms far apart: nothing touches them.
+fn free_space(seed: u64) -> SimCell {
+    let mut cfg = SimConfig::default();
+    cfg.table.enabled = false;
+    cfg.mounts.left.position = [0.0, 1.5, 0.0];
+    cfg.mounts.right.position = [0.0, -1.5, 0.0];
+    cfg.gripper.enabled = true;
+    cfg.home = Bimanual::splat(HOME);
+    cfg.seed = seed;
+    SimCell::new(cfg).expect("cell")
+}
+
+/// The pipeline's follower model: TCP tip, gripper payload.
+fn tcp_model() -> Model {
+    Model::xarm7(&Xarm7Options {
+        tip: Xarm7Tip::Tcp,
+        gripper_payload: true,
+    })
+}
+
+/// A haptics stage whose friction and offsets were identified on its own cell first (a separate
+/// sweep, not the test motion).
+fn identified() -> Haptics {
+    let mut cell = free_space(11);
+    let mut h = Haptics::new(&HapticsConfig::default(), DT, &tcp_model()).expect("haptics");
+    let fit = identify_friction(&mut cell, Arm::Left, &mut h, JointVec::from(HOME), 20.0)
+        .expect("identification");
+    println!(
+        "identified: Coulomb {:.3?} N·m, viscous {:.3?} N·m·s/rad, offset {:.3?} N·m; fit \
+         residual RMS {:.3?} N·m (before {:.3?})",
+        fit.friction.coulomb.as_slice(),
+        fit.friction.viscous.as_slice(),
+        fit.offset.as_slice(),
+        fit.rms_after.as_slice(),
+        fit.rms_before.as_slice()
+    );
+    h.apply_fit(&fit);
+    h
+}
+
+/// `−Jᵀ f` for a force `f` (arm base frame) at the flange origin: what the estimate should
+/// report (the motors' torque against the force).
+fn expected_torque(q: &JointVec, f: &Vector3<f64>) -> JointVec {
+    let flange = Model::xarm7(&Xarm7Options {
+        tip: Xarm7Tip::Flange,
+        gripper_payload: true,
+    });
+    let mut d = Data::<7>::new(&flange).expect("data");
+    fk_and_jacobian(&flange, &mut d, q);
+    -(d.jacobian.fixed_rows::<3>(0).transpose() * f)
+}
+
+/// Joints 1, 2, 4 and 6 swing together; `scale` sets the speed (1: the tool peaks at about the
+/// pipeline's tool-speed limit).
+fn swing(scale: f64) -> impl Fn(f64) -> JointVec {
+    move |t: f64| {
+        let s = (std::f64::consts::TAU * 0.5 * t).sin();
+        // Smooth start: the amplitude grows over two seconds without a kink.
+        let u = (t / 2.0).clamp(0.0, 1.0);
+        let ramp = u * u * u * (10.0 - 15.0 * u + 6.0 * u * u);
+        let amp = JointVec::from([0.52, 0.21, 0.18, 0.29, 0.23, 0.23, 0.29]) * (scale * ramp * s);
+        JointVec::from(HOME) + amp
+    }
+}
+
+/// Largest |estimate| before the deadband and largest recorded `tau_ext` over the run (after
+/// 0.2 s), and the peak tool speed.
+fn free_motion(h: &mut Haptics, scale: f64, secs: f64) -> (f64, f64, f64) {
+    let mut cell = free_space(3);
+    let (mut peak, mut worst, mut reported) = (0.0f64, 0.0f64, 0.0f64);
+    let mut last: Option<Vector3<f64>> = None;
+    drive(
+        &mut cell,
+        Arm::Left,
+        h,
+        secs,
+        0.0,
+        &swing(scale),
+        &mut |t, cell, _, est, cue| {
+            let p = cell.tool_pose(Arm::Left).translation.vector;
+            if let Some(l) = last {
+                peak = peak.max((p - l).norm() / DT);
+            }
+            last = Some(p);
+            if t > 0.2 {
+                worst = worst.max(est.amax());
+                reported = reported.max(cue.tau_ext.amax());
+            }
+        },
+    )
+    .expect("drive");
+    (worst, reported, peak)
+}
+
+/// Free motion at the pipeline's tool-speed limit. What the pipeline records (after the deadband
+/// and the low-pass) stays near zero; before the deadband the estimate keeps up to about
+/// 0.35 N·m on joint 1 at the largest accelerations (about 0.04 N·m per rad/s²: the simulated
+/// arm's inertia and the model's differ by a few per cent there), so the raw bound is 0.45 N·m,
+/// not the deadband. The static formula reports more than ten times the deadband.
+#[test]
+fn free_space_motion_at_the_tool_speed_limit_records_next_to_nothing() {
+    let cfg = HapticsConfig::default();
+    let top = SafetyConfig::default().max_tool_speed_m_s;
+    let model = tcp_model();
+    let static_cfg = HapticsConfig {
+        estimator: HapticsEstimator::Static,
+        ..cfg.clone()
+    };
+    let mut stat = Haptics::new(&static_cfg, DT, &model).expect("haptics");
+    let mut plain = Haptics::new(&cfg, DT, &model).expect("haptics");
+    let mut ident = identified();
+    let (s_raw, s_rec, peak) = free_motion(&mut stat, 1.0, 6.0);
+    let (p_raw, p_rec, _) = free_motion(&mut plain, 1.0, 6.0);
+    let (i_raw, i_rec, _) = free_motion(&mut ident, 1.0, 6.0);
+    println!(
+        "peak tool speed {peak:.2} m/s (limit {top} m/s); largest false estimate before the \
+         deadband / recorded: static formula {s_raw:.2} / {s_rec:.2} N·m, observer {p_raw:.3} / \
+         {p_rec:.3} N·m, observer with identified friction {i_raw:.3} / {i_rec:.3} N·m"
+    );
+    assert!(peak >= top, "the motion reaches only {peak} m/s");
+    for (raw, rec) in [(p_raw, p_rec), (i_raw, i_rec)] {
+        assert!(rec < 0.1, "{rec} N·m recorded in free motion");
+        assert!(raw < 0.45, "{raw} N·m before the deadband in free motion");
+    }
+    assert!(s_raw > 10.0 * cfg.deadband_nm, "{s_raw}");
+    assert!(s_rec > 10.0 * p_rec.max(0.01), "{s_rec}");
+}
+
+#[test]
+fn a_known_flange_force_is_recovered_within_ten_percent_at_rest_and_in_motion() {
+    let gain = HapticsConfig::default().observer_gain;
+    for (force, scale) in [
+        (Vector3::new(0.0, 0.0, -20.0), 0.0),
+        (Vector3::new(15.0, -10.0, 5.0), 0.0),
+        (Vector3::new(0.0, 0.0, -20.0), 0.5),
+        (Vector3::new(-12.0, 8.0, 10.0), 0.5),
+    ] {
+        let mut h = identified();
+        let mut cell = free_space(5);
+        let q_of_t = swing(scale);
+        drive(
+            &mut cell,
+            Arm::Left,
+            &mut h,
+            1.0,
+            0.0,
+            &q_of_t,
+            &mut |_, _, _, _, _| {},
+        )
+        .expect("drive");
+        cell.set_flange_force(Arm::Left, Some(force));
+        let f_base = cell.base_pose(Arm::Left).rotation.inverse() * force;
+        let (mut worst, mut worst_abs) = (0.0f64, 0.0f64);
+        drive(
+            &mut cell,
+            Arm::Left,
+            &mut h,
+            2.0,
+            1.0,
+            &q_of_t,
+            &mut |t, _, s, est, _| {
+                // After five observer time constants.
+                if t > 1.0 + 5.0 / gain {
+                    let want = expected_torque(&s.q, &f_base);
+                    worst = worst.max((est - want).norm() / want.norm());
+                    worst_abs = worst_abs.max((est - want).amax());
+                }
+            },
+        )
+        .expect("drive");
+        println!(
+            "force {:?} N, motion scale {scale}: worst relative error {:.1}% (largest joint \
+             error {worst_abs:.3} N·m)",
+            force.as_slice(),
+            100.0 * worst
+        );
+        assert!(worst < 0.10, "{force:?} at scale {scale}: {worst}");
+    }
+}
+
+#[test]
+fn a_payload_is_absorbed_once_it_is_set() {
+    // A 1.5 kg payload at the flange, simulated by its weight acting there. The cell can apply
+    // a force but not add the payload's inertia, so the arm holds still: in motion the model's
+    // payload inertia would be missing from the simulated arm.
+    let mass = 1.5;
+    let mut h = identified();
+    let mut cell = free_space(7);
+    let q_of_t = swing(0.0);
+    drive(
+        &mut cell,
+        Arm::Left,
+        &mut h,
+        0.5,
+        0.0,
+        &q_of_t,
+        &mut |_, _, _, _, _| {},
+    )
+    .expect("drive");
+    cell.set_flange_force(Arm::Left, Some(Vector3::new(0.0, 0.0, -9.81 * mass)));
+    let mut seen: f64 = 0.0;
+    drive(
+        &mut cell,
+        Arm::Left,
+        &mut h,
+        1.5,
+        0.5,
+        &q_of_t,
+        &mut |t, _, _, est, _| {
+            if t > 1.0 {
+                seen = seen.max(est.amax());
+            }
+        },
+    )
+    .expect("drive");
+    h.set_payload(mass, &Vector3::zeros()).expect("payload");
+    let mut after: f64 = 0.0;
+    drive(
+        &mut cell,
+        Arm::Left,
+        &mut h,
+        2.0,
+        2.0,
+        &q_of_t,
+        &mut |t, _, _, est, _| {
+            if t > 2.2 {
+                after = after.max(est.amax());
+            }
+        },
+    )
+    .expect("drive");
+    println!("payload {mass} kg: {seen:.2} N·m before it is set, {after:.3} N·m after");
+    assert!(
+        seen > 3.0,
+        "the unknown payload shows as contact: {seen} N·m"
+    );
+    assert!(after < HapticsConfig::default().deadband_nm, "{after}");
+}
