@@ -43,6 +43,17 @@ impl Lateness {
         self.hist.saturating_record(ns.min(HIGHEST_NS));
     }
 
+    /// Adds every value of an HDR histogram of ns kept elsewhere (e.g. by a driver thread);
+    /// values beyond this one's range count as its largest.
+    pub fn add_hdr(&mut self, other: &Histogram<u64>) {
+        for v in other.iter_recorded() {
+            let ns = other
+                .highest_equivalent(v.value_iterated_to())
+                .min(HIGHEST_NS);
+            let _ = self.hist.record_n(ns, v.count_at_value());
+        }
+    }
+
     /// Adds every tick of `other`.
     pub fn add(&mut self, other: &Lateness) {
         // Same bounds on both sides: `add` cannot fail.

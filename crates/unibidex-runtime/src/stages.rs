@@ -75,6 +75,13 @@ impl StageHistograms {
         self.command_out.record_ns(ns);
     }
 
+    /// Adds the command-out values a follower's driver kept (an HDR histogram of ns), then
+    /// returns the refreshed quantiles of that stage.
+    pub fn add_command_out(&mut self, driver: &hdrhistogram::Histogram<u64>) -> StageQuantiles {
+        self.command_out.add_hdr(driver);
+        StageQuantiles::of(&self.command_out)
+    }
+
     /// Adds every value of `other`.
     pub fn add(&mut self, other: &StageHistograms) {
         for (a, b) in self.each_mut().into_iter().zip(other.each()) {

@@ -119,6 +119,8 @@ pub fn run(args: TeleopArgs) -> anyhow::Result<()> {
     let input = open_input(&args.input, &cfg, modality, 0)?;
     let modality = input.device.modality();
     let pipeline = build_pipeline(&cfg, controller, modality)?;
+    // The xArm driver's command-out latency, read after the session.
+    let mut command_out = None;
     let follower: Box<dyn BimanualFollower> = match args.follower {
         TeleopFollower::Sim => build_follower(FollowerKind::Sim, &cfg, 0)?,
         TeleopFollower::Xarm => {
@@ -143,6 +145,7 @@ pub fn run(args: TeleopArgs) -> anyhow::Result<()> {
             if !pair.wait_online(std::time::Duration::from_secs(5)) {
                 anyhow::bail!("the xArms at {l} and {r} sent no state report within 5 s");
             }
+            command_out = Some(pair.command_out());
             Box::new(pair)
         }
     };
@@ -199,7 +202,7 @@ pub fn run(args: TeleopArgs) -> anyhow::Result<()> {
     if let Some(v) = view.as_mut() {
         observers.push(&mut v.observer);
     }
-    let (summary, report) = session.run(
+    let (summary, mut report) = session.run(
         SessionOptions {
             realtime: true,
             duration_s: args.duration.or(input.duration_s),
@@ -207,6 +210,9 @@ pub fn run(args: TeleopArgs) -> anyhow::Result<()> {
         &mut observers,
         &mut |_| {},
     )?;
+    if let Some(c) = &command_out {
+        report.latency_ns.command_out = report.stages.add_command_out(&c.histogram());
+    }
     if let Some(v) = view {
         v.finish();
     }

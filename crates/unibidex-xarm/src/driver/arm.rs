@@ -13,12 +13,12 @@ use std::thread::{JoinHandle, Thread};
 use std::time::{Duration, Instant};
 use unibidex_core::{CommandMode, FollowerState, JointCommand, JointVec, Nanos};
 
-/// Words of an encoded [`JointCommand`].
-pub(crate) const CMD_WORDS: usize = 16;
+/// Words of an encoded [`JointCommand`] and the time it was handed to the driver.
+pub(crate) const CMD_WORDS: usize = 17;
 /// Words of an encoded report state: stamp, q, dq, tau.
 pub(crate) const STATE_WORDS: usize = 22;
 
-pub(crate) fn encode_command(c: &JointCommand) -> [u64; CMD_WORDS] {
+pub(crate) fn encode_command(c: &JointCommand, handed: Nanos) -> [u64; CMD_WORDS] {
     let mut w = [0u64; CMD_WORDS];
     w[0] = match c.mode {
         CommandMode::JointVelocity => 0,
@@ -30,7 +30,13 @@ pub(crate) fn encode_command(c: &JointCommand) -> [u64; CMD_WORDS] {
         w[8 + i] = c.position[i].to_bits();
     }
     w[15] = c.gripper.to_bits();
+    w[16] = handed.0;
     w
+}
+
+/// When an encoded command was handed to the driver.
+pub(crate) fn command_handed(w: &[u64; CMD_WORDS]) -> Nanos {
+    Nanos(w[16])
 }
 
 pub(crate) fn decode_command(w: &[u64; CMD_WORDS]) -> JointCommand {
@@ -70,6 +76,8 @@ pub(crate) struct ArmShared {
     pub last_report_ns: AtomicU64,
     pub shutdown: AtomicBool,
     pub rtt: LatencyHistogram,
+    /// Commands handed over to their bytes written.
+    pub command_out: super::command_out::CommandOut,
     pub stalls: AtomicU64,
     pub commands_sent: AtomicU64,
     pub reports: AtomicU64,
@@ -99,6 +107,7 @@ impl ArmShared {
             last_report_ns: AtomicU64::new(0),
             shutdown: AtomicBool::new(false),
             rtt: LatencyHistogram::default(),
+            command_out: super::command_out::CommandOut::new(),
             stalls: AtomicU64::new(0),
             commands_sent: AtomicU64::new(0),
             reports: AtomicU64::new(0),
@@ -266,8 +275,19 @@ impl XarmArm {
     /// Publishes a command (latest-value semantics: a command not yet sent is replaced).
     /// Never blocks.
     pub fn command(&self, cmd: &JointCommand) {
-        self.shared.command.write(&encode_command(cmd));
+        self.command_at(cmd, unibidex_core::monotonic_now());
+    }
+
+    /// [`XarmArm::command`] handed over at `handed` ([`unibidex_core::monotonic_now`]): the
+    /// start of the command-out latency, measured to the command's bytes on the socket.
+    pub fn command_at(&self, cmd: &JointCommand, handed: Nanos) {
+        self.shared.command.write(&encode_command(cmd, handed));
         self.command_thread.unpark();
+    }
+
+    /// The shared state (for the pair's command-out handle).
+    pub(crate) fn shared(&self) -> &Arc<ArmShared> {
+        &self.shared
     }
 
     /// Writes the latest state into `out`. Never blocks.

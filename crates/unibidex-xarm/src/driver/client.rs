@@ -38,6 +38,8 @@ pub struct XarmClient {
     frame: usize,
     timeout: Duration,
     stale_replies: u64,
+    /// When the last request's bytes were written ([`unibidex_core::monotonic_now`]).
+    written: unibidex_core::Nanos,
 }
 
 impl XarmClient {
@@ -57,6 +59,7 @@ impl XarmClient {
             frame: 0,
             timeout,
             stale_replies: 0,
+            written: unibidex_core::Nanos::ZERO,
         })
     }
 
@@ -80,6 +83,11 @@ impl XarmClient {
         self.stale_replies
     }
 
+    /// When the last request's bytes were written to the socket.
+    pub fn last_written(&self) -> unibidex_core::Nanos {
+        self.written
+    }
+
     /// Sets the reply timeout.
     pub fn set_timeout(&mut self, timeout: Duration) {
         self.timeout = timeout;
@@ -97,6 +105,7 @@ impl XarmClient {
         // Drop the previous reply from the buffer.
         self.consume();
         self.stream.write_all(&out[..m])?;
+        self.written = unibidex_core::monotonic_now();
         let deadline = Instant::now() + self.timeout;
         loop {
             while let Some(len) = frame_len(&self.rx[..self.have])? {

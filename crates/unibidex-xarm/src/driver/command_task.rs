@@ -2,7 +2,7 @@
 //! watches the status byte, and reconnects with backoff.
 
 use super::XarmError;
-use super::arm::{ArmShared, decode_command};
+use super::arm::{ArmShared, command_handed, decode_command};
 use super::client::XarmClient;
 use super::options::XarmEndpoint;
 use crate::codec::message::VersionInfo;
@@ -323,7 +323,11 @@ fn tick(sh: &ArmShared, c: &mut XarmClient, lp: &mut Loop) -> Result<(), XarmErr
     {
         lp.last_seq = seq;
         let cmd = decode_command(&w);
+        let sent_before = sh.commands_sent.load(Ordering::Relaxed);
         send_motion(sh, c, lp, &cmd)?;
+        if sh.commands_sent.load(Ordering::Relaxed) != sent_before {
+            sh.command_out.record(command_handed(&w), c.last_written());
+        }
         gripper_step(sh, c, lp, cmd.gripper)?;
         sent = true;
     }

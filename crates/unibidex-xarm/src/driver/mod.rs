@@ -7,6 +7,7 @@
 
 mod arm;
 mod client;
+mod command_out;
 mod command_task;
 mod error;
 mod options;
@@ -17,6 +18,7 @@ mod stats;
 
 pub use arm::XarmArm;
 pub use client::{Reply, XarmClient};
+pub use command_out::CommandOutStats;
 pub use error::XarmError;
 pub use options::{XarmEndpoint, XarmOptions};
 pub use pair::XarmPair;

@@ -30,6 +30,17 @@ impl XarmPair {
         self.arms.left.wait_online(timeout) && self.arms.right.wait_online(timeout)
     }
 
+    /// A handle on both arms' command-out latency (the command handed over to its bytes on
+    /// the socket), to read after the pair went into a session.
+    pub fn command_out(&self) -> super::CommandOutStats {
+        super::CommandOutStats {
+            arms: [
+                self.arms.left.shared().clone(),
+                self.arms.right.shared().clone(),
+            ],
+        }
+    }
+
     /// Clears faults and e-stops on both arms (explicit operator action).
     pub fn clear_faults(&self) {
         self.arms.left.clear_fault();
@@ -64,8 +75,10 @@ impl BimanualFollower for XarmPair {
     }
 
     fn command(&mut self, cmd: &Bimanual<JointCommand>) -> Result<(), DeviceError> {
-        self.arms.left.command(&cmd.left);
-        self.arms.right.command(&cmd.right);
+        // One clock read for both arms: the start of their command-out latency.
+        let handed = unibidex_core::monotonic_now();
+        self.arms.left.command_at(&cmd.left, handed);
+        self.arms.right.command_at(&cmd.right, handed);
         if self.arms.left.faulted() || self.arms.right.faulted() {
             return Err(DeviceError::Rejected("xArm faulted: clear the fault first"));
         }

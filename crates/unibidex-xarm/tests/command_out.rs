@@ -1,0 +1,99 @@
+//! Command out, the command handed to the driver to its bytes on the socket, against two
+//! emulated controllers: small while the command thread is free; with the controllers made to
+//! answer a known 20 ms late, a command handed over 5 ms after another waits for that one's
+//! reply, and its command-out latency reads the remaining 15 ms.
+
+use std::net::{IpAddr, Ipv4Addr};
+use std::time::Duration;
+use unibidex_core::{Bimanual, CommandMode, JointCommand};
+use unibidex_hal::BimanualFollower;
+use unibidex_xarm::codec::ReportKind;
+use unibidex_xarm::emulator::{self, EmulatorConfig, EmulatorHandle};
+use unibidex_xarm::{XarmEndpoint, XarmOptions, XarmPair};
+
+fn emu(last_octet: u8) -> EmulatorHandle {
+    emulator::start(EmulatorConfig::ephemeral(IpAddr::V4(Ipv4Addr::new(
+        127, 0, 0, last_octet,
+    ))))
+    .expect("emulator starts")
+}
+
+fn endpoint(e: &EmulatorHandle) -> XarmEndpoint {
+    let a = e.addrs();
+    XarmEndpoint {
+        ip: a.command.ip(),
+        command_port: a.command.port(),
+        report_port: a.report(ReportKind::Real).map(|r| r.port()),
+    }
+}
+
+fn velocity(dq0: f64) -> Bimanual<JointCommand> {
+    let mut c = JointCommand {
+        mode: CommandMode::JointVelocity,
+        ..JointCommand::default()
+    };
+    c.velocity[0] = dq0;
+    Bimanual::splat(c)
+}
+
+const MS: u64 = 1_000_000;
+
+#[test]
+fn command_out_reads_the_wait_for_a_late_reply() {
+    let (left, right) = (emu(21), emu(22));
+    let opts = XarmOptions {
+        // No error polls in between: only the commands use the socket.
+        poll_interval: Duration::from_secs(30),
+        ..XarmOptions::default()
+    };
+    let mut pair = XarmPair::connect(endpoint(&left), endpoint(&right), &opts).expect("connect");
+    assert!(pair.wait_online(Duration::from_secs(2)));
+    let stats = pair.command_out();
+    // A free command thread: one command every 10 ms.
+    for k in 0..40 {
+        pair.command(&velocity(0.001 * k as f64)).expect("command");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let free = stats.histogram();
+    assert!(free.len() >= 60, "{} values", free.len());
+    let p50 = free.value_at_quantile(0.5);
+    assert!(p50 > 0 && p50 < 2 * MS, "free p50 {p50} ns");
+    // Replies 20 ms late: A is sent at once, B (5 ms later) waits for A's reply.
+    for e in [&left, &right] {
+        e.set_reply_delay(Duration::from_millis(20));
+    }
+    std::thread::sleep(Duration::from_millis(50));
+    let rounds = 8;
+    for k in 0..rounds {
+        pair.command(&velocity(0.01 + 0.001 * k as f64)).expect("A");
+        std::thread::sleep(Duration::from_millis(5));
+        pair.command(&velocity(-0.01 - 0.001 * k as f64))
+            .expect("B");
+        std::thread::sleep(Duration::from_millis(80));
+    }
+    for e in [&left, &right] {
+        e.set_reply_delay(Duration::ZERO);
+    }
+    let mut late = stats.histogram();
+    late.subtract(&free).expect("same bounds");
+    println!(
+        "command out, free: p50 {:.1} µs, p99 {:.1} µs ({} values); 20 ms replies: p50 {:.2} ms, max {:.2} ms ({} values)",
+        p50 as f64 / 1e3,
+        free.value_at_quantile(0.99) as f64 / 1e3,
+        free.len(),
+        late.value_at_quantile(0.5) as f64 / 1e6,
+        late.max() as f64 / 1e6,
+        late.len()
+    );
+    // Every B (two arms, `rounds` rounds) waited about 15 ms (a gripper read after A can add
+    // another reply's 20 ms).
+    let waited = late.count_between(12 * MS, 40 * MS);
+    assert!(
+        waited >= 2 * rounds as u64 - 2,
+        "{waited} of {} late values in 12..40 ms; max {} ns",
+        late.len(),
+        late.max()
+    );
+    assert!(late.max() < 60 * MS, "max {} ns", late.max());
+    pair.hold();
+}
