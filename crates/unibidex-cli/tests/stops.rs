@@ -727,7 +727,10 @@ fn replay_counts_unparsed_lines_and_skips_bad_timestamps() {
     // The text summary says the same.
     let out = run(&["sim", "--follower", "kinematic", "--input", &input]);
     let text = String::from_utf8_lossy(&out.stdout);
-    assert!(text.contains("1 lines that do not parse"), "{text}");
+    assert!(
+        text.contains("1 input lines, messages or bus reads that do not decode"),
+        "{text}"
+    );
     assert!(
         text.contains("3 samples with bad timestamps skipped"),
         "{text}"

@@ -21,7 +21,7 @@ use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 use unibidex_core::{Arm, Bimanual, JointVec, Modality, Nanos, Pose, Sample};
-use unibidex_hal::{InputDevice, Poll, SampleTiming};
+use unibidex_hal::{DecodeCounts, InputDevice, Poll, SampleTiming};
 use unibidex_model::{Data, Model, Xarm7Options, forward_kinematics};
 
 /// Words in a published arm reading: stamp, healthy, q[7], dq[7], gripper, reads, errors,
@@ -688,6 +688,19 @@ impl InputDevice for LeaderInput {
     /// The newest sample's bus read: its start (the instruction on the bus) to its completion.
     fn sample_timing(&self) -> Option<SampleTiming> {
         self.timing
+    }
+
+    /// Sync Reads of both arms that failed (a timeout, a corrupt or missing status packet), as
+    /// the bus threads last published them: `parse_errors`. Not on the control path.
+    fn decode_counts(&self) -> DecodeCounts {
+        let parse_errors = Arm::BOTH
+            .iter()
+            .map(|&arm| self.arms[arm].shared.reading().0.errors)
+            .sum();
+        DecodeCounts {
+            parse_errors,
+            bad_timestamps: 0,
+        }
     }
 }
 

@@ -129,10 +129,12 @@ pub struct Summary {
     pub rejected_samples: u64,
     /// Arm-ticks spent in an input dropout.
     pub dropout_ticks: u64,
-    /// Input lines that could not be parsed (replayed logs).
+    /// Input that could not be decoded into samples: lines of a replayed log that do not
+    /// parse, VR messages that do not decode or are over the size limit, leader-arm Sync Reads
+    /// that failed.
     pub input_parse_errors: u64,
     /// Input samples skipped for a timestamp that is not finite, out of range or out of order
-    /// (replayed logs).
+    /// (replayed logs; VR pose frames out of sequence order).
     #[serde(default)]
     pub input_bad_timestamps: u64,
     /// Ticks each arm was engaged (the only ticks the tracking error and IK residual cover).

@@ -5,7 +5,7 @@ use crate::slot::Shared;
 use std::sync::Arc;
 use std::sync::atomic::Ordering;
 use unibidex_core::{Arm, Buttons, Modality, Nanos, Sample};
-use unibidex_hal::{InputDevice, Poll, SampleTiming};
+use unibidex_hal::{DecodeCounts, InputDevice, Poll, SampleTiming};
 
 /// Poses and buttons from the paired WebXR page. `poll` is lock-free and allocation-free: it
 /// reads an `arc-swap` latest-value slot and a few atomics.
@@ -87,6 +87,15 @@ impl InputDevice for VrInput {
     /// clock probe came back) and the server's receipt.
     fn sample_timing(&self) -> Option<SampleTiming> {
         self.timing
+    }
+
+    /// Operator messages that did not decode or were too large (`parse_errors`), and pose
+    /// frames out of sequence order (`bad_timestamps`), since the server started.
+    fn decode_counts(&self) -> DecodeCounts {
+        DecodeCounts {
+            parse_errors: self.shared.parse_errors.load(Ordering::Relaxed),
+            bad_timestamps: self.shared.out_of_order.load(Ordering::Relaxed),
+        }
     }
 
     /// Half the best round trip of the clock probes (`None` before the first came back).

@@ -314,11 +314,13 @@ fn on_frame(b: &[u8], inner: &Inner, link: &mut Link) {
     let rx = clock::now();
     if b.len() > inner.max_message_bytes {
         inner.with_stats(|s| s.snapshot.dropped.oversized += 1);
+        inner.shared.parse_errors.fetch_add(1, Ordering::Relaxed);
         return;
     }
     let frame = match decode_frame(b) {
         Ok(f) => f,
         Err(e) => {
+            inner.shared.parse_errors.fetch_add(1, Ordering::Relaxed);
             inner.with_stats(|s| match e {
                 DecodeError::Oversized(_) => s.snapshot.dropped.oversized += 1,
                 _ => s.snapshot.dropped.malformed += 1,
@@ -329,6 +331,7 @@ fn on_frame(b: &[u8], inner: &Inner, link: &mut Link) {
     };
     if link.last_seq.is_some_and(|last| frame.seq <= last) {
         inner.with_stats(|s| s.snapshot.dropped.out_of_order += 1);
+        inner.shared.out_of_order.fetch_add(1, Ordering::Relaxed);
         return;
     }
     link.last_seq = Some(frame.seq);
@@ -396,10 +399,12 @@ fn on_text(t: &str, inner: &Inner) -> Option<ServerMsg> {
         Ok(m) => m,
         Err(TextError::Oversized(_)) => {
             inner.with_stats(|s| s.snapshot.dropped.oversized += 1);
+            inner.shared.parse_errors.fetch_add(1, Ordering::Relaxed);
             return None;
         }
         Err(_) => {
             inner.with_stats(|s| s.snapshot.dropped.malformed += 1);
+            inner.shared.parse_errors.fetch_add(1, Ordering::Relaxed);
             return None;
         }
     };

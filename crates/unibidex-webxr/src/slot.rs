@@ -59,6 +59,11 @@ pub struct Shared {
     /// Half the best round trip of the clock probes, ns: the uncertainty of the page clock's
     /// offset, hence of the samples' origin (0 before the first probe came back).
     pub clock_uncertainty_ns: AtomicU64,
+    /// Operator messages that did not decode or were over the size limit (as the link
+    /// statistics count them: `dropped.malformed` + `dropped.oversized`).
+    pub parse_errors: AtomicU64,
+    /// Pose frames dropped for a sequence number not newer than the last one.
+    pub out_of_order: AtomicU64,
 }
 
 impl Shared {
@@ -74,6 +79,8 @@ impl Shared {
             recording: AtomicBool::new(false),
             stale_ns,
             clock_uncertainty_ns: AtomicU64::new(0),
+            parse_errors: AtomicU64::new(0),
+            out_of_order: AtomicU64::new(0),
         }
     }
 

@@ -174,6 +174,10 @@ fn pairing_streaming_dropouts_haptics_and_takeover() {
         assert_eq!(st.dropped.out_of_order, 1);
         assert_eq!(st.dropped.oversized, 1);
         assert_eq!(st.dropped.malformed, 3);
+        // The input device reports the same counts to the session summary.
+        let counts = input.decode_counts();
+        assert_eq!(counts.parse_errors, 4, "malformed + oversized");
+        assert_eq!(counts.bad_timestamps, 1, "out of order");
         assert_eq!(st.refused, 3);
         assert!(
             st.age_ms.n > 0,

@@ -485,6 +485,10 @@ impl InputDevice for GatedLeader {
         Modality::Lf
     }
 
+    fn decode_counts(&self) -> unibidex_hal::DecodeCounts {
+        self.inner.decode_counts()
+    }
+
     fn sample_timing(&self) -> Option<unibidex_hal::SampleTiming> {
         self.inner.sample_timing()
     }

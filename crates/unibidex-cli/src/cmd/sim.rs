@@ -371,8 +371,9 @@ pub fn print_summary(s: &Summary) {
     );
     let mut skipped = String::new();
     if s.input_parse_errors > 0 {
+        // Replayed logs count lines, the VR server messages, leader arms failed bus reads.
         skipped.push_str(&format!(
-            " · {} lines that do not parse",
+            " · {} input lines, messages or bus reads that do not decode",
             s.input_parse_errors
         ));
     }
