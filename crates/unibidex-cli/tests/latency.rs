@@ -66,3 +66,95 @@ fn sim_reports_latency_per_stage() {
         );
     }
 }
+
+struct Emulator(std::process::Child);
+
+impl Drop for Emulator {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+#[test]
+fn teleop_reports_command_out_from_the_xarm_driver() {
+    use std::io::BufRead;
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .expect("a free port")
+        .port();
+    let mut emus = vec![];
+    for ip in ["127.0.0.31", "127.0.0.32"] {
+        let child = bin()
+            .args([
+                "xarm-emulator",
+                "--bind",
+                ip,
+                "--port",
+                &port.to_string(),
+                "--rt-port",
+                &(port + 1).to_string(),
+                "--report-port",
+                &(port + 2).to_string(),
+                "--rich-port",
+                &(port + 3).to_string(),
+                "--real-port",
+                &(port + 4).to_string(),
+                "--initial-q=0,-0.2,0,0.8,0,1.0,0",
+                "--duration",
+                "60",
+            ])
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .expect("start emulator");
+        emus.push(Emulator(child));
+    }
+    for e in &mut emus {
+        let mut line = String::new();
+        let out = e.0.stdout.as_mut().expect("stdout");
+        std::io::BufReader::new(out)
+            .read_line(&mut line)
+            .expect("listening line");
+        assert!(line.contains("listening"), "{line}");
+    }
+    let out = bin()
+        .args([
+            "teleop",
+            "--left-ip",
+            "127.0.0.31",
+            "--right-ip",
+            "127.0.0.32",
+            "--port",
+            &port.to_string(),
+            "--report-port",
+            &(port + 4).to_string(),
+            "--input",
+            "scripted",
+            "--duration",
+            "2",
+            "--json",
+        ])
+        .output()
+        .expect("run teleop");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    let v: serde_json::Value =
+        serde_json::from_str(text.lines().last().expect("output")).expect("json");
+    let c = &v["latency_ns"]["command_out"];
+    let ticks = v["ticks"].as_u64().expect("ticks");
+    // Two arms, one command each per tick; a command replaced before the thread took it is
+    // not sent, so somewhat fewer.
+    let n = c["count"].as_u64().expect("count");
+    assert!(
+        n >= ticks && n <= 2 * ticks,
+        "{n} values for {ticks} ticks: {v}"
+    );
+    let p50 = c["p50"].as_u64().expect("p50");
+    assert!(p50 > 0 && p50 < 4_000_000, "{c}");
+    println!("teleop latency_ns: {}", v["latency_ns"]);
+}
