@@ -282,6 +282,35 @@ mod tests {
     }
 
     #[test]
+    fn the_new_settings_are_validated() {
+        use crate::config::PipelineConfig;
+        let ok = PipelineConfig::default();
+        assert!(ok.validate().is_ok());
+        let mut c = ok.clone();
+        c.haptics.observer_gain = 300.0;
+        let e = c.validate().unwrap_err().to_string();
+        assert!(
+            e.contains("haptics.observer_gain") && e.contains("rate_hz"),
+            "{e}"
+        );
+        for bad in [f64::NAN, 0.5, 2000.0] {
+            let mut c = ok.clone();
+            c.haptics.observer_gain = bad;
+            assert!(c.validate().is_err(), "{bad}");
+        }
+        let mut c = ok.clone();
+        c.haptics.friction_velocity_rad_s = 0.0;
+        assert!(c.validate().is_err());
+        let mut c = ok.clone();
+        c.haptics.payload_mass_kg = -1.0;
+        assert!(c.validate().is_err());
+        let mut c = ok.clone();
+        c.haptics.friction_coulomb_nm[2] = f64::INFINITY;
+        let e = c.validate().unwrap_err().to_string();
+        assert!(e.contains("haptics.friction_coulomb_nm"), "{e}");
+    }
+
+    #[test]
     fn a_payload_is_absorbed_once_it_is_set() {
         let m = model();
         let mut h = Haptics::new(&config(HapticsEstimator::Momentum), 0.004, &m).unwrap();

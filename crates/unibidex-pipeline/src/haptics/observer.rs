@@ -84,8 +84,8 @@ impl MomentumObserver {
 mod tests {
     use super::*;
 
-    /// A single joint of inertia `m` with a constant external torque, driven by a motor torque
-    /// that is not the one the observer is told about only by the external part.
+    /// A single joint of inertia `m` driven by a known motor torque, with an external torque step
+    /// at 0.1 s that the observer is not told about.
     #[test]
     fn converges_to_a_step_of_external_torque_with_the_stated_time_constant() {
         let (m, dt, gain) = (0.5, 0.001, 50.0);
@@ -98,7 +98,7 @@ mod tests {
             let t = k as f64 * dt;
             let motor = (3.0 * t).sin();
             let on = if t >= 0.1 { ext } else { 0.0 };
-            // Exact integration of m v̇ = motor + ext over the step for the observer's trapezoid.
+            // m v̇ = motor + ext, integrated with the trapezoid the observer uses.
             let next_motor = (3.0 * (t + dt)).sin();
             let p = JointVec::repeat(m * v);
             r = obs.update(&p, &JointVec::repeat(motor))[0];
