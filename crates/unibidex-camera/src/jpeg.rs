@@ -112,6 +112,10 @@ pub fn encode_rgb(
 /// mode.
 pub const MAX_DECODE_PIXELS: u64 = 4096 * 2160;
 
+/// Longest side [`decode_to_rgb`] decodes, pixels (DCI 4K's width; a portrait frame may be as
+/// tall).
+pub const MAX_DECODE_SIDE: u32 = 4096;
+
 /// Decodes a JPEG (baseline or progressive, any chroma subsampling, greyscale included) to
 /// `RGB8` row-major: `(pixels, width, height)`.
 pub fn decode_to_rgb(jpeg: &[u8]) -> Result<(Vec<u8>, u32, u32), CameraError> {
@@ -126,9 +130,13 @@ pub fn decode_to_rgb(jpeg: &[u8]) -> Result<(Vec<u8>, u32, u32), CameraError> {
         .map_err(|e| codec(JpegError::Decode(format!("{e:?}"))))?;
     if let Some(info) = dec.info() {
         let (w, h) = (u32::from(info.width), u32::from(info.height));
-        if u64::from(w) * u64::from(h) > MAX_DECODE_PIXELS {
+        if u64::from(w) * u64::from(h) > MAX_DECODE_PIXELS
+            || w > MAX_DECODE_SIDE
+            || h > MAX_DECODE_SIDE
+        {
             return Err(codec(JpegError::Decode(format!(
-                "a {w}×{h} frame is larger than the {MAX_DECODE_PIXELS} pixels decoded"
+                "a {w}×{h} frame is larger than decoded ({MAX_DECODE_PIXELS} pixels, \
+                 {MAX_DECODE_SIDE} a side)"
             ))));
         }
     }
