@@ -103,6 +103,11 @@ pub fn cycle() -> Value {
             "tick": int(), "stamp_ns": int(), "input_fresh": {"type": "boolean"},
             "qref_index": {"type": ["integer", "null"]}, "watchdog": {"type": "boolean"},
             "watchdog_trips": int(), "inter_arm_distance_m": num(), "step_ns": int(),
+            "stages": object(json!({
+                "device_to_server_ns": int(), "sample_age_ns": int(), "preprocess_ns": int(),
+                "kinematics_ns": int(), "retarget_ns": int(), "control_ns": int(),
+                "step_timed": {"type": "boolean"},
+            })),
             "left": arm.clone(), "right": arm,
         })),
     )

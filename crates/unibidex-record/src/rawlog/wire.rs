@@ -6,7 +6,7 @@ use nalgebra::{Quaternion, Translation3, UnitQuaternion};
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 use unibidex_core::{
     ArmRecord, ArmSample, Bimanual, Buttons, CommandMode, CycleRecord, FollowerState, HapticCue,
-    JointCommand, JointVec, Nanos, Pose, Sample,
+    JointCommand, JointVec, Nanos, Pose, Sample, cycle::StageTimes,
 };
 
 /// A number that survives JSON even when it is NaN or infinite (written as `null`).
@@ -357,6 +357,9 @@ pub struct WireCycle {
     pub inter_arm_distance_m: Num,
     /// Control step time, ns.
     pub step_ns: u64,
+    /// Latency per stage of this tick, ns (absent in older logs: all 0).
+    #[serde(default)]
+    pub stages: StageTimes,
     /// Left arm.
     pub left: WireArmInternals,
     /// Right arm.
@@ -386,6 +389,7 @@ impl WireCycle {
             watchdog_trips: r.watchdog_trips,
             inter_arm_distance_m: Num(r.inter_arm_distance_m),
             step_ns: r.step_ns,
+            stages: r.stages,
             left: arm(&r.arms.left),
             right: arm(&r.arms.right),
         }
@@ -401,6 +405,7 @@ impl WireCycle {
         r.watchdog_trips = self.watchdog_trips;
         r.inter_arm_distance_m = self.inter_arm_distance_m.0;
         r.step_ns = self.step_ns;
+        r.stages = self.stages;
         for (w, a) in [
             (&self.left, &mut r.arms.left),
             (&self.right, &mut r.arms.right),
@@ -433,4 +438,35 @@ pub struct WireEpisode {
     /// the recording (the session's duration or input ran out, or a signal stopped it).
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub cut_off: bool,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_cycle_channel_carries_the_stage_latencies() {
+        let r = CycleRecord {
+            stages: StageTimes {
+                device_to_server_ns: 3_100_000,
+                sample_age_ns: 1_200_000,
+                preprocess_ns: 90,
+                kinematics_ns: 410,
+                retarget_ns: 70,
+                control_ns: 820,
+                step_timed: true,
+            },
+            ..CycleRecord::default()
+        };
+        let json = serde_json::to_string(&WireCycle::new(&r)).expect("json");
+        let back: WireCycle = serde_json::from_str(&json).expect("parse");
+        let mut out = CycleRecord::default();
+        back.apply(&mut out);
+        assert_eq!(out.stages, r.stages);
+        // A log written before the stages existed reads them as 0.
+        let mut v: serde_json::Value = serde_json::from_str(&json).expect("value");
+        v.as_object_mut().expect("object").remove("stages");
+        let old: WireCycle = serde_json::from_value(v).expect("old form");
+        assert_eq!(old.stages, StageTimes::default());
+    }
 }
