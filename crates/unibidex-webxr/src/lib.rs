@@ -14,6 +14,7 @@
 //! [`unibidex_hal::HapticOutput`]; both are lock-free on the control path. The wire format is
 //! documented in [`protocol`], the controls in [`controls`], the control endpoint in [`control`].
 
+pub mod admission;
 pub mod assets;
 pub mod clock;
 pub mod config;

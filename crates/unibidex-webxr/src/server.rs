@@ -55,6 +55,8 @@ pub(crate) struct Inner {
     pub allowed_origins: Vec<String>,
     pub transport: Transport,
     pub port: u16,
+    /// Upgrade rate per address, open sockets, refusal logging.
+    pub admission: crate::admission::Admission,
 }
 
 /// Per-connection bounds on what a page may send.
@@ -68,10 +70,21 @@ pub(crate) struct Limits {
     pub bytes_per_s: f64,
 }
 
-/// Logs a refused connection with its address and counts it.
+/// Counts a refused connection and logs it with its address (at most once a second per
+/// address; the next line says how many were not logged in between).
 pub(crate) fn log_refusal(inner: &Inner, peer: SocketAddr, why: &str) {
     inner.with_stats(|s| s.snapshot.refused += 1);
-    tracing::warn!(peer = %peer, "refused a connection: {why}");
+    match inner
+        .admission
+        .should_log(peer.ip(), std::time::Instant::now())
+    {
+        Some(0) => tracing::warn!(peer = %peer, "refused a connection: {why}"),
+        Some(n) => tracing::warn!(
+            peer = %peer,
+            "refused a connection: {why} (and {n} more from this address since the last line)"
+        ),
+        None => {}
+    }
 }
 
 impl Inner {
@@ -194,6 +207,29 @@ async fn ws(
     Query(q): Query<WsQuery>,
     up: WebSocketUpgrade,
 ) -> Response {
+    match inner.admission.admit(peer.ip(), std::time::Instant::now()) {
+        Ok(()) => {}
+        Err(crate::admission::Refusal::Rate) => {
+            log_refusal(
+                &inner,
+                peer,
+                "too many WebSocket upgrades from this address",
+            );
+            return (
+                StatusCode::TOO_MANY_REQUESTS,
+                "too many connection attempts from this address: wait a few seconds\n",
+            )
+                .into_response();
+        }
+        Err(crate::admission::Refusal::Sockets) => {
+            log_refusal(&inner, peer, "too many WebSockets open");
+            return (
+                StatusCode::SERVICE_UNAVAILABLE,
+                "too many connections open: try again later\n",
+            )
+                .into_response();
+        }
+    }
     if let Err(r) = crate::origin::check_upgrade(
         inner.transport,
         header_str(&headers, header::HOST),
@@ -212,7 +248,11 @@ async fn ws(
     let hard = inner.limits.hard_message_bytes;
     up.max_message_size(hard)
         .max_frame_size(hard)
-        .on_upgrade(move |socket| session::run(socket, creds, inner, peer))
+        .on_upgrade(move |socket| async move {
+            let held = inner.clone();
+            let _slot = held.admission.open();
+            session::run(socket, creds, inner, peer).await;
+        })
 }
 
 /// The control endpoint's guard: loopback `Host`, no `Origin` (see [`crate::origin`]).
@@ -352,6 +392,7 @@ impl VrServer {
             allowed_origins: cfg.allowed_origins.clone(),
             transport: cfg.transport,
             port: addr.port(),
+            admission: crate::admission::Admission::default(),
         });
         let rt = tokio::runtime::Builder::new_multi_thread()
             .worker_threads(1)

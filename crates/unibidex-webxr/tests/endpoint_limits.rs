@@ -457,3 +457,49 @@ fn inconsistent_limits_are_refused_at_start() {
         assert!(e.to_string().contains("[vr]"), "{e}");
     }
 }
+
+#[test]
+fn an_upgrade_flood_from_one_address_is_turned_away_and_logged_sparingly() {
+    use unibidex_webxr::admission::{UPGRADE_BURST, UPGRADES_PER_S};
+    log();
+    let (server, _input, _h) = VrServer::start(&config()).expect("start");
+    let addr = server.local_addr();
+    let attempts = 60;
+    let (upgraded, too_many) = rt().block_on(async {
+        let (mut upgraded, mut too_many) = (0, 0);
+        for _ in 0..attempts {
+            match connect(addr, "token=wrongtoken99", None).await {
+                Ok(mut ws) => {
+                    upgraded += 1;
+                    assert_eq!(next_json(&mut ws, "refused").await["code"], "token");
+                }
+                Err(e) => {
+                    assert_eq!(status_of(e), 429);
+                    too_many += 1;
+                }
+            }
+        }
+        (upgraded, too_many)
+    });
+    // The burst, plus what the bucket refilled while the attempts ran.
+    assert!(upgraded >= UPGRADE_BURST as usize, "{upgraded} upgraded");
+    assert!(too_many > 0, "no attempt was turned away");
+    assert_eq!(upgraded + too_many, attempts);
+    let st = server.stats();
+    assert_eq!(st.refused, attempts as u64);
+    // After a second the address may try again (at the sustained rate), and the next log line
+    // says how many refusals went unlogged.
+    std::thread::sleep(Duration::from_millis(
+        1000 + (1000.0 / UPGRADES_PER_S) as u64,
+    ));
+    rt().block_on(async {
+        let mut ws = connect(addr, "token=wrongtoken99", None)
+            .await
+            .expect("admitted again");
+        assert_eq!(next_json(&mut ws, "refused").await["code"], "token");
+    });
+    assert_logged(&[
+        "refused a connection",
+        "more from this address since the last line",
+    ]);
+}
