@@ -15,7 +15,8 @@ use anyhow::Context;
 use clap::Args;
 use std::path::PathBuf;
 use unibidex_core::{CycleRecord, Modality};
-use unibidex_pipeline::{ControllerKind, QRefFile, QRefPair};
+use unibidex_pipeline::ControllerKind;
+use unibidex_pipeline::control::qref_record::{QRefRecordError, QRefRecorder, write_qref};
 use unibidex_runtime::{CycleObserver, Session, SessionOptions};
 
 /// Arguments of `unibidex calibrate`.
@@ -46,8 +47,9 @@ pub struct CalibrateArgs {
 struct Taker {
     at: Vec<(f64, String)>,
     from_buttons: bool,
-    pairs: Vec<QRefPair>,
-    want: usize,
+    /// The pairs, taken through the library's recorder (the same code the evaluation suite's
+    /// simulated operator records each task's set with).
+    recorder: QRefRecorder,
     /// The terminal and the pedal (live devices only).
     keys: PairKeys,
     /// `q` was typed: the pairs taken so far are the result.
@@ -58,25 +60,20 @@ impl Taker {
     /// Takes a pair at `rec`; one the person asks for (`live`) is refused unless both arms are
     /// engaged.
     fn take(&mut self, rec: &CycleRecord, name: String, live: bool) {
-        if live && !(rec.arms.left.engaged && rec.arms.right.engaged) {
-            eprintln!("not taken: both arms must follow the device (engaged) when a pair is taken");
-            return;
-        }
-        self.pairs.push(QRefPair {
-            name,
-            left: rec.arms.left.state.q.into(),
-            right: rec.arms.right.state.q.into(),
-        });
-        tracing::info!(pairs = self.pairs.len(), "reference pair taken");
-        if live {
-            eprintln!("pair {} of {} taken", self.pairs.len(), self.want);
+        match self.recorder.take(rec, name, live) {
+            Ok(n) if live => eprintln!("pair {n} of {} taken", self.recorder.wanted()),
+            Ok(_) => {}
+            Err(QRefRecordError::NotEngaged) => eprintln!(
+                "not taken: both arms must follow the device (engaged) when a pair is taken"
+            ),
+            Err(e) => eprintln!("not taken: {e}"),
         }
     }
 }
 
 impl CycleObserver for Taker {
     fn on_cycle(&mut self, rec: &CycleRecord) {
-        if self.pairs.len() >= self.want {
+        if self.recorder.is_full() {
             unibidex_runtime::stop::request_stop();
             return;
         }
@@ -98,11 +95,11 @@ impl CycleObserver for Taker {
         };
         match cmd {
             Some(PairCmd::Take) => {
-                let name = format!("pair-{}", self.pairs.len() + 1);
+                let name = format!("pair-{}", self.recorder.len() + 1);
                 self.take(rec, name, true);
             }
-            Some(PairCmd::Undo) => match self.pairs.pop() {
-                Some(p) => eprintln!("{} taken back ({} left)", p.name, self.pairs.len()),
+            Some(PairCmd::Undo) => match self.recorder.undo() {
+                Some(p) => eprintln!("{} taken back ({} left)", p.name, self.recorder.len()),
                 None => eprintln!("no pair to take back"),
             },
             Some(PairCmd::Finish) => {
@@ -164,11 +161,14 @@ pub fn run(args: CalibrateArgs) -> anyhow::Result<()> {
     } else {
         PairKeys::start(false, None)
     };
+    let limits = unibidex_pipeline::pipeline::arm_limits(
+        pipeline.model(),
+        pipeline.config().safety.acceleration_limit,
+    )?;
     let mut taker = Taker {
         at,
         from_buttons,
-        pairs: vec![],
-        want: args.pairs,
+        recorder: QRefRecorder::new(limits, args.pairs),
         keys,
         finished: false,
     };
@@ -188,7 +188,7 @@ pub fn run(args: CalibrateArgs) -> anyhow::Result<()> {
     )?;
     drop(input.keep);
     if let Some(sig) = unibidex_runtime::stop::stop_signal()
-        && taker.pairs.is_empty()
+        && taker.recorder.is_empty()
     {
         // The exit status (128 + the signal) says how it ended.
         eprintln!(
@@ -198,17 +198,9 @@ pub fn run(args: CalibrateArgs) -> anyhow::Result<()> {
         );
         return Ok(());
     }
-    anyhow::ensure!(!taker.pairs.is_empty(), "no reference pair was taken");
-    let file = QRefFile { pairs: taker.pairs };
-    // The file must load as a Q_ref set before it is written.
-    unibidex_pipeline::QRefSet::from_file(&file)?;
-    let text = format!(
-        "# Q_ref recorded by `unibidex calibrate` ({} pairs)\n{}",
-        file.pairs.len(),
-        toml::to_string(&file)?
-    );
-    std::fs::write(&args.output, text)
-        .with_context(|| format!("writing {}", args.output.display()))?;
+    // The file must load as a Q_ref set within the joint limits before it is written.
+    let file = taker.recorder.finish()?;
+    write_qref(&args.output, &file, "`unibidex calibrate`")?;
     println!(
         "wrote {} pairs to {}",
         file.pairs.len(),

@@ -25,6 +25,7 @@ pub mod dls;
 pub mod inter_arm;
 pub mod law;
 pub mod qref;
+pub mod qref_record;
 pub mod safety;
 
 use crate::config::{ControlConfig, ControllerKind, SafetyConfig, WatchdogConfig};
