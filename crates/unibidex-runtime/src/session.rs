@@ -97,8 +97,9 @@ impl Session {
         let mut stats = StatsCollector::new(expect, lower, upper);
         let mut lateness = Lateness::new();
         let mut stages = StageHistograms::new();
-        // When the sample in use reached this process.
+        // When the sample in use reached this process, and its stamp and sequence number.
         let mut arrival = Nanos(0);
+        let mut last_sample = (Nanos(u64::MAX), u64::MAX);
         let mut report = LoopReport::default();
         let mut sample = Sample::default();
         let mut state = Bimanual::<FollowerState>::default();
@@ -158,7 +159,11 @@ impl Session {
                 break;
             }
             let fresh = poll == Poll::Fresh;
-            if fresh {
+            // A new sample, not a re-publication of the last one (a dropout, a button edge):
+            // only a new one has a journey to measure.
+            let new_sample = fresh && (sample.stamp, sample.seq) != last_sample;
+            if new_sample {
+                last_sample = (sample.stamp, sample.seq);
                 // Scripted and replayed samples begin where they arrive: device → server is 0.
                 let t = self.input.sample_timing().unwrap_or(SampleTiming {
                     origin: sample.stamp,
@@ -171,7 +176,7 @@ impl Session {
             let t0 = Instant::now();
             let cmd = self.pipeline.step(now, &sample, fresh, &state, &mut rec);
             rec.step_ns = t0.elapsed().as_nanos() as u64;
-            stages.record_tick(&rec.stages, fresh, rec.step_ns);
+            stages.record_tick(&rec.stages, new_sample, rec.step_ns);
             if fresh && sample.buttons.estop {
                 self.follower.estop();
                 report.estopped = true;
