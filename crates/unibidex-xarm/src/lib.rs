@@ -11,11 +11,13 @@
 //!   stalls, latches controller errors and warnings until [`XarmArm::clear_fault`], and
 //!   reconnects with backoff; a report thread reads joint states.
 //! * [`emulator`]: a controller emulator serving the command socket and the four report sockets
-//!   at their real rates and layouts, on any bind address, backed by [`sim_arm`].
-//! * [`sim_arm`]: a compact simulated xArm-7: joint integrator at the real speed limit (π rad/s),
-//!   position limits, states and modes, error 23 on a joint-limit violation, error 24 on a servo
-//!   step above [`sim_arm::MAX_SERVO_STEP_RAD`], gravity torques and the TCP pose from
-//!   `unibidex-model`, and the xArm Gripper on the tool RS485 bus.
+//!   at their real rates and layouts, on any bind address, backed by [`emulator::sim_arm`]: a
+//!   compact simulated xArm-7 (joint integrator at the real speed limit, π rad/s; position
+//!   limits, states and modes, error 23 on a joint-limit violation, error 24 on a servo step
+//!   above [`emulator::sim_arm::MAX_SERVO_STEP_RAD`], gravity torques and the TCP pose from
+//!   `unibidex-model`, and the xArm Gripper on the tool RS485 bus).
+//! * [`codec`]: the wire format and the protocol's constants (registers, motion states and
+//!   modes, error codes).
 //!
 //! ```no_run
 //! use unibidex_xarm::{XarmOptions, XarmPair};
@@ -30,7 +32,6 @@
 pub mod codec;
 pub mod driver;
 pub mod emulator;
-pub mod sim_arm;
 
 pub use codec::CodecError;
 pub use driver::{XarmArm, XarmEndpoint, XarmError, XarmOptions, XarmPair};

@@ -1,4 +1,23 @@
-//! Meanings of controller error and warning codes (the SDK's `ControllerErrorCodeMap`).
+//! Codes of the controller's protocol: motion states and modes (`get_state`, `set_mode`), and
+//! the meanings of controller error and warning codes (the SDK's `ControllerErrorCodeMap`).
+
+/// Motion state: moving.
+pub const STATE_MOVING: u8 = 1;
+/// Motion state: sleeping (ready, idle).
+pub const STATE_SLEEPING: u8 = 2;
+/// Motion state: paused.
+pub const STATE_PAUSED: u8 = 3;
+/// Motion state: stopping / stopped (also the e-stop state).
+pub const STATE_STOPPED: u8 = 4;
+/// Motion state: not ready (motors disabled).
+pub const STATE_NOT_READY: u8 = 5;
+
+/// Mode: position (planned moves).
+pub const MODE_POSITION: u8 = 0;
+/// Mode: servo joint (`set_servo_angle_j`).
+pub const MODE_SERVO: u8 = 1;
+/// Mode: joint velocity (`vc_set_joint_velocity`).
+pub const MODE_JOINT_VELOCITY: u8 = 4;
 
 /// Human-readable meaning of a controller error code.
 pub fn error_meaning(code: u8) -> &'static str {

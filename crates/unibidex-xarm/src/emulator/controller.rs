@@ -2,10 +2,10 @@
 
 use super::motion::{JointMove, Planner};
 use super::registers;
+use super::sim_arm::{MODE_POSITION, SimArm};
 use crate::codec::codes::{ERR_JOINT_LIMIT, WARN_NO_COMMAND, WARN_PARAM};
 use crate::codec::command::{ParamReader, ParamWriter};
 use crate::codec::{Command, PROT_STANDARD, RequestFrame, StatusByte, encode_response, reg};
-use crate::sim_arm::{MODE_POSITION, SimArm};
 
 /// Warning code: command cache full.
 const WARN_CACHE_FULL: u8 = 11;
@@ -393,7 +393,7 @@ fn apply(
 mod tests {
     use super::*;
     use crate::codec::{PROT_PRIVATE_V3, decode_response};
-    use crate::sim_arm::{NoGravity, STATE_MOVING, SimArmConfig};
+    use crate::emulator::sim_arm::{NoGravity, STATE_MOVING, SimArmConfig};
 
     struct Rig {
         arm: SimArm,

@@ -31,9 +31,10 @@
 pub mod controller;
 pub mod motion;
 pub mod registers;
+pub mod sim_arm;
 
+use self::sim_arm::{ArmModel, ArmSnapshot, NoGravity, SimArm, SimArmConfig, Xarm7Model};
 use crate::codec::{Report, ReportKind, RichStatic, decode_request, encode_report, frame_len};
-use crate::sim_arm::{ArmModel, ArmSnapshot, NoGravity, SimArm, SimArmConfig, Xarm7Model};
 pub use controller::{ControllerState, Identity};
 use std::io::{ErrorKind, Read, Write};
 use std::net::{IpAddr, Ipv4Addr, SocketAddr, TcpListener, TcpStream};
@@ -447,7 +448,7 @@ fn serve_command(sh: &Shared, mut s: TcpStream) {
 fn report_of(arm: &SimArm, cmdnum: u16, start: Instant) -> Report {
     let s = arm.snapshot();
     let effort = arm.reported_effort();
-    let current = s.tau.map(|t| (t / crate::sim_arm::TORQUE_CONSTANT) as f32);
+    let current = s.tau.map(|t| (t / sim_arm::TORQUE_CONSTANT) as f32);
     Report {
         state: s.state,
         mode: s.mode,

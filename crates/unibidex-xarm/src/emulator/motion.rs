@@ -7,7 +7,7 @@
 //! is the `cmdnum` the controller reports. A stop (`set_state(4)`), an error or a mode change
 //! empties it; a pause (`set_state(3)`) freezes the move in progress until `set_state(0)`.
 
-use crate::sim_arm::{MODE_POSITION, STATE_PAUSED, SimArm};
+use super::sim_arm::{MODE_POSITION, STATE_PAUSED, SimArm};
 use std::collections::VecDeque;
 
 /// Moves the controller queues before it refuses more (warning 11, command cache full).
@@ -225,7 +225,7 @@ impl Planner {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sim_arm::{NoGravity, STATE_MOVING, STATE_SLEEPING, SimArmConfig};
+    use crate::emulator::sim_arm::{NoGravity, STATE_MOVING, STATE_SLEEPING, SimArmConfig};
 
     fn arm_in_mode0() -> SimArm {
         let mut a = SimArm::new(SimArmConfig::default(), Box::new(NoGravity));

@@ -13,23 +13,10 @@ use crate::codec::gripper;
 use crate::codec::{RtuFrame, StatusByte};
 use std::f64::consts::PI;
 
-/// Motion state: moving.
-pub const STATE_MOVING: u8 = 1;
-/// Motion state: sleeping (ready, idle).
-pub const STATE_SLEEPING: u8 = 2;
-/// Motion state: paused.
-pub const STATE_PAUSED: u8 = 3;
-/// Motion state: stopping / stopped (also the e-stop state).
-pub const STATE_STOPPED: u8 = 4;
-/// Motion state: not ready (motors disabled).
-pub const STATE_NOT_READY: u8 = 5;
-
-/// Mode: position (planned moves).
-pub const MODE_POSITION: u8 = 0;
-/// Mode: servo joint (`set_servo_angle_j`).
-pub const MODE_SERVO: u8 = 1;
-/// Mode: joint velocity (`vc_set_joint_velocity`).
-pub const MODE_JOINT_VELOCITY: u8 = 4;
+pub use crate::codec::codes::{
+    MODE_JOINT_VELOCITY, MODE_POSITION, MODE_SERVO, STATE_MOVING, STATE_NOT_READY, STATE_PAUSED,
+    STATE_SLEEPING, STATE_STOPPED,
+};
 
 /// Emulator policy: a servo target farther than this from the current joint angle is a fault
 /// (error 24, speed limit), since reaching it within one servo period would exceed the joint
