@@ -20,7 +20,7 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
-use unibidex_core::{Arm, Bimanual, JointVec, Modality, Nanos, Pose, Sample};
+use unibidex_core::{Arm, Bimanual, JointVec, Modality, Nanos, Sample};
 use unibidex_hal::{DecodeCounts, InputDevice, Poll, SampleTiming};
 use unibidex_model::{Data, Model, Xarm7Options, forward_kinematics};
 
@@ -702,12 +702,4 @@ impl InputDevice for LeaderInput {
             bad_timestamps: 0,
         }
     }
-}
-
-/// The tool pose of joint angles with the built-in xArm-7 model (a helper for tools and tests).
-pub fn xarm7_tool_pose(q: &[f64; 7]) -> Result<Pose, DxlError> {
-    let model = Model::xarm7(&Xarm7Options::default());
-    let mut data = Data::<7>::new(&model).map_err(model_error)?;
-    forward_kinematics(&model, &mut data, &JointVec::from_column_slice(q));
-    Ok(data.tip)
 }

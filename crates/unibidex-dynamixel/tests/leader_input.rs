@@ -6,9 +6,9 @@ use unibidex_core::{Arm, Bimanual, HapticCue, JointVec, Modality, Nanos, Sample}
 use unibidex_dynamixel::calib;
 use unibidex_dynamixel::control_table::XL330_M288;
 use unibidex_dynamixel::emulator::{Faults, Motion, motion::WORK_POSE};
-use unibidex_dynamixel::leader::xarm7_tool_pose;
 use unibidex_dynamixel::{HapticMode, LeaderInput};
 use unibidex_hal::{HapticOutput, InputDevice, Poll};
+use unibidex_model::xarm7_tool_pose;
 
 fn poll_fresh(li: &mut LeaderInput, out: &mut Sample) {
     let t = Instant::now();

@@ -47,6 +47,7 @@ pub use model::{DEFAULT_GRAVITY, FrameInfo, JointInfo, JointKind, Model};
 pub use rnea::{coriolis_matrix, momentum_terms, rnea};
 pub use xarm7::{
     GRIPPER_BASE_MASS, GRIPPER_COM, GRIPPER_FINGERS_MASS, TCP_OFFSET_Z, Xarm7Options, Xarm7Tip,
+    xarm7_tool_pose,
 };
 
 impl Model {

@@ -319,3 +319,17 @@ impl Model {
         }
     }
 }
+
+/// The tool (`tcp`) pose of the built-in xArm-7 with default options at joint angles `q`, in the
+/// arm's base frame: forward kinematics for tools and tests that hold no model of their own
+/// (it builds one per call).
+pub fn xarm7_tool_pose(q: &[f64; 7]) -> Result<nalgebra::Isometry3<f64>, crate::ModelError> {
+    let model = Model::xarm7(&Xarm7Options::default());
+    let mut data = crate::Data::<7>::new(&model)?;
+    crate::forward_kinematics(
+        &model,
+        &mut data,
+        &nalgebra::SVector::<f64, 7>::from_column_slice(q),
+    );
+    Ok(data.tip)
+}

@@ -361,7 +361,7 @@ fn read(a: ReadArgs) -> anyhow::Result<()> {
         let raw = read_raw_pose(&mut bus)?;
         let q = map.map(&raw.joints);
         let g = cal.gripper(raw.gripper);
-        let pose = unibidex_dynamixel::leader::xarm7_tool_pose(&q)?;
+        let pose = unibidex_model::xarm7_tool_pose(&q)?;
         let p = pose.translation.vector;
         let t = start.elapsed().as_secs_f64();
         if a.json {
