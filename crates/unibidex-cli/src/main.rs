@@ -75,6 +75,9 @@ enum Command {
     /// Camera tools: list V4L2 devices, check a configured camera, render a simulated view.
     #[command(subcommand)]
     Camera(cmd::camera::CameraCmd),
+    /// Open the 3D view on a recorded session (a raw log), with a timeline to play, pause and
+    /// scrub.
+    View(cmd::view_log::ViewLogArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -103,6 +106,7 @@ fn main() -> std::process::ExitCode {
             | Command::Camera(cmd::camera::CameraCmd::Check { .. })
             | Command::Dataset(cmd::record::DatasetCmd::Export { .. })
             | Command::Bench(cmd::bench::BenchArgs { what: Some(_), .. })
+            | Command::View(_)
     ) && let Err(e) = unibidex_runtime::stop::install_signal_handlers()
     {
         eprintln!("error: installing the signal handlers: {e}");
@@ -123,6 +127,7 @@ fn main() -> std::process::ExitCode {
         Command::Dataset(c) => cmd::record::run_dataset(c),
         Command::Eval(a) => cmd::eval::run(a),
         Command::Camera(c) => cmd::camera::run(c),
+        Command::View(a) => cmd::view_log::run(a),
     };
     match result {
         // 0, or 128 + the signal that stopped the session (130 SIGINT, 143 SIGTERM).

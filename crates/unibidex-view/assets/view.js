@@ -1,5 +1,8 @@
 // The unibidex live view: draws the cell from /scene.json once, then poses it from the state
 // stream on /ws. Read-only: the page sends nothing but its connection.
+// On a recorded session (`unibidex view LOG.mcap`, where /timeline.json exists) the page shows a
+// timeline and keeps the clock itself: it sends the session time it wants (seconds, as text) on
+// /ws and draws the state the server answers, one request in flight at a time.
 import * as THREE from 'three';
 import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
 
@@ -247,6 +250,7 @@ let windowStart = performance.now(), windowFrames = 0, windowUpdates = 0;
 function frame(now) {
   requestAnimationFrame(frame);
   resize();
+  tickPlayback(now);
   if (pending) { apply(pending); pending = null; }
   controls.update();
   renderer.render(scene, camera);
@@ -282,13 +286,111 @@ api.readPixels = (x, y, w, h) => {
   return Array.from(out);
 };
 
+// The timeline of a recorded session: the clock is the page's; the server answers times.
+const play = {
+  timeline: null, t: 0, playing: false, speed: 1, ws: null, inFlight: false, sent: null, lastNow: null, answers: 0,
+};
+api.playback = null;
+const fmt = (t) => {
+  const m = Math.floor(t / 60), s = t - 60 * m;
+  return `${m}:${s.toFixed(2).padStart(5, '0')}`;
+};
+function showTime() {
+  const tl = play.timeline;
+  $('time').textContent = `${fmt(play.t - tl.start_s)} / ${fmt(tl.end_s - tl.start_s)} · ${play.speed}×`;
+  $('scrub').value = String(play.t);
+  $('play').textContent = play.playing ? 'pause' : 'play';
+}
+function seek(t) {
+  const tl = play.timeline;
+  play.t = Math.min(tl.end_s, Math.max(tl.start_s, Number(t) || 0));
+  showTime();
+}
+function setPlaying(on) {
+  if (on && play.t >= play.timeline.end_s) play.t = play.timeline.start_s; // play again from the start
+  play.playing = on;
+  play.lastNow = null;
+  showTime();
+}
+function setSpeed(x) {
+  play.speed = Math.min(4, Math.max(0.25, Number(x) || 1));
+  $('speed').value = String(play.speed);
+  showTime();
+}
+// Called once per animation frame: advance the clock, ask for the state at it.
+function tickPlayback(now) {
+  if (!play.timeline) return;
+  if (play.playing) {
+    if (play.lastNow != null) {
+      play.t += ((now - play.lastNow) / 1000) * play.speed;
+      if (play.t >= play.timeline.end_s) { play.t = play.timeline.end_s; play.playing = false; }
+      showTime();
+    }
+    play.lastNow = now;
+  }
+  if (play.ws && play.ws.readyState === WebSocket.OPEN && !play.inFlight && play.sent !== play.t) {
+    play.inFlight = true;
+    play.sent = play.t;
+    play.ws.send(String(play.t));
+  }
+}
+function connectPlayback() {
+  const ws = new WebSocket(`${location.protocol === 'https:' ? 'wss' : 'ws'}://${location.host}/ws`);
+  play.ws = ws;
+  play.inFlight = true; // the server sends the first frame unasked
+  play.sent = null;
+  ws.onopen = () => { $('status').textContent = `recording ${play.timeline.source} · ${play.timeline.note}`; };
+  ws.onmessage = (ev) => {
+    try { pending = JSON.parse(ev.data); api.updates++; play.answers++; } catch (e) { api.error = String(e); }
+    play.inFlight = false;
+  };
+  ws.onclose = () => {
+    play.ws = null;
+    $('status').textContent = 'disconnected from the recording\'s server: retrying…';
+    setTimeout(connectPlayback, 1000);
+  };
+}
+function startPlayback(tl) {
+  play.timeline = tl;
+  play.t = tl.start_s;
+  const scrub = $('scrub');
+  scrub.min = String(tl.start_s);
+  scrub.max = String(tl.end_s);
+  scrub.step = 'any';
+  scrub.oninput = () => seek(scrub.value);
+  $('play').onclick = () => setPlaying(!play.playing);
+  $('speed').onchange = () => setSpeed($('speed').value);
+  const span = Math.max(1e-9, tl.end_s - tl.start_s);
+  const eps = $('episodes');
+  for (const e of tl.episodes) {
+    const d = document.createElement('div');
+    d.className = `ep ${e.outcome}`;
+    d.style.left = `${(100 * (e.start_s - tl.start_s)) / span}%`;
+    d.style.width = `${Math.max(0.3, (100 * (e.end_s - e.start_s)) / span)}%`;
+    d.title = `${e.task || 'episode'} (${e.outcome}) ${fmt(e.start_s - tl.start_s)}–${fmt(e.end_s - tl.start_s)}`;
+    eps.appendChild(d);
+  }
+  $('timeline').classList.add('shown');
+  if (desc && desc.title) $('title').textContent = `unibidex · ${desc.title} · read-only`;
+  document.title = 'unibidex · recording';
+  api.playback = {
+    timeline: tl, seek, play: () => setPlaying(true), pause: () => setPlaying(false), setSpeed,
+    get t() { return play.t; }, get playing() { return play.playing; }, get speed() { return play.speed; },
+    get answers() { return play.answers; }, get settled() { return !play.inFlight && play.sent === play.t; },
+  };
+  showTime();
+  connectPlayback();
+}
+
 fetch('/scene.json')
   .then((r) => { if (!r.ok) throw new Error(`scene: HTTP ${r.status}`); return r.json(); })
-  .then((d) => {
+  .then(async (d) => {
     build(d);
     api.renderer = renderer.getContext() instanceof WebGL2RenderingContext ? 'webgl2' : 'webgl';
+    // A live server has no timeline (404): the page is the live view, unchanged.
+    const tl = await fetch('/timeline.json').then((r) => (r.ok ? r.json() : null)).catch(() => null);
     api.ready = true;
-    connect();
+    if (tl) startPlayback(tl); else connect();
     requestAnimationFrame(frame);
   })
   .catch((e) => { api.error = String(e); $('status').textContent = `cannot load the scene: ${e}`; });

@@ -10,15 +10,20 @@
 //! The control thread never waits on a viewer (see [`slot`]); any number of read-only viewers
 //! (up to [`ViewConfig::max_viewers`]) may watch, each at its own rate. three.js 0.187.0 (MIT)
 //! is embedded in the binary, so nothing is fetched from the internet.
+//!
+//! The same page plays a recorded session ([`ViewServer::start_playback`] with a [`Recording`]
+//! built from its cycle records) with a timeline to play, pause, change speed and scrub.
 
 pub mod assets;
 pub mod encode;
 mod error;
+pub mod playback;
 pub mod scene;
 mod server;
 pub mod slot;
 
 pub use error::ViewError;
+pub use playback::{EpisodeMark, Recording, RecordingBuilder, Timeline};
 pub use scene::{BodyDesc, BodyKind, MeshDesc, SceneDesc};
 pub use server::{MAX_RATE_HZ, ViewConfig, ViewServer};
 pub use slot::{Snapshot, ViewObserver};

@@ -6,9 +6,18 @@
 //! server's rate) and sends the newest state; a send that has not completed holds that viewer's
 //! next sample back, so a slow viewer gets fewer updates, never a queue. Messages a viewer sends
 //! are read and dropped: viewing never grants control.
+//!
+//! A recorded session ([`ViewServer::start_playback`]) is served on the same routes plus
+//! `/timeline.json` (its time range and episodes; 404 on a live server, which is how the page
+//! knows to show no timeline) and `/state?t=S` (the state at session time S, s, as JSON). On its
+//! `/ws` the viewer drives the clock: each text message is a session time in seconds (`12.5`)
+//! and the server answers with the state shown at that time (the last frame at or before it),
+//! so the page's play, pause, speed and scrub are all the page's own, and a slow link gets
+//! fewer answers, never a queue.
 
 use crate::encode::encode;
 use crate::error::ViewError;
+use crate::playback::Recording;
 use crate::scene::SceneDesc;
 use crate::slot::{Slot, ViewObserver};
 use axum::Router;
@@ -79,6 +88,8 @@ struct Inner {
     scene_json: String,
     cfg: ViewConfig,
     shutdown: tokio::sync::watch::Receiver<bool>,
+    /// A recorded session (`None`: the live view).
+    playback: Option<Arc<Recording>>,
 }
 
 /// The running view server. Dropping it stops the server and closes every viewer.
@@ -153,10 +164,110 @@ async fn ws(
         q.hz.filter(|h| h.is_finite())
             .unwrap_or(inner.cfg.rate_hz)
             .clamp(1.0, MAX_RATE_HZ);
-    // Viewers send nothing useful: keep what they may send small.
-    up.max_message_size(4096)
-        .max_frame_size(4096)
-        .on_upgrade(move |socket| viewer(socket, inner, peer, hz))
+    // Viewers send nothing useful (a recording's viewer sends times): keep it small.
+    let up = up.max_message_size(4096).max_frame_size(4096);
+    match inner.playback.clone() {
+        Some(rec) => up.on_upgrade(move |socket| playback_viewer(socket, inner, rec, peer)),
+        None => up.on_upgrade(move |socket| viewer(socket, inner, peer, hz)),
+    }
+}
+
+/// The session time a recording's viewer asks for: a number of seconds, finite.
+fn asked_time(text: &str) -> Option<f64> {
+    text.trim().parse::<f64>().ok().filter(|t| t.is_finite())
+}
+
+async fn playback_viewer(
+    mut socket: WebSocket,
+    inner: Arc<Inner>,
+    rec: Arc<Recording>,
+    peer: SocketAddr,
+) {
+    let _counted = Counted::new(&inner.slot);
+    tracing::info!(%peer, frames = rec.len(), "view: viewer of the recording connected");
+    let mut shutdown = inner.shutdown.clone();
+    let mut buf = String::with_capacity(16 * 1024);
+    let mut sent = 0u64;
+    let mut ignored = 0u64;
+    // The first frame straight away, so the page has a state before it asks.
+    let mut asked = Some(rec.timeline().start_s);
+    let why = loop {
+        if let Some(t) = asked.take()
+            && let Some(s) = rec.snapshot_at(t)
+        {
+            encode(&s, inner.slot.viewers(), false, &mut buf);
+            match tokio::time::timeout(
+                inner.cfg.stall_timeout,
+                socket.send(Message::Text(buf.as_str().into())),
+            )
+            .await
+            {
+                Ok(Ok(())) => sent += 1,
+                Ok(Err(_)) => break "connection error",
+                Err(_) => break "stalled",
+            }
+        }
+        tokio::select! {
+            m = socket.recv() => match m {
+                None | Some(Ok(Message::Close(_))) => break "closed by the viewer",
+                Some(Err(_)) => break "connection error",
+                Some(Ok(Message::Text(t))) => match asked_time(t.as_str()) {
+                    Some(t) => asked = Some(t),
+                    None => ignored += 1,
+                },
+                Some(Ok(_)) => {}
+            },
+            _ = shutdown.changed() => {
+                let _ = tokio::time::timeout(Duration::from_millis(200), socket.send(Message::Close(None))).await;
+                break "server stopped";
+            }
+        }
+    };
+    tracing::info!(%peer, sent, ignored, why, "view: viewer of the recording gone");
+}
+
+async fn timeline(State(inner): State<Arc<Inner>>) -> Response {
+    match &inner.playback {
+        None => (StatusCode::NOT_FOUND, "live view: no timeline\n").into_response(),
+        Some(rec) => match serde_json::to_string(rec.timeline()) {
+            Ok(body) => (
+                [
+                    (header::CONTENT_TYPE, "application/json"),
+                    (header::CACHE_CONTROL, "no-store"),
+                ],
+                body,
+            )
+                .into_response(),
+            Err(e) => (StatusCode::INTERNAL_SERVER_ERROR, format!("{e}\n")).into_response(),
+        },
+    }
+}
+
+#[derive(Debug, Deserialize)]
+struct StateQuery {
+    t: Option<f64>,
+}
+
+async fn state_at(State(inner): State<Arc<Inner>>, Query(q): Query<StateQuery>) -> Response {
+    let Some(rec) = &inner.playback else {
+        return (StatusCode::NOT_FOUND, "live view: the state is on /ws\n").into_response();
+    };
+    let t =
+        q.t.filter(|t| t.is_finite())
+            .unwrap_or(rec.timeline().start_s);
+    let Some(s) = rec.snapshot_at(t) else {
+        return (StatusCode::NOT_FOUND, "the recording is empty\n").into_response();
+    };
+    let mut buf = String::with_capacity(16 * 1024);
+    encode(&s, inner.slot.viewers(), false, &mut buf);
+    (
+        [
+            (header::CONTENT_TYPE, "application/json"),
+            (header::CACHE_CONTROL, "no-store"),
+        ],
+        buf,
+    )
+        .into_response()
 }
 
 /// Counts a viewer while it is connected.
@@ -239,6 +350,8 @@ fn router(inner: Arc<Inner>) -> Router {
         )
         .route("/scene.json", get(scene))
         .route("/ws", get(ws))
+        .route("/timeline.json", get(timeline))
+        .route("/state", get(state_at))
         .with_state(inner)
 }
 
@@ -250,6 +363,31 @@ impl ViewServer {
         scene: &SceneDesc,
         bases: Bimanual<Pose>,
     ) -> Result<(ViewServer, ViewObserver), ViewError> {
+        let server = Self::spawn(cfg, scene, None)?;
+        let observer = ViewObserver::new(server.slot.clone(), bases, MAX_RATE_HZ);
+        Ok((server, observer))
+    }
+
+    /// Opens the port and serves a recorded session with its timeline (see the module's
+    /// documentation). Fails on an empty recording.
+    pub fn start_playback(
+        cfg: &ViewConfig,
+        scene: &SceneDesc,
+        recording: Recording,
+    ) -> Result<ViewServer, ViewError> {
+        if recording.is_empty() {
+            return Err(ViewError::Config(
+                "the recording has no control cycle to show".into(),
+            ));
+        }
+        Self::spawn(cfg, scene, Some(Arc::new(recording)))
+    }
+
+    fn spawn(
+        cfg: &ViewConfig,
+        scene: &SceneDesc,
+        playback: Option<Arc<Recording>>,
+    ) -> Result<ViewServer, ViewError> {
         cfg.validate()?;
         let want = SocketAddr::new(cfg.bind, cfg.port);
         let listener = std::net::TcpListener::bind(want)
@@ -265,6 +403,7 @@ impl ViewServer {
             scene_json: serde_json::to_string(scene)?,
             cfg: cfg.clone(),
             shutdown: shutdown.clone(),
+            playback,
         });
         let rt = tokio::runtime::Builder::new_current_thread()
             .enable_all()
@@ -305,16 +444,12 @@ impl ViewServer {
                 });
             })
             .map_err(ViewError::Runtime)?;
-        let observer = ViewObserver::new(slot.clone(), bases, MAX_RATE_HZ);
-        Ok((
-            ViewServer {
-                addr,
-                slot,
-                stop,
-                thread: Some(thread),
-            },
-            observer,
-        ))
+        Ok(ViewServer {
+            addr,
+            slot,
+            stop,
+            thread: Some(thread),
+        })
     }
 
     /// The address the server listens on.
@@ -408,6 +543,15 @@ mod tests {
             "10.0.0.2:8090"
         )));
         assert!(!same_origin(&headers(Some("null"), "10.0.0.2:8090")));
+    }
+
+    #[test]
+    fn a_viewer_of_a_recording_asks_for_a_time_in_seconds() {
+        assert_eq!(asked_time(" 12.5\n"), Some(12.5));
+        assert_eq!(asked_time("0"), Some(0.0));
+        assert_eq!(asked_time("NaN"), None);
+        assert_eq!(asked_time("inf"), None);
+        assert_eq!(asked_time("{\"t\":1}"), None);
     }
 
     #[test]

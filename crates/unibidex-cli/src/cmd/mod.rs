@@ -19,5 +19,6 @@ pub mod settings;
 pub mod sim;
 pub mod teleop;
 pub mod view;
+pub mod view_log;
 pub mod vr;
 pub mod xarm;
