@@ -85,6 +85,9 @@ struct ArmFilter {
     accepted: Option<Pose>,
     accepted_joints: Option<JointVec>,
     accepted_stamp: Nanos,
+    /// Stamp of the last usable sample (accepted or held as a spike): the spike limits scale
+    /// with the time since it, so that held samples do not widen them.
+    seen_stamp: Option<Nanos>,
     /// A candidate jump target and how many consecutive samples agreed with it.
     jump_candidate: Option<Pose>,
     jump_count: u32,
@@ -143,6 +146,7 @@ impl ArmFilter {
             accepted: None,
             accepted_joints: None,
             accepted_stamp: Nanos::ZERO,
+            seen_stamp: None,
             jump_candidate: None,
             jump_count: 0,
             pos_filter: OneEuro::new(
@@ -302,8 +306,13 @@ impl Preprocessor {
                     self.to_robot * rot,
                 );
                 // Spike thresholds scale with the time between samples (a 72 Hz device moves
-                // farther per sample than the 250 Hz tick).
-                let since = stamp.saturating_sub(f.accepted_stamp).as_secs_f64();
+                // farther per sample than the 250 Hz tick): the time since the previous usable
+                // sample, not since the last accepted one, or a held jump would widen the limit
+                // tick by tick until it passed as motion, without the re-anchor below.
+                let since = stamp
+                    .saturating_sub(f.seen_stamp.unwrap_or(f.accepted_stamp))
+                    .as_secs_f64();
+                f.seen_stamp = Some(stamp);
                 let scale = (since / dt).clamp(1.0, 10.0);
                 let limit = f.spike_limit.at(c, scale);
                 let spike = match f.accepted {
