@@ -71,6 +71,11 @@ async function viewCase(name, extra, bodies, wrists) {
       found: bodies.filter((l) => window.unibidexView.bodyScreen(l)),
     }), bodies);
     check('the page draws with WebGL2', info.renderer === 'webgl2', info.renderer);
+    const timeline = await page.evaluate(() => ({
+      shown: getComputedStyle(document.getElementById('timeline')).display !== 'none',
+      playback: window.unibidexView.playback,
+    }));
+    check('the live view shows no timeline', !timeline.shown && timeline.playback === null);
     check(`the scene has ${bodies.join(', ')}`, info.found.length === bodies.length,
       `${info.bodies.length} cell bodies; found ${info.found.join(', ')}`);
     await page.evaluate(() => window.unibidexView.setView('operator'));

@@ -117,17 +117,17 @@ pub fn run(args: ViewLogArgs) -> anyhow::Result<()> {
         LogEvent::Image(_) => {}
     })
     .with_context(|| format!("reading {}", log.display()))?;
-    if report.truncated {
-        eprintln!(
-            "view: {} ends early (the session was cut short): showing what was written before the cut",
-            log.display()
-        );
-    }
     if cycles == 0 || builder.is_empty() {
         bail!(
             "{}: the log holds no control cycle ({} messages): nothing to view",
             log.display(),
             report.messages
+        );
+    }
+    if report.truncated {
+        eprintln!(
+            "view: {} ends early (the session was cut short): showing what was written before the cut",
+            log.display()
         );
     }
     let name = log
