@@ -15,6 +15,7 @@ pub mod limiter;
 pub mod model;
 pub mod pair_keys;
 pub mod record;
+pub mod record_args;
 pub mod settings;
 pub mod sim;
 pub mod teleop;

@@ -37,10 +37,9 @@ pub struct ReplayArgs {
     /// Random seed of the simulated cell (default: the config's `sim.seed`, else 0).
     #[arg(long)]
     pub seed: Option<u64>,
-    /// Record the replayed session (raw log and dataset, with the recorded episodes) into this
-    /// directory.
-    #[arg(long)]
-    pub record: Option<PathBuf>,
+    /// Recording.
+    #[command(flatten)]
+    pub rec: super::record_args::RecordArgs,
     /// Frames per second of the recorded dataset.
     #[arg(long, default_value_t = 30, value_parser = super::settings::int_in::<u32>(1, 1000, "fps"))]
     pub fps: u32,
@@ -50,14 +49,6 @@ pub struct ReplayArgs {
     /// Print the summary as one JSON object.
     #[arg(long)]
     pub json: bool,
-    /// With --record: what a stop by Ctrl-C (SIGINT), SIGTERM or SIGHUP does with the episode
-    /// being recorded.
-    #[arg(long, value_enum, default_value = "save")]
-    pub on_interrupt: super::common::OnInterrupt,
-    /// With --record: drop an episode the replay ends inside instead of saving it marked as cut
-    /// off.
-    #[arg(long)]
-    pub drop_partial: bool,
     /// The live 3D view.
     #[command(flatten)]
     pub view: super::view::ViewArgs,
@@ -203,20 +194,20 @@ pub fn run_replay(args: ReplayArgs) -> anyhow::Result<()> {
         follower,
         haptics: Box::new(NoHaptics),
     };
-    let mut recorder = match &args.record {
+    let mut recorder = match &args.rec.record {
         Some(dir) => {
             let mut rc = RecorderConfig::new(dir);
             rc.dataset.fps = args.fps;
             rc.queue_capacity = 1 << 16;
             rc.session = super::common::session_info(controller, modality);
-            rc.keep_partial = !args.drop_partial;
+            rc.keep_partial = !args.rec.drop_partial;
             rc.lossless = !args.realtime;
             Some(Recorder::start(rc).with_context(|| format!("recording into {}", dir.display()))?)
         }
         None => None,
     };
     let mut observer = recorder.as_ref().map(|r| {
-        RecorderObserver::new(r, schedule(r, &events)).with_on_interrupt(args.on_interrupt)
+        RecorderObserver::new(r, schedule(r, &events)).with_on_interrupt(args.rec.on_interrupt)
     });
     let title = format!("replay · {} · {}", controller.name(), modality.name());
     let mut view = super::view::start(
@@ -224,7 +215,7 @@ pub fn run_replay(args: ReplayArgs) -> anyhow::Result<()> {
         scene.as_deref(),
         &session.pipeline,
         &title,
-        args.record.is_some(),
+        args.rec.record.is_some(),
     )?;
     let mut observers: Vec<&mut dyn CycleObserver> = vec![];
     if let Some(o) = observer.as_mut() {

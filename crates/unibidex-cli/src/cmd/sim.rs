@@ -64,32 +64,16 @@ pub struct SimArgs {
     /// The follower to drive.
     #[arg(long, value_enum, default_value = "sim")]
     pub follower: FollowerKind,
-    /// Record a LeRobot v3 dataset and an MCAP raw log into this directory (scripted input: one
-    /// episode per motion; other inputs: episodes from the device's record/discard buttons and
-    /// from --pedal).
-    #[arg(long)]
-    pub record: Option<PathBuf>,
-    /// Task string of episodes started from the device's buttons.
-    #[arg(long, default_value = "bimanual teleoperation")]
-    pub task: String,
-    /// With --record: a USB foot pedal (or a file or FIFO of Linux input events) that starts,
-    /// stops and discards episodes, e.g. /dev/input/by-id/usb-…-event-kbd. Default keys of a
-    /// 3-pedal switch: left (KEY_A) discard, middle (KEY_B) start/stop, right (KEY_C) save and
-    /// start the next; change them in the config's [pedal] table.
-    #[arg(long, value_name = "PATH")]
-    pub pedal: Option<PathBuf>,
+    /// Recording.
+    #[command(flatten)]
+    pub rec: super::record_args::RecordArgs,
+    /// Episodes.
+    #[command(flatten)]
+    pub episodes: super::record_args::EpisodeArgs,
     /// With --record: which cameras to record: `all` (default: the config's `[[cameras]]`, or
     /// the simulated cell's scene and wrist cameras), `none`, or names separated by commas.
     #[arg(long, default_value = "all")]
     pub cameras: super::cameras::CameraSelection,
-    /// With --record: what a stop by Ctrl-C (SIGINT), SIGTERM or SIGHUP does with the episode
-    /// being recorded.
-    #[arg(long, value_enum, default_value = "save")]
-    pub on_interrupt: super::common::OnInterrupt,
-    /// With --record: drop an episode the session ends inside (at --duration, at the end of the
-    /// input, or by a signal) instead of saving it marked as cut off.
-    #[arg(long)]
-    pub drop_partial: bool,
     /// The live 3D view.
     #[command(flatten)]
     pub view: super::view::ViewArgs,
@@ -179,7 +163,7 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
         ),
         None => None,
     };
-    let cams = match &args.record {
+    let cams = match &args.rec.record {
         // The default cameras are the simulated cell's: a follower without a scene (the
         // kinematic one) has none unless the config names cameras.
         Some(_) if cfg.cameras.is_none() && scene.is_none() => args.cameras.pick(Vec::new())?,
@@ -192,25 +176,29 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
         scene.as_deref(),
         &session.pipeline,
         &title,
-        args.record.is_some(),
+        args.rec.record.is_some(),
     )?;
     let period = std::time::Duration::from_secs_f64(session.pipeline.config().dt());
     let mut cameras = super::cameras::SessionCameras::start(&cams, scene, period, !realtime)?;
-    let pedal = super::common::open_pedal(args.pedal.as_deref(), &cfg, args.record.is_some())?;
-    let recorder = match &args.record {
+    let pedal = super::common::open_pedal(
+        args.episodes.pedal.as_deref(),
+        &cfg,
+        args.rec.record.is_some(),
+    )?;
+    let recorder = match &args.rec.record {
         Some(dir) => Some(cameras.start_recorder(
             dir,
             &cfg,
             super::common::session_info(controller, modality),
-            !args.drop_partial,
+            !args.rec.drop_partial,
         )?),
         None => None,
     };
     let mut record_obs = recorder.as_ref().map(|r| {
-        super::common::RecordObserver::new(r, &input.schedule, &args.task)
+        super::common::RecordObserver::new(r, &input.schedule, &args.episodes.task)
             .with_pedal(pedal)
             .with_sim_cameras(cameras.sim_feed.take())
-            .with_on_interrupt(args.on_interrupt)
+            .with_on_interrupt(args.rec.on_interrupt)
     });
     let mut observers: Vec<&mut dyn CycleObserver> = vec![];
     if let Some(t) = trace.as_mut() {

@@ -76,27 +76,12 @@ pub struct TeleopArgs {
     /// Write one JSON line per tick to this file.
     #[arg(long)]
     pub trace: Option<PathBuf>,
-    /// Record a LeRobot v3 dataset and an MCAP raw log into this directory; episodes are started,
-    /// stopped and discarded from the terminal (s / x / d + Enter) and from the device's buttons.
-    #[arg(long)]
-    pub record: Option<PathBuf>,
-    /// Task string of recorded episodes.
-    #[arg(long, default_value = "bimanual teleoperation")]
-    pub task: String,
-    /// With --record: a USB foot pedal (or a file or FIFO of Linux input events) that starts,
-    /// stops and discards episodes, e.g. /dev/input/by-id/usb-…-event-kbd. Default keys of a
-    /// 3-pedal switch: left (KEY_A) discard, middle (KEY_B) start/stop, right (KEY_C) save and
-    /// start the next; change them in the config's [pedal] table.
-    #[arg(long, value_name = "PATH")]
-    pub pedal: Option<PathBuf>,
-    /// With --record: what a stop by Ctrl-C (SIGINT), SIGTERM or SIGHUP does with the episode
-    /// being recorded.
-    #[arg(long, value_enum, default_value = "save")]
-    pub on_interrupt: super::common::OnInterrupt,
-    /// With --record: drop an episode the session ends inside (at --duration or by a signal)
-    /// instead of saving it marked as cut off.
-    #[arg(long)]
-    pub drop_partial: bool,
+    /// Recording.
+    #[command(flatten)]
+    pub rec: super::record_args::RecordArgs,
+    /// Episodes.
+    #[command(flatten)]
+    pub episodes: super::record_args::EpisodeArgs,
     /// The live 3D view.
     #[command(flatten)]
     pub view: super::view::ViewArgs,
@@ -162,27 +147,31 @@ pub fn run(args: TeleopArgs) -> anyhow::Result<()> {
         None => None,
     };
     // Real followers have no simulated scene: only the config's V4L2 cameras are recorded.
-    let cams = match (&args.record, &cfg.cameras) {
+    let cams = match (&args.rec.record, &cfg.cameras) {
         (Some(_), Some(_)) => cfg.camera_configs()?,
         _ => Vec::new(),
     };
     let period = std::time::Duration::from_secs_f64(session.pipeline.config().dt());
     let mut cameras = super::cameras::SessionCameras::start(&cams, None, period, false)?;
-    let pedal = super::common::open_pedal(args.pedal.as_deref(), &cfg, args.record.is_some())?;
-    let recorder = match &args.record {
+    let pedal = super::common::open_pedal(
+        args.episodes.pedal.as_deref(),
+        &cfg,
+        args.rec.record.is_some(),
+    )?;
+    let recorder = match &args.rec.record {
         Some(dir) => Some(cameras.start_recorder(
             dir,
             &cfg,
             super::common::session_info(controller, modality),
-            !args.drop_partial,
+            !args.rec.drop_partial,
         )?),
         None => None,
     };
     let mut record_obs = recorder.as_ref().map(|r| {
-        super::common::RecordObserver::new(r, &[], &args.task)
-            .with_terminal_keys(r, &args.task)
+        super::common::RecordObserver::new(r, &[], &args.episodes.task)
+            .with_terminal_keys(r, &args.episodes.task)
             .with_pedal(pedal)
-            .with_on_interrupt(args.on_interrupt)
+            .with_on_interrupt(args.rec.on_interrupt)
     });
     let title = format!("teleop · {} · {}", controller.name(), modality.name());
     let mut view = super::view::start(
@@ -190,7 +179,7 @@ pub fn run(args: TeleopArgs) -> anyhow::Result<()> {
         None,
         &session.pipeline,
         &title,
-        args.record.is_some(),
+        args.rec.record.is_some(),
     )?;
     let mut observers: Vec<&mut dyn CycleObserver> = vec![];
     if let Some(t) = trace.as_mut() {
