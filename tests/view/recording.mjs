@@ -147,24 +147,40 @@ try {
   await scrubTo(tl.start);
   await page.selectOption('#speed', '4');
   await page.click('#play');
-  const wall0 = Date.now();
-  await sleep(800);
-  const playing = await page.evaluate(() => ({ t: window.unibidexView.playback.t, playing: window.unibidexView.playback.playing, speed: window.unibidexView.playback.speed, tick: window.unibidexView.state.tick, answers: window.unibidexView.playback.answers }));
-  const wall = (Date.now() - wall0) / 1000;
-  check('play at 4× advances the clock about 4 s per second', playing.speed === 4 && playing.t > 2.5 * wall && playing.t < 4.5 * wall + 0.3,
-    `${playing.t.toFixed(2)} s of session in ${wall.toFixed(2)} s; tick ${playing.tick}, ${playing.answers} answers`);
+  const clockNow = () => page.evaluate(() => {
+    const v = window.unibidexView;
+    return { t: v.playback.t, stamp: v.playback.stamp, playing: v.playback.playing, speed: v.playback.speed, tick: v.state.tick, answers: v.playback.answers };
+  });
+  await sleep(200);
+  const c1 = await clockNow();
+  await sleep(1000);
+  const c2 = await clockNow();
+  const pageS = (c2.stamp - c1.stamp) / 1000;
+  const rate = (c2.t - c1.t) / Math.max(1e-9, pageS);
+  check('play at 4× advances the clock 4 s per second of page time, and the drawn state with it',
+    c2.playing && c2.speed === 4 && pageS > 0.5 && Math.abs(rate - 4) < 1e-3 && c2.tick > c1.tick,
+    `${(c2.t - c1.t).toFixed(2)} s of session in ${pageS.toFixed(2)} s; tick ${c1.tick} → ${c2.tick}, ${c2.answers - c1.answers} answers`);
   await page.click('#play'); // pause
   const p1 = await page.evaluate(() => ({ t: window.unibidexView.playback.t, playing: window.unibidexView.playback.playing }));
   await sleep(500);
   const p2 = await page.evaluate(() => window.unibidexView.playback.t);
   check('pause stops the clock', !p1.playing && p2 === p1.t, `${p1.t.toFixed(3)} s → ${p2.toFixed(3)} s`);
+  // Keys: → steps one frame forward, Shift+← one second back, space plays.
+  await page.evaluate(() => document.activeElement && document.activeElement.blur());
+  await page.keyboard.press('ArrowRight');
+  const k1 = await page.evaluate(() => window.unibidexView.playback.t);
+  await page.keyboard.press('Shift+ArrowLeft');
+  const k2 = await page.evaluate(() => window.unibidexView.playback.t);
+  const frameS = (tl.end - tl.start) / (await page.evaluate(() => window.unibidexView.playback.timeline.frames - 1));
+  check('→ steps one frame, Shift+← one second', Math.abs(k1 - p2 - frameS) < 1e-6 && Math.abs(k1 - k2 - 1) < 1e-6,
+    `${p2.toFixed(3)} → ${k1.toFixed(3)} → ${k2.toFixed(3)} s`);
   // Play runs to the end and stops there.
   await page.click('#play');
   await until('the end of the recording', () => page.evaluate(() => !window.unibidexView.playback.playing), 10000);
   const atEnd = await page.evaluate(() => ({ t: window.unibidexView.playback.t, end: window.unibidexView.playback.timeline.end_s, label: document.getElementById('play').textContent }));
   check('playing stops at the end', atEnd.t === atEnd.end && atEnd.label === 'play', `${atEnd.t.toFixed(2)} s`);
-  const rate = await page.evaluate(() => window.unibidexView.fps);
-  console.log(`VIEW_FPS recording ${rate.toFixed(1)}`);
+  const fps = await page.evaluate(() => window.unibidexView.fps);
+  console.log(`VIEW_FPS recording ${fps.toFixed(1)}`);
   check('no script errors', errors.length === 0, errors.join('; '));
 } catch (e) {
   check('the recording', false, String(e && e.stack || e));

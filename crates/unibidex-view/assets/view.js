@@ -289,6 +289,7 @@ api.readPixels = (x, y, w, h) => {
 // The timeline of a recorded session: the clock is the page's; the server answers times.
 const play = {
   timeline: null, t: 0, playing: false, speed: 1, ws: null, inFlight: false, sent: null, lastNow: null, answers: 0,
+  stamp: 0, // the page time (ms) the clock was last advanced at
 };
 api.playback = null;
 const fmt = (t) => {
@@ -309,7 +310,7 @@ function seek(t) {
 function setPlaying(on) {
   if (on && play.t >= play.timeline.end_s) play.t = play.timeline.start_s; // play again from the start
   play.playing = on;
-  play.lastNow = null;
+  play.lastNow = performance.now(); // the clock runs from the click, not from the next frame
   showTime();
 }
 function setSpeed(x) {
@@ -322,7 +323,8 @@ function tickPlayback(now) {
   if (!play.timeline) return;
   if (play.playing) {
     if (play.lastNow != null) {
-      play.t += ((now - play.lastNow) / 1000) * play.speed;
+      play.t += (Math.max(0, now - play.lastNow) / 1000) * play.speed;
+      play.stamp = now;
       if (play.t >= play.timeline.end_s) { play.t = play.timeline.end_s; play.playing = false; }
       showTime();
     }
@@ -370,13 +372,25 @@ function startPlayback(tl) {
     d.title = `${e.task || 'episode'} (${e.outcome}) ${fmt(e.start_s - tl.start_s)}–${fmt(e.end_s - tl.start_s)}`;
     eps.appendChild(d);
   }
+  // Keys: space plays or pauses, ←/→ step one frame, with Shift one second.
+  const frameS = tl.frames > 1 ? span / (tl.frames - 1) : 0.1;
+  window.addEventListener('keydown', (ev) => {
+    if (ev.target && ev.target.tagName === 'SELECT') return;
+    if (ev.key === ' ') { setPlaying(!play.playing); ev.preventDefault(); }
+    else if (ev.key === 'ArrowLeft' || ev.key === 'ArrowRight') {
+      const step = (ev.shiftKey ? 1 : frameS) * (ev.key === 'ArrowLeft' ? -1 : 1);
+      play.playing = false;
+      seek(play.t + step);
+      ev.preventDefault();
+    }
+  });
   $('timeline').classList.add('shown');
   if (desc && desc.title) $('title').textContent = `unibidex · ${desc.title} · read-only`;
   document.title = 'unibidex · recording';
   api.playback = {
     timeline: tl, seek, play: () => setPlaying(true), pause: () => setPlaying(false), setSpeed,
     get t() { return play.t; }, get playing() { return play.playing; }, get speed() { return play.speed; },
-    get answers() { return play.answers; }, get settled() { return !play.inFlight && play.sent === play.t; },
+    get answers() { return play.answers; }, get stamp() { return play.stamp; }, get settled() { return !play.inFlight && play.sent === play.t; },
   };
   showTime();
   connectPlayback();
