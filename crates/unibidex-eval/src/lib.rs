@@ -29,17 +29,19 @@
 pub mod haptics;
 pub mod ik;
 pub mod operator;
+pub mod qref;
 pub mod report;
 pub mod stats;
 pub mod suite;
 pub mod task;
 pub mod trial;
 
+pub use qref::QrefVariant;
 pub use suite::{CellResult, SuiteOptions, SuiteResult, run_suite, run_suite_until};
 pub use task::Subtask;
 pub use trial::{
     Probe, Sabotage, SubtaskOutcome, TrialOptions, run_subtask, run_subtask_from,
-    run_subtask_probed,
+    run_subtask_probed, run_subtask_with,
 };
 
 /// Errors of the evaluation suite.
@@ -58,6 +60,9 @@ pub enum EvalError {
     /// Something else about the scene went wrong.
     #[error("scene: {0}")]
     Scene(&'static str),
+    /// A task's Q_ref set could not be recorded.
+    #[error("recording Q_ref: {0}")]
+    Qref(String),
     /// Writing the report failed.
     #[error("{what}: {source}")]
     Io {

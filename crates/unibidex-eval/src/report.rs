@@ -2,6 +2,7 @@
 //! report folder with SVG plots.
 
 use crate::EvalError;
+use crate::qref::QrefVariant;
 use crate::stats::{self, Interval};
 use crate::suite::{CellResult, SuiteResult};
 use crate::task::Subtask;
@@ -118,6 +119,13 @@ pub struct CellSummary {
     pub modality: String,
     /// Controller name.
     pub controller: String,
+    /// The `Q_ref` set the controller used: `task` (each task's recorded set) or `global` (the
+    /// shipped set); absent for a baseline, which uses none.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub qref: Option<String>,
+    /// The row title of the tables (the `Q_ref` set named when the run has both).
+    #[serde(skip)]
+    pub title: String,
     /// Per subtask.
     pub subtasks: Vec<SubtaskSummary>,
     /// The whole routine.
@@ -137,6 +145,19 @@ pub struct Comparison {
     pub method: String,
     /// The baseline (controller name).
     pub baseline: String,
+    /// The `Q_ref` set of the method (`task` or `global`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub method_qref: Option<String>,
+    /// The `Q_ref` set of the baseline (set when the baseline is UniBiDex with the other set:
+    /// the comparison of task against global `Q_ref`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub baseline_qref: Option<String>,
+    /// Title of the method in the tables.
+    #[serde(skip)]
+    pub method_title: String,
+    /// Title of the baseline in the tables.
+    #[serde(skip)]
+    pub baseline_title: String,
     /// Subtask name, or `overall` for the whole routine.
     pub subtask: String,
     /// Paired trials.
@@ -193,6 +214,9 @@ pub struct Spread {
     pub modality: String,
     /// Controller name.
     pub controller: String,
+    /// The `Q_ref` set (as in [`CellSummary::qref`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub qref: Option<String>,
     /// Subtask name or `overall`.
     pub subtask: String,
     /// Mean of the per-seed success rates.
@@ -229,10 +253,46 @@ pub struct Summary {
     /// The spread of the success rates across suite seeds (only with more than one seed).
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub spread: Vec<Spread>,
+    /// The per-task `Q_ref` sets the simulated operator recorded (only when a cell used them).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub task_qref: Vec<TaskQrefSummary>,
     /// Set when the run was stopped before it finished (`SIGINT after 12 of 200 trials per
     /// cell`): the results cover the trials that finished in every cell.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub stopped: Option<String>,
+}
+
+/// One recorded per-task `Q_ref` set.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TaskQrefSummary {
+    /// The suite seed it was recorded for.
+    pub seed: u64,
+    /// Subtask name.
+    pub subtask: String,
+    /// Pairs recorded.
+    pub pairs: usize,
+    /// Simulated time the recording took, s.
+    pub recording_s: f64,
+    /// The pairs' names, in order.
+    pub names: Vec<String>,
+}
+
+/// Whether a run has UniBiDex cells with more than one `Q_ref` variant (the tables then name the
+/// set in each UniBiDex row).
+pub fn shows_qref(r: &SuiteResult) -> bool {
+    let mut v: Vec<_> = r.cells.iter().filter_map(|c| c.qref).collect();
+    v.sort();
+    v.dedup();
+    v.len() > 1
+}
+
+/// A cell's title: the controller's, with its `Q_ref` set when `show`.
+fn cell_title(controller: &str, modality: &str, qref: Option<&str>, show: bool) -> String {
+    let base = controller_title(controller, modality);
+    match qref {
+        Some(q) if show => format!("{base}, {q} Q_ref"),
+        _ => base,
+    }
 }
 
 /// The significance level of the reports.
@@ -253,7 +313,7 @@ fn r6(x: f64) -> f64 {
     if x.is_finite() { round6(x) } else { 0.0 }
 }
 
-fn summarize_cell(c: &CellResult, subtasks: &[Subtask]) -> CellSummary {
+fn summarize_cell(c: &CellResult, subtasks: &[Subtask], show_qref: bool) -> CellSummary {
     let n = c.trials.len();
     let mut subs = Vec::with_capacity(subtasks.len());
     for (i, t) in subtasks.iter().enumerate() {
@@ -325,6 +385,13 @@ fn summarize_cell(c: &CellResult, subtasks: &[Subtask]) -> CellSummary {
     CellSummary {
         modality: c.modality.name().to_string(),
         controller: c.controller.name().to_string(),
+        qref: c.qref.map(|q| q.name().to_string()),
+        title: cell_title(
+            c.controller.name(),
+            c.modality.name(),
+            c.qref.map(|q| q.name()),
+            show_qref,
+        ),
         subtasks: subs,
         overall: {
             let (rate, ci95, ci95_exact) = rate_and_intervals(overall_times.len(), n);
@@ -341,8 +408,9 @@ fn summarize_cell(c: &CellResult, subtasks: &[Subtask]) -> CellSummary {
     }
 }
 
-/// Every (method, baseline) pair of cells of the run: the paper's method and the baseline of
-/// the same modality.
+/// Every (method, baseline) pair of cells of the run: the paper's method (with each `Q_ref`
+/// set) and the baseline of the same modality, then, for each modality, the method with the
+/// per-task sets against the method with the global set.
 fn pairs_of_cells(r: &SuiteResult) -> Vec<(usize, usize)> {
     let mut out = vec![];
     for (i, m) in r.cells.iter().enumerate() {
@@ -357,12 +425,25 @@ fn pairs_of_cells(r: &SuiteResult) -> Vec<(usize, usize)> {
             out.push((i, j));
         }
     }
+    for (i, m) in r.cells.iter().enumerate() {
+        if m.controller != ControllerKind::Unibidex || m.qref != Some(QrefVariant::Task) {
+            continue;
+        }
+        if let Some(j) = r.cells.iter().position(|b| {
+            b.modality == m.modality
+                && b.controller == ControllerKind::Unibidex
+                && b.qref == Some(QrefVariant::Global)
+        }) {
+            out.push((i, j));
+        }
+    }
     out
 }
 
 fn compare(
     m: &CellResult,
     b: &CellResult,
+    show_qref: bool,
     subtask: String,
     ok: &dyn Fn(&crate::suite::TrialResult) -> bool,
 ) -> Comparison {
@@ -386,6 +467,20 @@ fn compare(
         modality: m.modality.name().to_string(),
         method: m.controller.name().to_string(),
         baseline: b.controller.name().to_string(),
+        method_qref: m.qref.map(|q| q.name().to_string()),
+        baseline_qref: b.qref.map(|q| q.name().to_string()),
+        method_title: cell_title(
+            m.controller.name(),
+            m.modality.name(),
+            m.qref.map(|q| q.name()),
+            show_qref,
+        ),
+        baseline_title: cell_title(
+            b.controller.name(),
+            b.modality.name(),
+            b.qref.map(|q| q.name()),
+            show_qref,
+        ),
         subtask,
         trials: n,
         method_successes: ms,
@@ -424,14 +519,17 @@ fn round_p(p: f64) -> f64 {
 /// Holm's correction over all of them.
 pub fn comparisons(r: &SuiteResult) -> Vec<Comparison> {
     let mut out = vec![];
+    let show = shows_qref(r);
     for (i, j) in pairs_of_cells(r) {
         let (m, b) = (&r.cells[i], &r.cells[j]);
         for (k, t) in r.subtasks.iter().enumerate() {
-            out.push(compare(m, b, t.name().to_string(), &|tr| {
+            out.push(compare(m, b, show, t.name().to_string(), &|tr| {
                 tr.subtasks.get(k).is_some_and(|o| o.success)
             }));
         }
-        out.push(compare(m, b, "overall".to_string(), &|tr| tr.success()));
+        out.push(compare(m, b, show, "overall".to_string(), &|tr| {
+            tr.success()
+        }));
     }
     let ps: Vec<f64> = out.iter().map(|c| c.mcnemar_p).collect();
     for (c, adj) in out.iter_mut().zip(stats::holm(&ps)) {
@@ -463,6 +561,7 @@ fn spread(per_seed: &[SeedSummary]) -> Vec<Spread> {
             out.push(Spread {
                 modality: c.modality.clone(),
                 controller: c.controller.clone(),
+                qref: c.qref.clone(),
                 subtask: name,
                 rate_mean: ms.mean.unwrap_or(0.0),
                 rate_std: ms.std.unwrap_or(0.0),
@@ -487,7 +586,7 @@ pub fn summarize(r: &SuiteResult) -> Summary {
                 results: rs
                     .cells
                     .iter()
-                    .map(|c| summarize_cell(c, &rs.subtasks))
+                    .map(|c| summarize_cell(c, &rs.subtasks, shows_qref(&rs)))
                     .collect(),
                 comparisons: comparisons(&rs),
             })
@@ -504,23 +603,28 @@ pub fn summarize(r: &SuiteResult) -> Summary {
         results: r
             .cells
             .iter()
-            .map(|c| summarize_cell(c, &r.subtasks))
+            .map(|c| summarize_cell(c, &r.subtasks, shows_qref(r)))
             .collect(),
         comparisons: comparisons(r),
         spread: spread(&per_seed),
+        task_qref: r
+            .task_qref
+            .iter()
+            .map(|(seed, q)| TaskQrefSummary {
+                seed: *seed,
+                subtask: q.task.name().to_string(),
+                pairs: q.file.pairs.len(),
+                recording_s: r6(q.sim_s),
+                names: q.file.pairs.iter().map(|p| p.name.clone()).collect(),
+            })
+            .collect(),
         per_seed,
         stopped: r.stopped.clone(),
     }
 }
 
 fn method_name(c: &CellSummary) -> String {
-    match (c.controller.as_str(), c.modality.as_str()) {
-        ("unibidex", "vr") => "UniBiDex (VR)".into(),
-        ("unibidex", "lf") => "UniBiDex (LF)".into(),
-        ("naive-vr", _) => "Naive VR".into(),
-        ("naive-lf", _) => "Naive LF".into(),
-        (c, m) => format!("{c} ({m})"),
-    }
+    c.title.clone()
 }
 
 fn fmt_time(t: &MeanStd) -> String {
@@ -545,6 +649,7 @@ pub fn markdown(s: &Summary, subtasks: &[Subtask]) -> String {
         s.trials,
         seeds_text(&s.seeds)
     );
+    qref_markdown(&mut out, s);
     let mut head = String::from("| Method |");
     let mut sep = String::from("|---|");
     for t in subtasks {
@@ -625,6 +730,62 @@ pub fn markdown(s: &Summary, subtasks: &[Subtask]) -> String {
     out
 }
 
+/// Which `Q_ref` sets the UniBiDex rows used, and the recorded per-task sets (nothing for a run
+/// with the global set only).
+fn qref_markdown(out: &mut String, s: &Summary) {
+    let has = |v: &str| s.results.iter().any(|c| c.qref.as_deref() == Some(v));
+    let (task, global) = (has("task"), has("global"));
+    if !task {
+        return;
+    }
+    let what = "each task's own Q_ref set, recorded by the simulated operator with the leader arms before the task's trials";
+    if global {
+        let _ = writeln!(
+            out,
+            "UniBiDex rows with *task Q_ref* use {what}; with *global Q_ref* the shipped set (`config/qref-xarm7-bimanual.toml`) for every task. The baselines use no Q_ref.\n"
+        );
+    } else {
+        let _ = writeln!(
+            out,
+            "UniBiDex uses {what} (`--qref global`: the shipped set for every task).\n"
+        );
+    }
+    let mut by_task: BTreeMap<&str, (usize, usize, f64)> = BTreeMap::new();
+    for q in &s.task_qref {
+        let e = by_task.entry(q.subtask.as_str()).or_insert((0, 0, 0.0));
+        e.0 += 1;
+        e.1 += q.pairs;
+        e.2 += q.recording_s;
+    }
+    if by_task.is_empty() {
+        return;
+    }
+    let order: Vec<&str> = Subtask::ALL.iter().map(|t| t.name()).collect();
+    let parts: Vec<String> = order
+        .iter()
+        .filter_map(|t| by_task.get(t).map(|v| (t, v)))
+        .map(|(t, &(n, pairs, secs))| {
+            let nf = n.max(1) as f64;
+            format!(
+                "{} {:.0} pairs in {:.1} s",
+                subtask_title(t),
+                pairs as f64 / nf,
+                secs / nf
+            )
+        })
+        .collect();
+    let _ = writeln!(
+        out,
+        "Recorded Q_ref per task (simulated time of the recording{}): {}.\n",
+        if s.seeds.len() > 1 {
+            ", mean over the suite seeds"
+        } else {
+            ""
+        },
+        parts.join("; ")
+    );
+}
+
 fn seeds_text(seeds: &[u64]) -> String {
     match seeds {
         [s] => format!("seed {s}"),
@@ -700,8 +861,8 @@ fn comparisons_markdown(out: &mut String, cs: &[Comparison], alpha: f64, indent:
         let _ = writeln!(
             out,
             "{indent}| {} vs {} | {} | {}/{} | {}/{} | {:+.1} | {} / {} / {} / {} | {} | {} | {} | {} | {:.2} | {} |",
-            controller_title(&c.method, &c.modality),
-            controller_title(&c.baseline, &c.modality),
+            c.method_title,
+            c.baseline_title,
             subtask_title(&c.subtask),
             c.method_successes,
             c.trials,
@@ -744,11 +905,12 @@ fn per_seed_markdown(out: &mut String, s: &Summary) {
         .filter(|c| c.subtask == "overall")
         .collect();
     for c in &overall {
-        let _ = write!(
-            head,
-            " Δ {} (p) |",
-            controller_title(&c.method, &c.modality)
-        );
+        let vs = if c.baseline_qref.is_some() {
+            format!(" vs {}", c.baseline_title)
+        } else {
+            String::new()
+        };
+        let _ = write!(head, " Δ {}{vs} (p) |", c.method_title);
         sep.push_str("---:|");
     }
     let _ = writeln!(out, "{head}\n{sep}");
@@ -770,7 +932,10 @@ fn per_seed_markdown(out: &mut String, s: &Summary) {
     let mut line = String::from("| mean ± std (min–max), % |");
     for c in &first.results {
         if let Some(sp) = s.spread.iter().find(|x| {
-            x.modality == c.modality && x.controller == c.controller && x.subtask == "overall"
+            x.modality == c.modality
+                && x.controller == c.controller
+                && x.qref == c.qref
+                && x.subtask == "overall"
         }) {
             let _ = write!(
                 line,
@@ -789,7 +954,11 @@ fn per_seed_markdown(out: &mut String, s: &Summary) {
             .flat_map(|ps| {
                 ps.comparisons
                     .iter()
-                    .filter(|x| x.subtask == "overall" && x.modality == c.modality)
+                    .filter(|x| {
+                        x.subtask == "overall"
+                            && x.method_title == c.method_title
+                            && x.baseline_title == c.baseline_title
+                    })
                     .map(|x| x.difference * 100.0)
             })
             .collect();
@@ -804,7 +973,9 @@ fn per_seed_markdown(out: &mut String, s: &Summary) {
     let _ = writeln!(out, "{line}");
 }
 
-const COLORS: [&str; 4] = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728"];
+const COLORS: [&str; 6] = [
+    "#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b",
+];
 
 fn svg_open(w: f64, h: f64, title: &str) -> String {
     format!(
@@ -989,7 +1160,7 @@ pub fn times_svg(r: &SuiteResult) -> String {
     let names: Vec<String> = r
         .cells
         .iter()
-        .map(|c| method_name(&summarize_cell(c, &r.subtasks)))
+        .map(|c| method_name(&summarize_cell(c, &r.subtasks, shows_qref(r))))
         .collect();
     legend(&mut out, &names, x0 + pw + 20.0, y0 + 20.0);
     out.push_str("</svg>\n");
@@ -1133,9 +1304,25 @@ pub fn write_report(dir: &Path, r: &SuiteResult) -> Result<Vec<String>, EvalErro
     files.push("success.svg".to_string());
     write(dir, "times.svg", &times_svg(r))?;
     files.push("times.svg".to_string());
+    let show = shows_qref(r);
     for c in &r.cells {
-        let name = format!("trace-{}-{}.svg", c.modality.name(), c.controller.name());
+        let name = match c.qref {
+            Some(q) if show => format!(
+                "trace-{}-{}-{}-qref.svg",
+                c.modality.name(),
+                c.controller.name(),
+                q.name()
+            ),
+            _ => format!("trace-{}-{}.svg", c.modality.name(), c.controller.name()),
+        };
         write(dir, &name, &trace_svg(c))?;
+        files.push(name);
+    }
+    // The recorded per-task sets, in the file format `unibidex calibrate` writes (a config's
+    // `qref = "…"` loads them).
+    for (seed, q) in &r.task_qref {
+        let name = format!("qref-{}-seed{seed}.toml", q.task.name());
+        write(dir, &name, &q.toml(*seed)?)?;
         files.push(name);
     }
     let mut html = String::from(

@@ -4,12 +4,13 @@
 //! operator draws: a paired comparison), so results do not depend on scheduling.
 
 use crate::EvalError;
+use crate::qref::{QrefVariant, RecordedQref, record_seed, record_task_qref};
 use crate::task::Subtask;
-use crate::trial::{SubtaskOutcome, TrialOptions, run_subtask_from};
+use crate::trial::{SubtaskOutcome, TrialOptions, run_subtask_with};
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use unibidex_core::{Bimanual, JointVec, Modality};
-use unibidex_pipeline::ControllerKind;
+use unibidex_pipeline::{ControllerKind, QRefSet};
 
 /// The four cells of Table I: each modality with the paper's method and its own baseline.
 pub const CELLS: [(Modality, ControllerKind); 4] = [
@@ -39,6 +40,9 @@ pub struct SuiteOptions {
     pub subtasks: Vec<Subtask>,
     /// The cells to run.
     pub cells: Vec<(Modality, ControllerKind)>,
+    /// The `Q_ref` sets each UniBiDex cell runs with, one cell per variant (default: the
+    /// per-task sets, the paper's protocol; the baselines use no `Q_ref` and run once).
+    pub qref: Vec<QrefVariant>,
     /// Per-trial settings.
     pub trial: TrialOptions,
 }
@@ -51,6 +55,7 @@ impl Default for SuiteOptions {
             threads: default_threads(),
             subtasks: Subtask::ALL.to_vec(),
             cells: CELLS.to_vec(),
+            qref: vec![QrefVariant::Task],
             trial: TrialOptions::default(),
         }
     }
@@ -91,6 +96,8 @@ pub struct CellResult {
     pub modality: Modality,
     /// Controller.
     pub controller: ControllerKind,
+    /// The `Q_ref` set the controller used (`None`: a baseline, which uses none).
+    pub qref: Option<QrefVariant>,
     /// The trials, in order.
     pub trials: Vec<TrialResult>,
 }
@@ -108,6 +115,9 @@ pub struct SuiteResult {
     pub subtasks: Vec<Subtask>,
     /// One result per cell.
     pub cells: Vec<CellResult>,
+    /// The per-task `Q_ref` sets recorded for the run, with their suite seed (empty when no
+    /// cell used them).
+    pub task_qref: Vec<(u64, RecordedQref)>,
     /// Why the run ended before every trial asked for had run (`SIGINT after 12 of 200 trials
     /// per cell`), set by the front end that stopped it.
     pub stopped: Option<String>,
@@ -121,6 +131,39 @@ pub fn trial_seed(seed: u64, k: usize) -> u64 {
     z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
     z ^ (z >> 31)
+}
+
+/// The cells a run of `opts` runs, in order: each of `opts.cells`, a UniBiDex cell once per
+/// `Q_ref` variant of `opts.qref` (the task sets first), a baseline once.
+pub fn run_cells(opts: &SuiteOptions) -> Vec<(Modality, ControllerKind, Option<QrefVariant>)> {
+    let mut variants = opts.qref.clone();
+    variants.sort();
+    variants.dedup();
+    if variants.is_empty() {
+        variants.push(QrefVariant::Task);
+    }
+    opts.cells
+        .iter()
+        .flat_map(|&(m, c)| {
+            if c == ControllerKind::Unibidex {
+                variants
+                    .iter()
+                    .map(|&v| (m, c, Some(v)))
+                    .collect::<Vec<_>>()
+            } else {
+                vec![(m, c, None)]
+            }
+        })
+        .collect()
+}
+
+/// Records the `Q_ref` set of every subtask of `opts` for suite seed `opts.seed` (the simulated
+/// operator's calibration before the trials, [`record_task_qref`]).
+pub fn record_task_sets(opts: &SuiteOptions) -> Result<Vec<RecordedQref>, EvalError> {
+    opts.subtasks
+        .iter()
+        .map(|&t| record_task_qref(t, record_seed(opts.seed, t), &opts.trial))
+        .collect()
 }
 
 /// Runs the suite; `progress(done, total)` is called after each finished trial (from workers).
@@ -142,7 +185,21 @@ pub fn run_suite_until(
     progress: &(dyn Fn(usize, usize) + Sync),
     stop: &(dyn Fn() -> bool + Sync),
 ) -> Result<SuiteResult, EvalError> {
-    let cells_n = opts.cells.len();
+    let run = run_cells(opts);
+    let cells_n = run.len();
+    let task_sets = if run.iter().any(|c| c.2 == Some(QrefVariant::Task)) {
+        let started = std::time::Instant::now();
+        let sets = record_task_sets(opts)?;
+        tracing::info!(
+            seed = opts.seed,
+            wall_s = started.elapsed().as_secs_f64(),
+            "per-task Q_ref sets recorded"
+        );
+        sets
+    } else {
+        vec![]
+    };
+    let global = QRefSet::default_xarm7();
     let jobs: Vec<(usize, usize)> = (0..opts.trials)
         .flat_map(|k| (0..cells_n).map(move |c| (c, k)))
         .collect();
@@ -161,7 +218,7 @@ pub fn run_suite_until(
                     }
                     let i = next.fetch_add(1, Ordering::Relaxed);
                     let Some(&(c, k)) = jobs.get(i) else { break };
-                    let (modality, controller) = opts.cells[c];
+                    let (modality, controller, qref) = run[c];
                     let seed = trial_seed(opts.seed, k);
                     let mut trial = opts.trial;
                     trial.trace = opts.trial.trace || k == 0;
@@ -172,13 +229,20 @@ pub fn run_suite_until(
                         .iter()
                         .enumerate()
                         .map(|(n, &t)| {
-                            let o = run_subtask_from(
+                            let set = match qref {
+                                Some(QrefVariant::Task) => {
+                                    task_sets.get(n).map_or(&global, |r: &RecordedQref| &r.set)
+                                }
+                                _ => &global,
+                            };
+                            let o = run_subtask_with(
                                 t,
                                 modality,
                                 controller,
                                 seed.wrapping_add(n as u64),
                                 &trial,
                                 start.as_ref(),
+                                set,
                                 &mut |_, _, _| {},
                             )?;
                             start = Some(o.final_q);
@@ -200,12 +264,12 @@ pub fn run_suite_until(
         }
     });
     let slots = slots.into_inner().map_err(|_| EvalError::Worker)?;
-    let mut cells: Vec<CellResult> = opts
-        .cells
+    let mut cells: Vec<CellResult> = run
         .iter()
-        .map(|&(modality, controller)| CellResult {
+        .map(|&(modality, controller, qref)| CellResult {
             modality,
             controller,
+            qref,
             trials: Vec::with_capacity(opts.trials),
         })
         .collect();
@@ -231,6 +295,7 @@ pub fn run_suite_until(
         seeds: vec![opts.seed],
         subtasks: opts.subtasks.clone(),
         cells,
+        task_qref: task_sets.into_iter().map(|r| (opts.seed, r)).collect(),
         stopped: None,
     })
 }
@@ -247,10 +312,9 @@ impl SuiteResult {
         };
         for r in it {
             let same_cells = r.cells.len() == out.cells.len()
-                && r.cells
-                    .iter()
-                    .zip(&out.cells)
-                    .all(|(a, b)| a.modality == b.modality && a.controller == b.controller);
+                && r.cells.iter().zip(&out.cells).all(|(a, b)| {
+                    a.modality == b.modality && a.controller == b.controller && a.qref == b.qref
+                });
             if !same_cells || r.subtasks != out.subtasks {
                 return Err(EvalError::Scene(
                     "suite runs with different cells or subtasks cannot be pooled",
@@ -258,6 +322,7 @@ impl SuiteResult {
             }
             out.trials += r.trials;
             out.seeds.extend(r.seeds);
+            out.task_qref.extend(r.task_qref);
             for (c, rc) in out.cells.iter_mut().zip(r.cells) {
                 c.trials.extend(rc.trials);
             }
@@ -276,6 +341,7 @@ impl SuiteResult {
             .map(|c| CellResult {
                 modality: c.modality,
                 controller: c.controller,
+                qref: c.qref,
                 trials: c
                     .trials
                     .iter()
@@ -290,6 +356,12 @@ impl SuiteResult {
             seeds: vec![seed],
             subtasks: self.subtasks.clone(),
             cells,
+            task_qref: self
+                .task_qref
+                .iter()
+                .filter(|(s, _)| *s == seed)
+                .cloned()
+                .collect(),
             stopped: None,
         })
     }

@@ -254,6 +254,31 @@ pub fn run_subtask_from(
     start: Option<&Bimanual<JointVec>>,
     probe: &mut Probe<'_>,
 ) -> Result<SubtaskOutcome, EvalError> {
+    run_subtask_with(
+        task,
+        modality,
+        controller,
+        seed,
+        opts,
+        start,
+        &QRefSet::default_xarm7(),
+        probe,
+    )
+}
+
+/// [`run_subtask_from`] with the pipeline using the `Q_ref` set `qref` (a task's recorded set,
+/// [`crate::qref::record_task_qref`]; the baselines do not use it).
+#[allow(clippy::too_many_arguments)]
+pub fn run_subtask_with(
+    task: Subtask,
+    modality: Modality,
+    controller: ControllerKind,
+    seed: u64,
+    opts: &TrialOptions,
+    start: Option<&Bimanual<JointVec>>,
+    qref: &QRefSet,
+    probe: &mut Probe<'_>,
+) -> Result<SubtaskOutcome, EvalError> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let sc = scene(task, &mut rng);
     let sim_cfg = SimConfig {
@@ -289,13 +314,7 @@ pub fn run_subtask_from(
         ..PipelineConfig::default()
     };
     let geometry = CellGeometry::default();
-    let mut pipeline = Pipeline::new(
-        &cfg,
-        follower_model(),
-        QRefSet::default_xarm7(),
-        &geometry,
-        modality,
-    )?;
+    let mut pipeline = Pipeline::new(&cfg, follower_model(), qref.clone(), &geometry, modality)?;
     let d2r = unibidex_pipeline::preprocess::Preprocessor::new(&cfg.preprocess, modality)
         .device_to_robot();
     let mut op = HumanOperator::new(

@@ -4,7 +4,7 @@ use anyhow::Context;
 use clap::Args;
 use std::path::PathBuf;
 use unibidex_eval::report::{markdown, summarize, write_report};
-use unibidex_eval::{Subtask, SuiteOptions, SuiteResult, run_suite_until};
+use unibidex_eval::{QrefVariant, Subtask, SuiteOptions, SuiteResult, run_suite_until};
 
 /// Arguments of `unibidex eval`.
 #[derive(Debug, Args)]
@@ -42,6 +42,33 @@ pub struct EvalArgs {
     /// Hide the progress bar.
     #[arg(long)]
     pub no_progress: bool,
+    /// The Q_ref set of the UniBiDex cells: `task` (the paper's protocol: before each task the
+    /// simulated operator records that task's 10 reference pairs with the leader arms, through
+    /// the code `unibidex calibrate` uses), `global` (the shipped set for every task), or `both`
+    /// (each UniBiDex cell twice, side by side, with the task-vs-global differences tested).
+    #[arg(long, value_enum, default_value_t = QrefArg::Task)]
+    pub qref: QrefArg,
+}
+
+/// The values of `--qref`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum QrefArg {
+    /// Each task's recorded set.
+    Task,
+    /// The shipped global set.
+    Global,
+    /// Both, side by side.
+    Both,
+}
+
+impl QrefArg {
+    fn variants(self) -> Vec<QrefVariant> {
+        match self {
+            QrefArg::Task => vec![QrefVariant::Task],
+            QrefArg::Global => vec![QrefVariant::Global],
+            QrefArg::Both => vec![QrefVariant::Task, QrefVariant::Global],
+        }
+    }
 }
 
 /// The suite seeds of `--seeds`.
@@ -94,6 +121,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
             .threads
             .unwrap_or_else(unibidex_eval::suite::default_threads)
             .max(1),
+        qref: args.qref.variants(),
         ..SuiteOptions::default()
     };
     if !args.subtasks.is_empty() {
@@ -103,7 +131,8 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
             .collect();
     }
     let seeds = args.seeds.clone().map_or_else(|| vec![args.seed], |s| s.0);
-    let total = (opts.cells.len() * trials * seeds.len()) as u64;
+    let cells_n = unibidex_eval::suite::run_cells(&opts).len();
+    let total = (cells_n * trials * seeds.len()) as u64;
     let bar = if args.no_progress {
         indicatif::ProgressBar::hidden()
     } else {
@@ -116,7 +145,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         .context("progress bar template")?,
     );
     let started = std::time::Instant::now();
-    let per_run = (opts.cells.len() * trials) as u64;
+    let per_run = (cells_n * trials) as u64;
     let mut runs = Vec::with_capacity(seeds.len());
     tracing::info!(trials, seeds = seeds.len(), "evaluation running");
     let stop = || unibidex_runtime::stop::stop_requested();
