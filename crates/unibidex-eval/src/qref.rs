@@ -183,7 +183,8 @@ fn recording_plan(keys: &[Key]) -> Vec<Step> {
 /// The seed of task `task`'s recording in a suite with seed `suite_seed`.
 pub fn record_seed(suite_seed: u64, task: Subtask) -> u64 {
     let n = Subtask::ALL.iter().position(|&t| t == task).unwrap_or(0) as u64;
-    crate::suite::trial_seed(suite_seed ^ 0x5152_4546_5245_4344, usize::MAX - n as usize)
+    // Steps counted back from 0 (wrapping): never the step of a trial's seed.
+    crate::suite::splitmix(suite_seed ^ 0x5152_4546_5245_4344, 0u64.wrapping_sub(n))
 }
 
 /// Records `task`'s `Q_ref` set with the simulated operator (see the module docs for the

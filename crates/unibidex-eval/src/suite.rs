@@ -25,6 +25,9 @@ pub const CELLS: [(Modality, ControllerKind); 4] = [
 /// those rates the exact McNemar test has about 70 % power at α = 0.05 with 200 paired trials
 /// (80 % needs about 250), and 200 trials per cell run in under 10 minutes on 2 cores. The VR
 /// pilot showed no overall difference (4 against 4): no number of trials gives power for that.
+/// The default runs the UniBiDex cells with the per-task `Q_ref` sets only (four cells; the
+/// recording of the five sets adds about 3 s of CPU time); `--qref both` runs six cells, 1.5 times
+/// as long (about 13 minutes at 200 trials on 2 free cores).
 pub const DEFAULT_TRIALS: usize = 200;
 
 /// Settings of a suite run.
@@ -125,8 +128,13 @@ pub struct SuiteResult {
 
 /// The seed of trial `k` of a suite with seed `seed` (SplitMix64).
 pub fn trial_seed(seed: u64, k: usize) -> u64 {
+    splitmix(seed, (k as u64).wrapping_add(1))
+}
+
+/// SplitMix64 of the `m`-th step from `seed`.
+pub(crate) fn splitmix(seed: u64, m: u64) -> u64 {
     let mut z = seed
-        .wrapping_add((k as u64 + 1).wrapping_mul(0x9e37_79b9_7f4a_7c15))
+        .wrapping_add(m.wrapping_mul(0x9e37_79b9_7f4a_7c15))
         .wrapping_add(0x632b_e59b_d9b4_e019);
     z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
