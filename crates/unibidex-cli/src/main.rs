@@ -107,10 +107,20 @@ fn main() -> std::process::ExitCode {
             | Command::Dataset(cmd::record::DatasetCmd::Export { .. })
             | Command::Bench(cmd::bench::BenchArgs { what: Some(_), .. })
             | Command::View(_)
-    ) && let Err(e) = unibidex_runtime::stop::install_signal_handlers()
-    {
-        eprintln!("error: installing the signal handlers: {e}");
-        return std::process::ExitCode::FAILURE;
+    ) {
+        unibidex_runtime::stop::set_stop_description(match &cli.command {
+            Command::Eval(_) => "the trials in progress finish; the report covers the whole trials",
+            Command::Dataset(_) => "the episodes written so far are kept",
+            Command::Camera(_) => "the report covers the capture so far",
+            Command::Bench(_) => "the measurement so far is reported",
+            Command::XarmEmulator(_) | Command::DxlEmulator(_) => "the emulator closes",
+            Command::Vr(_) | Command::View(_) => "the server closes its connections",
+            _ => unibidex_runtime::stop::SESSION_STOP,
+        });
+        if let Err(e) = unibidex_runtime::stop::install_signal_handlers() {
+            eprintln!("error: installing the signal handlers: {e}");
+            return std::process::ExitCode::FAILURE;
+        }
     }
     let result = match cli.command {
         Command::Model(c) => cmd::model::run(c),

@@ -14,6 +14,18 @@
 use std::sync::atomic::{AtomicBool, AtomicI32, Ordering};
 
 static STOP: AtomicBool = AtomicBool::new(false);
+/// What a stop does, as the line said on the first signal tells it ([`set_stop_description`]).
+static WHAT: std::sync::OnceLock<&'static str> = std::sync::OnceLock::new();
+
+/// The default of [`set_stop_description`]: what a control session does on a stop.
+pub const SESSION_STOP: &str = "the arms hold, a recording in progress is finished";
+
+/// Sets what a stop does in this program, for the line said on the first signal (`SIGINT:
+/// stopping (DESCRIPTION); send it again to quit at once`). Default [`SESSION_STOP`]; only the
+/// first call counts.
+pub fn set_stop_description(what: &'static str) {
+    let _ = WHAT.set(what);
+}
 static SIGNAL: AtomicI32 = AtomicI32::new(0);
 
 /// The signals that stop a session.
@@ -89,9 +101,9 @@ fn on_signal(sig: i32) {
         let name = signal_name(sig);
         tracing::info!(signal = name, "stop requested");
         // Said on stderr whatever the log level: the operator must know the stop was heard.
+        let what = WHAT.get().copied().unwrap_or(SESSION_STOP);
         say(&format!(
-            "{name}: stopping (the arms hold, a recording in progress is finished); \
-             send it again to quit at once"
+            "{name}: stopping ({what}); send it again to quit at once"
         ));
     }
 }
