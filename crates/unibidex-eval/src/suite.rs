@@ -168,9 +168,23 @@ pub fn run_cells(opts: &SuiteOptions) -> Vec<(Modality, ControllerKind, Option<Q
 /// Records the `Q_ref` set of every subtask of `opts` for suite seed `opts.seed` (the simulated
 /// operator's calibration before the trials, [`record_task_qref`]).
 pub fn record_task_sets(opts: &SuiteOptions) -> Result<Vec<RecordedQref>, EvalError> {
+    record_task_sets_until(opts, &|| false)
+}
+
+/// [`record_task_sets`], checking `stop()` before each task's recording
+/// ([`EvalError::Interrupted`] once it is true).
+fn record_task_sets_until(
+    opts: &SuiteOptions,
+    stop: &(dyn Fn() -> bool + Sync),
+) -> Result<Vec<RecordedQref>, EvalError> {
     opts.subtasks
         .iter()
-        .map(|&t| record_task_qref(t, record_seed(opts.seed, t), &opts.trial))
+        .map(|&t| {
+            if stop() {
+                return Err(EvalError::Interrupted);
+            }
+            record_task_qref(t, record_seed(opts.seed, t), &opts.trial)
+        })
         .collect()
 }
 
@@ -197,7 +211,7 @@ pub fn run_suite_until(
     let cells_n = run.len();
     let task_sets = if run.iter().any(|c| c.2 == Some(QrefVariant::Task)) {
         let started = std::time::Instant::now();
-        let sets = record_task_sets(opts)?;
+        let sets = record_task_sets_until(opts, stop)?;
         tracing::info!(
             seed = opts.seed,
             wall_s = started.elapsed().as_secs_f64(),
