@@ -21,6 +21,12 @@
 //! compensated by eye), and no building on a leader that leads the seen follower by more than 4 cm.
 //! The same parameters are used for every controller.
 //!
+//! # Q_ref
+//! As in the paper, before each task the simulated operator records that task's 10 reference
+//! pairs with the leader arms, through the recorder `unibidex calibrate` uses ([`qref`] documents
+//! the routine); the UniBiDex cells use that set (`QrefVariant::Task`, the default), the shipped
+//! global set (`QrefVariant::Global`), or both side by side ([`SuiteOptions::qref`]).
+//!
 //! # Towel proxy
 //! The simulator has no cloth. The towel is two stiff halves (blocks) for folding — folding means
 //! both grippers bring the halves together at the midline — and one block (the folded towel) for
