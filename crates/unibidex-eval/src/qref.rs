@@ -96,7 +96,7 @@ impl RecordedQref {
         qref_toml(
             &self.file,
             &format!(
-                "`unibidex eval` for {} (suite seed {suite_seed})",
+                "`unibidex eval` for {}, suite seed {suite_seed}",
                 self.task.name()
             ),
         )
