@@ -471,94 +471,74 @@ fn export_pass(
             report.stopped = true;
             return;
         }
-        match ev {
-            LogEvent::Sample(s) => {
-                rec.sample = s.to_sample();
-            }
-            LogEvent::Follower(f) => {
-                rec.arms.left.state = f.left.to_state();
-                rec.arms.right.state = f.right.to_state();
-            }
-            LogEvent::Command(c) => {
-                rec.arms.left.command = c.left.to_command();
-                rec.arms.right.command = c.right.to_command();
-            }
-            LogEvent::Haptic(h) => {
-                rec.arms.left.haptic = h.left.to_cue();
-                rec.arms.right.haptic = h.right.to_cue();
-            }
-            LogEvent::Image(_) => {}
-            LogEvent::Cycle(c) => {
-                c.apply(&mut rec);
-                report.cycles += 1;
-                let rows = builder.push(&rec);
-                if !videos.cams.is_empty() {
-                    for k in rows {
-                        if let Some(t) = builder.row_instant(k) {
-                            videos.row(t.0);
-                        }
+        if ev.apply_to(&mut rec) {
+            report.cycles += 1;
+            let rows = builder.push(&rec);
+            if !videos.cams.is_empty() {
+                for k in rows {
+                    if let Some(t) = builder.row_instant(k) {
+                        videos.row(t.0);
                     }
                 }
             }
-            LogEvent::Episode(e) => {
-                let finished = match e.event.as_str() {
-                    "start" => {
-                        let prev = builder.stop();
-                        if let Some(p) = prev
-                            && let Err(err) = save(
-                                &mut writer,
-                                &mut videos,
-                                p,
-                                &source(start_tick, false),
-                                report,
-                            )
-                        {
-                            first_err = Some(err);
-                            return;
-                        }
-                        let wanted = only.is_none_or(|o| o.contains(&e.tick));
-                        let duplicate = wanted
-                            && !rules.allow_duplicates
-                            && writer.contains_episode(&identity.id, e.tick);
-                        if duplicate {
-                            report.duplicates_skipped += 1;
-                        } else if wanted {
-                            start_tick = e.tick;
-                            builder.start(e.task.as_deref().unwrap_or(""));
-                            if !videos.cams.is_empty() {
-                                videos.start();
-                            }
-                        }
-                        None
+        } else if let LogEvent::Episode(e) = ev {
+            let finished = match e.event.as_str() {
+                "start" => {
+                    let prev = builder.stop();
+                    if let Some(p) = prev
+                        && let Err(err) = save(
+                            &mut writer,
+                            &mut videos,
+                            p,
+                            &source(start_tick, false),
+                            report,
+                        )
+                    {
+                        first_err = Some(err);
+                        return;
                     }
-                    "stop" if e.cut_off && !rules.keep_partial => {
-                        videos.abort();
-                        if builder.discard().is_some() {
-                            report.cut_off_dropped += 1;
+                    let wanted = only.is_none_or(|o| o.contains(&e.tick));
+                    let duplicate = wanted
+                        && !rules.allow_duplicates
+                        && writer.contains_episode(&identity.id, e.tick);
+                    if duplicate {
+                        report.duplicates_skipped += 1;
+                    } else if wanted {
+                        start_tick = e.tick;
+                        builder.start(e.task.as_deref().unwrap_or(""));
+                        if !videos.cams.is_empty() {
+                            videos.start();
                         }
-                        None
                     }
-                    "stop" => builder.stop().map(|ep| (ep, e.cut_off)),
-                    "discard" => {
-                        videos.abort();
-                        if builder.discard().is_some() {
-                            report.discarded += 1;
-                        }
-                        None
-                    }
-                    _ => None,
-                };
-                if let Some((ep, cut_off)) = finished
-                    && let Err(err) = save(
-                        &mut writer,
-                        &mut videos,
-                        ep,
-                        &source(start_tick, cut_off),
-                        report,
-                    )
-                {
-                    first_err = Some(err);
+                    None
                 }
+                "stop" if e.cut_off && !rules.keep_partial => {
+                    videos.abort();
+                    if builder.discard().is_some() {
+                        report.cut_off_dropped += 1;
+                    }
+                    None
+                }
+                "stop" => builder.stop().map(|ep| (ep, e.cut_off)),
+                "discard" => {
+                    videos.abort();
+                    if builder.discard().is_some() {
+                        report.discarded += 1;
+                    }
+                    None
+                }
+                _ => None,
+            };
+            if let Some((ep, cut_off)) = finished
+                && let Err(err) = save(
+                    &mut writer,
+                    &mut videos,
+                    ep,
+                    &source(start_tick, cut_off),
+                    report,
+                )
+            {
+                first_err = Some(err);
             }
         }
     })?;

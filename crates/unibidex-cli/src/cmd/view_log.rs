@@ -94,27 +94,13 @@ pub fn run(args: ViewLogArgs) -> anyhow::Result<()> {
         RecordingBuilder::new(bases, pipeline.model()).context("the view's arm model")?;
     let mut rec = CycleRecord::default();
     let mut cycles = 0u64;
-    let report = read_log(log, |ev| match ev {
-        LogEvent::Sample(s) => rec.sample = s.to_sample(),
-        LogEvent::Follower(f) => {
-            rec.arms.left.state = f.left.to_state();
-            rec.arms.right.state = f.right.to_state();
-        }
-        LogEvent::Command(c) => {
-            rec.arms.left.command = c.left.to_command();
-            rec.arms.right.command = c.right.to_command();
-        }
-        LogEvent::Haptic(h) => {
-            rec.arms.left.haptic = h.left.to_cue();
-            rec.arms.right.haptic = h.right.to_cue();
-        }
-        LogEvent::Cycle(c) => {
-            c.apply(&mut rec);
+    let report = read_log(log, |ev| {
+        if ev.apply_to(&mut rec) {
             cycles += 1;
             builder.push(&rec);
+        } else if let LogEvent::Episode(e) = &ev {
+            builder.episode(&e.event, e.stamp_ns, e.task.as_deref(), e.cut_off);
         }
-        LogEvent::Episode(e) => builder.episode(&e.event, e.stamp_ns, e.task.as_deref(), e.cut_off),
-        LogEvent::Image(_) => {}
     })
     .with_context(|| format!("reading {}", log.display()))?;
     if cycles == 0 || builder.is_empty() {

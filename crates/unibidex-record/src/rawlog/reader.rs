@@ -28,6 +28,36 @@ pub enum LogEvent {
     Image(Box<WireImage>),
 }
 
+impl LogEvent {
+    /// Folds a control-loop message into `rec`, the cycle record being rebuilt from the log:
+    /// the sample, the follower states, the commands and the haptic cues fill their fields, and
+    /// the cycle message (a tick's last) the controller internals. Returns `true` on the cycle
+    /// message, when `rec` holds the whole tick; episode and camera messages leave it as it is.
+    pub fn apply_to(&self, rec: &mut unibidex_core::CycleRecord) -> bool {
+        match self {
+            LogEvent::Sample(s) => rec.sample = s.to_sample(),
+            LogEvent::Follower(f) => {
+                rec.arms.left.state = f.left.to_state();
+                rec.arms.right.state = f.right.to_state();
+            }
+            LogEvent::Command(c) => {
+                rec.arms.left.command = c.left.to_command();
+                rec.arms.right.command = c.right.to_command();
+            }
+            LogEvent::Haptic(h) => {
+                rec.arms.left.haptic = h.left.to_cue();
+                rec.arms.right.haptic = h.right.to_cue();
+            }
+            LogEvent::Cycle(c) => {
+                c.apply(rec);
+                return true;
+            }
+            LogEvent::Episode(_) | LogEvent::Image(_) => {}
+        }
+        false
+    }
+}
+
 /// A camera frame as the raw log holds it.
 #[derive(Debug, Clone, serde::Deserialize)]
 pub struct WireImage {
