@@ -89,6 +89,11 @@ impl InputDevice for VrInput {
         self.timing
     }
 
+    fn fresh_pending(&self) -> bool {
+        self.shared.connected.load(Ordering::Acquire)
+            && self.shared.latest.load().generation != self.last_generation
+    }
+
     /// Operator messages that did not decode or were too large (`parse_errors`), and pose
     /// frames out of sequence order (`bad_timestamps`), since the server started.
     fn decode_counts(&self) -> DecodeCounts {

@@ -21,6 +21,7 @@ pub mod config;
 pub mod control;
 pub mod controls;
 pub mod error;
+mod gate;
 pub mod haptics;
 pub mod input;
 pub mod origin;

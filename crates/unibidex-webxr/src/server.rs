@@ -56,7 +56,7 @@ pub(crate) struct Inner {
     pub transport: Transport,
     pub port: u16,
     /// Upgrade rate per address, open sockets, refusal logging.
-    pub admission: crate::admission::Admission,
+    pub admission: Arc<crate::admission::Admission>,
 }
 
 /// Per-connection bounds on what a page may send.
@@ -207,28 +207,19 @@ async fn ws(
     Query(q): Query<WsQuery>,
     up: WebSocketUpgrade,
 ) -> Response {
-    match inner.admission.admit(peer.ip(), std::time::Instant::now()) {
-        Ok(()) => {}
-        Err(crate::admission::Refusal::Rate) => {
-            log_refusal(
-                &inner,
-                peer,
-                "too many WebSocket upgrades from this address",
-            );
-            return (
-                StatusCode::TOO_MANY_REQUESTS,
-                "too many connection attempts from this address: wait a few seconds\n",
-            )
-                .into_response();
-        }
-        Err(crate::admission::Refusal::Sockets) => {
-            log_refusal(&inner, peer, "too many WebSockets open");
-            return (
+    if let Err(r) = inner.admission.admit(peer.ip(), std::time::Instant::now()) {
+        log_refusal(&inner, peer, r.reason());
+        return match r {
+            crate::admission::Refusal::Sockets => (
                 StatusCode::SERVICE_UNAVAILABLE,
                 "too many connections open: try again later\n",
-            )
-                .into_response();
+            ),
+            _ => (
+                StatusCode::TOO_MANY_REQUESTS,
+                "too many connection attempts from this address: wait a few seconds\n",
+            ),
         }
+        .into_response();
     }
     if let Err(r) = crate::origin::check_upgrade(
         inner.transport,
@@ -290,11 +281,42 @@ async fn watch_expiry(inner: Arc<Inner>) {
 }
 
 fn page_router(inner: Arc<Inner>) -> Router {
+    let guard = axum::middleware::from_fn_with_state(inner.clone(), request_guard);
     Router::new()
         .route("/", get(index))
         .route("/app.js", get(app_js))
         .route("/ws", get(ws))
+        .layer(guard)
         .with_state(inner)
+}
+
+/// Bounds how long a connection may take to send a request's headers (a peer that opens
+/// connections and trickles bytes holds them only that long).
+fn header_timeout(b: &mut hyper_util::server::conn::auto::Builder<hyper_util::rt::TokioExecutor>) {
+    b.http1()
+        .timer(hyper_util::rt::TokioTimer::new())
+        .header_read_timeout(crate::admission::HEADER_TIMEOUT);
+}
+
+/// Every page request takes a token of its address's request bucket; beyond it, `429`.
+async fn request_guard(
+    ConnectInfo(peer): ConnectInfo<SocketAddr>,
+    State(inner): State<Arc<Inner>>,
+    req: axum::extract::Request,
+    next: axum::middleware::Next,
+) -> Response {
+    if let Err(r) = inner
+        .admission
+        .admit_request(peer.ip(), std::time::Instant::now())
+    {
+        log_refusal(&inner, peer, r.reason());
+        return (
+            StatusCode::TOO_MANY_REQUESTS,
+            "too many requests from this address: wait a few seconds\n",
+        )
+            .into_response();
+    }
+    next.run(req).await
 }
 
 /// The running WebXR server. Dropping it stops the server.
@@ -392,7 +414,7 @@ impl VrServer {
             allowed_origins: cfg.allowed_origins.clone(),
             transport: cfg.transport,
             port: addr.port(),
-            admission: crate::admission::Admission::default(),
+            admission: Arc::default(),
         });
         let rt = tokio::runtime::Builder::new_multi_thread()
             .worker_threads(1)
@@ -403,9 +425,10 @@ impl VrServer {
         let handle = axum_server::Handle::new();
         let control_handle = axum_server::Handle::new();
         let app = page_router(inner.clone());
-        let (h, ch, ci, wi) = (
+        let (h, ch, ci, wi, gi) = (
             handle.clone(),
             control_handle.clone(),
+            inner.clone(),
             inner.clone(),
             inner.clone(),
         );
@@ -416,15 +439,22 @@ impl VrServer {
                     tokio::spawn(watch_expiry(wi));
                     let page = async {
                         let svc = app.into_make_service_with_connect_info::<SocketAddr>();
+                        let gate = crate::gate::GateAcceptor::new(gi);
                         let r = match rustls_cfg {
                             Some(c) => {
                                 let c = axum_server::tls_rustls::RustlsConfig::from_config(c);
-                                axum_server::from_tcp_rustls(listener, c)
-                                    .handle(h)
-                                    .serve(svc)
-                                    .await
+                                let mut s = axum_server::from_tcp_rustls(listener, c).map(|a| {
+                                    a.handshake_timeout(crate::admission::HANDSHAKE_TIMEOUT)
+                                        .acceptor(gate)
+                                });
+                                header_timeout(s.http_builder());
+                                s.handle(h).serve(svc).await
                             }
-                            None => axum_server::from_tcp(listener).handle(h).serve(svc).await,
+                            None => {
+                                let mut s = axum_server::from_tcp(listener).acceptor(gate);
+                                header_timeout(s.http_builder());
+                                s.handle(h).serve(svc).await
+                            }
                         };
                         if let Err(e) = r {
                             tracing::error!("page server stopped: {e}");

@@ -503,3 +503,117 @@ fn an_upgrade_flood_from_one_address_is_turned_away_and_logged_sparingly() {
         "more from this address since the last line",
     ]);
 }
+
+/// Whether the server closed `s` (EOF or reset) within `within`.
+fn closed_within(s: &mut TcpStream, within: Duration) -> bool {
+    s.set_read_timeout(Some(within)).expect("timeout");
+    let mut buf = [0u8; 64];
+    match s.read(&mut buf) {
+        Ok(0) => true,
+        Ok(_) => false,
+        Err(e) => !matches!(
+            e.kind(),
+            std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+        ),
+    }
+}
+
+#[test]
+fn idle_tcp_connections_from_one_address_are_bounded() {
+    use unibidex_webxr::admission::MAX_CONNECTIONS_PER_ADDRESS;
+    log();
+    let (server, _input, _h) = VrServer::start(&config()).expect("start");
+    let addr = server.local_addr();
+    // Connections that send nothing, as a handshake flood would.
+    let mut idle: Vec<TcpStream> = (0..MAX_CONNECTIONS_PER_ADDRESS)
+        .map(|_| TcpStream::connect(addr).expect("connect"))
+        .collect();
+    // Give the accept loop time to admit them all.
+    for _ in 0..100 {
+        if idle
+            .iter_mut()
+            .all(|s| !closed_within(s, Duration::from_millis(5)))
+        {
+            break;
+        }
+    }
+    let mut over = TcpStream::connect(addr).expect("the kernel accepts");
+    assert!(
+        closed_within(&mut over, Duration::from_secs(2)),
+        "a connection over the per-address bound was not closed"
+    );
+    assert_logged(&[
+        "refused a connection",
+        "too many TCP connections open from this address",
+    ]);
+    assert!(server.stats().refused >= 1);
+    // Closing them gives the places back: a page request gets through again.
+    idle.clear();
+    let mut status = 0;
+    for _ in 0..50 {
+        std::thread::sleep(Duration::from_millis(20));
+        let mut s = TcpStream::connect(addr).expect("connect");
+        if closed_within(&mut s, Duration::from_millis(1)) {
+            continue;
+        }
+        drop(s);
+        status = raw_status(addr, &format!("GET / HTTP/1.1\r\nHost: {addr}\r\n\r\n"));
+        break;
+    }
+    assert_eq!(status, 200);
+}
+
+#[test]
+fn a_connection_that_never_finishes_its_request_is_closed() {
+    use unibidex_webxr::admission::HEADER_TIMEOUT;
+    log();
+    let (server, _input, _h) = VrServer::start(&config()).expect("start");
+    let mut s = TcpStream::connect(server.local_addr()).expect("connect");
+    // Half a request line, then nothing (a slow-headers attack).
+    s.write_all(b"GET / HTTP/1.1\r\nHost: 127.0")
+        .expect("write");
+    let t0 = std::time::Instant::now();
+    assert!(
+        closed_within(&mut s, HEADER_TIMEOUT + Duration::from_secs(3)),
+        "still open after {:?}",
+        t0.elapsed()
+    );
+    let held = t0.elapsed();
+    assert!(
+        held >= HEADER_TIMEOUT - Duration::from_millis(500),
+        "closed after {held:?}, before the header timeout"
+    );
+}
+
+#[test]
+fn a_request_flood_on_one_connection_gets_429() {
+    use unibidex_webxr::admission::REQUEST_BURST;
+    log();
+    let (server, _input, _h) = VrServer::start(&config()).expect("start");
+    let addr = server.local_addr();
+    let mut s = TcpStream::connect(addr).expect("connect");
+    s.set_read_timeout(Some(Duration::from_secs(3)))
+        .expect("timeout");
+    let n = REQUEST_BURST as usize + 40;
+    // Pipelined on one keep-alive connection: the TCP gate sees one connection, the request
+    // bucket sees every request.
+    let req = format!("GET /app.js HTTP/1.1\r\nHost: {addr}\r\n\r\n").repeat(n);
+    s.write_all(req.as_bytes()).expect("write");
+    let mut got = Vec::new();
+    let mut buf = vec![0u8; 1 << 16];
+    let (mut ok, mut too_many) = (0, 0);
+    while ok + too_many < n {
+        let k = s.read(&mut buf).expect("read");
+        assert!(k > 0, "closed after {ok} + {too_many} responses");
+        got.extend_from_slice(&buf[..k]);
+        let text = String::from_utf8_lossy(&got);
+        ok = text.matches("HTTP/1.1 200").count();
+        too_many = text.matches("HTTP/1.1 429").count();
+    }
+    assert!(ok >= REQUEST_BURST as usize, "{ok} served");
+    assert!(too_many > 0, "no request was turned away");
+    assert_logged(&[
+        "refused a connection",
+        "too many HTTP requests from this address",
+    ]);
+}

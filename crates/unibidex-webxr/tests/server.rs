@@ -381,6 +381,28 @@ fn https_with_stored_self_signed_certificate() {
         std::fs::read(&again.cert).expect("read"),
         std::fs::read(&cert.cert).expect("read")
     );
+    // A connection that never starts its TLS handshake is closed after the handshake timeout.
+    {
+        use std::io::Read;
+        use unibidex_webxr::admission::HANDSHAKE_TIMEOUT;
+        let mut s = std::net::TcpStream::connect(server.local_addr()).expect("tcp");
+        s.set_read_timeout(Some(HANDSHAKE_TIMEOUT + Duration::from_secs(3)))
+            .expect("timeout");
+        let t0 = std::time::Instant::now();
+        let mut buf = [0u8; 16];
+        let r = s.read(&mut buf);
+        let held = t0.elapsed();
+        assert!(
+            matches!(r, Ok(0))
+                || r.as_ref()
+                    .is_err_and(|e| e.kind() == std::io::ErrorKind::ConnectionReset),
+            "not closed: {r:?} after {held:?}"
+        );
+        assert!(
+            held >= HANDSHAKE_TIMEOUT - Duration::from_millis(500),
+            "closed after {held:?}, before the handshake timeout"
+        );
+    }
     server.shutdown();
     let _ = std::fs::remove_dir_all(&dir);
 }
