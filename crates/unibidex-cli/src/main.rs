@@ -59,6 +59,9 @@ enum Command {
     /// GELLO leader-arm tools.
     #[command(subcommand)]
     Leader(cmd::leader::LeaderCmd),
+    /// Haptics tools: identify the followers' friction for the external-torque estimator.
+    #[command(subcommand)]
+    Haptics(cmd::haptics::HapticsCmd),
     /// Run a virtual Dynamixel servo bus on a pseudo-terminal.
     ///
     /// Prints the pty's path on stdout, then reads commands on stdin, one per line: `motion
@@ -100,6 +103,7 @@ fn main() -> std::process::ExitCode {
             | Command::Calibrate(_)
             | Command::Replay(_)
             | Command::XarmEmulator(_)
+            | Command::Xarm(cmd::xarm::XarmCmd::Home { .. } | cmd::xarm::XarmCmd::Move { .. })
             | Command::DxlEmulator(_)
             | Command::Eval(_)
             | Command::Vr(cmd::vr::VrCmd::Serve(_))
@@ -114,6 +118,7 @@ fn main() -> std::process::ExitCode {
             Command::Camera(_) => "the report covers the capture so far",
             Command::Bench(_) => "the measurement so far is reported",
             Command::XarmEmulator(_) | Command::DxlEmulator(_) => "the emulator closes",
+            Command::Xarm(_) => "the arm stops where it is (set_state 4)",
             Command::Vr(_) | Command::View(_) => "the server closes its connections",
             _ => unibidex_runtime::stop::SESSION_STOP,
         });
@@ -132,6 +137,7 @@ fn main() -> std::process::ExitCode {
         Command::XarmEmulator(a) => cmd::xarm::run_emulator(a),
         Command::Vr(c) => cmd::vr::run(c),
         Command::Leader(c) => cmd::leader::run(c),
+        Command::Haptics(c) => cmd::haptics::run(c),
         Command::DxlEmulator(a) => cmd::leader::run_emulator(a),
         Command::Replay(a) => cmd::record::run_replay(a),
         Command::Dataset(c) => cmd::record::run_dataset(c),

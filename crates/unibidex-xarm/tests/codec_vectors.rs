@@ -347,6 +347,9 @@ fn report_frames_round_trip_for_every_kind() {
         version: "v2.6.0",
         joint_max_speed: 3.0,
         joint_max_acc: 20.0,
+        tcp_limits: [1000.0, 1.0, 50000.0, 0.1, 1000.0],
+        joint_min: [20.0, 0.01, 0.0001],
+        rot_limits: [2.3, 2.7],
         simulated: true,
     };
     for kind in ReportKind::ALL {

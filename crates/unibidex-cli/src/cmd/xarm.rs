@@ -7,6 +7,7 @@ use std::time::{Duration, Instant};
 use unibidex_xarm::codec::ReportKind;
 use unibidex_xarm::codec::codes::{error_meaning, warn_meaning};
 use unibidex_xarm::driver::XarmClient;
+use unibidex_xarm::driver::point_to_point::{self, MoveEnd, Target};
 use unibidex_xarm::emulator::{self, EmulatorConfig};
 
 /// xArm subcommands.
@@ -44,6 +45,41 @@ pub enum XarmCmd {
         /// A reply slower than this counts as a stall, ms.
         #[arg(long, default_value_t = 50.0, value_parser = super::settings::f64_in(unibidex_core::setting::Range::open_closed(0.0, 60_000.0).unit("ms")))]
         stall_ms: f64,
+    },
+    /// Move every joint to zero (`move_gohome`), slowly, and wait for the move to end.
+    /// Ctrl-C or SIGTERM stops the arm where it is.
+    Home {
+        /// Controller IP address.
+        #[arg(long)]
+        ip: IpAddr,
+        /// Command port.
+        #[arg(long, default_value_t = 502, value_parser = super::settings::int_in::<u16>(1, 65535, ""))]
+        port: u16,
+        /// Speed of the farthest-moving joint, °/s.
+        #[arg(long, default_value_t = 15.0, value_parser = super::settings::f64_in(unibidex_core::setting::Range::open_closed(0.0, 90.0).unit("°/s")))]
+        speed: f64,
+        /// Give up (and stop the arm) after this many seconds.
+        #[arg(long, default_value_t = 120.0, value_parser = super::settings::f64_in(unibidex_core::setting::Range::open_closed(0.0, 3600.0).unit("s")))]
+        timeout: f64,
+    },
+    /// Move the joints to the given angles (`set_servo_angle`, mode 0), slowly, and wait for the
+    /// move to end. Ctrl-C or SIGTERM stops the arm where it is.
+    Move {
+        /// Controller IP address.
+        #[arg(long)]
+        ip: IpAddr,
+        /// Command port.
+        #[arg(long, default_value_t = 502, value_parser = super::settings::int_in::<u16>(1, 65535, ""))]
+        port: u16,
+        /// Target joint angles J1..J7, degrees (comma-separated, e.g. `--joints=0,-30,0,40,0,70,0`).
+        #[arg(long, required = true, value_delimiter = ',', allow_hyphen_values = true, value_parser = super::settings::f64_in(unibidex_core::setting::Range::closed(-360.0, 360.0).unit("°")))]
+        joints: Vec<f64>,
+        /// Speed of the farthest-moving joint, °/s.
+        #[arg(long, default_value_t = 15.0, value_parser = super::settings::f64_in(unibidex_core::setting::Range::open_closed(0.0, 90.0).unit("°/s")))]
+        speed: f64,
+        /// Give up (and stop the arm) after this many seconds.
+        #[arg(long, default_value_t = 120.0, value_parser = super::settings::f64_in(unibidex_core::setting::Range::open_closed(0.0, 3600.0).unit("s")))]
+        timeout: f64,
     },
     /// Emergency stop: `set_state(4)` until the controller reports state 4.
     Estop {
@@ -101,6 +137,25 @@ pub fn run(cmd: XarmCmd) -> anyhow::Result<()> {
             rate,
             stall_ms,
         } => rtt(SocketAddr::new(ip, port), count, rate, stall_ms),
+        XarmCmd::Home {
+            ip,
+            port,
+            speed,
+            timeout,
+        } => point_to_point(SocketAddr::new(ip, port), Target::Home, speed, timeout),
+        XarmCmd::Move {
+            ip,
+            port,
+            joints,
+            speed,
+            timeout,
+        } => {
+            let q: [f64; 7] = joints
+                .try_into()
+                .map_err(|_| anyhow::anyhow!("--joints needs 7 values (J1..J7, degrees)"))?;
+            let q = q.map(|d| d.to_radians() as f32);
+            point_to_point(SocketAddr::new(ip, port), Target::Joints(q), speed, timeout)
+        }
         XarmCmd::Estop { ip, port } => {
             let addr = SocketAddr::new(ip, port);
             let mut c = XarmClient::connect(addr, Duration::from_secs(2))
@@ -186,6 +241,40 @@ fn rtt(addr: SocketAddr, count: u32, rate: f64, stall_ms: f64) -> anyhow::Result
         ms(hist.max()),
         ms(hist.mean()),
     );
+    Ok(())
+}
+
+/// Joint acceleration of operator moves: the speed reached in half a second.
+const OPERATOR_ACC_PER_SPEED: f64 = 2.0;
+
+/// `xarm home` and `xarm move`.
+fn point_to_point(
+    addr: SocketAddr,
+    target: Target,
+    speed_deg: f64,
+    timeout: f64,
+) -> anyhow::Result<()> {
+    let mut c = XarmClient::connect(addr, Duration::from_secs(2))
+        .with_context(|| format!("connecting to {addr}"))?;
+    let speed = speed_deg.to_radians();
+    let what = match target {
+        Target::Home => "home (all joints 0)".to_string(),
+        Target::Joints(q) => format!("joints [{}] rad", fmt7(&q)),
+    };
+    eprintln!("{addr}: moving to {what} at {speed_deg} °/s; Ctrl-C stops the arm");
+    let end = point_to_point::move_joints(
+        &mut c,
+        target,
+        speed as f32,
+        (speed * OPERATOR_ACC_PER_SPEED) as f32,
+        Duration::from_secs_f64(timeout),
+        &unibidex_runtime::stop::stop_requested,
+    )
+    .with_context(|| format!("moving {addr} to {what}"))?;
+    match end {
+        MoveEnd::Reached(q) => println!("{addr}: reached, q [rad] {}", fmt7(&q)),
+        MoveEnd::Stopped(q) => println!("{addr}: stopped on request, q [rad] {}", fmt7(&q)),
+    }
     Ok(())
 }
 

@@ -83,3 +83,13 @@ pub const ERR_SPEED_LIMIT: u8 = 24;
 pub const WARN_PARAM: u8 = 12;
 /// Warning code: command does not exist.
 pub const WARN_NO_COMMAND: u8 = 13;
+/// Error code: kinematic error (a Cartesian target or path without a solution).
+pub const ERR_KINEMATIC: u8 = 21;
+/// Error code: three-point circle calculation error.
+pub const ERR_CIRCLE: u8 = 32;
+/// Error code: safety boundary limit (the reduced-mode TCP boundary).
+pub const ERR_SAFETY_BOUNDARY: u8 = 35;
+/// Warning code: command cache full.
+pub const WARN_CACHE_FULL: u8 = 11;
+/// Warning code: the command and its parameters have no solution.
+pub const WARN_NO_SOLUTION: u8 = 14;

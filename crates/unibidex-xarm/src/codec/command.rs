@@ -53,6 +53,10 @@ pub mod reg {
     pub const SET_MODE: u8 = 19;
     /// Servo joint target: 10×fp32 (J1..J7 rad, speed, acc, mvtime).
     pub const MOVE_SERVOJ: u8 = 29;
+    /// `set_servo_angle` in mode 0 (MOVE_JOINT).
+    pub const MOVE_JOINT: u8 = 23;
+    /// `move_gohome` (MOVE_HOME).
+    pub const MOVE_HOME: u8 = 25;
     /// Servo Cartesian target.
     pub const MOVE_SERVO_CART: u8 = 30;
     /// TCP pose, 6×fp32.

@@ -91,6 +91,26 @@ pub enum Command {
         /// Reserved move time.
         mvtime: f32,
     },
+    /// Register 23: a joint move of mode 0 (`set_servo_angle`), queued by the controller.
+    MoveJoint {
+        /// Joint targets, rad.
+        q: [f32; 7],
+        /// Speed of the farthest-moving joint, rad/s.
+        speed: f32,
+        /// Joint acceleration, rad/s².
+        acc: f32,
+        /// Move time (reserved, 0).
+        mvtime: f32,
+    },
+    /// Register 25: `move_gohome`, a joint move of mode 0 to all zeros.
+    MoveHome {
+        /// Joint speed, rad/s.
+        speed: f32,
+        /// Joint acceleration, rad/s².
+        acc: f32,
+        /// Move time (reserved, 0).
+        mvtime: f32,
+    },
     /// Register 41.
     GetPosition,
     /// Register 42; `num` 1 = positions, 2 = + velocities, 3 = + efforts.
@@ -135,6 +155,8 @@ impl Command {
             Command::CleanWarn => reg::CLEAN_WARN,
             Command::SetMode { .. } => reg::SET_MODE,
             Command::ServoJ { .. } => reg::MOVE_SERVOJ,
+            Command::MoveJoint { .. } => reg::MOVE_JOINT,
+            Command::MoveHome { .. } => reg::MOVE_HOME,
             Command::GetPosition => reg::GET_POSITION,
             Command::GetServoAngle { .. } => reg::GET_SERVO_ANGLE,
             Command::GetJointsTorque => reg::GET_JOINTS_TORQUE,
@@ -175,10 +197,19 @@ impl Command {
                 speed,
                 acc,
                 mvtime,
+            }
+            | Command::MoveJoint {
+                q,
+                speed,
+                acc,
+                mvtime,
             } => {
                 for v in q {
                     w.f32(v);
                 }
+                w.f32(speed).f32(acc).f32(mvtime);
+            }
+            Command::MoveHome { speed, acc, mvtime } => {
                 w.f32(speed).f32(acc).f32(mvtime);
             }
             Command::GetServoAngle { num } => {
@@ -245,6 +276,20 @@ impl Command {
                     mvtime: r.f32()?,
                 }
             }
+            reg::MOVE_JOINT => {
+                let q = r.f32s::<7>()?;
+                Command::MoveJoint {
+                    q,
+                    speed: r.f32()?,
+                    acc: r.f32()?,
+                    mvtime: r.f32()?,
+                }
+            }
+            reg::MOVE_HOME => Command::MoveHome {
+                speed: r.f32()?,
+                acc: r.f32()?,
+                mvtime: r.f32()?,
+            },
             reg::GET_POSITION => Command::GetPosition,
             reg::GET_SERVO_ANGLE => Command::GetServoAngle {
                 num: if r.remaining() > 0 {

@@ -95,6 +95,8 @@ pub struct Report {
     pub enable_bits: u8,
     /// TCP offset (30001/30002).
     pub tcp_offset: [f32; 6],
+    /// TCP load: mass kg, centre of mass x, y, z mm (30001/30002).
+    pub tcp_load: [f32; 4],
     /// Collision sensitivity (30001/30002, ≤ 5).
     pub collision_sens: u8,
     /// Teach sensitivity (30001/30002, ≤ 5).
@@ -122,6 +124,12 @@ pub struct RichStatic<'a> {
     pub joint_max_speed: f32,
     /// Joint acceleration limit, rad/s².
     pub joint_max_acc: f32,
+    /// TCP jerk (mm/s³), min and max acceleration (mm/s²), min and max speed (mm/s).
+    pub tcp_limits: [f32; 5],
+    /// Joint jerk (rad/s³), min acceleration (rad/s²), min speed (rad/s).
+    pub joint_min: [f32; 3],
+    /// Rotation jerk and the largest rotation acceleration.
+    pub rot_limits: [f32; 2],
     /// `true` for an emulated arm (`is_simulation_robot`).
     pub simulated: bool,
 }
@@ -278,6 +286,7 @@ pub fn encode_report(
         b[89] = r.error_code.unwrap_or(0);
         b[90] = r.warn_code.unwrap_or(0);
         put_f32s(b, 91, &r.tcp_offset);
+        put_f32s(b, 115, &r.tcp_load);
         b[131] = r.collision_sens.min(5);
         b[132] = r.teach_sens.min(5);
         // Gravity direction: straight down.
@@ -289,8 +298,19 @@ pub fn encode_report(
         let v = rich.version.as_bytes();
         let n = v.len().min(29);
         b[151..151 + n].copy_from_slice(&v[..n]);
-        put_f32s(b, 209, &[rich.joint_max_acc]);
-        put_f32s(b, 217, &[rich.joint_max_speed]);
+        put_f32s(b, 181, &rich.tcp_limits);
+        put_f32s(
+            b,
+            201,
+            &[
+                rich.joint_min[0],
+                rich.joint_min[1],
+                rich.joint_max_acc,
+                rich.joint_min[2],
+                rich.joint_max_speed,
+            ],
+        );
+        put_f32s(b, 221, &rich.rot_limits);
         if let Some(t) = r.temperatures {
             for (i, x) in t.iter().enumerate() {
                 b[245 + i] = *x as u8;

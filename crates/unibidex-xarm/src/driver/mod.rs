@@ -12,6 +12,7 @@ mod command_task;
 mod error;
 mod options;
 mod pair;
+pub mod point_to_point;
 mod report_task;
 mod slot;
 mod stats;

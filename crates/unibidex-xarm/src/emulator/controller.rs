@@ -1,18 +1,21 @@
 //! Register semantics of the emulated controller: one request in, one reply out.
 
+use super::kinematics::Kinematics;
 use super::motion::{JointMove, Planner};
 use super::registers;
+use super::services::{MotionLimits, Reduced};
 use super::sim_arm::{MODE_POSITION, SimArm};
-use crate::codec::codes::{ERR_JOINT_LIMIT, WARN_NO_COMMAND, WARN_PARAM};
+use super::{position, services};
+use crate::codec::codes::{ERR_JOINT_LIMIT, WARN_CACHE_FULL, WARN_NO_COMMAND, WARN_PARAM};
 use crate::codec::command::{ParamReader, ParamWriter};
 use crate::codec::{Command, PROT_STANDARD, RequestFrame, StatusByte, encode_response, reg};
 
-/// Warning code: command cache full.
-const WARN_CACHE_FULL: u8 = 11;
 /// Register 23: `set_servo_angle` (MOVE_JOINT).
 const REG_MOVE_JOINT: u8 = 23;
 /// Register 25: `move_gohome` (MOVE_HOME).
 const REG_MOVE_HOME: u8 = 25;
+/// Register 24: `set_servo_angle` with a blending radius (MOVE_JOINTB).
+const REG_MOVE_JOINTB: u8 = 24;
 /// Register 45: `is_joint_limit` (IS_JOINT_LIMIT).
 const REG_IS_JOINT_LIMIT: u8 = 45;
 
@@ -70,6 +73,12 @@ pub struct ControllerState {
     pub planner: Planner,
     /// Baud index of the tool RS485 bus.
     tool_baud: u8,
+    /// Kinematics of the TCP (with the TCP offset) for Cartesian moves and the FK/IK services.
+    pub kin: Kinematics,
+    /// Reduced mode and its limits.
+    pub reduced: Reduced,
+    /// TCP and joint jerk, acceleration and speed limits (the rich report's).
+    pub limits: MotionLimits,
 }
 
 impl Default for ControllerState {
@@ -77,6 +86,9 @@ impl Default for ControllerState {
         Self {
             planner: Planner::default(),
             tool_baud: TGPIO_BAUD_DEFAULT,
+            kin: Kinematics::new(),
+            reduced: Reduced::default(),
+            limits: MotionLimits::default(),
         }
     }
 }
@@ -95,10 +107,13 @@ pub enum Refusal {
     BadParameters,
     /// The motion queue is full (also raises warning 11).
     QueueFull,
+    /// A service request without a solution (the inverse kinematics of a pose out of reach;
+    /// warning 14 is raised where it is detected).
+    NoSolution,
 }
 
 /// What became of a request.
-enum Outcome {
+pub(super) enum Outcome {
     Done,
     Refused(Refusal),
 }
@@ -141,7 +156,12 @@ pub fn handle_request(
     let mut data = [0u8; REFUSAL_DATA_LEN];
     let (outcome, n) = {
         let mut w = ParamWriter::new(&mut data);
+        // Joint moves carry optional trailing bytes (a check-only flag) the typed command does
+        // not keep: they are handled from their raw parameters.
         let outcome = match Command::decode(req.reg, req.params) {
+            _ if matches!(req.reg, REG_MOVE_JOINT | REG_MOVE_HOME) => {
+                extra_register(arm, ctl, req.reg, req.params, &mut w)
+            }
             Ok(cmd) => {
                 tracing::trace!(tid = req.tid, prot = req.prot, ?cmd, "emulator: request");
                 apply(arm, ctl, id, &cmd, &mut w)
@@ -163,7 +183,7 @@ pub fn handle_request(
                 Refusal::UnknownRegister => arm.raise_warning(WARN_NO_COMMAND),
                 Refusal::BadParameters => arm.raise_warning(WARN_PARAM),
                 Refusal::QueueFull => arm.raise_warning(WARN_CACHE_FULL),
-                Refusal::NotEmulated | Refusal::UnsupportedValue(_) => {}
+                Refusal::NotEmulated | Refusal::UnsupportedValue(_) | Refusal::NoSolution => {}
             }
             tracing::warn!(
                 reg = req.reg,
@@ -182,7 +202,10 @@ pub fn handle_request(
     encode_response(req.tid, req.prot, req.reg, status, &data[..n], out).ok()
 }
 
-fn parse_move(params: &[u8], joints: bool) -> Result<([f64; 7], f64, f64, Option<u8>), Refusal> {
+pub(super) fn parse_move(
+    params: &[u8],
+    joints: bool,
+) -> Result<([f64; 7], f64, f64, Option<u8>), Refusal> {
     let mut r = ParamReader::new(params);
     let target = if joints {
         r.f32s::<7>()
@@ -232,6 +255,12 @@ fn joint_move(arm: &mut SimArm, ctl: &mut ControllerState, params: &[u8], home: 
             return Outcome::Done;
         }
     }
+    if let Some(code) = ctl.reduced.joint_range_violation(&target) {
+        arm.raise_error(code);
+        ctl.planner.clear();
+        return Outcome::Done;
+    }
+    let (speed, acc) = ctl.reduced.joint_speed_acc(speed, acc);
     let was_idle = !ctl.planner.busy();
     if !ctl.planner.push(JointMove { target, speed, acc }) {
         return Outcome::Refused(Refusal::QueueFull);
@@ -253,6 +282,9 @@ fn extra_register(
     match r {
         REG_MOVE_JOINT => joint_move(arm, ctl, params, false),
         REG_MOVE_HOME => joint_move(arm, ctl, params, true),
+        REG_MOVE_JOINTB => joint_move(arm, ctl, params, false),
+        r if position::handles(r) => position::request(arm, ctl, r, params),
+        r if services::handles(r) => services::request(arm, ctl, r, params, w),
         REG_IS_JOINT_LIMIT => {
             let Ok(q) = ParamReader::new(params).f32s::<7>() else {
                 return Outcome::Refused(Refusal::BadParameters);
@@ -380,6 +412,10 @@ fn apply(
         Command::VcSetJointVelocity { dq, duration, .. } => {
             let _ = arm.joint_velocity(dq.map(f64::from), duration.map(f64::from));
         }
+        // Handled from the raw parameters in `handle_request`.
+        Command::MoveJoint { .. } | Command::MoveHome { .. } => {
+            return Outcome::Refused(Refusal::BadParameters);
+        }
         Command::Rs485(frame) => {
             let mut reply = [0u8; 80];
             let n = arm.tool_rtu(&frame, &mut reply);
@@ -455,16 +491,17 @@ mod tests {
     #[test]
     fn a_real_register_that_is_not_emulated_is_refused_with_code_10() {
         let mut r = Rig::new();
-        // set_tcp_offset, get_inverse_kinematics, set_reduced_mode, controller GPIO.
+        // servo Cartesian, Cartesian velocity, collision sensitivity, controller GPIO,
+        // trajectory recording.
         for (reg, params) in [
-            (35u8, fp32s(&[0.0, 0.0, 172.0, 0.0, 0.0, 0.0])),
-            (43, fp32s(&[300.0, 0.0, 300.0, 3.0, 0.0, 0.0])),
-            (50, vec![1]),
-            (131, vec![]),
             (
-                21,
+                30u8,
                 fp32s(&[300.0, 0.0, 300.0, 3.0, 0.0, 0.0, 100.0, 2000.0, 0.0]),
             ),
+            (82, fp32s(&[10.0, 0.0, 0.0, 0.0, 0.0, 0.0])),
+            (37, vec![3]),
+            (131, vec![]),
+            (61, vec![1]),
         ] {
             let (status, data) = r.call(reg, &params);
             assert_ne!(status & StatusByte::INVALID, 0, "reg {reg}");
@@ -487,7 +524,7 @@ mod tests {
             127, 128,
         ];
         for reg in 0..=255u8 {
-            if emulated.contains(&reg) {
+            if emulated.contains(&reg) || position::handles(reg) || services::handles(reg) {
                 continue;
             }
             let mut r = Rig::new();

@@ -28,13 +28,19 @@
 //! | standard Modbus-TCP (protocol 0) | Modbus exception 1, illegal function (SDK code 0x81) |
 //! | heartbeat (protocol 1) | no reply (the SDK reads none) |
 
+pub mod cartesian;
 pub mod controller;
+pub mod kinematics;
 pub mod motion;
+pub mod position;
 pub mod registers;
+pub mod services;
 pub mod sim_arm;
 
 use self::sim_arm::{ArmModel, ArmSnapshot, NoGravity, SimArm, SimArmConfig, Xarm7Model};
-use crate::codec::{Report, ReportKind, RichStatic, decode_request, encode_report, frame_len};
+use crate::codec::{
+    Report, ReportKind, RequestFrame, RichStatic, decode_request, encode_report, frame_len,
+};
 pub use controller::{ControllerState, Identity};
 use std::io::{ErrorKind, Read, Write};
 use std::net::{IpAddr, Ipv4Addr, SocketAddr, TcpListener, TcpStream};
@@ -142,8 +148,15 @@ struct Counters {
     reply_delay_us: AtomicU64,
 }
 
+/// Sees every decoded request on the command socket with the time its last bytes were read
+/// ([`unibidex_core::monotonic_now`]), on the connection's thread, before it is served (see
+/// [`EmulatorHandle::set_request_observer`]).
+pub type RequestObserver = Arc<dyn Fn(&RequestFrame<'_>, unibidex_core::Nanos) + Send + Sync>;
+
 struct Shared {
     arm: Mutex<SimArm>,
+    /// Called with every request and its receive time (latency benchmarks).
+    observer: Mutex<Option<RequestObserver>>,
     /// Locked after `arm`, never before it.
     ctl: Mutex<ControllerState>,
     identity: Identity,
@@ -200,6 +213,7 @@ pub fn start(cfg: EmulatorConfig) -> Result<EmulatorHandle, EmulatorError> {
     };
     let shared = Arc::new(Shared {
         arm: Mutex::new(SimArm::new(cfg.arm, model)),
+        observer: Mutex::new(None),
         ctl: Mutex::new(ControllerState::default()),
         identity: cfg.identity.clone(),
         stop: AtomicBool::new(false),
@@ -298,6 +312,17 @@ impl EmulatorHandle {
         );
     }
 
+    /// Calls `f` with every request decoded on the command socket and the time its bytes were
+    /// read, before the request is served (`None` removes it). Applies to the connections opened
+    /// after the call.
+    pub fn set_request_observer(&self, f: Option<RequestObserver>) {
+        *self
+            .shared
+            .observer
+            .lock()
+            .unwrap_or_else(|p| p.into_inner()) = f;
+    }
+
     /// `true` once [`EmulatorHandle::stop`] was called.
     pub fn stopped(&self) -> bool {
         self.shared.stop.load(Ordering::Relaxed)
@@ -389,6 +414,11 @@ fn serve_command(sh: &Shared, mut s: TcpStream) {
     let mut buf = vec![0u8; 4096];
     let mut have = 0usize;
     let mut out = vec![0u8; 512];
+    let observer = sh
+        .observer
+        .lock()
+        .unwrap_or_else(|p| p.into_inner())
+        .clone();
     loop {
         if sh.stop.load(Ordering::Relaxed)
             || sh.counters.generation.load(Ordering::SeqCst) != generation
@@ -396,9 +426,13 @@ fn serve_command(sh: &Shared, mut s: TcpStream) {
             let _ = s.shutdown(std::net::Shutdown::Both);
             return;
         }
+        let received;
         match s.read(&mut buf[have..]) {
             Ok(0) => return,
-            Ok(n) => have += n,
+            Ok(n) => {
+                received = unibidex_core::monotonic_now();
+                have += n;
+            }
             Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => continue,
             Err(_) => return,
         }
@@ -421,6 +455,9 @@ fn serve_command(sh: &Shared, mut s: TcpStream) {
             let reply = match decode_request(&buf[..len]) {
                 Ok(req) => {
                     sh.counters.requests.fetch_add(1, Ordering::Relaxed);
+                    if let Some(f) = &observer {
+                        f(&req, received);
+                    }
                     let mut arm = sh.arm();
                     let mut ctl = sh.ctl();
                     controller::handle_request(&mut arm, &mut ctl, &sh.identity, &req, &mut out)
@@ -447,6 +484,7 @@ fn serve_command(sh: &Shared, mut s: TcpStream) {
 
 fn report_of(arm: &SimArm, cmdnum: u16, start: Instant) -> Report {
     let s = arm.snapshot();
+    let (tcp_offset, tcp_load) = arm.tool();
     let effort = arm.reported_effort();
     let current = s.tau.map(|t| (t / sim_arm::TORQUE_CONSTANT) as f32);
     Report {
@@ -462,7 +500,8 @@ fn report_of(arm: &SimArm, cmdnum: u16, start: Instant) -> Report {
         warn_code: Some(s.warn_code),
         brake_bits: if s.enabled { 0x7f } else { 0 },
         enable_bits: if s.enabled { 0x7f } else { 0 },
-        tcp_offset: [0.0; 6],
+        tcp_offset: tcp_offset.map(|v| v as f32),
+        tcp_load: tcp_load.map(|v| v as f32),
         collision_sens: 3,
         teach_sens: 3,
         temperatures: Some([35; 7]),
@@ -493,13 +532,15 @@ fn serve_report(sh: &Shared, mut s: TcpStream, kind: ReportKind) {
             let _ = s.shutdown(std::net::Shutdown::Both);
             return;
         }
-        let (report, speed, acc) = {
+        let (report, speed, acc, limits) = {
             let arm = sh.arm();
+            let ctl = sh.ctl();
             let c = arm.config();
             (
-                report_of(&arm, sh.ctl().planner.cmdnum(), start),
+                report_of(&arm, ctl.planner.cmdnum(), start),
                 c.max_speed[0] as f32,
-                c.max_acc[0] as f32,
+                ctl.limits.joint[2].min(c.max_acc[0] as f32),
+                ctl.limits,
             )
         };
         let rich = RichStatic {
@@ -508,6 +549,9 @@ fn serve_report(sh: &Shared, mut s: TcpStream, kind: ReportKind) {
             version: &firmware,
             joint_max_speed: speed,
             joint_max_acc: acc,
+            tcp_limits: limits.tcp,
+            joint_min: [limits.joint[0], limits.joint[1], limits.joint[3]],
+            rot_limits: limits.rot,
             // `is_simulation_robot` = 1 would make the SDK skip every motion command: the
             // emulator is a real controller as far as clients can tell.
             simulated: false,

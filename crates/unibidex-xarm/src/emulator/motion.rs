@@ -1,5 +1,8 @@
-//! Position control in mode 0: the controller's queue of joint moves (`set_servo_angle`,
-//! `move_gohome`), each a synchronised trapezoidal profile in joint space.
+//! Position control in mode 0: the controller's queue of moves. Joint moves (`set_servo_angle`,
+//! `move_gohome`) are synchronised trapezoidal profiles in joint space; Cartesian moves
+//! (`set_position`, tool moves, circles) are joint paths solved beforehand by
+//! [`super::cartesian`], run along their length with a trapezoidal profile; a pause
+//! (`set_pause_time`) holds the arm for its time.
 //!
 //! Every joint starts and stops together: the joint that travels farthest runs the trapezoid
 //! with the commanded speed and acceleration (capped at the arm's joint limits), the others are
@@ -26,7 +29,7 @@ pub struct JointMove {
 
 /// A trapezoidal (or triangular) profile of path length `d` from 0 to `d`.
 #[derive(Debug, Clone, Copy, PartialEq)]
-struct Profile {
+pub(crate) struct Profile {
     d: f64,
     v: f64,
     a: f64,
@@ -37,7 +40,8 @@ struct Profile {
 }
 
 impl Profile {
-    fn new(d: f64, v: f64, a: f64) -> Self {
+    /// The profile over `d` with top speed `v` and acceleration `a` (both > 0).
+    pub(crate) fn new(d: f64, v: f64, a: f64) -> Self {
         if d <= 0.0 {
             return Self {
                 d: 0.0,
@@ -67,6 +71,11 @@ impl Profile {
                 t: 2.0 * ta + (d - v * ta) / v,
             }
         }
+    }
+
+    /// Total time, s.
+    pub(crate) fn duration(&self) -> f64 {
+        self.t
     }
 
     /// Path position at time `t` (0 … `d`).
@@ -148,11 +157,100 @@ impl Active {
     }
 }
 
+/// A joint path solved beforehand (a Cartesian line or arc), run with a trapezoidal profile
+/// along its length.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PathMove {
+    /// Joint waypoints at equal steps of the path parameter, the start first.
+    waypoints: Vec<[f64; 7]>,
+    /// Profile of the path parameter scaled to its length (mm, or rad for a pure rotation).
+    profile: Profile,
+}
+
+impl PathMove {
+    /// A path through `waypoints` (at least one) of length `d`, run at speed `v` and
+    /// acceleration `a` (per unit of `d`), slowed down where a joint would exceed `max_speed`.
+    pub fn new(waypoints: Vec<[f64; 7]>, d: f64, v: f64, a: f64, max_speed: &[f64; 7]) -> Self {
+        let n = waypoints.len().saturating_sub(1);
+        let (mut v, mut a) = (v, a);
+        if n > 0 && d > 0.0 {
+            // Joint speed = |dq/ds| · ds/dt with s ∈ [0, 1] and ds/dt ≤ v / d.
+            let mut k: f64 = 1.0;
+            for w in waypoints.windows(2) {
+                for i in 0..7 {
+                    let dqds = (w[1][i] - w[0][i]).abs() * n as f64;
+                    if dqds > 0.0 {
+                        k = k.min(max_speed[i] * d / (dqds * v));
+                    }
+                }
+            }
+            if k < 1.0 {
+                v *= k;
+                a *= k;
+            }
+        }
+        Self {
+            waypoints,
+            profile: Profile::new(d.max(0.0), v, a),
+        }
+    }
+
+    /// The joint angles where the path ends.
+    pub fn end(&self) -> Option<[f64; 7]> {
+        self.waypoints.last().copied()
+    }
+
+    /// Time the path takes, s.
+    pub fn duration(&self) -> f64 {
+        self.profile.t
+    }
+
+    fn point(&self, t: f64) -> [f64; 7] {
+        let n = self.waypoints.len().saturating_sub(1);
+        let s = if self.profile.d > 0.0 {
+            self.profile.at(t) / self.profile.d
+        } else {
+            1.0
+        };
+        let x = s.clamp(0.0, 1.0) * n as f64;
+        let i = (x.floor() as usize).min(n.saturating_sub(1));
+        let f = x - i as f64;
+        let (Some(a), Some(b)) = (self.waypoints.get(i), self.waypoints.get((i + 1).min(n))) else {
+            return [f64::NAN; 7];
+        };
+        let mut q = *a;
+        for j in 0..7 {
+            q[j] += (b[j] - a[j]) * f;
+        }
+        q
+    }
+}
+
+/// One entry of the motion queue.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Queued {
+    /// A joint move, planned when it starts.
+    Joint(JointMove),
+    /// A Cartesian path, solved when it was queued.
+    Path(PathMove),
+    /// `set_pause_time`: the arm holds still for this many seconds.
+    Dwell(f64),
+}
+
+#[derive(Debug, Clone)]
+enum Running {
+    Joint(Active),
+    Path { mv: PathMove, elapsed: f64 },
+    Dwell { left: f64, q: [f64; 7] },
+}
+
 /// The controller's mode-0 motion queue.
 #[derive(Debug, Default)]
 pub struct Planner {
-    queue: VecDeque<JointMove>,
-    active: Option<Active>,
+    queue: VecDeque<Queued>,
+    active: Option<Running>,
+    /// Joint angles where the queued moves end (`None` when the queue is empty).
+    tail: Option<[f64; 7]>,
 }
 
 impl Planner {
@@ -167,12 +265,41 @@ impl Planner {
         self.active.is_some() || !self.queue.is_empty()
     }
 
-    /// Queues a move; `false` when the queue is full.
+    /// The joint angles the arm will have when every queued move is done (`current` when the
+    /// queue is empty): where the next queued move starts.
+    pub fn tail(&self, current: &[f64; 7]) -> [f64; 7] {
+        if self.busy() {
+            self.tail.unwrap_or(*current)
+        } else {
+            *current
+        }
+    }
+
+    /// Queues a joint move; `false` when the queue is full.
     pub fn push(&mut self, mv: JointMove) -> bool {
+        self.push_queued(Queued::Joint(mv), None)
+    }
+
+    /// Queues `item`, which starts at `start` (from [`Planner::tail`]); `false` when the queue
+    /// is full.
+    pub fn push_queued(&mut self, item: Queued, start: Option<[f64; 7]>) -> bool {
         if self.queue.len() + usize::from(self.active.is_some()) >= QUEUE_CAPACITY {
             return false;
         }
-        self.queue.push_back(mv);
+        let from = self.tail.or(start);
+        self.tail = match &item {
+            Queued::Joint(mv) => from.map(|mut q| {
+                for (t, &m) in q.iter_mut().zip(&mv.target) {
+                    if m.is_finite() {
+                        *t = m;
+                    }
+                }
+                q
+            }),
+            Queued::Path(p) => p.end().or(from),
+            Queued::Dwell(_) => from,
+        };
+        self.queue.push_back(item);
         true
     }
 
@@ -180,12 +307,14 @@ impl Planner {
     pub fn clear(&mut self) {
         self.queue.clear();
         self.active = None;
+        self.tail = None;
     }
 
     /// Advances the move in progress by `dt` and hands the arm its next path point. Call once
     /// per physics step, before [`SimArm::step`].
     pub fn drive(&mut self, arm: &mut SimArm, dt: f64) {
         if !self.busy() {
+            self.tail = None;
             return;
         }
         let s = arm.snapshot();
@@ -203,18 +332,37 @@ impl Planner {
         }
         if self.active.is_none() {
             match self.queue.pop_front() {
-                Some(mv) => self.active = Some(Active::start(arm, &mv)),
+                Some(Queued::Joint(mv)) => {
+                    self.active = Some(Running::Joint(Active::start(arm, &mv)))
+                }
+                Some(Queued::Path(mv)) => self.active = Some(Running::Path { mv, elapsed: 0.0 }),
+                Some(Queued::Dwell(t)) => {
+                    self.active = Some(Running::Dwell {
+                        left: t,
+                        q: arm.snapshot().q,
+                    })
+                }
                 None => return,
             }
         }
         let Some(active) = self.active.as_mut() else {
             return;
         };
-        if dt.is_finite() && dt > 0.0 {
-            active.elapsed += dt;
-        }
-        let point = active.point();
-        let finished = active.done();
+        let dt = if dt.is_finite() && dt > 0.0 { dt } else { 0.0 };
+        let (point, finished) = match active {
+            Running::Joint(a) => {
+                a.elapsed += dt;
+                (a.point(), a.done())
+            }
+            Running::Path { mv, elapsed } => {
+                *elapsed += dt;
+                (mv.point(*elapsed), *elapsed >= mv.profile.t)
+            }
+            Running::Dwell { left, q } => {
+                *left -= dt;
+                (*q, *left <= 0.0)
+            }
+        };
         let _ = arm.track_planned(point);
         if finished {
             self.active = None;

@@ -35,6 +35,12 @@ pub trait ArmModel: Send {
     /// Writes the gravity torque at `q` (N·m) into `tau` and the TCP pose (x, y, z mm; roll,
     /// pitch, yaw rad, as the controller reports it) into `tcp`.
     fn evaluate(&mut self, q: &[f64; 7], tau: &mut [f64; 7], tcp: &mut [f64; 6]);
+
+    /// Sets the controller's TCP offset (x, y, z mm; roll, pitch, yaw rad in the flange frame),
+    /// which moves the reported pose, and the TCP load (mass kg; centre of mass x, y, z mm in
+    /// the flange frame), which joins the gravity torques. A model without kinematics ignores
+    /// both.
+    fn set_tool(&mut self, _offset: &[f64; 6], _load: &[f64; 4]) {}
 }
 
 /// No gravity and no kinematics (all torques and the pose zero), for unit tests.
@@ -51,8 +57,10 @@ impl ArmModel for NoGravity {
 /// The built-in xArm-7 model of `unibidex-model` (flange tip, gravity by RNEA).
 #[derive(Debug, Clone)]
 pub struct Xarm7Model {
+    opts: unibidex_model::Xarm7Options,
     model: unibidex_model::Model,
     data: unibidex_model::Data<7>,
+    tool: nalgebra::Isometry3<f64>,
 }
 
 impl Xarm7Model {
@@ -60,7 +68,12 @@ impl Xarm7Model {
     pub fn new(opts: &unibidex_model::Xarm7Options) -> Result<Self, unibidex_model::ModelError> {
         let model = unibidex_model::Model::xarm7(opts);
         let data = unibidex_model::Data::<7>::new(&model)?;
-        Ok(Self { model, data })
+        Ok(Self {
+            opts: *opts,
+            model,
+            data,
+            tool: nalgebra::Isometry3::identity(),
+        })
     }
 }
 
@@ -71,10 +84,35 @@ impl ArmModel for Xarm7Model {
         for i in 0..7 {
             tau[i] = g[i];
         }
-        let tip = self.data.tip;
-        let t = tip.translation.vector * 1000.0;
-        let (roll, pitch, yaw) = tip.rotation.euler_angles();
-        *tcp = [t.x, t.y, t.z, roll, pitch, yaw];
+        *tcp = super::kinematics::pose_of(&(self.data.tip * self.tool));
+    }
+
+    fn set_tool(&mut self, offset: &[f64; 6], load: &[f64; 4]) {
+        self.tool = super::kinematics::iso_of(offset);
+        let base = unibidex_model::Model::xarm7(&self.opts);
+        let model = if load[0] > 0.0 {
+            let payload = unibidex_model::Inertia {
+                mass: load[0],
+                com: nalgebra::Vector3::new(load[1], load[2], load[3]) / 1000.0,
+                inertia: nalgebra::Matrix3::zeros(),
+            };
+            match base.clone().with_payload("tcp_load", &payload) {
+                Ok(m) => m,
+                Err(e) => {
+                    tracing::warn!(error = %e, "emulator: TCP load not applied");
+                    base
+                }
+            }
+        } else {
+            base
+        };
+        match unibidex_model::Data::<7>::new(&model) {
+            Ok(data) => {
+                self.model = model;
+                self.data = data;
+            }
+            Err(e) => tracing::warn!(error = %e, "emulator: TCP load not applied"),
+        }
     }
 }
 
@@ -304,6 +342,8 @@ pub struct SimArm {
     error_code: u8,
     warn_code: u8,
     report_current: bool,
+    tcp_offset: [f64; 6],
+    tcp_load: [f64; 4],
     /// The gripper on the tool RS485 bus.
     pub gripper: SimGripper,
 }
@@ -339,6 +379,8 @@ impl SimArm {
             error_code: 0,
             warn_code: 0,
             report_current: false,
+            tcp_offset: [0.0; 6],
+            tcp_load: [0.0; 4],
             gripper: SimGripper::default(),
         };
         arm.update_torque();
@@ -495,6 +537,21 @@ impl SimArm {
             out[0] = req.host_id;
             1
         }
+    }
+
+    /// `set_tcp_offset` and `set_tcp_load`: the offset (x, y, z mm; roll, pitch, yaw rad, flange
+    /// frame) moves the reported pose, the load (kg; centre of mass mm, flange frame) joins the
+    /// gravity torques.
+    pub fn set_tool(&mut self, offset: [f64; 6], load: [f64; 4]) {
+        self.tcp_offset = offset;
+        self.tcp_load = load;
+        self.model.set_tool(&offset, &load);
+        self.update_torque();
+    }
+
+    /// The TCP offset and the TCP load as last set.
+    pub fn tool(&self) -> ([f64; 6], [f64; 4]) {
+        (self.tcp_offset, self.tcp_load)
     }
 
     /// `set_report_tau_or_i(v)`.

@@ -1,0 +1,403 @@
+//! Mode-0 move requests beyond plain joint moves: linear Cartesian moves in the base and tool
+//! frames (`set_position`, `set_tool_position`, `set_position_aa`), relative moves
+//! (`set_position(relative=True)`, `set_servo_angle(relative=True)`), circles (`move_circle`)
+//! and pauses (`set_pause_time`).
+//!
+//! Register layouts are the SDK's (`uxbus_cmd.py`, firmware ≥ 1.11.100, which the emulator
+//! reports):
+//!
+//! | register | floats | trailing bytes |
+//! |---|---|---|
+//! | 21 MOVE_LINE | pose ×6, speed, acc, mvtime, radius | coord (0 base, 1 tool), is_axis_angle, only_check_type, [motion_type] |
+//! | 21 (older firmware), 28 MOVE_LINE_TOOL | pose ×6, speed, acc, mvtime | [only_check_type, [motion_type]] |
+//! | 22 MOVE_LINEB | pose ×6, speed, acc, mvtime, radius | [only_check_type, [motion_type]] |
+//! | 92 MOVE_LINE_AA | pose ×6 (axis-angle), speed, acc, mvtime | coord, relative, [only_check_type, [motion_type]] |
+//! | 83 MOVE_RELATIVE | pose or joints ×7, speed, acc, mvtime, radius | is_joint_motion, is_axis_angle, [only_check_type, [motion_type]] |
+//! | 27 MOVE_CIRCLE | pose1 ×6, pose2 ×6, speed, acc, mvtime, percent | [coord, is_axis_angle, only_check_type] |
+//! | 26 SLEEP_INSTT | seconds | — |
+//!
+//! A blending radius (≥ 0) is accepted but not emulated: the arm stops at each corner, so the
+//! path reaches the same points with sharp corners (logged once per move at debug level).
+//! Check-only moves (`only_check_type` > 0), `motion_type` ≠ 0 and a circle in the tool frame
+//! are refused (code 10).
+
+use super::cartesian::{self, PathError};
+use super::controller::{ControllerState, Outcome, Refusal};
+use super::kinematics::pose_of;
+use super::motion::{JointMove, Queued};
+use super::sim_arm::{MODE_POSITION, SimArm};
+use crate::codec::codes::{ERR_CIRCLE, ERR_JOINT_LIMIT, ERR_KINEMATIC, ERR_SAFETY_BOUNDARY};
+use crate::codec::command::ParamReader;
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use unibidex_model::se3;
+
+const REG_MOVE_LINE: u8 = 21;
+const REG_MOVE_LINEB: u8 = 22;
+const REG_SLEEP: u8 = 26;
+const REG_MOVE_CIRCLE: u8 = 27;
+const REG_MOVE_LINE_TOOL: u8 = 28;
+const REG_MOVE_RELATIVE: u8 = 83;
+const REG_MOVE_LINE_AA: u8 = 92;
+
+/// The SDK's TCP speed range, mm/s (`XArmAPI._min_tcp_speed`, `_max_tcp_speed`).
+pub const TCP_SPEED_MAX: f64 = 1000.0;
+/// The SDK's TCP acceleration limit, mm/s².
+pub const TCP_ACC_MAX: f64 = 50000.0;
+
+/// `true` for the registers this module answers.
+pub(super) fn handles(reg: u8) -> bool {
+    matches!(
+        reg,
+        REG_MOVE_LINE
+            | REG_MOVE_LINEB
+            | REG_SLEEP
+            | REG_MOVE_CIRCLE
+            | REG_MOVE_LINE_TOOL
+            | REG_MOVE_RELATIVE
+            | REG_MOVE_LINE_AA
+    )
+}
+
+/// Floats and trailing bytes of a request.
+struct Parsed {
+    f: Vec<f64>,
+    bytes: Vec<u8>,
+}
+
+fn parse(params: &[u8], n: usize) -> Result<Parsed, Refusal> {
+    let mut r = ParamReader::new(params);
+    let mut f = Vec::with_capacity(n);
+    for _ in 0..n {
+        f.push(f64::from(r.f32().map_err(|_| Refusal::BadParameters)?));
+    }
+    let bytes = r.rest().to_vec();
+    if f.iter().any(|v| v.is_nan()) || bytes.len() > 4 {
+        return Err(Refusal::BadParameters);
+    }
+    Ok(Parsed { f, bytes })
+}
+
+/// How the pose of a move is meant.
+#[derive(Debug, Clone, Copy)]
+enum Frame {
+    /// Absolute, base frame.
+    Base,
+    /// Relative to the TCP, in the tool frame.
+    Tool,
+    /// Relative to the current pose, base axes.
+    Relative,
+}
+
+fn rotation(p: &[f64], axis_angle: bool) -> UnitQuaternion<f64> {
+    if axis_angle {
+        se3::so3_exp(&Vector3::new(p[3], p[4], p[5]))
+    } else {
+        UnitQuaternion::from_euler_angles(p[3], p[4], p[5])
+    }
+}
+
+fn target_of(start: &Isometry3<f64>, p: &[f64], frame: Frame, axis_angle: bool) -> Isometry3<f64> {
+    let t = Translation3::new(p[0] / 1000.0, p[1] / 1000.0, p[2] / 1000.0);
+    match frame {
+        Frame::Base => Isometry3::from_parts(t, rotation(p, axis_angle)),
+        Frame::Tool => start * Isometry3::from_parts(t, rotation(p, axis_angle)),
+        Frame::Relative => {
+            let pos = start.translation.vector + t.vector;
+            let rot = if axis_angle {
+                rotation(p, true) * start.rotation
+            } else {
+                // The SDK's own fallback adds roll, pitch and yaw one by one.
+                let s = pose_of(start);
+                UnitQuaternion::from_euler_angles(s[3] + p[3], s[4] + p[4], s[5] + p[5])
+            };
+            Isometry3::from_parts(Translation3::from(pos), rot)
+        }
+    }
+}
+
+/// The checks every move shares; `Err` is the outcome to return.
+fn admit(arm: &SimArm, check: u8, motion_type: u8) -> Result<(), Outcome> {
+    if check != 0 {
+        return Err(Outcome::Refused(Refusal::UnsupportedValue(
+            "check-only move (only_check_type)",
+        )));
+    }
+    if motion_type != 0 {
+        return Err(Outcome::Refused(Refusal::UnsupportedValue(
+            "motion_type other than 0 (linear)",
+        )));
+    }
+    if !arm.ready() {
+        // The status byte says "not ready to move"; the SDK returns 9.
+        return Err(Outcome::Done);
+    }
+    if arm.snapshot().mode != MODE_POSITION {
+        return Err(Outcome::Refused(Refusal::UnsupportedValue(
+            "position move outside mode 0",
+        )));
+    }
+    Ok(())
+}
+
+fn speed_acc(ctl: &ControllerState, speed: f64, acc: f64) -> Result<(f64, f64), Outcome> {
+    if !(speed.is_finite() && speed > 0.0 && acc.is_finite() && acc > 0.0) {
+        return Err(Outcome::Refused(Refusal::BadParameters));
+    }
+    let vmax = ctl.reduced.tcp_speed_cap().unwrap_or(TCP_SPEED_MAX);
+    Ok((speed.min(vmax), acc.min(TCP_ACC_MAX)))
+}
+
+fn enqueue(arm: &mut SimArm, ctl: &mut ControllerState, item: Queued, start: [f64; 7]) -> Outcome {
+    let was_idle = !ctl.planner.busy();
+    if !ctl.planner.push_queued(item, Some(start)) {
+        return Outcome::Refused(Refusal::QueueFull);
+    }
+    if was_idle {
+        // State 1 from the moment the move is accepted: `wait=True` polls for it.
+        let _ = arm.track_planned(arm.snapshot().q);
+    }
+    Outcome::Done
+}
+
+fn fail(arm: &mut SimArm, ctl: &mut ControllerState, code: u8, why: &str) -> Outcome {
+    tracing::warn!(code, why, "emulator: move refused by the controller");
+    arm.raise_error(code);
+    ctl.planner.clear();
+    Outcome::Done
+}
+
+fn line_move(
+    arm: &mut SimArm,
+    ctl: &mut ControllerState,
+    pose: &[f64],
+    frame: Frame,
+    axis_angle: bool,
+    speed: f64,
+    acc: f64,
+) -> Outcome {
+    let (speed, acc) = match speed_acc(ctl, speed, acc) {
+        Ok(v) => v,
+        Err(o) => return o,
+    };
+    let start_q = ctl.planner.tail(&arm.snapshot().q);
+    let start = ctl.kin.fk(&start_q);
+    let to = target_of(&start, pose, frame, axis_angle);
+    if !ctl.reduced.inside_boundary(&to.translation.vector) {
+        return fail(
+            arm,
+            ctl,
+            ERR_SAFETY_BOUNDARY,
+            "target outside the TCP boundary",
+        );
+    }
+    let cfg = ctl.reduced.arm_config(arm.config());
+    match cartesian::line(&mut ctl.kin, &cfg, &start_q, &to, speed, acc) {
+        Ok(mv) => enqueue(arm, ctl, Queued::Path(mv), start_q),
+        Err(PathError::Unreachable) => fail(arm, ctl, ERR_KINEMATIC, "target out of reach"),
+        Err(PathError::Singular) => fail(arm, ctl, ERR_KINEMATIC, "the line passes a singularity"),
+    }
+}
+
+/// Handles one of the registers of [`handles`].
+pub(super) fn request(
+    arm: &mut SimArm,
+    ctl: &mut ControllerState,
+    reg: u8,
+    params: &[u8],
+) -> Outcome {
+    let byte = |p: &Parsed, i: usize| p.bytes.get(i).copied().unwrap_or(0);
+    match reg {
+        REG_MOVE_LINE | REG_MOVE_LINEB | REG_MOVE_LINE_TOOL => {
+            // MOVE_LINE of firmware ≥ 1.11.100 carries 10 floats and at least 3 bytes; the
+            // older one, MOVE_LINE_TOOL and MOVE_LINEB at most 2 bytes.
+            let common = reg == REG_MOVE_LINE && params.len() >= 43;
+            let n = if common || reg == REG_MOVE_LINEB {
+                10
+            } else {
+                9
+            };
+            let p = match parse(params, n) {
+                Ok(p) => p,
+                Err(r) => return Outcome::Refused(r),
+            };
+            let (coord, aa, check, mt) = if common {
+                (byte(&p, 0), byte(&p, 1), byte(&p, 2), byte(&p, 3))
+            } else {
+                (
+                    u8::from(reg == REG_MOVE_LINE_TOOL),
+                    0,
+                    byte(&p, 0),
+                    byte(&p, 1),
+                )
+            };
+            if let Err(o) = admit(arm, check, mt) {
+                return o;
+            }
+            if n == 10 && p.f[9] >= 0.0 {
+                tracing::debug!(
+                    radius = p.f[9],
+                    "emulator: blending radius not emulated; the arm stops at the corner"
+                );
+            }
+            let frame = if coord == 1 { Frame::Tool } else { Frame::Base };
+            line_move(arm, ctl, &p.f[..6], frame, aa != 0, p.f[6], p.f[7])
+        }
+        REG_MOVE_LINE_AA => {
+            let p = match parse(params, 9) {
+                Ok(p) => p,
+                Err(r) => return Outcome::Refused(r),
+            };
+            if let Err(o) = admit(arm, byte(&p, 2), byte(&p, 3)) {
+                return o;
+            }
+            let frame = match (byte(&p, 0), byte(&p, 1)) {
+                (1, _) => Frame::Tool,
+                (_, 1) => Frame::Relative,
+                _ => Frame::Base,
+            };
+            line_move(arm, ctl, &p.f[..6], frame, true, p.f[6], p.f[7])
+        }
+        REG_MOVE_RELATIVE => {
+            let p = match parse(params, 11) {
+                Ok(p) => p,
+                Err(r) => return Outcome::Refused(r),
+            };
+            if let Err(o) = admit(arm, byte(&p, 2), byte(&p, 3)) {
+                return o;
+            }
+            if byte(&p, 0) != 0 {
+                relative_joint_move(arm, ctl, &p.f)
+            } else {
+                line_move(
+                    arm,
+                    ctl,
+                    &p.f[..6],
+                    Frame::Relative,
+                    byte(&p, 1) != 0,
+                    p.f[7],
+                    p.f[8],
+                )
+            }
+        }
+        REG_MOVE_CIRCLE => {
+            let p = match parse(params, 16) {
+                Ok(p) => p,
+                Err(r) => return Outcome::Refused(r),
+            };
+            if let Err(o) = admit(arm, byte(&p, 2), 0) {
+                return o;
+            }
+            if byte(&p, 0) != 0 {
+                return Outcome::Refused(Refusal::UnsupportedValue("circle in the tool frame"));
+            }
+            let (speed, acc) = match speed_acc(ctl, p.f[12], p.f[13]) {
+                Ok(v) => v,
+                Err(o) => return o,
+            };
+            let aa = byte(&p, 1) != 0;
+            let p1 = Isometry3::from_parts(
+                Translation3::new(p.f[0] / 1000.0, p.f[1] / 1000.0, p.f[2] / 1000.0),
+                rotation(&p.f[0..6], aa),
+            );
+            let p2 = Isometry3::from_parts(
+                Translation3::new(p.f[6] / 1000.0, p.f[7] / 1000.0, p.f[8] / 1000.0),
+                rotation(&p.f[6..12], aa),
+            );
+            let start_q = ctl.planner.tail(&arm.snapshot().q);
+            let cfg = ctl.reduced.arm_config(arm.config());
+            match cartesian::circle(&mut ctl.kin, &cfg, &start_q, &p1, &p2, p.f[15], speed, acc) {
+                None => fail(arm, ctl, ERR_CIRCLE, "the three points define no circle"),
+                Some(Ok(mv)) => enqueue(arm, ctl, Queued::Path(mv), start_q),
+                Some(Err(_)) => fail(arm, ctl, ERR_KINEMATIC, "the circle leaves the workspace"),
+            }
+        }
+        REG_SLEEP => {
+            let p = match parse(params, 1) {
+                Ok(p) => p,
+                Err(r) => return Outcome::Refused(r),
+            };
+            let t = p.f[0];
+            if !(t.is_finite() && t >= 0.0) {
+                return Outcome::Refused(Refusal::BadParameters);
+            }
+            if let Err(o) = admit(arm, 0, 0) {
+                return o;
+            }
+            let start = ctl.planner.tail(&arm.snapshot().q);
+            enqueue(arm, ctl, Queued::Dwell(t), start)
+        }
+        _ => Outcome::Refused(Refusal::NotEmulated),
+    }
+}
+
+/// `set_servo_angle(relative=True)`: register 83 with `is_joint_motion` = 1; the offsets are
+/// added to where the queued moves end.
+fn relative_joint_move(arm: &mut SimArm, ctl: &mut ControllerState, f: &[f64]) -> Outcome {
+    let (speed, acc) = (f[7], f[8]);
+    if !(speed.is_finite() && speed > 0.0 && acc.is_finite() && acc > 0.0) {
+        return Outcome::Refused(Refusal::BadParameters);
+    }
+    let start = ctl.planner.tail(&arm.snapshot().q);
+    let mut target = start;
+    for i in 0..7 {
+        target[i] += f[i];
+    }
+    let cfg = *arm.config();
+    if (0..7).any(|i| target[i] < cfg.lower[i] || target[i] > cfg.upper[i]) {
+        return fail(
+            arm,
+            ctl,
+            ERR_JOINT_LIMIT,
+            "relative joint target past a joint limit",
+        );
+    }
+    if let Some(code) = ctl.reduced.joint_range_violation(&target) {
+        return fail(
+            arm,
+            ctl,
+            code,
+            "relative joint target outside the reduced joint range",
+        );
+    }
+    let (speed, acc) = ctl.reduced.joint_speed_acc(speed, acc);
+    enqueue(
+        arm,
+        ctl,
+        Queued::Joint(JointMove { target, speed, acc }),
+        start,
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::emulator::kinematics::iso_of;
+
+    #[test]
+    fn tool_and_relative_targets() {
+        let start = iso_of(&[300.0, 0.0, 200.0, std::f64::consts::PI, 0.0, 0.0]);
+        // Tool z points down: +z in the tool frame is −z in the base frame.
+        let t = pose_of(&target_of(
+            &start,
+            &[0.0, 0.0, 50.0, 0.0, 0.0, 0.0],
+            Frame::Tool,
+            false,
+        ));
+        assert!(
+            (t[2] - 150.0).abs() < 1e-9 && (t[0] - 300.0).abs() < 1e-9,
+            "{t:?}"
+        );
+        let r = pose_of(&target_of(
+            &start,
+            &[10.0, 20.0, -30.0, 0.0, 0.0, 0.1],
+            Frame::Relative,
+            false,
+        ));
+        assert!(
+            (r[0] - 310.0).abs() < 1e-9
+                && (r[1] - 20.0).abs() < 1e-9
+                && (r[2] - 170.0).abs() < 1e-9
+        );
+        assert!((r[5] - 0.1).abs() < 1e-9, "{r:?}");
+    }
+}
