@@ -14,4 +14,7 @@ pub struct HapticCue {
     pub vibration: f64,
     /// Vibration duration, seconds.
     pub vibration_s: f64,
+    /// The follower is in contact (the estimate crossed the contact threshold, with hysteresis).
+    #[serde(default)]
+    pub contact: bool,
 }

@@ -124,6 +124,12 @@ pub trait BimanualFollower: Send {
     fn scene_state(&self, _out: &mut unibidex_core::SceneState) -> bool {
         false
     }
+
+    /// The contact force the environment exerts on each arm, from a simulator's contact solver
+    /// (world frame, N; the ground truth of the haptics estimate), or `None` (hardware).
+    fn contact_force(&self) -> Option<Bimanual<[f64; 3]>> {
+        None
+    }
 }
 
 /// A boxed follower is a follower (so that wrappers such as [`CommandLimiter`] take one).
@@ -150,6 +156,10 @@ impl<F: BimanualFollower + ?Sized> BimanualFollower for Box<F> {
 
     fn scene_state(&self, out: &mut unibidex_core::SceneState) -> bool {
         (**self).scene_state(out)
+    }
+
+    fn contact_force(&self) -> Option<Bimanual<[f64; 3]>> {
+        (**self).contact_force()
     }
 }
 

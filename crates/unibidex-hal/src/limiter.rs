@@ -419,4 +419,8 @@ impl<F: BimanualFollower> BimanualFollower for CommandLimiter<F> {
     fn scene_state(&self, out: &mut SceneState) -> bool {
         self.inner.scene_state(out)
     }
+
+    fn contact_force(&self) -> Option<unibidex_core::Bimanual<[f64; 3]>> {
+        self.inner.contact_force()
+    }
 }

@@ -322,6 +322,16 @@ impl HapticsConfig {
         )?;
         check_each("torque_scale", &self.torque_scale, Range::closed(0.0, 10.0))?;
         check(
+            "contact_on_nm",
+            self.contact_on_nm,
+            Range::closed(0.0, 100.0).unit("N·m"),
+        )?;
+        check(
+            "contact_off_nm",
+            self.contact_off_nm,
+            Range::closed(0.0, self.contact_on_nm).unit("N·m"),
+        )?;
+        check(
             "deadband_nm",
             self.deadband_nm,
             Range::closed(0.0, 100.0).unit("N·m"),
@@ -716,6 +726,15 @@ pub struct HapticsConfig {
     ///
     /// Valid: each within `[-1, 1]` m.
     pub payload_com_m: [f64; 3],
+    /// Contact is reported when the largest joint of the external-torque estimate (before the
+    /// deadband) reaches this, N·m (see [`crate::haptics::contact`]); 0 turns detection off.
+    ///
+    /// Valid: `[0, 100]` N·m.
+    pub contact_on_nm: f64,
+    /// Contact ends when every joint of the estimate is below this, N·m (hysteresis).
+    ///
+    /// Valid: `[0, 100]` N·m, and at most `contact_on_nm`.
+    pub contact_off_nm: f64,
 }
 
 /// How [`HapticsConfig`] estimates the external joint torque.
@@ -746,6 +765,8 @@ impl Default for HapticsConfig {
             friction_velocity_rad_s: 0.02,
             payload_mass_kg: 0.0,
             payload_com_m: [0.0; 3],
+            contact_on_nm: 1.0,
+            contact_off_nm: 0.5,
         }
     }
 }

@@ -16,17 +16,20 @@
 //! isomorphic leader, the leader renders `τ_leader = −k τ_ext = k Jᵀ f_env` (clamped), and the VR
 //! controller vibrates with an intensity proportional to `|τ_ext|`.
 
+pub mod contact;
 pub mod friction;
 pub mod identify;
 pub mod observer;
+pub mod store;
 
 use crate::PipelineError;
 use crate::config::{HapticsConfig, HapticsEstimator};
+use contact::{ContactDetector, ContactEdge};
 use friction::Friction;
 use nalgebra::{Matrix3, Vector3};
 use observer::MomentumObserver;
 use unibidex_core::{HapticCue, JointVec};
-use unibidex_model::{Data, Inertia, Model, gravity_torque, momentum_terms};
+use unibidex_model::{Data, Inertia, Model, fk_and_jacobian, gravity_torque, momentum_terms};
 
 /// Name of the configured payload's link in the haptics model.
 const PAYLOAD_LINK: &str = "haptics_payload";
@@ -45,6 +48,8 @@ pub struct Haptics {
     observer: MomentumObserver,
     friction: Friction,
     raw: JointVec,
+    contact: ContactDetector,
+    contact_edge: Option<ContactEdge>,
 }
 
 fn payload_model(base: &Model, mass: f64, com: &Vector3<f64>) -> Result<Model, PipelineError> {
@@ -80,6 +85,8 @@ impl Haptics {
                 velocity_scale: config.friction_velocity_rad_s,
             },
             raw: JointVec::zeros(),
+            contact: ContactDetector::new(config.contact_on_nm, config.contact_off_nm),
+            contact_edge: None,
         })
     }
 
@@ -108,6 +115,14 @@ impl Haptics {
         self.reset();
     }
 
+    /// Applies a stored identification (`unibidex haptics identify`): its friction model, and its
+    /// torque offsets in place of the configured ones.
+    pub fn apply_identification(&mut self, id: &store::ArmIdentification) {
+        self.friction = id.friction();
+        self.c.torque_offset = id.torque_offset;
+        self.reset();
+    }
+
     /// The per-joint torque offsets in use (`torque_offset` plus identified offsets), N·m.
     pub fn torque_offset(&self) -> [f64; 7] {
         self.c.torque_offset
@@ -128,6 +143,32 @@ impl Haptics {
         self.observer.reset();
         self.filtered = JointVec::zeros();
         self.raw = JointVec::zeros();
+        self.contact.reset();
+        self.contact_edge = None;
+    }
+
+    /// Whether the arm is in contact (see [`contact`]).
+    pub fn in_contact(&self) -> bool {
+        self.contact.in_contact()
+    }
+
+    /// The contact change of the last [`Haptics::step`], if any.
+    pub fn contact_edge(&self) -> Option<ContactEdge> {
+        self.contact_edge
+    }
+
+    /// The force at the tool tip (the model's tip frame origin, arm base frame, N) that explains
+    /// the last estimate best in the least-squares sense: the environment's force `f_env` with
+    /// `τ_ext = −J_vᵀ f_env`, the torques a pure force at the tip would give. Allocates nothing.
+    pub fn tool_force(&mut self, q: &JointVec) -> Vector3<f64> {
+        fk_and_jacobian(&self.model, &mut self.data, q);
+        let jv = self.data.jacobian.fixed_rows::<3>(0).into_owned();
+        let a = jv * jv.transpose();
+        let b = -(jv * self.raw);
+        a.cholesky()
+            .map(|c| c.solve(&b))
+            .filter(|f| f.iter().all(|v| v.is_finite()))
+            .unwrap_or_else(Vector3::zeros)
     }
 
     /// The last external-torque estimate before the deadband and the low-pass, N·m.
@@ -192,11 +233,13 @@ impl Haptics {
         } else {
             0.0
         };
+        self.contact_edge = self.contact.update(raw.amax());
         HapticCue {
             tau_ext: ext,
             leader_torque: leader,
             vibration,
             vibration_s: if vibration > 0.0 { 2.0 * self.dt } else { 0.0 },
+            contact: self.contact.in_contact(),
         }
     }
 }

@@ -5,6 +5,7 @@
 //! - [`replay`]: a JSON-lines input log as an input device.
 //! - [`kinematic`]: an ideal kinematic follower for tests and benchmarks.
 //! - [`trace`]: the per-tick JSON-lines trace.
+//! - [`haptics_check`]: the haptics estimate against a simulated cell's true contact force.
 //! - [`stats`]: percentiles and the end-of-run summary.
 //! - [`lateness`]: the tick-lateness histogram and the machine's floor (a bare `clock_nanosleep`
 //!   loop).
@@ -12,6 +13,7 @@
 //! - [`stop`]: clean stops on SIGINT, SIGTERM and SIGHUP, and the exit status they give.
 
 pub mod bench;
+pub mod haptics_check;
 pub mod kinematic;
 pub mod lateness;
 pub mod replay;

@@ -15,7 +15,7 @@ use unibidex_core::{
     Arm, ArmSample, Bimanual, Buttons, InvalidSetting, JointVec, Modality, Nanos, Pose, Sample,
 };
 use unibidex_hal::{InputDevice, Poll};
-use unibidex_model::{Data, Model, forward_kinematics};
+use unibidex_model::{Data, Model, fk_and_jacobian, forward_kinematics};
 
 /// One hand's keyframe for VR motions.
 #[derive(Debug, Clone, Copy)]
@@ -207,6 +207,86 @@ fn lf_motions(qref: &[(String, Bimanual<JointVec>)], ready: &Bimanual<JointVec>)
     out
 }
 
+/// The press script's depths below the table, m: each tool presses to each depth in turn (the
+/// force the table answers with grows with the depth the arm is asked to reach, through the
+/// servo's stiffness).
+pub const PRESS_DEPTHS_M: [f64; 3] = [0.004, 0.008, 0.012];
+
+/// The press script's tool heights below the start pose, m, per keyframe, and each keyframe's
+/// duration: rest, approach to 2 cm above the table, then per depth a slow press (0.8 s), a
+/// hold (1 s) and a release to 2 cm above (0.6 s); then back up. `approach_m` is the start
+/// pose's height of the tool's lowest point above the table.
+fn press_profile(approach_m: f64) -> Vec<(f64, f64)> {
+    let above = (approach_m - 0.02).max(0.0);
+    let mut k = vec![(0.5, 0.0), (1.5, above)];
+    for d in PRESS_DEPTHS_M {
+        k.push((0.8, approach_m + d));
+        k.push((1.0, approach_m + d));
+        k.push((0.6, above));
+    }
+    k.push((0.4, above));
+    k.push((1.5, 0.0));
+    k
+}
+
+fn press_vr(approach_m: f64) -> Vec<Motion> {
+    let keys = press_profile(approach_m)
+        .into_iter()
+        .map(|(dur, down)| {
+            let h = hk([0.0, 0.0, -down], [0.0; 3], 0.0, true);
+            vr(dur, h, h)
+        })
+        .collect();
+    vec![Motion {
+        name: "press",
+        keys,
+    }]
+}
+
+/// The leader configuration whose tool is `down` m below the tool of `q0` with the same
+/// orientation (damped least squares on the model).
+fn lowered(model: &Model, data: &mut Data<7>, q0: &JointVec, down: f64) -> JointVec {
+    forward_kinematics(model, data, q0);
+    let mut target = data.tip;
+    target.translation.vector.z -= down;
+    let mut q = *q0;
+    for _ in 0..100 {
+        fk_and_jacobian(model, data, &q);
+        let dp = target.translation.vector - data.tip.translation.vector;
+        let dr = (target.rotation * data.tip.rotation.inverse()).scaled_axis();
+        let e = nalgebra::Vector6::new(dp.x, dp.y, dp.z, dr.x, dr.y, dr.z);
+        if e.norm() < 1e-9 {
+            break;
+        }
+        let j = data.jacobian;
+        let jjt = j * j.transpose() + nalgebra::Matrix6::identity() * 1e-6;
+        let Some(c) = jjt.cholesky() else { break };
+        q += j.transpose() * c.solve(&e);
+    }
+    q
+}
+
+fn press_lf(model: &Model, ready: &Bimanual<JointVec>, approach_m: f64) -> Vec<Motion> {
+    let Ok(mut data) = Data::<7>::new(model) else {
+        return Vec::new();
+    };
+    let keys = press_profile(approach_m)
+        .into_iter()
+        .map(|(dur, down)| Key::Lf {
+            dur,
+            q: Bimanual::new(
+                lowered(model, &mut data, &ready.left, down),
+                lowered(model, &mut data, &ready.right, down),
+            ),
+            gripper: 0.0,
+        })
+        .collect();
+    vec![Motion {
+        name: "press",
+        keys,
+    }]
+}
+
 /// Settings of the scripted operator.
 #[derive(Debug, Clone)]
 pub struct ScriptedConfig {
@@ -269,6 +349,32 @@ impl ScriptedOperator {
             Modality::Vr => vr_motions(),
             Modality::Lf => lf_motions(qref, &ready),
         };
+        Self::with_motions(cfg, model, motions)
+    }
+
+    /// The press script (`unibidex sim --scripted press`): both tools go straight down from the
+    /// start pose onto the table and press to each of [`PRESS_DEPTHS_M`] below its surface in
+    /// turn, with holds, then come back up. `approach_m` is the height of the tools' lowest point
+    /// above the table at the start (`ready`, the leader's start configuration, for leader
+    /// input). The table's answer is the simulator's contact force.
+    pub fn press(
+        cfg: ScriptedConfig,
+        model: Model,
+        ready: Bimanual<JointVec>,
+        approach_m: f64,
+    ) -> Result<Self, unibidex_model::ModelError> {
+        let motions = match cfg.modality {
+            Modality::Vr => press_vr(approach_m),
+            Modality::Lf => press_lf(&model, &ready, approach_m),
+        };
+        Self::with_motions(cfg, model, motions)
+    }
+
+    fn with_motions(
+        cfg: ScriptedConfig,
+        model: Model,
+        motions: Vec<Motion>,
+    ) -> Result<Self, unibidex_model::ModelError> {
         let mut starts = vec![];
         let mut t = 0.0;
         for _ in 0..cfg.repeats.max(1) {

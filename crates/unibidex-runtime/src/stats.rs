@@ -151,6 +151,12 @@ pub struct Summary {
     pub max_joint_speed: f64,
     /// Whether any measured joint position left the model's limits.
     pub joint_limit_violated: bool,
+    /// Contacts the haptics stage detected on each arm (ticks on which a contact began).
+    #[serde(default)]
+    pub contact_events: Bimanual<u64>,
+    /// Ticks each arm was in contact.
+    #[serde(default)]
+    pub contact_ticks: Bimanual<u64>,
 }
 
 impl Summary {
@@ -171,6 +177,7 @@ pub struct StatsCollector {
     summary: Summary,
     lower: [f64; 7],
     upper: [f64; 7],
+    in_contact: Bimanual<bool>,
 }
 
 impl StatsCollector {
@@ -188,6 +195,7 @@ impl StatsCollector {
             },
             lower,
             upper,
+            in_contact: Bimanual::default(),
         }
     }
 
@@ -211,6 +219,14 @@ impl StatsCollector {
                 }
                 s.max_joint_speed = s.max_joint_speed.max(a.state.dq[i].abs());
             }
+            let contact = a.haptic.contact;
+            if contact {
+                s.contact_ticks[arm] += 1;
+                if !self.in_contact[arm] {
+                    s.contact_events[arm] += 1;
+                }
+            }
+            self.in_contact[arm] = contact;
             if a.engaged {
                 s.engaged_ticks[arm] += 1;
                 self.err_m.push(a.tracking_error_m);

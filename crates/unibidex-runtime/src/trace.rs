@@ -6,13 +6,18 @@
 //! (`[left, right]`), `watchdog` (true while the watchdog holds the arms), `qref_index`, `gripper`
 //! (commanded, `[left, right]`), `inter_arm_distance_m`, and, when the follower is behind the
 //! last-line command limiter ([`TraceWriter::with_limiter`]), `limiter_held` (`[left, right]`,
-//! commands the limiter replaced by a hold so far, this tick's included).
+//! commands the limiter replaced by a hold so far, this tick's included). The haptics stage adds
+//! `tau_ext` (14 recorded external joint torques, N·m, left then right) and `contact`
+//! (`[left, right]`, the contact detector's state); a simulated follower adds
+//! `contact_force_true` (per arm, the normal force the table and objects exert on the arm from the
+//! physics engine's contact solver, world frame, N, over the last physics step: the ground truth
+//! of the estimate).
 
 use crate::{CycleObserver, RuntimeError};
 use serde_json::json;
 use std::io::Write;
 use std::sync::mpsc::{Receiver, SyncSender, TrySendError, sync_channel};
-use unibidex_core::{CycleRecord, Pose};
+use unibidex_core::{Bimanual, CycleRecord, Pose};
 use unibidex_hal::{LimiterCounts, LimiterReport};
 
 fn pose_json(p: &Pose) -> serde_json::Value {
@@ -61,6 +66,9 @@ pub fn trace_line_with(r: &CycleRecord, limiter: Option<&LimiterReport>) -> serd
         "qref_index": r.qref_index,
         "gripper": [r.arms.left.command.gripper, r.arms.right.command.gripper],
         "inter_arm_distance_m": r.inter_arm_distance_m,
+        "tau_ext": r.arms.left.haptic.tau_ext.iter()
+            .chain(r.arms.right.haptic.tau_ext.iter()).copied().collect::<Vec<f64>>(),
+        "contact": [r.arms.left.haptic.contact, r.arms.right.haptic.contact],
     });
     if let (Some(l), Some(o)) = (limiter, line.as_object_mut()) {
         o.insert(
@@ -71,9 +79,16 @@ pub fn trace_line_with(r: &CycleRecord, limiter: Option<&LimiterReport>) -> serd
     line
 }
 
+/// What the writer thread gets per tick: the record, the limiter's counts, the true contact force.
+type Line = (
+    CycleRecord,
+    Option<LimiterReport>,
+    Option<Bimanual<[f64; 3]>>,
+);
+
 /// Writes the trace from a background thread.
 pub struct TraceWriter {
-    tx: Option<SyncSender<(CycleRecord, Option<LimiterReport>)>>,
+    tx: Option<SyncSender<Line>>,
     thread: Option<std::thread::JoinHandle<std::io::Result<u64>>>,
     lossless: bool,
     dropped: u64,
@@ -88,15 +103,21 @@ impl TraceWriter {
             what: "creating the trace file",
             source: e,
         })?;
-        type Line = (CycleRecord, Option<LimiterReport>);
         let (tx, rx): (SyncSender<Line>, Receiver<Line>) = sync_channel(8192);
         let thread = std::thread::Builder::new()
             .name("unibidex-trace".into())
             .spawn(move || {
                 let mut w = std::io::BufWriter::new(f);
                 let mut n = 0;
-                for (r, l) in rx {
-                    serde_json::to_writer(&mut w, &trace_line_with(&r, l.as_ref()))?;
+                for (r, l, f) in rx {
+                    let mut line = trace_line_with(&r, l.as_ref());
+                    if let (Some(f), Some(o)) = (f, line.as_object_mut()) {
+                        o.insert(
+                            "contact_force_true".into(),
+                            json!({"left": f.left, "right": f.right}),
+                        );
+                    }
+                    serde_json::to_writer(&mut w, &line)?;
                     w.write_all(b"\n")?;
                     n += 1;
                 }
@@ -123,10 +144,14 @@ impl TraceWriter {
     }
 }
 
-impl CycleObserver for TraceWriter {
-    fn on_cycle(&mut self, rec: &CycleRecord) {
+impl TraceWriter {
+    fn send(&mut self, rec: &CycleRecord, force: Option<Bimanual<[f64; 3]>>) {
         let Some(tx) = &self.tx else { return };
-        let line = (*rec, self.limiter.as_ref().map(LimiterCounts::report));
+        let line = (
+            *rec,
+            self.limiter.as_ref().map(LimiterCounts::report),
+            force,
+        );
         if self.lossless {
             if tx.send(line).is_err() {
                 self.dropped += 1;
@@ -135,6 +160,16 @@ impl CycleObserver for TraceWriter {
         {
             self.dropped += 1;
         }
+    }
+}
+
+impl CycleObserver for TraceWriter {
+    fn on_cycle(&mut self, rec: &CycleRecord) {
+        self.send(rec, None);
+    }
+
+    fn on_cycle_with(&mut self, rec: &CycleRecord, follower: &dyn unibidex_hal::BimanualFollower) {
+        self.send(rec, follower.contact_force());
     }
 
     fn finish(&mut self) -> Result<(), RuntimeError> {

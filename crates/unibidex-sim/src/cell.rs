@@ -757,6 +757,11 @@ impl BimanualFollower for SimCell {
         crate::scene::fill_scene_state(self, out);
         true
     }
+
+    /// [`ContactReport::environment_normal_force`] of the last tick.
+    fn contact_force(&self) -> Option<Bimanual<[f64; 3]>> {
+        Some(self.contacts.environment_normal_force)
+    }
 }
 
 impl std::fmt::Debug for SimCell {

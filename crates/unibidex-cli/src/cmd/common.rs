@@ -51,6 +51,9 @@ pub struct FileConfig {
     pub gripper: bool,
     /// Leader-arm calibration file (default: `~/.config/unibidex/leader_calibration.toml`).
     pub leader_calibration: Option<PathBuf>,
+    /// Friction identification of the followers (`unibidex haptics identify`), loaded into the
+    /// haptics estimator of each arm (absent: the `[pipeline.haptics]` friction and offsets).
+    pub haptics_identification: Option<PathBuf>,
     /// Leader arms engage only within this joint distance of the followers, rad.
     pub engage_threshold_rad: f64,
     /// A foot pedal for recorded episodes (`[pedal]`: `path`, `toggle`, `discard`, `next`,
@@ -136,6 +139,7 @@ impl Default for FileConfig {
             qref: None,
             scripted: ScriptedSettings::default(),
             leader_calibration: None,
+            haptics_identification: None,
             engage_threshold_rad: 0.2,
             pedal: unibidex_record::PedalConfig::default(),
             cameras: None,
@@ -166,6 +170,12 @@ impl FileConfig {
             && let Some(dir) = path.parent()
         {
             c.pedal.path = Some(dir.join(p));
+        }
+        if let Some(p) = &c.haptics_identification
+            && p.is_relative()
+            && let Some(dir) = path.parent()
+        {
+            c.haptics_identification = Some(dir.join(p));
         }
         // A [sim] table without `home` keeps the default start configuration (the first Q_ref
         // pair), not the simulator crate's own default.

@@ -10,6 +10,7 @@ pub mod common;
 #[cfg(test)]
 mod config_corpus;
 pub mod eval;
+pub mod haptics;
 pub mod leader;
 pub mod limiter;
 pub mod model;

@@ -144,7 +144,12 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
         cfg.sim.home = wait_for_leader_pose(input.device.as_mut())?;
     }
     let modality = input.device.modality();
-    let pipeline = build_pipeline(&cfg, controller, modality)?;
+    let mut pipeline = build_pipeline(&cfg, controller, modality)?;
+    let names = unibidex_core::Bimanual::new(
+        super::haptics::sim_arm_name(unibidex_core::Arm::Left),
+        super::haptics::sim_arm_name(unibidex_core::Arm::Right),
+    );
+    super::haptics::apply_stored(&cfg, &mut pipeline, &names)?;
     let (follower, scene) = build_follower_with_scene(args.follower, &cfg, seed)?;
     let (follower, limiter) = super::limiter::wrap(follower, &pipeline)?;
     let realtime = args.realtime || input.live;

@@ -299,6 +299,8 @@ impl WireHaptic {
             leader_torque: joint_vec(&self.leader_torque),
             vibration: self.vibration.0,
             vibration_s: self.vibration_s.0,
+            // Not in the raw log's schema.
+            ..HapticCue::default()
         }
     }
 }

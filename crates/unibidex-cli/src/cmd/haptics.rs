@@ -1,0 +1,192 @@
+//! `unibidex haptics`: identification of the followers' joint friction and torque offsets for the
+//! external-torque estimator, and loading a stored identification into a session.
+//!
+//! `haptics identify` sweeps each follower in free space (every joint both ways on its own
+//! frequency, up to about 1 rad/s on the large joints), runs the haptics estimator on it without
+//! friction, and fits per joint `F_c tanh(q̇ / v_s) + F_v q̇ + c` to what the estimator reports
+//! there (nothing touches the arm, so all of it is unmodelled torque). The result goes into an
+//! identification file keyed by arm (`sim/left`, `sim/right`), like the leader calibration file
+//! is keyed by adapter; the config key `haptics_identification = "FILE"` makes every session
+//! load it into the estimator (absent: the `[pipeline.haptics]` friction and offsets).
+//!
+//! On a real xArm the estimator's measured torque is the controller's joint torque report: the
+//! `joint torque` field of the 30001–30003 reports (offset 59, seven f32 N·m; the same as
+//! `get_joints_torque`, register 55), or the `estimated joint torque` of the 30000 real-time report
+//! (offset 228). Both are the controller's estimates from the motor currents, already in N·m at
+//! the joint, so `torque_scale` stays 1 and the identification supplies `torque_offset` and the
+//! friction. They are torques only while `report_tau_or_i` is 0 (the default); with 1 the same
+//! fields carry currents in A, which the estimator would misread (no torque constant is
+//! documented for the xArm's joints): the arm must report torques. Sweeps against an xArm
+//! (`--xarm`) are not implemented yet; the simulated cell's are.
+
+use anyhow::Context;
+use clap::{Args, Subcommand};
+use std::path::{Path, PathBuf};
+use unibidex_core::{Arm, Bimanual};
+use unibidex_eval::haptics::{DT, identify_friction};
+use unibidex_pipeline::Pipeline;
+use unibidex_pipeline::haptics::Haptics;
+use unibidex_pipeline::haptics::identify::FrictionFit;
+use unibidex_pipeline::haptics::store::{ArmIdentification, IdentificationFile};
+
+use super::common::FileConfig;
+
+/// Haptics subcommands.
+#[derive(Debug, Subcommand)]
+pub enum HapticsCmd {
+    /// Identify each follower's joint friction and torque offsets from free-space sweeps on the
+    /// simulated cell, and store them per arm.
+    Identify(IdentifyArgs),
+}
+
+/// Arguments of `haptics identify`.
+#[derive(Debug, Args)]
+pub struct IdentifyArgs {
+    /// Config file (the follower model, `[pipeline.haptics]`, `[sim]`, and the key
+    /// `haptics_identification`, which names the file to write unless `--out` does).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Identification file to write (default: the config's `haptics_identification`, else
+    /// `~/.config/unibidex/haptics_identification.toml`). Entries of other arms are kept.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Length of each arm's sweep, s (the first second is not fitted).
+    #[arg(long, default_value_t = 20.0, value_parser = super::settings::f64_in(unibidex_core::setting::Range::closed(3.0, 600.0).unit("s")))]
+    pub duration: f64,
+    /// Seed of the simulated cell's measurement noise.
+    #[arg(long, default_value_t = 101)]
+    pub seed: u64,
+    /// Print the result as one JSON object.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// The name of the simulated cell's `arm` in an identification file.
+pub fn sim_arm_name(arm: Arm) -> String {
+    format!("sim/{}", arm.name())
+}
+
+/// Where identifications are stored unless the config or `--out` says otherwise.
+pub fn default_identification_file() -> PathBuf {
+    let base = std::env::var_os("XDG_CONFIG_HOME")
+        .map(PathBuf::from)
+        .or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".config")))
+        .unwrap_or_else(|| PathBuf::from("."));
+    base.join("unibidex").join("haptics_identification.toml")
+}
+
+/// Runs a haptics subcommand.
+pub fn run(cmd: HapticsCmd) -> anyhow::Result<()> {
+    match cmd {
+        HapticsCmd::Identify(a) => identify(a),
+    }
+}
+
+fn identify(a: IdentifyArgs) -> anyhow::Result<()> {
+    let cfg = FileConfig::load(a.config.as_deref())?;
+    let out = a
+        .out
+        .clone()
+        .or_else(|| cfg.haptics_identification.clone())
+        .unwrap_or_else(default_identification_file);
+    let hcfg = &cfg.pipeline.haptics;
+    let model = cfg.follower_model();
+    let home = cfg.home();
+    let mut fits: Bimanual<Option<FrictionFit>> = Bimanual::default();
+    for arm in Arm::BOTH {
+        let mut cell = unibidex_sim::SimCell::new(free_space(&cfg, a.seed))
+            .context("building the simulated cell")?;
+        let mut h = Haptics::new(hcfg, DT, &model).context("the haptics estimator")?;
+        let fit = identify_friction(&mut cell, arm, &mut h, home[arm], a.duration)
+            .with_context(|| format!("identifying the {} arm", arm.name()))?;
+        tracing::info!(arm = arm.name(), samples = fit.samples, "identified");
+        fits[arm] = Some(fit);
+    }
+    let mut file = IdentificationFile::load(&out)?;
+    let mut entries = Vec::new();
+    for arm in Arm::BOTH {
+        let Some(fit) = &fits[arm] else { continue };
+        let e = ArmIdentification::from_fit(fit, &hcfg.torque_offset, "simulated cell");
+        e.validate()
+            .map_err(|m| anyhow::anyhow!("the {} arm's fit is out of range: {m}", arm.name()))?;
+        file.arms.insert(sim_arm_name(arm), e.clone());
+        entries.push((arm, e));
+    }
+    file.save(&out)?;
+    if a.json {
+        let mut o = serde_json::Map::new();
+        for (arm, e) in &entries {
+            o.insert(sim_arm_name(*arm), serde_json::to_value(e)?);
+        }
+        o.insert("file".into(), out.display().to_string().into());
+        println!("{}", serde_json::Value::Object(o));
+    } else {
+        for (arm, e) in &entries {
+            print_entry(&sim_arm_name(*arm), e);
+        }
+        println!("saved to {}", out.display());
+    }
+    Ok(())
+}
+
+/// The session's cell without the table, the arms 3 m apart: nothing touches them.
+fn free_space(cfg: &FileConfig, seed: u64) -> unibidex_sim::SimConfig {
+    let mut s = cfg.sim_config(seed);
+    s.table.enabled = false;
+    s.mounts.left.position = [0.0, 1.5, 0.0];
+    s.mounts.right.position = [0.0, -1.5, 0.0];
+    s
+}
+
+fn print_entry(name: &str, e: &ArmIdentification) {
+    println!(
+        "{name}: {} samples, fit residual (RMS of the free-space estimate before → after the fit)",
+        e.samples
+    );
+    println!("  joint   Coulomb N·m   viscous N·m·s/rad   offset N·m   RMS before → after N·m");
+    for i in 0..7 {
+        println!(
+            "  {:>5}   {:>11.3}   {:>17.3}   {:>10.3}   {:>8.3} → {:.3}",
+            i + 1,
+            e.friction_coulomb_nm[i],
+            e.friction_viscous_nm_s[i],
+            e.torque_offset[i],
+            e.rms_before_nm[i],
+            e.rms_after_nm[i]
+        );
+    }
+}
+
+/// Loads the config's `haptics_identification` (if any) into the estimator of each arm, the
+/// entries named `names` (e.g. [`sim_arm_name`]). A missing file or entry is an error: the
+/// config asked for it.
+pub fn apply_stored(
+    cfg: &FileConfig,
+    pipeline: &mut Pipeline,
+    names: &Bimanual<String>,
+) -> anyhow::Result<()> {
+    let Some(path) = &cfg.haptics_identification else {
+        return Ok(());
+    };
+    apply_file(path, pipeline, names)
+}
+
+fn apply_file(
+    path: &Path,
+    pipeline: &mut Pipeline,
+    names: &Bimanual<String>,
+) -> anyhow::Result<()> {
+    if !path.exists() {
+        anyhow::bail!(
+            "haptics identification file {} does not exist: run `unibidex haptics identify` first",
+            path.display()
+        );
+    }
+    let file = IdentificationFile::load(path)?;
+    for arm in Arm::BOTH {
+        let e = file.get(&names[arm], path)?;
+        pipeline.haptics_mut(arm).apply_identification(e);
+        tracing::info!(arm = arm.name(), entry = %names[arm], "haptics identification loaded");
+    }
+    Ok(())
+}
