@@ -192,6 +192,8 @@ struct CheckReport {
     dropped_messages: u64,
     disconnects: usize,
     stats: StatsSnapshot,
+    /// Why the capture ended early (a stop signal), if it did.
+    stopped: Option<String>,
 }
 
 /// p50 / p99 / max.
@@ -270,17 +272,48 @@ fn check(name: &str, config: Option<&Path>, seconds: f64, json: bool) -> anyhow:
         );
     };
     let cam = V4l2Camera::open(cfg)?;
-    let negotiated = cam.negotiated().clone();
-    let stats = cam.stats();
-    let (tx, rx) = camera_channel(64);
-    let stop = Arc::new(AtomicBool::new(false));
-    let handle = cam.spawn(tx, stop.clone())?;
     if !json {
         eprintln!(
             "capturing `{name}` from {} for {seconds} s …",
             device.display()
         );
     }
+    let stop = || {
+        unibidex_runtime::stop::stop_requested().then(|| {
+            unibidex_runtime::stop::stop_signal()
+                .map_or("a stop request", unibidex_runtime::stop::signal_name)
+        })
+    };
+    let report = capture_report(cam, cfg, device, seconds, &stop)?;
+    if let Some(why) = &report.stopped {
+        eprintln!("camera check: {why}");
+    }
+    if json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        print!("{}", report_text(&report));
+    }
+    if report.frames == 0 {
+        bail!("no frames from `{name}` in {:.1} s", report.seconds);
+    }
+    Ok(())
+}
+
+/// Captures from `cam` for `seconds` (or until `should_stop` names why it should end, which the report
+/// then says) and measures what arrived.
+fn capture_report(
+    cam: V4l2Camera,
+    cfg: &CameraConfig,
+    device: &Path,
+    seconds: f64,
+    should_stop: &dyn Fn() -> Option<&'static str>,
+) -> anyhow::Result<CheckReport> {
+    let name = cfg.name.as_str();
+    let negotiated = cam.negotiated().clone();
+    let stats = cam.stats();
+    let (tx, rx) = camera_channel(64);
+    let stop = Arc::new(AtomicBool::new(false));
+    let handle = cam.spawn(tx, stop.clone())?;
     let mut samples: Vec<Sample> = Vec::new();
     let mut dropped = 0u64;
     let mut disconnects = 0usize;
@@ -288,19 +321,16 @@ fn check(name: &str, config: Option<&Path>, seconds: f64, json: bool) -> anyhow:
     let began = Instant::now();
     let end = began + Duration::from_secs_f64(seconds);
     let mut seconds = seconds;
+    let mut stopped = None;
     loop {
         let now = Instant::now();
         if now >= end {
             break;
         }
-        if unibidex_runtime::stop::stop_requested() {
+        if let Some(by) = should_stop() {
             // Report what was measured so far, over the time it took.
             seconds = now.duration_since(began).as_secs_f64();
-            eprintln!(
-                "camera check: stopped by {} after {seconds:.1} s",
-                unibidex_runtime::stop::stop_signal()
-                    .map_or("a stop request", unibidex_runtime::stop::signal_name)
-            );
+            stopped = Some(format!("stopped by {by} after {seconds:.1} s"));
             break;
         }
         match rx.recv_timeout((end - now).min(Duration::from_millis(200))) {
@@ -340,7 +370,7 @@ fn check(name: &str, config: Option<&Path>, seconds: f64, json: bool) -> anyhow:
     }
     let report = CheckReport {
         camera: name.to_string(),
-        device: device.clone(),
+        device: device.to_path_buf(),
         negotiated,
         configured_fps: cfg.fps,
         seconds,
@@ -352,16 +382,9 @@ fn check(name: &str, config: Option<&Path>, seconds: f64, json: bool) -> anyhow:
         dropped_messages: dropped,
         disconnects,
         stats: stats.snapshot(),
+        stopped,
     };
-    if json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
-    } else {
-        print!("{}", report_text(&report));
-    }
-    if report.frames == 0 {
-        bail!("no frames from `{name}` in {seconds} s");
-    }
-    Ok(())
+    Ok(report)
 }
 
 fn report_text(r: &CheckReport) -> String {
@@ -388,6 +411,9 @@ fn report_text(r: &CheckReport) -> String {
         r.measured_fps.map_or("—".into(), |f| format!("{f:.2} fps")),
         r.configured_fps
     ));
+    if let Some(w) = &r.stopped {
+        s.push_str(&format!("  {w}\n"));
+    }
     s.push_str(&format!(
         "  drops: {} by the driver (sequence gaps), {} queue overflows, {} bad frames, {} \
          disconnects\n",
@@ -490,6 +516,72 @@ mod tests {
         let e = check("nope", Some(&p), 1.0, false).expect_err("unknown");
         assert!(e.to_string().contains("wrist_left, scene"), "{e}");
         let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_stopped_check_reports_what_it_measured_so_far() {
+        use unibidex_camera::config::{CameraSource, Exposure, PixelFormat};
+        use unibidex_camera::v4l2::CaptureOptions;
+        use unibidex_camera::v4l2::fake::{FakeCamera, FakeEvent, FakeFrame};
+        use unibidex_camera::v4l2::sys;
+        let path = PathBuf::from("/dev/v4l/by-id/usb-Fake_Camera-video-index0");
+        let cfg = CameraConfig {
+            name: "wrist_left".into(),
+            width: 640,
+            height: 480,
+            fps: 30,
+            source: CameraSource::V4l2 {
+                device: path.clone(),
+                format: PixelFormat::Mjpeg,
+                exposure: Exposure::Auto,
+            },
+        };
+        let fake = FakeCamera::uvc_like(&path);
+        let jpeg = unibidex_camera::jpeg::encode_rgb(&vec![90u8; 640 * 480 * 3], 640, 480, 80)
+            .expect("encode");
+        // The loop clock's epoch must precede the stamps for them to map onto it.
+        let _ = unibidex_core::monotonic_now();
+        std::thread::sleep(Duration::from_millis(450));
+        let t0 = unibidex_camera::v4l2::clock::clock_monotonic_ns();
+        // Twelve frames 1/30 s apart, then the camera goes quiet (as if the check were left
+        // running); the stop comes while it waits.
+        fake.push((0..12u32).map(|k| {
+            FakeEvent::Frame(FakeFrame {
+                sequence: k,
+                // Exposed in the past (a stamp is never later than the frame's arrival).
+                timestamp_ns: t0 - u64::from(12 - k) * 33_333_333,
+                flags: sys::BUF_FLAG_TIMESTAMP_MONOTONIC | sys::BUF_FLAG_TSTAMP_SRC_SOE,
+                data: jpeg.clone(),
+            })
+        }));
+        let opts = CaptureOptions {
+            poll: Duration::from_millis(10),
+            ..CaptureOptions::default()
+        };
+        let cam = V4l2Camera::open_via(&cfg, fake.opener(), opts).expect("open");
+        let began = Instant::now();
+        let stop = || (began.elapsed() > Duration::from_millis(600)).then_some("SIGINT");
+        let r = capture_report(cam, &cfg, &path, 60.0, &stop).expect("report");
+        assert!(
+            began.elapsed() < Duration::from_secs(5),
+            "the stop was not seen"
+        );
+        assert_eq!(r.frames, 12);
+        assert!(r.seconds < 5.0, "{}", r.seconds);
+        let why = r.stopped.as_deref().expect("stopped");
+        assert!(why.starts_with("stopped by SIGINT after"), "{why}");
+        let json = serde_json::to_value(&r).expect("json");
+        assert_eq!(json["frames"], 12);
+        assert!(
+            json["stopped"]
+                .as_str()
+                .is_some_and(|s| s.contains("SIGINT"))
+        );
+        assert!(
+            r.measured_fps.is_some_and(|f| (f - 30.0).abs() < 0.5),
+            "{:?}",
+            r.measured_fps
+        );
     }
 
     #[test]
