@@ -32,11 +32,14 @@
 //! both grippers bring the halves together at the midline — and one block (the folded towel) for
 //! the placement subtask.
 
+pub mod claims;
 pub mod haptics;
 pub mod ik;
 pub mod operator;
+pub mod overshoot;
 pub mod qref;
 pub mod report;
+pub mod sensitivity;
 pub mod stats;
 pub mod suite;
 pub mod task;

@@ -112,6 +112,35 @@ impl Default for OperatorParams {
     }
 }
 
+impl OperatorParams {
+    /// The same person `speed` times as fast (the peak-hand-speed range multiplied, Fitts'-law
+    /// intercept and slope divided by `speed`; reaction delay, noise, tremor and the clutch
+    /// unchanged), with leader calibration offsets `calib` times as large. `(1, 1)` returns the
+    /// parameters unchanged; non-finite or non-positive speeds and negative or non-finite
+    /// calibration scales are treated as 1.
+    pub fn scaled(mut self, speed: f64, calib: f64) -> Self {
+        let speed = if speed.is_finite() && speed > 0.0 {
+            speed
+        } else {
+            1.0
+        };
+        let calib = if calib.is_finite() && calib >= 0.0 {
+            calib
+        } else {
+            1.0
+        };
+        if speed != 1.0 {
+            self.max_speed_m_s = self.max_speed_m_s.map(|v| v * speed);
+            self.fitts_a_s /= speed;
+            self.fitts_b_s /= speed;
+        }
+        if calib != 1.0 {
+            self.lf_calibration_rad *= calib;
+        }
+        self
+    }
+}
+
 /// One step of a hand's plan.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Step {

@@ -2,6 +2,7 @@
 //! report folder with SVG plots.
 
 use crate::EvalError;
+use crate::claims::CLAIMS;
 use crate::qref::QrefVariant;
 use crate::stats::{self, Interval};
 use crate::suite::{CellResult, SuiteResult};
@@ -132,6 +133,92 @@ pub struct CellSummary {
     pub overall: OverallSummary,
     /// Control-stack metrics.
     pub metrics: CellMetrics,
+    /// The paper's other claims, per trial of the routine: mean with its 95 % t interval
+    /// ([`crate::claims`]).
+    pub claims: Vec<ClaimSummary>,
+}
+
+/// One claim of a cell ([`crate::claims::CLAIMS`]): the mean of its per-trial values with the
+/// 95 % Student-t interval, and their median and range.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ClaimSummary {
+    /// The claim's name.
+    pub name: String,
+    /// Unit of the values.
+    pub unit: String,
+    /// Trials with a value.
+    pub n: usize,
+    /// Mean over the trials.
+    pub mean: f64,
+    /// 95 % Student-t interval of the mean.
+    pub ci95: Interval,
+    /// Median over the trials.
+    pub median: f64,
+    /// Smallest trial value.
+    pub min: f64,
+    /// Largest trial value.
+    pub max: f64,
+}
+
+/// One claim compared between a controller and its baseline on the paired trials (the same
+/// trial seeds): the Wilcoxon signed-rank test of the per-trial differences (method −
+/// baseline), and the mean difference with its paired 95 % t interval.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ClaimComparison {
+    /// `vr` or `lf`.
+    pub modality: String,
+    /// The paper's method (controller name).
+    pub method: String,
+    /// The baseline (controller name).
+    pub baseline: String,
+    /// The `Q_ref` set of the method.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub method_qref: Option<String>,
+    /// The `Q_ref` set of the baseline (when it is UniBiDex with the other set).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub baseline_qref: Option<String>,
+    /// Title of the method in the tables.
+    #[serde(skip)]
+    pub method_title: String,
+    /// Title of the baseline in the tables.
+    #[serde(skip)]
+    pub baseline_title: String,
+    /// The claim's name.
+    pub claim: String,
+    /// Unit of the values.
+    pub unit: String,
+    /// Whether lower is better for this claim.
+    pub lower_is_better: bool,
+    /// Paired trials with a value in both cells.
+    pub pairs: usize,
+    /// Mean of the method over those pairs.
+    pub method_mean: f64,
+    /// Mean of the baseline over those pairs.
+    pub baseline_mean: f64,
+    /// Mean of the differences (method − baseline).
+    pub difference_mean: f64,
+    /// 95 % paired-t interval of the mean difference.
+    pub difference_ci95: Interval,
+    /// Median of the differences.
+    pub difference_median: f64,
+    /// Non-zero differences (the Wilcoxon test's sample size).
+    pub wilcoxon_n: usize,
+    /// Sum of the ranks of the positive differences, W⁺.
+    pub wilcoxon_w_plus: f64,
+    /// Two-sided Wilcoxon signed-rank p-value.
+    pub wilcoxon_p: f64,
+    /// Whether the exact null distribution was used (else the normal approximation).
+    pub wilcoxon_exact: bool,
+    /// The p-value adjusted by Holm over every claim comparison of the run (a family of its
+    /// own, apart from the success comparisons).
+    pub wilcoxon_p_holm: f64,
+    /// Significant at α after Holm's correction.
+    pub significant: bool,
+    /// Significant at α without a correction.
+    pub significant_uncorrected: bool,
+    /// Which side the differences favour when significant after the correction (`method`,
+    /// `baseline`), else `none`.
+    pub favours: String,
 }
 
 /// The test of one difference between a controller and its modality's baseline, on one subtask
@@ -247,6 +334,9 @@ pub struct Summary {
     pub results: Vec<CellSummary>,
     /// Every controller against its baseline, per subtask and overall (all seeds pooled).
     pub comparisons: Vec<Comparison>,
+    /// Every controller against its baseline on each of the paper's other claims (all seeds
+    /// pooled; Holm over these).
+    pub claim_comparisons: Vec<ClaimComparison>,
     /// Per suite seed (only with more than one seed).
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub per_seed: Vec<SeedSummary>,
@@ -383,6 +473,7 @@ fn summarize_cell(c: &CellResult, subtasks: &[Subtask], show_qref: bool) -> Cell
         regrips_mean: r6(sum(&|o| o.operator.regrips as f64) / k),
     };
     CellSummary {
+        claims: claim_summaries(c),
         modality: c.modality.name().to_string(),
         controller: c.controller.name().to_string(),
         qref: c.qref.map(|q| q.name().to_string()),
@@ -539,6 +630,117 @@ pub fn comparisons(r: &SuiteResult) -> Vec<Comparison> {
     out
 }
 
+fn median(v: &[f64]) -> f64 {
+    let mut v = v.to_vec();
+    v.sort_by(f64::total_cmp);
+    match v.len() {
+        0 => 0.0,
+        n if n % 2 == 1 => v[n / 2],
+        n => 0.5 * (v[n / 2 - 1] + v[n / 2]),
+    }
+}
+
+fn claim_summaries(c: &CellResult) -> Vec<ClaimSummary> {
+    CLAIMS
+        .iter()
+        .map(|cl| {
+            let v: Vec<f64> = c.trials.iter().filter_map(cl.value).collect();
+            let mi = stats::mean_t_interval(&v, 0.95);
+            ClaimSummary {
+                name: cl.name.to_string(),
+                unit: cl.unit.to_string(),
+                n: v.len(),
+                mean: r6(mi.map_or(0.0, |m| m.mean)),
+                ci95: Interval {
+                    lo: r6(mi.map_or(0.0, |m| m.lo)),
+                    hi: r6(mi.map_or(0.0, |m| m.hi)),
+                },
+                median: r6(median(&v)),
+                min: r6(v.iter().copied().fold(f64::INFINITY, f64::min)),
+                max: r6(v.iter().copied().fold(f64::NEG_INFINITY, f64::max)),
+            }
+        })
+        .collect()
+}
+
+/// The claim comparisons of a run (every method against its baseline on every claim), with
+/// Holm's correction over all of them.
+pub fn claim_comparisons(r: &SuiteResult) -> Vec<ClaimComparison> {
+    let show = shows_qref(r);
+    let mut out = vec![];
+    for (i, j) in pairs_of_cells(r) {
+        let (m, b) = (&r.cells[i], &r.cells[j]);
+        for cl in &CLAIMS {
+            let pairs: Vec<(f64, f64)> = m
+                .trials
+                .iter()
+                .zip(&b.trials)
+                .filter_map(|(tm, tb)| Some(((cl.value)(tm)?, (cl.value)(tb)?)))
+                .collect();
+            let d: Vec<f64> = pairs.iter().map(|(x, y)| x - y).collect();
+            let n = pairs.len().max(1) as f64;
+            let w = stats::wilcoxon_signed_rank(&d);
+            let di = stats::mean_t_interval(&d, 0.95);
+            out.push(ClaimComparison {
+                modality: m.modality.name().to_string(),
+                method: m.controller.name().to_string(),
+                baseline: b.controller.name().to_string(),
+                method_qref: m.qref.map(|q| q.name().to_string()),
+                baseline_qref: b.qref.map(|q| q.name().to_string()),
+                method_title: cell_title(
+                    m.controller.name(),
+                    m.modality.name(),
+                    m.qref.map(|q| q.name()),
+                    show,
+                ),
+                baseline_title: cell_title(
+                    b.controller.name(),
+                    b.modality.name(),
+                    b.qref.map(|q| q.name()),
+                    show,
+                ),
+                claim: cl.name.to_string(),
+                unit: cl.unit.to_string(),
+                lower_is_better: cl.lower_is_better,
+                pairs: pairs.len(),
+                method_mean: r6(pairs.iter().map(|p| p.0).sum::<f64>() / n),
+                baseline_mean: r6(pairs.iter().map(|p| p.1).sum::<f64>() / n),
+                difference_mean: r6(di.map_or(0.0, |x| x.mean)),
+                difference_ci95: Interval {
+                    lo: r6(di.map_or(0.0, |x| x.lo)),
+                    hi: r6(di.map_or(0.0, |x| x.hi)),
+                },
+                difference_median: r6(median(&d)),
+                wilcoxon_n: w.n,
+                wilcoxon_w_plus: w.w_plus,
+                wilcoxon_p: round_p(w.p),
+                wilcoxon_exact: w.exact,
+                wilcoxon_p_holm: 1.0,
+                significant: false,
+                significant_uncorrected: w.p <= ALPHA,
+                favours: "none".to_string(),
+            });
+        }
+    }
+    let ps: Vec<f64> = out.iter().map(|c| c.wilcoxon_p).collect();
+    for (c, adj) in out.iter_mut().zip(stats::holm(&ps)) {
+        c.wilcoxon_p_holm = round_p(adj);
+        c.significant = adj <= ALPHA;
+        if c.significant {
+            // W⁺ above its null mean: the method's values tend to be the larger ones.
+            let method_larger =
+                c.wilcoxon_w_plus > (c.wilcoxon_n * (c.wilcoxon_n + 1)) as f64 / 4.0;
+            c.favours = if method_larger != c.lower_is_better {
+                "method"
+            } else {
+                "baseline"
+            }
+            .to_string();
+        }
+    }
+    out
+}
+
 fn spread(per_seed: &[SeedSummary]) -> Vec<Spread> {
     let Some(first) = per_seed.first() else {
         return vec![];
@@ -606,6 +808,7 @@ pub fn summarize(r: &SuiteResult) -> Summary {
             .map(|c| summarize_cell(c, &r.subtasks, shows_qref(r)))
             .collect(),
         comparisons: comparisons(r),
+        claim_comparisons: claim_comparisons(r),
         spread: spread(&per_seed),
         task_qref: r
             .task_qref
@@ -727,7 +930,113 @@ pub fn markdown(s: &Summary, subtasks: &[Subtask]) -> String {
             if f.is_empty() { "none".into() } else { f }
         );
     }
+    claims_markdown(&mut out, s);
     out
+}
+
+/// The claims per cell (mean and 95 % t interval per trial of the routine) and their paired
+/// comparisons.
+fn claims_markdown(out: &mut String, s: &Summary) {
+    if s.results.is_empty() {
+        return;
+    }
+    let _ = writeln!(
+        out,
+        "\nThe paper's other claims, per trial of the routine (all its subtasks): mean (95 % t interval). Jerk: RMS of the tool's third derivative at 25 Hz; stalled: time an engaged arm was > 1 cm from its target and moving < 5 mm/s; joint-limit and inter-arm: the closest approach in the trial; overshoot: the largest, over the trial's large-error events (the tool > {:.0} cm from its target), of how far the tool ran past the target along the error's direction within {:.0} s (0 without an event); clamps: joint-ticks the safety layer clamped.\n",
+        crate::overshoot::ONSET_M * 100.0,
+        crate::overshoot::WINDOW_S
+    );
+    let mut head = String::from("| Method |");
+    let mut sep = String::from("|---|");
+    for cl in &CLAIMS {
+        if cl.table_unit.is_empty() {
+            let _ = write!(head, " {} |", cl.title);
+        } else {
+            let _ = write!(head, " {} ({}) |", cl.title, cl.table_unit);
+        }
+        sep.push_str("---:|");
+    }
+    let _ = writeln!(out, "{head}\n{sep}");
+    for c in &s.results {
+        let mut line = format!("| {} |", method_name(c));
+        for (cl, v) in CLAIMS.iter().zip(&c.claims) {
+            let k = cl.table_scale;
+            let _ = write!(
+                line,
+                " {} ({}–{}) |",
+                fmt_num(v.mean * k),
+                fmt_num(v.ci95.lo * k),
+                fmt_num(v.ci95.hi * k)
+            );
+        }
+        let _ = writeln!(out, "{line}");
+    }
+    if s.claim_comparisons.is_empty() {
+        return;
+    }
+    let _ = writeln!(
+        out,
+        "\nClaims, method − baseline on the paired trials: mean difference (95 % paired-t interval); Wilcoxon signed-rank test (two-sided, zero differences dropped); *significant* = Holm-adjusted p ≤ {} over the {} claim comparisons; *favours*: the side the paper's direction prefers.\n",
+        s.alpha,
+        s.claim_comparisons.len()
+    );
+    let _ = writeln!(
+        out,
+        "| Comparison | Claim | Method | Baseline | Δ mean (95 % CI) | Wilcoxon n | p | Holm p | significant |\n|---|---|---:|---:|---:|---:|---:|---:|---|"
+    );
+    for c in &s.claim_comparisons {
+        let Some(cl) = CLAIMS.iter().find(|cl| cl.name == c.claim) else {
+            continue;
+        };
+        let k = cl.table_scale;
+        let unit = if cl.table_unit.is_empty() {
+            String::new()
+        } else {
+            format!(" {}", cl.table_unit)
+        };
+        let sig = if c.significant {
+            format!("**yes**, favours {}", c.favours)
+        } else if c.significant_uncorrected {
+            "no (yes uncorrected)".to_string()
+        } else {
+            "no".to_string()
+        };
+        let _ = writeln!(
+            out,
+            "| {} vs {} | {} | {}{unit} | {}{unit} | {} ({} to {}) | {} | {} | {} | {} |",
+            c.method_title,
+            c.baseline_title,
+            cl.title,
+            fmt_num(c.method_mean * k),
+            fmt_num(c.baseline_mean * k),
+            fmt_signed(c.difference_mean * k),
+            fmt_signed(c.difference_ci95.lo * k),
+            fmt_signed(c.difference_ci95.hi * k),
+            c.wilcoxon_n,
+            fmt_p(c.wilcoxon_p),
+            fmt_p(c.wilcoxon_p_holm),
+            sig
+        );
+    }
+}
+
+/// A measured value to three significant digits (at least one decimal below 100).
+fn fmt_num(x: f64) -> String {
+    let a = x.abs();
+    if a >= 100.0 || a == 0.0 {
+        format!("{x:.0}")
+    } else if a >= 10.0 {
+        format!("{x:.1}")
+    } else if a >= 1.0 {
+        format!("{x:.2}")
+    } else {
+        format!("{x:.3}")
+    }
+}
+
+fn fmt_signed(x: f64) -> String {
+    let s = fmt_num(x);
+    if x > 0.0 { format!("+{s}") } else { s }
 }
 
 /// Which `Q_ref` sets the UniBiDex rows used, and the recorded per-task sets (nothing for a run

@@ -16,6 +16,20 @@
 //! - [`holm`]: Holm's step-down adjustment of a family of p-values (family-wise error rate).
 //! - [`mcnemar_power`] and [`trials_for_power`]: the exact power of the exact McNemar test for
 //!   given discordance probabilities.
+//!
+//! And for the per-trial measurements (tool jerk, time stalled, safety margins, overshoot, clamp
+//! counts), continuous or count-valued:
+//!
+//! - [`mean_t_interval`]: the mean with its Student-t interval (as
+//!   `scipy.stats.t.interval(0.95, n − 1, loc=mean, scale=sem)`); applied to the paired
+//!   differences it is the paired-t interval of the mean difference.
+//! - [`wilcoxon_signed_rank`]: the two-sided Wilcoxon signed-rank test of paired differences
+//!   (zero differences dropped, ranks of tied magnitudes averaged): exact null distribution for
+//!   up to 50 differences without ties, else the normal approximation with the tie correction and
+//!   no continuity correction (as `scipy.stats.wilcoxon(d, zero_method="wilcox",
+//!   correction=False, method="exact" | "approx")`).
+//! - [`student_t_cdf`], [`student_t_quantile`], [`normal_sf`] and the regularized incomplete
+//!   beta and gamma functions they rest on.
 
 use serde::Serialize;
 
@@ -272,6 +286,303 @@ pub fn trials_for_power(p10: f64, p01: f64, alpha: f64, target: f64, max_n: u64)
     None
 }
 
+/// The regularized incomplete beta function I_x(a, b) (continued fraction, modified Lentz;
+/// relative error about 1e-14).
+pub fn inc_beta(a: f64, b: f64, x: f64) -> f64 {
+    if x <= 0.0 {
+        return 0.0;
+    }
+    if x >= 1.0 {
+        return 1.0;
+    }
+    let ln_front = ln_gamma(a + b) - ln_gamma(a) - ln_gamma(b) + a * x.ln() + b * (-x).ln_1p();
+    // The continued fraction converges fast for x < (a + 1) / (a + b + 2); use the symmetry
+    // I_x(a, b) = 1 − I_{1−x}(b, a) beyond.
+    if x < (a + 1.0) / (a + b + 2.0) {
+        ln_front.exp() * beta_cf(a, b, x) / a
+    } else {
+        1.0 - ln_front.exp() * beta_cf(b, a, 1.0 - x) / b
+    }
+}
+
+fn beta_cf(a: f64, b: f64, x: f64) -> f64 {
+    const TINY: f64 = 1e-300;
+    let (qab, qap, qam) = (a + b, a + 1.0, a - 1.0);
+    let mut c = 1.0;
+    let mut d = 1.0 - qab * x / qap;
+    if d.abs() < TINY {
+        d = TINY;
+    }
+    d = 1.0 / d;
+    let mut h = d;
+    for m in 1..1000 {
+        let m = m as f64;
+        let m2 = 2.0 * m;
+        let aa = m * (b - m) * x / ((qam + m2) * (a + m2));
+        d = 1.0 + aa * d;
+        if d.abs() < TINY {
+            d = TINY;
+        }
+        c = 1.0 + aa / c;
+        if c.abs() < TINY {
+            c = TINY;
+        }
+        d = 1.0 / d;
+        h *= d * c;
+        let aa = -(a + m) * (qab + m) * x / ((a + m2) * (qap + m2));
+        d = 1.0 + aa * d;
+        if d.abs() < TINY {
+            d = TINY;
+        }
+        c = 1.0 + aa / c;
+        if c.abs() < TINY {
+            c = TINY;
+        }
+        d = 1.0 / d;
+        let del = d * c;
+        h *= del;
+        if (del - 1.0).abs() < 1e-16 {
+            break;
+        }
+    }
+    h
+}
+
+/// The regularized upper incomplete gamma function Q(a, x) (series below a + 1, continued
+/// fraction above).
+pub fn inc_gamma_upper(a: f64, x: f64) -> f64 {
+    if x <= 0.0 {
+        return 1.0;
+    }
+    let ln_front = -x + a * x.ln() - ln_gamma(a);
+    if x < a + 1.0 {
+        let (mut ap, mut sum, mut del) = (a, 1.0 / a, 1.0 / a);
+        for _ in 0..10_000 {
+            ap += 1.0;
+            del *= x / ap;
+            sum += del;
+            if del.abs() < sum.abs() * 1e-17 {
+                break;
+            }
+        }
+        1.0 - sum * ln_front.exp()
+    } else {
+        const TINY: f64 = 1e-300;
+        let mut b = x + 1.0 - a;
+        let mut c = 1.0 / TINY;
+        let mut d = 1.0 / b;
+        let mut h = d;
+        for i in 1..10_000 {
+            let an = -(i as f64) * (i as f64 - a);
+            b += 2.0;
+            d = an * d + b;
+            if d.abs() < TINY {
+                d = TINY;
+            }
+            c = b + an / c;
+            if c.abs() < TINY {
+                c = TINY;
+            }
+            d = 1.0 / d;
+            let del = d * c;
+            h *= del;
+            if (del - 1.0).abs() < 1e-16 {
+                break;
+            }
+        }
+        ln_front.exp() * h
+    }
+}
+
+/// The standard normal upper tail P(Z > z).
+pub fn normal_sf(z: f64) -> f64 {
+    // erfc(u) = Q(½, u²) for u ≥ 0; P(Z > z) = erfc(z / √2) / 2.
+    let u2 = z * z / 2.0;
+    let tail = 0.5 * inc_gamma_upper(0.5, u2);
+    if z >= 0.0 { tail } else { 1.0 - tail }
+}
+
+/// The Student-t distribution function P(T ≤ t) with `nu` degrees of freedom.
+pub fn student_t_cdf(t: f64, nu: f64) -> f64 {
+    if t.is_nan() || nu <= 0.0 {
+        return f64::NAN;
+    }
+    let tail = 0.5 * inc_beta(nu / 2.0, 0.5, nu / (nu + t * t));
+    if t >= 0.0 { 1.0 - tail } else { tail }
+}
+
+/// The Student-t quantile: the `t` with P(T ≤ t) = `p` for `nu` degrees of freedom (bisection).
+pub fn student_t_quantile(p: f64, nu: f64) -> f64 {
+    if !(0.0..=1.0).contains(&p) || nu <= 0.0 {
+        return f64::NAN;
+    }
+    if p == 0.5 {
+        return 0.0;
+    }
+    if p < 0.5 {
+        return -student_t_quantile(1.0 - p, nu);
+    }
+    // P(T ≤ t) − p is increasing in t; bracket it, then bisect.
+    let mut hi = 1.0;
+    while student_t_cdf(hi, nu) < p && hi < 1e12 {
+        hi *= 2.0;
+    }
+    let (mut lo, mut hi) = (0.0f64, hi);
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if student_t_cdf(mid, nu) < p {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+        if hi - lo <= 1e-14 * hi.max(1.0) {
+            break;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
+/// A mean with its two-sided confidence interval.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct MeanInterval {
+    /// Values.
+    pub n: usize,
+    /// Their mean.
+    pub mean: f64,
+    /// Lower end of the interval.
+    pub lo: f64,
+    /// Upper end of the interval.
+    pub hi: f64,
+}
+
+/// The mean of `v` with its Student-t interval at confidence `conf` (0.95 for 95 %):
+/// mean ± t₍₁₊conf₎/₂,ₙ₋₁ · s/√n. One value gives a degenerate interval at the value; none gives
+/// `None`.
+pub fn mean_t_interval(v: &[f64], conf: f64) -> Option<MeanInterval> {
+    if v.is_empty() {
+        return None;
+    }
+    let n = v.len();
+    let nf = n as f64;
+    let mean = v.iter().sum::<f64>() / nf;
+    if n == 1 {
+        return Some(MeanInterval {
+            n,
+            mean,
+            lo: mean,
+            hi: mean,
+        });
+    }
+    let var = v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (nf - 1.0);
+    let half = student_t_quantile(0.5 + conf / 2.0, nf - 1.0) * (var / nf).sqrt();
+    Some(MeanInterval {
+        n,
+        mean,
+        lo: mean - half,
+        hi: mean + half,
+    })
+}
+
+/// The result of a Wilcoxon signed-rank test.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Wilcoxon {
+    /// Non-zero differences (the test's sample size).
+    pub n: usize,
+    /// Sum of the ranks of the positive differences, W⁺.
+    pub w_plus: f64,
+    /// Sum of the ranks of the negative differences, W⁻.
+    pub w_minus: f64,
+    /// Two-sided p-value (1 without non-zero differences).
+    pub p: f64,
+    /// Whether the exact null distribution was used (else the normal approximation).
+    pub exact: bool,
+}
+
+/// The two-sided Wilcoxon signed-rank test of the paired differences `d` (zeros dropped, tied
+/// magnitudes given their mean rank): exact for at most 50 non-zero differences without ties,
+/// else the normal approximation with the tie correction (no continuity correction). Non-finite
+/// differences are ignored.
+pub fn wilcoxon_signed_rank(d: &[f64]) -> Wilcoxon {
+    let mut nz: Vec<f64> = d
+        .iter()
+        .copied()
+        .filter(|x| x.is_finite() && *x != 0.0)
+        .collect();
+    let n = nz.len();
+    if n == 0 {
+        return Wilcoxon {
+            n,
+            w_plus: 0.0,
+            w_minus: 0.0,
+            p: 1.0,
+            exact: true,
+        };
+    }
+    nz.sort_by(|a, b| a.abs().total_cmp(&b.abs()));
+    // Mean ranks of tied magnitudes, and the tie correction Σ (t³ − t).
+    let mut ranks = vec![0.0; n];
+    let mut ties = 0.0;
+    let mut i = 0;
+    while i < n {
+        let mut j = i + 1;
+        while j < n && nz[j].abs() == nz[i].abs() {
+            j += 1;
+        }
+        let r = (i + 1 + j) as f64 / 2.0;
+        for x in &mut ranks[i..j] {
+            *x = r;
+        }
+        let t = (j - i) as f64;
+        ties += t * t * t - t;
+        i = j;
+    }
+    let w_plus: f64 = nz
+        .iter()
+        .zip(&ranks)
+        .filter(|(x, _)| **x > 0.0)
+        .map(|(_, r)| r)
+        .sum();
+    let total = (n * (n + 1)) as f64 / 2.0;
+    let w_minus = total - w_plus;
+    let nf = n as f64;
+    if n <= 50 && ties == 0.0 {
+        // Exact: the number of subsets of the ranks 1..n with each sum.
+        let max = n * (n + 1) / 2;
+        let mut ways = vec![0.0f64; max + 1];
+        ways[0] = 1.0;
+        for k in 1..=n {
+            for s in (k..=max).rev() {
+                ways[s] += ways[s - k];
+            }
+        }
+        let all = 2f64.powi(n as i32);
+        let w = w_plus.min(w_minus).round() as usize;
+        let tail: f64 = ways[..=w.min(max)].iter().sum::<f64>() / all;
+        return Wilcoxon {
+            n,
+            w_plus,
+            w_minus,
+            p: (2.0 * tail).min(1.0),
+            exact: true,
+        };
+    }
+    let mean = nf * (nf + 1.0) / 4.0;
+    let var = nf * (nf + 1.0) * (2.0 * nf + 1.0) / 24.0 - ties / 48.0;
+    let p = if var > 0.0 {
+        let z = (w_plus.min(w_minus) - mean) / var.sqrt();
+        (2.0 * normal_sf(z.abs())).min(1.0)
+    } else {
+        1.0
+    };
+    Wilcoxon {
+        n,
+        w_plus,
+        w_minus,
+        p,
+        exact: false,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -371,5 +682,64 @@ mod tests {
         assert!(mcnemar_power(n, 0.15, 0.025, 0.05) >= 0.8);
         assert!(mcnemar_power(n - 1, 0.15, 0.025, 0.05) < 0.8);
         assert_eq!(trials_for_power(0.1, 0.1, 0.05, 0.8, 1000), None);
+    }
+
+    #[test]
+    fn t_quantiles_and_normal_tail_known_values() {
+        // Tables: t₀.₉₇₅ for 1, 9 and 199 degrees of freedom.
+        assert!(close(
+            student_t_quantile(0.975, 1.0),
+            12.706_204_736_174_7,
+            1e-10
+        ));
+        assert!(close(
+            student_t_quantile(0.975, 9.0),
+            2.262_157_162_798_2,
+            1e-10
+        ));
+        assert!(close(
+            student_t_quantile(0.975, 199.0),
+            1.971_956_544_251_753,
+            1e-10
+        ));
+        assert!(close(
+            student_t_quantile(0.025, 9.0),
+            -2.262_157_162_798_2,
+            1e-10
+        ));
+        assert!(close(normal_sf(1.959_963_984_540_054), 0.025, 1e-12));
+        assert!(close(normal_sf(0.0), 0.5, 1e-14));
+        assert!(close(normal_sf(-1.0), 0.841_344_746_068_543, 1e-12));
+        assert!(close(normal_sf(6.0), 9.865_876_450_377e-10, 1e-9));
+    }
+
+    #[test]
+    fn mean_interval_known_values() {
+        // 1..=10: mean 5.5, s = 3.02765, sem = 0.957427, t₀.₉₇₅,₉ = 2.262157.
+        let v: Vec<f64> = (1..=10).map(f64::from).collect();
+        let m = mean_t_interval(&v, 0.95).expect("values");
+        assert!(close(m.mean, 5.5, 1e-15));
+        assert!(close(m.lo, 3.334_149_410_331_831, 1e-10), "{m:?}");
+        assert!(close(m.hi, 7.665_850_589_668_169, 1e-10), "{m:?}");
+        assert!(mean_t_interval(&[], 0.95).is_none());
+        let one = mean_t_interval(&[2.0], 0.95).expect("one value");
+        assert_eq!((one.lo, one.hi), (2.0, 2.0));
+    }
+
+    #[test]
+    fn wilcoxon_known_values() {
+        // All 6 differences positive, no ties: exact p = 2 / 2⁶.
+        let w = wilcoxon_signed_rank(&[1.0, 2.0, 3.0, 4.0, 5.0, 6.0]);
+        assert!(w.exact && close(w.p, 2.0 / 64.0, 1e-14), "{w:?}");
+        assert_eq!((w.w_plus, w.w_minus), (21.0, 0.0));
+        // Zeros are dropped; nothing left: p = 1.
+        assert_eq!(wilcoxon_signed_rank(&[0.0, 0.0]).p, 1.0);
+        // Symmetric in the sign.
+        let a = wilcoxon_signed_rank(&[0.5, -1.5, 2.5, 3.5, -4.5, 5.5, 6.5]);
+        let b = wilcoxon_signed_rank(&[-0.5, 1.5, -2.5, -3.5, 4.5, -5.5, -6.5]);
+        assert!(close(a.p, b.p, 1e-14));
+        // Ties: the normal approximation with the tie correction.
+        let t = wilcoxon_signed_rank(&[1.0, 1.0, 1.0, -1.0, 2.0, 2.0, 3.0]);
+        assert!(!t.exact && t.p > 0.0 && t.p < 1.0, "{t:?}");
     }
 }

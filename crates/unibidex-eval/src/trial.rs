@@ -3,6 +3,7 @@
 
 use crate::EvalError;
 use crate::operator::{HumanOperator, OperatorParams, OperatorStats};
+use crate::overshoot::OvershootDetector;
 use crate::task::{Goal, Subtask, scene};
 use nalgebra::{UnitQuaternion, Vector3};
 use rand::SeedableRng;
@@ -84,6 +85,21 @@ pub struct TrialMetrics {
     pub min_inter_arm_m: f64,
     /// Time an engaged arm was stalled (error > 1 cm, tool speed < 5 mm/s), s.
     pub stalled_s: f64,
+    /// Smallest distance of a measured follower joint to its position limit, rad (over both
+    /// arms, every joint and tick).
+    pub min_limit_margin_rad: f64,
+    /// Joint-ticks the safety layer clamped at a position limit (both arms).
+    pub position_clamps: u64,
+    /// Joint-ticks the safety layer clamped at a velocity limit.
+    pub velocity_clamps: u64,
+    /// Joint-ticks the safety layer clamped at an acceleration limit.
+    pub acceleration_clamps: u64,
+    /// Large-error events ([`crate::overshoot`]), both arms.
+    pub overshoot_events: u32,
+    /// The largest overshoot of those events, m (0 without any).
+    pub overshoot_max_m: f64,
+    /// Sum of the events' overshoots, m.
+    pub overshoot_sum_m: f64,
 }
 
 /// One trace point (for the report plots).
@@ -208,6 +224,13 @@ fn goal_met(cell: &SimCell, h: ObjectHandle, g: &Goal) -> (bool, f64) {
         exy < g.tol_xy && d.z.abs() < g.tol_z && upright && still && free && yaw_ok,
         exy,
     )
+}
+
+/// Counts one large-error event's overshoot, m.
+fn add_event(m: &mut TrialMetrics, o: f64) {
+    m.overshoot_events += 1;
+    m.overshoot_max_m = m.overshoot_max_m.max(o);
+    m.overshoot_sum_m += o;
 }
 
 /// The follower model the pipeline uses (flange tip).
@@ -351,8 +374,16 @@ pub fn run_subtask_with(
     let mut m = TrialMetrics {
         min_manipulability: f64::INFINITY,
         min_inter_arm_m: f64::INFINITY,
+        min_limit_margin_rad: f64::INFINITY,
         ..TrialMetrics::default()
     };
+    let limits: Vec<(f64, f64)> = follower_model()
+        .joints()
+        .iter()
+        .map(|j| (j.lower, j.upper))
+        .collect();
+    let mut overshoot: Bimanual<OvershootDetector> = Bimanual::default();
+
     let mut trace = Vec::new();
     let mut failure: Option<Failure> = None;
     let mut done_at: Option<u64> = None;
@@ -401,6 +432,20 @@ pub fn run_subtask_with(
                 }
             }
             prev_flange[arm] = Some(p);
+            m.position_clamps += u64::from(a.joint_limit_hits);
+            m.velocity_clamps += u64::from(a.velocity_limit_hits);
+            m.acceleration_clamps += u64::from(a.acceleration_limit_hits);
+            if a.state.online {
+                for (q, &(lo, hi)) in a.state.q.iter().zip(&limits) {
+                    let margin = (q - lo).min(hi - q);
+                    if margin.is_finite() {
+                        m.min_limit_margin_rad = m.min_limit_margin_rad.min(margin);
+                    }
+                }
+            }
+            if let Some(o) = overshoot[arm].step(a.engaged, &p, &a.target.translation.vector, dt) {
+                add_event(&mut m, o);
+            }
         }
         if rec.inter_arm_distance_m.is_finite() {
             m.min_inter_arm_m = m.min_inter_arm_m.min(rec.inter_arm_distance_m);
@@ -482,6 +527,14 @@ pub fn run_subtask_with(
         }
     }
     let _ = last_held;
+    for arm in Arm::BOTH {
+        if let Some(o) = overshoot[arm].finish() {
+            add_event(&mut m, o);
+        }
+    }
+    if !m.min_limit_margin_rad.is_finite() {
+        m.min_limit_margin_rad = 0.0;
+    }
     let mut goal_errors = Vec::with_capacity(sc.goals.len());
     let mut all_met = true;
     for g in &sc.goals {

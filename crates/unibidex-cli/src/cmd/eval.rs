@@ -48,6 +48,43 @@ pub struct EvalArgs {
     /// (each UniBiDex cell twice, side by side, with the task-vs-global differences tested).
     #[arg(long, value_enum, default_value_t = QrefArg::Task)]
     pub qref: QrefArg,
+    /// Operator speed scale S: the simulated person's peak hand speed range (0.5–1.5 m/s) times
+    /// S and its Fitts'-law movement durations divided by S (reaction delay, noise and the clutch
+    /// unchanged). 1 is the documented operator.
+    #[arg(long, default_value_t = 1.0, value_parser = parse_speed)]
+    pub operator_speed: f64,
+    /// Leader calibration offset scale K: the leader joints' calibration offsets, drawn per
+    /// trial in ±3°, times K (0: a perfectly calibrated leader). 1 is the documented operator.
+    #[arg(long, default_value_t = 1.0, value_parser = parse_calib)]
+    pub calib_offset_scale: f64,
+    /// Run the sensitivity sweep instead of one suite: operator speed S = 0.5, 0.75, 1, 1.5, 2
+    /// (all cells), then calibration offset scale K = 0, 0.5, 2, 3 (leader-arm cells), each
+    /// point with `--trials` trials per cell and `--seed`. Prints the sweep's table (`--json`:
+    /// every point's summary); `--report DIR` writes `sensitivity.md` and `sensitivity.json`.
+    #[arg(long, conflicts_with_all = ["seeds", "operator_speed", "calib_offset_scale"])]
+    pub sensitivity: bool,
+}
+
+fn parse_speed(s: &str) -> Result<f64, String> {
+    let v: f64 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{s}` is not a number"))?;
+    if !(0.1..=10.0).contains(&v) {
+        return Err(format!("operator speed {v} is outside 0.1–10"));
+    }
+    Ok(v)
+}
+
+fn parse_calib(s: &str) -> Result<f64, String> {
+    let v: f64 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{s}` is not a number"))?;
+    if !(0.0..=20.0).contains(&v) {
+        return Err(format!("calibration offset scale {v} is outside 0–20"));
+    }
+    Ok(v)
 }
 
 /// The values of `--qref`.
@@ -130,6 +167,13 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
             .filter(|t| args.subtasks.contains(t))
             .collect();
     }
+    opts.trial.operator = opts
+        .trial
+        .operator
+        .scaled(args.operator_speed, args.calib_offset_scale);
+    if args.sensitivity {
+        return run_sensitivity(&args, &opts);
+    }
     let seeds = args.seeds.clone().map_or_else(|| vec![args.seed], |s| s.0);
     let cells_n = unibidex_eval::suite::run_cells(&opts).len();
     let total = (cells_n * trials * seeds.len()) as u64;
@@ -201,6 +245,73 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     eprintln!(
         "{} trials in {:.1} s wall time",
         complete * result.cells.len(),
+        started.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
+/// `unibidex eval --sensitivity`: the sweep of the operator's speed and the leader calibration
+/// offsets.
+fn run_sensitivity(args: &EvalArgs, opts: &SuiteOptions) -> anyhow::Result<()> {
+    use unibidex_eval::sensitivity::{default_sweep, point_options, run_sweep, summarize_sweep};
+    let points = default_sweep();
+    let per_point: Vec<u64> = points
+        .iter()
+        .map(|p| {
+            (unibidex_eval::suite::run_cells(&point_options(opts, p)).len() * opts.trials) as u64
+        })
+        .collect();
+    let total: u64 = per_point.iter().sum();
+    let bar = if args.no_progress {
+        indicatif::ProgressBar::hidden()
+    } else {
+        indicatif::ProgressBar::new(total)
+    };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{spinner} sensitivity [{elapsed_precise}] {bar:40} {pos}/{len} trials (eta {eta})",
+        )
+        .context("progress bar template")?,
+    );
+    let started = std::time::Instant::now();
+    let stop = || unibidex_runtime::stop::stop_requested();
+    let runs = run_sweep(
+        opts,
+        &points,
+        &|i, done, _| {
+            let before: u64 = per_point.iter().take(i).sum();
+            bar.set_position(before + done as u64);
+        },
+        &stop,
+    )
+    .map_err(stop_error)?;
+    bar.finish_and_clear();
+    if runs.len() < points.len() {
+        eprintln!(
+            "eval: stopped after {} of {} sensitivity points; the results cover those",
+            runs.len(),
+            points.len()
+        );
+    }
+    let summary = summarize_sweep(&runs);
+    let md = unibidex_eval::sensitivity::sweep_markdown(&summary);
+    let json = serde_json::to_string_pretty(&summary)?;
+    if let Some(dir) = &args.report {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        for (name, text) in [("sensitivity.md", &md), ("sensitivity.json", &json)] {
+            let p = dir.join(name);
+            std::fs::write(&p, text).with_context(|| format!("writing {}", p.display()))?;
+        }
+        eprintln!("sensitivity report written to {}", dir.display());
+    }
+    if args.json {
+        println!("{json}");
+    } else {
+        print!("{md}");
+    }
+    eprintln!(
+        "{} sensitivity points in {:.1} s wall time",
+        runs.len(),
         started.elapsed().as_secs_f64()
     );
     Ok(())
