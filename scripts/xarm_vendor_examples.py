@@ -11,7 +11,8 @@ checkout of github.com/xArm-Developer/xArm-Python-SDK:
 The examples that apply to a bare xArm-7 are run: `common/` without the force-torque sensor
 (8000-8010), the linear motor (9000), the BIO gripper (5009), the empty template (0000) and the
 protocol-dump variant of 3004 (get_report_data_with_protocol), plus `xarm7/`: 41 programs. Each
-runs unchanged, with the emulator's address as its first argument, against a fresh emulator on
+runs unchanged, with the emulator's address as its first argument and in `../robot.conf`
+(where some read it), against a fresh emulator on
 its own loopback address at the real ports (502, 30000-30003; binding 502 needs root). The SDK
 is the one of the Python running this script (the `.venv` has xarm-python-sdk).
 
@@ -51,6 +52,7 @@ EXCLUDED = {
 # Examples whose main loop runs while the arm is connected.
 ENDLESS = {
     "3004-get_report_data",
+    "3005-task_feedback",
     "5000-set_tgpio_modbus",
     "5001-get_tgpio_digital",
     "5002-get_tgpio_analog",
@@ -111,14 +113,18 @@ def run_one(path, binary, index, timeout, endless_s):
     endless = name in ENDLESS
     limit = endless_s if endless else timeout
     with tempfile.TemporaryDirectory() as d:
-        script = Path(d) / path.name
+        # The examples read the address from ../robot.conf (relative to where they run) when
+        # it is not their first argument.
+        (Path(d) / "robot.conf").write_text(f"[xArm]\nip = {emu.ip}\n")
+        (Path(d) / path.parent.name).mkdir()
+        script = Path(d) / path.parent.name / path.name
         script.write_text(path.read_text())
         proc = subprocess.Popen(
             [sys.executable, "-u", str(script), emu.ip],
             stdin=subprocess.DEVNULL,
             stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT,
-            cwd=d,
+            cwd=script.parent,
             text=True,
             errors="replace",
         )

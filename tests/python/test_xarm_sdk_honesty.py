@@ -1,7 +1,7 @@
 """The official xarm-python-sdk against `unibidex xarm-emulator`: what the emulator does not
 emulate is refused with a code the SDK reports (never 0), and position control in mode 0
 (`set_servo_angle`, `move_gohome`) really moves the arm, with `wait=True` returning only after
-the motion.
+the motion. Cartesian moves and the services are in test_xarm_sdk_position.py.
 
 Uses the `Emulator` helper of test_xarm_sdk.py (one emulator per loopback address, at the real
 ports; needs root for port 502, otherwise skipped).
@@ -51,17 +51,15 @@ def test_requests_not_emulated_are_refused_not_acknowledged(arm):
     ready(arm, 0)
     pose = [300.0, 0.0, 300.0, math.pi, 0.0, 0.0]
     refused = {
-        "set_tcp_offset": lambda: arm.set_tcp_offset([0, 0, 172, 0, 0, 0]),
-        "set_tcp_load": lambda: arm.set_tcp_load(0.8, [0, 0, 60]),
         "set_collision_sensitivity": lambda: arm.set_collision_sensitivity(3),
-        "set_reduced_mode": lambda: arm.set_reduced_mode(True),
-        "get_inverse_kinematics": lambda: arm.get_inverse_kinematics(pose)[0],
-        "get_forward_kinematics": lambda: arm.get_forward_kinematics([0.0] * 7)[0],
+        "set_world_offset": lambda: arm.set_world_offset([0, 0, 10, 0, 0, 0]),
+        "start_record_trajectory": lambda: arm.start_record_trajectory(),
         "get_cgpio_digital": lambda: arm.get_cgpio_digital()[0],
         "set_cgpio_digital": lambda: arm.set_cgpio_digital(0, 1),
         "get_trajectory_rw_status": lambda: arm.get_trajectory_rw_status()[0],
-        "set_position": lambda: arm.set_position(*pose, speed=50, wait=False),
-        "move_circle": lambda: arm.move_circle(pose, [310, 10, 300, math.pi, 0, 0], 50, wait=False),
+        "set_position (check only)": lambda: arm.set_position(
+            *pose, speed=50, wait=False, only_check_type=1
+        ),
         "set_mode(5)": lambda: arm.set_mode(5),
         "set_mode(2)": lambda: arm.set_mode(2),
     }
