@@ -6,12 +6,14 @@
 //! formula `τ − g(q)`, and compares both with the contact force the simulated cell's contact
 //! solver reports ([`unibidex_hal::BimanualFollower::contact_force`]). It gathers:
 //!
-//! - free motion (ticks with a true force below [`FREE_N`]): RMS and maximum of the false external
+//! - free motion (ticks with a true force below [`FREE_N`] and none for [`SETTLE_S`]): RMS and maximum of the false external
 //!   torque per joint, before the deadband (`raw`) and as recorded (after the deadband and the
 //!   low-pass, `recorded`);
 //! - contact (true force of at least [`CONTACT_N`]): the RMS error of the estimated tool force (the
-//!   force at the tool tip that explains the joint estimate, [`Haptics::tool_force`]) against the
-//!   true force, and the true force's RMS;
+//!   force at the tool tip that explains the joint estimate, [`Haptics::tool_force`]) along the
+//!   true force against the true force (the simulator reports the normal force only, so the
+//!   table's friction on the pads, which the estimate contains, is reported apart as the
+//!   estimate's component across the true force), and the true force's RMS;
 //! - detection: each true contact (the true force reaching [`CONTACT_N`] after being below
 //!   [`FREE_N`]) and the time until the estimator's contact detector turned on; detector turn-ons
 //!   with no true contact are counted as false.
@@ -34,6 +36,9 @@ use unibidex_pipeline::haptics::store::ArmIdentification;
 pub const FREE_N: f64 = 0.5;
 /// A true contact begins when the true force reaches this, N.
 pub const CONTACT_N: f64 = 2.0;
+/// Free motion starts this long after a true contact ended, s (the estimate's decay: eight time
+/// constants of the default observer).
+pub const SETTLE_S: f64 = 0.25;
 /// Latencies kept per estimator (the first ones; the count goes on).
 const MAX_LATENCIES: usize = 64;
 
@@ -64,6 +69,7 @@ struct Figures {
     free_raw: JointStats,
     free_recorded: JointStats,
     force_err_sq: f64,
+    tangential_sq: f64,
     force_true_sq: f64,
     force_n: u64,
     latencies: [f64; MAX_LATENCIES],
@@ -81,6 +87,7 @@ impl Default for Figures {
             free_raw: JointStats::default(),
             free_recorded: JointStats::default(),
             force_err_sq: 0.0,
+            tangential_sq: 0.0,
             force_true_sq: 0.0,
             force_n: 0,
             latencies: [0.0; MAX_LATENCIES],
@@ -113,8 +120,12 @@ pub struct EstimatorReport {
     pub contact_ticks: u64,
     /// RMS of the true contact force over the contact ticks, N.
     pub true_force_rms_n: f64,
-    /// RMS error of the estimated tool force against the true force over the contact ticks, N.
+    /// RMS error of the estimated tool force along the true force's direction against the true
+    /// force's magnitude over the contact ticks, N.
     pub force_rms_error_n: f64,
+    /// RMS of the estimated tool force across the true force's direction (the table's friction on
+    /// the pads, which the true force leaves out, and estimation error), N.
+    pub tangential_rms_n: f64,
     /// True contacts the detector found.
     pub detected: usize,
     /// True contacts the detector had not found when they ended (or at the end of the run).
@@ -133,6 +144,7 @@ pub struct HapticsCheck {
     figures: [Figures; 2],
     base_rotation: Bimanual<UnitQuaternion<f64>>,
     truth_in_contact: Bimanual<bool>,
+    last_truth_contact: Bimanual<Option<f64>>,
     truth_seen: bool,
 }
 
@@ -174,6 +186,7 @@ impl HapticsCheck {
             figures: [Figures::default(); 2],
             base_rotation: base_yaw.map(|y| UnitQuaternion::from_axis_angle(&Vector3::z_axis(), y)),
             truth_in_contact: Bimanual::default(),
+            last_truth_contact: Bimanual::default(),
             truth_seen: false,
         })
     }
@@ -198,6 +211,7 @@ impl HapticsCheck {
                 contact_ticks: f.force_n,
                 true_force_rms_n: (f.force_true_sq / f.force_n.max(1) as f64).sqrt(),
                 force_rms_error_n: (f.force_err_sq / f.force_n.max(1) as f64).sqrt(),
+                tangential_rms_n: (f.tangential_sq / f.force_n.max(1) as f64).sqrt(),
                 detected: f.latency_count,
                 missed: f.missed + pending,
                 false_contacts: f.false_contacts,
@@ -227,6 +241,10 @@ impl HapticsCheck {
                 true_n >= CONTACT_N
             };
             self.truth_in_contact[arm] = now;
+            if true_n >= FREE_N {
+                self.last_truth_contact[arm] = Some(t);
+            }
+            let free = self.last_truth_contact[arm].is_none_or(|l| t - l >= SETTLE_S);
             for k in 0..2 {
                 let h = &mut self.estimators[k][arm];
                 let fig = &mut self.figures[k];
@@ -237,15 +255,20 @@ impl HapticsCheck {
                 let dq = s.dq.map(|v| if v.is_finite() { v } else { 0.0 });
                 let cue = h.step(&s.q, &dq, &s.tau);
                 let edge = h.contact_edge();
-                if true_n < FREE_N {
+                if free {
                     fig.free_raw.push(h.raw_estimate());
                     fig.free_recorded.push(&cue.tau_ext);
                 }
                 if let Some(f) = f_true
                     && true_n >= CONTACT_N
                 {
+                    // Along the true force: the truth has the normal force only (the table's
+                    // friction on the pads is not in it, the estimate has it).
                     let est = h.tool_force(&s.q);
-                    fig.force_err_sq += (est - f).norm_squared();
+                    let n = f / true_n;
+                    let along = est.dot(&n);
+                    fig.force_err_sq += (along - true_n).powi(2);
+                    fig.tangential_sq += (est - n * along).norm_squared();
                     fig.force_true_sq += f.norm_squared();
                     fig.force_n += 1;
                 }

@@ -207,21 +207,23 @@ fn lf_motions(qref: &[(String, Bimanual<JointVec>)], ready: &Bimanual<JointVec>)
     out
 }
 
-/// The press script's depths below the table, m: each tool presses to each depth in turn (the
-/// force the table answers with grows with the depth the arm is asked to reach, through the
-/// servo's stiffness).
-pub const PRESS_DEPTHS_M: [f64; 3] = [0.004, 0.008, 0.012];
+/// The press script's depths below the table, m: each tool is asked to reach each depth in turn.
+/// The arm cannot, so the force the table answers with is set by the servo: the velocity commands
+/// toward the unreachable target wind its reference up, and the force rises at about 200 N/s
+/// (simulated cell) for as long as the press lasts, toward the servo's authority (about 200 N).
+/// It is not a commanded force: the simulator's contact solver gives it.
+pub const PRESS_DEPTHS_M: [f64; 3] = [0.0005, 0.001, 0.002];
 
 /// The press script's tool heights below the start pose, m, per keyframe, and each keyframe's
 /// duration: rest, approach to 2 cm above the table, then per depth a slow press (0.8 s), a
-/// hold (1 s) and a release to 2 cm above (0.6 s); then back up. `approach_m` is the start
+/// hold (0.4 s) and a release to 2 cm above (0.6 s); then back up. `approach_m` is the start
 /// pose's height of the tool's lowest point above the table.
 fn press_profile(approach_m: f64) -> Vec<(f64, f64)> {
     let above = (approach_m - 0.02).max(0.0);
     let mut k = vec![(0.5, 0.0), (1.5, above)];
     for d in PRESS_DEPTHS_M {
         k.push((0.8, approach_m + d));
-        k.push((1.0, approach_m + d));
+        k.push((0.4, approach_m + d));
         k.push((0.6, above));
     }
     k.push((0.4, above));

@@ -303,8 +303,24 @@ pub fn scripted_operator(
 ) -> anyhow::Result<ScriptedOperator> {
     let qref = cfg.qref_set()?;
     let named = qref.named_pairs();
+    let sc = scripted_config(cfg, modality, seed, repeats);
+    Ok(ScriptedOperator::new(
+        sc,
+        cfg.follower_model(),
+        &named,
+        cfg.home(),
+    )?)
+}
+
+/// The scripted operator's settings for a modality.
+pub fn scripted_config(
+    cfg: &FileConfig,
+    modality: Modality,
+    seed: u64,
+    repeats: u32,
+) -> ScriptedConfig {
     let pre = unibidex_pipeline::preprocess::Preprocessor::new(&cfg.pipeline.preprocess, modality);
-    let sc = ScriptedConfig {
+    ScriptedConfig {
         modality,
         rate_hz: match modality {
             Modality::Vr => cfg.scripted.vr_rate_hz,
@@ -318,13 +334,7 @@ pub fn scripted_operator(
         },
         seed,
         repeats,
-    };
-    Ok(ScriptedOperator::new(
-        sc,
-        cfg.follower_model(),
-        &named,
-        cfg.home(),
-    )?)
+    }
 }
 
 /// An input device that owns what keeps it alive (a server, reader threads).

@@ -29,7 +29,11 @@ use unibidex_pipeline::haptics::Haptics;
 use unibidex_pipeline::haptics::identify::FrictionFit;
 use unibidex_pipeline::haptics::store::{ArmIdentification, IdentificationFile};
 
-use super::common::FileConfig;
+use super::common::{FileConfig, OpenInput};
+use unibidex_core::Modality;
+use unibidex_runtime::haptics_check::{CONTACT_N, EstimatorReport, FREE_N, HapticsCheck, SETTLE_S};
+use unibidex_runtime::scripted::ScriptedOperator;
+use unibidex_runtime::{CycleObserver, Session, SessionOptions};
 
 /// Haptics subcommands.
 #[derive(Debug, Subcommand)]
@@ -37,6 +41,40 @@ pub enum HapticsCmd {
     /// Identify each follower's joint friction and torque offsets from free-space sweeps on the
     /// simulated cell, and store them per arm.
     Identify(IdentifyArgs),
+    /// Run a scripted session in the simulated cell and compare the external-torque estimate
+    /// (the session's observer and the static formula τ − g(q), on the same measurements) with
+    /// the simulator's contact force: false torque in free motion, tool-force error and
+    /// detection latency in contact.
+    Check(CheckArgs),
+}
+
+/// The scripted motion of `haptics check` and `sim --scripted`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Script {
+    /// The default scripted session (reaches, handover, circles, …; touches nothing).
+    Default,
+    /// Each tool pressed down onto the table to 4, 8 and 12 mm past the surface, with holds.
+    Press,
+}
+
+/// Arguments of `haptics check`.
+#[derive(Debug, Args)]
+pub struct CheckArgs {
+    /// Config file (as for `sim`; its `haptics_identification` is loaded).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// The scripted motion.
+    #[arg(long, value_enum, default_value_t = Script::Default)]
+    pub scripted: Script,
+    /// Modality of the scripted operator.
+    #[arg(long, value_enum, default_value_t = super::sim::ModalityArg::Vr)]
+    pub modality: super::sim::ModalityArg,
+    /// Random seed (default: the config's `sim.seed`, else 0).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Print the figures as one JSON object.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// Arguments of `haptics identify`.
@@ -79,6 +117,7 @@ pub fn default_identification_file() -> PathBuf {
 pub fn run(cmd: HapticsCmd) -> anyhow::Result<()> {
     match cmd {
         HapticsCmd::Identify(a) => identify(a),
+        HapticsCmd::Check(a) => check(a),
     }
 }
 
@@ -189,4 +228,182 @@ fn apply_file(
         tracing::info!(arm = arm.name(), entry = %names[arm], "haptics identification loaded");
     }
     Ok(())
+}
+
+/// The height of the tools' lowest point above the table in the cell's start pose, m (the lower
+/// of the two arms): the TCP, between the finger tips, less the finger pads' half thickness.
+fn approach_height(cfg: &FileConfig, seed: u64) -> anyhow::Result<f64> {
+    let sim = cfg.sim_config(seed);
+    if !sim.table.enabled {
+        anyhow::bail!("the press script needs the table: [sim.table] enabled = false");
+    }
+    let cell = unibidex_sim::SimCell::new(sim).context("building the simulated cell")?;
+    let h = Arm::BOTH
+        .iter()
+        .map(|a| cell.tool_pose(*a).translation.z)
+        .fold(f64::INFINITY, f64::min)
+        - sim.table.height
+        - PAD_HALF_M;
+    if !(h.is_finite() && h > 0.0 && h < 0.6) {
+        anyhow::bail!(
+            "the press script needs the tools above the table at the start: the lowest is {h:.3} m above it"
+        );
+    }
+    Ok(h)
+}
+
+/// Half the thickness of the finger pads below the TCP, m.
+const PAD_HALF_M: f64 = 0.005;
+
+/// The press script as the session's input (`sim --scripted press`).
+pub fn press_input(cfg: &FileConfig, modality: Modality, seed: u64) -> anyhow::Result<OpenInput> {
+    let approach = approach_height(cfg, seed)?;
+    // Without tracking noise: a tenth of a millimetre past the surface is already tens of newtons.
+    let mut sc = super::common::scripted_config(cfg, modality, seed, 1);
+    sc.noise_m = 0.0;
+    let op = ScriptedOperator::press(sc, cfg.follower_model(), cfg.home(), approach)?;
+    tracing::info!(approach_m = approach, "press script");
+    let d = op.duration();
+    let schedule = op.schedule();
+    Ok(OpenInput {
+        device: Box::new(op),
+        haptics: Box::new(unibidex_hal::NoHaptics),
+        keep: vec![],
+        duration_s: Some(d),
+        live: false,
+        schedule,
+    })
+}
+
+fn check(a: CheckArgs) -> anyhow::Result<()> {
+    let cfg = FileConfig::load(a.config.as_deref())?;
+    let seed = cfg.seed(a.seed);
+    let modality = super::sim::default_modality(
+        unibidex_pipeline::ControllerKind::Unibidex,
+        Some(a.modality),
+    );
+    let controller = cfg.controller(None);
+    let input = match a.scripted {
+        Script::Default => {
+            super::common::open_input(&super::common::InputSpec::Scripted, &cfg, modality, seed)?
+        }
+        Script::Press => press_input(&cfg, modality, seed)?,
+    };
+    let mut pipeline = super::common::build_pipeline(&cfg, controller, modality)?;
+    let names = Bimanual::new(sim_arm_name(Arm::Left), sim_arm_name(Arm::Right));
+    let ids = match &cfg.haptics_identification {
+        Some(path) => {
+            apply_file(path, &mut pipeline, &names)?;
+            let f = IdentificationFile::load(path)?;
+            Bimanual::new(
+                Some(f.get(&names.left, path)?.clone()),
+                Some(f.get(&names.right, path)?.clone()),
+            )
+        }
+        None => Bimanual::default(),
+    };
+    let yaw = Bimanual::new(
+        cfg.cell.left_base_yaw_deg.to_radians(),
+        cfg.cell.right_base_yaw_deg.to_radians(),
+    );
+    let mut obs = HapticsCheck::new(
+        &cfg.pipeline.haptics,
+        pipeline.config().dt(),
+        &cfg.follower_model(),
+        &ids,
+        yaw,
+    )?;
+    let follower = super::sim::build_follower(super::sim::FollowerKind::Sim, &cfg, seed)?;
+    let (follower, _) = super::limiter::wrap(follower, &pipeline)?;
+    let mut session = Session {
+        pipeline,
+        input: input.device,
+        follower,
+        haptics: input.haptics,
+    };
+    let mut observers: Vec<&mut dyn CycleObserver> = vec![&mut obs];
+    let (summary, _) = session.run(
+        SessionOptions {
+            realtime: false,
+            duration_s: input.duration_s,
+        },
+        &mut observers,
+        &mut |_| {},
+    )?;
+    drop(input.keep);
+    let configured = match cfg.pipeline.haptics.estimator {
+        unibidex_pipeline::HapticsEstimator::Momentum => "momentum",
+        unibidex_pipeline::HapticsEstimator::Static => "static",
+    };
+    let reports = obs.report();
+    if a.json {
+        let v = serde_json::json!({
+            "script": format!("{:?}", a.scripted).to_lowercase(),
+            "modality": modality.name(),
+            "duration_s": summary.duration_s,
+            "session_estimator": configured,
+            "contact_events": summary.contact_events,
+            "free_below_n": FREE_N,
+            "contact_from_n": CONTACT_N,
+            "estimators": reports,
+        });
+        println!("{v}");
+    } else {
+        println!(
+            "{:?} script · {} · {:.2} s · session estimator {configured} · contacts detected by the session: left {}, right {}",
+            a.scripted,
+            modality.name(),
+            summary.duration_s,
+            summary.contact_events.left,
+            summary.contact_events.right
+        );
+        for r in &reports {
+            print_check(r);
+        }
+    }
+    Ok(())
+}
+
+fn joints(v: &[f64; 7]) -> String {
+    v.iter()
+        .map(|x| format!("{x:.2}"))
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+fn print_check(r: &EstimatorReport) {
+    println!("{}:", r.estimator);
+    println!(
+        "  free motion ({} arm-ticks, true force < {FREE_N} N for {SETTLE_S} s), joints 1–7, N·m",
+        r.free_ticks
+    );
+    println!("    before deadband  RMS {}", joints(&r.free_raw_rms_nm));
+    println!("                     max {}", joints(&r.free_raw_max_nm));
+    println!(
+        "    recorded tau_ext RMS {}",
+        joints(&r.free_recorded_rms_nm)
+    );
+    println!(
+        "                     max {}",
+        joints(&r.free_recorded_max_nm)
+    );
+    if r.contact_ticks > 0 {
+        println!(
+            "  contact ({} arm-ticks, true force ≥ {CONTACT_N} N): true force RMS {:.1} N, error of the tool force along it RMS {:.1} N ({:.1}%), across it (friction) RMS {:.1} N",
+            r.contact_ticks,
+            r.true_force_rms_n,
+            r.force_rms_error_n,
+            100.0 * r.force_rms_error_n / r.true_force_rms_n.max(1e-9),
+            r.tangential_rms_n
+        );
+        println!(
+            "  detection: {} found (latency mean {:.1} ms, max {:.1} ms), {} missed, {} false",
+            r.detected, r.latency_mean_ms, r.latency_max_ms, r.missed, r.false_contacts
+        );
+    } else {
+        println!(
+            "  no contact in this run; false contacts detected: {}",
+            r.false_contacts
+        );
+    }
 }

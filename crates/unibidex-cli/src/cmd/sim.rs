@@ -42,6 +42,10 @@ pub struct SimArgs {
     /// Input: scripted, replay:FILE, vr, leader:EMULATED or leader:LEFT_PORT,RIGHT_PORT.
     #[arg(long, default_value = "scripted")]
     pub input: InputSpec,
+    /// The scripted operator's motion: `default`, or `press` (each tool pressed onto the table;
+    /// the trace carries the simulator's contact force).
+    #[arg(long, value_enum, default_value_t = super::haptics::Script::Default)]
+    pub scripted: super::haptics::Script,
     /// Modality of the scripted operator (default: lf for naive-lf, else vr).
     #[arg(long, value_enum)]
     pub modality: Option<ModalityArg>,
@@ -137,7 +141,15 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
     let seed = cfg.seed(args.seed);
     let modality = default_modality(controller, args.modality);
     let mut cfg = cfg;
-    let mut input = open_input(&args.input, &cfg, modality, seed)?;
+    let mut input = match args.scripted {
+        super::haptics::Script::Press if args.input == InputSpec::Scripted => {
+            super::haptics::press_input(&cfg, modality, seed)?
+        }
+        super::haptics::Script::Press => {
+            anyhow::bail!("--scripted press is a scripted input: drop --input")
+        }
+        super::haptics::Script::Default => open_input(&args.input, &cfg, modality, seed)?,
+    };
     if matches!(&args.input, InputSpec::Leader(s) if s == "EMULATED") {
         // Emulated leaders start wherever their script does: place the simulated followers there
         // (a real cell instead waits for the operator to match the poses).
