@@ -134,6 +134,16 @@ async function viewCase(name, extra, bodies, wrists) {
       check('a patch no arm reaches stays the same meanwhile', fq < 0.01, `${(100 * fq).toFixed(1)} % changed`);
     }
 
+    // The nearest Q_ref pair is drawn as ghost arms, and each tool's estimated force is known.
+    const ghost = await until('the Q_ref ghost', () => page.evaluate(() => {
+      const v = window.unibidexView;
+      return v.ghost.shown && { index: v.ghost.index, hud: document.getElementById('qref').textContent, forces: v.forces };
+    }), 10000).catch(() => null);
+    check('the nearest Q_ref pair is drawn as ghost arms, with the pull in the HUD',
+      !!ghost && /^#\d+ .* pull L \d/.test(ghost.hud), ghost ? `pair ${ghost.index}: "${ghost.hud}"` : 'never shown');
+    check('each tool has a force estimate', !!ghost && ghost.forces.every((f) => typeof f === 'number' && Number.isFinite(f)),
+      ghost ? `${ghost.forces.map((f) => (f == null ? 'none' : f.toFixed(2) + ' N')).join(', ')} in free motion` : '');
+
     await sleep(2000);
     const rate = await page.evaluate(() => ({ fps: window.unibidexView.fps, ups: window.unibidexView.updatesPerS }));
     check('the page reports its frame rate (it renders continuously)', rate.fps > 1,

@@ -190,6 +190,11 @@ impl Pipeline {
         &self.model
     }
 
+    /// The Q_ref set the null-space term pulls toward.
+    pub fn qref(&self) -> &QRefSet {
+        self.control.qref()
+    }
+
     /// World poses of the arm bases.
     pub fn bases(&self) -> &Bimanual<Pose> {
         &self.bases

@@ -28,7 +28,7 @@ scene.add(sun);
 
 const api = {
   ready: false, fps: 0, updates: 0, updatesPerS: 0, frames: 0, lastTick: -1, state: null,
-  bodies: [], error: null,
+  bodies: [], error: null, ghost: { index: null, shown: false }, forces: [null, null],
 };
 window.unibidexView = api;
 
@@ -88,6 +88,38 @@ for (const arm of ['left', 'right']) {
   markers[arm] = { tool, target, ghost, line };
 }
 
+// Per arm: the nearest Q_ref pair's half as a ghost capsule chain (built with the scene), and
+// the estimated external force at the tool as an arrow (hidden below FORCE_SHOWN_N).
+const FORCE_SHOWN_N = 2.0;
+const FORCE_M_PER_N = 0.012; // arrow length per newton, capped at FORCE_MAX_M
+const FORCE_MAX_M = 0.35;
+const ghosts = {};
+const arrows = {};
+for (const arm of ['left', 'right']) {
+  const arrow = new THREE.ArrowHelper(new THREE.Vector3(0, 0, -1), new THREE.Vector3(), 0.1, 0xff8a00, 0.04, 0.025);
+  arrow.visible = false;
+  scene.add(arrow);
+  arrows[arm] = arrow;
+}
+function capsuleChain(r, material, base) {
+  const segs = CHAIN_SEGMENTS.map(() => {
+    const c = new THREE.Mesh(new THREE.CylinderGeometry(r, r, 1, 20, 1, true), material);
+    c.visible = false;
+    scene.add(c);
+    return c;
+  });
+  const joints = Array.from({ length: 9 }, () => {
+    const j = new THREE.Mesh(new THREE.SphereGeometry(r, 20, 12), material);
+    j.visible = false;
+    scene.add(j);
+    return j;
+  });
+  return { segs, joints, base };
+}
+function hideChain(c) {
+  for (const o of c.segs.concat(c.joints)) o.visible = false;
+}
+
 let desc = null;
 let lookAt = new THREE.Vector3(0.35, 0, 0.05);
 function views() {
@@ -142,25 +174,18 @@ function build(d) {
       scene.add(m);
       const material = new THREE.MeshLambertMaterial({ color: 0xd0d2d6, flatShading: true });
       armMaterials[arm].push(material);
-      const segs = CHAIN_SEGMENTS.map(() => {
-        const c = new THREE.Mesh(new THREE.CylinderGeometry(r, r, 1, 20, 1, true), material);
-        c.visible = false;
-        scene.add(c);
-        return c;
-      });
-      const joints = Array.from({ length: 9 }, () => {
-        const j = new THREE.Mesh(new THREE.SphereGeometry(r, 20, 12), material);
-        j.visible = false;
-        scene.add(j);
-        return j;
-      });
-      chains[arm] = { segs, joints, base: d.bases[arm].slice(0, 3) };
+      chains[arm] = capsuleChain(r, material, d.bases[arm].slice(0, 3));
     }
     const grid = new THREE.GridHelper(2, 20, 0x7a828c, 0xa4acb6);
     grid.rotation.x = Math.PI / 2; // in the bases' plane (z up)
     grid.position.set(0.4, 0.5 * (d.bases.left[1] + d.bases.right[1]), d.bases.left[2]);
     scene.add(grid);
     $('status').textContent = 'no cell geometry for this follower: arms drawn as the model\'s link capsules';
+  }
+  if (d.qref && d.qref.length) {
+    // Translucent, drawn after the arms, never hiding them.
+    const material = new THREE.MeshBasicMaterial({ color: 0x9b6bff, transparent: true, opacity: 0.22, depthWrite: false });
+    for (const arm of ['left', 'right']) ghosts[arm] = capsuleChain(0.8 * (d.link_radius_m || 0.05), material, d.bases[arm].slice(0, 3));
   }
   api.bodies = d.bodies.map((b) => b.label);
   setView('overview');
@@ -203,6 +228,38 @@ function apply(s) {
     $(`err-${arm}`).textContent = a.engaged ? `${mm(a.err_m)} · ${deg(a.err_rad)}` : 'not engaged';
     $(`grip-${arm}`).textContent = a.gripper == null ? '–' : `${((1 - a.gripper) * 100).toFixed(0)} % open`;
   });
+  // The nearest Q_ref pair as ghost arms, and how far the null-space term pulls each arm.
+  const ghost = s.qref != null && desc && desc.qref ? desc.qref[s.qref] : null;
+  ['left', 'right'].forEach((arm) => {
+    if (!ghosts[arm]) return;
+    if (ghost) drawChain(ghosts[arm], ghost.chain[arm].flat()); else hideChain(ghosts[arm]);
+  });
+  api.ghost = { index: s.qref, shown: !!(ghost && ghosts.left) };
+  const rad = (r) => (r == null ? '–' : `${r.toFixed(2)} rad`);
+  $('qref').textContent = ghost
+    ? `#${s.qref} ${ghost.name} · pull L ${rad(s.arms[0].pull)} · R ${rad(s.arms[1].pull)}`
+    : s.qref != null ? `#${s.qref}` : '–';
+  // The estimated external force at each tool.
+  const forces = ['left', 'right'].map((arm, i) => {
+    const a = s.arms[i];
+    const f = a.force;
+    const arrow = arrows[arm];
+    const known = f && f.every((x) => x != null) && a.tool && a.tool.every((x) => x != null);
+    const n = known ? Math.hypot(f[0], f[1], f[2]) : null;
+    arrow.visible = n != null && n >= FORCE_SHOWN_N;
+    if (arrow.visible) {
+      const dir = new THREE.Vector3(f[0], f[1], f[2]).divideScalar(n);
+      const len = Math.min(FORCE_MAX_M, FORCE_M_PER_N * n);
+      // The arrow ends at the tool, pointing the way the force pushes it.
+      arrow.position.set(a.tool[0], a.tool[1], a.tool[2]).addScaledVector(dir, -len);
+      arrow.setDirection(dir);
+      arrow.setLength(len, Math.min(0.04, 0.3 * len), Math.min(0.025, 0.2 * len));
+    }
+    return n;
+  });
+  api.forces = forces;
+  const newton = (n) => (n == null ? '–' : `${n.toFixed(1)} N`);
+  $('force').textContent = `L ${newton(forces[0])} · R ${newton(forces[1])}`;
   // Inter-arm distance: orange below the slow-down distance, red at the stop distance.
   const d = s.inter_arm_m;
   const slow = desc ? desc.inter_arm_slow_m : 0.1;

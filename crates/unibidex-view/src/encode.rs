@@ -3,11 +3,16 @@
 //!
 //! ```json
 //! {"seq":12,"tick":3000,"t":12.0,"viewers":2,"ended":false,"watchdog":false,"trips":0,
-//!  "inter_arm_m":0.41,"recording":false,
+//!  "inter_arm_m":0.41,"recording":false,"qref":3,
 //!  "arms":[{"q":[7 rad],"gripper":0.8,"tool":[x,y,z,qx,qy,qz,qw],"target":[…],"engaged":true,
-//!           "err_m":0.0012,"err_rad":0.004,"hits":[0,0,0]}, {…right…}],
+//!           "err_m":0.0012,"err_rad":0.004,"hits":[0,0,0],"pull":0.42,"force":[fx,fy,fz]},
+//!          {…right…}],
 //!  "poses":[x,y,z,qx,qy,qz,qw, …one per scene body…]}
 //! ```
+//!
+//! `qref` is the nearest Q_ref pair's index into the scene's `qref` ghosts (`null`: none);
+//! `pull` the joint-space distance to that pair's arm, rad; `force` the estimated external force
+//! at the tool, world frame, N (`null` without a robot model).
 
 use crate::slot::Snapshot;
 use std::fmt::Write;
@@ -43,7 +48,14 @@ pub fn encode(s: &Snapshot, viewers: usize, ended: bool, out: &mut String) {
         s.watchdog, s.watchdog_trips
     );
     num(out, s.inter_arm_distance_m, 4);
-    let _ = write!(out, ",\"recording\":{},\"arms\":[", s.recording);
+    let _ = write!(out, ",\"recording\":{},\"qref\":", s.recording);
+    match s.qref_index {
+        Some(k) => {
+            let _ = write!(out, "{k}");
+        }
+        None => out.push_str("null"),
+    }
+    out.push_str(",\"arms\":[");
     for (i, arm) in Arm::BOTH.into_iter().enumerate() {
         let a = &s.arms[arm];
         if i > 0 {
@@ -62,7 +74,14 @@ pub fn encode(s: &Snapshot, viewers: usize, ended: bool, out: &mut String) {
         out.push_str(",\"err_rad\":");
         num(out, a.tracking_error_rad, 4);
         let [j, v, c] = a.limit_hits;
-        let _ = write!(out, ",\"hits\":[{j},{v},{c}]}}");
+        let _ = write!(out, ",\"hits\":[{j},{v},{c}],\"pull\":");
+        num(out, a.qref_pull_rad, 4);
+        out.push_str(",\"force\":");
+        match a.tool_force_n {
+            Some(f) => list(out, f.map(f64::from), 2),
+            None => out.push_str("null"),
+        }
+        out.push('}');
     }
     out.push_str("],\"poses\":[");
     for (i, p) in s.scene.bodies().iter().enumerate() {
@@ -126,5 +145,16 @@ mod tests {
         assert_eq!(v["arms"][0]["q"].as_array().map(Vec::len), Some(7));
         assert_eq!(v["poses"].as_array().map(Vec::len), Some(14));
         assert!(v["poses"][8].is_null(), "NaN is null");
+        assert!(v["qref"].is_null());
+        assert!(v["arms"][0]["pull"].is_null(), "no pair: no pull");
+        assert!(v["arms"][0]["force"].is_null());
+        s.qref_index = Some(4);
+        s.arms.right.qref_pull_rad = 0.25;
+        s.arms.right.tool_force_n = Some([1.0, -2.5, 12.0]);
+        encode(&s, 1, false, &mut out);
+        let v: serde_json::Value = serde_json::from_str(&out).unwrap_or_default();
+        assert_eq!(v["qref"], 4);
+        assert_eq!(v["arms"][1]["pull"], 0.25);
+        assert_eq!(v["arms"][1]["force"], serde_json::json!([1.0, -2.5, 12.0]));
     }
 }

@@ -1,7 +1,9 @@
 //! The live view of the cell: a page served by the binary that draws, in 3D and live, both arms
 //! in their measured joints (the cell's own collider geometry), the grippers, each arm's target
 //! pose and tracking error, the inter-arm distance against its stop distance, the engaged,
-//! watchdog and recording state, and in the simulated cell the table, fixtures and items.
+//! watchdog and recording state, the nearest Q_ref pair as ghost arms with the null-space
+//! pull's size, the estimated external force at each tool as an arrow, and in the simulated cell
+//! the table, fixtures and items.
 //!
 //! ```text
 //! control thread ──ViewObserver (CycleObserver)──▶ Slot (latest value) ◀── one task per viewer ──WebSocket──▶ browser (three.js)
@@ -17,6 +19,7 @@
 pub mod assets;
 pub mod encode;
 mod error;
+mod kinematics;
 pub mod playback;
 pub mod scene;
 mod server;
@@ -24,6 +27,6 @@ pub mod slot;
 
 pub use error::ViewError;
 pub use playback::{EpisodeMark, Recording, RecordingBuilder, Timeline};
-pub use scene::{BodyDesc, BodyKind, MeshDesc, SceneDesc};
+pub use scene::{BodyDesc, BodyKind, MeshDesc, QrefGhost, SceneDesc};
 pub use server::{MAX_RATE_HZ, ViewConfig, ViewServer};
 pub use slot::{Snapshot, ViewObserver};

@@ -29,6 +29,7 @@ struct Frame {
     watchdog_trips: u32,
     inter_arm_distance_m: f64,
     recording: bool,
+    qref_index: Option<u16>,
     has_chain: bool,
     chain: Bimanual<[[f32; 3]; 8]>,
 }
@@ -43,6 +44,7 @@ impl Frame {
             watchdog_trips: s.watchdog_trips,
             inter_arm_distance_m: s.inter_arm_distance_m,
             recording: s.recording,
+            qref_index: s.qref_index,
             has_chain: s.has_chain,
             chain: s.chain,
         }
@@ -58,6 +60,7 @@ impl Frame {
             watchdog_trips: self.watchdog_trips,
             inter_arm_distance_m: self.inter_arm_distance_m,
             recording: self.recording,
+            qref_index: self.qref_index,
             has_chain: self.has_chain,
             chain: self.chain,
             ..Snapshot::default()

@@ -69,6 +69,19 @@ pub struct SceneDesc {
     /// Radius of the link capsules the inter-arm distance uses, m (the page draws the capsule
     /// chain with it for followers without cell geometry).
     pub link_radius_m: f64,
+    /// The session's Q_ref pairs, drawn as ghost arms when a pair is the nearest
+    /// ([`crate::Snapshot::qref_index`]).
+    pub qref: Vec<QrefGhost>,
+}
+
+/// One Q_ref pair as the page draws it: both arms' capsule chains at the pair's joints.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct QrefGhost {
+    /// The pair's name in its Q_ref file.
+    pub name: String,
+    /// Per arm, world positions of joint origins 1–7 and of the tool, m (the base is
+    /// [`SceneDesc::bases`]).
+    pub chain: Bimanual<[[f32; 3]; 8]>,
 }
 
 /// Rounds to 0.1 mm, which keeps the JSON short without visible loss.
@@ -131,6 +144,7 @@ impl SceneDesc {
             inter_arm_stop_m: stop_m,
             title: String::new(),
             link_radius_m: 0.05,
+            qref: Vec::new(),
         }
     }
 
@@ -161,6 +175,30 @@ impl SceneDesc {
     pub fn with_link_radius(mut self, r: f64) -> Self {
         self.link_radius_m = r;
         self
+    }
+
+    /// Adds the Q_ref pairs (name, both arms' joints in rad) as ghosts: their capsule chains by
+    /// forward kinematics of `model` on the arms' world `bases`. Fails if the model has not 7
+    /// joints.
+    pub fn with_qref(
+        mut self,
+        model: &unibidex_model::Model,
+        bases: &Bimanual<Pose>,
+        pairs: &[(String, Bimanual<[f64; unibidex_core::DOF]>)],
+    ) -> Result<Self, crate::ViewError> {
+        let mut data = unibidex_model::Data::<{ unibidex_core::DOF }>::new(model)
+            .map_err(|e| crate::ViewError::Config(format!("robot model: {e}")))?;
+        self.qref = pairs
+            .iter()
+            .map(|(name, q)| QrefGhost {
+                name: name.clone(),
+                chain: Bimanual::new(
+                    crate::kinematics::chain_points(model, &mut data, &q.left, &bases.left),
+                    crate::kinematics::chain_points(model, &mut data, &q.right, &bases.right),
+                ),
+            })
+            .collect();
+        Ok(self)
     }
 
     /// Sets the header line.
@@ -200,6 +238,38 @@ mod tests {
             d.positions
                 .iter()
                 .all(|v| (v * 1e4 - (v * 1e4).round()).abs() < 1e-2)
+        );
+    }
+
+    #[test]
+    fn qref_ghosts_are_chains_on_the_bases() {
+        let model = unibidex_model::Model::xarm7(&unibidex_model::Xarm7Options::default());
+        let bases = Bimanual::new(
+            Pose::translation(0.0, 0.3, 0.0),
+            Pose::translation(0.0, -0.3, 0.0),
+        );
+        let pairs = vec![(
+            "ready".to_string(),
+            Bimanual::splat([0.0; unibidex_core::DOF]),
+        )];
+        let d = SceneDesc::empty(bases, 0.1, 0.02)
+            .with_qref(&model, &bases, &pairs)
+            .expect("ghosts");
+        assert_eq!(d.qref.len(), 1);
+        let g = &d.qref[0];
+        assert_eq!(g.name, "ready");
+        assert!(
+            (g.chain.left[0][1] - 0.3).abs() < 1e-4,
+            "joint 1 on the left base"
+        );
+        assert!(
+            (g.chain.right[0][1] + 0.3).abs() < 1e-4,
+            "joint 1 on the right base"
+        );
+        let json = serde_json::to_value(&d).expect("json");
+        assert_eq!(
+            json["qref"][0]["chain"]["left"].as_array().map(Vec::len),
+            Some(8)
         );
     }
 }

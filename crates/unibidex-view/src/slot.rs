@@ -34,6 +34,12 @@ pub struct ArmSnapshot {
     pub tracking_error_rad: f64,
     /// Joints clamped at a position, velocity or acceleration limit this tick.
     pub limit_hits: [u32; 3],
+    /// Joint-space distance from the measured joints to this arm's half of the nearest Q_ref
+    /// pair (what the null-space term pulls toward), rad; NaN without one.
+    pub qref_pull_rad: f64,
+    /// Estimated external force at the tool, world frame, N (from the estimated external joint
+    /// torques); `None` without a robot model or when not finite.
+    pub tool_force_n: Option<[f32; 3]>,
 }
 
 impl Default for ArmSnapshot {
@@ -47,6 +53,8 @@ impl Default for ArmSnapshot {
             tracking_error_m: 0.0,
             tracking_error_rad: 0.0,
             limit_hits: [0; 3],
+            qref_pull_rad: f64::NAN,
+            tool_force_n: None,
         }
     }
 }
@@ -73,6 +81,8 @@ pub struct Snapshot {
     pub inter_arm_distance_m: f64,
     /// Whether the session records.
     pub recording: bool,
+    /// Index of the nearest Q_ref pair into [`crate::SceneDesc::qref`], if any.
+    pub qref_index: Option<u16>,
     /// Whether `chain` holds this tick's capsule chains (followers without cell geometry).
     pub has_chain: bool,
     /// Per arm, world positions of joint origins 1–7 and of the tool (the robot model's capsule
@@ -92,6 +102,7 @@ impl Default for Snapshot {
             watchdog_trips: 0,
             inter_arm_distance_m: f64::INFINITY,
             recording: false,
+            qref_index: None,
             has_chain: false,
             chain: Bimanual::splat([[0.0; 3]; 8]),
         }
@@ -152,6 +163,8 @@ pub struct ViewObserver {
     min_interval_ns: u64,
     last_published_ns: Option<u64>,
     kinematics: Option<Box<Kinematics>>,
+    /// The session's Q_ref pairs (joints, rad), for the null-space pull's size.
+    qref: Vec<Bimanual<[f64; DOF]>>,
 }
 
 /// The robot model and its scratch data, for the capsule chains of followers without cell
@@ -174,6 +187,7 @@ impl ViewObserver {
             min_interval_ns: (1e9 / max_rate_hz.max(1.0)) as u64,
             last_published_ns: None,
             kinematics: None,
+            qref: Vec::new(),
         }
     }
 
@@ -189,6 +203,12 @@ impl ViewObserver {
         Ok(())
     }
 
+    /// The session's Q_ref pairs (both arms' joints, rad, in the order of
+    /// [`crate::SceneDesc::qref`]), so a snapshot carries the null-space pull's size.
+    pub fn set_qref(&mut self, pairs: Vec<Bimanual<[f64; DOF]>>) {
+        self.qref = pairs;
+    }
+
     /// Fills the capsule chains from the measured joints (forward kinematics into preallocated
     /// data: no allocation).
     fn fill_chain(&mut self) {
@@ -198,20 +218,40 @@ impl ViewObserver {
             return;
         };
         for arm in Arm::BOTH {
-            let q = unibidex_core::JointVec::from(s.arms[arm].q);
-            unibidex_model::forward_kinematics(&k.model, &mut k.data, &q);
-            let b = &self.bases[arm];
-            let out = &mut s.chain[arm];
-            let world = |p: &nalgebra::Isometry3<f64>| {
-                let w = b * nalgebra::Point3::from(p.translation.vector);
-                [w.x as f32, w.y as f32, w.z as f32]
-            };
-            for (o, f) in out.iter_mut().zip(k.data.joint_frames.iter()) {
-                *o = world(f);
-            }
-            out[7] = world(&k.data.tip);
+            s.chain[arm] = crate::kinematics::chain_points(
+                &k.model,
+                &mut k.data,
+                &s.arms[arm].q,
+                &self.bases[arm],
+            );
         }
         s.has_chain = true;
+    }
+
+    /// Fills each arm's Q_ref pull and, with a robot model, its estimated tool force.
+    fn fill_pull_and_force(&mut self, rec: &CycleRecord) {
+        let s = &mut *self.scratch;
+        let pair = rec.qref_index.and_then(|k| self.qref.get(usize::from(k)));
+        for arm in Arm::BOTH {
+            let a = &mut s.arms[arm];
+            a.qref_pull_rad = pair.map_or(f64::NAN, |p| {
+                p[arm]
+                    .iter()
+                    .zip(a.q.iter())
+                    .map(|(r, q)| (r - q) * (r - q))
+                    .sum::<f64>()
+                    .sqrt()
+            });
+            a.tool_force_n = self.kinematics.as_deref_mut().and_then(|k| {
+                crate::kinematics::tool_force(
+                    &k.model,
+                    &mut k.data,
+                    &a.q,
+                    &rec.arms[arm].haptic.tau_ext,
+                    &self.bases[arm],
+                )
+            });
+        }
     }
 
     /// Shows the session as recording (or not).
@@ -247,6 +287,8 @@ impl ViewObserver {
         s.watchdog_trips = rec.watchdog_trips;
         s.inter_arm_distance_m = rec.inter_arm_distance_m;
         s.recording = self.recording;
+        s.qref_index = rec.qref_index;
+        self.fill_pull_and_force(rec);
     }
 
     fn due(&mut self, stamp_ns: u64) -> bool {
@@ -362,5 +404,52 @@ mod tests {
             "the tool moved with joint 2"
         );
         assert_eq!(b.chain.right, a.chain.right, "the other arm did not");
+    }
+
+    #[test]
+    fn the_nearest_pair_gives_each_arm_its_pull_and_the_model_a_tool_force() {
+        let slot = Arc::new(Slot::default());
+        slot.viewers.store(1, Ordering::Relaxed);
+        let mut obs = ViewObserver::new(slot.clone(), Bimanual::splat(Pose::identity()), 1e9);
+        let mut rec = CycleRecord::default();
+        obs.on_cycle(&rec);
+        let s = slot.latest().unwrap_or_default();
+        assert_eq!(s.qref_index, None);
+        assert!(s.arms.left.qref_pull_rad.is_nan(), "no set: no pull");
+        assert_eq!(s.arms.left.tool_force_n, None, "no model: no force");
+
+        let pair = Bimanual::new([0.3, 0.0, 0.0, 0.4, 0.0, 0.0, 0.0], [0.0; DOF]);
+        obs.set_qref(vec![Bimanual::splat([0.0; DOF]), pair]);
+        let model = unibidex_model::Model::xarm7(&unibidex_model::Xarm7Options::default());
+        assert!(obs.set_model(&model).is_ok());
+        rec.stamp = unibidex_core::Nanos(1);
+        rec.qref_index = Some(1);
+        rec.arms.right.haptic.tau_ext[1] = 2.0;
+        obs.on_cycle(&rec);
+        let s = slot.latest().unwrap_or_default();
+        assert_eq!(s.qref_index, Some(1));
+        assert!(
+            (s.arms.left.qref_pull_rad - 0.5).abs() < 1e-12,
+            "|(0.3, 0.4)| = 0.5"
+        );
+        assert_eq!(s.arms.right.qref_pull_rad, 0.0);
+        let f = s.arms.right.tool_force_n.expect("force");
+        assert!(
+            f.iter().any(|v| v.abs() > 0.5),
+            "a shoulder torque is a force at the tool: {f:?}"
+        );
+        assert_eq!(s.arms.left.tool_force_n, Some([0.0; 3]));
+        // An index past the set (a recording without it) shows no pull.
+        rec.stamp = unibidex_core::Nanos(2);
+        rec.qref_index = Some(9);
+        obs.on_cycle(&rec);
+        assert!(
+            slot.latest()
+                .unwrap_or_default()
+                .arms
+                .left
+                .qref_pull_rad
+                .is_nan()
+        );
     }
 }

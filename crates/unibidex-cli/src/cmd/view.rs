@@ -10,6 +10,7 @@ use anyhow::Context;
 use clap::Args;
 use std::net::{IpAddr, Ipv4Addr};
 use unibidex_camera::render::SceneModel;
+use unibidex_core::{Bimanual, DOF};
 use unibidex_pipeline::Pipeline;
 use unibidex_view::{SceneDesc, ViewConfig, ViewObserver, ViewServer};
 
@@ -62,12 +63,24 @@ pub fn start(
     let bases = *pipeline.bases();
     let safety = &pipeline.config().safety;
     let (slow, stop) = (safety.inter_arm_slow_m, safety.inter_arm_stop_m);
+    let qref = pipeline.qref();
+    let pairs: Vec<(String, Bimanual<[f64; DOF]>)> = (0..qref.len())
+        .map(|k| {
+            let (l, r) = qref.pair(k);
+            (
+                qref.name(k).to_string(),
+                Bimanual::new((*l).into(), (*r).into()),
+            )
+        })
+        .collect();
     let desc = match scene {
         Some(m) => SceneDesc::from_model(m, bases, slow, stop),
         None => SceneDesc::empty(bases, slow, stop),
     }
     .with_title(title)
-    .with_link_radius(safety.link_radius_m);
+    .with_link_radius(safety.link_radius_m)
+    .with_qref(pipeline.model(), &bases, &pairs)
+    .context("the live view's Q_ref ghosts")?;
     let cfg = ViewConfig {
         bind: args.view_bind.unwrap_or(IpAddr::V4(Ipv4Addr::UNSPECIFIED)),
         port: args.view_port,
@@ -76,11 +89,12 @@ pub fn start(
     let (server, mut observer) =
         ViewServer::start(&cfg, &desc, bases).context("starting the live view (--view)")?;
     observer.set_recording(recording);
-    if scene.is_none() {
-        observer
-            .set_model(pipeline.model())
-            .context("the live view's arm model")?;
-    }
+    // The model draws followers without cell geometry as capsule chains, and gives every
+    // follower its tool-force arrows.
+    observer
+        .set_model(pipeline.model())
+        .context("the live view's arm model")?;
+    observer.set_qref(pairs.into_iter().map(|(_, q)| q).collect());
     for url in server.urls() {
         eprintln!("view: {url} (live 3D view, read-only)");
     }
