@@ -690,6 +690,15 @@ impl InputDevice for LeaderInput {
         self.timing
     }
 
+    /// A bus read newer than the last poll's has completed on either arm (lock-free).
+    fn fresh_pending(&self) -> bool {
+        Arm::BOTH.iter().any(|&arm| {
+            let link = &self.arms[arm];
+            let (_, v) = link.shared.reading();
+            v != 0 && v != link.last_version
+        })
+    }
+
     /// Sync Reads of both arms that failed (a timeout, a corrupt or missing status packet), as
     /// the bus threads last published them: `parse_errors`. Not on the control path.
     fn decode_counts(&self) -> DecodeCounts {

@@ -78,6 +78,13 @@ pub trait InputDevice: Send {
     fn clock_offset_uncertainty(&self) -> Option<Nanos> {
         None
     }
+
+    /// Whether a sample newer than the last fresh [`poll`](Self::poll)'s has arrived, without
+    /// taking it (lock-free; for a loop that runs a tick on a sample's arrival). The default,
+    /// `false`, is for inputs whose samples follow the loop's own time (scripted, replayed).
+    fn fresh_pending(&self) -> bool {
+        false
+    }
 }
 
 /// The journey of one input sample into this process (see [`InputDevice::sample_timing`]), on

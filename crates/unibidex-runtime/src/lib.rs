@@ -10,9 +10,11 @@
 //! - [`lateness`]: the tick-lateness histogram and the machine's floor (a bare `clock_nanosleep`
 //!   loop).
 //! - [`stages`]: latency per stage (device → server, sample age, the step's stages, command out).
+//! - [`chain`]: glass to wire, each input frame matched to the command bytes it produced.
 //! - [`stop`]: clean stops on SIGINT, SIGTERM and SIGHUP, and the exit status they give.
 
 pub mod bench;
+pub mod chain;
 pub mod haptics_check;
 pub mod kinematic;
 pub mod lateness;

@@ -65,6 +65,9 @@ pub struct LoopSettings {
     /// while the session runs. Only where the memory-lock limit is unlimited (root, or
     /// `ulimit -l unlimited`); otherwise it says so and runs unlocked.
     pub lock_memory: bool,
+    /// When a tick runs: on the fixed schedule (the default), or also as soon as a new input
+    /// sample arrives (see [`Phase`]).
+    pub phase: Phase,
 }
 
 impl Default for LoopSettings {
@@ -73,7 +76,52 @@ impl Default for LoopSettings {
             priority: CONTROL_PRIORITY,
             cpu: None,
             lock_memory: false,
+            phase: Phase::Fixed,
         }
+    }
+}
+
+/// When a real-time tick runs (`[loop] phase`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Phase {
+    /// Every tick at its deadline, one period after the last: a regular command stream; a new
+    /// sample waits up to a period for the tick that uses it.
+    #[default]
+    Fixed,
+    /// A tick runs as soon as a new sample arrives, once at least half a period has passed since
+    /// the last tick, and the schedule restarts from it (the next tick a period later, or sooner
+    /// on the next sample). A sample waits about 0.1 ms instead of up to a period; the
+    /// commands' intervals then vary between half a period and a period. The wait checks the
+    /// input every 100 µs, which costs wake-ups. Only inputs that say when a sample arrives
+    /// (VR, leader arms) move the tick; others run on the fixed schedule.
+    OnSample,
+}
+
+impl Phase {
+    /// The name in the config (`fixed`, `on-sample`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Fixed => "fixed",
+            Self::OnSample => "on-sample",
+        }
+    }
+}
+
+/// The `[loop] phase` in force (set by [`apply_loop_settings`] or [`set_phase`]).
+static PHASE: std::sync::atomic::AtomicU8 = std::sync::atomic::AtomicU8::new(0);
+
+/// Sets the phase of the sessions run after this call.
+pub fn set_phase(p: Phase) {
+    PHASE.store(p as u8, std::sync::atomic::Ordering::Relaxed);
+}
+
+/// The phase of real-time sessions ([`Phase::Fixed`] unless `[loop]` or [`set_phase`] says
+/// otherwise).
+pub fn configured_phase() -> Phase {
+    match PHASE.load(std::sync::atomic::Ordering::Relaxed) {
+        1 => Phase::OnSample,
+        _ => Phase::Fixed,
     }
 }
 
@@ -144,6 +192,7 @@ pub fn apply_loop_settings(s: &LoopSettings) -> Result<(), LoopSettingsError> {
         return Err(LoopSettingsError::Priority(s.priority));
     }
     PRIORITY.store(s.priority, Ordering::Relaxed);
+    set_phase(s.phase);
     LOCK_MEMORY.store(s.lock_memory, Ordering::Relaxed);
     if let Some(cpu) = s.cpu {
         let allowed = allowed_cpus();

@@ -119,9 +119,15 @@ impl Session {
                 report.scheduling.push_str(&format!(", CPU {c}"));
             }
         }
-        tracing::info!(realtime = opts.realtime, "session running");
+        let phase = crate::rt::configured_phase();
+        tracing::info!(
+            realtime = opts.realtime,
+            phase = phase.name(),
+            "session running"
+        );
         // The schedule starts now, after the setup above: the first tick is due at once.
         let mut schedule = Instant::now();
+        let mut last_start = schedule;
         let mut ended = Ended::Duration;
         loop {
             if max_ticks.is_some_and(|m| tick >= m) {
@@ -136,10 +142,26 @@ impl Session {
             }
             let now = if opts.realtime {
                 let deadline = schedule + period * (tick - schedule_tick) as u32;
-                wait_until(deadline);
-                let late = Instant::now().saturating_duration_since(deadline);
-                lateness.record(late);
-                if late > period {
+                let early = match phase {
+                    crate::rt::Phase::Fixed => {
+                        wait_until(deadline);
+                        false
+                    }
+                    crate::rt::Phase::OnSample => {
+                        wait_until_or_sample(deadline, last_start + period / 2, self.input.as_ref())
+                    }
+                };
+                let started = Instant::now();
+                last_start = started;
+                let late = started.saturating_duration_since(deadline);
+                if early {
+                    // A tick on a sample's arrival: the schedule restarts from it.
+                    schedule = started;
+                    schedule_tick = tick;
+                } else {
+                    lateness.record(late);
+                }
+                if !early && late > period {
                     // Overrun: count it and re-base the schedule instead of bursting to catch up.
                     report.overruns += 1;
                     schedule = Instant::now();
@@ -256,6 +278,31 @@ impl Ended {
         }
     }
 }
+
+/// Waits as [`wait_until`] does, but returns early, with `true`, once `earliest` has passed and
+/// the input has a new sample (checked every [`SAMPLE_CHECK`]).
+fn wait_until_or_sample(deadline: Instant, earliest: Instant, input: &dyn InputDevice) -> bool {
+    let spin = Duration::from_micros(200);
+    loop {
+        let now = Instant::now();
+        if now >= deadline {
+            return false;
+        }
+        if now >= earliest && input.fresh_pending() {
+            return true;
+        }
+        let left = deadline - now;
+        if left > spin {
+            let until_earliest = earliest.saturating_duration_since(now);
+            std::thread::sleep((left - spin).min(until_earliest.max(SAMPLE_CHECK)));
+        } else {
+            std::hint::spin_loop();
+        }
+    }
+}
+
+/// How often a loop in [`crate::rt::Phase::OnSample`] checks for a new sample while it waits.
+const SAMPLE_CHECK: Duration = Duration::from_micros(100);
 
 /// Sleeps until shortly before `deadline`, then spins.
 fn wait_until(deadline: Instant) {

@@ -513,6 +513,10 @@ impl InputDevice for GatedLeader {
         self.inner.sample_timing()
     }
 
+    fn fresh_pending(&self) -> bool {
+        self.inner.fresh_pending()
+    }
+
     fn observe(&mut self, now: Nanos, state: &Bimanual<unibidex_core::FollowerState>) {
         self.follower = state.map(|s| s.q);
         self.seen_follower = true;
