@@ -252,3 +252,140 @@ fn a_payload_is_absorbed_once_it_is_set() {
     );
     assert!(after < HapticsConfig::default().deadband_nm, "{after}");
 }
+
+/// The tool force the estimate implies ([`Haptics::tool_force`]: the force at the model's tip
+/// that explains the joint estimate), against a force the cell applies at the flange: a stage
+/// whose model's tip is the flange recovers it within 10%, at rest and in motion.
+#[test]
+fn the_estimated_tool_force_matches_a_known_flange_force_within_ten_percent() {
+    let flange = Model::xarm7(&Xarm7Options {
+        tip: Xarm7Tip::Flange,
+        gripper_payload: true,
+    });
+    let gain = HapticsConfig::default().observer_gain;
+    for (force, scale) in [
+        (Vector3::new(0.0, 0.0, -20.0), 0.0),
+        (Vector3::new(12.0, -8.0, -10.0), 0.0),
+        (Vector3::new(0.0, 0.0, -20.0), 0.5),
+    ] {
+        let mut h = Haptics::new(&HapticsConfig::default(), DT, &flange).expect("haptics");
+        let mut cell = free_space(9);
+        let q_of_t = swing(scale);
+        drive(
+            &mut cell,
+            Arm::Left,
+            &mut h,
+            1.0,
+            0.0,
+            &q_of_t,
+            &mut |_, _, _, _, _| {},
+        )
+        .expect("drive");
+        cell.set_flange_force(Arm::Left, Some(force));
+        let f_base = cell.base_pose(Arm::Left).rotation.inverse() * force;
+        let mut worst = 0.0f64;
+        let mut probe = h.clone();
+        drive(
+            &mut cell,
+            Arm::Left,
+            &mut h,
+            1.5,
+            1.0,
+            &q_of_t,
+            &mut |t, _, s, _, _| {
+                // A copy of the stage fed the same measurements has the same estimate; the drive
+                // holds the stage itself.
+                probe.estimate(&s.q, &s.dq, &s.tau);
+                if t > 1.0 + 5.0 / gain {
+                    let f = probe.tool_force(&s.q);
+                    worst = worst.max((f - f_base).norm() / f_base.norm());
+                }
+            },
+        )
+        .expect("drive");
+        println!(
+            "flange force {:?} N, motion scale {scale}: worst tool-force error {:.1}%",
+            force.as_slice(),
+            100.0 * worst
+        );
+        assert!(worst < 0.10, "{force:?} at scale {scale}: {worst}");
+    }
+}
+
+/// Contact detection on a 10 N push at the flange: the detector turns on within the observer's
+/// predicted latency (the estimate's first-order rise crossing `contact_on_nm`, plus a tick), not
+/// before the push, and off once the push ends, without chatter in between.
+#[test]
+fn a_push_is_detected_within_the_observers_latency_and_released() {
+    let cfg = HapticsConfig::default();
+    let mut h = Haptics::new(&cfg, DT, &tcp_model()).expect("haptics");
+    let mut cell = free_space(13);
+    let q_of_t = swing(0.0);
+    let mut early = 0;
+    drive(
+        &mut cell,
+        Arm::Left,
+        &mut h,
+        0.5,
+        0.0,
+        &q_of_t,
+        &mut |_, _, _, _, cue| {
+            early += cue.contact as u32;
+        },
+    )
+    .expect("drive");
+    assert_eq!(early, 0, "contact reported before the push");
+    let force = Vector3::new(0.0, 0.0, -10.0);
+    cell.set_flange_force(Arm::Left, Some(force));
+    let f_base = cell.base_pose(Arm::Left).rotation.inverse() * force;
+    let mut state = Bimanual::<unibidex_core::FollowerState>::default();
+    unibidex_hal::BimanualFollower::read(&mut cell, &mut state).expect("read");
+    let step = expected_torque(&state.left.q, &f_base).amax();
+    let predicted = -(1.0 - cfg.contact_on_nm / step).ln() / cfg.observer_gain + DT;
+    let mut on_at = None;
+    drive(
+        &mut cell,
+        Arm::Left,
+        &mut h,
+        1.0,
+        0.5,
+        &q_of_t,
+        &mut |t, _, _, _, cue| {
+            if cue.contact && on_at.is_none() {
+                on_at = Some(t - 0.5);
+            }
+        },
+    )
+    .expect("drive");
+    let latency = on_at.expect("the push was not detected");
+    println!(
+        "10 N push ({step:.2} N·m on the largest joint): detected after {:.1} ms (predicted {:.1} ms)",
+        1e3 * latency,
+        1e3 * predicted
+    );
+    assert!(latency <= predicted + DT + 1e-9, "{latency} > {predicted}");
+    cell.set_flange_force(Arm::Left, None);
+    let mut off_at = None;
+    let mut flips = 0;
+    let mut last = true;
+    drive(
+        &mut cell,
+        Arm::Left,
+        &mut h,
+        1.0,
+        1.5,
+        &q_of_t,
+        &mut |t, _, _, _, cue| {
+            if cue.contact != last {
+                flips += 1;
+                last = cue.contact;
+                if !cue.contact && off_at.is_none() {
+                    off_at = Some(t - 1.5);
+                }
+            }
+        },
+    )
+    .expect("drive");
+    assert_eq!(flips, 1, "the contact state chattered");
+    assert!(off_at.expect("never released") < 0.2, "{off_at:?}");
+}

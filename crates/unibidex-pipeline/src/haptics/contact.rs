@@ -4,10 +4,12 @@
 //! low-pass) reaches `on_nm`, and stays in contact until every joint is back below `off_nm`
 //! (`off_nm < on_nm`): a force near the threshold does not chatter. The defaults, 1.0 N·m on and
 //! 0.5 N·m off, sit above what the estimator reports in free motion at the tool-speed limit (up
-//! to about 0.35 N·m on joint 1 in the simulated cell) and below what a 5 N push at the tool
-//! gives on the shoulder and elbow joints in the working pose (1.5–3 N·m). The detection latency
+//! to about 0.35 N·m on joint 1 in the simulated cell) and below what a push of a few newtons at
+//! the tool gives on the shoulder and elbow (a 10 N push at the flange is 4.3 N·m on the largest
+//! joint in the test pose of `crates/unibidex-eval/tests/haptics.rs`). The detection latency
 //! is the observer's: a step of external torque `F` crosses `on_nm` after
-//! `−ln(1 − on_nm / F) / K_O` (for the default 30/s and a 3 N·m step, 13 ms), plus one tick.
+//! `−ln(1 − on_nm / F) / K_O`, plus one tick (with the default 30/s and that 4.3 N·m step,
+//! 12.9 ms; measured 12 ms).
 
 /// A contact change reported by [`ContactDetector::update`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
