@@ -20,7 +20,8 @@ An example passes when it ends by itself with status 0 within the time limit and
 failure: no traceback, no SDK error line (`[ERROR]`, which the SDK logs for every API call that
 returns a code other than 0) and no non-zero `code`/`ret` it prints itself. The examples whose
 main loop runs as long as the arm is connected (tool GPIO polling, servo loops, report
-printing) pass when they ran for `--endless-seconds` without a failure. Prints one line per
+printing, task feedback) pass when they ran for `--endless-seconds` without a failure; those
+that can fail silently must also print their expected outcome (`EXPECT`). Prints one line per
 example with the reason of each failure and the count; `--json` prints the details.
 """
 
@@ -58,6 +59,10 @@ ENDLESS = {
     "5002-get_tgpio_analog",
     "7001-servo_j",
     "7002-servo_cartesian",
+}
+# What an example must print when it did what it says (where a silent failure is possible).
+EXPECT = {
+    "3005-task_feedback": r"\[FB\] motion task \d+ execution completed",
 }
 FAILURE = re.compile(
     r"Traceback \(most recent call last\)|\[ERROR\][^\n]*|"
@@ -156,6 +161,8 @@ def run_one(path, binary, index, timeout, endless_s):
         why.append(f"ended after {elapsed:.1f} s (status {rc}) instead of looping")
     if failures:
         why.append("printed " + " | ".join(failures[:3]))
+    if name in EXPECT and not re.search(EXPECT[name], out):
+        why.append("expected outcome not shown")
     ok = not why
     return {
         "example": name,

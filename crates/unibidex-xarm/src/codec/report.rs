@@ -97,6 +97,8 @@ pub struct Report {
     pub tcp_offset: [f32; 6],
     /// TCP load: mass kg, centre of mass x, y, z mm (30001/30002).
     pub tcp_load: [f32; 4],
+    /// The controller's counter (30002).
+    pub counter: u32,
     /// Collision sensitivity (30001/30002, ≤ 5).
     pub collision_sens: u8,
     /// Teach sensitivity (30001/30002, ≤ 5).
@@ -319,6 +321,7 @@ pub fn encode_report(
         if let Some(dq) = r.dq {
             put_f32s(b, 256, &dq);
         }
+        b[284..288].copy_from_slice(&r.counter.to_be_bytes());
         b[314] = u8::from(rich.simulated);
         if let Some(volts) = r.voltages {
             for (i, x) in volts.iter().enumerate() {

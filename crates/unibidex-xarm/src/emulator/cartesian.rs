@@ -22,8 +22,10 @@ pub const SAMPLE_RAD: f64 = 0.02;
 /// Most samples of one path.
 pub const MAX_SAMPLES: usize = 4000;
 /// Emulator policy: the largest joint step between two path samples before the path counts as
-/// passing a singularity, rad.
-pub const MAX_SAMPLE_JUMP: f64 = 0.3;
+/// passing a singularity, rad. Leaving a wrist singularity (the home pose has J5 and J7 in line)
+/// can take a step of several tenths of a radian in the first sample, which the path then runs
+/// at the joint speed limit: the tool leaves the line by at most one sample there.
+pub const MAX_SAMPLE_JUMP: f64 = 1.0;
 /// Emulator policy: rotation speed of the tool in a pure reorientation, rad/s.
 pub const ROT_SPEED: f64 = 1.0;
 /// Emulator policy: rotation acceleration of the tool in a pure reorientation, rad/s².
@@ -98,21 +100,17 @@ fn plan(
     acc: f64,
 ) -> Result<PathMove, PathError> {
     let start = kin.fk(start_q);
-    let n = ((lin_mm / SAMPLE_MM).max(rot_rad / SAMPLE_RAD).ceil() as usize).clamp(1, MAX_SAMPLES);
-    let mut waypoints = Vec::with_capacity(n + 1);
-    waypoints.push(*start_q);
-    let mut q = *start_q;
-    for k in 1..=n {
-        let target = pose_at(&start, shape, k as f64 / n as f64);
-        let sol = kin
-            .ik(&target, &q, &cfg.lower, &cfg.upper, 100)
-            .ok_or(PathError::Unreachable)?;
-        if (0..7).any(|i| (sol[i] - q[i]).abs() > MAX_SAMPLE_JUMP) {
-            return Err(PathError::Singular);
+    let n0 = ((lin_mm / SAMPLE_MM).max(rot_rad / SAMPLE_RAD).ceil() as usize).clamp(1, MAX_SAMPLES);
+    // Near a singularity a joint may have to turn fast for a small step of the tool: sample
+    // finer before calling it a jump (a real branch change stays a jump however fine).
+    let mut n = n0;
+    let waypoints = loop {
+        match solve_samples(kin, cfg, start_q, &start, shape, n) {
+            Ok(w) => break w,
+            Err(e) if n >= MAX_SAMPLES || n >= n0 * 16 => return Err(e),
+            Err(_) => n = (n * 4).min(MAX_SAMPLES),
         }
-        q = sol;
-        waypoints.push(q);
-    }
+    };
     // Whichever of translation and rotation takes longer sets the pace.
     let lin = Profile::new(lin_mm, speed, acc);
     let rot = Profile::new(rot_rad, ROT_SPEED, ROT_ACC);
@@ -122,6 +120,31 @@ fn plan(
         (rot_rad, ROT_SPEED, ROT_ACC)
     };
     Ok(PathMove::new(waypoints, d, v, a, &cfg.max_speed))
+}
+
+fn solve_samples(
+    kin: &mut Kinematics,
+    cfg: &SimArmConfig,
+    start_q: &[f64; 7],
+    start: &Isometry3<f64>,
+    shape: &Shape,
+    n: usize,
+) -> Result<Vec<[f64; 7]>, PathError> {
+    let mut waypoints = Vec::with_capacity(n + 1);
+    waypoints.push(*start_q);
+    let mut q = *start_q;
+    for k in 1..=n {
+        let target = pose_at(start, shape, k as f64 / n as f64);
+        let sol = kin
+            .ik(&target, &q, &cfg.lower, &cfg.upper, 100)
+            .ok_or(PathError::Unreachable)?;
+        if (0..7).any(|i| (sol[i] - q[i]).abs() > MAX_SAMPLE_JUMP) {
+            return Err(PathError::Singular);
+        }
+        q = sol;
+        waypoints.push(q);
+    }
+    Ok(waypoints)
 }
 
 /// A straight line of the TCP from its pose at `start_q` to `to`, orientation by slerp.
@@ -224,6 +247,18 @@ mod tests {
         let end = k.fk(&mv.end().expect("waypoints"));
         assert!((end.translation.vector - to.translation.vector).norm() < 1e-6);
         assert!(end.rotation.angle_to(&to.rotation) < 1e-5);
+    }
+
+    #[test]
+    fn a_line_leaving_the_wrist_singularity_of_home_is_solved() {
+        // At q = 0 the axes of J5 and J7 line up; a line that turns the tool by 0.93 rad
+        // about x from there (the SDK's 1007 example, roll −180 given in rad).
+        let cfg = SimArmConfig::default();
+        let mut k = Kinematics::new();
+        let to = iso_of(&[300.0, 0.0, 150.0, -180.0, 0.0, 0.0]);
+        let mv = line(&mut k, &cfg, &[0.0; 7], &to, 100.0, 2000.0).expect("solved");
+        let end = k.fk(&mv.end().expect("waypoints"));
+        assert!((end.translation.vector - to.translation.vector).norm() < 1e-6);
     }
 
     #[test]

@@ -491,13 +491,10 @@ mod tests {
     #[test]
     fn a_real_register_that_is_not_emulated_is_refused_with_code_10() {
         let mut r = Rig::new();
-        // servo Cartesian, Cartesian velocity, collision sensitivity, controller GPIO,
-        // trajectory recording.
+        // F/T sensor, Cartesian velocity, collision sensitivity, controller GPIO, trajectory
+        // recording.
         for (reg, params) in [
-            (
-                30u8,
-                fp32s(&[300.0, 0.0, 300.0, 3.0, 0.0, 0.0, 100.0, 2000.0, 0.0]),
-            ),
+            (201u8, vec![1]),
             (82, fp32s(&[10.0, 0.0, 0.0, 0.0, 0.0, 0.0])),
             (37, vec![3]),
             (131, vec![]),
@@ -590,6 +587,72 @@ mod tests {
         r.ready_in_mode(1);
         let (status, _) = r.call(REG_MOVE_HOME, &fp32s(&[0.5, 5.0, 0.0]));
         assert_eq!(sdk_code(status), 10);
+    }
+
+    #[test]
+    fn cartesian_moves_are_queued_and_out_of_reach_raises_error_21() {
+        let mut r = Rig::new();
+        r.ready_in_mode(0);
+        // set_position as the SDK of firmware >= 1.11.100 sends it: 10 floats, 3 bytes.
+        let line = |x: f32| {
+            let mut p = fp32s(&[
+                x,
+                0.0,
+                250.0,
+                std::f32::consts::PI,
+                0.0,
+                0.0,
+                100.0,
+                2000.0,
+                0.0,
+                -1.0,
+            ]);
+            p.extend([0, 0, 0]);
+            p
+        };
+        let (status, _) = r.call(21, &line(300.0));
+        assert_eq!(sdk_code(status), 0);
+        assert_eq!(r.arm.state(), STATE_MOVING);
+        // A counter increment queued behind it runs when the move is done.
+        assert_eq!(sdk_code(r.call(75, &[]).0), 0);
+        assert_eq!(r.call(reg::GET_CMDNUM, &[]).1, [0, 2]);
+        let dt = 0.002;
+        for _ in 0..2000 {
+            r.ctl.planner.drive(&mut r.arm, dt);
+            r.arm.step(dt);
+        }
+        assert_eq!(r.ctl.planner.cmdnum(), 0);
+        assert_eq!(r.ctl.planner.counter(), 1);
+        let q = r.arm.snapshot().q;
+        let p = super::super::kinematics::pose_of(&r.ctl.kin.fk(&q));
+        assert!(
+            (p[0] - 300.0).abs() < 1e-3 && p[1].abs() < 1e-3 && (p[2] - 250.0).abs() < 1e-3,
+            "{p:?}"
+        );
+        // FK service: the same pose.
+        let (status, data) = r.call(44, &fp32s(&q.map(|v| v as f32)));
+        assert_eq!(sdk_code(status), 0);
+        let fk = ParamReader::new(&data).f32s::<6>().expect("6 floats");
+        assert!((f64::from(fk[0]) - 300.0).abs() < 1e-2, "{fk:?}");
+        // Out of reach: error 21, nothing queued, the arm stays.
+        let (status, _) = r.call(21, &line(1500.0));
+        assert_ne!(status & StatusByte::ERROR, 0);
+        assert_eq!(
+            r.arm.snapshot().error_code,
+            crate::codec::codes::ERR_KINEMATIC
+        );
+        assert_eq!(r.ctl.planner.cmdnum(), 0);
+        assert_eq!(r.arm.snapshot().q, q);
+        // The IK service: warning 14 and a refusal.
+        let (status, _) = r.call(
+            43,
+            &fp32s(&[1500.0, 0.0, 250.0, std::f32::consts::PI, 0.0, 0.0]),
+        );
+        assert_eq!(sdk_code(status), 10);
+        assert_eq!(
+            r.arm.snapshot().warn_code,
+            crate::codec::codes::WARN_NO_SOLUTION
+        );
     }
 
     #[test]

@@ -235,6 +235,8 @@ pub enum Queued {
     Path(PathMove),
     /// `set_pause_time`: the arm holds still for this many seconds.
     Dwell(f64),
+    /// `set_counter_reset` (`true`) or `set_counter_increase` (`false`), run in queue order.
+    Counter(bool),
 }
 
 #[derive(Debug, Clone)]
@@ -251,6 +253,9 @@ pub struct Planner {
     active: Option<Running>,
     /// Joint angles where the queued moves end (`None` when the queue is empty).
     tail: Option<[f64; 7]>,
+    /// The controller's counter (`set_counter_reset`, `set_counter_increase`), reported in the
+    /// rich report.
+    counter: u32,
 }
 
 impl Planner {
@@ -297,10 +302,15 @@ impl Planner {
                 q
             }),
             Queued::Path(p) => p.end().or(from),
-            Queued::Dwell(_) => from,
+            Queued::Dwell(_) | Queued::Counter(_) => from,
         };
         self.queue.push_back(item);
         true
+    }
+
+    /// The counter's value.
+    pub fn counter(&self) -> u32 {
+        self.counter
     }
 
     /// Drops every move.
@@ -330,6 +340,17 @@ impl Planner {
             self.clear();
             return;
         }
+        // Counter commands run when they reach the front of the queue.
+        while self.active.is_none()
+            && let Some(Queued::Counter(reset)) = self.queue.front()
+        {
+            self.counter = if *reset {
+                0
+            } else {
+                self.counter.wrapping_add(1)
+            };
+            self.queue.pop_front();
+        }
         if self.active.is_none() {
             match self.queue.pop_front() {
                 Some(Queued::Joint(mv)) => {
@@ -342,7 +363,7 @@ impl Planner {
                         q: arm.snapshot().q,
                     })
                 }
-                None => return,
+                Some(Queued::Counter(_)) | None => return,
             }
         }
         let Some(active) = self.active.as_mut() else {

@@ -1,7 +1,8 @@
 //! Mode-0 move requests beyond plain joint moves: linear Cartesian moves in the base and tool
 //! frames (`set_position`, `set_tool_position`, `set_position_aa`), relative moves
 //! (`set_position(relative=True)`, `set_servo_angle(relative=True)`), circles (`move_circle`)
-//! and pauses (`set_pause_time`).
+//! pauses (`set_pause_time`) and the counter (`set_counter_reset`, `set_counter_increase`, run in
+//! queue order and reported in the rich report).
 //!
 //! Register layouts are the SDK's (`uxbus_cmd.py`, firmware ≥ 1.11.100, which the emulator
 //! reports):
@@ -15,6 +16,14 @@
 //! | 83 MOVE_RELATIVE | pose or joints ×7, speed, acc, mvtime, radius | is_joint_motion, is_axis_angle, [only_check_type, [motion_type]] |
 //! | 27 MOVE_CIRCLE | pose1 ×6, pose2 ×6, speed, acc, mvtime, percent | [coord, is_axis_angle, only_check_type] |
 //! | 26 SLEEP_INSTT | seconds | — |
+//! | 74 CNTER_RESET, 75 CNTER_PLUS | — | — |
+//! | 30 MOVE_SERVO_CART (mode 1) | pose ×6, speed, acc, tool coord (as a float) | — |
+//! | 93 MOVE_SERVO_CART_AA (mode 1) | pose ×6 (axis-angle), speed, acc | tool coord (s32 LE), relative |
+//!
+//! A servo Cartesian target (mode 1) is solved from the current joint angles and handed to
+//! the arm as a servo joint target, with the servo checks of `set_servo_angle_j` (joint limit:
+//! error 23; a step too large for one period: error 24); a target without a solution raises
+//! error 21.
 //!
 //! A blending radius (≥ 0) is accepted but not emulated: the arm stops at each corner, so the
 //! path reaches the same points with sharp corners (logged once per move at debug level).
@@ -38,6 +47,10 @@ const REG_MOVE_CIRCLE: u8 = 27;
 const REG_MOVE_LINE_TOOL: u8 = 28;
 const REG_MOVE_RELATIVE: u8 = 83;
 const REG_MOVE_LINE_AA: u8 = 92;
+const REG_MOVE_SERVO_CART: u8 = 30;
+const REG_CNTER_RESET: u8 = 74;
+const REG_CNTER_PLUS: u8 = 75;
+const REG_MOVE_SERVO_CART_AA: u8 = 93;
 
 /// The SDK's TCP speed range, mm/s (`XArmAPI._min_tcp_speed`, `_max_tcp_speed`).
 pub const TCP_SPEED_MAX: f64 = 1000.0;
@@ -55,6 +68,10 @@ pub(super) fn handles(reg: u8) -> bool {
             | REG_MOVE_LINE_TOOL
             | REG_MOVE_RELATIVE
             | REG_MOVE_LINE_AA
+            | REG_MOVE_SERVO_CART
+            | REG_MOVE_SERVO_CART_AA
+            | REG_CNTER_RESET
+            | REG_CNTER_PLUS
     )
 }
 
@@ -71,7 +88,7 @@ fn parse(params: &[u8], n: usize) -> Result<Parsed, Refusal> {
         f.push(f64::from(r.f32().map_err(|_| Refusal::BadParameters)?));
     }
     let bytes = r.rest().to_vec();
-    if f.iter().any(|v| v.is_nan()) || bytes.len() > 4 {
+    if f.iter().any(|v| v.is_nan()) || bytes.len() > 5 {
         return Err(Refusal::BadParameters);
     }
     Ok(Parsed { f, bytes })
@@ -326,7 +343,73 @@ pub(super) fn request(
             let start = ctl.planner.tail(&arm.snapshot().q);
             enqueue(arm, ctl, Queued::Dwell(t), start)
         }
+        REG_CNTER_RESET | REG_CNTER_PLUS => {
+            if !params.is_empty() {
+                return Outcome::Refused(Refusal::BadParameters);
+            }
+            let start = ctl.planner.tail(&arm.snapshot().q);
+            if !ctl
+                .planner
+                .push_queued(Queued::Counter(reg == REG_CNTER_RESET), Some(start))
+            {
+                return Outcome::Refused(Refusal::QueueFull);
+            }
+            Outcome::Done
+        }
+        REG_MOVE_SERVO_CART | REG_MOVE_SERVO_CART_AA => {
+            let aa = reg == REG_MOVE_SERVO_CART_AA;
+            let p = match parse(params, if aa { 8 } else { 9 }) {
+                Ok(p) => p,
+                Err(r) => return Outcome::Refused(r),
+            };
+            let (tool, relative) = if aa {
+                (byte(&p, 0) != 0, byte(&p, 4) != 0)
+            } else {
+                (p.f[8] == 1.0, false)
+            };
+            let frame = match (tool, relative) {
+                (true, _) => Frame::Tool,
+                (false, true) => Frame::Relative,
+                (false, false) => Frame::Base,
+            };
+            servo_cartesian(arm, ctl, &p.f[..6], frame, aa)
+        }
         _ => Outcome::Refused(Refusal::NotEmulated),
+    }
+}
+
+/// A servo Cartesian target of mode 1, solved from the current joint angles.
+fn servo_cartesian(
+    arm: &mut SimArm,
+    ctl: &mut ControllerState,
+    pose: &[f64],
+    frame: Frame,
+    axis_angle: bool,
+) -> Outcome {
+    let s = arm.snapshot();
+    if !arm.ready() {
+        return Outcome::Done;
+    }
+    if s.mode != super::sim_arm::MODE_SERVO {
+        return Outcome::Refused(Refusal::UnsupportedValue(
+            "servo Cartesian move outside mode 1",
+        ));
+    }
+    let start = ctl.kin.fk(&s.q);
+    let to = target_of(&start, pose, frame, axis_angle);
+    let cfg = ctl.reduced.arm_config(arm.config());
+    match ctl.kin.ik(&to, &s.q, &cfg.lower, &cfg.upper, 100) {
+        // A refusal shows in the status byte (the error it raised).
+        Some(q) => {
+            let _ = arm.servo_j(q);
+            Outcome::Done
+        }
+        None => fail(
+            arm,
+            ctl,
+            ERR_KINEMATIC,
+            "servo Cartesian target out of reach",
+        ),
     }
 }
 
