@@ -21,7 +21,9 @@ failure: no traceback, no SDK error line (`[ERROR]`, which the SDK logs for ever
 returns a code other than 0) and no non-zero `code`/`ret` it prints itself. The examples whose
 main loop runs as long as the arm is connected (tool GPIO polling, servo loops, report
 printing, task feedback) pass when they ran for `--endless-seconds` without a failure; those
-that can fail silently must also print their expected outcome (`EXPECT`). Prints one line per
+that can fail silently must also print their expected outcome (`EXPECT`). The counter example
+(100 cycles of 12 moves, half an hour on a real arm too) passes when it ran for the time limit
+without a failure and its counter went up. Prints one line per
 example with the reason of each failure and the count; `--json` prints the details.
 """
 
@@ -60,9 +62,13 @@ ENDLESS = {
     "7001-servo_j",
     "7002-servo_cartesian",
 }
+# Examples that take far longer than the time limit on a real arm too (100 cycles of 12 moves):
+# they pass when they ran for the limit without a failure and showed their outcome.
+LONG = {"1007-counter"}
 # What an example must print when it did what it says (where a silent failure is possible).
 EXPECT = {
     "3005-task_feedback": r"\[FB\] motion task \d+ execution completed",
+    "1007-counter": r"counter val: [1-9]",
 }
 FAILURE = re.compile(
     r"Traceback \(most recent call last\)|\[ERROR\][^\n]*|"
@@ -104,10 +110,11 @@ class Emulator:
         except subprocess.TimeoutExpired:
             self.proc.kill()
             _, err = self.proc.communicate()
+        # The SDK asks for SET_FEEDBACK_TYPE around every wait; keep the other warnings.
         self.warnings = [
             re.sub(r"\x1b\[[0-9;]*m", "", l).strip()
             for l in (err or "").splitlines()
-            if "WARN" in l
+            if "WARN" in l and "SET_FEEDBACK_TYPE" not in l
         ]
 
 
@@ -153,7 +160,7 @@ def run_one(path, binary, index, timeout, endless_s):
         if f not in failures:
             failures.append(f)
     why = []
-    if timed_out and not endless:
+    if timed_out and not endless and name not in LONG:
         why.append(f"no end within {timeout:.0f} s")
     elif not timed_out and rc != 0:
         why.append(f"exit status {rc}")

@@ -4,7 +4,7 @@ use super::kinematics::Kinematics;
 use super::motion::{JointMove, Planner};
 use super::registers;
 use super::services::{MotionLimits, Reduced};
-use super::sim_arm::{MODE_POSITION, SimArm};
+use super::sim_arm::{MODE_CARTESIAN_ONLINE, MODE_JOINT_ONLINE, MODE_POSITION, SimArm};
 use super::{position, services};
 use crate::codec::codes::{ERR_JOINT_LIMIT, WARN_CACHE_FULL, WARN_NO_COMMAND, WARN_PARAM};
 use crate::codec::command::{ParamReader, ParamWriter};
@@ -243,8 +243,14 @@ fn joint_move(arm: &mut SimArm, ctl: &mut ControllerState, params: &[u8], home: 
         // The status byte says "not ready to move"; the SDK returns 9.
         return Outcome::Done;
     }
-    if arm.snapshot().mode != MODE_POSITION {
-        return Outcome::Refused(Refusal::UnsupportedValue("position move outside mode 0"));
+    let mode = arm.snapshot().mode;
+    if mode == MODE_JOINT_ONLINE {
+        // Online planning: the new target replaces what is in progress.
+        ctl.planner.clear();
+    } else if mode != MODE_POSITION {
+        return Outcome::Refused(Refusal::UnsupportedValue(
+            "joint move outside modes 0 and 6",
+        ));
     }
     let cfg = *arm.config();
     for (i, &t) in target.iter().enumerate() {
@@ -365,13 +371,13 @@ fn apply(
         Command::CleanError => arm.clean_error(),
         Command::CleanWarn => arm.clean_warn(),
         Command::SetMode { mode, .. } => match mode {
-            0 | 1 | 4 => {
+            0 | 1 | 4 | MODE_JOINT_ONLINE | MODE_CARTESIAN_ONLINE => {
                 ctl.planner.clear();
                 arm.set_mode(mode);
             }
-            2 | 5 | 6 | 7 => {
+            2 | 5 => {
                 return Outcome::Refused(Refusal::UnsupportedValue(
-                    "mode 2 (teach), 5 (Cartesian velocity), 6/7 (online planning)",
+                    "mode 2 (teach), 5 (Cartesian velocity)",
                 ));
             }
             _ => return Outcome::Refused(Refusal::BadParameters),
@@ -534,7 +540,7 @@ mod tests {
     fn unsupported_values_are_refused_and_change_nothing() {
         let mut r = Rig::new();
         r.ready_in_mode(1);
-        for mode in [2u8, 5, 6, 7] {
+        for mode in [2u8, 5] {
             let (status, _) = r.call(reg::SET_MODE, &[mode, 0]);
             assert_eq!(sdk_code(status), 10, "mode {mode}");
             assert_eq!(r.arm.snapshot().mode, 1);

@@ -10,11 +10,15 @@
 //! is the `cmdnum` the controller reports. A stop (`set_state(4)`), an error or a mode change
 //! empties it; a pause (`set_state(3)`) freezes the move in progress until `set_state(0)`.
 
-use super::sim_arm::{MODE_POSITION, STATE_PAUSED, SimArm};
+#[cfg(test)]
+use super::sim_arm::MODE_POSITION;
+use super::sim_arm::{STATE_PAUSED, SimArm, is_position_mode};
 use std::collections::VecDeque;
 
-/// Moves the controller queues before it refuses more (warning 11, command cache full).
-pub const QUEUE_CAPACITY: usize = 256;
+/// Moves the controller queues before it refuses more (warning 11, command cache full). An
+/// emulator policy: twice the SDK's default `max_cmdnum` (512), which the SDK waits below by
+/// the cmdnum of the last report, so that a client keeping to it is never refused.
+pub const QUEUE_CAPACITY: usize = 1024;
 
 /// One queued joint move.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -328,7 +332,7 @@ impl Planner {
             return;
         }
         let s = arm.snapshot();
-        if s.mode != MODE_POSITION {
+        if !is_position_mode(s.mode) {
             self.clear();
             return;
         }

@@ -34,7 +34,7 @@ use super::cartesian::{self, PathError};
 use super::controller::{ControllerState, Outcome, Refusal};
 use super::kinematics::pose_of;
 use super::motion::{JointMove, Queued};
-use super::sim_arm::{MODE_POSITION, SimArm};
+use super::sim_arm::{MODE_CARTESIAN_ONLINE, MODE_POSITION, SimArm};
 use crate::codec::codes::{ERR_CIRCLE, ERR_JOINT_LIMIT, ERR_KINEMATIC, ERR_SAFETY_BOUNDARY};
 use crate::codec::command::ParamReader;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
@@ -132,8 +132,14 @@ fn target_of(start: &Isometry3<f64>, p: &[f64], frame: Frame, axis_angle: bool) 
     }
 }
 
-/// The checks every move shares; `Err` is the outcome to return.
-fn admit(arm: &SimArm, check: u8, motion_type: u8) -> Result<(), Outcome> {
+/// The checks every Cartesian move shares; `Err` is the outcome to return. In mode 7 (online
+/// planning) the new target replaces what is in progress.
+fn admit(
+    arm: &SimArm,
+    ctl: &mut ControllerState,
+    check: u8,
+    motion_type: u8,
+) -> Result<(), Outcome> {
     if check != 0 {
         return Err(Outcome::Refused(Refusal::UnsupportedValue(
             "check-only move (only_check_type)",
@@ -148,12 +154,16 @@ fn admit(arm: &SimArm, check: u8, motion_type: u8) -> Result<(), Outcome> {
         // The status byte says "not ready to move"; the SDK returns 9.
         return Err(Outcome::Done);
     }
-    if arm.snapshot().mode != MODE_POSITION {
-        return Err(Outcome::Refused(Refusal::UnsupportedValue(
-            "position move outside mode 0",
-        )));
+    match arm.snapshot().mode {
+        MODE_POSITION => Ok(()),
+        MODE_CARTESIAN_ONLINE => {
+            ctl.planner.clear();
+            Ok(())
+        }
+        _ => Err(Outcome::Refused(Refusal::UnsupportedValue(
+            "Cartesian move outside modes 0 and 7",
+        ))),
     }
-    Ok(())
 }
 
 fn speed_acc(ctl: &ControllerState, speed: f64, acc: f64) -> Result<(f64, f64), Outcome> {
@@ -247,7 +257,7 @@ pub(super) fn request(
                     byte(&p, 1),
                 )
             };
-            if let Err(o) = admit(arm, check, mt) {
+            if let Err(o) = admit(arm, ctl, check, mt) {
                 return o;
             }
             if n == 10 && p.f[9] >= 0.0 {
@@ -264,7 +274,7 @@ pub(super) fn request(
                 Ok(p) => p,
                 Err(r) => return Outcome::Refused(r),
             };
-            if let Err(o) = admit(arm, byte(&p, 2), byte(&p, 3)) {
+            if let Err(o) = admit(arm, ctl, byte(&p, 2), byte(&p, 3)) {
                 return o;
             }
             let frame = match (byte(&p, 0), byte(&p, 1)) {
@@ -279,7 +289,7 @@ pub(super) fn request(
                 Ok(p) => p,
                 Err(r) => return Outcome::Refused(r),
             };
-            if let Err(o) = admit(arm, byte(&p, 2), byte(&p, 3)) {
+            if let Err(o) = admit(arm, ctl, byte(&p, 2), byte(&p, 3)) {
                 return o;
             }
             if byte(&p, 0) != 0 {
@@ -301,7 +311,7 @@ pub(super) fn request(
                 Ok(p) => p,
                 Err(r) => return Outcome::Refused(r),
             };
-            if let Err(o) = admit(arm, byte(&p, 2), 0) {
+            if let Err(o) = admit(arm, ctl, byte(&p, 2), 0) {
                 return o;
             }
             if byte(&p, 0) != 0 {
@@ -337,7 +347,7 @@ pub(super) fn request(
             if !(t.is_finite() && t >= 0.0) {
                 return Outcome::Refused(Refusal::BadParameters);
             }
-            if let Err(o) = admit(arm, 0, 0) {
+            if let Err(o) = admit(arm, ctl, 0, 0) {
                 return o;
             }
             let start = ctl.planner.tail(&arm.snapshot().q);

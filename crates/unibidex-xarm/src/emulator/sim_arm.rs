@@ -23,6 +23,19 @@ pub use crate::codec::codes::{
 /// speed limit by far.
 pub const MAX_SERVO_STEP_RAD: f64 = 0.35;
 
+/// Mode 6: joint online planning (a new joint target replaces the one in progress).
+pub const MODE_JOINT_ONLINE: u8 = 6;
+/// Mode 7: Cartesian online planning (a new Cartesian target replaces the one in progress).
+pub const MODE_CARTESIAN_ONLINE: u8 = 7;
+
+/// `true` for the modes whose moves the controller plans: 0, and the online modes 6 and 7.
+pub fn is_position_mode(mode: u8) -> bool {
+    matches!(
+        mode,
+        MODE_POSITION | MODE_JOINT_ONLINE | MODE_CARTESIAN_ONLINE
+    )
+}
+
 /// Emulator convention for reported currents: `i = tau / TORQUE_CONSTANT` (N·m per A at the
 /// joint). Not a vendor figure.
 pub const TORQUE_CONSTANT: f64 = 5.0;
@@ -582,11 +595,12 @@ impl SimArm {
         Ok(())
     }
 
-    /// Mode 0: the point of a planned joint move for this instant. The emulator's motion
+    /// Mode 0 (and the online-planning modes 6 and 7): the point of a planned move for this
+    /// instant. The emulator's motion
     /// planner supplies one per physics step (with speed and acceleration within the limits);
     /// the arm follows it like a servo target and reports state 1 (moving) while it does.
     pub fn track_planned(&mut self, q: [f64; 7]) -> Result<(), Refusal> {
-        if !self.ready() || self.mode != MODE_POSITION {
+        if !self.ready() || !is_position_mode(self.mode) {
             return Err(Refusal::NotReady);
         }
         if q.iter().any(|v| !v.is_finite()) {
@@ -643,7 +657,7 @@ impl SimArm {
             let vmax = self.cfg.max_speed[i];
             let amax = self.cfg.max_acc[i] * dt;
             let v = match (active, self.mode, self.servo_target) {
-                (true, MODE_SERVO | MODE_POSITION, Some(t)) => {
+                (true, m, Some(t)) if m == MODE_SERVO || is_position_mode(m) => {
                     ((t[i] - self.q[i]) / dt).clamp(-vmax, vmax)
                 }
                 (true, MODE_JOINT_VELOCITY, _) => {
