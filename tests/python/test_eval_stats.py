@@ -1,7 +1,9 @@
 """The evaluation's statistics (crates/unibidex-eval/src/stats.rs) against scipy: the Wilson and
 exact (Clopper–Pearson) intervals, the exact McNemar test, Fisher's exact test, Holm's adjustment
-and the exact power of the McNemar test, over grids of counts; then the intervals and tests in
-`unibidex eval --json` recomputed with scipy from the counts the JSON reports."""
+and the exact power of the McNemar test, over grids of counts; the Student-t quantiles and
+intervals and the Wilcoxon signed-rank test of the per-trial claims, on random samples; then the
+intervals and tests in `unibidex eval --json` recomputed with scipy from the counts the JSON
+reports."""
 
 import json
 import math
@@ -178,6 +180,112 @@ def test_mcnemar_power_matches_scipy(answers):
             assert g[0] == pytest.approx(_power(n, p10, p01), rel=1e-8, abs=1e-12), case
 
 
+def _continuous_cases(rnd):
+    """Queries for the t distribution, the mean's t interval and the Wilcoxon test."""
+    qs, cases = [], []
+    for nu in [1, 2, 3, 5, 9, 10, 29, 39, 99, 199, 999]:
+        for p in [0.5, 0.6, 0.9, 0.975, 0.995, 0.025, 1e-4]:
+            qs.append(f"tq {p!r} {nu}")
+            cases.append(("tq", p, nu))
+        for t in [-8.0, -2.5, -0.3, 0.0, 0.7, 1.96, 4.0, 30.0]:
+            qs.append(f"tcdf {t!r} {nu}")
+            cases.append(("tcdf", t, nu))
+    for z in [-3.0, -1.0, 0.0, 0.5, 1.959963984540054, 3.3, 6.0, 9.0]:
+        qs.append(f"normsf {z!r}")
+        cases.append(("normsf", z))
+    for _ in range(60):
+        n = rnd.choice([2, 3, 5, 12, 40, 200])
+        kind = rnd.random()
+        if kind < 0.3:   # skewed with many zeros, like clamp counts or time stalled
+            v = [0.0 if rnd.random() < 0.6 else rnd.expovariate(0.01) for _ in range(n)]
+        else:
+            v = [rnd.gauss(50.0, 12.0) for _ in range(n)]
+        qs.append("meanci " + " ".join(repr(x) for x in v))
+        cases.append(("meanci", v))
+    for _ in range(120):
+        n = rnd.choice([1, 3, 6, 10, 25, 50, 51, 120, 200])
+        kind = rnd.random()
+        if kind < 0.4:   # continuous, no ties or zeros: exact up to 50
+            d = [rnd.gauss(0.3, 1.0) for _ in range(n)]
+        elif kind < 0.7:  # integer counts: ties and zeros, normal approximation
+            d = [float(rnd.randint(-3, 5)) for _ in range(n)]
+        else:             # many exact zeros (both controllers identical) plus a few
+            d = [0.0 if rnd.random() < 0.7 else rnd.gauss(-0.5, 1.0) for _ in range(n)]
+        qs.append("wilcoxon " + " ".join(repr(x) for x in d))
+        cases.append(("wilcoxon", d))
+    return qs, cases
+
+
+@pytest.fixture(scope="module")
+def continuous():
+    qs, cases = _continuous_cases(random.Random(1818))
+    return cases, _ask(qs)
+
+
+def test_t_distribution_and_normal_tail_match_scipy(continuous):
+    t, norm = scipy_stats.t, scipy_stats.norm
+    cases, got = continuous
+    n_checked = 0
+    for case, g in zip(cases, got):
+        if case[0] == "tq":
+            _, p, nu = case
+            assert g[0] == pytest.approx(t.ppf(p, nu), rel=1e-10, abs=1e-12), case
+            n_checked += 1
+        elif case[0] == "tcdf":
+            _, x, nu = case
+            assert g[0] == pytest.approx(t.cdf(x, nu), rel=1e-10, abs=1e-15), case
+            n_checked += 1
+        elif case[0] == "normsf":
+            assert g[0] == pytest.approx(norm.sf(case[1]), rel=1e-10, abs=1e-300), case
+            n_checked += 1
+    assert n_checked > 150
+
+
+def test_mean_t_interval_matches_scipy(continuous):
+    import numpy as np
+    cases, got = continuous
+    n_checked = 0
+    for case, g in zip(cases, got):
+        if case[0] != "meanci":
+            continue
+        v = np.array(case[1])
+        sem = scipy_stats.sem(v)
+        if sem == 0:  # all values equal: scipy gives nan, the interval is the value itself
+            lo = hi = v.mean()
+        else:
+            lo, hi = scipy_stats.t.interval(0.95, len(v) - 1, loc=v.mean(), scale=sem)
+        assert g[0] == pytest.approx(v.mean(), rel=1e-12, abs=1e-12), case
+        assert g[1] == pytest.approx(lo, rel=1e-9, abs=1e-9), case
+        assert g[2] == pytest.approx(hi, rel=1e-9, abs=1e-9), case
+        n_checked += 1
+    assert n_checked == 60
+
+
+def test_wilcoxon_matches_scipy(continuous):
+    import numpy as np
+    cases, got = continuous
+    seen = {"exact": 0, "approx": 0}
+    for case, g in zip(cases, got):
+        if case[0] != "wilcoxon":
+            continue
+        d = np.array(case[1])
+        nz = d[d != 0]
+        p, w_plus, n, exact = g[0], g[1], int(g[2]), bool(g[3])
+        assert n == len(nz), case
+        if n == 0:
+            assert p == 1.0
+            continue
+        ranks = scipy_stats.rankdata(np.abs(nz))
+        assert w_plus == pytest.approx(ranks[nz > 0].sum(), abs=1e-9), case
+        untied = len(np.unique(np.abs(nz))) == n
+        assert exact == (n <= 50 and untied), case
+        method = "exact" if exact else "approx"
+        want = scipy_stats.wilcoxon(nz, zero_method="wilcox", correction=False, method=method)
+        assert p == pytest.approx(want.pvalue, rel=1e-9, abs=1e-15), (case, method)
+        seen[method] += 1
+    assert seen["exact"] > 20 and seen["approx"] > 20, seen
+
+
 @pytest.fixture(scope="module")
 def eval_json():
     cmd = [str(_bin()), "eval", "--seeds", "3..4", "--trials", "2", "--subtask", "towel-folding",
@@ -217,6 +325,30 @@ def test_eval_json_intervals_and_tests_agree_with_scipy(eval_json):
     for c, h in zip(comps, holm):
         assert c["mcnemar_p_holm"] == pytest.approx(h, rel=1e-6)
         assert c["significant"] == (c["mcnemar_p_holm"] <= 0.05)
+
+
+def test_eval_json_claims_have_intervals_and_holm_corrected_tests(eval_json):
+    doc = eval_json
+    names = ["jerk_rms", "stalled", "joint_limit_margin", "inter_arm_distance", "overshoot",
+             "large_error_events", "position_clamps", "rate_clamps"]
+    for r in doc["results"]:
+        assert [c["name"] for c in r["claims"]] == names
+        for c in r["claims"]:
+            assert c["n"] == doc["trials"]
+            assert c["ci95"]["lo"] <= c["mean"] + 1e-9 and c["mean"] <= c["ci95"]["hi"] + 1e-9
+            assert c["min"] <= c["median"] <= c["max"]
+    cc = doc["claim_comparisons"]
+    assert len(cc) == 2 * len(names)
+    holm = _holm([c["wilcoxon_p"] for c in cc])
+    for c, h in zip(cc, holm):
+        assert c["wilcoxon_p_holm"] == pytest.approx(h, rel=1e-6)
+        assert c["significant"] == (c["wilcoxon_p_holm"] <= 0.05)
+        assert c["pairs"] == doc["trials"]
+        assert c["difference_mean"] == pytest.approx(c["method_mean"] - c["baseline_mean"], abs=2e-6)
+        lo, hi = c["difference_ci95"]["lo"], c["difference_ci95"]["hi"]
+        assert lo <= c["difference_mean"] + 1e-9 <= hi + 2e-9
+        assert 0 <= c["wilcoxon_n"] <= c["pairs"]
+        assert c["favours"] in ({"method", "baseline"} if c["significant"] else {"none"})
 
 
 def test_eval_json_pools_the_seeds_and_reports_their_spread(eval_json):

@@ -8,6 +8,11 @@
 //! fisher A B C D      → p          (Fisher's exact, two-sided, table [[A, B], [C, D]])
 //! holm P1 P2 …        → P1' P2' …  (Holm-adjusted)
 //! power N P10 P01     → power      (exact McNemar at α = 0.05)
+//! tq P NU             → t          (Student-t quantile)
+//! tcdf T NU           → p          (Student-t distribution function)
+//! normsf Z            → p          (standard normal upper tail)
+//! meanci X1 X2 …      → mean lo hi (mean with its 95 % t interval)
+//! wilcoxon D1 D2 …    → p w⁺ n exact (two-sided signed-rank test of the differences)
 //! ```
 //!
 //! `cargo run -p unibidex-eval --example stats < queries.txt`
@@ -70,6 +75,39 @@ fn answer(line: &str) -> Result<String, String> {
             format!(
                 "{:.17e}",
                 stats::mcnemar_power(v[0] as u64, v[1], v[2], 0.05)
+            )
+        }
+        "tq" | "tcdf" => {
+            let v = floats()?;
+            if v.len() != 2 {
+                return Err(format!("`{op}` takes 2 numbers"));
+            }
+            let x = if op == "tq" {
+                stats::student_t_quantile(v[0], v[1])
+            } else {
+                stats::student_t_cdf(v[0], v[1])
+            };
+            format!("{x:.17e}")
+        }
+        "normsf" => {
+            let v = floats()?;
+            if v.len() != 1 {
+                return Err("`normsf` takes 1 number".into());
+            }
+            format!("{:.17e}", stats::normal_sf(v[0]))
+        }
+        "meanci" => {
+            let m = stats::mean_t_interval(&floats()?, 0.95).ok_or("`meanci` takes values")?;
+            format!("{:.17e} {:.17e} {:.17e}", m.mean, m.lo, m.hi)
+        }
+        "wilcoxon" => {
+            let w = stats::wilcoxon_signed_rank(&floats()?);
+            format!(
+                "{:.17e} {:.17e} {} {}",
+                w.p,
+                w.w_plus,
+                w.n,
+                u8::from(w.exact)
             )
         }
         _ => return Err(format!("unknown query `{op}`")),
