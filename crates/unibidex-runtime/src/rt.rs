@@ -89,12 +89,14 @@ pub enum Phase {
     /// sample waits up to a period for the tick that uses it.
     #[default]
     Fixed,
-    /// A tick runs as soon as a new sample arrives, once at least half a period has passed since
-    /// the last tick, and the schedule restarts from it (the next tick a period later, or sooner
-    /// on the next sample). A sample waits about 0.1 ms instead of up to a period; the
-    /// commands' intervals then vary between half a period and a period. The wait checks the
+    /// After a tick without a new sample (an input slower than the loop, such as a 90 Hz VR
+    /// page), the next tick runs as soon as a new sample arrives, once at least half a period
+    /// has passed since the last tick, and the schedule restarts from it (the next tick a period
+    /// later). A sample then waits about 0.1 ms instead of up to a period; the commands'
+    /// intervals vary between half a period and a period (the step still assumes one period).
+    /// An input as fast as the loop (leader arms) keeps the fixed schedule. The wait checks the
     /// input every 100 µs, which costs wake-ups. Only inputs that say when a sample arrives
-    /// (VR, leader arms) move the tick; others run on the fixed schedule.
+    /// (VR, leader arms) move the tick.
     OnSample,
 }
 

@@ -128,6 +128,8 @@ impl Session {
         // The schedule starts now, after the setup above: the first tick is due at once.
         let mut schedule = Instant::now();
         let mut last_start = schedule;
+        // Whether the last tick used a new sample.
+        let mut last_new = false;
         let mut ended = Ended::Duration;
         loop {
             if max_ticks.is_some_and(|m| tick >= m) {
@@ -147,8 +149,14 @@ impl Session {
                         wait_until(deadline);
                         false
                     }
-                    crate::rt::Phase::OnSample => {
+                    // Only an input slower than the loop moves the tick: after a tick that had
+                    // a new sample the next one keeps its deadline.
+                    crate::rt::Phase::OnSample if !last_new => {
                         wait_until_or_sample(deadline, last_start + period / 2, self.input.as_ref())
+                    }
+                    crate::rt::Phase::OnSample => {
+                        wait_until(deadline);
+                        false
                     }
                 };
                 let started = Instant::now();
@@ -184,6 +192,7 @@ impl Session {
             // A new sample, not a re-publication of the last one (a dropout, a button edge):
             // only a new one has a journey to measure.
             let new_sample = fresh && (sample.stamp, sample.seq) != last_sample;
+            last_new = new_sample;
             if new_sample {
                 last_sample = (sample.stamp, sample.seq);
                 // Scripted and replayed samples begin where they arrive: device → server is 0.
