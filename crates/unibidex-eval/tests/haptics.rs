@@ -389,3 +389,112 @@ fn a_push_is_detected_within_the_observers_latency_and_released() {
     assert_eq!(flips, 1, "the contact state chattered");
     assert!(off_at.expect("never released") < 0.2, "{off_at:?}");
 }
+
+/// A payload change absorbed by identification: a 1.5 kg load (its weight at the flange, which is
+/// how the cell applies it) reads as contact until the free-space sweeps are run again with it;
+/// the identification then finds its mass, and the estimate at a pose away from the sweeps'
+/// centre falls below the deadband (a torque offset alone could not do that at every pose).
+#[test]
+fn a_payload_change_is_absorbed_after_identification() {
+    use unibidex_eval::haptics::sweep;
+    use unibidex_pipeline::haptics::friction::Friction;
+    use unibidex_pipeline::haptics::identify::{PayloadIdentifier, flange_jacobian};
+    use unibidex_pipeline::haptics::store::ArmIdentification;
+    let mass = 1.5;
+    let cfg = HapticsConfig::default();
+    let model = tcp_model();
+    let elsewhere = JointVec::from(HOME) + JointVec::from([0.4, 0.3, -0.3, 0.3, 0.4, -0.3, 0.5]);
+    let hold = move |_: f64| elsewhere;
+    let weight = Vector3::new(0.0, 0.0, -9.81 * mass);
+    // The peak estimate at rest at `elsewhere`, after the observer settled.
+    let at_rest = |h: &mut Haptics, seed: u64| -> f64 {
+        let mut cell = free_space(seed);
+        cell.set_flange_force(Arm::Left, Some(weight));
+        let mut peak = 0.0f64;
+        drive(
+            &mut cell,
+            Arm::Left,
+            h,
+            2.0,
+            0.0,
+            &hold,
+            &mut |t, _, _, est, _| {
+                if t > 1.5 {
+                    peak = peak.max(est.amax());
+                }
+            },
+        )
+        .expect("drive");
+        peak
+    };
+    let mut h = Haptics::new(&cfg, DT, &model).expect("haptics");
+    let before = at_rest(&mut h, 21);
+    // Identification sweeps with the payload on.
+    let mut cell = free_space(23);
+    cell.set_flange_force(Arm::Left, Some(weight));
+    let mut probe = Haptics::new(&cfg, DT, &model).expect("haptics");
+    probe.set_friction(Friction {
+        velocity_scale: cfg.friction_velocity_rad_s,
+        ..Friction::none()
+    });
+    let mut id =
+        PayloadIdentifier::new(cfg.friction_velocity_rad_s, cell.gravity_in_base(Arm::Left));
+    let mut data = Data::<7>::new(&model).expect("data");
+    let motion = sweep(JointVec::from(HOME));
+    drive(
+        &mut cell,
+        Arm::Left,
+        &mut probe,
+        12.0,
+        0.0,
+        &motion,
+        &mut |t, _, s, est, _| {
+            if t > 1.0 {
+                let (flange, j) = flange_jacobian(&model, &mut data, &s.q);
+                id.push(&flange, &j, &s.dq, est);
+            }
+        },
+    )
+    .expect("drive");
+    let fit = id.fit().expect("fit");
+    let entry = ArmIdentification::from_payload_fit(
+        &fit,
+        &cfg.torque_offset,
+        cfg.payload_mass_kg,
+        &cfg.payload_com_m,
+        "simulated cell",
+    );
+    h.apply_identification(&entry).expect("apply");
+    let after = at_rest(&mut h, 21);
+    println!(
+        "payload {mass} kg: identified {:.3} kg at {:.3?} m; estimate at another pose {before:.2} N·m \
+         before, {after:.3} N·m after",
+        fit.mass_kg,
+        fit.com_m.as_slice()
+    );
+    assert!(
+        before > 3.0,
+        "the unknown payload shows as contact: {before}"
+    );
+    assert!((fit.mass_kg - mass).abs() < 0.1 * mass, "{}", fit.mass_kg);
+    assert!(fit.com_m.norm() < 0.02, "{:?}", fit.com_m);
+    assert!(after < cfg.deadband_nm, "{after}");
+}
+
+/// The flange frame and Jacobian the identification uses, from a TCP-tipped model, are the
+/// flange-tipped model's.
+#[test]
+fn the_flange_jacobian_of_a_tcp_model_is_the_flange_models() {
+    let flange = Model::xarm7(&Xarm7Options {
+        tip: Xarm7Tip::Flange,
+        gripper_payload: true,
+    });
+    let tcp = tcp_model();
+    let q = JointVec::from([0.3, -0.4, 0.2, 1.1, -0.5, 0.9, 0.7]);
+    let mut d = Data::<7>::new(&flange).expect("data");
+    fk_and_jacobian(&flange, &mut d, &q);
+    let mut d2 = Data::<7>::new(&tcp).expect("data");
+    let (pose, j) = unibidex_pipeline::haptics::identify::flange_jacobian(&tcp, &mut d2, &q);
+    assert!((pose.translation.vector - d.tip.translation.vector).norm() < 1e-12);
+    assert!((j - d.jacobian).amax() < 1e-12, "{}", j - d.jacobian);
+}

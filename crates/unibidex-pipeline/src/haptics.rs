@@ -115,12 +115,18 @@ impl Haptics {
         self.reset();
     }
 
-    /// Applies a stored identification (`unibidex haptics identify`): its friction model, and its
-    /// torque offsets in place of the configured ones.
-    pub fn apply_identification(&mut self, id: &store::ArmIdentification) {
+    /// Applies a stored identification (`unibidex haptics identify`): its friction model, its
+    /// torque offsets in place of the configured ones, and its payload in place of the
+    /// configured one (rebuilding the model: not for the control thread).
+    pub fn apply_identification(
+        &mut self,
+        id: &store::ArmIdentification,
+    ) -> Result<(), PipelineError> {
+        self.set_payload(id.payload_mass_kg, &Vector3::from(id.payload_com_m))?;
         self.friction = id.friction();
         self.c.torque_offset = id.torque_offset;
         self.reset();
+        Ok(())
     }
 
     /// The per-joint torque offsets in use (`torque_offset` plus identified offsets), N·m.

@@ -176,7 +176,7 @@ impl HapticsCheck {
                 let mut h = Bimanual::new(Haptics::new(c, dt, model)?, Haptics::new(c, dt, model)?);
                 for arm in Arm::BOTH {
                     if let Some(id) = &identification[arm] {
-                        h[arm].apply_identification(id);
+                        h[arm].apply_identification(id)?;
                     }
                 }
                 Ok(h)

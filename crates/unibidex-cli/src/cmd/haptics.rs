@@ -23,10 +23,11 @@ use anyhow::Context;
 use clap::{Args, Subcommand};
 use std::path::{Path, PathBuf};
 use unibidex_core::{Arm, Bimanual};
-use unibidex_eval::haptics::{DT, identify_friction};
+use unibidex_eval::haptics::{DT, drive, sweep};
 use unibidex_pipeline::Pipeline;
 use unibidex_pipeline::haptics::Haptics;
-use unibidex_pipeline::haptics::identify::FrictionFit;
+use unibidex_pipeline::haptics::friction::Friction;
+use unibidex_pipeline::haptics::identify::{PayloadFit, PayloadIdentifier, flange_jacobian};
 use unibidex_pipeline::haptics::store::{ArmIdentification, IdentificationFile};
 
 use super::common::{FileConfig, OpenInput};
@@ -131,21 +132,30 @@ fn identify(a: IdentifyArgs) -> anyhow::Result<()> {
     let hcfg = &cfg.pipeline.haptics;
     let model = cfg.follower_model();
     let home = cfg.home();
-    let mut fits: Bimanual<Option<FrictionFit>> = Bimanual::default();
+    let mut fits: Bimanual<Option<PayloadFit>> = Bimanual::default();
     for arm in Arm::BOTH {
         let mut cell = unibidex_sim::SimCell::new(free_space(&cfg, a.seed))
             .context("building the simulated cell")?;
-        let mut h = Haptics::new(hcfg, DT, &model).context("the haptics estimator")?;
-        let fit = identify_friction(&mut cell, arm, &mut h, home[arm], a.duration)
+        let fit = sweep_and_fit(&mut cell, arm, hcfg, &model, home[arm], a.duration)
             .with_context(|| format!("identifying the {} arm", arm.name()))?;
-        tracing::info!(arm = arm.name(), samples = fit.samples, "identified");
+        tracing::info!(
+            arm = arm.name(),
+            samples = fit.friction.samples,
+            "identified"
+        );
         fits[arm] = Some(fit);
     }
     let mut file = IdentificationFile::load(&out)?;
     let mut entries = Vec::new();
     for arm in Arm::BOTH {
         let Some(fit) = &fits[arm] else { continue };
-        let e = ArmIdentification::from_fit(fit, &hcfg.torque_offset, "simulated cell");
+        let e = ArmIdentification::from_payload_fit(
+            fit,
+            &hcfg.torque_offset,
+            hcfg.payload_mass_kg,
+            &hcfg.payload_com_m,
+            "simulated cell",
+        );
         e.validate()
             .map_err(|m| anyhow::anyhow!("the {} arm's fit is out of range: {m}", arm.name()))?;
         file.arms.insert(sim_arm_name(arm), e.clone());
@@ -168,6 +178,43 @@ fn identify(a: IdentifyArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// `secs` of free-space sweep of `arm` on `cell` (every joint both ways, from rest), with a
+/// haptics stage of `config` run without friction; the samples after the first second (the ramp,
+/// the observer's start) are fitted for friction, offsets and a payload beyond the configured one.
+pub fn sweep_and_fit(
+    cell: &mut unibidex_sim::SimCell,
+    arm: Arm,
+    config: &unibidex_pipeline::config::HapticsConfig,
+    model: &unibidex_model::Model,
+    home: unibidex_core::JointVec,
+    secs: f64,
+) -> anyhow::Result<PayloadFit> {
+    let mut h = Haptics::new(config, DT, model).context("the haptics estimator")?;
+    let scale = config.friction_velocity_rad_s;
+    h.set_friction(Friction {
+        velocity_scale: scale,
+        ..Friction::none()
+    });
+    let mut id = PayloadIdentifier::new(scale, cell.gravity_in_base(arm));
+    let mut data = unibidex_model::Data::<7>::new(model)?;
+    let motion = sweep(home);
+    drive(
+        cell,
+        arm,
+        &mut h,
+        secs,
+        0.0,
+        &motion,
+        &mut |t, _, s, est, _| {
+            if t > 1.0 {
+                let (flange, j) = flange_jacobian(model, &mut data, &s.q);
+                id.push(&flange, &j, &s.dq, est);
+            }
+        },
+    )?;
+    Ok(id.fit()?)
+}
+
 /// The session's cell without the table, the arms 3 m apart: nothing touches them.
 fn free_space(cfg: &FileConfig, seed: u64) -> unibidex_sim::SimConfig {
     let mut s = cfg.sim_config(seed);
@@ -179,8 +226,9 @@ fn free_space(cfg: &FileConfig, seed: u64) -> unibidex_sim::SimConfig {
 
 fn print_entry(name: &str, e: &ArmIdentification) {
     println!(
-        "{name}: {} samples, fit residual (RMS of the free-space estimate before → after the fit)",
-        e.samples
+        "{name}: {} samples, payload {:.3} kg at ({:.3}, {:.3}, {:.3}) m (flange frame), fit \
+         residual (RMS of the free-space estimate before → after the fit)",
+        e.samples, e.payload_mass_kg, e.payload_com_m[0], e.payload_com_m[1], e.payload_com_m[2]
     );
     println!("  joint   Coulomb N·m   viscous N·m·s/rad   offset N·m   RMS before → after N·m");
     for i in 0..7 {
@@ -224,7 +272,7 @@ fn apply_file(
     let file = IdentificationFile::load(path)?;
     for arm in Arm::BOTH {
         let e = file.get(&names[arm], path)?;
-        pipeline.haptics_mut(arm).apply_identification(e);
+        pipeline.haptics_mut(arm).apply_identification(e)?;
         tracing::info!(arm = arm.name(), entry = %names[arm], "haptics identification loaded");
     }
     Ok(())

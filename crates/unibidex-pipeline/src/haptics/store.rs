@@ -34,6 +34,13 @@ pub struct ArmIdentification {
     pub samples: u64,
     /// What the sweeps ran on (e.g. `simulated cell`, `xArm at 192.168.1.10`).
     pub source: String,
+    /// Payload beyond the follower model's own, kg: the configured one and the identified one
+    /// together (replaces `haptics.payload_mass_kg`; 0: none).
+    #[serde(default)]
+    pub payload_mass_kg: f64,
+    /// The payload's centre of mass in the flange frame, m.
+    #[serde(default)]
+    pub payload_com_m: [f64; 3],
 }
 
 impl ArmIdentification {
@@ -49,7 +56,28 @@ impl ArmIdentification {
             rms_after_nm: arr(&fit.rms_after),
             samples: fit.samples,
             source: source.to_string(),
+            payload_mass_kg: 0.0,
+            payload_com_m: [0.0; 3],
         }
+    }
+
+    /// The entry for a fit with a payload, made with the configured torque offsets
+    /// `base_offset` and payload (`base_mass` kg at `base_com` m): the payloads add.
+    pub fn from_payload_fit(
+        fit: &super::identify::PayloadFit,
+        base_offset: &[f64; 7],
+        base_mass: f64,
+        base_com: &[f64; 3],
+        source: &str,
+    ) -> Self {
+        let mut e = Self::from_fit(&fit.friction, base_offset, source);
+        let m = base_mass + fit.mass_kg;
+        if m > 0.0 {
+            e.payload_mass_kg = m;
+            e.payload_com_m =
+                std::array::from_fn(|i| (base_mass * base_com[i] + fit.mass_kg * fit.com_m[i]) / m);
+        }
+        e
     }
 
     /// The friction model of the entry.
@@ -75,6 +103,11 @@ impl ArmIdentification {
         each("friction_coulomb_nm", &self.friction_coulomb_nm, 50.0)?;
         each("friction_viscous_nm_s", &self.friction_viscous_nm_s, 100.0)?;
         each("torque_offset", &self.torque_offset, 100.0)?;
+        let m = self.payload_mass_kg;
+        if !(m.is_finite() && (0.0..=20.0).contains(&m)) {
+            return Err(format!("payload_mass_kg = {m} is outside [0, 20] kg"));
+        }
+        each("payload_com_m", &self.payload_com_m, 1.0)?;
         let v = self.friction_velocity_rad_s;
         if !(v.is_finite() && v > 0.0 && v <= 1.0) {
             return Err(format!(
@@ -195,6 +228,8 @@ mod tests {
             rms_after_nm: [0.1; 7],
             samples: 4750,
             source: "simulated cell".into(),
+            payload_mass_kg: 0.5,
+            payload_com_m: [0.0, 0.0, 0.05],
         }
     }
 
