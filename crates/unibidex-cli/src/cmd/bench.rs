@@ -1,5 +1,6 @@
 //! `unibidex bench`: the full bimanual control step per controller, median and p99; `unibidex
-//! bench loop`: the loop's tick lateness against the machine's floor ([`super::bench_loop`]).
+//! bench loop`: the loop's tick lateness against the machine's floor ([`super::bench_loop`]);
+//! `unibidex bench latency`: the whole chain ([`super::bench_latency`]).
 
 use super::common::{FileConfig, build_pipeline, scripted_operator};
 use clap::{Args, Subcommand};
@@ -15,6 +16,9 @@ pub enum BenchCmd {
     /// Tick lateness of the real-time loop against a bare `clock_nanosleep` loop (the machine's
     /// floor), taking turns in the same run.
     Loop(super::bench_loop::LoopArgs),
+    /// The whole chain, an input frame to its command's bytes at an emulated xArm, against the
+    /// machine's floor in the same run.
+    Latency(super::bench_latency::LatencyArgs),
 }
 
 /// Arguments of `unibidex bench`.
@@ -63,8 +67,10 @@ fn time_controller(
 
 /// Runs `unibidex bench`.
 pub fn run(args: BenchArgs) -> anyhow::Result<()> {
-    if let Some(BenchCmd::Loop(a)) = args.what {
-        return super::bench_loop::run(a);
+    match args.what {
+        Some(BenchCmd::Loop(a)) => return super::bench_loop::run(a),
+        Some(BenchCmd::Latency(a)) => return super::bench_latency::run(a),
+        None => {}
     }
     let cfg = FileConfig::load(args.config.as_deref())?;
     let mut out = serde_json::Map::new();

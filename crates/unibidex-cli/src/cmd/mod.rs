@@ -1,7 +1,10 @@
 //! One module per subcommand group. Each defines its clap arguments and a `run` function.
 
 pub mod bench;
+pub mod bench_latency;
+pub mod bench_leader;
 pub mod bench_loop;
+pub mod bench_vr_client;
 pub mod calibrate;
 pub mod camera;
 pub mod camera_render;
