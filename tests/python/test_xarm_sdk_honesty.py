@@ -60,7 +60,6 @@ def test_requests_not_emulated_are_refused_not_acknowledged(arm):
         "set_position (check only)": lambda: arm.set_position(
             *pose, speed=50, wait=False, only_check_type=1
         ),
-        "set_mode(5)": lambda: arm.set_mode(5),
         "set_mode(2)": lambda: arm.set_mode(2),
     }
     for name, call in refused.items():

@@ -195,3 +195,17 @@ def test_reduced_mode_caps_the_tcp_speed_and_the_report_has_the_limits(arm):
     assert arm.set_position(x=30, relative=True, speed=500, mvacc=5000, wait=True) == 0
     assert time.monotonic() - t0 > 0.6
     assert arm.set_reduced_mode(False) == 0
+
+
+def test_cartesian_velocity_moves_the_tcp_along_the_commanded_direction(arm):
+    assert arm.set_servo_angle(angle=START_Q, speed=3.0, mvacc=20, is_radian=True, wait=True) == 0
+    start = pose(arm)
+    assert arm.set_mode(5) == 0 and arm.set_state(0) == 0
+    time.sleep(0.1)
+    # 50 mm/s along y for 0.4 s (the duration stops it): 20 mm, x and z unchanged.
+    assert arm.vc_set_cartesian_velocity([0, 50, 0, 0, 0, 0], duration=0.4) == 0
+    time.sleep(0.8)
+    end = pose(arm)
+    assert abs(end[1] - start[1] - 20.0) < 1.5, (start, end)
+    assert abs(end[0] - start[0]) < 0.5 and abs(end[2] - start[2]) < 0.5, (start, end)
+    assert arm.set_mode(0) == 0 and arm.set_state(0) == 0

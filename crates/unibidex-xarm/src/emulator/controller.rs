@@ -79,6 +79,38 @@ pub struct ControllerState {
     pub reduced: Reduced,
     /// TCP and joint jerk, acceleration and speed limits (the rich report's).
     pub limits: MotionLimits,
+    /// The Cartesian velocity of mode 5 (`vc_set_cartesian_velocity`).
+    pub cart_vel: Option<position::CartVel>,
+}
+
+impl ControllerState {
+    /// Mode 5: turns the Cartesian velocity into joint rates for this step. Call once per
+    /// physics step, before [`SimArm::step`].
+    pub fn drive_cartesian_velocity(&mut self, arm: &mut SimArm) {
+        let Some(cv) = self.cart_vel else {
+            return;
+        };
+        let s = arm.snapshot();
+        if s.mode != super::sim_arm::MODE_CARTESIAN_VELOCITY || !arm.ready() {
+            self.cart_vel = None;
+            return;
+        }
+        if cv.until.is_some_and(|t| s.time >= t) {
+            self.cart_vel = None;
+            let _ = arm.joint_velocity([0.0; 7], None);
+            return;
+        }
+        let mut lin = nalgebra::Vector3::new(cv.twist[0], cv.twist[1], cv.twist[2]) / 1000.0;
+        let mut ang = nalgebra::Vector3::new(cv.twist[3], cv.twist[4], cv.twist[5]);
+        if cv.tool {
+            let r = self.kin.fk(&s.q).rotation;
+            lin = r * lin;
+            ang = r * ang;
+        }
+        let twist = nalgebra::Vector6::new(lin.x, lin.y, lin.z, ang.x, ang.y, ang.z);
+        let dq = self.kin.joint_rates(&s.q, &twist);
+        let _ = arm.joint_velocity(dq, None);
+    }
 }
 
 impl Default for ControllerState {
@@ -89,6 +121,7 @@ impl Default for ControllerState {
             kin: Kinematics::new(),
             reduced: Reduced::default(),
             limits: MotionLimits::default(),
+            cart_vel: None,
         }
     }
 }
@@ -371,14 +404,13 @@ fn apply(
         Command::CleanError => arm.clean_error(),
         Command::CleanWarn => arm.clean_warn(),
         Command::SetMode { mode, .. } => match mode {
-            0 | 1 | 4 | MODE_JOINT_ONLINE | MODE_CARTESIAN_ONLINE => {
+            0 | 1 | 4 | 5 | MODE_JOINT_ONLINE | MODE_CARTESIAN_ONLINE => {
                 ctl.planner.clear();
+                ctl.cart_vel = None;
                 arm.set_mode(mode);
             }
-            2 | 5 => {
-                return Outcome::Refused(Refusal::UnsupportedValue(
-                    "mode 2 (teach), 5 (Cartesian velocity)",
-                ));
+            2 => {
+                return Outcome::Refused(Refusal::UnsupportedValue("mode 2 (teach)"));
             }
             _ => return Outcome::Refused(Refusal::BadParameters),
         },
@@ -497,11 +529,11 @@ mod tests {
     #[test]
     fn a_real_register_that_is_not_emulated_is_refused_with_code_10() {
         let mut r = Rig::new();
-        // F/T sensor, Cartesian velocity, collision sensitivity, controller GPIO, trajectory
+        // F/T sensor, world offset, collision sensitivity, controller GPIO, trajectory
         // recording.
         for (reg, params) in [
             (201u8, vec![1]),
-            (82, fp32s(&[10.0, 0.0, 0.0, 0.0, 0.0, 0.0])),
+            (73, fp32s(&[10.0, 0.0, 0.0, 0.0, 0.0, 0.0])),
             (37, vec![3]),
             (131, vec![]),
             (61, vec![1]),
@@ -540,7 +572,7 @@ mod tests {
     fn unsupported_values_are_refused_and_change_nothing() {
         let mut r = Rig::new();
         r.ready_in_mode(1);
-        for mode in [2u8, 5] {
+        for mode in [2u8, 3] {
             let (status, _) = r.call(reg::SET_MODE, &[mode, 0]);
             assert_eq!(sdk_code(status), 10, "mode {mode}");
             assert_eq!(r.arm.snapshot().mode, 1);

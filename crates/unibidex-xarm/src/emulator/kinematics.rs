@@ -110,6 +110,21 @@ impl Kinematics {
         (e, j)
     }
 
+    /// Joint rates (rad/s) that move the TCP at `twist` (linear m/s, angular rad/s, base axes)
+    /// at `q`: damped least squares, so that a singular direction gives slow joints, not fast.
+    pub fn joint_rates(&mut self, q: &[f64; 7], twist: &Vector6<f64>) -> [f64; 7] {
+        let here = self.fk(q);
+        let (_, j) = self.error_and_jacobian(q, &here);
+        let jjt = j * j.transpose() + Matrix6::identity() * 1e-4;
+        let Some(ch) = jjt.cholesky() else {
+            return [0.0; 7];
+        };
+        let dq = j.transpose() * ch.solve(twist);
+        let mut out = [0.0; 7];
+        out.copy_from_slice(dq.as_slice());
+        out
+    }
+
     /// Joint angles that put the TCP at `target`, starting from `seed`, within `[lower, upper]`;
     /// `None` when the iteration does not converge within `max_iter` steps (out of reach, past
     /// a joint limit, or a singular direction it cannot leave).

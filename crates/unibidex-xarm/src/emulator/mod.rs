@@ -27,7 +27,8 @@
 //! | reduced mode (47–50, 52, 53, 58–60) | emulated: on, the TCP speed (default 250 mm/s) and joint speed (default 60°/s) cap the moves and the reduced joint ranges refuse targets (error 23); with the fence on, a Cartesian target outside the TCP boundary raises error 35 |
 //! | `is_joint_limit` (45) | emulated |
 //! | tool RS485 (124: the xArm Gripper), tool baud register 0x0A0B (127/128) | emulated |
-//! | every other register the controller defines: servo/Cartesian velocity (82), sensitivities, controller and tool GPIO, trajectories, world offset, feedback type, F/T sensor, … | refused: status bit 0x08 (SDK code 10, "result invalid"), 280 zero data bytes, a warning line naming the register |
+//! | `vc_set_cartesian_velocity` (82), mode 5 | emulated: the velocity (mm/s, rad/s; base or tool axes) turned into joint rates by damped least squares every physics step, within the joint speed limits; the duration (> 0) stops it |
+//! | every other register the controller defines: sensitivities, controller and tool GPIO, trajectories, world offset, feedback type, F/T sensor, … | refused: status bit 0x08 (SDK code 10, "result invalid"), 280 zero data bytes, a warning line naming the register |
 //! | `set_mode` 2/5/6/7, `motion_enable` of one joint, check-only moves, `motion_type` ≠ 0, circles in the tool frame, other tool GPIO registers | refused, code 10 |
 //! | `set_mode` 2/5/6/7, `motion_enable` of one joint, check-only moves, other tool GPIO registers | refused, code 10 |
 //! | bad parameters (`set_state(9)`, `set_mode(3)`, malformed) | refused, code 10, warning 12 |
@@ -373,7 +374,11 @@ fn physics_loop(sh: &Shared, hz: f64) {
             next = now + period;
         }
         let mut arm = sh.arm();
-        sh.ctl().planner.drive(&mut arm, dt);
+        {
+            let mut ctl = sh.ctl();
+            ctl.planner.drive(&mut arm, dt);
+            ctl.drive_cartesian_velocity(&mut arm);
+        }
         arm.step(dt);
     }
 }

@@ -49,6 +49,7 @@ const REG_MOVE_RELATIVE: u8 = 83;
 const REG_MOVE_LINE_AA: u8 = 92;
 const REG_MOVE_SERVO_CART: u8 = 30;
 const REG_CNTER_RESET: u8 = 74;
+const REG_VC_SET_CARTV: u8 = 82;
 const REG_CNTER_PLUS: u8 = 75;
 const REG_MOVE_SERVO_CART_AA: u8 = 93;
 
@@ -72,7 +73,19 @@ pub(super) fn handles(reg: u8) -> bool {
             | REG_MOVE_SERVO_CART_AA
             | REG_CNTER_RESET
             | REG_CNTER_PLUS
+            | REG_VC_SET_CARTV
     )
+}
+
+/// The Cartesian velocity of mode 5.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CartVel {
+    /// Linear mm/s and angular rad/s.
+    pub twist: [f64; 6],
+    /// In the tool frame (otherwise the base frame).
+    pub tool: bool,
+    /// Simulated time at which it stops (`None`: until the next command).
+    pub until: Option<f64>,
 }
 
 /// Floats and trailing bytes of a request.
@@ -352,6 +365,33 @@ pub(super) fn request(
             }
             let start = ctl.planner.tail(&arm.snapshot().q);
             enqueue(arm, ctl, Queued::Dwell(t), start)
+        }
+        REG_VC_SET_CARTV => {
+            let p = match parse(params, 6) {
+                Ok(p) => p,
+                Err(r) => return Outcome::Refused(r),
+            };
+            let s = arm.snapshot();
+            if !arm.ready() {
+                return Outcome::Done;
+            }
+            if s.mode != super::sim_arm::MODE_CARTESIAN_VELOCITY {
+                return Outcome::Refused(Refusal::UnsupportedValue(
+                    "Cartesian velocity outside mode 5",
+                ));
+            }
+            let duration = match p.bytes.get(1..5) {
+                Some(b) => f64::from(f32::from_le_bytes([b[0], b[1], b[2], b[3]])),
+                None => 0.0,
+            };
+            let mut twist = [0.0; 6];
+            twist.copy_from_slice(&p.f[..6]);
+            ctl.cart_vel = Some(CartVel {
+                twist,
+                tool: byte(&p, 0) != 0,
+                until: (duration.is_finite() && duration > 0.0).then_some(s.time + duration),
+            });
+            Outcome::Done
         }
         REG_CNTER_RESET | REG_CNTER_PLUS => {
             if !params.is_empty() {

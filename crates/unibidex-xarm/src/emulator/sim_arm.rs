@@ -23,6 +23,8 @@ pub use crate::codec::codes::{
 /// speed limit by far.
 pub const MAX_SERVO_STEP_RAD: f64 = 0.35;
 
+/// Mode 5: Cartesian velocity control (`vc_set_cartesian_velocity`).
+pub const MODE_CARTESIAN_VELOCITY: u8 = 5;
 /// Mode 6: joint online planning (a new joint target replaces the one in progress).
 pub const MODE_JOINT_ONLINE: u8 = 6;
 /// Mode 7: Cartesian online planning (a new Cartesian target replaces the one in progress).
@@ -611,10 +613,11 @@ impl SimArm {
         Ok(())
     }
 
-    /// `vc_set_joint_velocity(dq, duration)`: mode 4 only; `duration` > 0 stops the arm that many
+    /// `vc_set_joint_velocity(dq, duration)`: mode 4 (and mode 5, where the controller turns
+    /// the Cartesian velocity into joint rates every step); `duration` > 0 stops the arm that many
     /// seconds later unless a new command arrives; 0 or `None` runs until the next command.
     pub fn joint_velocity(&mut self, dq: [f64; 7], duration: Option<f64>) -> Result<(), Refusal> {
-        if !self.ready() || self.mode != MODE_JOINT_VELOCITY {
+        if !self.ready() || !matches!(self.mode, MODE_JOINT_VELOCITY | MODE_CARTESIAN_VELOCITY) {
             return Err(Refusal::NotReady);
         }
         if dq.iter().any(|v| !v.is_finite()) {
@@ -660,7 +663,7 @@ impl SimArm {
                 (true, m, Some(t)) if m == MODE_SERVO || is_position_mode(m) => {
                     ((t[i] - self.q[i]) / dt).clamp(-vmax, vmax)
                 }
-                (true, MODE_JOINT_VELOCITY, _) => {
+                (true, MODE_JOINT_VELOCITY | MODE_CARTESIAN_VELOCITY, _) => {
                     let want = self.vel_cmd[i];
                     self.dq[i] + (want - self.dq[i]).clamp(-amax, amax)
                 }
