@@ -126,7 +126,11 @@ try {
   check('scrubbing shows the state the server holds for that time', sa.tick === server.tick &&
     sa.q.every((q, i) => q === server.arms[0].q[i]), `tick ${sa.tick} at ${sa.t.toFixed(3)} s`);
   await sleep(300);
-  const wrist = await page.evaluate(() => window.unibidexView.bodyScreen('left chain 8'));
+  // The simulated cell's log holds its geometry and body poses: the cell is drawn as it was.
+  const cell = await page.evaluate(() => ({ bodies: window.unibidexView.bodies, wrist: window.unibidexView.bodyScreen('left link 6') }));
+  check('the recording draws the logged cell (its bodies, posed)', cell.bodies.includes('table') && cell.bodies.includes('left gripper') && !!cell.wrist && cell.wrist.visible,
+    `${cell.bodies.length} bodies`);
+  const wrist = cell.wrist || await page.evaluate(() => window.unibidexView.bodyScreen('left chain 8'));
   const x = Math.round(wrist.x - S / 2), y = Math.round(wrist.y - S / 2);
   const pa = await read(x, y);
   const quiet = [960 - S - 4, 4];
@@ -151,10 +155,15 @@ try {
     const v = window.unibidexView;
     return { t: v.playback.t, stamp: v.playback.stamp, playing: v.playback.playing, speed: v.playback.speed, tick: v.state.tick, answers: v.playback.answers };
   });
+  // Clock readings taken at drawn frames (a slow software renderer draws a few a second).
+  const afterFrame = async (since) => {
+    await until('a drawn frame', async () => (await clockNow()).stamp > since, 20000, 20);
+    return clockNow();
+  };
   await sleep(200);
-  const c1 = await clockNow();
+  const c1 = await afterFrame((await clockNow()).stamp);
   await sleep(1000);
-  const c2 = await clockNow();
+  const c2 = await afterFrame(c1.stamp);
   const pageS = (c2.stamp - c1.stamp) / 1000;
   const rate = (c2.t - c1.t) / Math.max(1e-9, pageS);
   check('play at 4× advances the clock 4 s per second of page time, and the drawn state with it',

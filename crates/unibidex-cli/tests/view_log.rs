@@ -227,8 +227,44 @@ fn check_state(v: &serde_json::Value, t: f64, log: &HashMap<u64, [[f64; 7]; 2]>)
             );
         }
     }
-    assert!(v["chain"].is_array(), "the capsule chain is drawn");
+    // The simulated cell's log holds its bodies: they are drawn instead of capsule chains.
+    assert!(
+        v["chain"].is_null(),
+        "no capsule chain: the logged cell is drawn"
+    );
     tick
+}
+
+/// One logged `/scene/poses` message: its stamp, 7 numbers per body.
+type LoggedPoses = (u64, Vec<Option<f32>>);
+
+/// The logged body labels and cell body poses, in order.
+fn logged_scene(log: &Path) -> (Vec<String>, Vec<LoggedPoses>) {
+    let mut labels = Vec::new();
+    let mut poses = Vec::new();
+    read_log(log, |ev| match ev {
+        LogEvent::SceneModel(m) => labels = m.labels.clone(),
+        LogEvent::ScenePoses(p) => poses.push((p.stamp_ns, p.poses.clone())),
+        _ => {}
+    })
+    .unwrap();
+    (labels, poses)
+}
+
+/// The state's body poses are the last ones logged at or before its time.
+fn check_poses(v: &serde_json::Value, logged: &[LoggedPoses]) {
+    let t_ns = (v["t"].as_f64().expect("t") * 1e9).round() as u64;
+    let k = logged.partition_point(|(s, _)| *s <= t_ns + 500_000);
+    let (_, want) = &logged[k.saturating_sub(1)];
+    let got = v["poses"].as_array().expect("poses");
+    assert_eq!(got.len(), want.len(), "one pose per logged body");
+    for (i, (g, w)) in got.iter().zip(want).enumerate() {
+        let (g, w) = (g.as_f64().expect("a number"), f64::from(w.expect("finite")));
+        assert!(
+            (g - w).abs() <= 6e-5,
+            "pose value {i}: {g} shown, {w} logged"
+        );
+    }
 }
 
 #[test]
@@ -251,8 +287,21 @@ fn a_recording_is_served_with_its_timeline_and_the_logged_joints_at_each_time() 
     let scene = json(&scene);
     assert!(
         scene["statics"].as_array().is_some_and(|s| !s.is_empty()),
-        "the simulated cell's table"
+        "the simulated cell's fixed geometry"
     );
+    // The cell as logged: every body (the scripted session has no items).
+    let (labels, logged) = logged_scene(&log);
+    assert!(logged.len() > 80, "{} pose messages in 3 s", logged.len());
+    let bodies: Vec<&str> = scene["bodies"]
+        .as_array()
+        .expect("bodies")
+        .iter()
+        .filter_map(|b| b["label"].as_str())
+        .collect();
+    assert_eq!(bodies, labels, "the logged bodies, in order");
+    for b in ["table", "left gripper", "right finger 1", "left link 6"] {
+        assert!(bodies.contains(&b), "{b} in {bodies:?}");
+    }
     let (status, tl) = get(port, "/timeline.json");
     assert_eq!(status, 200);
     let tl = json(&tl);
@@ -274,6 +323,7 @@ fn a_recording_is_served_with_its_timeline_and_the_logged_joints_at_each_time() 
         assert_eq!(status, 200, "{body}");
         let v = json(&body);
         ticks.push(check_state(&v, t.max(start), &joints));
+        check_poses(&v, &logged);
         shown.push(v["arms"][0]["q"].clone());
     }
     assert!(ticks.windows(2).all(|w| w[0] < w[1]), "{ticks:?}");

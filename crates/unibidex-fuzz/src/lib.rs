@@ -312,6 +312,13 @@ pub fn mcap(data: &[u8]) {
         LogEvent::Image(i) => {
             let _ = (i.stamp_ns(), i.jpeg());
         }
+        // What `unibidex view LOG` rebuilds from them.
+        LogEvent::SceneModel(m) => {
+            let _ = m.to_model();
+        }
+        LogEvent::ScenePoses(p) => {
+            let _ = p.to_state();
+        }
     });
     if let Ok(report) = report {
         let mut input = McapInput::from_samples(samples, None, report);

@@ -61,6 +61,10 @@ pub struct RecorderConfig {
     /// commands: for off-line sessions (simulated time), which have no deadline to keep and
     /// would otherwise outrun the writer and lose data. Real-time sessions leave it off.
     pub lossless: bool,
+    /// The simulated cell's geometry: written once into the raw log (`/scene/model`), with the
+    /// body poses the control thread hands over ([`RecorderSink::push_scene`]) on
+    /// `/scene/poses`, so `unibidex view LOG` draws the items too. `None` for other followers.
+    pub scene: Option<unibidex_camera::render::SceneModel>,
 }
 
 /// A camera the recorder records.
@@ -91,9 +95,13 @@ impl RecorderConfig {
             session: crate::provenance::SessionInfo::default(),
             keep_partial: true,
             lossless: false,
+            scene: None,
         }
     }
 }
+
+/// Scene poses waiting for the raw log (a few; the control thread drops what does not fit).
+const SCENE_QUEUE: usize = 32;
 
 #[allow(clippy::large_enum_variant)] // records are moved by value: boxing would allocate per tick
 enum Msg {
@@ -104,6 +112,8 @@ enum Msg {
 
 #[derive(Debug, Default)]
 struct Shared {
+    /// Scene states the raw log could not take.
+    scene_dropped: AtomicU64,
     pushed: AtomicU64,
     processed: AtomicU64,
     dropped: AtomicU64,
@@ -207,6 +217,7 @@ pub struct CameraStatus {
 #[derive(Debug, Clone)]
 pub struct RecorderSink {
     tx: SyncSender<Msg>,
+    scene_tx: SyncSender<unibidex_core::SceneState>,
     shared: Arc<Shared>,
     pending: Option<EpisodeCmd>,
     lossless: bool,
@@ -233,6 +244,20 @@ impl std::fmt::Debug for Msg {
 }
 
 impl RecorderSink {
+    /// Hands over the cell's body poses at one tick for the raw log's `/scene/poses` (without
+    /// waiting: a state that does not fit is dropped, except on a lossless recorder). Callers
+    /// pace it ([`crate::rawlog::SCENE_POSES_HZ`]).
+    pub fn push_scene(&mut self, s: &unibidex_core::SceneState) {
+        let sent = if self.lossless {
+            self.scene_tx.send(*s).is_ok()
+        } else {
+            self.scene_tx.try_send(*s).is_ok()
+        };
+        if !sent {
+            self.shared.scene_dropped.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+
     fn flush_pending(&mut self) -> bool {
         if let Some(cmd) = self.pending {
             match self.tx.try_send(Msg::Episode(cmd)) {
@@ -384,6 +409,9 @@ impl Recorder {
             *log_path = Some(path.clone());
             let mut log = RawLogWriter::create(path, &cfg.dataset.budget)?;
             log.write_session(&cfg.session)?;
+            if let Some(m) = &cfg.scene {
+                log.write_scene_model(m)?;
+            }
             Some(log)
         } else {
             None
@@ -417,10 +445,12 @@ impl Recorder {
         }
         drop(log_tx);
         let (tx, rx) = sync_channel(cfg.queue_capacity);
+        let (scene_tx, scene_rx) = sync_channel(SCENE_QUEUE);
         let shared = Arc::new(Shared::default());
         let tasks = Arc::new(RwLock::new(Vec::new()));
         let worker = Worker {
             rx,
+            scene_rx,
             shared: shared.clone(),
             tasks: tasks.clone(),
             builder: EpisodeBuilder::new(cfg.dataset.features.clone(), cfg.dataset.fps),
@@ -447,6 +477,7 @@ impl Recorder {
         Ok(Self {
             sink: RecorderSink {
                 tx,
+                scene_tx,
                 shared: shared.clone(),
                 pending: None,
                 lossless: cfg.lossless,
@@ -493,6 +524,7 @@ impl Recorder {
     pub fn sink(&self) -> RecorderSink {
         RecorderSink {
             tx: self.sink.tx.clone(),
+            scene_tx: self.sink.scene_tx.clone(),
             shared: self.shared.clone(),
             pending: None,
             lossless: self.sink.lossless,
@@ -589,6 +621,7 @@ fn camera_status(tracks: &[Arc<VideoTrack>]) -> Vec<CameraStatus> {
 struct Worker {
     tracks: Vec<Arc<VideoTrack>>,
     log_rx: Receiver<LogFrame>,
+    scene_rx: Receiver<unibidex_core::SceneState>,
     camera_channels: Vec<u16>,
     camera_names: Vec<String>,
     video_tmp: PathBuf,
@@ -612,6 +645,11 @@ impl Worker {
         loop {
             if failure.is_none()
                 && let Err(e) = self.drain_log_frames(64)
+            {
+                failure = Some(self.fail(e));
+            }
+            if failure.is_none()
+                && let Err(e) = self.drain_scene(16)
             {
                 failure = Some(self.fail(e));
             }
@@ -653,6 +691,11 @@ impl Worker {
             if let Err(e) = r {
                 failure = Some(self.fail(e));
             }
+        }
+        if failure.is_none()
+            && let Err(e) = self.drain_scene(SCENE_QUEUE)
+        {
+            failure = Some(self.fail(e));
         }
         if failure.is_none()
             && let Some(ep) = self.builder.stop()
@@ -713,6 +756,19 @@ impl Worker {
             .open(&p)
             .and_then(|mut f| writeln!(f, "{line}"))
             .map_err(|e| RecordError::io("append", &p, e))
+    }
+
+    /// Writes up to `max` scene states waiting for the raw log.
+    fn drain_scene(&mut self, max: usize) -> Result<()> {
+        for _ in 0..max {
+            let Ok(s) = self.scene_rx.try_recv() else {
+                return Ok(());
+            };
+            if let Some(log) = self.log.as_mut() {
+                log.write_scene_poses(&s)?;
+            }
+        }
+        Ok(())
     }
 
     /// Writes up to `max` camera frames waiting for the raw log.

@@ -15,10 +15,19 @@ fn push_and_episode_commands_do_not_allocate() {
     let task = rec.intern_task("pick");
     let mut sink = rec.sink();
     let records: Vec<_> = (0..5000).map(record).collect();
+    let mut scene = Box::new(unibidex_core::SceneState {
+        len: 23,
+        ..unibidex_core::SceneState::default()
+    });
     let ((), n) = unibidex_testalloc::count(|| {
         sink.episode(EpisodeCmd::Start(task));
         for (i, r) in records.iter().enumerate() {
             sink.push(r);
+            if i % 8 == 0 {
+                // The cell's poses for the raw log, as the record observer hands them over.
+                scene.tick = r.tick;
+                sink.push_scene(&scene);
+            }
             if i % 1000 == 999 {
                 sink.episode(EpisodeCmd::Stop);
                 sink.episode(EpisodeCmd::Start(task));

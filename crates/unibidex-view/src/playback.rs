@@ -16,7 +16,7 @@ use crate::slot::{ArmSnapshot, Slot, Snapshot, ViewObserver};
 use serde::Serialize;
 use std::sync::Arc;
 use std::sync::atomic::Ordering;
-use unibidex_core::{Bimanual, CycleRecord, Pose};
+use unibidex_core::{Bimanual, CycleRecord, Pose, ScenePose};
 use unibidex_runtime::CycleObserver;
 
 /// One recorded view state (a [`Snapshot`] without the cell's body poses).
@@ -106,6 +106,9 @@ pub struct Timeline {
 pub struct Recording {
     frames: Vec<Frame>,
     timeline: Timeline,
+    /// The cell's body poses as logged (`/scene/poses`), in time order: stamp, 7 numbers per
+    /// body.
+    scenes: Vec<(u64, Vec<ScenePose>)>,
 }
 
 impl Recording {
@@ -139,10 +142,26 @@ impl Recording {
         Some(after.saturating_sub(1))
     }
 
-    /// The view state at session time `t_s` (its `seq` is the frame's index + 1).
+    /// The view state at session time `t_s` (its `seq` is the frame's index + 1), with the
+    /// cell's body poses last logged at or before the frame, if the log holds them.
     pub fn snapshot_at(&self, t_s: f64) -> Option<Snapshot> {
         let i = self.index_at(t_s)?;
-        self.frames.get(i).map(|f| f.snapshot(i as u64 + 1))
+        let f = self.frames.get(i)?;
+        let mut s = f.snapshot(i as u64 + 1);
+        let k = self.scenes.partition_point(|(t, _)| *t <= f.stamp_ns);
+        if let Some((_, poses)) = self.scenes.get(k.saturating_sub(1)) {
+            let n = poses.len().min(s.scene.poses.len());
+            s.scene.poses[..n].copy_from_slice(&poses[..n]);
+            s.scene.len = n as u16;
+            // The cell's bodies are drawn: no capsule chains.
+            s.has_chain = false;
+        }
+        Some(s)
+    }
+
+    /// Whether the recording holds the cell's body poses.
+    pub fn has_scene(&self) -> bool {
+        !self.scenes.is_empty()
     }
 }
 
@@ -156,6 +175,7 @@ pub struct RecordingBuilder {
     last_stamp_ns: u64,
     open: Option<(u64, String)>,
     episodes: Vec<(u64, u64, String, &'static str)>,
+    scenes: Vec<(u64, Vec<ScenePose>)>,
 }
 
 impl RecordingBuilder {
@@ -174,6 +194,7 @@ impl RecordingBuilder {
             last_stamp_ns: 0,
             open: None,
             episodes: Vec::new(),
+            scenes: Vec::new(),
         })
     }
 
@@ -187,6 +208,20 @@ impl RecordingBuilder {
             self.last_seq = s.seq;
             self.frames.push(Frame::of(&s));
         }
+    }
+
+    /// Adds the cell's body poses logged at one tick (kept in time order; a state older than
+    /// the last one is dropped).
+    pub fn push_scene(&mut self, s: &unibidex_core::SceneState) {
+        if self.scenes.last().is_some_and(|(t, _)| *t > s.stamp.0) {
+            return;
+        }
+        self.scenes.push((s.stamp.0, s.bodies().to_vec()));
+    }
+
+    /// Whether cell body poses were added.
+    pub fn has_scene(&self) -> bool {
+        !self.scenes.is_empty()
     }
 
     fn close(&mut self, end_ns: u64, outcome: &'static str) {
@@ -252,6 +287,7 @@ impl RecordingBuilder {
         };
         Recording {
             frames: self.frames,
+            scenes: self.scenes,
             timeline,
         }
     }

@@ -141,6 +141,8 @@ pub struct SessionCameras {
     live: Vec<(String, LiveHandle, Arc<AtomicBool>)>,
     /// An off-line session: its recorder waits for room instead of dropping records.
     offline: bool,
+    /// The simulated cell's geometry, for the raw log's `/scene/model`.
+    scene: Option<Arc<unibidex_camera::render::SceneModel>>,
 }
 
 impl SessionCameras {
@@ -157,6 +159,7 @@ impl SessionCameras {
     ) -> anyhow::Result<Self> {
         let mut out = SessionCameras {
             offline,
+            scene: scene.clone(),
             ..SessionCameras::default()
         };
         let mut slots = Vec::new();
@@ -235,6 +238,7 @@ impl SessionCameras {
         rc.session = session;
         rc.keep_partial = keep_partial;
         rc.lossless = self.offline;
+        rc.scene = self.scene.as_deref().cloned();
         unibidex_record::Recorder::start(rc)
             .with_context(|| format!("opening the dataset {}", dir.display()))
     }

@@ -585,6 +585,10 @@ pub struct RecordObserver {
     on_interrupt: OnInterrupt,
     /// The last cycle's stamp and the one before, s.
     last_t: (f64, f64),
+    /// The cell's body poses for the raw log's `/scene/poses` (preallocated), and when they
+    /// are next due, ns of session time.
+    scene: Box<unibidex_core::SceneState>,
+    next_scene_ns: Option<u64>,
 }
 
 /// What a stop by a signal does with the episode being recorded (`--on-interrupt`).
@@ -700,6 +704,8 @@ impl RecordObserver {
             started_now: false,
             on_interrupt: OnInterrupt::Save,
             last_t: (0.0, 0.0),
+            scene: Box::default(),
+            next_scene_ns: None,
         }
     }
 
@@ -815,6 +821,17 @@ impl unibidex_runtime::CycleObserver for RecordObserver {
             feed.on_tick(rec, follower, self.started_now);
         }
         self.sink.push(rec);
+        let period_ns = (1e9 / unibidex_record::rawlog::SCENE_POSES_HZ) as u64;
+        let t = rec.stamp.0;
+        let due = self.next_scene_ns.is_none_or(|next| t >= next);
+        if due && follower.scene_state(&mut self.scene) {
+            self.scene.stamp = rec.stamp;
+            self.scene.tick = rec.tick;
+            // On a fixed grid of session time (a late tick does not shift it).
+            let next = self.next_scene_ns.map_or(t, |n| n) + period_ns;
+            self.next_scene_ns = Some(if next <= t { t + period_ns } else { next });
+            self.sink.push_scene(&self.scene);
+        }
     }
 
     fn finish(&mut self) -> Result<(), unibidex_runtime::RuntimeError> {

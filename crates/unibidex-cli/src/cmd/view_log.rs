@@ -6,10 +6,11 @@
 //! state a live viewer would have received at that tick (at most 60 per second of session time).
 //! The page then asks the server for the state at its clock's time over the WebSocket.
 //!
-//! The raw log holds neither the cell's geometry nor its bodies' poses: the arms are drawn as the
-//! robot model's capsule chain at their logged joints, and with `--cell sim` (the default) the
-//! table and fixed geometry of the simulated cell as the config describes it are drawn around
-//! them; items are not (their poses are not logged).
+//! A raw log of the simulated cell holds its geometry (`/scene/model`) and its bodies' poses
+//! at 30 Hz (`/scene/poses`): the page then draws the cell as it was, items included. A log
+//! without them (real arms, or a log written before they were logged) is drawn as the robot
+//! model's capsule chain at the logged joints, and with `--cell sim` (the default) the table
+//! and fixed geometry of the simulated cell as the config describes it around them.
 
 use super::common::{FileConfig, build_pipeline};
 use anyhow::{Context, bail};
@@ -94,7 +95,17 @@ pub fn run(args: ViewLogArgs) -> anyhow::Result<()> {
         RecordingBuilder::new(bases, pipeline.model()).context("the view's arm model")?;
     let mut rec = CycleRecord::default();
     let mut cycles = 0u64;
+    let mut scene_model: Option<unibidex_camera::render::SceneModel> = None;
+    let mut bad_model = false;
     let report = read_log(log, |ev| {
+        match &ev {
+            LogEvent::SceneModel(m) if scene_model.is_none() => match m.to_model() {
+                Some(m) => scene_model = Some(m),
+                None => bad_model = true,
+            },
+            LogEvent::ScenePoses(p) => builder.push_scene(&p.to_state()),
+            _ => {}
+        }
         if ev.apply_to(&mut rec) {
             cycles += 1;
             builder.push(&rec);
@@ -120,19 +131,33 @@ pub fn run(args: ViewLogArgs) -> anyhow::Result<()> {
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
-    let note = match args.cell {
-        CellArg::Sim => {
+    if bad_model {
+        eprintln!(
+            "view: {}: the logged cell geometry is malformed: drawing the arms as capsules",
+            log.display()
+        );
+    }
+    // The log's own cell (geometry and body poses, as `sim --record` writes them) when it has
+    // one; otherwise the arms as capsules, around the configured cell's fixed geometry.
+    let logged = scene_model.filter(|_| builder.has_scene());
+    let note = match (&logged, args.cell) {
+        (Some(_), _) => "the cell as logged at 30 Hz: arms, grippers, table and any items",
+        (None, CellArg::Sim) => {
             "arms drawn as the model's link capsules at their logged joints; the table is the \
-             simulated cell's; items are not logged"
+             simulated cell's; items are not in this log"
         }
-        CellArg::None => "arms drawn as the model's link capsules at their logged joints",
+        (None, CellArg::None) => "arms drawn as the model's link capsules at their logged joints",
     };
     let recording = builder.finish(&name, note);
     let safety = &pipeline.config().safety;
-    let mut desc = SceneDesc::empty(bases, safety.inter_arm_slow_m, safety.inter_arm_stop_m)
-        .with_title(format!("recording {name}"))
-        .with_link_radius(safety.link_radius_m);
-    if args.cell == CellArg::Sim {
+    let (slow, stop) = (safety.inter_arm_slow_m, safety.inter_arm_stop_m);
+    let mut desc = match &logged {
+        Some(m) => SceneDesc::from_model(m, bases, slow, stop),
+        None => SceneDesc::empty(bases, slow, stop),
+    }
+    .with_title(format!("recording {name}"))
+    .with_link_radius(safety.link_radius_m);
+    if logged.is_none() && args.cell == CellArg::Sim {
         let (statics, background) = sim_cell_statics(&cfg)?;
         desc.statics = statics;
         desc.background = background;

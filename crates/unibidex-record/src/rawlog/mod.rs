@@ -37,6 +37,13 @@ pub const TOPIC_CYCLE: &str = "/control/cycle";
 pub const TOPIC_EPISODE: &str = "/recorder/episode";
 /// Topic of the tool and target frames for Foxglove's 3D panel.
 pub const TOPIC_TF: &str = "/tf";
+/// The simulated cell's geometry, once at the start: a mesh per posed body and the fixed meshes
+/// (what the live view and the simulated cameras draw).
+pub const TOPIC_SCENE_MODEL: &str = "/scene/model";
+/// The cell's body poses (arms, grippers, table, items), at most [`SCENE_POSES_HZ`] a second.
+pub const TOPIC_SCENE_POSES: &str = "/scene/poses";
+/// Rate of `/scene/poses` messages, Hz.
+pub const SCENE_POSES_HZ: f64 = 30.0;
 /// Camera frames, one channel per camera: `/camera/<name>` (`foxglove.CompressedImage`, JPEG).
 pub const TOPIC_CAMERA_PREFIX: &str = "/camera/";
 

@@ -26,13 +26,17 @@ pub enum LogEvent {
     Episode(WireEpisode),
     /// A camera frame (`/camera/<name>`).
     Image(Box<WireImage>),
+    /// The cell's geometry (`/scene/model`).
+    SceneModel(Box<super::wire::WireSceneModel>),
+    /// The cell's body poses at one tick (`/scene/poses`).
+    ScenePoses(Box<super::wire::WireScenePoses>),
 }
 
 impl LogEvent {
     /// Folds a control-loop message into `rec`, the cycle record being rebuilt from the log:
     /// the sample, the follower states, the commands and the haptic cues fill their fields, and
     /// the cycle message (a tick's last) the controller internals. Returns `true` on the cycle
-    /// message, when `rec` holds the whole tick; episode and camera messages leave it as it is.
+    /// message, when `rec` holds the whole tick; episode, camera and scene messages leave it as it is.
     pub fn apply_to(&self, rec: &mut unibidex_core::CycleRecord) -> bool {
         match self {
             LogEvent::Sample(s) => rec.sample = s.to_sample(),
@@ -52,7 +56,10 @@ impl LogEvent {
                 c.apply(rec);
                 return true;
             }
-            LogEvent::Episode(_) | LogEvent::Image(_) => {}
+            LogEvent::Episode(_)
+            | LogEvent::Image(_)
+            | LogEvent::SceneModel(_)
+            | LogEvent::ScenePoses(_) => {}
         }
         false
     }
@@ -171,6 +178,12 @@ pub fn read_log_bytes(
             TOPIC_HAPTIC => serde_json::from_slice(data).map(LogEvent::Haptic),
             TOPIC_CYCLE => serde_json::from_slice(data).map(|c| LogEvent::Cycle(Box::new(c))),
             TOPIC_EPISODE => serde_json::from_slice(data).map(LogEvent::Episode),
+            super::TOPIC_SCENE_MODEL => {
+                serde_json::from_slice(data).map(|m| LogEvent::SceneModel(Box::new(m)))
+            }
+            super::TOPIC_SCENE_POSES => {
+                serde_json::from_slice(data).map(|p| LogEvent::ScenePoses(Box::new(p)))
+            }
             // A view of `/control/cycle` for Foxglove: nothing to read back.
             TOPIC_TF => return,
             t if t.starts_with(super::TOPIC_CAMERA_PREFIX) => {

@@ -124,3 +124,33 @@ pub fn episode() -> Value {
     o["properties"]["cut_off"] = json!({"type": "boolean"});
     titled("unibidex.EpisodeEvent", o)
 }
+
+/// `/scene/model`.
+pub fn scene_model() -> Value {
+    let mesh = object(json!({
+        "positions": {"type": "array", "items": {"type": "number"}},
+        "indices": {"type": "array", "items": int()},
+        "color": {"type": "array", "items": int(), "minItems": 3, "maxItems": 3},
+        "closed": {"type": "boolean"},
+    }));
+    titled(
+        "unibidex.SceneModel",
+        object(json!({
+            "labels": {"type": "array", "items": {"type": "string"}},
+            "bodies": {"type": "array", "items": mesh.clone()},
+            "statics": {"type": "array", "items": mesh},
+            "background": {"type": "array", "items": int(), "minItems": 3, "maxItems": 3},
+        })),
+    )
+}
+
+/// `/scene/poses`.
+pub fn scene_poses() -> Value {
+    titled(
+        "unibidex.ScenePoses",
+        object(json!({
+            "tick": int(), "stamp_ns": int(),
+            "poses": {"type": "array", "items": num()},
+        })),
+    )
+}

@@ -442,6 +442,157 @@ pub struct WireEpisode {
     pub cut_off: bool,
 }
 
+/// One mesh of `/scene/model`: flat vertex positions (m, 3 per vertex, in the body's frame or,
+/// for a fixed mesh, the world's) and triangle indices (3 per triangle).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct WireMesh {
+    /// `[x0, y0, z0, x1, …]`, m.
+    pub positions: Vec<f32>,
+    /// `[a0, b0, c0, a1, …]`.
+    pub indices: Vec<u32>,
+    /// Base colour, `RGB8`.
+    pub color: [u8; 3],
+    /// The mesh bounds a solid (back faces may be skipped).
+    #[serde(default)]
+    pub closed: bool,
+}
+
+impl WireMesh {
+    /// The wire form of `m`.
+    pub fn of(m: &unibidex_camera::render::Mesh) -> Self {
+        Self {
+            positions: m.positions.iter().flatten().copied().collect(),
+            indices: m.triangles.iter().flatten().copied().collect(),
+            color: m.color,
+            closed: m.closed,
+        }
+    }
+
+    /// The mesh again; `None` when it is malformed (lengths not multiples of 3, an index out of
+    /// range, a position not finite).
+    pub fn to_mesh(&self) -> Option<unibidex_camera::render::Mesh> {
+        if !self.positions.len().is_multiple_of(3) || !self.indices.len().is_multiple_of(3) {
+            return None;
+        }
+        let positions = self
+            .positions
+            .chunks_exact(3)
+            .map(|c| [c[0], c[1], c[2]])
+            .collect();
+        let triangles = self
+            .indices
+            .chunks_exact(3)
+            .map(|c| [c[0], c[1], c[2]])
+            .collect();
+        unibidex_camera::render::Mesh::new(positions, triangles, self.color, self.closed).ok()
+    }
+}
+
+/// Channel `/scene/model`: the cell's geometry (one message, at the start of the log).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct WireSceneModel {
+    /// What each posed body is, parallel to `bodies`.
+    pub labels: Vec<String>,
+    /// One mesh per posed body, in the order of `/scene/poses`.
+    pub bodies: Vec<WireMesh>,
+    /// Meshes fixed in the world.
+    pub statics: Vec<WireMesh>,
+    /// Colour where no mesh is, `RGB8`.
+    pub background: [u8; 3],
+}
+
+impl WireSceneModel {
+    /// The wire form of `m`.
+    pub fn of(m: &unibidex_camera::render::SceneModel) -> Self {
+        Self {
+            labels: m.labels.clone(),
+            bodies: m.bodies.iter().map(WireMesh::of).collect(),
+            statics: m.statics.iter().map(WireMesh::of).collect(),
+            background: m.background,
+        }
+    }
+
+    /// The scene model again; `None` when a mesh is malformed or the labels do not match the
+    /// bodies.
+    pub fn to_model(&self) -> Option<unibidex_camera::render::SceneModel> {
+        if self.labels.len() != self.bodies.len() {
+            return None;
+        }
+        Some(unibidex_camera::render::SceneModel {
+            bodies: self
+                .bodies
+                .iter()
+                .map(WireMesh::to_mesh)
+                .collect::<Option<_>>()?,
+            labels: self.labels.clone(),
+            statics: self
+                .statics
+                .iter()
+                .map(WireMesh::to_mesh)
+                .collect::<Option<_>>()?,
+            background: self.background,
+        })
+    }
+}
+
+/// Channel `/scene/poses`: the world pose of every body of `/scene/model` at one tick.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct WireScenePoses {
+    /// The control tick.
+    pub tick: u64,
+    /// Its stamp, ns.
+    pub stamp_ns: u64,
+    /// `[x, y, z, qx, qy, qz, qw]` per body, m and unit quaternions (`null`: not finite).
+    pub poses: Vec<Option<f32>>,
+}
+
+impl WireScenePoses {
+    /// The wire form of `s` (its first `len` bodies).
+    pub fn of(s: &unibidex_core::SceneState) -> Self {
+        let finite = |v: f32| v.is_finite().then_some(v);
+        Self {
+            tick: s.tick,
+            stamp_ns: s.stamp.0,
+            poses: s
+                .bodies()
+                .iter()
+                .flat_map(|p| [p.t[0], p.t[1], p.t[2], p.q[0], p.q[1], p.q[2], p.q[3]].map(finite))
+                .collect(),
+        }
+    }
+
+    /// The poses as a scene state (at most [`unibidex_core::MAX_SCENE_BODIES`] bodies; a pose
+    /// with a missing component is the identity).
+    pub fn to_state(&self) -> unibidex_core::SceneState {
+        let mut s = unibidex_core::SceneState {
+            stamp: unibidex_core::Nanos(self.stamp_ns),
+            tick: self.tick,
+            ..unibidex_core::SceneState::default()
+        };
+        let mut n = 0;
+        for (dst, c) in s.poses.iter_mut().zip(self.poses.chunks_exact(7)) {
+            if let [
+                Some(x),
+                Some(y),
+                Some(z),
+                Some(qx),
+                Some(qy),
+                Some(qz),
+                Some(qw),
+            ] = *c
+            {
+                *dst = unibidex_core::ScenePose {
+                    t: [x, y, z],
+                    q: [qx, qy, qz, qw],
+                };
+            }
+            n += 1;
+        }
+        s.len = n as u16;
+        s
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -470,5 +621,63 @@ mod tests {
         v.as_object_mut().expect("object").remove("stages");
         let old: WireCycle = serde_json::from_value(v).expect("old form");
         assert_eq!(old.stages, StageTimes::default());
+    }
+
+    #[test]
+    fn scene_poses_and_model_round_trip() {
+        let mut st = unibidex_core::SceneState {
+            tick: 42,
+            stamp: unibidex_core::Nanos(168_000_000),
+            len: 2,
+            ..unibidex_core::SceneState::default()
+        };
+        st.poses[1] = unibidex_core::ScenePose {
+            t: [0.4, -0.1, 0.02],
+            q: [
+                0.0,
+                0.0,
+                std::f32::consts::FRAC_1_SQRT_2,
+                std::f32::consts::FRAC_1_SQRT_2,
+            ],
+        };
+        let w = WireScenePoses::of(&st);
+        assert_eq!(w.poses.len(), 14);
+        let json = serde_json::to_string(&w).expect("json");
+        let back: WireScenePoses = serde_json::from_str(&json).expect("parse");
+        let s2 = back.to_state();
+        assert_eq!((s2.tick, s2.stamp, s2.len), (42, st.stamp, 2));
+        assert_eq!(s2.poses[1], st.poses[1]);
+        // A truncated or oversized message is bounded by the state's capacity.
+        let huge = WireScenePoses {
+            tick: 0,
+            stamp_ns: 0,
+            poses: vec![Some(0.0); 7 * (unibidex_core::MAX_SCENE_BODIES + 5) + 3],
+        };
+        assert_eq!(
+            usize::from(huge.to_state().len),
+            unibidex_core::MAX_SCENE_BODIES
+        );
+
+        let mesh = unibidex_camera::render::Mesh::cuboid([0.1, 0.2, 0.3], [9, 8, 7]);
+        let model = unibidex_camera::render::SceneModel {
+            bodies: vec![mesh.clone()],
+            labels: vec!["table".into()],
+            statics: vec![mesh],
+            background: [1, 2, 3],
+        };
+        let w = WireSceneModel::of(&model);
+        let back: WireSceneModel =
+            serde_json::from_str(&serde_json::to_string(&w).expect("json")).expect("parse");
+        let m = back.to_model().expect("valid");
+        assert_eq!(m.labels, model.labels);
+        assert_eq!(m.bodies[0].positions, model.bodies[0].positions);
+        assert_eq!(m.bodies[0].triangles, model.bodies[0].triangles);
+        // An index past the vertices, or labels that do not match the bodies: refused.
+        let mut bad = back.clone();
+        bad.bodies[0].indices[0] = 10_000;
+        assert!(bad.to_model().is_none());
+        let mut bad = back;
+        bad.labels.push("extra".into());
+        assert!(bad.to_model().is_none());
     }
 }

@@ -3,10 +3,11 @@
 use super::foxglove::{self, FrameTransforms, TF_PERIOD_NS};
 use super::wire::{
     WireCommand, WireCycle, WireEpisode, WireFollower, WireHaptic, WirePair, WireSample,
+    WireSceneModel, WireScenePoses,
 };
 use super::{
     TOPIC_COMMAND, TOPIC_CYCLE, TOPIC_EPISODE, TOPIC_FOLLOWER, TOPIC_HAPTIC, TOPIC_SAMPLE,
-    TOPIC_TF, schema,
+    TOPIC_SCENE_MODEL, TOPIC_SCENE_POSES, TOPIC_TF, schema,
 };
 use crate::error::{RecordError, Result, is_storage_full};
 use crate::storage::{BudgetedWriter, ByteBudget, create_dir_all};
@@ -28,6 +29,8 @@ struct Channels {
     haptic: u16,
     cycle: u16,
     episode: u16,
+    scene_model: u16,
+    scene_poses: u16,
     tf: u16,
 }
 
@@ -85,6 +88,8 @@ impl RawLogWriter {
             haptic: add(TOPIC_HAPTIC, schema::haptic())?,
             cycle: add(TOPIC_CYCLE, schema::cycle())?,
             episode: add(TOPIC_EPISODE, schema::episode())?,
+            scene_model: add(TOPIC_SCENE_MODEL, schema::scene_model())?,
+            scene_poses: add(TOPIC_SCENE_POSES, schema::scene_poses())?,
             tf: add(TOPIC_TF, foxglove::schema())?,
         };
         Ok(Self {
@@ -209,6 +214,21 @@ impl RawLogWriter {
             .write_metadata(&m)
             .map_err(|e| mcap_err(&self.path, e))?;
         self.flush()
+    }
+
+    /// Writes the cell's geometry (once, before its first poses).
+    pub fn write_scene_model(&mut self, m: &unibidex_camera::render::SceneModel) -> Result<()> {
+        self.put(self.ch.scene_model, 0, 0, &WireSceneModel::of(m))
+    }
+
+    /// Writes the cell's body poses at one tick.
+    pub fn write_scene_poses(&mut self, s: &unibidex_core::SceneState) -> Result<()> {
+        self.put(
+            self.ch.scene_poses,
+            s.stamp.0,
+            s.stamp.0,
+            &WireScenePoses::of(s),
+        )
     }
 
     /// Writes an episode event.
