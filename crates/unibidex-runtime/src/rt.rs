@@ -261,3 +261,21 @@ fn lock_memory() {
         tracing::info!("process memory locked");
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_loop_phase_is_read_from_the_config_and_fixed_by_default() {
+        let s: LoopSettings = serde_json::from_str(r#"{"phase": "on-sample"}"#).expect("parse");
+        assert_eq!(s.phase, Phase::OnSample);
+        let d: LoopSettings = serde_json::from_str("{}").expect("parse");
+        assert_eq!(d.phase, Phase::Fixed);
+        assert!(serde_json::from_str::<LoopSettings>(r#"{"phase": "early"}"#).is_err());
+        set_phase(Phase::OnSample);
+        assert_eq!(configured_phase(), Phase::OnSample);
+        set_phase(Phase::Fixed);
+        assert_eq!(configured_phase(), Phase::Fixed);
+    }
+}
