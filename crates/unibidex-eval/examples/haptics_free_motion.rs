@@ -68,11 +68,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut sim = SimConfig {
         home: home.map(|q| q.into()),
         ..SimConfig::default()
-    };
-    sim.mounts.left.position = cell_geo.left_base_xyz;
-    sim.mounts.left.yaw = cell_geo.left_base_yaw_deg.to_radians();
-    sim.mounts.right.position = cell_geo.right_base_xyz;
-    sim.mounts.right.yaw = cell_geo.right_base_yaw_deg.to_radians();
+    }
+    .with_mounts(&cell_geo.mounts());
     sim.gripper.enabled = true;
     let seed = sim.seed;
     let model = Model::xarm7(&Xarm7Options {

@@ -30,14 +30,10 @@ pub struct CellGeometry {
 }
 
 impl Default for CellGeometry {
-    /// Side by side, 0.6 m apart, both facing +x (the table).
+    /// [`unibidex_core::DEFAULT_MOUNTS`]: side by side, 0.6 m apart, both facing +x (the
+    /// table).
     fn default() -> Self {
-        Self {
-            left_base_xyz: [0.0, 0.3, 0.0],
-            left_base_yaw_deg: 0.0,
-            right_base_xyz: [0.0, -0.3, 0.0],
-            right_base_yaw_deg: 0.0,
-        }
+        Self::from_mounts(&unibidex_core::DEFAULT_MOUNTS)
     }
 }
 
@@ -54,18 +50,33 @@ impl CellGeometry {
         check("right_base_yaw_deg", self.right_base_yaw_deg, yaw)
     }
 
-    /// The world pose of each arm's base.
-    pub fn bases(&self) -> Bimanual<Pose> {
-        let p = |xyz: [f64; 3], yaw: f64| {
-            Pose::from_parts(
-                Translation3::new(xyz[0], xyz[1], xyz[2]),
-                UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw.to_radians()),
-            )
+    /// The layout in the form the config file gives (degrees).
+    pub fn from_mounts(m: &Bimanual<unibidex_core::ArmMount>) -> Self {
+        Self {
+            left_base_xyz: m.left.position,
+            left_base_yaw_deg: m.left.yaw_rad.to_degrees(),
+            right_base_xyz: m.right.position,
+            right_base_yaw_deg: m.right.yaw_rad.to_degrees(),
+        }
+    }
+
+    /// Where the arms stand: what the simulated cell mounts its arms at and the bases are
+    /// computed from.
+    pub fn mounts(&self) -> Bimanual<unibidex_core::ArmMount> {
+        let m = |position: [f64; 3], yaw_deg: f64| unibidex_core::ArmMount {
+            position,
+            yaw_rad: yaw_deg.to_radians(),
         };
         Bimanual::new(
-            p(self.left_base_xyz, self.left_base_yaw_deg),
-            p(self.right_base_xyz, self.right_base_yaw_deg),
+            m(self.left_base_xyz, self.left_base_yaw_deg),
+            m(self.right_base_xyz, self.right_base_yaw_deg),
         )
+    }
+
+    /// The world pose of each arm's base.
+    pub fn bases(&self) -> Bimanual<Pose> {
+        let m = self.mounts();
+        Bimanual::new(m.left.pose(), m.right.pose())
     }
 }
 

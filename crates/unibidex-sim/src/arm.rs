@@ -160,11 +160,7 @@ pub fn build_arm(
     spec: &ArmSpec,
     q0: &JointVec,
 ) -> Result<ArmSim, SimError> {
-    let mount = cfg.mounts.get(arm);
-    let base_pose = Isometry3::from_parts(
-        nalgebra::Translation3::new(mount.position[0], mount.position[1], mount.position[2]),
-        nalgebra::UnitQuaternion::from_axis_angle(&Vector3::z_axis(), mount.yaw),
-    );
+    let base_pose = cfg.mounts.get(arm).to_mount().pose();
     let gravity_in_base = base_pose.rotation.inverse() * Vector3::new(0.0, 0.0, -GRAVITY);
     let ai = arm.index() as u8;
 

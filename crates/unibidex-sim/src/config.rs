@@ -20,6 +20,25 @@ pub struct MountConfig {
     pub yaw: f64,
 }
 
+impl From<unibidex_core::ArmMount> for MountConfig {
+    fn from(m: unibidex_core::ArmMount) -> Self {
+        Self {
+            position: m.position,
+            yaw: m.yaw_rad,
+        }
+    }
+}
+
+impl MountConfig {
+    /// The mount as the shared layout type.
+    pub fn to_mount(&self) -> unibidex_core::ArmMount {
+        unibidex_core::ArmMount {
+            position: self.position,
+            yaw_rad: self.yaw,
+        }
+    }
+}
+
 impl Default for MountConfig {
     fn default() -> Self {
         Self {
@@ -254,14 +273,8 @@ impl Default for SimConfig {
     fn default() -> Self {
         Self {
             mounts: Bimanual::new(
-                MountConfig {
-                    position: [0.0, 0.30, 0.0],
-                    yaw: 0.0,
-                },
-                MountConfig {
-                    position: [0.0, -0.30, 0.0],
-                    yaw: 0.0,
-                },
+                MountConfig::from(unibidex_core::DEFAULT_MOUNTS.left),
+                MountConfig::from(unibidex_core::DEFAULT_MOUNTS.right),
             ),
             home: Bimanual::splat(DEFAULT_HOME),
             table: TableConfig::default(),
@@ -275,6 +288,13 @@ impl Default for SimConfig {
 }
 
 impl SimConfig {
+    /// Mounts the arms where the cell's layout puts them (the pipeline's `[cell]`, so the
+    /// simulated arms stand where the controller computes their bases).
+    pub fn with_mounts(mut self, mounts: &Bimanual<unibidex_core::ArmMount>) -> Self {
+        self.mounts = Bimanual::new(mounts.left.into(), mounts.right.into());
+        self
+    }
+
     /// Checks every setting against its stated range (a NaN or an infinity is never valid). Keys
     /// in the error are relative to the `[sim]` table, e.g. `servo.kp[2]`. The home joints are
     /// checked against the arm's joint limits when the cell is built.

@@ -206,11 +206,7 @@ impl FileConfig {
 
     /// The simulated cell config with the mounts taken from `[cell]`.
     pub fn sim_config(&self, seed: u64) -> unibidex_sim::SimConfig {
-        let mut s = self.sim;
-        s.mounts.left.position = self.cell.left_base_xyz;
-        s.mounts.left.yaw = self.cell.left_base_yaw_deg.to_radians();
-        s.mounts.right.position = self.cell.right_base_xyz;
-        s.mounts.right.yaw = self.cell.right_base_yaw_deg.to_radians();
+        let mut s = self.sim.with_mounts(&self.cell.mounts());
         s.seed = seed;
         s.gripper.enabled = self.gripper;
         s
