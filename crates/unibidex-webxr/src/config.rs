@@ -18,6 +18,9 @@ pub enum Transport {
     Http,
 }
 
+/// The server threads' default `SCHED_FIFO` priority: below the control loop's default (50).
+pub const DEFAULT_IO_PRIORITY: i32 = 40;
+
 /// Configuration of the WebXR server.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -58,6 +61,12 @@ pub struct VrConfig {
     /// Origins (`scheme://host[:port]`) allowed to open the WebSocket besides the page's own
     /// (same-origin), e.g. a proxy's. A browser upgrade from any other origin is refused (403).
     pub allowed_origins: Vec<String>,
+    /// `SCHED_FIFO` priority of the server's threads (1–99; keep it below the control loop's,
+    /// 50 by default, so the loop always runs first), so a pose frame is read as soon as it
+    /// arrives rather than when the scheduler gets to a normal thread; `None` leaves them in the
+    /// normal class. Where the process may not use real-time scheduling, the threads stay normal
+    /// and the log says so once.
+    pub io_priority: Option<i32>,
 }
 
 impl Default for VrConfig {
@@ -77,6 +86,7 @@ impl Default for VrConfig {
             max_bytes_per_s: 512 * 1024,
             token_ttl_s: 600,
             allowed_origins: Vec::new(),
+            io_priority: Some(DEFAULT_IO_PRIORITY),
         }
     }
 }
@@ -117,6 +127,13 @@ impl VrConfig {
             return Err(format!(
                 "[vr] token_ttl_s {} is outside 0..=604800 (0 = never)",
                 self.token_ttl_s
+            ));
+        }
+        if let Some(p) = self.io_priority
+            && !(1..=99).contains(&p)
+        {
+            return Err(format!(
+                "[vr] io_priority = {p} is out of range: must be within [1, 99] (or left out)"
             ));
         }
         for o in &self.allowed_origins {

@@ -263,6 +263,27 @@ async fn control_guard(
     next.run(req).await
 }
 
+/// Puts the calling server thread in `SCHED_FIFO` at `priority` (see
+/// [`VrConfig::io_priority`]); where that is not allowed, it stays in the normal class and the
+/// first refusal is logged.
+fn raise_io_thread(priority: Option<i32>) {
+    static REFUSED: std::sync::Once = std::sync::Once::new();
+    let Some(p) = priority else { return };
+    let param = libc::sched_param { sched_priority: p };
+    // SAFETY: `sched_setscheduler` with pid 0 changes only the calling thread's policy; `param`
+    // is a valid, initialised struct that outlives the call.
+    let rc = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
+    if rc != 0 {
+        let e = std::io::Error::last_os_error();
+        REFUSED.call_once(|| {
+            tracing::info!(
+                priority = p,
+                "the WebXR server's threads run in the normal scheduling class (SCHED_FIFO: {e})"
+            );
+        });
+    }
+}
+
 /// Logs once when the unused pairing token expires.
 async fn watch_expiry(inner: Arc<Inner>) {
     loop {
@@ -416,9 +437,11 @@ impl VrServer {
             port: addr.port(),
             admission: Arc::default(),
         });
+        let io_priority = cfg.io_priority;
         let rt = tokio::runtime::Builder::new_multi_thread()
             .worker_threads(1)
             .thread_name("unibidex-webxr")
+            .on_thread_start(move || raise_io_thread(io_priority))
             .enable_all()
             .build()
             .map_err(WebXrError::Runtime)?;
@@ -435,6 +458,7 @@ impl VrServer {
         let thread = std::thread::Builder::new()
             .name("unibidex-webxr".into())
             .spawn(move || {
+                raise_io_thread(io_priority);
                 rt.block_on(async move {
                     tokio::spawn(watch_expiry(wi));
                     let page = async {

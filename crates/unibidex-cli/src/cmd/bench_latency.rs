@@ -89,6 +89,10 @@ pub struct LatencyArgs {
     /// Config file (as for `unibidex sim`; its control rate sets the period).
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// Leave the WebXR server's threads in the normal scheduling class (default: `SCHED_FIFO`
+    /// below the loop, as sessions run them), to see what the real-time class buys.
+    #[arg(long)]
+    pub vr_normal_class: bool,
     /// Print one JSON object: `floor`, `glass_to_wire`, `tick_wait`, `ours`, each
     /// `{"p50_us", "p99_us", "max_us"}`, and more.
     #[arg(long)]
@@ -182,7 +186,7 @@ impl Rig {
 }
 
 /// The VR side: the WebXR server and a client sending frames at 90 Hz.
-fn vr_rig(frame_age: Duration, capacity: usize) -> anyhow::Result<Rig> {
+fn vr_rig(frame_age: Duration, capacity: usize, normal_class: bool) -> anyhow::Result<Rig> {
     use std::hash::{BuildHasher, Hasher};
     let mut h = std::collections::hash_map::RandomState::new().build_hasher();
     h.write_u64(std::process::id().into());
@@ -193,6 +197,11 @@ fn vr_rig(frame_age: Duration, capacity: usize) -> anyhow::Result<Rig> {
         port: 0,
         control_port: None,
         token: Some(token.clone()),
+        io_priority: if normal_class {
+            None
+        } else {
+            unibidex_webxr::VrConfig::default().io_priority
+        },
         ..unibidex_webxr::VrConfig::default()
     };
     let (server, input, haptics) =
@@ -298,6 +307,7 @@ pub fn run(args: LatencyArgs) -> anyhow::Result<()> {
             vr_rig(
                 Duration::from_secs_f64(args.frame_age / 1e3),
                 frame_capacity,
+                args.vr_normal_class,
             )?,
             Modality::Vr,
         ),

@@ -52,9 +52,14 @@ pub fn run(
     rt.block_on(async move {
         // The page clock, ms: the process clock (the server estimates the offset anyway).
         let page_ms = || monotonic_now().0 as f64 / 1e6;
-        let (ws, _) = tokio_tungstenite::connect_async(format!("ws://{addr}/ws?token={token}"))
-            .await
-            .context("connecting to the WebXR server")?;
+        // Browsers send WebSocket frames without Nagle's delay (TCP_NODELAY); so does this client.
+        let (ws, _) = tokio_tungstenite::connect_async_with_config(
+            format!("ws://{addr}/ws?token={token}"),
+            None,
+            true,
+        )
+        .await
+        .context("connecting to the WebXR server")?;
         let (mut tx, mut rx) = ws.split();
         let (pong_tx, mut pong_rx) = tokio::sync::mpsc::unbounded_channel::<String>();
         // Answer every clock probe with the page clock, as the page does.
