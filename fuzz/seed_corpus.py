@@ -229,6 +229,34 @@ def raw_log(binary):
         shutil.rmtree(d)
 
 
+def scene_log():
+    """A small raw log with only the scene channels (`/scene/model`, `/scene/poses`): a real
+    session's model is far over the mcap target's input length limit."""
+    import io
+    from mcap.writer import CompressionType, Writer
+
+    buf = io.BytesIO()
+    w = Writer(buf, compression=CompressionType.NONE)
+    w.start(profile="", library="seed")
+    s1 = w.register_schema(name="unibidex.SceneModel", encoding="jsonschema", data=b"{}")
+    s2 = w.register_schema(name="unibidex.ScenePoses", encoding="jsonschema", data=b"{}")
+    c1 = w.register_channel(topic="/scene/model", message_encoding="json", schema_id=s1)
+    c2 = w.register_channel(topic="/scene/poses", message_encoding="json", schema_id=s2)
+    corners = [(0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0), (0, 0, 1), (1, 0, 1), (1, 1, 1), (0, 1, 1)]
+    cube = {"positions": [x for v in corners for x in v],
+            "indices": [0, 1, 2, 0, 2, 3, 4, 5, 6, 4, 6, 7, 0, 1, 5, 0, 5, 4, 2, 3, 7, 2, 7, 6],
+            "color": [200, 100, 50], "closed": True}
+    model = {"labels": ["table", "object 0 red_cube"], "bodies": [cube, dict(cube, color=[255, 0, 0])],
+             "statics": [cube], "background": [10, 20, 30]}
+    w.add_message(channel_id=c1, log_time=0, publish_time=0, data=json.dumps(model).encode(), sequence=1)
+    for k in range(3):
+        t = k * 33_333_333
+        poses = {"tick": k, "stamp_ns": t, "poses": [0.1 * k, 0, 0.7, 0, 0, 0, 1, 0.4, -0.1, 0.75, 0, 0, None, 1]}
+        w.add_message(channel_id=c2, log_time=t, publish_time=t, data=json.dumps(poses).encode(), sequence=2 + k)
+    w.finish()
+    put("mcap", "scene.mcap", buf.getvalue())
+
+
 def jpegs():
     d = tempfile.mkdtemp()
     try:
@@ -253,4 +281,5 @@ if __name__ == "__main__":
     pedal()
     files(binary)
     raw_log(binary)
+    scene_log()
     jpegs()
