@@ -30,11 +30,8 @@ use unibidex_pipeline::ControllerKind;
 use unibidex_runtime::chain::{
     ChainLatency, CommandKeys, CommandTap, FrameLog, Origins, Receipt, TickLog, join, wire_key,
 };
-use unibidex_runtime::lateness::{Lateness, floor_loop};
-use unibidex_runtime::rt::{
-    Phase, Scheduling, apply_loop_settings, configured_phase, configured_priority,
-    lower_control_thread, prepare_control_thread, raise_control_thread, set_phase,
-};
+use unibidex_runtime::lateness::Lateness;
+use unibidex_runtime::rt::{Phase, apply_loop_settings, configured_phase, set_phase};
 use unibidex_runtime::{Session, SessionOptions};
 use unibidex_xarm::codec::ReportKind;
 use unibidex_xarm::emulator::{self, EmulatorConfig, EmulatorHandle};
@@ -354,12 +351,7 @@ pub fn run(args: LatencyArgs) -> anyhow::Result<()> {
         if unibidex_runtime::stop::stop_requested() {
             break;
         }
-        prepare_control_thread();
-        let raised = raise_control_thread(configured_priority());
-        floor_loop(period, Duration::from_secs_f64(args.block), &mut floor);
-        if matches!(raised, Scheduling::Fifo(_)) {
-            lower_control_thread();
-        }
+        super::bench_loop::floor_turn(period, args.block, &mut floor);
         for (phase, fig) in phases.iter().zip(figures.iter_mut()) {
             set_phase(*phase);
             // A fresh pipeline each turn: the time since the last turn would read as a dropout

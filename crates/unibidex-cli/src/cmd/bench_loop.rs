@@ -98,6 +98,17 @@ impl Drop for LoadProcess {
     }
 }
 
+/// One turn of the machine's floor: the bare `clock_nanosleep` loop for `block_s` seconds on
+/// this thread, in the control loop's scheduling class (raised for the turn, lowered after).
+pub(super) fn floor_turn(period: Duration, block_s: f64, floor: &mut Lateness) {
+    prepare_control_thread();
+    let raised = raise_control_thread(configured_priority());
+    floor_loop(period, Duration::from_secs_f64(block_s), floor);
+    if matches!(raised, Scheduling::Fifo(_)) {
+        lower_control_thread();
+    }
+}
+
 /// One turn of the real session loop, `seconds` long; its ticks' lateness is added to `out`.
 fn our_turn(cfg: &FileConfig, seconds: f64, out: &mut Lateness) -> anyhow::Result<String> {
     let input = open_input(&InputSpec::Scripted, cfg, Modality::Vr, 0)?;
@@ -150,12 +161,7 @@ pub fn run(args: LoopArgs) -> anyhow::Result<()> {
         if unibidex_runtime::stop::stop_requested() {
             break;
         }
-        prepare_control_thread();
-        let raised = raise_control_thread(configured_priority());
-        floor_loop(period, Duration::from_secs_f64(args.block), &mut floor);
-        if matches!(raised, Scheduling::Fifo(_)) {
-            lower_control_thread();
-        }
+        floor_turn(period, args.block, &mut floor);
         scheduling = our_turn(&cfg, args.block, &mut ours)?;
     }
     let load_ok = load.as_mut().is_none_or(LoadProcess::running);
