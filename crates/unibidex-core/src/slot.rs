@@ -68,22 +68,34 @@ mod tests {
 
     #[test]
     fn readers_never_see_torn_values() {
+        use std::sync::atomic::AtomicBool;
         let slot = Arc::new(SeqSlot::<8>::default());
-        let w = slot.clone();
+        let stop = Arc::new(AtomicBool::new(false));
+        let (w, ws) = (slot.clone(), stop.clone());
+        // The writer runs until the reader has seen enough (however the threads are scheduled
+        // on a loaded machine), yielding now and then so a reader on the same core gets turns.
         let writer = std::thread::spawn(move || {
-            for i in 1..=200_000u64 {
+            let mut i = 0u64;
+            while !ws.load(Ordering::Relaxed) && i < 50_000_000 {
+                i += 1;
                 w.write(&[i; 8]);
+                if i.is_multiple_of(256) {
+                    std::thread::yield_now();
+                }
             }
+            i
         });
         let mut seen = 0;
-        while !writer.is_finished() {
+        let t0 = std::time::Instant::now();
+        while seen < 10_000 && t0.elapsed() < std::time::Duration::from_secs(20) {
             if let Some((v, _)) = slot.read() {
                 assert!(v.iter().all(|x| *x == v[0]), "torn read {v:?}");
                 seen += 1;
             }
         }
-        writer.join().unwrap();
-        assert_eq!(slot.read().unwrap(), ([200_000; 8], 200_000));
-        assert!(seen > 0);
+        stop.store(true, Ordering::Relaxed);
+        let last = writer.join().unwrap();
+        assert_eq!(slot.read().unwrap(), ([last; 8], last));
+        assert!(seen > 0, "no read succeeded while the writer ran");
     }
 }
