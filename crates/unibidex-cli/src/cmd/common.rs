@@ -350,6 +350,21 @@ pub struct OpenInput {
     pub schedule: Vec<(f64, f64, &'static str)>,
 }
 
+/// A scripted operator as the session's input: its own duration and episode schedule, no
+/// haptics, simulated time.
+pub fn scripted_input(op: ScriptedOperator) -> OpenInput {
+    let d = op.duration();
+    let schedule = op.schedule();
+    OpenInput {
+        device: Box::new(op),
+        haptics: Box::new(unibidex_hal::NoHaptics),
+        keep: vec![],
+        duration_s: Some(d),
+        live: false,
+        schedule,
+    }
+}
+
 /// Opens the named input for a modality (scripted input uses `modality`; others decide it).
 pub fn open_input(
     spec: &InputSpec,
@@ -358,19 +373,7 @@ pub fn open_input(
     seed: u64,
 ) -> anyhow::Result<OpenInput> {
     match spec {
-        InputSpec::Scripted => {
-            let op = scripted_operator(cfg, modality, seed, 1)?;
-            let d = op.duration();
-            let schedule = op.schedule();
-            Ok(OpenInput {
-                device: Box::new(op),
-                haptics: Box::new(unibidex_hal::NoHaptics),
-                keep: vec![],
-                duration_s: Some(d),
-                live: false,
-                schedule,
-            })
-        }
+        InputSpec::Scripted => Ok(scripted_input(scripted_operator(cfg, modality, seed, 1)?)),
         InputSpec::Replay(path) => {
             let r = unibidex_runtime::replay::ReplayInput::open(path)
                 .with_context(|| format!("reading the input log {}", path.display()))?;

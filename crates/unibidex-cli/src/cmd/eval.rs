@@ -177,17 +177,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     let seeds = args.seeds.clone().map_or_else(|| vec![args.seed], |s| s.0);
     let cells_n = unibidex_eval::suite::run_cells(&opts).len();
     let total = (cells_n * trials * seeds.len()) as u64;
-    let bar = if args.no_progress {
-        indicatif::ProgressBar::hidden()
-    } else {
-        indicatif::ProgressBar::new(total)
-    };
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{spinner} eval [{elapsed_precise}] {bar:40} {pos}/{len} trials (eta {eta})",
-        )
-        .context("progress bar template")?,
-    );
+    let bar = trial_bar(args.no_progress, total, "eval")?;
     let started = std::time::Instant::now();
     let per_run = (cells_n * trials) as u64;
     let mut runs = Vec::with_capacity(seeds.len());
@@ -262,17 +252,7 @@ fn run_sensitivity(args: &EvalArgs, opts: &SuiteOptions) -> anyhow::Result<()> {
         })
         .collect();
     let total: u64 = per_point.iter().sum();
-    let bar = if args.no_progress {
-        indicatif::ProgressBar::hidden()
-    } else {
-        indicatif::ProgressBar::new(total)
-    };
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{spinner} sensitivity [{elapsed_precise}] {bar:40} {pos}/{len} trials (eta {eta})",
-        )
-        .context("progress bar template")?,
-    );
+    let bar = trial_bar(args.no_progress, total, "sensitivity")?;
     let started = std::time::Instant::now();
     let stop = || unibidex_runtime::stop::stop_requested();
     let runs = run_sweep(
@@ -326,4 +306,20 @@ fn stop_error(e: unibidex_eval::EvalError) -> anyhow::Error {
         ),
         _ => e.into(),
     }
+}
+
+/// The progress bar over `total` trials, labelled `what` (hidden with `--no-progress`).
+fn trial_bar(hidden: bool, total: u64, what: &str) -> anyhow::Result<indicatif::ProgressBar> {
+    let bar = if hidden {
+        indicatif::ProgressBar::hidden()
+    } else {
+        indicatif::ProgressBar::new(total)
+    };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(&format!(
+            "{{spinner}} {what} [{{elapsed_precise}}] {{bar:40}} {{pos}}/{{len}} trials (eta {{eta}})"
+        ))
+        .context("progress bar template")?,
+    );
+    Ok(bar)
 }

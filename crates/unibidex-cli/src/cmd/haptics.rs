@@ -311,16 +311,7 @@ pub fn press_input(cfg: &FileConfig, modality: Modality, seed: u64) -> anyhow::R
     sc.noise_m = 0.0;
     let op = ScriptedOperator::press(sc, cfg.follower_model(), cfg.home(), approach)?;
     tracing::info!(approach_m = approach, "press script");
-    let d = op.duration();
-    let schedule = op.schedule();
-    Ok(OpenInput {
-        device: Box::new(op),
-        haptics: Box::new(unibidex_hal::NoHaptics),
-        keep: vec![],
-        duration_s: Some(d),
-        live: false,
-        schedule,
-    })
+    Ok(super::common::scripted_input(op))
 }
 
 fn check(a: CheckArgs) -> anyhow::Result<()> {
