@@ -9,16 +9,9 @@ use unibidex_model::{Data, Model};
 /// Regularisation of the force solve, N²·m² scale (keeps the solve finite at a singularity).
 const FORCE_DAMPING: f64 = 1e-4;
 
-/// World positions of joint origins 1–7 and of the tool at joints `q` of an arm based at `base`
-/// (forward kinematics into `data`).
-pub(crate) fn chain_points(
-    model: &Model,
-    data: &mut Data<DOF>,
-    q: &[f64; DOF],
-    base: &Pose,
-) -> [[f32; 3]; 8] {
-    let q = JointVec::from(*q);
-    unibidex_model::forward_kinematics(model, data, &q);
+/// World positions of joint origins 1–7 and of the tool from `data` after forward kinematics
+/// of an arm based at `base`.
+pub(crate) fn chain_points(data: &Data<DOF>, base: &Pose) -> [[f32; 3]; 8] {
     let world = |p: &Isometry3<f64>| {
         let w = base * Point3::from(p.translation.vector);
         [w.x as f32, w.y as f32, w.z as f32]
@@ -31,18 +24,16 @@ pub(crate) fn chain_points(
     out
 }
 
+/// Forward kinematics and the tip Jacobian of `model` at joints `q` into `data`.
+pub(crate) fn kinematics(model: &Model, data: &mut Data<DOF>, q: &[f64; DOF]) {
+    unibidex_model::fk_and_jacobian(model, data, &JointVec::from(*q));
+}
+
 /// The force at the tool, world frame, N, that best explains the external joint torques
-/// `tau_ext` at joints `q` if the contact is a pure force at the tool centre point:
-/// `τ = J_vᵀ f`, solved as `f = (J_v J_vᵀ + λ I)⁻¹ J_v τ`. `None` when it is not finite.
-pub(crate) fn tool_force(
-    model: &Model,
-    data: &mut Data<DOF>,
-    q: &[f64; DOF],
-    tau_ext: &JointVec,
-    base: &Pose,
-) -> Option<[f32; 3]> {
-    let qv = JointVec::from(*q);
-    unibidex_model::fk_and_jacobian(model, data, &qv);
+/// `tau_ext` (with `data` holding the arm's [`kinematics`]) if the contact is a pure force at
+/// the tool centre point: `τ = J_vᵀ f`, solved as `f = (J_v J_vᵀ + λ I)⁻¹ J_v τ`. `None` when
+/// it is not finite.
+pub(crate) fn tool_force(data: &Data<DOF>, tau_ext: &JointVec, base: &Pose) -> Option<[f32; 3]> {
     let jv = data.jacobian.fixed_rows::<3>(0);
     let a: Matrix3<f64> = jv * jv.transpose() + Matrix3::identity() * FORCE_DAMPING;
     let b: Vector3<f64> = jv * tau_ext;
@@ -66,14 +57,14 @@ mod tests {
         // 10 N pressing down (world −z) and 4 N sideways at the tool.
         let f_world = Vector3::new(0.0, 4.0, -10.0);
         let f_base = base.rotation.inverse() * f_world;
-        unibidex_model::fk_and_jacobian(&model, &mut data, &JointVec::from(q));
+        kinematics(&model, &mut data, &q);
         let tau = data.jacobian.fixed_rows::<3>(0).transpose() * f_base;
-        let got = tool_force(&model, &mut data, &q, &tau, &base).expect("finite");
+        let got = tool_force(&data, &tau, &base).expect("finite");
         for k in 0..3 {
             assert!((f64::from(got[k]) - f_world[k]).abs() < 0.05, "{got:?}");
         }
         // No torque, no force.
-        let zero = tool_force(&model, &mut data, &q, &JointVec::zeros(), &base).expect("finite");
+        let zero = tool_force(&data, &JointVec::zeros(), &base).expect("finite");
         assert_eq!(zero, [0.0; 3]);
     }
 }

@@ -192,10 +192,10 @@ impl SceneDesc {
             .iter()
             .map(|(name, q)| QrefGhost {
                 name: name.clone(),
-                chain: Bimanual::new(
-                    crate::kinematics::chain_points(model, &mut data, &q.left, &bases.left),
-                    crate::kinematics::chain_points(model, &mut data, &q.right, &bases.right),
-                ),
+                chain: Bimanual::from_fn(|arm| {
+                    crate::kinematics::kinematics(model, &mut data, &q[arm]);
+                    crate::kinematics::chain_points(&data, &bases[arm])
+                }),
             })
             .collect();
         Ok(self)

@@ -209,29 +209,13 @@ impl ViewObserver {
         self.qref = pairs;
     }
 
-    /// Fills the capsule chains from the measured joints (forward kinematics into preallocated
-    /// data: no allocation).
-    fn fill_chain(&mut self) {
-        let s = &mut *self.scratch;
-        let Some(k) = self.kinematics.as_deref_mut() else {
-            s.has_chain = false;
-            return;
-        };
-        for arm in Arm::BOTH {
-            s.chain[arm] = crate::kinematics::chain_points(
-                &k.model,
-                &mut k.data,
-                &s.arms[arm].q,
-                &self.bases[arm],
-            );
-        }
-        s.has_chain = true;
-    }
-
-    /// Fills each arm's Q_ref pull and, with a robot model, its estimated tool force.
-    fn fill_pull_and_force(&mut self, rec: &CycleRecord) {
+    /// Fills each arm's Q_ref pull and, with a robot model, from one forward-kinematics pass
+    /// at the measured joints (into preallocated data: no allocation) its estimated tool force
+    /// and, when `chain` (a follower without cell geometry), its capsule chain.
+    fn fill_model(&mut self, rec: &CycleRecord, chain: bool) {
         let s = &mut *self.scratch;
         let pair = rec.qref_index.and_then(|k| self.qref.get(usize::from(k)));
+        let mut k = self.kinematics.as_deref_mut();
         for arm in Arm::BOTH {
             let a = &mut s.arms[arm];
             a.qref_pull_rad = pair.map_or(f64::NAN, |p| {
@@ -242,16 +226,17 @@ impl ViewObserver {
                     .sum::<f64>()
                     .sqrt()
             });
-            a.tool_force_n = self.kinematics.as_deref_mut().and_then(|k| {
-                crate::kinematics::tool_force(
-                    &k.model,
-                    &mut k.data,
-                    &a.q,
-                    &rec.arms[arm].haptic.tau_ext,
-                    &self.bases[arm],
-                )
-            });
+            a.tool_force_n = None;
+            let Some(k) = k.as_deref_mut() else { continue };
+            crate::kinematics::kinematics(&k.model, &mut k.data, &a.q);
+            let base = &self.bases[arm];
+            a.tool_force_n =
+                crate::kinematics::tool_force(&k.data, &rec.arms[arm].haptic.tau_ext, base);
+            if chain {
+                s.chain[arm] = crate::kinematics::chain_points(&k.data, base);
+            }
         }
+        s.has_chain = chain && k.is_some();
     }
 
     /// Shows the session as recording (or not).
@@ -288,7 +273,6 @@ impl ViewObserver {
         s.inter_arm_distance_m = rec.inter_arm_distance_m;
         s.recording = self.recording;
         s.qref_index = rec.qref_index;
-        self.fill_pull_and_force(rec);
     }
 
     fn due(&mut self, stamp_ns: u64) -> bool {
@@ -312,7 +296,7 @@ impl unibidex_runtime::CycleObserver for ViewObserver {
         }
         self.fill(rec);
         self.scratch.scene.len = 0;
-        self.fill_chain();
+        self.fill_model(rec, true);
         self.slot.try_publish(&self.scratch);
     }
 
@@ -321,12 +305,11 @@ impl unibidex_runtime::CycleObserver for ViewObserver {
             return;
         }
         self.fill(rec);
-        if follower.scene_state(&mut self.scratch.scene) {
-            self.scratch.has_chain = false;
-        } else {
+        let has_scene = follower.scene_state(&mut self.scratch.scene);
+        if !has_scene {
             self.scratch.scene.len = 0;
-            self.fill_chain();
         }
+        self.fill_model(rec, !has_scene);
         self.slot.try_publish(&self.scratch);
     }
 
