@@ -9,6 +9,7 @@
 
 use crate::bus::{Bus, BusConfig};
 use crate::calib::{ALL_IDS, Calibration, CalibrationFile, JointMap, RawPose};
+use crate::compensation::{Compensator, LeaderCompensation, Rendered};
 use crate::control_table::{self as ct, ServoModel};
 use crate::emulator::{ArmBuild, BusEmulator, EmulatedTransport, EmulatorHandle, Motion};
 use crate::serial::SerialTransport;
@@ -27,8 +28,10 @@ use unibidex_model::{Data, Model, Xarm7Options, forward_kinematics};
 /// Words in a published arm reading: stamp, healthy, q[7], dq[7], gripper, reads, errors,
 /// current[7], started.
 const READING_WORDS: usize = 27;
-/// Words in a haptic command: mode, currents[8].
-const HAPTIC_WORDS: usize = 9;
+/// Words in a haptic command: mode, contact torques[7] (f64 bits, robot convention, N·m).
+const HAPTIC_WORDS: usize = 8;
+/// Words in a rendered record: currents[8], total[7], gravity[7], contact[7].
+const RENDERED_WORDS: usize = 29;
 
 /// One arm's latest reading.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -109,6 +112,10 @@ pub enum HapticMode {
 pub struct ArmShared {
     reading: SeqSlot<READING_WORDS>,
     haptic: SeqSlot<HAPTIC_WORDS>,
+    rendered: SeqSlot<RENDERED_WORDS>,
+    /// A new torque rendering for the reader thread, which takes it with a `try_lock` (it never
+    /// waits on it).
+    next_compensator: Mutex<Option<Box<Compensator>>>,
     alive: AtomicBool,
     cycles: AtomicU64,
     last_error: Mutex<Option<String>>,
@@ -140,14 +147,60 @@ impl ArmShared {
         }
     }
 
-    /// Publishes goal currents (current units, per servo ID 1..8) in a mode.
-    pub fn command_currents(&self, mode: HapticMode, currents: &[i16; 8]) {
+    /// Publishes the contact torque to render (robot joint convention, N·m) in a mode; the reader
+    /// thread adds the compensation and turns the sum into goal currents after each read.
+    /// Allocation- and lock-free.
+    pub fn command_torques(&self, mode: HapticMode, torques: &[f64; 7]) {
         let mut w = [0u64; HAPTIC_WORDS];
         w[0] = mode as u64;
-        for (k, c) in currents.iter().enumerate() {
-            w[1 + k] = *c as u16 as u64;
+        for (k, t) in torques.iter().enumerate() {
+            w[1 + k] = t.to_bits();
         }
         self.haptic.write(&w);
+    }
+
+    /// What the reader thread last wrote to the servos (none before its first write).
+    pub fn rendered(&self) -> Option<Rendered> {
+        let (w, v) = loop {
+            if let Some(r) = self.rendered.read() {
+                break r;
+            }
+        };
+        if v == 0 {
+            return None;
+        }
+        let mut r = Rendered::default();
+        for k in 0..8 {
+            r.currents[k] = w[k] as u16 as i16;
+        }
+        for j in 0..7 {
+            r.total[j] = f64::from_bits(w[8 + j]);
+            r.gravity[j] = f64::from_bits(w[15 + j]);
+            r.contact[j] = f64::from_bits(w[22 + j]);
+        }
+        Some(r)
+    }
+
+    fn publish_rendered(&self, r: &Rendered) {
+        let mut w = [0u64; RENDERED_WORDS];
+        for k in 0..8 {
+            w[k] = r.currents[k] as u16 as u64;
+        }
+        for j in 0..7 {
+            w[8 + j] = r.total[j].to_bits();
+            w[15 + j] = r.gravity[j].to_bits();
+            w[22 + j] = r.contact[j].to_bits();
+        }
+        self.rendered.write(&w);
+    }
+
+    /// Hands a new torque rendering to the reader thread (it takes it after its next read).
+    pub fn set_compensator(&self, c: Compensator) {
+        let mut g = match self.next_compensator.lock() {
+            Ok(g) => g,
+            Err(p) => p.into_inner(),
+        };
+        *g = Some(Box::new(c));
     }
 
     /// `true` while the reader thread runs.
@@ -224,6 +277,7 @@ fn worker<T: Transport>(
     shared: Arc<ArmShared>,
     stop: Arc<AtomicBool>,
     opts: LeaderOptions,
+    mut comp: Box<Compensator>,
 ) {
     let mut map = JointMap::new(&cal);
     let mut buf = [0u8; 80];
@@ -233,12 +287,13 @@ fn worker<T: Transport>(
     let mut mode = HapticMode::Off;
     let mut currents = [0u8; 16];
     let mut raw = [0.0; 7];
+    let mut contact = [0.0; 7];
     while !stop.load(Ordering::Relaxed) {
         let t0 = Instant::now();
         let started = unibidex_core::monotonic_now();
         // GELLO reads velocity + position (@128 ×8); two more bytes per servo bring Present
         // Current (@126) for the haptic loop.
-        match bus.sync_read(ct::PRESENT_CURRENT, 10, &ALL_IDS, &mut buf) {
+        let read_ok = match bus.sync_read(ct::PRESENT_CURRENT, 10, &ALL_IDS, &mut buf) {
             Ok(()) => {
                 let mut vel = [0.0; 8];
                 let mut grip_raw = 0.0;
@@ -266,6 +321,7 @@ fn worker<T: Transport>(
                 reading.stamp = unibidex_core::monotonic_now();
                 fails = 0;
                 shared.reading.write(&reading.to_words());
+                true
             }
             Err(e) => {
                 reading.errors += 1;
@@ -287,7 +343,15 @@ fn worker<T: Transport>(
                     shared.reading.write(&reading.to_words());
                     break;
                 }
+                false
             }
+        };
+        // A new rendering, if one waits (never waits for it; the old one is freed here, off the
+        // control thread).
+        if let Ok(mut g) = shared.next_compensator.try_lock()
+            && let Some(c) = g.take()
+        {
+            comp = c;
         }
         // Haptic commands (latest value).
         let (w, v) = shared
@@ -308,15 +372,22 @@ fn worker<T: Transport>(
                     mode = want;
                 }
             }
-            if mode != HapticMode::Off {
-                for k in 0..8 {
-                    let c = (w[1 + k] as u16).to_le_bytes();
-                    currents[2 * k] = c[0];
-                    currents[2 * k + 1] = c[1];
-                }
-                if let Err(e) = bus.sync_write(ct::GOAL_CURRENT, 2, &ALL_IDS, &currents) {
-                    tracing::debug!(error = %e, "goal current sync write failed");
-                }
+            for j in 0..7 {
+                contact[j] = f64::from_bits(w[1 + j]);
+            }
+        }
+        // Goal currents after every good read while the servos render: the compensation follows
+        // the arm at the bus rate, whatever the control loop does.
+        if mode != HapticMode::Off && read_ok {
+            let r = comp.currents(&reading.q, &reading.dq, &contact);
+            for k in 0..8 {
+                let c = r.currents[k].to_le_bytes();
+                currents[2 * k] = c[0];
+                currents[2 * k + 1] = c[1];
+            }
+            match bus.sync_write(ct::GOAL_CURRENT, 2, &ALL_IDS, &currents) {
+                Ok(()) => shared.publish_rendered(&r),
+                Err(e) => tracing::debug!(error = %e, "goal current sync write failed"),
             }
         }
         shared.cycles.fetch_add(1, Ordering::Relaxed);
@@ -382,6 +453,7 @@ pub struct LeaderInput {
     calibrations: Bimanual<Calibration>,
     seq: u64,
     emulators: Option<Bimanual<EmulatorHandle>>,
+    compensation: Bimanual<LeaderCompensation>,
     /// The newest fresh sample's bus read: began, completed.
     timing: Option<SampleTiming>,
 }
@@ -414,6 +486,7 @@ impl LeaderInput {
             calibrations,
             seq: 0,
             emulators: None,
+            compensation: Bimanual::default(),
             timing: None,
         })
     }
@@ -433,6 +506,8 @@ impl LeaderInput {
         let shared = Arc::new(ArmShared {
             reading: SeqSlot::default(),
             haptic: SeqSlot::default(),
+            rendered: SeqSlot::default(),
+            next_compensator: Mutex::new(None),
             alive: AtomicBool::new(true),
             cycles: AtomicU64::new(0),
             last_error: Mutex::new(None),
@@ -442,9 +517,16 @@ impl LeaderInput {
         });
         let stop = Arc::new(AtomicBool::new(false));
         let (s2, st2) = (shared.clone(), stop.clone());
+        let comp = Box::new(Compensator::new(
+            &LeaderCompensation::default(),
+            crate::compensation::gello_xarm7_model()?,
+            joint_model,
+            cal.signs,
+            current_limit,
+        )?);
         let thread = std::thread::Builder::new()
             .name(format!("leader-{}", arm.name()))
-            .spawn(move || worker(bus, cal, s2, st2, opts))
+            .spawn(move || worker(bus, cal, s2, st2, opts, comp))
             .map_err(|source| DxlError::Io {
                 port: format!("leader-{} thread", arm.name()),
                 source,
@@ -551,6 +633,28 @@ impl LeaderInput {
     /// The shared state of one arm (readings, haptic commands).
     pub fn shared(&self, arm: Arm) -> Arc<ArmShared> {
         self.arms[arm].shared.clone()
+    }
+
+    /// Sets one arm's torque rendering (gravity compensation, damping, contact scale, current
+    /// bound, joint-limit margin); the reader thread takes it after its next read.
+    pub fn set_compensation(&mut self, arm: Arm, cfg: &LeaderCompensation) -> Result<(), DxlError> {
+        let s = &self.arms[arm].shared;
+        let c = Compensator::new(cfg, cfg.model()?, s.joint_model, s.signs, s.current_limit)?;
+        if cfg.gravity {
+            tracing::info!(
+                arm = arm.name(),
+                model = c.model_name(),
+                "leader gravity compensation on"
+            );
+        }
+        s.set_compensator(c);
+        self.compensation[arm] = cfg.clone();
+        Ok(())
+    }
+
+    /// Each arm's torque rendering as last set.
+    pub fn compensation(&self) -> &Bimanual<LeaderCompensation> {
+        &self.compensation
     }
 
     /// The haptic output of these leaders.

@@ -91,7 +91,8 @@ fn emulated_leaders_track_the_operator_with_fk_health_and_haptics() {
     settle(&mut li, &mut out, Duration::from_millis(60));
     assert!(out.arms.left.engaged);
 
-    // Haptics: joint torques become goal currents in current mode, within the limit.
+    // Haptics: joint torques become goal currents in current mode, within the bound (0.8 of the
+    // Current Limit, 1400 mA, by default).
     let mut hap = li.haptics(HapticMode::Current);
     let mut cue = Bimanual::<HapticCue>::default();
     cue.left.leader_torque = JointVec::from_element(0.1);
@@ -101,13 +102,13 @@ fn emulated_leaders_track_the_operator_with_fk_health_and_haptics() {
     let left = li.shared(Arm::Left);
     let (r, _) = left.reading();
     for j in 0..7 {
-        let want = XL330_M288.torque_to_current_units(0.1 * left.signs[j], 875);
+        let want = XL330_M288.torque_to_current_units(0.1 * left.signs[j], 1400);
         assert_eq!(r.current[j], want, "joint {j}");
         assert_eq!(hap.last_currents(Arm::Left)[j], want);
     }
     let (r, _) = li.shared(Arm::Right).reading();
     assert!(
-        r.current.iter().all(|c| c.unsigned_abs() == 875),
+        r.current.iter().all(|c| c.unsigned_abs() == 1400),
         "{:?}",
         r.current
     );

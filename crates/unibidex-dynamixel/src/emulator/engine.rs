@@ -1,6 +1,7 @@
 //! The emulated bus: parses instructions, lets the addressed servos answer, and schedules the
 //! replies with the bus timing of the line's baud rate.
 
+use super::gravity::LeaderGravity;
 use super::motion::{ArmFrame, Motion};
 use super::servo::{DATA_LENGTH_ERROR, EmulatedServo, INSTRUCTION_ERROR, Mounting, Shaft};
 use crate::control_table::{self as ct, ServoModel};
@@ -166,6 +167,8 @@ pub struct BusEmulator {
     start: Instant,
     rng: u64,
     stats: EmulatorStats,
+    /// The arm's own dynamics when the operator lets go (GELLO buses).
+    gravity: Option<LeaderGravity>,
 }
 
 impl BusEmulator {
@@ -195,7 +198,17 @@ impl BusEmulator {
         for s in &mut servos {
             s.set_return_delay_units(units);
         }
-        Self::new(servos, baud, motion)
+        let mut me = Self::new(servos, baud, motion);
+        match LeaderGravity::gello_xarm7() {
+            Ok(g) => me.gravity = Some(g),
+            Err(e) => tracing::warn!(error = %e, "no leader dynamics: a released arm holds"),
+        }
+        me
+    }
+
+    /// Replaces the dynamics a released arm follows (a GELLO bus has the built-in leader's).
+    pub fn set_leader_gravity(&mut self, g: LeaderGravity) {
+        self.gravity = Some(g);
     }
 
     /// A bus with the given servos.
@@ -214,6 +227,7 @@ impl BusEmulator {
             start: Instant::now(),
             rng: 0x2545_F491_4F6C_DD1D,
             stats: EmulatorStats::default(),
+            gravity: None,
         }
     }
 
@@ -374,7 +388,17 @@ impl BusEmulator {
                     s.power_cycle();
                 }
             }
-            (c.motion.sample(now), c.faults.clone())
+            let frame = match (&c.motion, self.gravity.as_mut()) {
+                (Motion::Released { gripper }, Some(g)) => g.step(now, &self.servos, *gripper),
+                (m, g) => {
+                    let f = m.sample(now);
+                    if let Some(g) = g {
+                        g.hold(&f);
+                    }
+                    f
+                }
+            };
+            (frame, c.faults.clone())
         };
         let now = self.elapsed();
         for s in &mut self.servos {

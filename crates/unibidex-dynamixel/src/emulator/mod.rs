@@ -25,14 +25,17 @@
 //! full turn at the factory profile takes about 0.6 s; XM430-W350 46 rpm at 12 V, 1.3 s).
 //! Velocity mode ramps to Goal Velocity; PWM mode turns at the duty times the no-load speed. In
 //! current mode the shaft follows the emulated operator's hand (the leader is held; the current
-//! is what the hand feels).
+//! is what the hand feels). When the operator lets go ([`Motion::Released`]), a GELLO arm moves
+//! under its own gravity and the servos' current instead ([`gravity`]).
 
 pub mod engine;
+pub mod gravity;
 pub mod motion;
 pub mod pty;
 pub mod servo;
 pub mod transport;
 
+pub use gravity::LeaderGravity;
 pub use engine::{ArmBuild, BusEmulator, EmulatorHandle, Faults, Reply};
 pub use motion::{ArmFrame, Motion};
 pub use pty::PtyPort;

@@ -34,6 +34,13 @@ pub enum Motion {
         /// `(t, q[7], gripper)` rows, `t` increasing.
         frames: Vec<(f64, [f64; 7], f64)>,
     },
+    /// The operator lets go where the arm is: on a GELLO bus the arm then moves under its own
+    /// gravity and the servos' torque ([`super::gravity`]); [`Motion::sample`] gives the working
+    /// pose at rest.
+    Released {
+        /// Gripper 0..1 (the trigger stays where it was let go).
+        gripper: f64,
+    },
 }
 
 /// The working pose the scripted motion moves around (xArm-7 convention, rad).
@@ -53,6 +60,11 @@ impl Motion {
     pub fn sample(&self, t: f64) -> ArmFrame {
         let t = if t.is_finite() { t.max(0.0) } else { 0.0 };
         match self {
+            Motion::Released { gripper } => ArmFrame {
+                q: WORK_POSE,
+                dq: [0.0; 7],
+                gripper: gripper.clamp(0.0, 1.0),
+            },
             Motion::Hold { q, gripper } => ArmFrame {
                 q: *q,
                 dq: [0.0; 7],
