@@ -453,6 +453,90 @@ function startPlayback(tl) {
   connectPlayback();
 }
 
+
+// Camera thumbnails: /cameras.json lists the cameras, /camera/<name>.jpg serves each one's
+// newest frame (on a recording, the frame at the timeline's time, `?t=`). One request in flight
+// per camera, at most 10 a second (the server's `max_hz`), with the frame's ETag so an unchanged
+// frame costs a 304: a slow link gets fewer frames, never a queue.
+const cams = new Map(); // name -> { img, cap, etag, seq, age, ageAt, updates, url, loop }
+api.cameras = {};
+let camHz = 10;
+function camAge(c) {
+  if (c.age == null) return null;
+  // Live: the frame keeps ageing between answers; a recording's frame age is at the timeline's time.
+  return play.timeline ? c.age : c.age + (performance.now() - c.ageAt) / 1000;
+}
+function showCamAge(name, c) {
+  const a = camAge(c);
+  c.ageEl.textContent = a == null ? 'no frame yet' : a < 1 ? `${(a * 1000).toFixed(0)} ms` : `${a.toFixed(1)} s`;
+  c.ageEl.classList.toggle('stale', a != null && a > 1);
+  api.cameras[name] = { seq: c.seq, age_s: a, updates: c.updates, width: c.img.naturalWidth, height: c.img.naturalHeight };
+}
+async function pollCamera(name, c) {
+  for (;;) {
+    const t0 = performance.now();
+    const q = play.timeline ? `?t=${play.t}` : '';
+    try {
+      const r = await fetch(`/camera/${encodeURIComponent(name)}.jpg${q}`, { cache: 'no-store', headers: c.etag ? { 'If-None-Match': c.etag } : {} });
+      const age = Number(r.headers.get('X-Frame-Age-S'));
+      if (r.status === 200) {
+        const url = URL.createObjectURL(await r.blob());
+        c.img.src = url;
+        await c.img.decode().catch(() => {});
+        if (c.url) URL.revokeObjectURL(c.url);
+        c.url = url;
+        c.etag = r.headers.get('ETag');
+        c.seq = Number(r.headers.get('X-Frame-Seq'));
+        c.updates++;
+      }
+      if (r.status === 200 || r.status === 304) { c.age = Number.isFinite(age) ? age : null; c.ageAt = performance.now(); }
+    } catch (e) { /* the server is gone or restarting: try again */ }
+    showCamAge(name, c);
+    if (api.state && api.state.ended && !play.timeline) return;
+    await new Promise((res) => setTimeout(res, Math.max(0, 1000 / camHz - (performance.now() - t0))));
+  }
+}
+async function refreshCameras() {
+  try {
+    const l = await fetch('/cameras.json', { cache: 'no-store' }).then((r) => (r.ok ? r.json() : null));
+    if (l) {
+      camHz = Math.min(10, Math.max(1, Number(l.max_hz) || 10));
+      for (const cam of l.cameras) {
+        if (cams.has(cam.name)) continue;
+        const fig = document.createElement('figure');
+        const img = document.createElement('img');
+        img.alt = cam.name;
+        img.dataset.camera = cam.name;
+        const cap = document.createElement('figcaption');
+        const nameEl = document.createElement('span');
+        nameEl.textContent = cam.name;
+        const ageEl = document.createElement('span');
+        ageEl.textContent = 'no frame yet';
+        cap.append(nameEl, ageEl);
+        fig.append(img, cap);
+        $('cams').appendChild(fig);
+        const c = { img, ageEl, etag: null, seq: null, age: null, ageAt: 0, updates: 0, url: null };
+        cams.set(cam.name, c);
+        showCamAge(cam.name, c);
+        pollCamera(cam.name, c);
+      }
+    }
+  } catch (e) { /* retried below */ }
+  // Cameras may start after the page: look again now and then.
+  if (!(api.state && api.state.ended)) setTimeout(refreshCameras, 2000);
+}
+// For tests and tools: a camera thumbnail's pixels, drawn at w×h (RGBA bytes), or null.
+api.cameraPixels = (name, w = 160, h = 120) => {
+  const c = cams.get(name);
+  if (!c || !c.img.naturalWidth) return null;
+  const cv = document.createElement('canvas');
+  cv.width = w; cv.height = h;
+  const g = cv.getContext('2d');
+  g.drawImage(c.img, 0, 0, w, h);
+  return Array.from(g.getImageData(0, 0, w, h).data);
+};
+setInterval(() => { for (const [name, c] of cams) showCamAge(name, c); }, 250);
+
 fetch('/scene.json')
   .then((r) => { if (!r.ok) throw new Error(`scene: HTTP ${r.status}`); return r.json(); })
   .then(async (d) => {
@@ -462,6 +546,7 @@ fetch('/scene.json')
     const tl = await fetch('/timeline.json').then((r) => (r.ok ? r.json() : null)).catch(() => null);
     api.ready = true;
     if (tl) startPlayback(tl); else connect();
+    refreshCameras();
     requestAnimationFrame(frame);
   })
   .catch((e) => { api.error = String(e); $('status').textContent = `cannot load the scene: ${e}`; });

@@ -17,6 +17,7 @@
 //! built from its cycle records) with a timeline to play, pause, change speed and scrub.
 
 pub mod assets;
+pub mod cameras;
 pub mod encode;
 mod error;
 mod kinematics;
@@ -25,6 +26,7 @@ pub mod scene;
 mod server;
 pub mod slot;
 
+pub use cameras::{CameraBoard, CameraPublisher, MAX_CAMERA_HZ, RecordedCameras, Thumb};
 pub use error::ViewError;
 pub use playback::{EpisodeMark, Recording, RecordingBuilder, Timeline};
 pub use scene::{BodyDesc, BodyKind, MeshDesc, QrefGhost, SceneDesc};

@@ -10,6 +10,7 @@
 //! [`MAX_RATE_HZ`] frames per second of session time). A frame leaves out the cell's body poses:
 //! a raw log does not hold them, so the arms are drawn as the robot model's capsule chain.
 
+use crate::cameras::{RECORDED_BUDGET, RecordedCameras};
 use crate::error::ViewError;
 use crate::server::MAX_RATE_HZ;
 use crate::slot::{ArmSnapshot, Slot, Snapshot, ViewObserver};
@@ -109,6 +110,8 @@ pub struct Recording {
     /// The cell's body poses as logged (`/scene/poses`), in time order: stamp, 7 numbers per
     /// body.
     scenes: Vec<(u64, Vec<ScenePose>)>,
+    /// The logged camera frames (`/camera/<name>`), at most 10 a second per camera.
+    cameras: RecordedCameras,
 }
 
 impl Recording {
@@ -163,6 +166,11 @@ impl Recording {
     pub fn has_scene(&self) -> bool {
         !self.scenes.is_empty()
     }
+
+    /// The logged camera frames.
+    pub fn cameras(&self) -> &RecordedCameras {
+        &self.cameras
+    }
 }
 
 /// Builds a [`Recording`] from a session's cycle records in order.
@@ -176,6 +184,7 @@ pub struct RecordingBuilder {
     open: Option<(u64, String)>,
     episodes: Vec<(u64, u64, String, &'static str)>,
     scenes: Vec<(u64, Vec<ScenePose>)>,
+    cameras: RecordedCameras,
 }
 
 impl RecordingBuilder {
@@ -195,6 +204,7 @@ impl RecordingBuilder {
             open: None,
             episodes: Vec::new(),
             scenes: Vec::new(),
+            cameras: RecordedCameras::with_budget(RECORDED_BUDGET),
         })
     }
 
@@ -217,6 +227,26 @@ impl RecordingBuilder {
             return;
         }
         self.scenes.push((s.stamp.0, s.bodies().to_vec()));
+    }
+
+    /// Adds a logged frame of camera `name` (JPEG; capture stamp `stamp_ns`, size in
+    /// pixels): kept at most 10 a second per camera, within a memory budget (see
+    /// [`RecordedCameras`]).
+    pub fn push_image(
+        &mut self,
+        name: &str,
+        seq: u64,
+        stamp_ns: u64,
+        size: (u32, u32),
+        jpeg: Vec<u8>,
+    ) {
+        self.cameras.push(name, seq, stamp_ns, size, jpeg);
+    }
+
+    /// Whether a frame of camera `name` at `stamp_ns` would be kept by
+    /// [`RecordingBuilder::push_image`] (decode only those).
+    pub fn wants_image(&self, name: &str, stamp_ns: u64) -> bool {
+        self.cameras.wants(name, stamp_ns)
     }
 
     /// Whether cell body poses were added.
@@ -288,6 +318,7 @@ impl RecordingBuilder {
         Recording {
             frames: self.frames,
             scenes: self.scenes,
+            cameras: self.cameras,
             timeline,
         }
     }

@@ -1,7 +1,9 @@
 //! The view server: plain HTTP and a WebSocket on its own port and runtime thread.
 //!
 //! Routes: `/` (the page), `/view.js`, `/vendor/*.js` (three.js), `/scene.json` (the one-time
-//! scene description) and `/ws` (the state stream, server to viewer only). Each viewer has its
+//! scene description), `/ws` (the state stream, server to viewer only), `/cameras.json` (the
+//! cameras and their newest frames' age) and `/camera/<name>.jpg` (a camera's newest frame; see
+//! [`crate::cameras`]). Each viewer has its
 //! own task that samples the [`Slot`] at the viewer's rate (`/ws?hz=N`, 1–60, default the
 //! server's rate) and sends the newest state; a send that has not completed holds that viewer's
 //! next sample back, so a slow viewer gets fewer updates, never a queue. Messages a viewer sends
@@ -15,6 +17,7 @@
 //! so the page's play, pause, speed and scrub are all the page's own, and a slow link gets
 //! fewer answers, never a queue.
 
+use crate::cameras::{CameraBoard, Thumb, frame_response, list_entry};
 use crate::encode::encode;
 use crate::error::ViewError;
 use crate::playback::Recording;
@@ -22,7 +25,7 @@ use crate::scene::SceneDesc;
 use crate::slot::{Slot, ViewObserver};
 use axum::Router;
 use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
-use axum::extract::{ConnectInfo, Query, State};
+use axum::extract::{ConnectInfo, Path, Query, State};
 use axum::http::{HeaderMap, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use axum::routing::get;
@@ -90,6 +93,8 @@ struct Inner {
     shutdown: tokio::sync::watch::Receiver<bool>,
     /// A recorded session (`None`: the live view).
     playback: Option<Arc<Recording>>,
+    /// The live cameras' newest frames.
+    cameras: Arc<CameraBoard>,
 }
 
 /// The running view server. Dropping it stops the server and closes every viewer.
@@ -97,6 +102,7 @@ struct Inner {
 pub struct ViewServer {
     addr: SocketAddr,
     slot: Arc<Slot>,
+    cameras: Arc<CameraBoard>,
     stop: tokio::sync::watch::Sender<bool>,
     thread: Option<std::thread::JoinHandle<()>>,
 }
@@ -270,6 +276,96 @@ async fn state_at(State(inner): State<Arc<Inner>>, Query(q): Query<StateQuery>) 
         .into_response()
 }
 
+/// How old the live frame `t` is: the newest published state's stamp minus the frame's capture
+/// stamp (both on the control loop's clock, so this holds for simulated time too), or, without
+/// a state newer than the frame, the time since the frame arrived.
+fn live_age_s(inner: &Inner, t: &Thumb) -> f64 {
+    match inner.slot.latest() {
+        Some(s) if s.seq > 0 && s.stamp_ns >= t.stamp_ns => (s.stamp_ns - t.stamp_ns) as f64 * 1e-9,
+        _ => t.received.elapsed().as_secs_f64(),
+    }
+}
+
+/// The frame of camera `name` the viewer sees, with its age, s: live, the newest; on a
+/// recording, the one at session time `t` (s).
+fn camera_frame(inner: &Inner, name: &str, t: Option<f64>) -> Option<(Arc<Thumb>, f64)> {
+    match &inner.playback {
+        Some(rec) => {
+            let t = t
+                .filter(|t| t.is_finite())
+                .unwrap_or(rec.timeline().start_s);
+            let t_ns = (t.max(0.0) * 1e9).min(u64::MAX as f64) as u64;
+            let f = rec.cameras().at(name, t_ns)?;
+            let age = t_ns.saturating_sub(f.stamp_ns) as f64 * 1e-9;
+            Some((f, age))
+        }
+        None => {
+            let f = inner.cameras.latest(name)?;
+            let age = live_age_s(inner, &f);
+            Some((f, age))
+        }
+    }
+}
+
+fn camera_names(inner: &Inner) -> Vec<String> {
+    match &inner.playback {
+        Some(rec) => rec.cameras().names(),
+        None => inner.cameras.names(),
+    }
+}
+
+async fn cameras_list(State(inner): State<Arc<Inner>>, Query(q): Query<StateQuery>) -> Response {
+    inner.cameras.note_request();
+    let mut out = String::from("{\"max_hz\":");
+    out.push_str(&format!("{}", crate::cameras::MAX_CAMERA_HZ));
+    out.push_str(",\"cameras\":[");
+    for (i, name) in camera_names(&inner).iter().enumerate() {
+        if i > 0 {
+            out.push(',');
+        }
+        let f = camera_frame(&inner, name, q.t);
+        list_entry(
+            &mut out,
+            name,
+            f.as_ref().map(|(t, _)| &**t),
+            f.as_ref().map(|(_, a)| *a),
+        );
+    }
+    out.push_str("]}");
+    (
+        [
+            (header::CONTENT_TYPE, "application/json"),
+            (header::CACHE_CONTROL, "no-store"),
+        ],
+        out,
+    )
+        .into_response()
+}
+
+async fn camera_image(
+    State(inner): State<Arc<Inner>>,
+    Path(file): Path<String>,
+    Query(q): Query<StateQuery>,
+    headers: HeaderMap,
+) -> Response {
+    inner.cameras.note_request();
+    let Some(name) = file.strip_suffix(".jpg") else {
+        return (StatusCode::NOT_FOUND, "cameras are at /camera/<name>.jpg\n").into_response();
+    };
+    if !camera_names(&inner).iter().any(|n| n == name) {
+        return (StatusCode::NOT_FOUND, "no such camera\n").into_response();
+    }
+    match camera_frame(&inner, name, q.t) {
+        Some((f, age)) => {
+            let inm = headers
+                .get(header::IF_NONE_MATCH)
+                .and_then(|v| v.to_str().ok());
+            frame_response(&f, age, inm)
+        }
+        None => (StatusCode::NOT_FOUND, "no frame yet\n").into_response(),
+    }
+}
+
 /// Counts a viewer while it is connected.
 struct Counted(Arc<Slot>);
 
@@ -352,6 +448,8 @@ fn router(inner: Arc<Inner>) -> Router {
         .route("/ws", get(ws))
         .route("/timeline.json", get(timeline))
         .route("/state", get(state_at))
+        .route("/cameras.json", get(cameras_list))
+        .route("/camera/{file}", get(camera_image))
         .with_state(inner)
 }
 
@@ -397,9 +495,11 @@ impl ViewServer {
             .local_addr()
             .map_err(|source| ViewError::Bind { addr: want, source })?;
         let slot = Arc::new(Slot::default());
+        let cameras = Arc::new(CameraBoard::default());
         let (stop, shutdown) = tokio::sync::watch::channel(false);
         let inner = Arc::new(Inner {
             slot: slot.clone(),
+            cameras: cameras.clone(),
             scene_json: serde_json::to_string(scene)?,
             cfg: cfg.clone(),
             shutdown: shutdown.clone(),
@@ -447,6 +547,7 @@ impl ViewServer {
         Ok(ViewServer {
             addr,
             slot,
+            cameras,
             stop,
             thread: Some(thread),
         })
@@ -478,6 +579,12 @@ impl ViewServer {
                 IpAddr::V4(v4) => vec![format!("http://{v4}:{port}/")],
             }
         }
+    }
+
+    /// The live cameras' latest-value store: each camera publishes its newest frame there
+    /// (see [`crate::cameras::tee`]) and the server serves it.
+    pub fn cameras(&self) -> Arc<CameraBoard> {
+        self.cameras.clone()
     }
 
     /// Viewers connected now.
