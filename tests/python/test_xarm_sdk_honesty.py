@@ -53,14 +53,13 @@ def test_requests_not_emulated_are_refused_not_acknowledged(arm):
     refused = {
         "set_collision_sensitivity": lambda: arm.set_collision_sensitivity(3),
         "set_world_offset": lambda: arm.set_world_offset([0, 0, 10, 0, 0, 0]),
-        "start_record_trajectory": lambda: arm.start_record_trajectory(),
-        "get_cgpio_digital": lambda: arm.get_cgpio_digital()[0],
-        "set_cgpio_digital": lambda: arm.set_cgpio_digital(0, 1),
-        "get_trajectory_rw_status": lambda: arm.get_trajectory_rw_status()[0],
+        # Recording is emulated in teach mode (mode 2) only.
+        "start_record_trajectory (mode 0)": lambda: arm.start_record_trajectory(),
+        "config_cgpio_reset_when_stop": lambda: arm.config_cgpio_reset_when_stop(True),
+        "set_self_collision_detection": lambda: arm.set_self_collision_detection(True),
         "set_position (check only)": lambda: arm.set_position(
             *pose, speed=50, wait=False, only_check_type=1
         ),
-        "set_mode(2)": lambda: arm.set_mode(2),
     }
     for name, call in refused.items():
         code = call()

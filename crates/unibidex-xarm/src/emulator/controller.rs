@@ -1,10 +1,15 @@
 //! Register semantics of the emulated controller: one request in, one reply out.
 
+use super::feedback::{CODE_SUCCESS, Feedback, Tag};
+use super::gpio::{self, Action, Gpio};
 use super::kinematics::Kinematics;
-use super::motion::{JointMove, Planner};
+use super::motion::{JointMove, Planner, Queued};
 use super::registers;
 use super::services::{MotionLimits, Reduced};
-use super::sim_arm::{MODE_CARTESIAN_ONLINE, MODE_JOINT_ONLINE, MODE_POSITION, SimArm};
+use super::sim_arm::{
+    MODE_CARTESIAN_ONLINE, MODE_JOINT_ONLINE, MODE_PLAYBACK, MODE_POSITION, MODE_TEACH, SimArm,
+};
+use super::traj::{self, Trajectories};
 use super::{position, services};
 use crate::codec::codes::{ERR_JOINT_LIMIT, WARN_CACHE_FULL, WARN_NO_COMMAND, WARN_PARAM};
 use crate::codec::command::{ParamReader, ParamWriter};
@@ -18,6 +23,11 @@ const REG_MOVE_HOME: u8 = 25;
 const REG_MOVE_JOINTB: u8 = 24;
 /// Register 45: `is_joint_limit` (IS_JOINT_LIMIT).
 const REG_IS_JOINT_LIMIT: u8 = 45;
+/// Register 253: `check_feedback` (FEEDBACK_CHECK), a task that ends when the queue before it
+/// has run.
+const REG_FEEDBACK_CHECK: u8 = 253;
+/// Register 254: `set_feedback_type` (SET_FEEDBACK_TYPE).
+const REG_SET_FEEDBACK_TYPE: u8 = 254;
 
 /// Identity strings the emulated controller reports.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -81,9 +91,56 @@ pub struct ControllerState {
     pub limits: MotionLimits,
     /// The Cartesian velocity of mode 5 (`vc_set_cartesian_velocity`).
     pub cart_vel: Option<position::CartVel>,
+    /// Controller and tool GPIO.
+    pub gpio: Gpio,
+    /// Trajectory recording and playback.
+    pub traj: Trajectories,
+    /// The task-feedback channel.
+    pub feedback: Feedback,
+    /// The command connection whose request is being handled (set before
+    /// [`handle_request`]).
+    pub conn: u64,
+    /// The feedback tag of the request being handled.
+    current: Tag,
 }
 
 impl ControllerState {
+    /// Everything the controller does each physics step before the arm moves: the motion
+    /// queue, the GPIO it reaches, delayed and position-triggered outputs, trajectory
+    /// recording and endless playback, task feedback, and the Cartesian velocity of mode 5.
+    /// Call once per physics step, before [`SimArm::step`].
+    pub fn step(&mut self, arm: &mut SimArm, dt: f64) {
+        self.planner.drive(arm, dt);
+        let s = arm.snapshot();
+        for (a, tag) in self.planner.take_actions() {
+            match a {
+                Action::Set(o) => self.gpio.apply(o),
+                Action::Arm(t) => self.gpio.arm(t, tag),
+            }
+            if let Some(t) = tag {
+                self.feedback.emit(t, t.finish_bit(), CODE_SUCCESS, s.time);
+            }
+        }
+        for (tag, kind, code) in self.planner.take_events() {
+            self.feedback.emit(tag, kind, code, s.time);
+        }
+        if s.mode != MODE_PLAYBACK || !arm.ready() {
+            self.traj.stop_playback();
+        } else if !self.planner.busy()
+            && let Some(again) = self.traj.repeat()
+        {
+            self.planner.push_queued(Queued::Samples(again), Some(s.q));
+        }
+        if !arm.ready() || !super::sim_arm::is_position_mode(s.mode) {
+            self.gpio.disarm();
+        }
+        let tcp = [s.tcp[0], s.tcp[1], s.tcp[2]];
+        let fired = self.gpio.step(s.time, tcp);
+        gpio::trigger_events(self, fired, s.time);
+        self.traj.step(s.time, &s.q);
+        self.drive_cartesian_velocity(arm);
+    }
+
     /// Mode 5: turns the Cartesian velocity into joint rates for this step. Call once per
     /// physics step, before [`SimArm::step`].
     pub fn drive_cartesian_velocity(&mut self, arm: &mut SimArm) {
@@ -122,6 +179,11 @@ impl Default for ControllerState {
             reduced: Reduced::default(),
             limits: MotionLimits::default(),
             cart_vel: None,
+            gpio: Gpio::default(),
+            traj: Trajectories::default(),
+            feedback: Feedback::default(),
+            conn: 0,
+            current: Tag::default(),
         }
     }
 }
@@ -186,6 +248,11 @@ pub fn handle_request(
         )
         .ok();
     }
+    let tag = ctl
+        .feedback
+        .tag(ctl.conn, req.tid, req.prot, req.reg, false);
+    ctl.current = tag;
+    ctl.planner.set_request_tag(Some(tag));
     let mut data = [0u8; REFUSAL_DATA_LEN];
     let (outcome, n) = {
         let mut w = ParamWriter::new(&mut data);
@@ -209,6 +276,7 @@ pub fn handle_request(
         };
         (outcome, w.finish().unwrap_or(0))
     };
+    ctl.planner.set_request_tag(None);
     let (status, n) = match outcome {
         Outcome::Done => (arm.status(), n),
         Outcome::Refused(why) => {
@@ -324,6 +392,43 @@ fn extra_register(
         REG_MOVE_JOINTB => joint_move(arm, ctl, params, false),
         r if position::handles(r) => position::request(arm, ctl, r, params),
         r if services::handles(r) => services::request(arm, ctl, r, params, w),
+        r if gpio::handles(r) => gpio::request(arm, ctl, r, params, w),
+        r if traj::handles(r) => {
+            let tag = ctl.current;
+            traj::request(arm, ctl, r, params, tag, w)
+        }
+        reg::SET_BRAKE => {
+            let (Some(&id), Some(&release)) = (params.first(), params.get(1)) else {
+                return Outcome::Refused(Refusal::BadParameters);
+            };
+            if !(1..=8).contains(&id) || release > 1 {
+                return Outcome::Refused(Refusal::BadParameters);
+            }
+            ctl.planner.clear();
+            arm.set_brake(id, release == 1);
+            Outcome::Done
+        }
+        REG_SET_FEEDBACK_TYPE => {
+            let Some(&mask) = params.first() else {
+                return Outcome::Refused(Refusal::BadParameters);
+            };
+            ctl.feedback.mask = mask;
+            Outcome::Done
+        }
+        REG_FEEDBACK_CHECK => {
+            if ctl.planner.busy() {
+                let start = arm.snapshot().q;
+                if !ctl.planner.push_queued(Queued::Dwell(0.0), Some(start)) {
+                    return Outcome::Refused(Refusal::QueueFull);
+                }
+            } else {
+                let t = ctl.current;
+                let time = arm.snapshot().time;
+                ctl.feedback.emit(t, t.start_bit(), CODE_SUCCESS, time);
+                ctl.feedback.emit(t, t.finish_bit(), CODE_SUCCESS, time);
+            }
+            Outcome::Done
+        }
         REG_IS_JOINT_LIMIT => {
             let Ok(q) = ParamReader::new(params).f32s::<7>() else {
                 return Outcome::Refused(Refusal::BadParameters);
@@ -336,17 +441,29 @@ fn extra_register(
             w.u8(u8::from(outside));
             Outcome::Done
         }
-        // Tool GPIO registers: the baud rate of the tool RS485 bus (which the SDK checks before
-        // it talks to a gripper) is kept; no other tool register is emulated.
+        // Tool board registers: the baud rate of the tool RS485 bus (which the SDK checks before
+        // it talks to a gripper) and the tool GPIO ([`gpio`]); no other tool register is
+        // emulated.
         reg::TGPIO_R16B | reg::TGPIO_W16B => {
             let mut p = ParamReader::new(params);
             let (Ok(_bid), Ok(addr)) = (p.u8(), p.u16_be()) else {
                 return Outcome::Refused(Refusal::BadParameters);
             };
-            if addr & 0x0FFF != TGPIO_BAUD_ADDR {
-                return Outcome::Refused(Refusal::UnsupportedValue("tool GPIO register"));
+            let write = r == reg::TGPIO_W16B;
+            if gpio::handles_tool(addr, write) {
+                if !write {
+                    gpio::tool_read(ctl, addr, w);
+                    return Outcome::Done;
+                }
+                let Ok(v) = p.f32() else {
+                    return Outcome::Refused(Refusal::BadParameters);
+                };
+                return gpio::tool_write(ctl, v, p.rest());
             }
-            if r == reg::TGPIO_R16B {
+            if addr & 0x0FFF != TGPIO_BAUD_ADDR {
+                return Outcome::Refused(Refusal::UnsupportedValue("tool board register"));
+            }
+            if !write {
                 w.bytes(&i32::from(ctl.tool_baud).to_be_bytes());
                 return Outcome::Done;
             }
@@ -378,12 +495,9 @@ fn apply(
             w.u8(u8::from(arm.snapshot().report_current));
         }
         Command::MotionEnable { servo_id, enable } => match servo_id {
-            8 => {
+            1..=8 => {
                 ctl.planner.clear();
                 arm.motion_enable(servo_id, enable);
-            }
-            1..=7 => {
-                return Outcome::Refused(Refusal::UnsupportedValue("per-joint motion enable"));
             }
             _ => return Outcome::Refused(Refusal::BadParameters),
         },
@@ -404,13 +518,10 @@ fn apply(
         Command::CleanError => arm.clean_error(),
         Command::CleanWarn => arm.clean_warn(),
         Command::SetMode { mode, .. } => match mode {
-            0 | 1 | 4 | 5 | MODE_JOINT_ONLINE | MODE_CARTESIAN_ONLINE => {
+            0 | 1 | MODE_TEACH | 4 | 5 | MODE_JOINT_ONLINE | MODE_CARTESIAN_ONLINE => {
                 ctl.planner.clear();
                 ctl.cart_vel = None;
                 arm.set_mode(mode);
-            }
-            2 => {
-                return Outcome::Refused(Refusal::UnsupportedValue("mode 2 (teach)"));
             }
             _ => return Outcome::Refused(Refusal::BadParameters),
         },
@@ -529,13 +640,13 @@ mod tests {
     #[test]
     fn a_real_register_that_is_not_emulated_is_refused_with_code_10() {
         let mut r = Rig::new();
-        // F/T sensor, world offset, collision sensitivity, controller GPIO, trajectory
-        // recording.
+        // F/T sensor, world offset, collision sensitivity, IO stop reset, trajectory
+        // recording outside teach mode.
         for (reg, params) in [
             (201u8, vec![1]),
             (73, fp32s(&[10.0, 0.0, 0.0, 0.0, 0.0, 0.0])),
             (37, vec![3]),
-            (131, vec![]),
+            (146, vec![0, 1]),
             (61, vec![1]),
         ] {
             let (status, data) = r.call(reg, &params);
@@ -555,11 +666,16 @@ mod tests {
     #[test]
     fn no_register_is_answered_with_plain_success_unless_emulated() {
         let emulated = [
-            1u8, 2, 5, 11, 12, 13, 14, 15, 16, 17, 19, 23, 25, 29, 41, 42, 45, 55, 70, 81, 124,
-            127, 128,
+            1u8, 2, 5, 11, 12, 13, 14, 15, 16, 17, 18, 19, 23, 25, 29, 41, 42, 45, 55, 70, 81, 124,
+            127, 128, 253, 254,
         ];
         for reg in 0..=255u8 {
-            if emulated.contains(&reg) || position::handles(reg) || services::handles(reg) {
+            if emulated.contains(&reg)
+                || position::handles(reg)
+                || services::handles(reg)
+                || gpio::handles(reg)
+                || traj::handles(reg)
+            {
                 continue;
             }
             let mut r = Rig::new();
@@ -572,18 +688,18 @@ mod tests {
     fn unsupported_values_are_refused_and_change_nothing() {
         let mut r = Rig::new();
         r.ready_in_mode(1);
-        for mode in [2u8, 3] {
+        for mode in [3u8, 11] {
             let (status, _) = r.call(reg::SET_MODE, &[mode, 0]);
             assert_eq!(sdk_code(status), 10, "mode {mode}");
             assert_eq!(r.arm.snapshot().mode, 1);
         }
-        let (status, _) = r.call(reg::MOTION_ENABLE, &[3, 0]);
+        let (status, _) = r.call(reg::MOTION_ENABLE, &[9, 0]);
         assert_eq!(sdk_code(status), 10);
         assert!(r.arm.snapshot().enabled);
         let (status, _) = r.call(reg::SET_STATE, &[9]);
         assert_eq!(sdk_code(status), 10);
         assert_eq!(r.arm.snapshot().warn_code, WARN_PARAM);
-        // Tool GPIO: only the RS485 baud rate is kept.
+        // Tool board: the RS485 baud rate and the GPIO registers, nothing else.
         let (status, _) = r.call(reg::TGPIO_R16B, &[9, 0x0A, 0x0C]);
         assert_eq!(sdk_code(status), 10);
     }

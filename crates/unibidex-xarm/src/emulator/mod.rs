@@ -39,12 +39,15 @@
 
 pub mod cartesian;
 pub mod controller;
+pub mod feedback;
+pub mod gpio;
 pub mod kinematics;
 pub mod motion;
 pub mod position;
 pub mod registers;
 pub mod services;
 pub mod sim_arm;
+pub mod traj;
 
 use self::sim_arm::{ArmModel, ArmSnapshot, NoGravity, SimArm, SimArmConfig, Xarm7Model};
 use crate::codec::{
@@ -95,6 +98,9 @@ pub struct EmulatorConfig {
     pub identity: Identity,
     /// Use the built-in xArm-7 model for gravity torques and the TCP pose (otherwise zeros).
     pub with_model: bool,
+    /// Where saved trajectories are kept, so that they outlive the emulator as on the
+    /// controller's disk (`None`: in memory).
+    pub trajectory_dir: Option<std::path::PathBuf>,
 }
 
 impl Default for EmulatorConfig {
@@ -111,6 +117,11 @@ impl Default for EmulatorConfig {
             arm: SimArmConfig::default(),
             identity: Identity::default(),
             with_model: true,
+            trajectory_dir: Some(
+                std::env::temp_dir()
+                    .join("unibidex-xarm-emulator")
+                    .join("trajectories"),
+            ),
         }
     }
 }
@@ -122,6 +133,7 @@ impl EmulatorConfig {
             bind,
             command_port: 0,
             report_ports: ReportKind::ALL.into_iter().map(|k| (k, 0)).collect(),
+            trajectory_dir: None,
             ..Self::default()
         }
     }
@@ -155,6 +167,8 @@ struct Counters {
     generation: AtomicU64,
     /// Extra delay before each reply, µs (simulated stall).
     reply_delay_us: AtomicU64,
+    /// Numbers the command connections (for their task feedback).
+    connections: AtomicU64,
 }
 
 /// Sees every decoded request on the command socket with the time its last bytes were read
@@ -220,10 +234,14 @@ pub fn start(cfg: EmulatorConfig) -> Result<EmulatorHandle, EmulatorError> {
     } else {
         Box::new(NoGravity)
     };
+    let mut ctl = ControllerState::default();
+    if let Some(dir) = &cfg.trajectory_dir {
+        ctl.traj.store = traj::Store::Dir(dir.clone());
+    }
     let shared = Arc::new(Shared {
         arm: Mutex::new(SimArm::new(cfg.arm, model)),
         observer: Mutex::new(None),
-        ctl: Mutex::new(ControllerState::default()),
+        ctl: Mutex::new(ctl),
         identity: cfg.identity.clone(),
         stop: AtomicBool::new(false),
         counters: Counters::default(),
@@ -374,11 +392,7 @@ fn physics_loop(sh: &Shared, hz: f64) {
             next = now + period;
         }
         let mut arm = sh.arm();
-        {
-            let mut ctl = sh.ctl();
-            ctl.planner.drive(&mut arm, dt);
-            ctl.drive_cartesian_velocity(&mut arm);
-        }
+        sh.ctl().step(&mut arm, dt);
         arm.step(dt);
     }
 }
@@ -421,8 +435,26 @@ fn accept_loop(
     }
 }
 
-fn serve_command(sh: &Shared, mut s: TcpStream) {
+/// Writes the task feedback waiting for connection `conn`; `false` when the socket failed.
+fn send_feedback(sh: &Shared, s: &mut TcpStream, conn: u64, frames: &mut Vec<u8>) -> bool {
+    frames.clear();
+    {
+        let arm = sh.arm();
+        let status = arm.status();
+        sh.ctl().feedback.take_frames(conn, status, frames);
+    }
+    frames.is_empty() || s.write_all(frames).is_ok()
+}
+
+fn serve_command(sh: &Shared, s: TcpStream) {
+    let conn = sh.counters.connections.fetch_add(1, Ordering::Relaxed) + 1;
+    serve_connection(sh, s, conn);
+    sh.ctl().feedback.forget(conn);
+}
+
+fn serve_connection(sh: &Shared, mut s: TcpStream, conn: u64) {
     let generation = sh.counters.generation.load(Ordering::SeqCst);
+    let mut frames = Vec::new();
     let _ = s.set_read_timeout(Some(Duration::from_millis(20)));
     let mut buf = vec![0u8; 4096];
     let mut have = 0usize;
@@ -446,7 +478,12 @@ fn serve_command(sh: &Shared, mut s: TcpStream) {
                 received = unibidex_core::monotonic_now();
                 have += n;
             }
-            Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => continue,
+            Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => {
+                if !send_feedback(sh, &mut s, conn, &mut frames) {
+                    return;
+                }
+                continue;
+            }
             Err(_) => return,
         }
         // Serve every complete frame in the buffer.
@@ -473,6 +510,7 @@ fn serve_command(sh: &Shared, mut s: TcpStream) {
                     }
                     let mut arm = sh.arm();
                     let mut ctl = sh.ctl();
+                    ctl.conn = conn;
                     controller::handle_request(&mut arm, &mut ctl, &sh.identity, &req, &mut out)
                 }
                 Err(e) => {
@@ -490,6 +528,9 @@ fn serve_command(sh: &Shared, mut s: TcpStream) {
                 if s.write_all(&out[..n]).is_err() {
                     return;
                 }
+            }
+            if !send_feedback(sh, &mut s, conn, &mut frames) {
+                return;
             }
         }
     }
@@ -511,8 +552,8 @@ fn report_of(arm: &SimArm, cmdnum: u16, counter: u32, start: Instant) -> Report 
         tcp_pose: tcp_pose_of(&s),
         error_code: Some(s.error_code),
         warn_code: Some(s.warn_code),
-        brake_bits: if s.enabled { 0x7f } else { 0 },
-        enable_bits: if s.enabled { 0x7f } else { 0 },
+        brake_bits: s.brake_bits,
+        enable_bits: s.servo_bits,
         tcp_offset: tcp_offset.map(|v| v as f32),
         tcp_load: tcp_load.map(|v| v as f32),
         counter,

@@ -10,10 +10,13 @@
 //! is the `cmdnum` the controller reports. A stop (`set_state(4)`), an error or a mode change
 //! empties it; a pause (`set_state(3)`) freezes the move in progress until `set_state(0)`.
 
+use super::feedback::{CODE_DISCARD, CODE_SUCCESS, Tag};
+use super::gpio::Action;
 #[cfg(test)]
 use super::sim_arm::MODE_POSITION;
 use super::sim_arm::{STATE_PAUSED, SimArm, is_position_mode};
 use std::collections::VecDeque;
+use std::sync::Arc;
 
 /// Moves the controller queues before it refuses more (warning 11, command cache full). An
 /// emulator policy: twice the SDK's default `max_cmdnum` (512), which the SDK waits below by
@@ -230,6 +233,41 @@ impl PathMove {
     }
 }
 
+/// Joint angles sampled at a fixed period (a recorded trajectory), played back in order.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Samples {
+    /// The samples, rad.
+    pub q: Arc<Vec<[f64; 7]>>,
+    /// Time between samples, s (> 0).
+    pub dt: f64,
+}
+
+impl Samples {
+    /// Time the samples take, s.
+    pub fn duration(&self) -> f64 {
+        self.q.len().saturating_sub(1) as f64 * self.dt
+    }
+
+    fn point(&self, t: f64) -> [f64; 7] {
+        let n = self.q.len().saturating_sub(1);
+        let x = if self.dt > 0.0 {
+            (t / self.dt).clamp(0.0, n as f64)
+        } else {
+            n as f64
+        };
+        let i = (x.floor() as usize).min(n.saturating_sub(1));
+        let f = x - i as f64;
+        let (Some(a), Some(b)) = (self.q.get(i), self.q.get((i + 1).min(n))) else {
+            return [f64::NAN; 7];
+        };
+        let mut q = *a;
+        for j in 0..7 {
+            q[j] += (b[j] - a[j]) * f.clamp(0.0, 1.0);
+        }
+        q
+    }
+}
+
 /// One entry of the motion queue.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Queued {
@@ -241,6 +279,11 @@ pub enum Queued {
     Dwell(f64),
     /// `set_counter_reset` (`true`) or `set_counter_increase` (`false`), run in queue order.
     Counter(bool),
+    /// An output change or a position trigger queued with the moves (`sync`), handed to the
+    /// controller when it reaches the front (see [`Planner::take_actions`]).
+    Action(Action),
+    /// A recorded trajectory played back.
+    Samples(Samples),
 }
 
 #[derive(Debug, Clone)]
@@ -248,18 +291,26 @@ enum Running {
     Joint(Active),
     Path { mv: PathMove, elapsed: f64 },
     Dwell { left: f64, q: [f64; 7] },
+    Samples { s: Samples, elapsed: f64 },
 }
 
 /// The controller's mode-0 motion queue.
 #[derive(Debug, Default)]
 pub struct Planner {
-    queue: VecDeque<Queued>,
+    queue: VecDeque<(Queued, Option<Tag>)>,
     active: Option<Running>,
+    active_tag: Option<Tag>,
     /// Joint angles where the queued moves end (`None` when the queue is empty).
     tail: Option<[f64; 7]>,
     /// The controller's counter (`set_counter_reset`, `set_counter_increase`), reported in the
     /// rich report.
     counter: u32,
+    /// The tag the next queued item gets (the request being handled).
+    pending_tag: Option<Tag>,
+    /// Task events not yet sent: tag, feedback type bit, feedback code.
+    events: Vec<(Tag, u8, u8)>,
+    /// Actions that reached the front of the queue.
+    actions: Vec<(Action, Option<Tag>)>,
 }
 
 impl Planner {
@@ -289,6 +340,11 @@ impl Planner {
         self.push_queued(Queued::Joint(mv), None)
     }
 
+    /// The feedback tag of the request being handled: the next item queued carries it.
+    pub fn set_request_tag(&mut self, tag: Option<Tag>) {
+        self.pending_tag = tag;
+    }
+
     /// Queues `item`, which starts at `start` (from [`Planner::tail`]); `false` when the queue
     /// is full.
     pub fn push_queued(&mut self, item: Queued, start: Option<[f64; 7]>) -> bool {
@@ -306,9 +362,10 @@ impl Planner {
                 q
             }),
             Queued::Path(p) => p.end().or(from),
-            Queued::Dwell(_) | Queued::Counter(_) => from,
+            Queued::Samples(s) => s.q.last().copied().or(from),
+            Queued::Dwell(_) | Queued::Counter(_) | Queued::Action(_) => from,
         };
-        self.queue.push_back(item);
+        self.queue.push_back((item, self.pending_tag.take()));
         true
     }
 
@@ -317,11 +374,40 @@ impl Planner {
         self.counter
     }
 
-    /// Drops every move.
+    /// Drops every move; their tasks end as discarded.
     pub fn clear(&mut self) {
-        self.queue.clear();
+        if let Some(t) = self.active_tag.take() {
+            self.events.push((t, t.finish_bit(), CODE_DISCARD));
+        }
+        for (_, tag) in self.queue.drain(..) {
+            if let Some(t) = tag {
+                self.events.push((t, t.finish_bit(), CODE_DISCARD));
+            }
+        }
         self.active = None;
         self.tail = None;
+    }
+
+    /// Task events since the last call: tag, feedback type bit, feedback code.
+    pub fn take_events(&mut self) -> Vec<(Tag, u8, u8)> {
+        std::mem::take(&mut self.events)
+    }
+
+    /// Actions that reached the front of the queue since the last call.
+    pub fn take_actions(&mut self) -> Vec<(Action, Option<Tag>)> {
+        std::mem::take(&mut self.actions)
+    }
+
+    fn started(&mut self, tag: Option<Tag>) {
+        if let Some(t) = tag {
+            self.events.push((t, t.start_bit(), CODE_SUCCESS));
+        }
+    }
+
+    fn finished(&mut self, tag: Option<Tag>) {
+        if let Some(t) = tag {
+            self.events.push((t, t.finish_bit(), CODE_SUCCESS));
+        }
     }
 
     /// Advances the move in progress by `dt` and hands the arm its next path point. Call once
@@ -344,31 +430,49 @@ impl Planner {
             self.clear();
             return;
         }
-        // Counter commands run when they reach the front of the queue.
+        // Counter and output commands run when they reach the front of the queue.
         while self.active.is_none()
-            && let Some(Queued::Counter(reset)) = self.queue.front()
+            && matches!(
+                self.queue.front(),
+                Some((Queued::Counter(_) | Queued::Action(_), _))
+            )
         {
-            self.counter = if *reset {
-                0
-            } else {
-                self.counter.wrapping_add(1)
+            let Some((item, tag)) = self.queue.pop_front() else {
+                break;
             };
-            self.queue.pop_front();
+            self.started(tag);
+            match item {
+                Queued::Counter(reset) => {
+                    self.counter = if reset {
+                        0
+                    } else {
+                        self.counter.wrapping_add(1)
+                    };
+                    self.finished(tag);
+                }
+                Queued::Action(a) => self.actions.push((a, tag)),
+                _ => {}
+            }
         }
         if self.active.is_none() {
-            match self.queue.pop_front() {
-                Some(Queued::Joint(mv)) => {
-                    self.active = Some(Running::Joint(Active::start(arm, &mv)))
-                }
-                Some(Queued::Path(mv)) => self.active = Some(Running::Path { mv, elapsed: 0.0 }),
-                Some(Queued::Dwell(t)) => {
-                    self.active = Some(Running::Dwell {
-                        left: t,
-                        q: arm.snapshot().q,
-                    })
-                }
-                Some(Queued::Counter(_)) | None => return,
+            let Some((item, tag)) = self.queue.pop_front() else {
+                return;
+            };
+            self.active = match item {
+                Queued::Joint(mv) => Some(Running::Joint(Active::start(arm, &mv))),
+                Queued::Path(mv) => Some(Running::Path { mv, elapsed: 0.0 }),
+                Queued::Dwell(t) => Some(Running::Dwell {
+                    left: t,
+                    q: arm.snapshot().q,
+                }),
+                Queued::Samples(s) => Some(Running::Samples { s, elapsed: 0.0 }),
+                Queued::Counter(_) | Queued::Action(_) => None,
+            };
+            if self.active.is_none() {
+                return;
             }
+            self.active_tag = tag;
+            self.started(tag);
         }
         let Some(active) = self.active.as_mut() else {
             return;
@@ -387,10 +491,16 @@ impl Planner {
                 *left -= dt;
                 (*q, *left <= 0.0)
             }
+            Running::Samples { s, elapsed } => {
+                *elapsed += dt;
+                (s.point(*elapsed), *elapsed >= s.duration())
+            }
         };
         let _ = arm.track_planned(point);
         if finished {
             self.active = None;
+            let tag = self.active_tag.take();
+            self.finished(tag);
         }
     }
 }

@@ -30,11 +30,19 @@ pub const MODE_JOINT_ONLINE: u8 = 6;
 /// Mode 7: Cartesian online planning (a new Cartesian target replaces the one in progress).
 pub const MODE_CARTESIAN_ONLINE: u8 = 7;
 
-/// `true` for the modes whose moves the controller plans: 0, and the online modes 6 and 7.
+/// Mode 2: joint teaching (manual mode): the joints are gravity-compensated and follow the
+/// operator's hand; the emulator has no hand, so the arm holds still.
+pub const MODE_TEACH: u8 = 2;
+/// Mode 11: the controller plays back a trajectory (`playback_trajectory`); the report shows
+/// it while the trajectory runs and the SDK waits for it.
+pub const MODE_PLAYBACK: u8 = 11;
+
+/// `true` for the modes whose moves the controller plans: 0, the online modes 6 and 7, and
+/// trajectory playback (11).
 pub fn is_position_mode(mode: u8) -> bool {
     matches!(
         mode,
-        MODE_POSITION | MODE_JOINT_ONLINE | MODE_CARTESIAN_ONLINE
+        MODE_POSITION | MODE_JOINT_ONLINE | MODE_CARTESIAN_ONLINE | MODE_PLAYBACK
     )
 }
 
@@ -329,14 +337,30 @@ pub struct ArmSnapshot {
     pub error_code: u8,
     /// Warning code.
     pub warn_code: u8,
-    /// Motors enabled.
+    /// Motors enabled (every joint's servo on).
     pub enabled: bool,
+    /// Servo-on bit per joint (bit 0 = J1), the report's enable bits.
+    pub servo_bits: u8,
+    /// Brake-released bit per joint (bit 0 = J1), the report's brake bits.
+    pub brake_bits: u8,
     /// Reporting currents instead of torques.
     pub report_current: bool,
     /// Number of queued commands (always 0: servo and velocity commands are not queued).
     pub cmdnum: u16,
     /// Gripper position, pulses.
     pub gripper_pulses: f64,
+}
+
+/// The seven joints' bits.
+const ALL_JOINTS: u8 = 0x7f;
+
+/// The joint bits of a servo id: 1–7 one joint, 8 all of them.
+fn joint_bits(servo_id: u8) -> Option<u8> {
+    match servo_id {
+        1..=7 => Some(1 << (servo_id - 1)),
+        8 => Some(ALL_JOINTS),
+        _ => None,
+    }
 }
 
 /// The simulated arm.
@@ -354,6 +378,8 @@ pub struct SimArm {
     state: u8,
     mode: u8,
     enabled: bool,
+    servo_bits: u8,
+    brake_bits: u8,
     error_code: u8,
     warn_code: u8,
     report_current: bool,
@@ -391,6 +417,8 @@ impl SimArm {
             state: STATE_NOT_READY,
             mode: MODE_POSITION,
             enabled: false,
+            servo_bits: 0,
+            brake_bits: 0,
             error_code: 0,
             warn_code: 0,
             report_current: false,
@@ -445,6 +473,8 @@ impl SimArm {
             error_code: self.error_code,
             warn_code: self.warn_code,
             enabled: self.enabled,
+            servo_bits: self.servo_bits,
+            brake_bits: self.brake_bits,
             report_current: self.report_current,
             cmdnum: 0,
             gripper_pulses: self.gripper.position,
@@ -479,16 +509,46 @@ impl SimArm {
         self.warn_code = code;
     }
 
-    /// `motion_enable(enable)` for all joints (`servo_id` 8) or one.
+    /// `motion_enable(enable)` for all joints (`servo_id` 8) or one (1–7). A joint's servo on
+    /// releases its brake; off engages it. The arm is enabled (and can be made ready) when all
+    /// seven servos are on; turning any off stops it (state 5, not ready).
     pub fn motion_enable(&mut self, servo_id: u8, enable: bool) {
-        if servo_id != 8 && !(1..=7).contains(&servo_id) {
+        let Some(bits) = joint_bits(servo_id) else {
             self.raise_warning(crate::codec::codes::WARN_PARAM);
             return;
+        };
+        if enable {
+            self.servo_bits |= bits;
+            self.brake_bits |= bits;
+        } else {
+            self.servo_bits &= !bits;
+            self.brake_bits &= !bits;
         }
-        // Per-joint enable is modelled as all-or-nothing.
-        self.enabled = enable;
+        self.update_enabled();
+    }
+
+    /// `set_brake(servo_id, release)` (`set_servo_detach` sends release = 1): releasing a
+    /// joint's brake turns its servo off, so the joint is free to be moved by hand (the arm
+    /// stops, state 5); engaging it (0) holds a joint whose servo is off. Emulator policy: a
+    /// free joint holds its angle (the emulator has neither a hand nor a sagging load).
+    pub fn set_brake(&mut self, servo_id: u8, release: bool) {
+        let Some(bits) = joint_bits(servo_id) else {
+            self.raise_warning(crate::codec::codes::WARN_PARAM);
+            return;
+        };
+        if release {
+            self.servo_bits &= !bits;
+            self.brake_bits |= bits;
+        } else {
+            self.brake_bits &= !(bits & !self.servo_bits);
+        }
+        self.update_enabled();
+    }
+
+    fn update_enabled(&mut self) {
+        self.enabled = self.servo_bits == ALL_JOINTS;
         self.halt();
-        self.state = if enable {
+        self.state = if self.enabled {
             STATE_STOPPED
         } else {
             STATE_NOT_READY
@@ -521,7 +581,7 @@ impl SimArm {
 
     /// `set_mode(m)`: takes effect at once; motion stops until `set_state(0)`.
     pub fn set_mode(&mut self, m: u8) {
-        if m > 7 || m == 3 {
+        if (m > 7 && m != MODE_PLAYBACK) || m == 3 {
             self.raise_warning(crate::codec::codes::WARN_PARAM);
             return;
         }
