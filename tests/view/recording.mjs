@@ -3,7 +3,9 @@
 // SwiftShader, through playwright-core from tests/webxr) checks that the timeline is shown with
 // the session's range and episodes, that scrubbing (the range input) shows the state the server
 // holds for that time and changes the pixels where the arm is drawn, and that play, speed and
-// pause move and stop the clock.
+// pause move and stop the clock, and that the logged camera frames (`/camera/scene`) are shown
+// as a thumbnail at the timeline's time: named, with its age, not blank, and changing with the
+// scrub.
 //
 // Run: node tests/view/recording.mjs   (env UNIBIDEX_BIN, default target/debug/unibidex;
 //                                       CHROMIUM, default /usr/bin/chromium; needs
@@ -44,7 +46,7 @@ async function until(what, fn, timeoutMs = 15000, everyMs = 100) {
 const t0 = Date.now();
 const dir = fs.mkdtempSync(path.join(os.tmpdir(), 'unibidex-view-recording-'));
 const env = { ...process.env, RUST_LOG: 'warn', NO_COLOR: '1', UNIBIDEX_NO_RT: '1' };
-const rec = spawnSync(BIN, ['sim', '--duration', '10', '--cameras', 'none', '--record', dir], { env, encoding: 'utf8' });
+const rec = spawnSync(BIN, ['sim', '--duration', '10', '--cameras', 'scene', '--record', dir], { env, encoding: 'utf8' });
 check('sim --record writes a session', rec.status === 0, rec.status === 0 ? '' : rec.stderr);
 const raw = path.join(dir, 'raw');
 const log = fs.existsSync(raw) && fs.readdirSync(raw).find((f) => f.endsWith('.mcap'));
@@ -143,6 +145,30 @@ try {
   check('scrubbing changes the pixels where the left arm is drawn', f > 0.05,
     `${(100 * f).toFixed(0)} % of a ${S}×${S} patch at (${x}, ${y}) changed (tick ${sa.tick} → ${sb.tick})`);
   check('a patch no arm reaches stays the same', fq < 0.01, `${(100 * fq).toFixed(1)} % changed`);
+  // The logged scene camera at the two times: the thumbnail follows the timeline.
+  const camAt = async (t) => {
+    await scrubTo(t);
+    const c = await until(`the scene camera's frame at ${t.toFixed(2)} s`, () => page.evaluate(async (t) => {
+      const v = window.unibidexView;
+      const c = v.cameras.scene;
+      if (!c || c.seq == null) return null;
+      const r = await fetch(`/camera/scene.jpg?t=${t}`, { method: 'HEAD' }).catch(() => null);
+      const want = r && Number(r.headers.get('X-Frame-Seq'));
+      return c.seq === want && { seq: c.seq, age: c.age_s, caption: document.querySelector('#cams figcaption').textContent };
+    }, t), 10000);
+    return { ...c, px: await page.evaluate(() => window.unibidexView.cameraPixels('scene')) };
+  };
+  const ca = await camAt(ta);
+  const cb = await camAt(tb);
+  let colours = new Set();
+  for (let i = 0; i < ca.px.length; i += 4) colours.add(((ca.px[i] >> 3) << 10) | ((ca.px[i + 1] >> 3) << 5) | (ca.px[i + 2] >> 3));
+  check('the logged scene camera is shown at the timeline\'s time, named, with its age', ca.caption.startsWith('scene') && ca.age >= 0 && ca.age < 0.2,
+    `frame ${ca.seq} at ${ta.toFixed(2)} s, "${ca.caption}"`);
+  check('its thumbnail is not blank', colours.size > 20, `${colours.size} colours`);
+  const fc = changed(ca.px, cb.px);
+  check('scrubbing changes the camera thumbnail', cb.seq > ca.seq && fc > 0.002,
+    `frame ${ca.seq} → ${cb.seq}, ${(100 * fc).toFixed(1)} % of its pixels changed`);
+  await scrubTo(tb);
   const clock = await page.evaluate(() => document.getElementById('time').textContent);
   const shownAt = `0:${(tb - tl.start).toFixed(2).padStart(5, '0')} /`;
   check('the time display follows the scrub', clock.startsWith(shownAt), clock);

@@ -3,6 +3,9 @@
 // session (the simulated cell, then the kinematic follower drawn as the model's link capsules)
 // and checks that the canvas is drawn, that the pixels where each arm is drawn change
 // when that arm moves (and a patch no arm reaches does not), and reports the page's frame rate.
+// With the simulated cell's cameras (shown in the view without --record), each camera's
+// thumbnail appears with its name and age, is not blank, and changes as the arms move; the
+// kinematic follower has no camera and shows none.
 //
 // Run: node tests/view/view.mjs   (env UNIBIDEX_BIN, default target/debug/unibidex;
 //                                  CHROMIUM, default /usr/bin/chromium; needs
@@ -43,7 +46,7 @@ const browser = await chromium.launch({ executablePath: CHROMIUM, args: FLAGS })
 
 /** One session with the view: `extra` arguments to `sim`, the bodies that must be there and the
  *  labels of each arm's wrist point. */
-async function viewCase(name, extra, bodies, wrists) {
+async function viewCase(name, extra, bodies, wrists, cameras = []) {
   console.log(`-- ${name}`);
   const sim = spawn(BIN, ['sim', '--realtime', '--json', '--duration', '40', '--view',
     '--view-bind', '127.0.0.1', '--view-port', '0', ...extra], { stdio: ['pipe', 'pipe', 'pipe'] });
@@ -134,6 +137,54 @@ async function viewCase(name, extra, bodies, wrists) {
       check('a patch no arm reaches stays the same meanwhile', fq < 0.01, `${(100 * fq).toFixed(1)} % changed`);
     }
 
+    // Camera thumbnails: named, with their age, not blank, changing as the scene changes, and
+    // at most 10 new frames a second each.
+    if (cameras.length === 0) {
+      await sleep(2500); // past the page's second look at /cameras.json
+      const shown = await page.evaluate(() => document.querySelectorAll('#cams figure').length);
+      check('no camera, no thumbnail', shown === 0, `${shown} shown`);
+    } else {
+      const camPixels = (n) => page.evaluate((n) => window.unibidexView.cameraPixels(n), n);
+      const camInfo = () => page.evaluate(() => JSON.parse(JSON.stringify(window.unibidexView.cameras)));
+      const first = await until('every camera thumbnail', async () => {
+        const c = await camInfo();
+        return cameras.every((n) => c[n] && c[n].seq != null && c[n].width > 0) && c;
+      }, 20000).catch(() => null);
+      check(`the thumbnails of ${cameras.join(', ')} appear`, !!first, first ? cameras.map((n) => `${n} ${first[n].width}×${first[n].height}`).join(', ') : 'not all shown');
+      if (first) {
+        const captions = await page.evaluate(() => [...document.querySelectorAll('#cams figcaption')].map((f) => f.textContent));
+        check('each thumbnail is named, with its age', cameras.every((n) => captions.some((c) => c.startsWith(n) && /\d+ (ms|s)$/.test(c))), captions.join(' | '));
+        const ages = cameras.map((n) => first[n].age_s);
+        check('the frames are fresh (age under 1 s)', ages.every((a) => a != null && a >= 0 && a < 1), ages.map((a) => `${(1000 * a).toFixed(0)} ms`).join(', '));
+        const before = {};
+        for (const n of cameras) before[n] = { px: await camPixels(n), seq: first[n].seq, updates: first[n].updates };
+        for (const n of cameras) {
+          const px = before[n].px;
+          const colours = new Set();
+          let lum = 0, lum2 = 0;
+          for (let i = 0; i < px.length; i += 4) {
+            colours.add(((px[i] >> 3) << 10) | ((px[i + 1] >> 3) << 5) | (px[i + 2] >> 3));
+            const l = 0.3 * px[i] + 0.59 * px[i + 1] + 0.11 * px[i + 2];
+            lum += l; lum2 += l * l;
+          }
+          const np = px.length / 4, sd = Math.sqrt(Math.max(0, lum2 / np - (lum / np) ** 2));
+          check(`the ${n} thumbnail is not blank`, colours.size > 20 && sd > 5, `${colours.size} colours, luminance sd ${sd.toFixed(1)}`);
+        }
+        const t1 = Date.now();
+        await sleep(3000);
+        const later = await camInfo();
+        const secs = (Date.now() - t1) / 1000;
+        for (const n of cameras) {
+          const px = await camPixels(n);
+          const f = changed(before[n].px, px);
+          const rate = (later[n].updates - before[n].updates) / secs;
+          check(`the ${n} thumbnail changes as the arms move`, later[n].seq > before[n].seq && f > 0.002,
+            `frame ${before[n].seq} → ${later[n].seq}, ${(100 * f).toFixed(1)} % of its pixels changed in ${secs.toFixed(1)} s`);
+          check(`the ${n} thumbnail updates at most 10 times a second`, rate > 0.5 && rate <= 11, `${rate.toFixed(1)} new frames/s`);
+        }
+      }
+    }
+
     // The nearest Q_ref pair is drawn as ghost arms, and each tool's estimated force is known.
     const ghost = await until('the Q_ref ghost', () => page.evaluate(() => {
       const v = window.unibidexView;
@@ -169,7 +220,7 @@ async function viewCase(name, extra, bodies, wrists) {
 
 try {
   await viewCase('the simulated cell', [], ['table', 'left link 6', 'right link 6', 'left finger 0', 'right finger 0'],
-    ['left link 6', 'right link 6']);
+    ['left link 6', 'right link 6'], ['scene', 'wrist_left', 'wrist_right']);
   await viewCase('a follower without cell geometry (the model\'s capsules)', ['--follower', 'kinematic'],
     ['left chain 8', 'right chain 8'], ['left chain 8', 'right chain 8']);
 } finally {

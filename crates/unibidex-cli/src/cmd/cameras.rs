@@ -1,6 +1,10 @@
 //! Setting up the cameras of a recorded session: simulated cameras rendered from the simulated
 //! cell (triggered from the control thread on the dataset's frame grid), and V4L2 cameras
-//! capturing on their own threads. Both hand their frames to the recorder's video tracks.
+//! capturing on their own threads. Both hand their frames to the recorder's video tracks and,
+//! with `--view`, through a tee thread per camera to the live view's thumbnails
+//! ([`SessionCameras::show_in_view`]). A session with `--view` that does not record still runs
+//! its cameras for the view: simulated ones at most at the view's rate, and only while a viewer
+//! asks for their frames.
 
 use anyhow::{Context, bail};
 use std::sync::Arc;
@@ -128,6 +132,54 @@ impl SimFeed {
     }
 }
 
+/// The cameras a session that does not record runs for its live view: `cams`, the simulated
+/// ones at most at the view's camera rate (V4L2 ones keep their configured rate: a device
+/// offers only some).
+pub fn for_view(cams: Vec<CameraConfig>) -> Vec<CameraConfig> {
+    let max = unibidex_view::MAX_CAMERA_HZ as u32;
+    cams.into_iter()
+        .map(|mut c| {
+            if c.is_sim() {
+                c.fps = c.fps.clamp(1, max);
+            }
+            c
+        })
+        .collect()
+}
+
+/// The control-thread side of cameras shown only in the view (a session that does not
+/// record): triggers the simulated cameras while a viewer has asked for camera frames in the
+/// last [`VIEW_WATCH_NS`] of session time. Allocation-free and never waits (the trigger drops
+/// a state a busy camera cannot take).
+pub struct ViewCameraFeed {
+    feed: Option<SimFeed>,
+    board: Arc<unibidex_view::CameraBoard>,
+    requests_seen: u64,
+    watched_until_ns: Option<u64>,
+}
+
+/// How long after a viewer's last camera request the view's simulated cameras keep rendering,
+/// ns of session time.
+pub const VIEW_WATCH_NS: u64 = 3_000_000_000;
+
+impl unibidex_runtime::CycleObserver for ViewCameraFeed {
+    fn on_cycle(&mut self, _rec: &CycleRecord) {}
+
+    fn on_cycle_with(&mut self, rec: &CycleRecord, follower: &dyn unibidex_hal::BimanualFollower) {
+        let Some(feed) = self.feed.as_mut() else {
+            return;
+        };
+        let r = self.board.requests();
+        if r != self.requests_seen {
+            self.requests_seen = r;
+            self.watched_until_ns = Some(rec.stamp.0.saturating_add(VIEW_WATCH_NS));
+        }
+        if self.watched_until_ns.is_some_and(|t| rec.stamp.0 <= t) {
+            feed.on_tick(rec, follower, false);
+        }
+    }
+}
+
 type LiveHandle = std::thread::JoinHandle<Result<(), unibidex_camera::CameraError>>;
 
 /// The cameras of a session.
@@ -143,6 +195,8 @@ pub struct SessionCameras {
     offline: bool,
     /// The simulated cell's geometry, for the raw log's `/scene/model`.
     scene: Option<Arc<unibidex_camera::render::SceneModel>>,
+    /// The tee threads between the cameras and the recorder that feed the live view.
+    tees: Vec<(String, std::thread::JoinHandle<u64>)>,
 }
 
 impl SessionCameras {
@@ -222,6 +276,53 @@ impl SessionCameras {
         Ok(out)
     }
 
+    /// Shows every camera in the live view: each camera's frames pass through a tee thread
+    /// (never the control thread) that publishes its newest JPEG, at most
+    /// [`unibidex_view::MAX_CAMERA_HZ`] a second, into `board`, and hands every message on
+    /// to the recorder when `recording` (call this before [`SessionCameras::start_recorder`]).
+    /// Without recording the frames go to the view only, and the returned observer (add it to
+    /// the session's) triggers the simulated cameras while someone watches; when recording,
+    /// the record observer triggers them and the returned one does nothing.
+    pub fn show_in_view(
+        &mut self,
+        board: Arc<unibidex_view::CameraBoard>,
+        recording: bool,
+    ) -> anyhow::Result<ViewCameraFeed> {
+        for cam in &mut self.recorder {
+            let publisher = board.publisher(&cam.name);
+            let (forward, rx) = if recording {
+                let (tx, rx) = camera_channel(FRAME_QUEUE);
+                (Some(tx), Some(rx))
+            } else {
+                (None, None)
+            };
+            let from_camera = match rx {
+                Some(rx) => std::mem::replace(&mut cam.frames, rx),
+                None => {
+                    // The recorder never starts: the view takes the camera's queue.
+                    let (_, dummy) = camera_channel(1);
+                    std::mem::replace(&mut cam.frames, dummy)
+                }
+            };
+            let h = unibidex_view::cameras::tee(from_camera, publisher, forward)
+                .with_context(|| format!("starting the view's thread of camera `{}`", cam.name))?;
+            self.tees.push((cam.name.clone(), h));
+        }
+        if !recording {
+            self.recorder.clear();
+        }
+        Ok(ViewCameraFeed {
+            feed: if recording {
+                None
+            } else {
+                self.sim_feed.take()
+            },
+            board,
+            requests_seen: 0,
+            watched_until_ns: None,
+        })
+    }
+
     /// Starts the session's recorder into `dir` with these cameras and the config's `[video]`
     /// settings; `session` names what records it, `keep_partial` is the cut-off rule (an
     /// episode the session ends inside is saved, or dropped with `--drop-partial`).
@@ -256,7 +357,15 @@ impl SessionCameras {
             }
         }
         self.sim_feed = None;
-        self.sim.drain(..).flat_map(SimCameras::finish).collect()
+        let stats = self.sim.drain(..).flat_map(SimCameras::finish).collect();
+        // The cameras have closed their queues: the view's tee threads end.
+        for (name, h) in self.tees.drain(..) {
+            match h.join() {
+                Ok(frames) => tracing::debug!(camera = %name, frames, "view: camera thread done"),
+                Err(_) => tracing::error!(camera = %name, "the view's camera thread panicked"),
+            }
+        }
+        stats
     }
 }
 

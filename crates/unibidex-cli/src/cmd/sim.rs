@@ -185,6 +185,10 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
         // kinematic one) has none unless the config names cameras.
         Some(_) if cfg.cameras.is_none() && scene.is_none() => args.cameras.pick(Vec::new())?,
         Some(_) => args.cameras.pick(cfg.camera_configs()?)?,
+        // Not recording: the live view still shows the cameras (the simulated ones at its rate).
+        None if args.view.view && (cfg.cameras.is_some() || scene.is_some()) => {
+            super::cameras::for_view(args.cameras.pick(cfg.camera_configs()?)?)
+        }
         None => Vec::new(),
     };
     let title = format!("sim · {} · {}", controller.name(), modality.name());
@@ -196,7 +200,12 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
         args.rec.record.is_some(),
     )?;
     let period = std::time::Duration::from_secs_f64(session.pipeline.config().dt());
-    let mut cameras = super::cameras::SessionCameras::start(&cams, scene, period, !realtime)?;
+    let offline_cams = !realtime && args.rec.record.is_some();
+    let mut cameras = super::cameras::SessionCameras::start(&cams, scene, period, offline_cams)?;
+    let mut view_cams = match &view {
+        Some(v) => Some(cameras.show_in_view(v.cameras(), args.rec.record.is_some())?),
+        None => None,
+    };
     let pedal = super::common::open_pedal(
         args.episodes.pedal.as_deref(),
         &cfg,
@@ -226,6 +235,9 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
     }
     if let Some(v) = view.as_mut() {
         observers.push(&mut v.observer);
+    }
+    if let Some(c) = view_cams.as_mut() {
+        observers.push(c);
     }
     let bar = progress_bar(duration);
     let (summary, report) = session.run(

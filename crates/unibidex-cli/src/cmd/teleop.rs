@@ -147,12 +147,26 @@ pub fn run(args: TeleopArgs) -> anyhow::Result<()> {
         None => None,
     };
     // Real followers have no simulated scene: only the config's V4L2 cameras are recorded.
+    // Not recording, the live view still shows them.
     let cams = match (&args.rec.record, &cfg.cameras) {
         (Some(_), Some(_)) => cfg.camera_configs()?,
+        (None, Some(_)) if args.view.view => super::cameras::for_view(cfg.camera_configs()?),
         _ => Vec::new(),
     };
     let period = std::time::Duration::from_secs_f64(session.pipeline.config().dt());
     let mut cameras = super::cameras::SessionCameras::start(&cams, None, period, false)?;
+    let title = format!("teleop · {} · {}", controller.name(), modality.name());
+    let mut view = super::view::start(
+        &args.view,
+        None,
+        &session.pipeline,
+        &title,
+        args.rec.record.is_some(),
+    )?;
+    let mut view_cams = match &view {
+        Some(v) => Some(cameras.show_in_view(v.cameras(), args.rec.record.is_some())?),
+        None => None,
+    };
     let pedal = super::common::open_pedal(
         args.episodes.pedal.as_deref(),
         &cfg,
@@ -173,14 +187,6 @@ pub fn run(args: TeleopArgs) -> anyhow::Result<()> {
             .with_pedal(pedal)
             .with_on_interrupt(args.rec.on_interrupt)
     });
-    let title = format!("teleop · {} · {}", controller.name(), modality.name());
-    let mut view = super::view::start(
-        &args.view,
-        None,
-        &session.pipeline,
-        &title,
-        args.rec.record.is_some(),
-    )?;
     let mut observers: Vec<&mut dyn CycleObserver> = vec![];
     if let Some(t) = trace.as_mut() {
         observers.push(t);
@@ -190,6 +196,9 @@ pub fn run(args: TeleopArgs) -> anyhow::Result<()> {
     }
     if let Some(v) = view.as_mut() {
         observers.push(&mut v.observer);
+    }
+    if let Some(c) = view_cams.as_mut() {
+        observers.push(c);
     }
     let (summary, mut report) = session.run(
         SessionOptions {

@@ -38,6 +38,11 @@ pub struct View {
 }
 
 impl View {
+    /// The live cameras' store the view serves (see [`super::cameras::SessionCameras::show_in_view`]).
+    pub fn cameras(&self) -> std::sync::Arc<unibidex_view::CameraBoard> {
+        self.server.cameras()
+    }
+
     /// Stops the server (closing every viewer).
     pub fn finish(self) {
         let viewers = self.server.viewers();

@@ -11,6 +11,9 @@
 //! without them (real arms, or a log written before they were logged) is drawn as the robot
 //! model's capsule chain at the logged joints, and with `--cell sim` (the default) the table
 //! and fixed geometry of the simulated cell as the config describes it around them.
+//!
+//! The logged camera frames (`/camera/<name>`, JPEG) are kept at most 10 a second per camera
+//! (within a memory budget) and shown as thumbnails at the timeline's instant.
 
 use super::common::{FileConfig, build_pipeline};
 use anyhow::{Context, bail};
@@ -97,6 +100,7 @@ pub fn run(args: ViewLogArgs) -> anyhow::Result<()> {
     let mut cycles = 0u64;
     let mut scene_model: Option<unibidex_camera::render::SceneModel> = None;
     let mut bad_model = false;
+    let mut bad_images = 0u64;
     let report = read_log(log, |ev| {
         match &ev {
             LogEvent::SceneModel(m) if scene_model.is_none() => match m.to_model() {
@@ -104,6 +108,19 @@ pub fn run(args: ViewLogArgs) -> anyhow::Result<()> {
                 None => bad_model = true,
             },
             LogEvent::ScenePoses(p) => builder.push_scene(&p.to_state()),
+            // Camera frames at most 10 a second each (only those are decoded).
+            LogEvent::Image(img) if builder.wants_image(&img.camera, img.stamp_ns()) => {
+                match img.jpeg() {
+                    Some(jpeg) => builder.push_image(
+                        &img.camera,
+                        img.seq,
+                        img.stamp_ns(),
+                        (img.width, img.height),
+                        jpeg,
+                    ),
+                    None => bad_images += 1,
+                }
+            }
             _ => {}
         }
         if ev.apply_to(&mut rec) {
@@ -131,6 +148,12 @@ pub fn run(args: ViewLogArgs) -> anyhow::Result<()> {
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
+    if bad_images > 0 {
+        eprintln!(
+            "view: {}: {bad_images} camera frames are not valid base64: skipped",
+            log.display()
+        );
+    }
     if bad_model {
         eprintln!(
             "view: {}: the logged cell geometry is malformed: drawing the arms as capsules",
@@ -163,6 +186,7 @@ pub fn run(args: ViewLogArgs) -> anyhow::Result<()> {
         desc.background = background;
     }
     let tl = recording.timeline().clone();
+    let recording_cameras = recording.cameras().clone();
     let view_cfg = ViewConfig {
         bind: args.bind.unwrap_or(IpAddr::V4(Ipv4Addr::UNSPECIFIED)),
         port: args.port,
@@ -177,6 +201,15 @@ pub fn run(args: ViewLogArgs) -> anyhow::Result<()> {
         tl.end_s,
         tl.episodes.len()
     );
+    let cams = recording_cameras.names();
+    if !cams.is_empty() {
+        eprintln!(
+            "view: cameras {} ({} frames kept, {:.1} MB)",
+            cams.join(", "),
+            cams.iter().map(|c| recording_cameras.len(c)).sum::<usize>(),
+            recording_cameras.bytes() as f64 / 1e6
+        );
+    }
     for url in server.urls() {
         eprintln!("view: {url} (recorded session, read-only; Ctrl-C stops)");
     }
