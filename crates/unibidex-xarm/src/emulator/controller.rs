@@ -64,7 +64,7 @@ fn put_fixed_ascii(w: &mut ParamWriter<'_>, s: &str, len: usize) {
 /// raising on a short reply.
 pub const REFUSAL_DATA_LEN: usize = 280;
 
-/// Standard Modbus-TCP exception code: illegal function.
+/// Standard Modbus-TCP exception code: illegal function ([`super::modbus::ILLEGAL_FUNCTION`]).
 pub const MODBUS_ILLEGAL_FUNCTION: u8 = 0x01;
 
 /// Protocol id of the heartbeat frame (`00 00 00 01 00 02 00 00`).
@@ -102,6 +102,8 @@ pub struct ControllerState {
     pub conn: u64,
     /// The feedback tag of the request being handled.
     current: Tag,
+    /// What standard Modbus-TCP clients wrote to the general-purpose coils and registers.
+    pub modbus: super::modbus::ModbusStore,
 }
 
 impl ControllerState {
@@ -184,6 +186,7 @@ impl Default for ControllerState {
             feedback: Feedback::default(),
             conn: 0,
             current: Tag::default(),
+            modbus: Default::default(),
         }
     }
 }
@@ -231,22 +234,8 @@ pub fn handle_request(
         return None;
     }
     if req.prot == PROT_STANDARD {
-        // MBAP header with the unit id in REG; the function code is the first PDU byte.
-        let function = req.params.first().copied().unwrap_or(0);
-        tracing::warn!(
-            unit = req.reg,
-            function,
-            "emulator: standard Modbus-TCP is not emulated; replied with exception 1 (illegal function)"
-        );
-        return encode_response(
-            req.tid,
-            req.prot,
-            req.reg,
-            StatusByte(function | 0x80),
-            &[MODBUS_ILLEGAL_FUNCTION],
-            out,
-        )
-        .ok();
+        // MBAP header with the unit id in REG; the PDU (function code first) in the params.
+        return super::modbus::request(arm, ctl, req.tid, req.reg, req.params, out);
     }
     let tag = ctl
         .feedback
@@ -705,13 +694,13 @@ mod tests {
     }
 
     #[test]
-    fn standard_modbus_gets_illegal_function_and_the_heartbeat_no_reply() {
+    fn an_unknown_modbus_function_gets_exception_1_and_the_heartbeat_no_reply() {
         let mut r = Rig::new();
-        // Unit 1, read holding registers 0..2.
+        // Unit 1, a function the controller does not have (0x2B, encapsulated transport).
         let (status, data) = r
-            .call_prot(PROT_STANDARD, 1, &[0x03, 0, 0, 0, 2])
+            .call_prot(PROT_STANDARD, 1, &[0x2B, 0, 0, 0, 2])
             .expect("answered");
-        assert_eq!(status, 0x83);
+        assert_eq!(status, 0xAB);
         assert_eq!(data, [MODBUS_ILLEGAL_FUNCTION]);
         assert!(r.call_prot(PROT_HEARTBEAT, 0, &[0]).is_none());
     }

@@ -42,6 +42,7 @@ pub mod controller;
 pub mod feedback;
 pub mod gpio;
 pub mod kinematics;
+pub mod modbus;
 pub mod motion;
 pub mod position;
 pub mod registers;
