@@ -91,6 +91,31 @@ fn loop_settings_pin_the_control_thread_or_are_refused() {
         let sched = v["loop"]["scheduling"].as_str().unwrap();
         assert!(sched.ends_with(", CPU 1"), "{sched}");
     }
+    // `auto` (the default) gives a real-time session the highest CPU where there are two or
+    // more; `none` leaves the control thread unpinned.
+    let sched_of = |toml: &str| {
+        let out = run(toml);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let text = String::from_utf8_lossy(&out.stdout);
+        let v: serde_json::Value = serde_json::from_str(text.lines().last().unwrap()).unwrap();
+        v["loop"]["scheduling"].as_str().unwrap().to_string()
+    };
+    let auto = sched_of("[loop]\n");
+    if cpus >= 2 {
+        assert!(auto.contains(", CPU "), "{auto}");
+    } else {
+        assert!(!auto.contains("CPU"), "{auto}");
+    }
+    let none = sched_of("[loop]\ncpu = \"none\"\n");
+    assert!(!none.contains("CPU"), "{none}");
+    let out = run("[loop]\ncpu = \"fast\"\n");
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("auto") && err.lines().count() == 1, "{err}");
     let out = run("[loop]\ncpu = 4096\n");
     assert_eq!(out.status.code(), Some(1));
     let err = String::from_utf8_lossy(&out.stderr);

@@ -56,11 +56,10 @@ pub fn lower_control_thread() {
 pub struct LoopSettings {
     /// `SCHED_FIFO` priority of the control thread, 1–99.
     pub priority: i32,
-    /// Pin the control thread to this CPU (0-based), and keep every other thread of the process
-    /// (cameras, encoders, recorder, servers) and the encoders it starts off it. Worth it where
-    /// a core can be spared: on 2 cores, three simulated cameras then share one core and may not
-    /// keep up. `None` (the default): no pinning.
-    pub cpu: Option<usize>,
+    /// Whether the control thread of a real-time session gets a CPU of its own: every other
+    /// thread of the process (cameras, encoders, recorder, servers) and every encoder it starts
+    /// then keeps off that CPU. See [`CpuChoice`]; [`CpuChoice::Auto`] by default.
+    pub cpu: CpuChoice,
     /// Lock the process's memory (`mlockall`), so no page of it is paged out or faulted in
     /// while the session runs. Only where the memory-lock limit is unlimited (root, or
     /// `ulimit -l unlimited`); otherwise it says so and runs unlocked.
@@ -74,9 +73,58 @@ impl Default for LoopSettings {
     fn default() -> Self {
         Self {
             priority: CONTROL_PRIORITY,
-            cpu: None,
+            cpu: CpuChoice::Auto,
             lock_memory: false,
             phase: Phase::Fixed,
+        }
+    }
+}
+
+/// `[loop] cpu`: which CPU, if any, a real-time session's control thread has to itself.
+///
+/// In the config: a CPU number (`cpu = 1`), `"auto"` or `"none"`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum CpuChoice {
+    /// The highest-numbered CPU the process may use, for real-time sessions only, where the
+    /// process may use at least two (the default). Off-line sessions keep every CPU.
+    #[default]
+    Auto,
+    /// No pinning: the control thread shares the CPUs with everything else.
+    None,
+    /// This CPU (0-based), also refused where it is not one the process may use or is the only
+    /// one.
+    Cpu(usize),
+}
+
+impl<'de> serde::Deserialize<'de> for CpuChoice {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        #[derive(serde::Deserialize)]
+        #[serde(untagged)]
+        enum Raw {
+            Index(usize),
+            Word(String),
+        }
+        match Raw::deserialize(d).map_err(|_| {
+            serde::de::Error::custom("expected a CPU number (0, 1, …), \"auto\" or \"none\"")
+        })? {
+            Raw::Index(i) => Ok(Self::Cpu(i)),
+            Raw::Word(w) => match w.as_str() {
+                "auto" => Ok(Self::Auto),
+                "none" => Ok(Self::None),
+                other => Err(serde::de::Error::custom(format!(
+                    "unknown value \"{other}\": expected a CPU number (0, 1, …), \"auto\" or \"none\""
+                ))),
+            },
+        }
+    }
+}
+
+impl std::fmt::Display for CpuChoice {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Auto => f.write_str("auto"),
+            Self::None => f.write_str("none"),
+            Self::Cpu(c) => write!(f, "{c}"),
         }
     }
 }
@@ -185,10 +233,12 @@ fn set_cpus(cpus: &[usize]) -> std::io::Result<()> {
 }
 
 /// Checks `[loop]` and applies it to the process. Call it on the thread that later runs the
-/// session, before any other thread (camera, encoder, recorder, server) is started: with a
-/// `cpu`, this thread and every thread and process started from it afterwards leave that CPU
-/// to the control thread, which takes it when the session starts.
-pub fn apply_loop_settings(s: &LoopSettings) -> Result<(), LoopSettingsError> {
+/// session, before any other thread (camera, encoder, recorder, server) is started, and say
+/// whether the session runs in real time: with a CPU for the control thread (a number, or
+/// `auto` in a real-time session on a process that may use two CPUs or more), this thread and
+/// every thread and process started from it afterwards leave that CPU to the control thread,
+/// which takes it when the session starts. An off-line session under `auto` keeps every CPU.
+pub fn apply_loop_settings(s: &LoopSettings, realtime: bool) -> Result<(), LoopSettingsError> {
     use std::sync::atomic::Ordering;
     if !(1..=99).contains(&s.priority) {
         return Err(LoopSettingsError::Priority(s.priority));
@@ -196,20 +246,52 @@ pub fn apply_loop_settings(s: &LoopSettings) -> Result<(), LoopSettingsError> {
     PRIORITY.store(s.priority, Ordering::Relaxed);
     set_phase(s.phase);
     LOCK_MEMORY.store(s.lock_memory, Ordering::Relaxed);
-    if let Some(cpu) = s.cpu {
-        let allowed = allowed_cpus();
-        if !allowed.contains(&cpu) || allowed.len() < 2 {
-            return Err(LoopSettingsError::Cpu { cpu, allowed });
+    CONTROL_CPU.store(usize::MAX, Ordering::Relaxed);
+    let allowed = allowed_cpus();
+    let cpu = match s.cpu {
+        CpuChoice::None => return Ok(()),
+        CpuChoice::Cpu(cpu) => {
+            if !allowed.contains(&cpu) || allowed.len() < 2 {
+                return Err(LoopSettingsError::Cpu { cpu, allowed });
+            }
+            cpu
         }
-        let others: Vec<usize> = allowed.iter().copied().filter(|&c| c != cpu).collect();
-        if let Err(e) = set_cpus(&others) {
-            tracing::warn!("cannot keep other threads off CPU {cpu} ({e}): not pinned");
-            return Ok(());
-        }
-        CONTROL_CPU.store(cpu, Ordering::Relaxed);
-        tracing::info!(cpu, "the control thread gets CPU {cpu} to itself");
+        CpuChoice::Auto => match auto_cpu(&allowed, realtime) {
+            Some(cpu) => cpu,
+            None => {
+                if realtime {
+                    tracing::info!(
+                        "loop.cpu = auto: this process may use only CPUs {allowed:?}; the control thread shares them"
+                    );
+                }
+                return Ok(());
+            }
+        },
+    };
+    let others: Vec<usize> = allowed.iter().copied().filter(|&c| c != cpu).collect();
+    if let Err(e) = set_cpus(&others) {
+        tracing::warn!("cannot keep other threads off CPU {cpu} ({e}): not pinned");
+        return Ok(());
     }
+    CONTROL_CPU.store(cpu, Ordering::Relaxed);
+    tracing::info!(cpu, "the control thread gets CPU {cpu} to itself");
     Ok(())
+}
+
+/// The CPU `auto` picks: the highest-numbered of `allowed` (CPU 0 usually takes the most
+/// interrupts), for a real-time session with at least two CPUs; none otherwise.
+fn auto_cpu(allowed: &[usize], realtime: bool) -> Option<usize> {
+    if !realtime || allowed.len() < 2 {
+        return None;
+    }
+    allowed.iter().copied().max()
+}
+
+/// The CPU the control thread will take when a real-time session starts (after
+/// [`apply_loop_settings`]), if any.
+pub fn control_cpu() -> Option<usize> {
+    let c = CONTROL_CPU.load(std::sync::atomic::Ordering::Relaxed);
+    (c != usize::MAX).then_some(c)
 }
 
 /// The priority `[loop]` asks for ([`CONTROL_PRIORITY`] by default).
@@ -277,5 +359,32 @@ mod tests {
         assert_eq!(configured_phase(), Phase::OnSample);
         set_phase(Phase::Fixed);
         assert_eq!(configured_phase(), Phase::Fixed);
+    }
+
+    #[test]
+    fn the_control_cpu_is_read_as_a_number_auto_or_none_and_auto_by_default() {
+        let parse = |v: &str| serde_json::from_str::<LoopSettings>(&format!(r#"{{"cpu": {v}}}"#));
+        assert_eq!(parse("1").expect("number").cpu, CpuChoice::Cpu(1));
+        assert_eq!(parse(r#""auto""#).expect("auto").cpu, CpuChoice::Auto);
+        assert_eq!(parse(r#""none""#).expect("none").cpu, CpuChoice::None);
+        let e = parse(r#""fast""#).expect_err("unknown word").to_string();
+        assert!(e.contains("auto") && e.contains("none"), "{e}");
+        assert!(parse("-1").is_err());
+        assert!(parse("1.5").is_err());
+        let d: LoopSettings = serde_json::from_str("{}").expect("parse");
+        assert_eq!(d.cpu, CpuChoice::Auto);
+    }
+
+    #[test]
+    fn auto_takes_the_highest_cpu_of_a_real_time_session_with_two_or_more() {
+        assert_eq!(auto_cpu(&[0, 1], true), Some(1));
+        assert_eq!(auto_cpu(&[0, 2, 5], true), Some(5));
+        assert_eq!(
+            auto_cpu(&[0, 1], false),
+            None,
+            "off-line sessions keep every CPU"
+        );
+        assert_eq!(auto_cpu(&[3], true), None, "one CPU is left to everything");
+        assert_eq!(auto_cpu(&[], true), None);
     }
 }

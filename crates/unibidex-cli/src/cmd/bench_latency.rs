@@ -286,7 +286,7 @@ struct PhaseFigures {
 /// Runs `unibidex bench latency`.
 pub fn run(args: LatencyArgs) -> anyhow::Result<()> {
     let cfg = FileConfig::load(args.config.as_deref())?;
-    apply_loop_settings(&cfg.loop_settings)?;
+    apply_loop_settings(&cfg.loop_settings, true)?;
     let phases: Vec<Phase> = if args.phase.is_empty() {
         vec![configured_phase()]
     } else {

@@ -147,7 +147,7 @@ fn row(name: &str, q: &LatenessQuantiles) -> String {
 /// Runs `unibidex bench loop`.
 pub fn run(args: LoopArgs) -> anyhow::Result<()> {
     let cfg = FileConfig::load(args.config.as_deref())?;
-    apply_loop_settings(&cfg.loop_settings)?;
+    apply_loop_settings(&cfg.loop_settings, true)?;
     let period = Duration::from_secs_f64(cfg.pipeline.dt());
     let mut load = match args.load {
         Load::None => None,

@@ -182,7 +182,7 @@ pub fn run_replay(args: ReplayArgs) -> anyhow::Result<()> {
     let events = input.episode_events().to_vec();
     let cfg = FileConfig::load(args.config.as_deref())?;
     // Before any thread starts: a pinned control CPU is kept free of them.
-    unibidex_runtime::rt::apply_loop_settings(&cfg.loop_settings)?;
+    unibidex_runtime::rt::apply_loop_settings(&cfg.loop_settings, args.realtime)?;
     let controller = cfg.controller(args.controller);
     let seed = cfg.seed(args.seed);
     let modality = unibidex_hal::InputDevice::modality(&input);

@@ -135,7 +135,10 @@ pub fn build_follower_with_scene(
 pub fn run(args: SimArgs) -> anyhow::Result<()> {
     let cfg = FileConfig::load(args.config.as_deref())?;
     // Before any thread starts: a pinned control CPU is kept free of them.
-    unibidex_runtime::rt::apply_loop_settings(&cfg.loop_settings)?;
+    // A session with a live input runs in real time whatever `--realtime` says.
+    let realtime_session =
+        args.realtime || matches!(args.input, InputSpec::Vr | InputSpec::Leader(_));
+    unibidex_runtime::rt::apply_loop_settings(&cfg.loop_settings, realtime_session)?;
     let controller = cfg.controller(args.controller);
     super::settings::check_input_combination(&args.input, controller, args.modality)?;
     let seed = cfg.seed(args.seed);

@@ -91,7 +91,7 @@ pub struct TeleopArgs {
 pub fn run(args: TeleopArgs) -> anyhow::Result<()> {
     let cfg = FileConfig::load(args.config.as_deref())?;
     // Before any thread starts: a pinned control CPU is kept free of them.
-    unibidex_runtime::rt::apply_loop_settings(&cfg.loop_settings)?;
+    unibidex_runtime::rt::apply_loop_settings(&cfg.loop_settings, true)?;
     let controller = cfg.controller(args.controller);
     super::settings::check_input_combination(&args.input, controller, args.modality)?;
     if args.follower == TeleopFollower::Xarm {
