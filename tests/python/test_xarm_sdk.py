@@ -5,94 +5,19 @@ frame layout by port number), so each emulator binds its own loopback address (1
 real port numbers. Port 502 needs root (as in CI); without it these tests are skipped.
 """
 
-import json
 import math
-import os
 import subprocess
 import time
-from pathlib import Path
 
 import pytest
-from xarm.core.config.x_config import XCONF
-from xarm.wrapper import XArmAPI
+from xarm_emulator import NEEDS_ROOT, BIN, G_AT_ZERO, Emulator
 
-ROOT = Path(__file__).resolve().parents[2]
-BIN = Path(os.environ.get("UNIBIDEX_BIN", ROOT / "target" / "debug" / "unibidex"))
-
-# Gravity torque of the xArm-7 (humble URDF) at q = 0, N·m: the Pinocchio/MuJoCo cross-checked
-# value of the robot fact sheet, an independent reference for the emulator's model.
-G_AT_ZERO = [0.0, -7.390, 0.0, 4.298, -7.1e-6, -0.968, 0.0]
-REAL_PORTS = {"command": 502, "rt": 30000, "report": 30001, "rich": 30002, "real": 30003}
-
-
-def ensure_binary():
-    if not BIN.exists():
-        subprocess.run(["cargo", "build", "-p", "unibidex-cli"], cwd=ROOT, check=True)
-
-
-class Emulator:
-    """One `unibidex xarm-emulator` process."""
-
-    def __init__(self, initial_q=None):
-        ensure_binary()
-        self.proc = None
-        base = 100 + os.getpid() % 100
-        ports = REAL_PORTS
-        for attempt in range(20):
-            ip = f"127.0.0.{base + attempt}"
-            args = [
-                str(BIN), "xarm-emulator", "--bind", ip,
-                "--port", str(ports["command"]), "--rt-port", str(ports["rt"]),
-                "--report-port", str(ports["report"]), "--rich-port", str(ports["rich"]),
-                "--real-port", str(ports["real"]),
-            ]
-            if initial_q is not None:
-                args.append("--initial-q=" + ",".join(str(v) for v in initial_q))
-            proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-            line = proc.stdout.readline()
-            if line.startswith("{"):
-                self.proc = proc
-                self.ip = ip
-                self.listening = json.loads(line)["listening"]
-                break
-            proc.wait(timeout=5)
-        assert self.proc is not None, "emulator did not start"
-        assert XCONF.SocketConf.TCP_CONTROL_PORT == 502
-
-    def api(self, **kwargs):
-        arm = XArmAPI(self.ip, is_radian=True, **kwargs)
-        assert arm.connected
-        return arm
-
-    def status(self):
-        """The emulator's state read by our own CLI (`unibidex xarm status --json`)."""
-        port = self.listening["command"].rsplit(":", 1)[1]
-        out = subprocess.run(
-            [str(BIN), "xarm", "status", "--ip", self.ip, "--port", port, "--json"],
-            capture_output=True, text=True, check=True, timeout=10,
-        )
-        return json.loads(out.stdout)
-
-    def close(self):
-        self.proc.terminate()
-        self.proc.wait(timeout=5)
-
-
-pytestmark = pytest.mark.skipif(
-    os.geteuid() != 0, reason="the SDK only talks to port 502, which needs root to bind"
-)
-
-
-@pytest.fixture(scope="module")
-def emulator():
-    e = Emulator()
-    yield e
-    e.close()
+pytestmark = NEEDS_ROOT
 
 
 @pytest.fixture()
-def arm(emulator):
-    a = emulator.api()
+def arm(xarm_emulator):
+    a = xarm_emulator.api()
     yield a
     a.disconnect()
 
@@ -118,7 +43,7 @@ def test_identity_and_protocol(arm):
     assert code == 0
 
 
-def test_servo_stream_moves_the_arm_as_commanded(arm, emulator):
+def test_servo_stream_moves_the_arm_as_commanded(arm, xarm_emulator):
     start_servo(arm, 1)
     code, q0 = arm.get_servo_angle(is_radian=True)
     assert code == 0
@@ -140,7 +65,7 @@ def test_servo_stream_moves_the_arm_as_commanded(arm, emulator):
     for a, b in zip(q, target):
         assert abs(a - b) < 1e-4, (q, target)
     # Our own status tool sees the same joints.
-    st = emulator.status()
+    st = xarm_emulator.status()
     for a, b in zip(st["q"], target):
         assert abs(a - b) < 1e-4
     # The report stream (30002, the SDK default) carries the same joints, state and mode.
@@ -207,9 +132,9 @@ def test_gripper_through_the_rs485_proxy(arm):
     assert code == 0 and abs(pos - 300) <= 1
 
 
-def test_real_and_normal_report_streams(emulator):
+def test_real_and_normal_report_streams(xarm_emulator):
     for report_type in ("real", "normal"):
-        a = emulator.api(report_type=report_type)
+        a = xarm_emulator.api(report_type=report_type)
         time.sleep(0.5)
         code, q = a.get_servo_angle(is_radian=True)
         for x, y in zip(a.angles, q):
@@ -246,19 +171,19 @@ def test_joint_limit_violation_in_velocity_mode(arm):
     assert arm.get_servo_angle(is_radian=True)[1][3] > 0.2
 
 
-def test_cli_estop_and_rtt_against_the_sdk_view(arm, emulator):
+def test_cli_estop_and_rtt_against_the_sdk_view(arm, xarm_emulator):
     start_servo(arm, 1)
-    port = emulator.listening["command"].rsplit(":", 1)[1]
+    port = xarm_emulator.listening["command"].rsplit(":", 1)[1]
     out = subprocess.run(
-        [str(BIN), "xarm", "rtt", "--ip", emulator.ip, "--port", port, "--count", "200"],
+        [str(BIN), "xarm", "rtt", "--ip", xarm_emulator.ip, "--port", port, "--count", "200"],
         capture_output=True, text=True, check=True, timeout=30,
     ).stdout
     assert "200 round trips" in out and "p99" in out, out
     subprocess.run(
-        [str(BIN), "xarm", "estop", "--ip", emulator.ip, "--port", port],
+        [str(BIN), "xarm", "estop", "--ip", xarm_emulator.ip, "--port", port],
         capture_output=True, text=True, check=True, timeout=10,
     )
     code, state = arm.get_state()
     assert code == 0 and state == 4
-    st = emulator.status()
+    st = xarm_emulator.status()
     assert st["state"] == 4 and st["error_code"] == 0

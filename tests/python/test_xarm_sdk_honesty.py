@@ -3,35 +3,25 @@ emulate is refused with a code the SDK reports (never 0), and position control i
 (`set_servo_angle`, `move_gohome`) really moves the arm, with `wait=True` returning only after
 the motion. Cartesian moves and the services are in test_xarm_sdk_position.py.
 
-Uses the `Emulator` helper of test_xarm_sdk.py (one emulator per loopback address, at the real
-ports; needs root for port 502, otherwise skipped).
+Uses the `xarm_emulator` fixture of conftest.py (one emulator per loopback address, at the
+real ports; needs root for port 502, otherwise skipped).
 """
 
 import math
-import os
 import time
 
 import pytest
+from xarm_emulator import NEEDS_ROOT
 
-from test_xarm_sdk import Emulator
 
-pytestmark = pytest.mark.skipif(
-    os.geteuid() != 0, reason="the SDK only talks to port 502, which needs root to bind"
-)
+pytestmark = NEEDS_ROOT
 
 INVALID = 10  # XCONF.UxbusState.INVALID: status bit 0x08, "result invalid"
 
 
-@pytest.fixture(scope="module")
-def emulator():
-    e = Emulator()
-    yield e
-    e.close()
-
-
 @pytest.fixture()
-def arm(emulator):
-    a = emulator.api()
+def arm(xarm_emulator):
+    a = xarm_emulator.api()
     yield a
     a.disconnect()
 
@@ -121,7 +111,7 @@ def test_move_gohome_reaches_zero(arm):
     assert code == 0 and max(abs(v) for v in q) < 1e-4, q
 
 
-def test_joint_limits_are_refused(arm, emulator):
+def test_joint_limits_are_refused(arm, xarm_emulator):
     ready(arm, 0)
     code, q0 = arm.get_servo_angle(is_radian=True)
     beyond = list(q0)

@@ -2,37 +2,27 @@
 (`set_position` absolute and relative, `set_tool_position`), the kinematics services, TCP offset
 and load, reduced mode and the rich report's motion limits, checked against the robot's facts.
 
-Uses the `Emulator` helper of test_xarm_sdk.py (one emulator per loopback address, at the real
-ports; needs root for port 502, otherwise skipped).
+Uses the `xarm_emulator` fixture of conftest.py (one emulator per loopback address, at the
+real ports; needs root for port 502, otherwise skipped).
 """
 
 import math
-import os
 import time
 
 import pytest
 
-from test_xarm_sdk import G_AT_ZERO, Emulator
+from xarm_emulator import NEEDS_ROOT, G_AT_ZERO
 
-pytestmark = pytest.mark.skipif(
-    os.geteuid() != 0, reason="the SDK only talks to port 502, which needs root to bind"
-)
+pytestmark = NEEDS_ROOT
 
 # The xArm-7's flange at q = 0 (fact sheet): (206, 0, 120.5) mm, tool z pointing down.
 ZERO_POSE = [206.0, 0.0, 120.5, math.pi, 0.0, 0.0]
 START_Q = [0.0, -0.5, 0.0, 0.7, 0.0, 1.2, 0.0]
 
 
-@pytest.fixture(scope="module")
-def emulator():
-    e = Emulator()
-    yield e
-    e.close()
-
-
 @pytest.fixture()
-def arm(emulator):
-    a = emulator.api()
+def arm(xarm_emulator):
+    a = xarm_emulator.api()
     ready(a)
     yield a
     ready(a)
