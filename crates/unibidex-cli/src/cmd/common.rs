@@ -56,6 +56,10 @@ pub struct FileConfig {
     pub haptics_identification: Option<PathBuf>,
     /// Leader arms engage only within this joint distance of the followers, rad.
     pub engage_threshold_rad: f64,
+    /// What each leader arm renders (`[leader_haptics.left]`, `[leader_haptics.right]`: gravity
+    /// compensation of the leader itself, off by default; damping, contact scale, current bound,
+    /// joint-limit margin, the leader's URDF).
+    pub leader_haptics: unibidex_dynamixel::LeaderHapticsFile,
     /// A foot pedal for recorded episodes (`[pedal]`: `path`, `toggle`, `discard`, `next`,
     /// `debounce_ms`, `grab`).
     pub pedal: unibidex_record::PedalConfig,
@@ -141,6 +145,7 @@ impl Default for FileConfig {
             leader_calibration: None,
             haptics_identification: None,
             engage_threshold_rad: 0.2,
+            leader_haptics: unibidex_dynamixel::LeaderHapticsFile::default(),
             pedal: unibidex_record::PedalConfig::default(),
             cameras: None,
             video: VideoToml::default(),
@@ -176,6 +181,14 @@ impl FileConfig {
             && let Some(dir) = path.parent()
         {
             c.haptics_identification = Some(dir.join(p));
+        }
+        for t in [&mut c.leader_haptics.left, &mut c.leader_haptics.right] {
+            if let Some(p) = &t.urdf
+                && p.is_relative()
+                && let Some(dir) = path.parent()
+            {
+                t.urdf = Some(dir.join(p));
+            }
         }
         // A [sim] table without `home` keeps the default start configuration (the first Q_ref
         // pair), not the simulator crate's own default.
@@ -450,6 +463,12 @@ pub fn open_input(
                 )?;
                 leader
             };
+            let mut leader = leader;
+            for arm in unibidex_core::Arm::BOTH {
+                leader
+                    .set_compensation(arm, &cfg.leader_haptics.arms()[arm])
+                    .with_context(|| format!("[leader_haptics.{}]", arm.name()))?;
+            }
             let haptics = leader.haptics(unibidex_dynamixel::HapticMode::Current);
             Ok(OpenInput {
                 device: Box::new(GatedLeader::new(leader, cfg.engage_threshold_rad)),

@@ -27,7 +27,8 @@ pub enum LeaderCmd {
     /// straight), gripper closed. Offsets (multiples of 90°) and signs are stored per adapter
     /// serial number in the calibration file.
     Calibrate(CalibrateArgs),
-    /// Check a stored calibration with the arm held in the check pose.
+    /// Check a stored calibration with the arm held in the check pose; with `--hold`, check that
+    /// gravity compensation holds the released arm still.
     Check(CheckArgs),
     /// Stream calibrated joint angles, gripper and tool pose (FK of the xArm-7 model).
     Read(ReadArgs),
@@ -84,15 +85,37 @@ pub struct CalibrateArgs {
 /// Arguments of `leader check`.
 #[derive(Debug, Args)]
 pub struct CheckArgs {
-    /// Serial port.
+    /// Serial port (`EMULATED` with `--hold`: an emulated GELLO arm with gravity).
     #[arg(long)]
     pub port: String,
     /// Calibration file.
     #[arg(long, default_value_os_t = default_calib_file())]
     pub calib: PathBuf,
-    /// Print the mapped joints as JSON.
+    /// Print the mapped joints (with `--hold`, the drift report) as JSON.
     #[arg(long)]
     pub json: bool,
+    /// Check instead that gravity compensation holds the released arm still: the servos render
+    /// the arm's `[leader_haptics.ARM]` table with gravity on; let go of the arm and press Enter;
+    /// no joint may drift more than 1° over `--seconds`.
+    #[arg(long)]
+    pub hold: bool,
+    /// With `--hold`: how long to measure, s.
+    #[arg(long, default_value_t = 3.0, value_parser = super::settings::f64_in(unibidex_core::setting::Range::closed(0.5, 60.0).unit("s")))]
+    pub seconds: f64,
+    /// With `--hold`: the config file whose `[leader_haptics.ARM]` table is checked.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// With `--hold`: which arm's table.
+    #[arg(long, value_enum, default_value_t = super::vr::Hand::Left)]
+    pub arm: super::vr::Hand,
+    /// With `--hold --port EMULATED`: the seed of the emulated arm's assembly errors.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// With `--hold --port EMULATED`: the largest assembly error of a joint servo, degrees (the
+    /// emulator's GELLO build has up to 2°; the calibration cannot see them, so the model's
+    /// gravity is computed at joints that far off; 0: an exact build).
+    #[arg(long, default_value_t = 2.0, value_parser = super::settings::f64_in(unibidex_core::setting::Range::closed(0.0, 2.0).unit("°")))]
+    pub assembly_error_deg: f64,
 }
 
 /// Joint servo model of the emulated arm.
@@ -116,8 +139,9 @@ pub struct DxlEmulatorArgs {
     /// Model of the joint servos (IDs 1–7); the gripper (ID 8) is an XL330-M288.
     #[arg(long, value_enum, default_value_t = JointModelArg::Xl330M288)]
     pub joint_model: JointModelArg,
-    /// Operator motion: `script`, `hold-calib`, `hold-check`, `hold-work` or `replay:FILE`
-    /// (rows `t q1..q7 gripper`).
+    /// Operator motion: `script`, `hold-calib`, `hold-check`, `hold-work`, `release` (let go:
+    /// the arm moves under its own gravity and the servos' current) or `replay:FILE` (rows
+    /// `t q1..q7 gripper`).
     #[arg(long, default_value = "script")]
     pub motion: String,
     /// Seed of the scripted motion and of the arm's assembly errors.
@@ -330,7 +354,88 @@ fn calibrate(a: CalibrateArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+fn check_hold(a: &CheckArgs) -> anyhow::Result<()> {
+    use super::leader_hold as hold;
+    let cfg = super::common::FileConfig::load(a.config.as_deref())?;
+    cfg.validate()?;
+    let arm: unibidex_core::Arm = a.arm.into();
+    let table = cfg.leader_haptics.arms()[arm].clone();
+    let runs = if a.port == "EMULATED" {
+        let (without, with) = hold::emulated(&table, a.seconds, a.seed, a.assembly_error_deg)?;
+        vec![without, with]
+    } else {
+        let file = CalibrationFile::load(&a.calib)?;
+        let adapter = adapter_id_for(&a.port);
+        let cal = file.get(&adapter, &a.port, &a.calib)?.clone();
+        let mut bus = open_arm(&a.port, cal.baud)?;
+        let joint_model = probe_arm(&mut bus)?;
+        vec![hold::real(&mut bus, &cal, &table, joint_model, a.seconds)?]
+    };
+    let with = runs
+        .last()
+        .map(|d| d.max_drift_deg)
+        .unwrap_or(f64::INFINITY);
+    let holds = with <= hold::HOLD_THRESHOLD_DEG;
+    let model = table
+        .urdf
+        .as_ref()
+        .map(|p| p.display().to_string())
+        .unwrap_or_else(|| "built-in GELLO xArm-7 estimate".into());
+    if a.json {
+        println!(
+            "{}",
+            serde_json::json!({
+                "arm": arm.name(),
+                "port": a.port,
+                "model": model,
+                "seconds": a.seconds,
+                "threshold_deg": hold::HOLD_THRESHOLD_DEG,
+                "holds": holds,
+                "gravity_enabled_in_config": table.gravity,
+                "runs": runs,
+            })
+        );
+    } else {
+        println!("{} leader on {} · model: {model}", arm.name(), a.port);
+        for d in &runs {
+            hold::print(d);
+        }
+        if holds {
+            println!(
+                "compensation holds the arm still (no joint drifts more than {}° in {:.1} s){}",
+                hold::HOLD_THRESHOLD_DEG,
+                a.seconds,
+                if table.gravity {
+                    ""
+                } else {
+                    "; turn it on with `gravity = true` in [leader_haptics.ARM]"
+                }
+            );
+        } else {
+            println!(
+                "compensation does NOT hold the arm still: {with:.2}° drift in {:.1} s (at most {}°); \
+                 calibrate the leader's model (its URDF's masses) and its joint offsets before enabling it",
+                a.seconds,
+                hold::HOLD_THRESHOLD_DEG
+            );
+        }
+    }
+    if !holds {
+        bail!(
+            "the released leader drifted {with:.2}° (at most {}°)",
+            hold::HOLD_THRESHOLD_DEG
+        );
+    }
+    Ok(())
+}
+
 fn check(a: CheckArgs) -> anyhow::Result<()> {
+    if a.hold {
+        return check_hold(&a);
+    }
+    if a.port == "EMULATED" {
+        bail!("--port EMULATED is for `leader check --hold`");
+    }
     let file = CalibrationFile::load(&a.calib)?;
     let adapter = adapter_id_for(&a.port);
     let cal = file.get(&adapter, &a.port, &a.calib)?.clone();
@@ -388,7 +493,7 @@ fn read(a: ReadArgs) -> anyhow::Result<()> {
 }
 
 /// The commands `dxl-emulator` reads on stdin (`help` prints this list).
-const EMULATOR_COMMANDS: &str = "commands: motion script|hold-calib|hold-check|hold-work|replay:FILE · \
+const EMULATOR_COMMANDS: &str = "commands: motion script|hold-calib|hold-check|hold-work|release|replay:FILE · \
 silent ID… (no IDs: all answer) · crc RATE · drop RATE (0–1) · clear · power-cycle · help";
 
 fn parse_motion(s: &str, seed: u64) -> anyhow::Result<Motion> {
@@ -406,6 +511,7 @@ fn parse_motion(s: &str, seed: u64) -> anyhow::Result<Motion> {
             q: unibidex_dynamixel::emulator::motion::WORK_POSE,
             gripper: 0.0,
         },
+        "release" => Motion::Released { gripper: 0.0 },
         other => match other.strip_prefix("replay:") {
             Some(path) => {
                 let text = std::fs::read_to_string(path)
@@ -413,7 +519,7 @@ fn parse_motion(s: &str, seed: u64) -> anyhow::Result<Motion> {
                 Motion::parse_replay(&text).map_err(|e| anyhow::anyhow!("{path}: {e}"))?
             }
             None => bail!(
-                "unknown motion {other:?}: use script, hold-calib, hold-check, hold-work or replay:FILE"
+                "unknown motion {other:?}: use script, hold-calib, hold-check, hold-work, release or replay:FILE"
             ),
         },
     })

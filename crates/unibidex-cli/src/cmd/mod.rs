@@ -15,6 +15,7 @@ mod config_corpus;
 pub mod eval;
 pub mod haptics;
 pub mod leader;
+pub mod leader_hold;
 pub mod limiter;
 pub mod model;
 pub mod pair_keys;

@@ -30,6 +30,7 @@ impl FileConfig {
             self.engage_threshold_rad,
             ENGAGE_THRESHOLD_RAD,
         )?;
+        self.leader_haptics.validate()?;
         self.check_vr()?;
         self.vr.validate().map_err(anyhow::Error::msg)?;
         check(
