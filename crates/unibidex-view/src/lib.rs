@@ -25,6 +25,7 @@ pub mod playback;
 pub mod scene;
 mod server;
 pub mod slot;
+pub mod status;
 
 pub use cameras::{CameraBoard, CameraPublisher, MAX_CAMERA_HZ, RecordedCameras, Thumb};
 pub use error::ViewError;
@@ -32,3 +33,4 @@ pub use playback::{EpisodeMark, Recording, RecordingBuilder, Timeline};
 pub use scene::{BodyDesc, BodyKind, MeshDesc, QrefGhost, SceneDesc};
 pub use server::{MAX_RATE_HZ, ViewConfig, ViewServer};
 pub use slot::{Snapshot, ViewObserver};
+pub use status::{Status, StatusBoard, StatusObserver};

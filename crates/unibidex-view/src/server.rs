@@ -2,8 +2,9 @@
 //!
 //! Routes: `/` (the page), `/view.js`, `/vendor/*.js` (three.js), `/scene.json` (the one-time
 //! scene description), `/ws` (the state stream, server to viewer only), `/cameras.json` (the
-//! cameras and their newest frames' age) and `/camera/<name>.jpg` (a camera's newest frame; see
-//! [`crate::cameras`]). Each viewer has its
+//! cameras and their newest frames' age), `/camera/<name>.jpg` (a camera's newest frame; see
+//! [`crate::cameras`]) and `/status.json` (the session's latency per stage, tick lateness,
+//! limiter, watchdog, recording and cameras; see [`crate::status`]). Each viewer has its
 //! own task that samples the [`Slot`] at the viewer's rate (`/ws?hz=N`, 1–60, default the
 //! server's rate) and sends the newest state; a send that has not completed holds that viewer's
 //! next sample back, so a slow viewer gets fewer updates, never a queue. Messages a viewer sends
@@ -23,6 +24,7 @@ use crate::error::ViewError;
 use crate::playback::Recording;
 use crate::scene::SceneDesc;
 use crate::slot::{Slot, ViewObserver};
+use crate::status::{CameraStatus, StatusBoard};
 use axum::Router;
 use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
 use axum::extract::{ConnectInfo, Path, Query, State};
@@ -95,6 +97,8 @@ struct Inner {
     playback: Option<Arc<Recording>>,
     /// The live cameras' newest frames.
     cameras: Arc<CameraBoard>,
+    /// The session's status.
+    status: Arc<StatusBoard>,
 }
 
 /// The running view server. Dropping it stops the server and closes every viewer.
@@ -103,6 +107,7 @@ pub struct ViewServer {
     addr: SocketAddr,
     slot: Arc<Slot>,
     cameras: Arc<CameraBoard>,
+    status: Arc<StatusBoard>,
     stop: tokio::sync::watch::Sender<bool>,
     thread: Option<std::thread::JoinHandle<()>>,
 }
@@ -366,6 +371,37 @@ async fn camera_image(
     }
 }
 
+async fn status(State(inner): State<Arc<Inner>>) -> Response {
+    let cams = inner
+        .cameras
+        .names()
+        .into_iter()
+        .map(|name| {
+            let f = inner.cameras.latest(&name);
+            CameraStatus {
+                frames_shown: inner.cameras.published(&name),
+                seq: f.as_ref().map(|f| f.seq),
+                size: f.as_ref().map(|f| [f.width, f.height]),
+                age_s: f.as_ref().map(|f| live_age_s(&inner, f)),
+                name,
+            }
+        })
+        .collect();
+    let mut st = inner.status.status(cams, inner.slot.viewers());
+    st.ended |= inner.slot.ended.load(Ordering::Acquire);
+    match serde_json::to_string(&st) {
+        Ok(body) => (
+            [
+                (header::CONTENT_TYPE, "application/json"),
+                (header::CACHE_CONTROL, "no-store"),
+            ],
+            body,
+        )
+            .into_response(),
+        Err(e) => (StatusCode::INTERNAL_SERVER_ERROR, format!("{e}\n")).into_response(),
+    }
+}
+
 /// Counts a viewer while it is connected.
 struct Counted(Arc<Slot>);
 
@@ -450,6 +486,7 @@ fn router(inner: Arc<Inner>) -> Router {
         .route("/state", get(state_at))
         .route("/cameras.json", get(cameras_list))
         .route("/camera/{file}", get(camera_image))
+        .route("/status.json", get(status))
         .with_state(inner)
 }
 
@@ -496,10 +533,12 @@ impl ViewServer {
             .map_err(|source| ViewError::Bind { addr: want, source })?;
         let slot = Arc::new(Slot::default());
         let cameras = Arc::new(CameraBoard::default());
+        let status = Arc::new(StatusBoard::default());
         let (stop, shutdown) = tokio::sync::watch::channel(false);
         let inner = Arc::new(Inner {
             slot: slot.clone(),
             cameras: cameras.clone(),
+            status: status.clone(),
             scene_json: serde_json::to_string(scene)?,
             cfg: cfg.clone(),
             shutdown: shutdown.clone(),
@@ -511,10 +550,20 @@ impl ViewServer {
             .map_err(ViewError::Runtime)?;
         let app = router(inner);
         let mut done = shutdown;
+        let status_thread = status.clone();
         let thread = std::thread::Builder::new()
             .name("unibidex-view".into())
             .spawn(move || {
                 rt.block_on(async move {
+                    // The control thread's status queue, emptied into its histograms.
+                    tokio::spawn(async move {
+                        let mut every = tokio::time::interval(Duration::from_millis(50));
+                        every.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+                        loop {
+                            every.tick().await;
+                            status.drain();
+                        }
+                    });
                     let listener = match tokio::net::TcpListener::from_std(listener) {
                         Ok(l) => l,
                         Err(e) => {
@@ -548,6 +597,7 @@ impl ViewServer {
             addr,
             slot,
             cameras,
+            status: status_thread,
             stop,
             thread: Some(thread),
         })
@@ -585,6 +635,12 @@ impl ViewServer {
     /// (see [`crate::cameras::tee`]) and the server serves it.
     pub fn cameras(&self) -> Arc<CameraBoard> {
         self.cameras.clone()
+    }
+
+    /// The session's status board (`/status.json`): its observer goes on the control thread
+    /// ([`StatusBoard::observer`]).
+    pub fn status(&self) -> Arc<StatusBoard> {
+        self.status.clone()
     }
 
     /// Viewers connected now.
