@@ -252,3 +252,32 @@ def test_what_is_not_emulated_is_refused(bus):
     txpacket[8:13] = [0x01, 0x43, 0x54, 0x52, 0x4C]
     _, res, err = ph.txRxPacket(port, txpacket)
     assert res == COMM_SUCCESS and err & 0x7F == 2
+
+
+def test_profile_and_velocity_limit_writes_are_range_checked(bus):
+    port, ph = bus
+    PROFILE_ACC, PROFILE_VEL, VEL_LIMIT, DRIVE_MODE = 108, 112, 44, 10
+
+    def write4(addr, v):
+        res, err = ph.write4ByteTxRx(port, 2, addr, v)
+        assert res == COMM_SUCCESS, res
+        return err & 0x7F
+
+    # XL330-M288 e-Manual ranges: Profile Velocity and Acceleration 0–32 767, Velocity Limit
+    # 0–2 047. Beyond them: Data Range Error (0x04) and the register keeps its value.
+    assert write4(PROFILE_VEL, 32767) == 0
+    assert write4(PROFILE_VEL, 32768) == 4
+    assert write4(PROFILE_VEL, 0xFFFFFFFF) == 4
+    assert read4(port, ph, 2, PROFILE_VEL) == 32767
+    assert write4(PROFILE_ACC, 32767) == 0
+    assert write4(PROFILE_ACC, 40000) == 4
+    assert read4(port, ph, 2, PROFILE_ACC) == 32767
+    ok(ph.write1ByteTxRx(port, 2, TORQUE, 0))
+    assert write4(VEL_LIMIT, 2047) == 0
+    assert write4(VEL_LIMIT, 2048) == 4
+    assert read4(port, ph, 2, VEL_LIMIT) == 2047
+    # The time-based profile (Drive Mode bit 2): Profile Acceleration up to 32 737 ms.
+    ok(ph.write1ByteTxRx(port, 2, DRIVE_MODE, 4))
+    assert write4(PROFILE_ACC, 32737) == 0
+    assert write4(PROFILE_ACC, 32738) == 4
+    assert read4(port, ph, 2, PROFILE_ACC) == 32737

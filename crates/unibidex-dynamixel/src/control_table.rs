@@ -145,6 +145,13 @@ impl OperatingMode {
     }
 }
 
+/// Largest Profile Velocity (address 112) of the X series, and of Profile Acceleration (108)
+/// in the velocity-based profile (e-Manual range 0–32 767).
+pub const PROFILE_MAX: u32 = 32_767;
+/// Largest Profile Acceleration in the time-based profile (Drive Mode bit 2), ms (e-Manual
+/// range 0–32 737).
+pub const PROFILE_ACCELERATION_MAX_TIME_BASED: u32 = 32_737;
+
 /// A servo model's fixed facts.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ServoModel {
@@ -167,6 +174,8 @@ pub struct ServoModel {
     pub max_baud_index: u8,
     /// Factory Velocity Limit (address 44), 0.229 rpm units.
     pub velocity_limit: u32,
+    /// Largest Velocity Limit a write may set (the e-Manual's range), 0.229 rpm units.
+    pub velocity_limit_max: u32,
     /// No-load speed at the rated voltage, rpm: the top speed whatever the profile asks.
     pub top_speed_rpm: f64,
     /// Acceleration of the motor when no profile limits it (Profile Acceleration 0), rpm/s.
@@ -188,6 +197,7 @@ pub const XL330_M288: ServoModel = ServoModel {
     voltage_dv: 50,
     max_baud_index: 6,
     velocity_limit: 445,
+    velocity_limit_max: 2047,
     top_speed_rpm: 103.0,
     // Top speed in about 50 ms (an assumption: the e-Manual gives no figure).
     max_accel_rpm_s: 2060.0,
@@ -211,6 +221,7 @@ pub const XM430_W350: ServoModel = ServoModel {
     voltage_dv: 120,
     max_baud_index: 7,
     velocity_limit: 350,
+    velocity_limit_max: 1023,
     top_speed_rpm: 46.0,
     // Top speed in about 50 ms (an assumption: the e-Manual gives no figure).
     max_accel_rpm_s: 920.0,

@@ -727,6 +727,22 @@ impl EmulatedServo {
                 ct::TORQUE_ENABLE => v[0] <= 1,
                 ct::STATUS_RETURN_LEVEL => v[0] <= 2,
                 ct::CURRENT_LIMIT => u16::from_le_bytes([v[0], v[1]]) <= self.model.current_limit,
+                // The e-Manual's ranges of the profile fields (values are u32: a "negative"
+                // write is out of range too).
+                ct::VELOCITY_LIMIT => {
+                    u32::from_le_bytes([v[0], v[1], v[2], v[3]]) <= self.model.velocity_limit_max
+                }
+                ct::PROFILE_VELOCITY => {
+                    u32::from_le_bytes([v[0], v[1], v[2], v[3]]) <= ct::PROFILE_MAX
+                }
+                ct::PROFILE_ACCELERATION => {
+                    let max = if self.get_u8(ct::DRIVE_MODE) & ct::DRIVE_MODE_TIME_BASED != 0 {
+                        ct::PROFILE_ACCELERATION_MAX_TIME_BASED
+                    } else {
+                        ct::PROFILE_MAX
+                    };
+                    u32::from_le_bytes([v[0], v[1], v[2], v[3]]) <= max
+                }
                 ct::GOAL_CURRENT => {
                     let lim = self.get_i16(ct::CURRENT_LIMIT).unsigned_abs();
                     i16::from_le_bytes([v[0], v[1]]).unsigned_abs() <= lim
