@@ -353,6 +353,12 @@ impl HapticsConfig {
             Range::open_closed(0.0, 1000.0).unit("N·m"),
         )?;
         check(
+            "vibration_gamma",
+            self.vibration_gamma,
+            Range::open_closed(0.0, 3.0),
+        )?;
+        check("vibration_min", self.vibration_min, Range::closed(0.0, 1.0))?;
+        check(
             "observer_gain",
             self.observer_gain,
             Range::closed(1.0, 1000.0).unit("1/s"),
@@ -687,10 +693,21 @@ pub struct HapticsConfig {
     ///
     /// Valid: `[0, 10]` N·m.
     pub leader_max_nm: f64,
-    /// External-torque norm that maps to full VR vibration, N·m.
+    /// The estimate's largest joint (before the deadband) at which VR vibration is full, N·m.
+    /// Vibration plays only in contact (see `contact_on_nm`), with the intensity curve of
+    /// [`crate::haptics::vibration_intensity`].
     ///
     /// Valid: `(0, 1000]` N·m.
     pub vibration_full_scale_nm: f64,
+    /// Exponent `γ` of the vibration's power law on the contact's size above the detection
+    /// threshold (below 1: compressive, so light contacts stay perceptible).
+    ///
+    /// Valid: `(0, 3]`.
+    pub vibration_gamma: f64,
+    /// Vibration intensity at the detection threshold (the weakest contact), 0..1.
+    ///
+    /// Valid: `[0, 1]`.
+    pub vibration_min: f64,
     /// How the external torque is estimated: `"momentum"` (the generalised-momentum observer on
     /// the model's dynamics, the default) or `"static"` (the paper's `τ_meas − g(q)`, exact only at
     /// rest).
@@ -758,6 +775,8 @@ impl Default for HapticsConfig {
             leader_gain: 0.05,
             leader_max_nm: 0.4,
             vibration_full_scale_nm: 8.0,
+            vibration_gamma: 0.5,
+            vibration_min: 0.15,
             estimator: HapticsEstimator::Momentum,
             observer_gain: 30.0,
             friction_coulomb_nm: [0.0; 7],

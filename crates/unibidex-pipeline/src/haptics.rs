@@ -233,27 +233,109 @@ impl Haptics {
             self.filtered[i] += a * (t - self.filtered[i]);
             ext[i] = self.filtered[i];
         }
-        let leader = ext.map(|t| (-c.leader_gain * t).clamp(-c.leader_max_nm, c.leader_max_nm));
-        let vibration = if c.vibration_full_scale_nm > 0.0 {
-            (ext.norm() / c.vibration_full_scale_nm).clamp(0.0, 1.0)
+        self.contact_edge = self.contact.update(raw.amax());
+        let contact = self.contact.in_contact();
+        // Rendered from the contact estimate only: nothing in free motion, whatever the
+        // estimate's residue there.
+        let leader = if contact {
+            ext.map(|t| (-c.leader_gain * t).clamp(-c.leader_max_nm, c.leader_max_nm))
+        } else {
+            JointVec::zeros()
+        };
+        let vibration = if contact {
+            vibration_intensity(raw.amax(), c)
         } else {
             0.0
         };
-        self.contact_edge = self.contact.update(raw.amax());
         HapticCue {
             tau_ext: ext,
             leader_torque: leader,
             vibration,
             vibration_s: if vibration > 0.0 { 2.0 * self.dt } else { 0.0 },
-            contact: self.contact.in_contact(),
+            contact,
         }
     }
+}
+
+/// The VR vibration intensity (0..1) of a contact whose estimate's largest joint is `m` N·m: a
+/// power law on the contact's size above the detection threshold,
+///
+/// `I = I_min + (1 − I_min) · x^γ`, `x = clamp((m − on) / (full − on), 0, 1)`,
+///
+/// with `on` = [`HapticsConfig::contact_on_nm`], `full` =
+/// [`HapticsConfig::vibration_full_scale_nm`], `γ` = [`HapticsConfig::vibration_gamma`] (default
+/// 0.5: compressive, as perceived vibrotactile magnitude grows slower than linearly with
+/// amplitude, so light contacts stay perceptible and hard ones do not saturate at once) and
+/// `I_min` = [`HapticsConfig::vibration_min`] (default 0.15, the weakest contact's intensity). The
+/// caller renders it only in contact. Non-finite `m` gives 0.
+pub fn vibration_intensity(m: f64, c: &HapticsConfig) -> f64 {
+    if !m.is_finite() {
+        return 0.0;
+    }
+    let on = c.contact_on_nm.max(0.0);
+    let span = c.vibration_full_scale_nm - on;
+    let x = if span > 0.0 {
+        ((m - on) / span).clamp(0.0, 1.0)
+    } else if m >= on {
+        1.0
+    } else {
+        0.0
+    };
+    let floor = c.vibration_min.clamp(0.0, 1.0);
+    let g = if c.vibration_gamma > 0.0 {
+        c.vibration_gamma
+    } else {
+        1.0
+    };
+    (floor + (1.0 - floor) * x.powf(g)).clamp(0.0, 1.0)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use unibidex_model::{Xarm7Options, rnea};
+
+    #[test]
+    fn vibration_curve_is_a_power_law_above_the_threshold() {
+        let c = HapticsConfig::default();
+        // At the threshold the weakest intensity; at full scale and beyond, full.
+        assert!((vibration_intensity(1.0, &c) - 0.15).abs() < 1e-12);
+        assert_eq!(vibration_intensity(8.0, &c), 1.0);
+        assert_eq!(vibration_intensity(80.0, &c), 1.0);
+        // Halfway: 0.15 + 0.85 · 0.5^0.5.
+        let half = vibration_intensity(4.5, &c);
+        assert!(
+            (half - (0.15 + 0.85 * 0.5f64.sqrt())).abs() < 1e-12,
+            "{half}"
+        );
+        // Monotonic, never above 1.
+        let mut last = 0.0;
+        for k in 0..200 {
+            let v = vibration_intensity(f64::from(k) * 0.05, &c);
+            assert!(v >= last && v <= 1.0);
+            last = v;
+        }
+        assert_eq!(vibration_intensity(f64::NAN, &c), 0.0);
+    }
+
+    #[test]
+    fn nothing_is_rendered_below_the_contact_threshold() {
+        // An estimate of 0.8 N·m (above the deadband, below contact_on_nm): a cue of zero
+        // vibration and zero leader torque, though tau_ext shows it.
+        let m = Model::xarm7(&Xarm7Options::default());
+        let mut h = Haptics::new(&config(HapticsEstimator::Static), 0.004, &m).unwrap();
+        let q = JointVec::zeros();
+        let dq = JointVec::zeros();
+        let mut tau = JointVec::from([0.0, -7.39, 0.0, 4.298, 0.0, -0.968, 0.0]);
+        tau[1] += 0.8;
+        let mut cue = HapticCue::default();
+        for _ in 0..200 {
+            cue = h.step(&q, &dq, &tau);
+        }
+        assert!(cue.tau_ext[1] > 0.3 && !cue.contact);
+        assert_eq!(cue.vibration, 0.0);
+        assert_eq!(cue.leader_torque, JointVec::zeros());
+    }
 
     fn model() -> Model {
         Model::xarm7(&Xarm7Options::default())
