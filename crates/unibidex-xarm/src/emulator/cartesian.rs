@@ -119,7 +119,14 @@ fn plan(
     } else {
         (rot_rad, ROT_SPEED, ROT_ACC)
     };
-    Ok(PathMove::new(waypoints, d, v, a, &cfg.max_speed))
+    Ok(PathMove::new(
+        waypoints,
+        d,
+        v,
+        a,
+        &cfg.max_speed,
+        &cfg.max_acc,
+    ))
 }
 
 fn solve_samples(

@@ -15,26 +15,29 @@
 //!
 //! | request (register) | answer |
 //! |---|---|
-//! | `get_version` (1), `get_robot_sn` (2), `motion_enable` of all joints (11), `set_state` 0/3/4/6 (12), `get_state` (13), `get_cmdnum` (14), `get_err_warn_code` (15), `clean_error`/`clean_warn` (16/17), `set_mode` 0/1/4 (19), `get_position` (41), `get_servo_angle` (42), `get_joints_torque` (55), `get/set_report_tau_or_i` (5/70) | emulated |
+//! | `get_version` (1), `get_robot_sn` (2), `motion_enable` of all joints or one (11), `set_state` 0/3/4/6 (12), `get_state` (13), `get_cmdnum` (14), `get_err_warn_code` (15), `clean_error`/`clean_warn` (16/17), `set_mode` 0/1/2/4/5/6/7 (19), `get_position` (41), `get_servo_angle` (42), `get_joints_torque` (55), `get/set_report_tau_or_i` (5/70) | emulated |
 //! | `set_servo_angle_j` (29, mode 1), `vc_set_joint_velocity` (81, mode 4) | emulated |
 //! | `set_servo_angle` (23, 24 with a radius), `move_gohome` (25), mode 0 | emulated: a queue (`cmdnum`, up to 1024) of moves, each a synchronised trapezoid at the commanded speed and acceleration (capped at 180°/s, 20 rad/s²), state 1 while moving, 2 when done; a target beyond a joint limit raises error 23 (SDK code 1); outside mode 0: refused, code 10 |
-//! | `set_position` (21, 22), `set_tool_position` (21 tool frame, 28), `set_position_aa` (92), relative moves (83: Cartesian, or joints for `set_servo_angle(relative=True)`), mode 0 | emulated ([`position`], [`cartesian`]): a straight line of the TCP with the orientation slerped, solved by IK on the model every 2 mm before it is queued, run with a trapezoid at the commanded mm/s and mm/s² (capped at 1000 mm/s, 50000 mm/s²; a joint over its speed limit slows the whole line); a target or path without a solution raises error 21 (SDK code 1) and the arm does not move; a blending radius is accepted but the arm stops at each corner |
+//! | `set_position` (21, 22), `set_tool_position` (21 tool frame, 28), `set_position_aa` (92), relative moves (83: Cartesian, or joints for `set_servo_angle(relative=True)`), mode 0 | emulated ([`position`], [`cartesian`]): a straight line of the TCP with the orientation slerped, solved by IK on the model every 2 mm before it is queued, run with a trapezoid at the commanded mm/s and mm/s² (capped at 1000 mm/s and at `set_tcp_maxacc`, 50000 mm/s² by default), slowed down where a joint would exceed its speed or acceleration limit; a target or path without a solution raises error 21 (SDK code 1) and the arm does not move; a blending radius is accepted but the arm stops at each corner |
 //! | `move_circle` (27), `set_pause_time` (26), `set_counter_reset`/`set_counter_increase` (74/75), mode 0 | emulated: the arc through the current point and two poses for `percent` % of the circle (three points on a line: error 32), a queued dwell, a counter run in queue order and reported in the rich report |
 //! | `set_servo_cartesian` (30), `set_servo_cartesian_aa` (93), mode 1 | emulated: the pose solved by IK from the current joints, then a servo joint target with the checks of `set_servo_angle_j` |
 //! | `get_forward_kinematics` (44), `get_inverse_kinematics` (43) | emulated from the model, with the TCP offset; no IK solution: warning 14 and refused (code 10) |
 //! | `set_tcp_offset` (35), `set_tcp_load` (36) | emulated: the offset moves the reported pose, the IK and FK frame; the load (kg, centre of mass mm) joins the gravity torques; both in the reports |
-//! | `set_tcp_jerk`/`maxacc`, `set_joint_jerk`/`maxacc` (31–34) | kept and reported in the rich report, whose TCP and joint speed, acceleration and jerk limits carry the SDK's defaults |
+//! | `set_tcp_jerk`/`maxacc`, `set_joint_jerk`/`maxacc` (31–34) | kept and reported in the rich report, whose TCP and joint speed, acceleration and jerk limits carry the SDK's defaults; the TCP acceleration caps Cartesian moves |
 //! | reduced mode (47–50, 52, 53, 58–60) | emulated: on, the TCP speed (default 250 mm/s) and joint speed (default 60°/s) cap the moves and the reduced joint ranges refuse targets (error 23); with the fence on, a Cartesian target outside the TCP boundary raises error 35 |
 //! | `is_joint_limit` (45) | emulated |
+//! | `set_servo_detach` / `set_brake` (18), `set_servo_attach`, `motion_enable` of one joint (11) | emulated ([`sim_arm::SimArm::set_brake`]): per-joint servo-on and brake bits in the reports; any joint off leaves the arm not ready (state 5) until all are on again and `set_state(0)`; a released joint holds its angle (no hand, no sagging load) |
+//! | controller GPIO (131–139, 142, 144, 147), tool GPIO (127/128 at 0x0A12–0x0A18, 143, 145) | emulated ([`gpio`]): outputs, analog outputs, input and output functions, the GPIO state, `sync` writes queued with the moves, delayed and position-triggered writes; inputs read their idle levels |
+//! | teach mode (mode 2), trajectories (61–65) | emulated ([`traj`]): recording in mode 2 at 100 Hz, save and load (in memory, or files in [`EmulatorConfig::trajectory_dir`]), playback in mode 11 at 1, 2 or 4 times the speed; recording outside mode 2 refused, code 10 |
+//! | `set_feedback_type` (254), `check_feedback` (253) | emulated ([`feedback`]): task start, finish, discard and trigger events on the command socket, as asked |
 //! | tool RS485 (124: the xArm Gripper), tool baud register 0x0A0B (127/128) | emulated |
 //! | `vc_set_cartesian_velocity` (82), mode 5 | emulated: the velocity (mm/s, rad/s; base or tool axes) turned into joint rates by damped least squares every physics step, within the joint speed limits; the duration (> 0) stops it |
-//! | every other register the controller defines: sensitivities, controller and tool GPIO, trajectories, world offset, feedback type, F/T sensor, … | refused: status bit 0x08 (SDK code 10, "result invalid"), 280 zero data bytes, a warning line naming the register |
-//! | `set_mode` 2/5/6/7, `motion_enable` of one joint, check-only moves, `motion_type` ≠ 0, circles in the tool frame, other tool GPIO registers | refused, code 10 |
-//! | `set_mode` 2/5/6/7, `motion_enable` of one joint, check-only moves, other tool GPIO registers | refused, code 10 |
+//! | every other register the controller defines: sensitivities, world offset, IO stop reset, F/T sensor, servo registers, … | refused: status bit 0x08 (SDK code 10, "result invalid"), 280 zero data bytes, a warning line naming the register |
+//! | `set_mode` 3 or above 7, check-only moves, `motion_type` ≠ 0, circles in the tool frame, other tool board registers | refused, code 10 |
 //! | bad parameters (`set_state(9)`, `set_mode(3)`, malformed) | refused, code 10, warning 12 |
 //! | a register the controller does not define | refused, code 10, warning 13 |
 //! | a move on a full queue | refused, code 10, warning 11 |
-//! | standard Modbus-TCP (protocol 0) | Modbus exception 1, illegal function (SDK code 0x81) |
+//! | standard Modbus-TCP (protocol 0) | emulated ([`modbus`]) with the map of UFACTORY's ModbusTCP manual; another function: exception 1, an address outside the map: exception 2 (SDK code 0x80 + exception) |
 //! | heartbeat (protocol 1) | no reply (the SDK reads none) |
 
 pub mod cartesian;

@@ -176,24 +176,53 @@ pub struct PathMove {
 
 impl PathMove {
     /// A path through `waypoints` (at least one) of length `d`, run at speed `v` and
-    /// acceleration `a` (per unit of `d`), slowed down where a joint would exceed `max_speed`.
-    pub fn new(waypoints: Vec<[f64; 7]>, d: f64, v: f64, a: f64, max_speed: &[f64; 7]) -> Self {
+    /// acceleration `a` (per unit of `d`), slowed down where a joint would exceed `max_speed`
+    /// or `max_acc`.
+    ///
+    /// With the path parameter s ∈ [0, 1], a joint's speed is |q′(s)|·ṡ and its acceleration
+    /// q″(s)·ṡ² + q′(s)·s̈, where ṡ ≤ v/d and |s̈| ≤ a/d. The speed and acceleration of the
+    /// profile are lowered until, at every waypoint, the speed is within `max_speed` and each
+    /// of the two acceleration terms within half of `max_acc` (so their sum is within it).
+    pub fn new(
+        waypoints: Vec<[f64; 7]>,
+        d: f64,
+        v: f64,
+        a: f64,
+        max_speed: &[f64; 7],
+        max_acc: &[f64; 7],
+    ) -> Self {
         let n = waypoints.len().saturating_sub(1);
         let (mut v, mut a) = (v, a);
         if n > 0 && d > 0.0 {
-            // Joint speed = |dq/ds| · ds/dt with s ∈ [0, 1] and ds/dt ≤ v / d.
+            let nf = n as f64;
+            // Joint speed = |dq/ds| · ds/dt with ds/dt ≤ v / d.
             let mut k: f64 = 1.0;
+            // The tangential term |dq/ds| · a / d ≤ max_acc / 2.
+            let mut ka: f64 = 1.0;
             for w in waypoints.windows(2) {
                 for i in 0..7 {
-                    let dqds = (w[1][i] - w[0][i]).abs() * n as f64;
+                    let dqds = (w[1][i] - w[0][i]).abs() * nf;
                     if dqds > 0.0 {
                         k = k.min(max_speed[i] * d / (dqds * v));
+                        ka = ka.min(max_acc[i] * d / (2.0 * dqds * a));
+                    }
+                }
+            }
+            // The centripetal term |d²q/ds²| · (v / d)² ≤ max_acc / 2.
+            for w in waypoints.windows(3) {
+                for i in 0..7 {
+                    let d2 = (w[2][i] - 2.0 * w[1][i] + w[0][i]).abs() * nf * nf;
+                    if d2 > 0.0 {
+                        k = k.min(d * (max_acc[i] / (2.0 * d2)).sqrt() / v);
                     }
                 }
             }
             if k < 1.0 {
                 v *= k;
                 a *= k;
+            }
+            if ka < 1.0 {
+                a *= ka;
             }
         }
         Self {
@@ -508,6 +537,43 @@ impl Planner {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The largest joint acceleration along a path, by second differences every 5 ms.
+    fn peak_acc(mv: &PathMove) -> f64 {
+        let dt = 0.005;
+        let steps = (mv.duration() / dt).ceil() as usize;
+        let mut peak: f64 = 0.0;
+        for k in 1..steps {
+            let t = k as f64 * dt;
+            let (a, b, c) = (mv.point(t - dt), mv.point(t), mv.point(t + dt));
+            for i in 0..7 {
+                peak = peak.max(((a[i] - 2.0 * b[i] + c[i]) / (dt * dt)).abs());
+            }
+        }
+        peak
+    }
+
+    #[test]
+    fn a_cartesian_path_keeps_the_joint_accelerations_within_the_limits() {
+        // Two joints along a small circle in joint space (as near a singularity): at 1 m/s
+        // over 100 mm the joints would need about 200 rad/s².
+        let n = 400;
+        let waypoints: Vec<[f64; 7]> = (0..=n)
+            .map(|k| {
+                let th = 2.0 * std::f64::consts::PI * k as f64 / n as f64;
+                let mut q = [0.0; 7];
+                q[0] = 0.05 * th.cos();
+                q[1] = 0.05 * th.sin();
+                q
+            })
+            .collect();
+        let fast = [1e6; 7];
+        let free = PathMove::new(waypoints.clone(), 100.0, 1000.0, 50000.0, &fast, &fast);
+        assert!(peak_acc(&free) > 100.0, "{}", peak_acc(&free));
+        let limited = PathMove::new(waypoints, 100.0, 1000.0, 50000.0, &fast, &[20.0; 7]);
+        assert!(peak_acc(&limited) <= 20.0 * 1.05, "{}", peak_acc(&limited));
+        assert!(limited.duration() > free.duration());
+    }
     use crate::emulator::sim_arm::{NoGravity, STATE_MOVING, STATE_SLEEPING, SimArmConfig};
 
     fn arm_in_mode0() -> SimArm {

@@ -9,11 +9,11 @@
 //!
 //! | register | floats | trailing bytes |
 //! |---|---|---|
-//! | 21 MOVE_LINE | pose ×6, speed, acc, mvtime, radius | coord (0 base, 1 tool), is_axis_angle, only_check_type, [motion_type] |
-//! | 21 (older firmware), 28 MOVE_LINE_TOOL | pose ×6, speed, acc, mvtime | [only_check_type, [motion_type]] |
-//! | 22 MOVE_LINEB | pose ×6, speed, acc, mvtime, radius | [only_check_type, [motion_type]] |
-//! | 92 MOVE_LINE_AA | pose ×6 (axis-angle), speed, acc, mvtime | coord, relative, [only_check_type, [motion_type]] |
-//! | 83 MOVE_RELATIVE | pose or joints ×7, speed, acc, mvtime, radius | is_joint_motion, is_axis_angle, [only_check_type, [motion_type]] |
+//! | 21 MOVE_LINE | pose ×6, speed, acc, mvtime, radius | coord (0 base, 1 tool), is_axis_angle, only_check_type, \[motion_type\] |
+//! | 21 (older firmware), 28 MOVE_LINE_TOOL | pose ×6, speed, acc, mvtime | [only_check_type, \[motion_type\]] |
+//! | 22 MOVE_LINEB | pose ×6, speed, acc, mvtime, radius | [only_check_type, \[motion_type\]] |
+//! | 92 MOVE_LINE_AA | pose ×6 (axis-angle), speed, acc, mvtime | coord, relative, [only_check_type, \[motion_type\]] |
+//! | 83 MOVE_RELATIVE | pose or joints ×7, speed, acc, mvtime, radius | is_joint_motion, is_axis_angle, [only_check_type, \[motion_type\]] |
 //! | 27 MOVE_CIRCLE | pose1 ×6, pose2 ×6, speed, acc, mvtime, percent | [coord, is_axis_angle, only_check_type] |
 //! | 26 SLEEP_INSTT | seconds | — |
 //! | 74 CNTER_RESET, 75 CNTER_PLUS | — | — |
@@ -184,7 +184,9 @@ fn speed_acc(ctl: &ControllerState, speed: f64, acc: f64) -> Result<(f64, f64), 
         return Err(Outcome::Refused(Refusal::BadParameters));
     }
     let vmax = ctl.reduced.tcp_speed_cap().unwrap_or(TCP_SPEED_MAX);
-    Ok((speed.min(vmax), acc.min(TCP_ACC_MAX)))
+    // `set_tcp_maxacc` lowers the TCP acceleration limit below the controller's.
+    let amax = TCP_ACC_MAX.min(f64::from(ctl.limits.tcp[2]));
+    Ok((speed.min(vmax), acc.min(amax)))
 }
 
 fn enqueue(arm: &mut SimArm, ctl: &mut ControllerState, item: Queued, start: [f64; 7]) -> Outcome {
