@@ -30,17 +30,18 @@
 use crate::EvalError;
 use crate::operator::{HumanOperator, Step};
 use crate::task::{Subtask, scene};
-use crate::trial::{TrialOptions, follower_model};
+use crate::trial::{Follower, TrialOptions, follower_model};
 use nalgebra::Vector3;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
-use unibidex_core::{Arm, Bimanual, CycleRecord, FollowerState, JointVec, Modality, Nanos, Sample};
-use unibidex_hal::{BimanualFollower, InputDevice, Poll};
+use unibidex_core::{Arm, JointVec, Modality, Nanos};
+use unibidex_hal::{CommandLimiter, NoHaptics};
 use unibidex_pipeline::control::qref_record::{QRefRecordError, QRefRecorder, qref_toml};
 use unibidex_pipeline::{
     CellGeometry, ControllerKind, Pipeline, PipelineConfig, QRefFile, QRefSet,
 };
+use unibidex_runtime::{TickEnd, TickState};
 use unibidex_sim::{SimCell, SimConfig};
 
 /// Pairs recorded per task (the paper's 10, within its 8–12).
@@ -235,25 +236,34 @@ pub fn record_task_qref(
     let dt = cfg.dt();
     let settle_ticks = (SETTLE_S / dt).round() as u32;
     let max_ticks = (RECORD_LIMIT_S / dt).round() as u64;
-    let mut state = Bimanual::<FollowerState>::default();
-    let mut sample = Sample::default();
-    let mut rec = CycleRecord::default();
+    // The loop body every session runs, with the last-line limiter, as `unibidex calibrate`.
+    let mut follower = CommandLimiter::new(
+        Follower::new(&mut cell),
+        unibidex_runtime::tick::follower_limits(&pipeline)?,
+    );
+    let mut st = TickState::new(false);
     // The pose both hands hold now, and for how many ticks.
     let mut held: Option<(usize, u32)> = None;
     let mut tick: u64 = 0;
     while tick < max_ticks && !recorder.is_full() && !op.done() {
         let now = Nanos((tick as f64 * dt * 1e9).round() as u64);
-        if cell.read(&mut state).is_err() {
+        let out = unibidex_runtime::tick(
+            &mut st,
+            now,
+            &mut pipeline,
+            &mut op,
+            &mut follower,
+            &mut NoHaptics,
+            &mut [],
+        );
+        if out.read_failed {
             return Err(EvalError::Scene("the simulated cell did not report"));
         }
-        op.observe(now, &state);
-        let fresh = op.poll(now, &mut sample) == Poll::Fresh;
-        let cmd = pipeline.step(now, &sample, fresh, &state, &mut rec);
-        if cell.command(&cmd).is_err() {
-            tracing::debug!("the simulated cell rejected a command");
+        if out.end == TickEnd::Estop {
+            break;
         }
-        cell.advance(dt);
         tick += 1;
+        let rec = &st.record;
         // Both hands on pose k's hold step (index 3k + 2 of their plans).
         let (il, ir) = (op.step_index(Arm::Left), op.step_index(Arm::Right));
         let holding = (il == ir && il % 3 == 2).then_some(il / 3);
@@ -266,7 +276,7 @@ pub fn record_task_qref(
             && n == settle_ticks
             && recorder.len() <= k
         {
-            match recorder.take(&rec, format!("{}-{}", task.name(), k + 1), true) {
+            match recorder.take(rec, format!("{}-{}", task.name(), k + 1), true) {
                 Ok(_) => {}
                 Err(e) => tracing::warn!(task = task.name(), pair = k + 1, "not taken: {e}"),
             }

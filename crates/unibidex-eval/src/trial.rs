@@ -10,11 +10,12 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 use unibidex_core::{
-    Arm, Bimanual, CycleRecord, FollowerState, JointCommand, JointVec, Modality, Nanos, Sample,
+    Arm, Bimanual, CycleRecord, FollowerState, JointCommand, JointVec, Modality, Nanos,
 };
-use unibidex_hal::{BimanualFollower, InputDevice, Poll};
+use unibidex_hal::{BimanualFollower, CommandLimiter, DeviceError, NoHaptics};
 use unibidex_model::{Model, Xarm7Options};
 use unibidex_pipeline::{CellGeometry, ControllerKind, Pipeline, PipelineConfig, QRefSet};
+use unibidex_runtime::{TickEnd, TickState};
 use unibidex_sim::{ObjectHandle, SimCell, SimConfig};
 
 /// A deliberately broken set-up, for the test that the success criterion can fail.
@@ -100,6 +101,9 @@ pub struct TrialMetrics {
     pub overshoot_max_m: f64,
     /// Sum of the events' overshoots, m.
     pub overshoot_sum_m: f64,
+    /// Commands the last-line limiter replaced by a hold (both arms; see
+    /// [`unibidex_hal::limiter`]).
+    pub limiter_held: u64,
 }
 
 /// One trace point (for the report plots).
@@ -162,14 +166,29 @@ impl Default for TrialOptions {
     }
 }
 
-/// A follower wrapper that can drop commands ([`Sabotage::DropCommands`]).
-struct Follower<'a> {
+/// The simulated cell as the trial's follower, with the test-only sabotage
+/// ([`Sabotage::DropCommands`]) in front of it.
+pub(crate) struct Follower<'a> {
     cell: &'a mut SimCell,
     sabotage: Sabotage,
 }
 
-impl Follower<'_> {
-    fn command(&mut self, cmd: &Bimanual<JointCommand>) {
+impl<'a> Follower<'a> {
+    /// The cell as it is, without sabotage.
+    pub(crate) fn new(cell: &'a mut SimCell) -> Self {
+        Self {
+            cell,
+            sabotage: Sabotage::None,
+        }
+    }
+}
+
+impl BimanualFollower for Follower<'_> {
+    fn read(&mut self, out: &mut Bimanual<FollowerState>) -> Result<(), DeviceError> {
+        self.cell.read(out)
+    }
+
+    fn command(&mut self, cmd: &Bimanual<JointCommand>) -> Result<(), DeviceError> {
         let r = match self.sabotage {
             Sabotage::None => self.cell.command(cmd),
             Sabotage::DropCommands => self.cell.command(&Bimanual::splat(JointCommand::hold())),
@@ -177,6 +196,27 @@ impl Follower<'_> {
         if r.is_err() {
             tracing::debug!("the simulated cell rejected a command");
         }
+        Ok(())
+    }
+
+    fn advance(&mut self, dt: f64) {
+        self.cell.advance(dt);
+    }
+
+    fn hold(&mut self) {
+        self.cell.hold();
+    }
+
+    fn estop(&mut self) {
+        self.cell.estop();
+    }
+
+    fn scene_state(&self, out: &mut unibidex_core::SceneState) -> bool {
+        self.cell.scene_state(out)
+    }
+
+    fn contact_force(&self) -> Option<Bimanual<[f64; 3]>> {
+        self.cell.contact_force()
     }
 }
 
@@ -364,13 +404,18 @@ pub fn run_subtask_with(
     let limit = task.time_limit_s() * opts.time_limit_scale.clamp(0.01, 100.0);
     let max_ticks = (limit / dt).round() as u64;
     let settle_ticks = (0.4 / dt).round() as u64;
-    let mut follower = Follower {
-        cell: &mut cell,
-        sabotage: opts.sabotage,
-    };
-    let mut state = Bimanual::<FollowerState>::default();
-    let mut sample = Sample::default();
-    let mut rec = CycleRecord::default();
+    // The loop body is the one every session runs ([`unibidex_runtime::tick`]): haptics, the
+    // e-stop path and the last-line limiter in front of the (possibly sabotaged) cell, as on
+    // real arms.
+    let limits = unibidex_runtime::tick::follower_limits(&pipeline)?;
+    let mut follower = CommandLimiter::new(
+        Follower {
+            cell: &mut cell,
+            sabotage: opts.sabotage,
+        },
+        limits,
+    );
+    let mut st = TickState::new(false);
     let mut m = TrialMetrics {
         min_manipulability: f64::INFINITY,
         min_inter_arm_m: f64::INFINITY,
@@ -387,7 +432,7 @@ pub fn run_subtask_with(
     let mut trace = Vec::new();
     let mut failure: Option<Failure> = None;
     let mut done_at: Option<u64> = None;
-    let limit_hits0 = follower.cell.counters().position_limit_hits;
+    let limit_hits0 = follower.inner().cell.counters().position_limit_hits;
     let mut jerk_hist: Bimanual<[Vector3<f64>; 4]> = Bimanual::splat([Vector3::zeros(); 4]);
     let mut jerk_fill = 0usize;
     let jerk_every = 10u64;
@@ -398,17 +443,27 @@ pub fn run_subtask_with(
     let mut tick: u64 = 0;
     while tick < max_ticks {
         let now = Nanos((tick as f64 * dt * 1e9).round() as u64);
-        if follower.cell.read(&mut state).is_err() {
+        let out = unibidex_runtime::tick(
+            &mut st,
+            now,
+            &mut pipeline,
+            &mut op,
+            &mut follower,
+            &mut NoHaptics,
+            &mut [],
+        );
+        if out.read_failed {
             return Err(EvalError::Scene("the simulated cell did not report"));
         }
-        op.observe(now, &state);
-        let poll = op.poll(now, &mut sample);
-        let fresh = poll == Poll::Fresh;
-        let cmd = pipeline.step(now, &sample, fresh, &state, &mut rec);
-        follower.command(&cmd);
-        follower.cell.advance(dt);
+        if out.end == TickEnd::Estop {
+            // The operator model never asks for one; should it, the trial ends there and is
+            // judged as it stands.
+            break;
+        }
         tick += 1;
-        probe(&rec, follower.cell, &op);
+        let rec = &st.record;
+        let cell: &SimCell = follower.inner().cell;
+        probe(rec, cell, &op);
 
         // Metrics.
         m.ticks += 1;
@@ -455,7 +510,7 @@ pub fn run_subtask_with(
             for arm in Arm::BOTH {
                 let w = &mut jerk_hist[arm];
                 w.rotate_left(1);
-                w[3] = follower.cell.tool_pose(arm).translation.vector;
+                w[3] = cell.tool_pose(arm).translation.vector;
             }
             jerk_fill += 1;
             if jerk_fill >= 4 {
@@ -479,18 +534,18 @@ pub fn run_subtask_with(
         }
 
         // Safety, from the world and the stack's own counters.
-        let hits = follower.cell.counters().position_limit_hits;
+        let hits = cell.counters().position_limit_hits;
         if failure.is_none() {
             if hits.left > limit_hits0.left || hits.right > limit_hits0.right {
                 failure = Some(Failure::JointLimit);
-            } else if follower.cell.arms_in_contact() {
+            } else if cell.arms_in_contact() {
                 failure = Some(Failure::InterArmContact);
             } else if rec.watchdog_trips > 0 {
                 failure = Some(Failure::Watchdog);
             }
         }
         for arm in Arm::BOTH {
-            let held = follower.cell.held_object(arm);
+            let held = cell.held_object(arm);
             if held.is_some() {
                 held_for[arm] = held_for[arm].saturating_add(1);
                 lost_for[arm] = 0;
@@ -507,12 +562,7 @@ pub fn run_subtask_with(
             }
         }
         for &h in &items {
-            if follower
-                .cell
-                .object_pose(h)
-                .is_some_and(|p| p.translation.z < -0.05)
-                && failure.is_none()
-            {
+            if cell.object_pose(h).is_some_and(|p| p.translation.z < -0.05) && failure.is_none() {
                 failure = Some(Failure::DroppedItem);
             }
         }
@@ -527,6 +577,19 @@ pub fn run_subtask_with(
         }
     }
     let _ = last_held;
+    let held = follower.counts().report();
+    m.limiter_held = held.held();
+    if m.limiter_held > 0 {
+        tracing::info!(
+            task = task.name(),
+            modality = modality.name(),
+            controller = controller.name(),
+            seed,
+            left = ?held.arms.left,
+            right = ?held.arms.right,
+            "the last-line limiter held commands"
+        );
+    }
     for arm in Arm::BOTH {
         if let Some(o) = overshoot[arm].finish() {
             add_event(&mut m, o);
@@ -539,7 +602,7 @@ pub fn run_subtask_with(
     let mut all_met = true;
     for g in &sc.goals {
         let (ok, e) = match items.get(g.item) {
-            Some(&h) => goal_met(follower.cell, h, g),
+            Some(&h) => goal_met(follower.inner().cell, h, g),
             None => (false, f64::INFINITY),
         };
         all_met &= ok;
@@ -557,8 +620,8 @@ pub fn run_subtask_with(
     }
     let time_s = done_at.unwrap_or(tick) as f64 * dt;
     let final_q = Bimanual::new(
-        follower.cell.joint_positions(Arm::Left),
-        follower.cell.joint_positions(Arm::Right),
+        follower.inner().cell.joint_positions(Arm::Left),
+        follower.inner().cell.joint_positions(Arm::Right),
     );
     Ok(SubtaskOutcome {
         subtask: task,

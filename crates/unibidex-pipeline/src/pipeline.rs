@@ -196,6 +196,11 @@ impl Pipeline {
         &self.config
     }
 
+    /// The input modality the pipeline was built for.
+    pub fn modality(&self) -> Modality {
+        self.pre.modality()
+    }
+
     /// The robot model.
     pub fn model(&self) -> &Model {
         &self.model

@@ -4,7 +4,7 @@
 use unibidex_core::{Bimanual, CycleRecord, JointVec, Modality};
 use unibidex_model::{Model, Xarm7Options};
 use unibidex_pipeline::{CellGeometry, ControllerKind, Pipeline, PipelineConfig, QRefSet};
-use unibidex_runtime::bench::{Tick, record_ticks};
+use unibidex_runtime::bench::{Tick, record_ticks, time_steps};
 use unibidex_runtime::kinematic::KinematicCell;
 use unibidex_runtime::scripted::{ScriptedConfig, ScriptedOperator};
 
@@ -108,4 +108,15 @@ fn haptics(b: divan::Bencher) {
     let t = &ticks[500];
     p.step(t.now, &t.sample, t.fresh, &t.state, &mut rec);
     b.bench_local(|| divan::black_box(p.haptics_step(&mut rec)));
+}
+
+/// The whole loop body ([`unibidex_runtime::tick`]: read, poll, step, last-line limiter, command,
+/// haptics) on the paper's controller and VR input, replayed over the recorded ticks; the step's
+/// share is what the benches above time.
+#[divan::bench(sample_count = 20, sample_size = 1)]
+fn tick_unibidex_vr(b: divan::Bencher) {
+    let ticks = ticks(ControllerKind::Unibidex, Modality::Vr);
+    let p = pipeline(ControllerKind::Unibidex, Modality::Vr);
+    b.counter(divan::counter::ItemsCount::new(ticks.len()))
+        .bench_local(|| divan::black_box(time_steps(&p, &ticks, 1)));
 }

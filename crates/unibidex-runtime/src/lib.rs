@@ -1,5 +1,7 @@
 //! The control loop of unibidex and its built-in inputs and followers.
 //!
+//! - [`tick`]: the one loop body every control loop runs (sessions, evaluation trials,
+//!   benchmarks), and the last-line limiter's limits for a pipeline's follower.
 //! - [`session`]: the tick loop (off-line on simulated time, or real time with low jitter).
 //! - [`scripted`]: the built-in scripted operator (VR poses or leader joints).
 //! - [`replay`]: a JSON-lines input log as an input device.
@@ -25,10 +27,12 @@ pub mod session;
 pub mod stages;
 pub mod stats;
 pub mod stop;
+pub mod tick;
 pub mod trace;
 
 pub use session::{LoopReport, Session, SessionOptions};
 pub use stats::Summary;
+pub use tick::{TickEnd, TickOutcome, TickState, tick};
 
 use unibidex_core::CycleRecord;
 

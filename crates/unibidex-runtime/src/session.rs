@@ -1,5 +1,6 @@
-//! The control loop: one tick reads the device and the followers, runs the pipeline, sends the
-//! commands and the haptic cues, and hands the cycle record to observers.
+//! The control loop: its schedule around [`crate::tick::tick`], the one loop body (which reads
+//! the device and the followers, runs the pipeline, sends the commands and the haptic cues, and
+//! hands the cycle record to observers).
 //!
 //! Off-line (the default for the simulated cell) the loop runs as fast as possible on simulated
 //! time; in real time it keeps a fixed period with a sleep-then-spin wait (the last 200 µs are
@@ -8,12 +9,11 @@
 use crate::lateness::{Lateness, LatenessQuantiles};
 use crate::stages::{StageHistograms, StageLatency};
 use crate::stats::{StatsCollector, Summary};
+use crate::tick::{TickEnd, TickState};
 use crate::{CycleObserver, RuntimeError};
 use std::time::{Duration, Instant};
-use unibidex_core::{
-    Bimanual, CycleRecord, FollowerState, HapticCue, Nanos, Sample, monotonic_now,
-};
-use unibidex_hal::{BimanualFollower, HapticOutput, InputDevice, Poll, SampleTiming};
+use unibidex_core::{Nanos, monotonic_now};
+use unibidex_hal::{BimanualFollower, HapticOutput, InputDevice};
 use unibidex_pipeline::Pipeline;
 
 pub use crate::stop::{install_signal_handlers, request_stop};
@@ -97,13 +97,9 @@ impl Session {
         let mut stats = StatsCollector::new(expect, lower, upper);
         let mut lateness = Lateness::new();
         let mut stages = StageHistograms::new();
-        // When the sample in use reached this process, and its stamp and sequence number.
-        let mut arrival = Nanos(0);
-        let mut last_sample = (Nanos(u64::MAX), u64::MAX);
         let mut report = LoopReport::default();
-        let mut sample = Sample::default();
-        let mut state = Bimanual::<FollowerState>::default();
-        let mut rec = CycleRecord::default();
+        // A session of a given length runs on when its input ends; one without ends with it.
+        let mut st = TickState::new(max_ticks.is_none());
         let mut schedule_tick: u64 = 0;
         let period = Duration::from_secs_f64(dt);
         let mut tick: u64 = 0;
@@ -179,52 +175,28 @@ impl Session {
             } else {
                 Nanos((tick as f64 * dt * 1e9).round() as u64)
             };
-            if self.follower.read(&mut state).is_err() {
-                report.follower_errors += 1;
-            }
-            self.input.observe(now, &state);
-            let poll = self.input.poll(now, &mut sample);
-            if poll == Poll::Ended && max_ticks.is_none() {
+            let out = crate::tick::tick(
+                &mut st,
+                now,
+                &mut self.pipeline,
+                self.input.as_mut(),
+                self.follower.as_mut(),
+                self.haptics.as_mut(),
+                observers,
+            );
+            report.follower_errors += out.follower_errors();
+            last_new = out.new_sample;
+            if out.end == TickEnd::EndOfInput {
                 ended = Ended::EndOfInput;
                 break;
             }
-            let fresh = poll == Poll::Fresh;
-            // A new sample, not a re-publication of the last one (a dropout, a button edge):
-            // only a new one has a journey to measure.
-            let new_sample = fresh && (sample.stamp, sample.seq) != last_sample;
-            last_new = new_sample;
-            if new_sample {
-                last_sample = (sample.stamp, sample.seq);
-                // Scripted and replayed samples begin where they arrive: device → server is 0.
-                let t = self.input.sample_timing().unwrap_or(SampleTiming {
-                    origin: sample.stamp,
-                    arrival: sample.stamp,
-                });
-                rec.stages.device_to_server_ns = t.arrival.saturating_sub(t.origin).0;
-                arrival = t.arrival;
-            }
-            rec.stages.sample_age_ns = now.saturating_sub(arrival).0;
-            let t0 = Instant::now();
-            let cmd = self.pipeline.step(now, &sample, fresh, &state, &mut rec);
-            rec.step_ns = t0.elapsed().as_nanos() as u64;
-            stages.record_tick(&rec.stages, new_sample, rec.step_ns);
-            if fresh && sample.buttons.estop {
-                self.follower.estop();
+            stages.record_tick(&st.record.stages, out.new_sample, st.record.step_ns);
+            if out.end == TickEnd::Estop {
                 report.estopped = true;
                 ended = Ended::Estop;
-                tracing::warn!("e-stop requested by the operator");
                 break;
             }
-            if self.follower.command(&cmd).is_err() {
-                report.follower_errors += 1;
-            }
-            let cues: Bimanual<HapticCue> = self.pipeline.haptics_step(&mut rec);
-            self.haptics.render(&cues);
-            for o in observers.iter_mut() {
-                o.on_cycle_with(&rec, self.follower.as_ref());
-            }
-            stats.push(&rec);
-            self.follower.advance(dt);
+            stats.push(&st.record);
             tick += 1;
             if tick.is_multiple_of(progress_every) {
                 progress(tick as f64 * dt);

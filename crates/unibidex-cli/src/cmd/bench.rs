@@ -90,11 +90,14 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         let t = time_controller(&cfg, &args, kind, modality)?;
         if !args.json {
             println!(
-                "{:<10} median {:>7.0} ns   p99 {:>7.0} ns   ({} steps, both arms)",
+                "{:<10} median {:>7.0} ns   p99 {:>7.0} ns   ({} steps, both arms; whole tick \
+                 median {:.0} ns, p99 {:.0} ns)",
                 kind.name(),
                 t.median_ns,
                 t.p99_ns,
-                t.steps
+                t.steps,
+                t.tick_median_ns,
+                t.tick_p99_ns
             );
         }
         out.insert(kind.name().into(), serde_json::to_value(t)?);

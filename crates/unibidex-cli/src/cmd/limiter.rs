@@ -1,8 +1,6 @@
 //! The last-line command limiter around the session's follower, and its report.
 
-use unibidex_hal::{
-    BimanualFollower, CommandLimiter, FollowerLimits, LimiterCounts, LimiterReport,
-};
+use unibidex_hal::{BimanualFollower, CommandLimiter, LimiterCounts, LimiterReport};
 use unibidex_pipeline::Pipeline;
 
 /// Wraps `follower` in a [`CommandLimiter`] with the limits of the pipeline's follower model
@@ -12,10 +10,7 @@ pub fn wrap(
     follower: Box<dyn BimanualFollower>,
     pipeline: &Pipeline,
 ) -> anyhow::Result<(Box<dyn BimanualFollower>, LimiterCounts)> {
-    let cfg = pipeline.config();
-    let arm =
-        unibidex_pipeline::pipeline::arm_limits(pipeline.model(), cfg.safety.acceleration_limit)?;
-    let limits = FollowerLimits::new(unibidex_core::Bimanual::splat(arm), cfg.dt());
+    let limits = unibidex_runtime::tick::follower_limits(pipeline)?;
     let limited = CommandLimiter::new(follower, limits);
     let counts = limited.counts();
     Ok((Box::new(limited), counts))
