@@ -133,7 +133,10 @@ impl ControllerState {
         {
             self.planner.push_queued(Queued::Samples(again), Some(s.q));
         }
-        if !arm.ready() || !super::sim_arm::is_position_mode(s.mode) {
+        // A stop, an error or a mode change drops the armed position triggers with the queue;
+        // a pause keeps them.
+        let paused = s.state == super::sim_arm::STATE_PAUSED && s.error_code == 0;
+        if (!arm.ready() && !paused) || !super::sim_arm::is_position_mode(s.mode) {
             self.gpio.disarm();
         }
         let tcp = [s.tcp[0], s.tcp[1], s.tcp[2]];
@@ -567,7 +570,7 @@ fn apply(
 mod tests {
     use super::*;
     use crate::codec::{PROT_PRIVATE_V3, decode_response};
-    use crate::emulator::sim_arm::{NoGravity, STATE_MOVING, SimArmConfig};
+    use crate::emulator::sim_arm::{NoGravity, STATE_MOVING, STATE_SLEEPING, SimArmConfig};
 
     struct Rig {
         arm: SimArm,
@@ -806,5 +809,92 @@ mod tests {
         w.extend(fp32s(&[7.0]));
         assert_eq!(sdk_code(r.call(reg::TGPIO_W16B, &w).0), 0);
         assert_eq!(r.call(reg::TGPIO_R16B, &[9, 0x0A, 0x0B]).1, [0, 0, 0, 7]);
+    }
+
+    fn run(r: &mut Rig, seconds: f64) {
+        let dt = 0.002;
+        for _ in 0..(seconds / dt) as usize {
+            r.ctl.step(&mut r.arm, dt);
+            r.arm.step(dt);
+        }
+    }
+
+    #[test]
+    fn one_joint_off_or_its_brake_released_leaves_the_arm_not_ready() {
+        let mut r = Rig::new();
+        r.ready_in_mode(0);
+        assert_eq!(sdk_code(r.call(reg::SET_BRAKE, &[2, 1]).0), 0);
+        let s = r.arm.snapshot();
+        assert_eq!((s.servo_bits, s.brake_bits), (0x7d, 0x7f));
+        assert_eq!(s.state, crate::codec::codes::STATE_NOT_READY);
+        assert_eq!(sdk_code(r.call(reg::MOTION_ENABLE, &[3, 0]).0), 0);
+        assert_eq!(r.arm.snapshot().brake_bits, 0x7b);
+        r.call(reg::MOTION_ENABLE, &[2, 1]);
+        r.call(reg::MOTION_ENABLE, &[3, 1]);
+        r.call(reg::SET_STATE, &[0]);
+        assert!(r.arm.ready());
+        assert_eq!(r.arm.snapshot().servo_bits, 0x7f);
+    }
+
+    #[test]
+    fn a_trajectory_recorded_in_teach_mode_plays_back_in_mode_11() {
+        let mut r = Rig::new();
+        r.ready_in_mode(MODE_TEACH);
+        let here = r.arm.snapshot().q;
+        assert_eq!(sdk_code(r.call(61, &[1]).0), 0);
+        run(&mut r, 0.2);
+        assert_eq!(sdk_code(r.call(61, &[0]).0), 0);
+        let mut name = b"t.traj".to_vec();
+        name.resize(81, 0);
+        assert_eq!(sdk_code(r.call(62, &name).0), 0);
+        assert_eq!(r.call(65, &[]).1, [traj::status::SAVE_SUCCESS]);
+        assert_eq!(sdk_code(r.call(63, &name).0), 0);
+        assert_eq!(r.call(65, &[]).1, [traj::status::LOAD_SUCCESS]);
+        // Elsewhere in mode 0, then played back: mode 11 while it runs, back where recorded.
+        r.ready_in_mode(0);
+        let mut away = here;
+        away[0] += 0.3;
+        let mut p = fp32s(&away.map(|v| v as f32));
+        p.extend(fp32s(&[1.0, 10.0, 0.0]));
+        r.call(REG_MOVE_JOINT, &p);
+        run(&mut r, 1.0);
+        let mut play = 1i32.to_le_bytes().to_vec();
+        play.extend(2i32.to_le_bytes());
+        assert_eq!(sdk_code(r.call(64, &play).0), 0);
+        assert_eq!(r.arm.snapshot().mode, MODE_PLAYBACK);
+        run(&mut r, 2.0);
+        let s = r.arm.snapshot();
+        assert_eq!((s.mode, s.state), (MODE_PLAYBACK, STATE_SLEEPING));
+        assert!((s.q[0] - here[0]).abs() < 1e-4, "{:?}", s.q);
+        // Outside teach mode recording is refused; a missing file fails to load.
+        assert_eq!(sdk_code(r.call(61, &[1]).0), 10);
+        let mut missing = b"none.traj".to_vec();
+        missing.resize(81, 0);
+        r.call(63, &missing);
+        assert_eq!(r.call(65, &[]).1, [traj::status::LOAD_FAIL]);
+    }
+
+    #[test]
+    fn sync_outputs_wait_for_the_move_and_triggers_fire_near_their_point() {
+        let mut r = Rig::new();
+        r.ready_in_mode(0);
+        let mut q = r.arm.snapshot().q;
+        q[0] += 0.2;
+        let mut p = fp32s(&q.map(|v| v as f32));
+        p.extend(fp32s(&[1.0, 10.0, 0.0]));
+        r.call(REG_MOVE_JOINT, &p);
+        // CO1 on, with the sync byte: queued behind the move.
+        r.call(134, &[0x02, 0x02, 0, 0, 1]);
+        assert_eq!(r.ctl.gpio.outputs, 0);
+        run(&mut r, 1.0);
+        assert_eq!(r.ctl.gpio.outputs, 0b10);
+        // Without it: at once.
+        r.call(134, &[0x02, 0x00, 0, 0, 0]);
+        assert_eq!(r.ctl.gpio.outputs, 0);
+        // Tool output TO0 through the tool board register, read back.
+        let mut w = vec![9, 0x0A, 0x15];
+        w.extend(fp32s(&[257.0]));
+        assert_eq!(sdk_code(r.call(reg::TGPIO_W16B, &w).0), 0);
+        assert_eq!(r.call(reg::TGPIO_R16B, &[9, 0x0A, 0x18]).1, [0, 0, 0, 1]);
     }
 }
