@@ -48,7 +48,7 @@ const browser = await chromium.launch({ executablePath: CHROMIUM, args: FLAGS })
  *  labels of each arm's wrist point. */
 async function viewCase(name, extra, bodies, wrists, cameras = []) {
   console.log(`-- ${name}`);
-  const sim = spawn(BIN, ['sim', '--realtime', '--json', '--duration', '40', '--view',
+  const sim = spawn(BIN, ['sim', '--realtime', '--json', '--duration', '60', '--view',
     '--view-bind', '127.0.0.1', '--view-port', '0', ...extra], { stdio: ['pipe', 'pipe', 'pipe'] });
   let stdout = '';
   let stderr = '';
@@ -148,7 +148,8 @@ async function viewCase(name, extra, bodies, wrists, cameras = []) {
       const camInfo = () => page.evaluate(() => JSON.parse(JSON.stringify(window.unibidexView.cameras)));
       const first = await until('every camera thumbnail', async () => {
         const c = await camInfo();
-        return cameras.every((n) => c[n] && c[n].seq != null && c[n].width > 0) && c;
+        // Shown, and fresh (the page may have been busy with the checks above for a while).
+        return cameras.every((n) => c[n] && c[n].seq != null && c[n].width > 0 && c[n].age_s != null && c[n].age_s < 1) && c;
       }, 20000).catch(() => null);
       check(`the thumbnails of ${cameras.join(', ')} appear`, !!first, first ? cameras.map((n) => `${n} ${first[n].width}×${first[n].height}`).join(', ') : 'not all shown');
       if (first) {
@@ -170,6 +171,7 @@ async function viewCase(name, extra, bodies, wrists, cameras = []) {
           const np = px.length / 4, sd = Math.sqrt(Math.max(0, lum2 / np - (lum / np) ** 2));
           check(`the ${n} thumbnail is not blank`, colours.size > 20 && sd > 5, `${colours.size} colours, luminance sd ${sd.toFixed(1)}`);
         }
+        const atT1 = await camInfo();
         const t1 = Date.now();
         await sleep(3000);
         const later = await camInfo();
@@ -177,7 +179,7 @@ async function viewCase(name, extra, bodies, wrists, cameras = []) {
         for (const n of cameras) {
           const px = await camPixels(n);
           const f = changed(before[n].px, px);
-          const rate = (later[n].updates - before[n].updates) / secs;
+          const rate = (later[n].updates - atT1[n].updates) / secs;
           check(`the ${n} thumbnail changes as the arms move`, later[n].seq > before[n].seq && f > 0.002,
             `frame ${before[n].seq} → ${later[n].seq}, ${(100 * f).toFixed(1)} % of its pixels changed in ${secs.toFixed(1)} s`);
           check(`the ${n} thumbnail updates at most 10 times a second`, rate > 0.5 && rate <= 11, `${rate.toFixed(1)} new frames/s`);
@@ -194,6 +196,14 @@ async function viewCase(name, extra, bodies, wrists, cameras = []) {
       !!ghost && /^#\d+ .* pull L \d/.test(ghost.hud), ghost ? `pair ${ghost.index}: "${ghost.hud}"` : 'never shown');
     check('each tool has a force estimate', !!ghost && ghost.forces.every((f) => typeof f === 'number' && Number.isFinite(f)),
       ghost ? `${ghost.forces.map((f) => (f == null ? 'none' : f.toFixed(2) + ' N')).join(', ')} in free motion` : '');
+
+    // The HUD's latency line, from /status.json.
+    const lat = await until('the latency line', () => page.evaluate(() => {
+      const t = document.getElementById('latency').textContent;
+      const st = window.unibidexView.status;
+      return st && st.latency_ns.step.count > 0 && /^step \d/.test(t) && { t, n: st.latency_ns.step.count };
+    }), 10000).catch(() => null);
+    check('the HUD shows the session\'s latency', !!lat, lat ? `"${lat.t}" after ${lat.n} steps` : 'not shown');
 
     await sleep(2000);
     const rate = await page.evaluate(() => ({ fps: window.unibidexView.fps, ups: window.unibidexView.updatesPerS }));

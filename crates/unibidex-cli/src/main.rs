@@ -81,6 +81,10 @@ enum Command {
     /// Open the 3D view on a recorded session (a raw log), with a timeline to play, pause and
     /// scrub.
     View(cmd::view_log::ViewLogArgs),
+    /// The state of a running `sim` or `teleop` session started with `--view`: latency per
+    /// stage, tick lateness, limiter interventions, engaged and watchdog state, recording and
+    /// cameras.
+    Status(cmd::status::StatusArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -144,6 +148,7 @@ fn main() -> std::process::ExitCode {
         Command::Eval(a) => cmd::eval::run(a),
         Command::Camera(c) => cmd::camera::run(c),
         Command::View(a) => cmd::view_log::run(a),
+        Command::Status(a) => cmd::status::run(a),
     };
     match result {
         // 0, or 128 + the signal that stopped the session (130 SIGINT, 143 SIGTERM).

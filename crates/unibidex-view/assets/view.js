@@ -525,6 +525,24 @@ async function refreshCameras() {
   // Cameras may start after the page: look again now and then.
   if (!(api.state && api.state.ended)) setTimeout(refreshCameras, 2000);
 }
+// The session's latency (live only): /status.json once a second, into the HUD.
+api.status = null;
+async function pollStatus() {
+  if (play.timeline) return;
+  try {
+    const st = await fetch('/status.json', { cache: 'no-store' }).then((r) => (r.ok ? r.json() : null));
+    if (st) {
+      api.status = st;
+      const us = (ns) => (ns == null ? '–' : ns >= 1e6 ? `${(ns / 1e6).toFixed(1)} ms` : `${(ns / 1e3).toFixed(1)} µs`);
+      const l = st.latency_ns, late = st.tick_lateness_ns;
+      $('latency').textContent = `step ${us(l.step.p99)} · age ${us(l.sample_age.count ? l.sample_age.p99 : null)}` +
+        (late.ticks ? ` · late ${us(late.p99)}` : '') + (st.limiter && (st.limiter.arms.left.held + st.limiter.arms.right.held) ? ` · held ${st.limiter.arms.left.held + st.limiter.arms.right.held}` : '');
+      if (st.ended) return;
+    }
+  } catch (e) { /* retried */ }
+  setTimeout(pollStatus, 1000);
+}
+
 // For tests and tools: a camera thumbnail's pixels, drawn at w×h (RGBA bytes), or null.
 api.cameraPixels = (name, w = 160, h = 120) => {
   const c = cams.get(name);
@@ -547,6 +565,7 @@ fetch('/scene.json')
     api.ready = true;
     if (tl) startPlayback(tl); else connect();
     refreshCameras();
+    pollStatus();
     requestAnimationFrame(frame);
   })
   .catch((e) => { api.error = String(e); $('status').textContent = `cannot load the scene: ${e}`; });

@@ -23,6 +23,7 @@ pub mod record;
 pub mod record_args;
 pub mod settings;
 pub mod sim;
+pub mod status;
 pub mod teleop;
 pub mod view;
 pub mod view_log;

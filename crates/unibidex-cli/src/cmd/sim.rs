@@ -209,6 +209,16 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
         Some(v) => Some(cameras.show_in_view(v.cameras(), args.rec.record.is_some())?),
         None => None,
     };
+    let mut status_obs = view.as_ref().map(|v| {
+        let recording = args.rec.record.is_some();
+        v.status_observer(
+            &title,
+            realtime,
+            period.as_secs_f64(),
+            limiter.clone(),
+            recording,
+        )
+    });
     let pedal = super::common::open_pedal(
         args.episodes.pedal.as_deref(),
         &cfg,
@@ -241,6 +251,9 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
     }
     if let Some(c) = view_cams.as_mut() {
         observers.push(c);
+    }
+    if let Some(s) = status_obs.as_mut() {
+        observers.push(s);
     }
     let bar = progress_bar(duration);
     let (summary, report) = session.run(

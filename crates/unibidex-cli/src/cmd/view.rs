@@ -38,6 +38,24 @@ pub struct View {
 }
 
 impl View {
+    /// The observer that feeds `unibidex status` and the page's latency line (`/status.json`)
+    /// from the control thread; `title` names the session, `realtime` whether it keeps
+    /// deadlines `period_s` apart, `limiter` the counters of its command limiter.
+    pub fn status_observer(
+        &self,
+        title: &str,
+        realtime: bool,
+        period_s: f64,
+        limiter: unibidex_hal::LimiterCounts,
+        recording: bool,
+    ) -> unibidex_view::StatusObserver {
+        let status = self.server.status();
+        status.set_title(title);
+        status.set_limiter(limiter);
+        status.set_recording(recording);
+        status.observer(realtime, period_s)
+    }
+
     /// The live cameras' store the view serves (see [`super::cameras::SessionCameras::show_in_view`]).
     pub fn cameras(&self) -> std::sync::Arc<unibidex_view::CameraBoard> {
         self.server.cameras()
