@@ -1,6 +1,7 @@
 // End-to-end test of the VR path in a real browser: Debian's Chromium (headless, through
 // playwright-core) with Meta's IWER emulating a Quest 3 and its Touch Plus controllers, against
-// `unibidex vr serve` (and, when available, `unibidex sim --input vr`).
+// `unibidex vr serve` (and, when available, `unibidex sim --input vr`: the arms follow the
+// controllers; vibration only in contact).
 //
 // Run: node tests/webxr/e2e.mjs   (env UNIBIDEX_BIN, default target/debug/unibidex;
 //                                  CHROMIUM, default /usr/bin/chromium)
@@ -359,6 +360,136 @@ async function testSim(browser) {
   }
 }
 
+/** Records every vibration the page plays (pulse or playEffect) in window.__pulses. */
+async function recordVibrations(page) {
+  await page.evaluate(() => {
+    window.__pulses = [];
+    const patched = new Set();
+    const patch = (obj, name, kind) => {
+      const proto = obj && Object.getPrototypeOf(obj);
+      if (!proto || typeof proto[name] !== 'function' || patched.has(proto)) return;
+      patched.add(proto);
+      const orig = proto[name];
+      proto[name] = function (...args) {
+        const value = kind === 'pulse' ? args[0] : (args[1] && args[1].strongMagnitude);
+        const ms = kind === 'pulse' ? args[1] : (args[1] && args[1].duration);
+        const src = [...window.unibidex.xr.inputSources].find((s) => s.gamepad &&
+          (s.gamepad.hapticActuators[0] === this || s.gamepad.vibrationActuator === this));
+        window.__pulses.push({ t: performance.now(), hand: src ? src.handedness : '?', value, ms, kind });
+        return orig.apply(this, args);
+      };
+    };
+    for (const s of window.unibidex.xr.inputSources) {
+      if (!s.gamepad) continue;
+      patch(s.gamepad.hapticActuators && s.gamepad.hapticActuators[0], 'pulse', 'pulse');
+      patch(s.gamepad.vibrationActuator, 'playEffect', 'effect');
+    }
+  });
+}
+
+async function testContact(browser) {
+  // `unibidex sim --input vr`: free motion in the air never vibrates; pressing the right tool
+  // onto the table does, with the contact in the trace, and at most 20 pulses a second.
+  const dir = mkdtempSync(path.join(tmpdir(), 'unibidex-e2e-contact-'));
+  const trace = path.join(dir, 'trace.jsonl');
+  const port = await freePort();
+  const token = 'e2econtact' + Math.floor(Math.random() * 1e9);
+  const cfgFile = path.join(dir, 'vr.toml');
+  writeFileSync(cfgFile, [
+    '[vr]', 'transport = "http"', `port = ${port}`, `token = "${token}"`,
+    `config_dir = "${dir}"`, '[vr.controls]', 'emulated_position_is_lost = false', '',
+  ].join('\n'));
+  const sim = spawn(BIN, ['sim', '--input', 'vr', '--realtime', '--duration', '22', '--trace', trace,
+    '--config', cfgFile], { stdio: ['ignore', 'pipe', 'pipe'] });
+  let out = '';
+  sim.stdout.on('data', (d) => { out += d.toString(); });
+  sim.stderr.on('data', (d) => { out += d.toString(); });
+  const X = 0.25, Y = 1.1, Z = -0.35;
+  try {
+    const url = `http://localhost:${port}/?token=${token}`;
+    const a = await newXrPage(browser);
+    await until('sim server', async () => {
+      try { await a.page.goto(url); return true; } catch (e) { return false; }
+    }, 30000, 300);
+    await a.page.waitForSelector('body[data-state="paired"]', { timeout: 10000 });
+    await a.page.click('#enter');
+    await until('session', () => a.page.evaluate(() => !!window.unibidex.xr));
+    const put = (dx, dy, dz) => a.page.evaluate(([dx, dy, dz, X, Y, Z]) => {
+      window.__iwer.controllers.right.position.set(X + dx, Y + dy, Z + dz);
+      window.__iwer.controllers.left.position.set(-X, Y, Z);
+    }, [dx, dy, dz, X, Y, Z]);
+    await put(0, 0, 0);
+    await sleep(500);
+    await recordVibrations(a.page);
+    await a.page.evaluate(() => {
+      window.__iwer.controllers.right.updateButtonValue('squeeze', 1);
+      window.__iwer.controllers.left.updateButtonValue('squeeze', 1);
+    });
+    await sleep(1500);
+    // Free motion: 12 cm sideways and back, then 8 cm up and back, at up to about 0.3 m/s.
+    const tFree0 = await a.page.evaluate(() => performance.now());
+    for (const [axis, d] of [[0, 0.12], [1, 0.08]]) {
+      for (const k of [...Array(13).keys(), ...[...Array(12).keys()].reverse()]) {
+        const v = [0, 0, 0];
+        v[axis] = (d * k) / 12;
+        await put(...v);
+        await sleep(40);
+      }
+    }
+    await sleep(800);
+    const tFree1 = await a.page.evaluate(() => performance.now());
+    const nonzero = (p) => p.value > 0;
+    const free = await a.page.evaluate(([t0, t1]) => window.__pulses.filter((p) => p.t >= t0 && p.t <= t1),
+      [tFree0, tFree1]);
+    check('no vibration in free motion (engaged, moving in the air)', free.filter(nonzero).length === 0,
+      `${free.filter(nonzero).length} vibrations: ${JSON.stringify(free.slice(0, 3))}`);
+    // The press: lower the right controller 5 mm every 100 ms until the page vibrates (the
+    // tool meets the table about 0.2 m down), then hold 2 s.
+    const tPress0 = await a.page.evaluate(() => performance.now());
+    let dy = 0;
+    let first = null;
+    while (dy < 0.32 && !first) {
+      dy += 0.005;
+      await put(0, -dy, 0);
+      await sleep(100);
+      first = await a.page.evaluate((t0) => window.__pulses.find((p) => p.t >= t0 && p.value > 0) || null,
+        tPress0);
+    }
+    await sleep(2000);
+    const tPress1 = await a.page.evaluate(() => performance.now());
+    const press = await a.page.evaluate(([t0, t1]) => window.__pulses.filter((p) => p.t >= t0 && p.t <= t1),
+      [tPress0, tPress1]);
+    const right = press.filter((p) => p.hand === 'right' && p.value > 0);
+    check('vibration on the pressing hand during the press', right.length > 0 && first !== null,
+      `${right.length} pulses, first at ${first ? (100 * dy).toFixed(1) : '-'} cm down, intensities ` +
+      right.slice(0, 5).map((p) => p.value.toFixed(2)).join(' '));
+    check('the other hand, in free air, does not vibrate',
+      press.filter((p) => p.hand === 'left' && p.value > 0).length === 0);
+    // Rate limit: the server sends at most one pulse per 50 ms to a hand (its unit test checks
+    // the spacing; here messages arrive in bursts when the page's main thread is busy, so only
+    // the count is checked).
+    const held = (tPress1 - (first ? first.t : tPress1)) / 1000;
+    check('vibration is rate-limited (at most 20 pulses a second)', right.length <= 20 * held + 2,
+      `${right.length} pulses in ${held.toFixed(2)} s`);
+    await a.page.evaluate(() => {
+      window.__iwer.controllers.right.updateButtonValue('squeeze', 0);
+      window.__iwer.controllers.left.updateButtonValue('squeeze', 0);
+    });
+    await a.context.close();
+    await until('sim exit', () => sim.exitCode !== null, 40000, 200);
+    const lines = readFileSync(trace, 'utf8').trim().split('\n').filter(Boolean).map((l) => JSON.parse(l));
+    const contactR = lines.filter((r) => r.contact && r.contact[1]).length;
+    const contactL = lines.filter((r) => r.contact && r.contact[0]).length;
+    check('the trace shows the right arm in contact, the left never', contactR > 50 && contactL === 0,
+      `contact ticks right ${contactR}, left ${contactL} of ${lines.length}`);
+  } catch (e) {
+    check('sim --input vr contact run', false, (e.stack || String(e)) + '\n' + out.slice(-2000));
+  } finally {
+    if (sim.exitCode === null) sim.kill('SIGTERM');
+    rmSync(dir, { recursive: true, force: true });
+  }
+}
+
 async function main() {
   if (!existsSync(BIN)) {
     console.error(`unibidex binary not found at ${BIN} (build it: cargo build -p unibidex-cli)`);
@@ -370,8 +501,10 @@ async function main() {
     console.log(`measured: pose rate ${m.rate.toFixed(1)} Hz, pose age ${m.age.mean.toFixed(2)} ms ` +
       `(p95 ${m.age.p95.toFixed(2)}), arrival interval ${m.interval.mean.toFixed(2)} ± ${m.interval.std.toFixed(2)} ms`);
     await testDesktop(browser);
-    if (await simAvailable()) await testSim(browser);
-    else console.log('skip: `unibidex sim --input vr --realtime --trace` is not available in this build');
+    if (await simAvailable()) {
+      await testSim(browser);
+      await testContact(browser);
+    } else console.log('skip: `unibidex sim --input vr --realtime --trace` is not available in this build');
   } catch (e) {
     check('end-to-end run', false, e.stack || String(e));
   } finally {
