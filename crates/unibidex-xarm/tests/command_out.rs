@@ -44,6 +44,11 @@ fn command_out_reads_the_wait_for_a_late_reply() {
     let opts = XarmOptions {
         // No error polls in between: only the commands use the socket.
         poll_interval: Duration::from_secs(30),
+        // This test's thread hands the commands over from the normal class: a real-time command
+        // thread would preempt it between the two arms' hand-overs and, on a loaded machine,
+        // leave the second arm's waiting behind other work. (A session hands over from its
+        // real-time control thread, above the command threads.)
+        command_priority: None,
         ..XarmOptions::default()
     };
     let mut pair = XarmPair::connect(endpoint(&left), endpoint(&right), &opts).expect("connect");
@@ -96,4 +101,74 @@ fn command_out_reads_the_wait_for_a_late_reply() {
     );
     assert!(late.max() < 60 * MS, "max {} ns", late.max());
     pair.hold();
+}
+
+/// The scheduling policy and priority of each of this process's threads named `name`.
+fn policies_of(name: &str) -> Vec<(i32, i32)> {
+    let Ok(dir) = std::fs::read_dir("/proc/self/task") else {
+        return Vec::new();
+    };
+    let mut out = Vec::new();
+    for t in dir.flatten() {
+        let comm = std::fs::read_to_string(t.path().join("comm")).unwrap_or_default();
+        let tid = t.file_name().to_str().and_then(|s| s.parse::<i32>().ok());
+        let (true, Some(tid)) = (comm.trim() == name, tid) else {
+            continue;
+        };
+        // SAFETY: plain queries of another thread of this process; `p` is a valid out struct.
+        let policy = unsafe { libc::sched_getscheduler(tid) };
+        let mut p = libc::sched_param { sched_priority: 0 };
+        unsafe { libc::sched_getparam(tid, &mut p) };
+        out.push((policy, p.sched_priority));
+    }
+    out
+}
+
+/// Whether this process may put a thread in `SCHED_FIFO` (tried on a throwaway thread).
+fn may_use_fifo() -> bool {
+    std::thread::spawn(|| {
+        let param = libc::sched_param { sched_priority: 1 };
+        // SAFETY: changes only this throwaway thread's policy.
+        unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) == 0 }
+    })
+    .join()
+    .unwrap_or(false)
+}
+
+#[test]
+fn the_command_thread_runs_in_sched_fifo_at_its_priority_where_allowed() {
+    if std::env::var_os("UNIBIDEX_NO_RT").is_some() {
+        return;
+    }
+    let (left, right) = (emu(23), emu(24));
+    let opts = XarmOptions {
+        command_priority: Some(44),
+        ..XarmOptions::default()
+    };
+    let pair = XarmPair::connect(endpoint(&left), endpoint(&right), &opts).expect("connect");
+    assert!(pair.wait_online(Duration::from_secs(2)));
+    // The thread raises itself as it starts. (Other tests' drivers, with the default priority,
+    // may run in this process too.)
+    let fifo44 = (libc::SCHED_FIFO, 44);
+    let deadline = std::time::Instant::now() + Duration::from_secs(2);
+    let mut seen = policies_of("xarm-left-cmd");
+    while !seen.contains(&fifo44) && std::time::Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(10));
+        seen = policies_of("xarm-left-cmd");
+    }
+    assert!(!seen.is_empty(), "the command thread exists");
+    if may_use_fifo() {
+        assert!(seen.contains(&fifo44), "{seen:?}");
+    } else {
+        assert!(
+            seen.iter().all(|&(p, _)| p == libc::SCHED_OTHER),
+            "without the right it stays normal: {seen:?}"
+        );
+    }
+    drop(pair);
+    let bad = XarmOptions {
+        command_priority: Some(0),
+        ..XarmOptions::default()
+    };
+    assert!(bad.validate().is_err());
 }

@@ -340,7 +340,32 @@ fn tick(sh: &ArmShared, c: &mut XarmClient, lp: &mut Loop) -> Result<(), XarmErr
     Ok(())
 }
 
+/// Puts the calling command thread in `SCHED_FIFO` at `priority`; where the process may not,
+/// it stays in the normal class and the first refusal is logged.
+fn raise_command_thread(arm: &str, priority: Option<i32>) {
+    static REFUSED: std::sync::Once = std::sync::Once::new();
+    let Some(p) = priority else { return };
+    let param = libc::sched_param { sched_priority: p };
+    // SAFETY: `sched_setscheduler` with pid 0 changes only the calling thread's policy; `param`
+    // is a valid, initialised struct that outlives the call.
+    let rc = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
+    if rc == 0 {
+        tracing::debug!(arm, priority = p, "xArm command thread runs in SCHED_FIFO");
+    } else {
+        let e = std::io::Error::last_os_error();
+        REFUSED.call_once(|| {
+            tracing::info!(
+                priority = p,
+                "the xArm command threads run in the normal scheduling class (SCHED_FIFO: {e})"
+            );
+        });
+    }
+}
+
 pub(crate) fn run(sh: &ArmShared, endpoint: XarmEndpoint, client: XarmClient) {
+    if std::env::var_os("UNIBIDEX_NO_RT").is_none() {
+        raise_command_thread(sh.name, sh.opts.command_priority);
+    }
     let mut client = Some(client);
     let now = Instant::now();
     let mut lp = Loop {

@@ -21,7 +21,7 @@ pub use arm::XarmArm;
 pub use client::{Reply, XarmClient};
 pub use command_out::CommandOutStats;
 pub use error::XarmError;
-pub use options::{XarmEndpoint, XarmOptions};
+pub use options::{DEFAULT_COMMAND_PRIORITY, XarmEndpoint, XarmOptions};
 pub use pair::XarmPair;
 pub use report_task::read_one_report;
 pub use slot::SeqSlot;

@@ -38,7 +38,16 @@ pub struct XarmOptions {
     pub poll_interval: Duration,
     /// Switch to protocol id 0x0003 after start-up (firmware ≥ 1.8.6), as the SDK does.
     pub protocol_v3: bool,
+    /// The command thread's `SCHED_FIFO` priority (1–99), so a command handed over by the
+    /// control thread leaves for the arm when it is handed over rather than when the scheduler
+    /// gets to a normal thread; below the control loop's (50) by default. `None`, or a process
+    /// that may not use the real-time class, keeps the normal class (said once in the log).
+    pub command_priority: Option<i32>,
 }
+
+/// The default [`XarmOptions::command_priority`]: above the WebXR server's threads (40), below
+/// the control loop (50).
+pub const DEFAULT_COMMAND_PRIORITY: i32 = 45;
 
 impl Default for XarmOptions {
     fn default() -> Self {
@@ -56,6 +65,7 @@ impl Default for XarmOptions {
             gripper_rate_hz: 10.0,
             poll_interval: Duration::from_millis(200),
             protocol_v3: true,
+            command_priority: Some(DEFAULT_COMMAND_PRIORITY),
         }
     }
 }
@@ -80,6 +90,14 @@ impl XarmOptions {
         }
         if !(self.gripper_rate_hz.is_finite() && self.gripper_rate_hz > 0.0) {
             return Err(XarmError::BadOption("gripper_rate_hz must be positive"));
+        }
+        if self
+            .command_priority
+            .is_some_and(|p| !(1..=99).contains(&p))
+        {
+            return Err(XarmError::BadOption(
+                "command_priority must be within [1, 99] (or None)",
+            ));
         }
         Ok(())
     }
