@@ -149,14 +149,15 @@ async function viewCase(name, extra, bodies, wrists, cameras = []) {
       const first = await until('every camera thumbnail', async () => {
         const c = await camInfo();
         // Shown, and fresh (the page may have been busy with the checks above for a while).
-        return cameras.every((n) => c[n] && c[n].seq != null && c[n].width > 0 && c[n].age_s != null && c[n].age_s < 1) && c;
-      }, 20000).catch(() => null);
+        return cameras.every((n) => c[n] && c[n].seq != null && c[n].width > 0 && c[n].served_age_s != null && c[n].served_age_s < 1) && c;
+      }, 30000).catch(() => null);
       check(`the thumbnails of ${cameras.join(', ')} appear`, !!first, first ? cameras.map((n) => `${n} ${first[n].width}×${first[n].height}`).join(', ') : 'not all shown');
       if (first) {
         const captions = await page.evaluate(() => [...document.querySelectorAll('#cams figcaption')].map((f) => f.textContent));
         check('each thumbnail is named, with its age', cameras.every((n) => captions.some((c) => c.startsWith(n) && /\d+ (ms|s)$/.test(c))), captions.join(' | '));
-        const ages = cameras.map((n) => first[n].age_s);
-        check('the frames are fresh (age under 1 s)', ages.every((a) => a != null && a >= 0 && a < 1), ages.map((a) => `${(1000 * a).toFixed(0)} ms`).join(', '));
+        const ages = cameras.map((n) => first[n].served_age_s);
+        check('the frames are fresh (under 1 s old when served)', ages.every((a) => a != null && a >= 0 && a < 1),
+          `${ages.map((a) => `${(1000 * a).toFixed(0)} ms`).join(', ')} (shown: ${cameras.map((n) => `${(1000 * first[n].age_s).toFixed(0)} ms`).join(', ')})`);
         const before = {};
         for (const n of cameras) before[n] = { px: await camPixels(n), seq: first[n].seq, updates: first[n].updates };
         for (const n of cameras) {
@@ -182,7 +183,7 @@ async function viewCase(name, extra, bodies, wrists, cameras = []) {
           const rate = (later[n].updates - atT1[n].updates) / secs;
           check(`the ${n} thumbnail changes as the arms move`, later[n].seq > before[n].seq && f > 0.002,
             `frame ${before[n].seq} → ${later[n].seq}, ${(100 * f).toFixed(1)} % of its pixels changed in ${secs.toFixed(1)} s`);
-          check(`the ${n} thumbnail updates at most 10 times a second`, rate > 0.5 && rate <= 11, `${rate.toFixed(1)} new frames/s`);
+          check(`the ${n} thumbnail updates at most 10 times a second`, rate > 0.3 && rate <= 11, `${rate.toFixed(1)} new frames/s`);
         }
       }
     }

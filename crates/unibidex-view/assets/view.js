@@ -456,7 +456,8 @@ function startPlayback(tl) {
 
 // Camera thumbnails: /cameras.json lists the cameras, /camera/<name>.jpg serves each one's
 // newest frame (on a recording, the frame at the timeline's time, `?t=`). One request in flight
-// per camera, at most 10 a second (the server's `max_hz`), with the frame's ETag so an unchanged
+// per camera, at most 10 a second (the server's `max_hz`) and no more often than the page draws,
+// with the frame's ETag so an unchanged
 // frame costs a 304: a slow link gets fewer frames, never a queue.
 const cams = new Map(); // name -> { img, cap, etag, seq, age, ageAt, updates, url, loop }
 api.cameras = {};
@@ -470,7 +471,8 @@ function showCamAge(name, c) {
   const a = camAge(c);
   c.ageEl.textContent = a == null ? 'no frame yet' : a < 1 ? `${(a * 1000).toFixed(0)} ms` : `${a.toFixed(1)} s`;
   c.ageEl.classList.toggle('stale', a != null && a > 1);
-  api.cameras[name] = { seq: c.seq, age_s: a, updates: c.updates, width: c.img.naturalWidth, height: c.img.naturalHeight };
+  // age_s: as shown (growing between answers); served_age_s: the frame's age when it was served.
+  api.cameras[name] = { seq: c.seq, age_s: a, served_age_s: c.age, updates: c.updates, width: c.img.naturalWidth, height: c.img.naturalHeight };
 }
 async function pollCamera(name, c) {
   for (;;) {
@@ -493,7 +495,9 @@ async function pollCamera(name, c) {
     } catch (e) { /* the server is gone or restarting: try again */ }
     showCamAge(name, c);
     if (api.state && api.state.ended && !play.timeline) return;
-    await new Promise((res) => setTimeout(res, Math.max(0, 1000 / camHz - (performance.now() - t0))));
+    // No more often than the page draws (a page on a slow machine asks less), and at most camHz.
+    const every = Math.max(1000 / camHz, api.fps > 0 ? 1000 / api.fps : 0);
+    await new Promise((res) => setTimeout(res, Math.max(0, every - (performance.now() - t0))));
   }
 }
 async function refreshCameras() {
