@@ -3,6 +3,7 @@
 //! - [`tick`]: the one loop body every control loop runs (sessions, evaluation trials,
 //!   benchmarks), and the last-line limiter's limits for a pipeline's follower.
 //! - [`session`]: the tick loop (off-line on simulated time, or real time with low jitter).
+//! - [`gate`]: the leader start gate (leader arms engage only near the followers' pose).
 //! - [`scripted`]: the built-in scripted operator (VR poses or leader joints).
 //! - [`replay`]: a JSON-lines input log as an input device.
 //! - [`kinematic`]: an ideal kinematic follower for tests and benchmarks.
@@ -17,6 +18,7 @@
 
 pub mod bench;
 pub mod chain;
+pub mod gate;
 pub mod haptics_check;
 pub mod kinematic;
 pub mod lateness;

@@ -3,11 +3,14 @@
 use anyhow::{Context, bail};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
-use unibidex_core::{Bimanual, JointVec, Modality, Nanos};
+use unibidex_core::{Bimanual, JointVec, Modality};
 use unibidex_hal::InputDevice;
 use unibidex_model::{Model, Xarm7Options, Xarm7Tip};
 use unibidex_pipeline::{CellGeometry, ControllerKind, Pipeline, PipelineConfig, QRefSet};
 use unibidex_runtime::scripted::{ScriptedConfig, ScriptedOperator};
+
+/// The leader start gate lives in the runtime (every front end gets the same one).
+pub use unibidex_runtime::gate::GatedLeader;
 
 /// The scripted operator's settings in the config file.
 #[derive(Debug, Clone, Deserialize)]
@@ -489,91 +492,6 @@ pub fn default_calibration_file() -> PathBuf {
         .or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".config")))
         .unwrap_or_else(|| PathBuf::from("."));
     base.join("unibidex").join("leader_calibration.toml")
-}
-
-/// Start safety for leader arms: an arm does not engage while its leader and follower differ by
-/// more than a threshold, and ramps in once within it (the leader joints are blended from the
-/// follower's over the ramp).
-pub struct GatedLeader {
-    inner: unibidex_dynamixel::LeaderInput,
-    gates: Bimanual<unibidex_dynamixel::engage::EngageGate>,
-    follower: Bimanual<JointVec>,
-    seen_follower: bool,
-    last_report: Nanos,
-}
-
-impl GatedLeader {
-    /// Gates `inner` with the given threshold (rad).
-    pub fn new(inner: unibidex_dynamixel::LeaderInput, threshold_rad: f64) -> Self {
-        Self {
-            inner,
-            gates: Bimanual::splat(unibidex_dynamixel::engage::EngageGate::new(
-                threshold_rad,
-                1.0,
-            )),
-            follower: Bimanual::default(),
-            seen_follower: false,
-            last_report: Nanos::ZERO,
-        }
-    }
-}
-
-impl InputDevice for GatedLeader {
-    fn modality(&self) -> Modality {
-        Modality::Lf
-    }
-
-    fn decode_counts(&self) -> unibidex_hal::DecodeCounts {
-        self.inner.decode_counts()
-    }
-
-    fn sample_timing(&self) -> Option<unibidex_hal::SampleTiming> {
-        self.inner.sample_timing()
-    }
-
-    fn fresh_pending(&self) -> bool {
-        self.inner.fresh_pending()
-    }
-
-    fn observe(&mut self, now: Nanos, state: &Bimanual<unibidex_core::FollowerState>) {
-        self.follower = state.map(|s| s.q);
-        self.seen_follower = true;
-        self.inner.observe(now, state);
-    }
-
-    fn poll(&mut self, now: Nanos, out: &mut unibidex_core::Sample) -> unibidex_hal::Poll {
-        let p = self.inner.poll(now, out);
-        let report = now.saturating_sub(self.last_report).as_secs_f64() > 1.0;
-        for arm in unibidex_core::Arm::BOTH {
-            let a = &mut out.arms[arm];
-            let (Some(lq), true) = (a.joints, self.seen_follower) else {
-                a.engaged = false;
-                continue;
-            };
-            let g = self.gates[arm].update(now, &lq, &self.follower[arm]);
-            if !a.engaged || !a.tracked {
-                self.gates[arm].reset();
-            }
-            if !g.engaged {
-                a.engaged = false;
-                if report {
-                    tracing::warn!(
-                        arm = arm.name(),
-                        joint = g.worst_joint + 1,
-                        diff_deg = g.max_diff_rad.to_degrees(),
-                        "leader and follower differ: bring the leader to the follower's pose to engage"
-                    );
-                }
-            } else if g.blend < 1.0 {
-                let f = self.follower[arm];
-                a.joints = Some(f + (lq - f) * g.blend);
-            }
-        }
-        if report {
-            self.last_report = now;
-        }
-        p
-    }
 }
 
 /// What records a session, for its raw log and episodes: a new session id, the controller,
