@@ -15,17 +15,92 @@ use std::sync::Arc;
 use unibidex_core::{Arm, Bimanual, HapticCue};
 use unibidex_hal::HapticOutput;
 
+/// What one arm's servos were given, as the control thread saw it tick by tick (allocation-free
+/// bookkeeping in [`LeaderHaptics::render`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct RenderStats {
+    /// Ticks without contact (the cue's `contact` off this tick and the two before, so the reader
+    /// thread has caught up).
+    pub free_ticks: u64,
+    /// The largest contact torque the reader thread rendered on those ticks, N·m (0: only the
+    /// compensation).
+    pub free_contact_max_nm: f64,
+    /// Ticks in contact.
+    pub contact_ticks: u64,
+    /// The largest contact torque rendered in contact, N·m.
+    pub contact_max_nm: f64,
+    /// The largest difference between the contact torque rendered and the scaled cue of this
+    /// tick or one of the two before (the reader thread renders the newest it has seen), N·m.
+    pub contact_error_max_nm: f64,
+    /// The largest gravity torque rendered, N·m.
+    pub gravity_max_nm: f64,
+}
+
 /// Torque output to two leader arms.
 #[derive(Debug)]
 pub struct LeaderHaptics {
     arms: Bimanual<Arc<ArmShared>>,
     mode: HapticMode,
+    contact_gain: Bimanual<f64>,
+    /// The scaled contact torques of the last three ticks (newest first) and their contact flags.
+    recent: Bimanual<[([f64; 7], bool); 3]>,
+    stats: Bimanual<RenderStats>,
 }
 
 impl LeaderHaptics {
     /// Output to the arms' reader threads in `mode` (Current or CurrentBasedPosition).
     pub fn new(arms: Bimanual<Arc<ArmShared>>, mode: HapticMode) -> Self {
-        Self { arms, mode }
+        Self::with_gains(arms, mode, Bimanual::splat(1.0))
+    }
+
+    /// As [`LeaderHaptics::new`], with the arms' `contact_gain` (for [`RenderStats`]).
+    pub fn with_gains(
+        arms: Bimanual<Arc<ArmShared>>,
+        mode: HapticMode,
+        contact_gain: Bimanual<f64>,
+    ) -> Self {
+        Self {
+            arms,
+            mode,
+            contact_gain,
+            recent: Bimanual::default(),
+            stats: Bimanual::default(),
+        }
+    }
+
+    /// What each arm was given so far.
+    pub fn stats(&self) -> Bimanual<RenderStats> {
+        self.stats
+    }
+
+    fn account(&mut self, arm: Arm, tau: &[f64; 7], contact: bool) {
+        let g = self.contact_gain[arm];
+        let mut scaled = [0.0; 7];
+        for j in 0..7 {
+            scaled[j] = g * tau[j];
+        }
+        let rec = &mut self.recent[arm];
+        rec[2] = rec[1];
+        rec[1] = rec[0];
+        rec[0] = (scaled, contact);
+        let Some(r) = self.arms[arm].rendered() else {
+            return;
+        };
+        let st = &mut self.stats[arm];
+        let amax = |v: &[f64; 7]| v.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+        st.gravity_max_nm = st.gravity_max_nm.max(amax(&r.gravity));
+        if rec.iter().all(|(_, c)| !c) {
+            st.free_ticks += 1;
+            st.free_contact_max_nm = st.free_contact_max_nm.max(amax(&r.contact));
+        } else if contact {
+            st.contact_ticks += 1;
+            st.contact_max_nm = st.contact_max_nm.max(amax(&r.contact));
+            let err = rec
+                .iter()
+                .map(|(t, _)| (0..7).fold(0.0f64, |m, j| m.max((r.contact[j] - t[j]).abs())))
+                .fold(f64::INFINITY, f64::min);
+            st.contact_error_max_nm = st.contact_error_max_nm.max(err);
+        }
     }
 
     /// The goal currents an arm's reader thread last wrote to its servos (IDs 1..8), current
@@ -45,6 +120,7 @@ impl HapticOutput for LeaderHaptics {
             for (j, t) in tau.iter_mut().enumerate() {
                 *t = cue[arm].leader_torque[j];
             }
+            self.account(arm, &tau, cue[arm].contact);
             self.arms[arm].command_torques(self.mode, &tau);
         }
     }
@@ -52,6 +128,27 @@ impl HapticOutput for LeaderHaptics {
     fn silence(&mut self) {
         for arm in Arm::BOTH {
             self.arms[arm].command_torques(HapticMode::Off, &[0.0; 7]);
+        }
+    }
+}
+
+impl Drop for LeaderHaptics {
+    fn drop(&mut self) {
+        for arm in Arm::BOTH {
+            let s = self.stats[arm];
+            if s.free_ticks + s.contact_ticks == 0 {
+                continue;
+            }
+            tracing::info!(
+                arm = arm.name(),
+                free_ticks = s.free_ticks,
+                free_contact_max_nm = s.free_contact_max_nm,
+                contact_ticks = s.contact_ticks,
+                contact_max_nm = s.contact_max_nm,
+                contact_error_max_nm = s.contact_error_max_nm,
+                gravity_max_nm = s.gravity_max_nm,
+                "leader bus rendering"
+            );
         }
     }
 }

@@ -572,6 +572,28 @@ impl LeaderInput {
         )
     }
 
+    /// As [`LeaderInput::emulated`], with the emulated operators' motions (started once both
+    /// arms are calibrated, a replay at its first frame) instead of the scripted one.
+    pub fn emulated_following(seed: u64, motions: Bimanual<Motion>) -> Result<Self, DxlError> {
+        let me = Self::emulated(seed)?;
+        let t0 = unibidex_core::monotonic_now();
+        if let Some(h) = me.emulator_handles() {
+            for arm in Arm::BOTH {
+                h[arm].start_motion(motions[arm].clone());
+            }
+        }
+        // The first reading a caller sees is of the new motion.
+        let waited = Instant::now();
+        while waited.elapsed() < Duration::from_secs(1)
+            && !Arm::BOTH
+                .iter()
+                .all(|&arm| me.arms[arm].shared.reading().0.started > t0)
+        {
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        Ok(me)
+    }
+
     /// As [`LeaderInput::emulated`], with reader options.
     pub fn emulated_with(seed: u64, opts: LeaderOptions) -> Result<Self, DxlError> {
         let mut handles = Vec::new();
@@ -659,9 +681,13 @@ impl LeaderInput {
 
     /// The haptic output of these leaders.
     pub fn haptics(&self, mode: HapticMode) -> crate::haptic::LeaderHaptics {
-        crate::haptic::LeaderHaptics::new(
+        crate::haptic::LeaderHaptics::with_gains(
             Bimanual::new(self.shared(Arm::Left), self.shared(Arm::Right)),
             mode,
+            Bimanual::new(
+                self.compensation.left.contact_gain,
+                self.compensation.right.contact_gain,
+            ),
         )
     }
 

@@ -34,6 +34,9 @@ pub struct Control {
     pub faults: Faults,
     /// Set to request a power cycle of every servo.
     pub power_cycle: bool,
+    /// When the motion's own clock started ([`EmulatorHandle::start_motion`]); `None`: the
+    /// motion runs on the emulator's clock.
+    pub motion_start: Option<Instant>,
 }
 
 /// A handle to change a running emulator.
@@ -48,9 +51,19 @@ impl EmulatorHandle {
         }
     }
 
-    /// Replaces the motion.
+    /// Replaces the motion (on the emulator's clock).
     pub fn set_motion(&self, m: Motion) {
-        self.lock().motion = m;
+        let mut c = self.lock();
+        c.motion = m;
+        c.motion_start = None;
+    }
+
+    /// Replaces the motion and starts it now: it is sampled at the time since this call (a
+    /// replayed motion starts at its first frame).
+    pub fn start_motion(&self, m: Motion) {
+        let mut c = self.lock();
+        c.motion = m;
+        c.motion_start = Some(Instant::now());
     }
 
     /// Replaces the faults.
@@ -219,6 +232,7 @@ impl BusEmulator {
                 motion,
                 faults: Faults::default(),
                 power_cycle: false,
+                motion_start: None,
             })),
             line_baud: baud,
             rx: Vec::with_capacity(4096),
@@ -388,10 +402,11 @@ impl BusEmulator {
                     s.power_cycle();
                 }
             }
+            let motion_t = c.motion_start.map_or(now, |s| s.elapsed().as_secs_f64());
             let frame = match (&c.motion, self.gravity.as_mut()) {
                 (Motion::Released { gripper }, Some(g)) => g.step(now, &self.servos, *gripper),
                 (m, g) => {
-                    let f = m.sample(now);
+                    let f = m.sample(motion_t);
                     if let Some(g) = g {
                         g.hold(&f);
                     }
