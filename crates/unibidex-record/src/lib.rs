@@ -13,6 +13,7 @@ pub mod episode;
 pub mod error;
 pub mod export;
 pub mod features;
+pub mod observer;
 pub mod pedal;
 pub mod provenance;
 pub mod quantile;
@@ -32,6 +33,7 @@ pub use export::{
     ExportReport, ExportRules, export_episodes, export_log, export_until, export_with,
 };
 pub use features::FeatureSet;
+pub use observer::{FrameFeed, OnInterrupt, RecordObserver};
 pub use pedal::{PedalConfig, PedalInput};
 pub use provenance::{EpisodeSource, LogIdentity, SessionInfo};
 pub use recorder::{
