@@ -56,8 +56,16 @@ pub fn drive(
 /// joints' motions are uncorrelated), through every speed up to about 1 rad/s on the large
 /// joints, starting from rest.
 pub fn sweep(home: JointVec) -> impl Fn(f64) -> JointVec {
+    sweep_with_ramp(home, |t| t.min(1.0))
+}
+
+/// [`sweep`] with its amplitude scaled by `ramp(t)` (0 at the start, 1 once in full swing)
+/// instead of the linear one-second ramp, whose kinks at 0 and 1 s are velocity steps: a real
+/// arm behind an acceleration limit needs a ramp that is smooth in velocity, e.g.
+/// [`smooth_ramp`].
+pub fn sweep_with_ramp(home: JointVec, ramp: impl Fn(f64) -> f64) -> impl Fn(f64) -> JointVec {
     move |t: f64| {
-        let ramp = (t / 1.0).min(1.0);
+        let ramp = ramp(t.max(0.0));
         JointVec::from_fn(|i, _| {
             let (amp, w) = [
                 (0.9, 1.1),
@@ -70,6 +78,15 @@ pub fn sweep(home: JointVec) -> impl Fn(f64) -> JointVec {
             ][i];
             home[i] + ramp * amp * (w * t + 0.7 * i as f64).sin()
         })
+    }
+}
+
+/// A ramp from 0 to 1 over `secs` that is smooth in its first two derivatives (quintic
+/// smoothstep), 1 afterwards.
+pub fn smooth_ramp(secs: f64) -> impl Fn(f64) -> f64 {
+    move |t: f64| {
+        let u = (t / secs).clamp(0.0, 1.0);
+        u * u * u * (10.0 - 15.0 * u + 6.0 * u * u)
     }
 }
 

@@ -16,8 +16,9 @@
 //! the joint, so `torque_scale` stays 1 and the identification supplies `torque_offset` and the
 //! friction. They are torques only while `report_tau_or_i` is 0 (the default); with 1 the same
 //! fields carry currents in A, which the estimator would misread (no torque constant is
-//! documented for the xArm's joints): the arm must report torques. Sweeps against an xArm
-//! (`--xarm`) are not implemented yet; the simulated cell's are.
+//! documented for the xArm's joints): the arm must report torques. `--xarm LEFT_IP,RIGHT_IP`
+//! sweeps two xArms (real, or `unibidex xarm-emulator`) instead of the simulated cell
+//! ([`super::haptics_xarm`]).
 
 use anyhow::Context;
 use clap::{Args, Subcommand};
@@ -95,6 +96,21 @@ pub struct IdentifyArgs {
     /// Seed of the simulated cell's measurement noise.
     #[arg(long, default_value_t = 101)]
     pub seed: u64,
+    /// Identify two xArms instead of the simulated cell: the left and the right controller's
+    /// address (`--xarm 192.168.1.208,192.168.1.209`). Entries are named `xarm/IP`; `teleop
+    /// --follower xarm` loads them.
+    #[arg(long, value_delimiter = ',', value_name = "LEFT_IP,RIGHT_IP")]
+    pub xarm: Option<Vec<std::net::IpAddr>>,
+    /// The xArms' command port.
+    #[arg(long, default_value_t = 502, value_parser = super::settings::int_in::<u16>(1, 65535, ""))]
+    pub port: u16,
+    /// The xArms' real-time report port (30003 on a real controller).
+    #[arg(long, value_parser = super::settings::int_in::<u16>(1, 65535, ""))]
+    pub report_port: Option<u16>,
+    /// With `--xarm`: confirms that both arms may move through their whole sweep (every joint
+    /// about ±0.35–1.0 rad about the config's home pose) and that the space around them is clear.
+    #[arg(long)]
+    pub confirm_motion: bool,
     /// Print the result as one JSON object.
     #[arg(long)]
     pub json: bool,
@@ -133,18 +149,71 @@ fn identify(a: IdentifyArgs) -> anyhow::Result<()> {
     let model = cfg.follower_model();
     let home = cfg.home();
     let mut fits: Bimanual<Option<PayloadFit>> = Bimanual::default();
-    for arm in Arm::BOTH {
-        let mut cell = unibidex_sim::SimCell::new(free_space(&cfg, a.seed))
-            .context("building the simulated cell")?;
-        let fit = sweep_and_fit(&mut cell, arm, hcfg, &model, home[arm], a.duration)
-            .with_context(|| format!("identifying the {} arm", arm.name()))?;
-        tracing::info!(
-            arm = arm.name(),
-            samples = fit.friction.samples,
-            "identified"
-        );
-        fits[arm] = Some(fit);
-    }
+    let (names, source): (Bimanual<String>, Bimanual<String>) = match &a.xarm {
+        Some(ips) => {
+            let &[l, r] = ips.as_slice() else {
+                anyhow::bail!("--xarm takes two addresses: LEFT_IP,RIGHT_IP");
+            };
+            if !a.confirm_motion {
+                anyhow::bail!(
+                    "haptics identify --xarm moves every joint of both arms about ±0.35–1.0 rad \
+                     about the config's home pose, one arm at a time: clear the space around \
+                     them and add --confirm-motion"
+                );
+            }
+            unibidex_runtime::stop::set_stop_description("the arms hold, nothing is written");
+            unibidex_runtime::stop::install_signal_handlers()
+                .context("installing the stop signal handlers")?;
+            let pipeline = super::common::build_pipeline(&cfg, cfg.controller(None), Modality::Vr)?;
+            let addrs = super::haptics_xarm::XarmAddrs {
+                left: l,
+                right: r,
+                port: a.port,
+                report_port: a.report_port,
+            };
+            let mut follower = super::haptics_xarm::connect(&addrs, &pipeline)?;
+            for arm in Arm::BOTH {
+                let fit = super::haptics_xarm::sweep_and_fit_xarm(
+                    follower.as_mut(),
+                    arm,
+                    hcfg,
+                    &model,
+                    home[arm],
+                    a.duration,
+                )
+                .with_context(|| format!("identifying the {} arm", arm.name()))?;
+                tracing::info!(
+                    arm = arm.name(),
+                    samples = fit.friction.samples,
+                    "identified"
+                );
+                fits[arm] = Some(fit);
+            }
+            let ip = Bimanual::new(l, r);
+            (
+                ip.map(super::haptics_xarm::xarm_arm_name),
+                ip.map(|ip| format!("xArm at {ip}")),
+            )
+        }
+        None => {
+            for arm in Arm::BOTH {
+                let mut cell = unibidex_sim::SimCell::new(free_space(&cfg, a.seed))
+                    .context("building the simulated cell")?;
+                let fit = sweep_and_fit(&mut cell, arm, hcfg, &model, home[arm], a.duration)
+                    .with_context(|| format!("identifying the {} arm", arm.name()))?;
+                tracing::info!(
+                    arm = arm.name(),
+                    samples = fit.friction.samples,
+                    "identified"
+                );
+                fits[arm] = Some(fit);
+            }
+            (
+                Bimanual::new(sim_arm_name(Arm::Left), sim_arm_name(Arm::Right)),
+                Bimanual::splat("simulated cell".to_string()),
+            )
+        }
+    };
     let mut file = IdentificationFile::load(&out)?;
     let mut entries = Vec::new();
     for arm in Arm::BOTH {
@@ -154,24 +223,24 @@ fn identify(a: IdentifyArgs) -> anyhow::Result<()> {
             &hcfg.torque_offset,
             hcfg.payload_mass_kg,
             &hcfg.payload_com_m,
-            "simulated cell",
+            &source[arm],
         );
         e.validate()
             .map_err(|m| anyhow::anyhow!("the {} arm's fit is out of range: {m}", arm.name()))?;
-        file.arms.insert(sim_arm_name(arm), e.clone());
+        file.arms.insert(names[arm].clone(), e.clone());
         entries.push((arm, e));
     }
     file.save(&out)?;
     if a.json {
         let mut o = serde_json::Map::new();
         for (arm, e) in &entries {
-            o.insert(sim_arm_name(*arm), serde_json::to_value(e)?);
+            o.insert(names[*arm].clone(), serde_json::to_value(e)?);
         }
         o.insert("file".into(), out.display().to_string().into());
         println!("{}", serde_json::Value::Object(o));
     } else {
         for (arm, e) in &entries {
-            print_entry(&sim_arm_name(*arm), e);
+            print_entry(&names[*arm], e);
         }
         println!("saved to {}", out.display());
     }

@@ -14,6 +14,7 @@ pub mod common;
 mod config_corpus;
 pub mod eval;
 pub mod haptics;
+pub mod haptics_xarm;
 pub mod leader;
 pub mod leader_hold;
 pub mod limiter;

@@ -103,7 +103,18 @@ pub fn run(args: TeleopArgs) -> anyhow::Result<()> {
     let modality = default_modality(controller, args.modality);
     let input = open_input(&args.input, &cfg, modality, 0)?;
     let modality = input.device.modality();
-    let pipeline = build_pipeline(&cfg, controller, modality)?;
+    let mut pipeline = build_pipeline(&cfg, controller, modality)?;
+    // The config's haptics identification, for the followers in use: `xarm/IP` entries for
+    // xArms (`haptics identify --xarm`), the simulated cell's otherwise.
+    let names = match (args.follower, args.left_ip, args.right_ip) {
+        (TeleopFollower::Xarm, Some(l), Some(r)) => unibidex_core::Bimanual::new(l, r)
+            .map(super::haptics_xarm::xarm_arm_name),
+        _ => unibidex_core::Bimanual::new(
+            super::haptics::sim_arm_name(unibidex_core::Arm::Left),
+            super::haptics::sim_arm_name(unibidex_core::Arm::Right),
+        ),
+    };
+    super::haptics::apply_stored(&cfg, &mut pipeline, &names)?;
     // The xArm driver's command-out latency, read after the session.
     let mut command_out = None;
     let follower: Box<dyn BimanualFollower> = match args.follower {
