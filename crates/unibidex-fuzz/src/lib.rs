@@ -308,7 +308,7 @@ pub fn mcap(data: &[u8]) {
             let _ = (h.left.to_cue(), h.right.to_cue());
         }
         LogEvent::Cycle(c) => c.apply(&mut record),
-        LogEvent::Episode(_) => {}
+        LogEvent::Episode(_) | LogEvent::Limiter(_) => {}
         LogEvent::Image(i) => {
             let _ = (i.stamp_ns(), i.jpeg());
         }

@@ -137,6 +137,13 @@ pub trait BimanualFollower: Send {
     fn contact_force(&self) -> Option<Bimanual<[f64; 3]>> {
         None
     }
+
+    /// What a last-line limiter ([`CommandLimiter`]) in front of these followers has done so far
+    /// (commands checked, interventions per arm and reason), or `None` without one. Lock-free
+    /// and allocation-free: observers read it every tick.
+    fn interventions(&self) -> Option<LimiterReport> {
+        None
+    }
 }
 
 /// A boxed follower is a follower (so that wrappers such as [`CommandLimiter`] take one).
@@ -167,6 +174,10 @@ impl<F: BimanualFollower + ?Sized> BimanualFollower for Box<F> {
 
     fn contact_force(&self) -> Option<Bimanual<[f64; 3]>> {
         (**self).contact_force()
+    }
+
+    fn interventions(&self) -> Option<LimiterReport> {
+        (**self).interventions()
     }
 }
 

@@ -106,7 +106,7 @@ impl FollowerLimits {
 }
 
 /// Interventions of one arm, per reason.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 pub struct InterventionCounts {
     /// Commands with a value that was not finite.
     pub non_finite: u64,
@@ -414,6 +414,10 @@ impl<F: BimanualFollower> BimanualFollower for CommandLimiter<F> {
     fn estop(&mut self) {
         self.forget();
         self.inner.estop();
+    }
+
+    fn interventions(&self) -> Option<LimiterReport> {
+        Some(self.counts.report())
     }
 
     fn scene_state(&self, out: &mut SceneState) -> bool {

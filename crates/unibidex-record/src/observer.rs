@@ -36,6 +36,8 @@ pub struct RecordObserver {
     /// are next due, ns of session time.
     scene: Box<unibidex_core::SceneState>,
     next_scene_ns: Option<u64>,
+    /// The limiter's holds last handed to the raw log.
+    limiter_held: u64,
 }
 
 /// What a stop by a signal does with the episode being recorded (`--on-interrupt`).
@@ -113,6 +115,7 @@ impl RecordObserver {
             last_t: (0.0, 0.0),
             scene: Box::default(),
             next_scene_ns: None,
+            limiter_held: 0,
         }
     }
 
@@ -228,6 +231,13 @@ impl unibidex_runtime::CycleObserver for RecordObserver {
             feed.on_tick(rec, follower, self.started_now);
         }
         self.sink.push(rec);
+        // The limiter's counts, on every tick it intervened in.
+        if let Some(l) = follower.interventions()
+            && l.held() != self.limiter_held
+        {
+            self.limiter_held = l.held();
+            self.sink.push_limiter(rec, &l);
+        }
         let period_ns = (1e9 / crate::rawlog::SCENE_POSES_HZ) as u64;
         let t = rec.stamp.0;
         let due = self.next_scene_ns.is_none_or(|next| t >= next);

@@ -107,6 +107,7 @@ const SCENE_QUEUE: usize = 32;
 enum Msg {
     Cycle(CycleRecord),
     Episode(EpisodeCmd),
+    Limiter(crate::rawlog::wire::WireLimiter),
     Shutdown,
 }
 
@@ -238,6 +239,7 @@ impl std::fmt::Debug for Msg {
         match self {
             Msg::Cycle(r) => write!(f, "Cycle({})", r.tick),
             Msg::Episode(c) => write!(f, "Episode({c:?})"),
+            Msg::Limiter(l) => write!(f, "Limiter({})", l.tick),
             Msg::Shutdown => write!(f, "Shutdown"),
         }
     }
@@ -255,6 +257,21 @@ impl RecorderSink {
         };
         if !sent {
             self.shared.scene_dropped.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+
+    /// Hands over the last-line limiter's counts after a tick it intervened in, for the raw
+    /// log's `/follower/limiter` (without waiting, except on a lossless recorder: counts that do
+    /// not fit are dropped, and the next intervention's cumulative counts include them).
+    pub fn push_limiter(&mut self, rec: &CycleRecord, report: &unibidex_hal::LimiterReport) {
+        let msg = Msg::Limiter(crate::rawlog::wire::WireLimiter::new(rec, report));
+        let sent = if self.lossless {
+            self.tx.send(msg).is_ok()
+        } else {
+            self.tx.try_send(msg).is_ok()
+        };
+        if !sent {
+            tracing::debug!("the recorder's queue did not take the limiter's counts");
         }
     }
 
@@ -686,6 +703,10 @@ impl Worker {
             let r = match msg {
                 Msg::Cycle(rec) => self.on_cycle(&rec),
                 Msg::Episode(cmd) => self.on_command(cmd),
+                Msg::Limiter(l) => match &mut self.log {
+                    Some(log) => log.write_limiter(&l),
+                    None => Ok(()),
+                },
                 Msg::Shutdown => break,
             };
             if let Err(e) = r {

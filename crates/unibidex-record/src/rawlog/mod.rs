@@ -35,6 +35,9 @@ pub const TOPIC_HAPTIC: &str = "/haptic";
 pub const TOPIC_CYCLE: &str = "/control/cycle";
 /// Topic of episode events.
 pub const TOPIC_EPISODE: &str = "/recorder/episode";
+/// The last-line limiter's counts, written on every tick it intervened (cumulative since the
+/// start of the session, as the trace's `limiter_held`).
+pub const TOPIC_LIMITER: &str = "/follower/limiter";
 /// Topic of the tool and target frames for Foxglove's 3D panel.
 pub const TOPIC_TF: &str = "/tf";
 /// The simulated cell's geometry, once at the start: a mesh per posed body and the fixed meshes

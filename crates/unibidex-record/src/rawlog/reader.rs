@@ -4,7 +4,8 @@ use super::wire::{
     WireCommand, WireCycle, WireEpisode, WireFollower, WireHaptic, WirePair, WireSample,
 };
 use super::{
-    TOPIC_COMMAND, TOPIC_CYCLE, TOPIC_EPISODE, TOPIC_FOLLOWER, TOPIC_HAPTIC, TOPIC_SAMPLE, TOPIC_TF,
+    TOPIC_COMMAND, TOPIC_CYCLE, TOPIC_EPISODE, TOPIC_FOLLOWER, TOPIC_HAPTIC, TOPIC_LIMITER,
+    TOPIC_SAMPLE, TOPIC_TF,
 };
 use crate::error::{RecordError, Result};
 use std::path::Path;
@@ -24,6 +25,8 @@ pub enum LogEvent {
     Cycle(Box<WireCycle>),
     /// An episode command.
     Episode(WireEpisode),
+    /// The last-line limiter's counts after a tick it intervened in (`/follower/limiter`).
+    Limiter(super::wire::WireLimiter),
     /// A camera frame (`/camera/<name>`).
     Image(Box<WireImage>),
     /// The cell's geometry (`/scene/model`).
@@ -57,6 +60,7 @@ impl LogEvent {
                 return true;
             }
             LogEvent::Episode(_)
+            | LogEvent::Limiter(_)
             | LogEvent::Image(_)
             | LogEvent::SceneModel(_)
             | LogEvent::ScenePoses(_) => {}
@@ -178,6 +182,7 @@ pub fn read_log_bytes(
             TOPIC_HAPTIC => serde_json::from_slice(data).map(LogEvent::Haptic),
             TOPIC_CYCLE => serde_json::from_slice(data).map(|c| LogEvent::Cycle(Box::new(c))),
             TOPIC_EPISODE => serde_json::from_slice(data).map(LogEvent::Episode),
+            TOPIC_LIMITER => serde_json::from_slice(data).map(LogEvent::Limiter),
             super::TOPIC_SCENE_MODEL => {
                 serde_json::from_slice(data).map(|m| LogEvent::SceneModel(Box::new(m)))
             }

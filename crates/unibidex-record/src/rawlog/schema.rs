@@ -113,6 +113,20 @@ pub fn cycle() -> Value {
     )
 }
 
+/// `/follower/limiter`.
+pub fn limiter() -> Value {
+    let arm = object(json!({
+        "non_finite": int(), "position": int(), "velocity": int(), "acceleration": int(),
+        "step": int(), "held": int(),
+    }));
+    titled(
+        "unibidex.LimiterCounts",
+        object(json!({
+            "tick": int(), "stamp_ns": int(), "checked": int(), "left": arm.clone(), "right": arm,
+        })),
+    )
+}
+
 /// `/recorder/episode`.
 pub fn episode() -> Value {
     let mut o = object(json!({

@@ -425,6 +425,35 @@ impl WireCycle {
     }
 }
 
+/// Channel `/follower/limiter`: the last-line limiter's counts after a tick it intervened in
+/// (cumulative since the start of the session).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct WireLimiter {
+    /// The tick.
+    pub tick: u64,
+    /// Its stamp, ns.
+    pub stamp_ns: u64,
+    /// Commands checked so far (per arm).
+    pub checked: u64,
+    /// The left arm's interventions, per reason, and its commands replaced by a hold.
+    pub left: unibidex_hal::InterventionCounts,
+    /// The right arm's.
+    pub right: unibidex_hal::InterventionCounts,
+}
+
+impl WireLimiter {
+    /// The counts of `report` after the tick of `rec`.
+    pub fn new(rec: &CycleRecord, report: &unibidex_hal::LimiterReport) -> Self {
+        Self {
+            tick: rec.tick,
+            stamp_ns: rec.stamp.0,
+            checked: report.checked,
+            left: report.arms.left,
+            right: report.arms.right,
+        }
+    }
+}
+
 /// Channel `/recorder/episode`: an episode command as the recorder executed it.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct WireEpisode {

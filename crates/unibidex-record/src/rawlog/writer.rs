@@ -2,12 +2,12 @@
 
 use super::foxglove::{self, FrameTransforms, TF_PERIOD_NS};
 use super::wire::{
-    WireCommand, WireCycle, WireEpisode, WireFollower, WireHaptic, WirePair, WireSample,
-    WireSceneModel, WireScenePoses,
+    WireCommand, WireCycle, WireEpisode, WireFollower, WireHaptic, WireLimiter, WirePair,
+    WireSample, WireSceneModel, WireScenePoses,
 };
 use super::{
-    TOPIC_COMMAND, TOPIC_CYCLE, TOPIC_EPISODE, TOPIC_FOLLOWER, TOPIC_HAPTIC, TOPIC_SAMPLE,
-    TOPIC_SCENE_MODEL, TOPIC_SCENE_POSES, TOPIC_TF, schema,
+    TOPIC_COMMAND, TOPIC_CYCLE, TOPIC_EPISODE, TOPIC_FOLLOWER, TOPIC_HAPTIC, TOPIC_LIMITER,
+    TOPIC_SAMPLE, TOPIC_SCENE_MODEL, TOPIC_SCENE_POSES, TOPIC_TF, schema,
 };
 use crate::error::{RecordError, Result, is_storage_full};
 use crate::storage::{BudgetedWriter, ByteBudget, create_dir_all};
@@ -29,6 +29,7 @@ struct Channels {
     haptic: u16,
     cycle: u16,
     episode: u16,
+    limiter: u16,
     scene_model: u16,
     scene_poses: u16,
     tf: u16,
@@ -88,6 +89,7 @@ impl RawLogWriter {
             haptic: add(TOPIC_HAPTIC, schema::haptic())?,
             cycle: add(TOPIC_CYCLE, schema::cycle())?,
             episode: add(TOPIC_EPISODE, schema::episode())?,
+            limiter: add(TOPIC_LIMITER, schema::limiter())?,
             scene_model: add(TOPIC_SCENE_MODEL, schema::scene_model())?,
             scene_poses: add(TOPIC_SCENE_POSES, schema::scene_poses())?,
             tf: add(TOPIC_TF, foxglove::schema())?,
@@ -229,6 +231,11 @@ impl RawLogWriter {
             s.stamp.0,
             &WireScenePoses::of(s),
         )
+    }
+
+    /// Writes the last-line limiter's counts after a tick it intervened in.
+    pub fn write_limiter(&mut self, l: &WireLimiter) -> Result<()> {
+        self.put(self.ch.limiter, l.stamp_ns, l.stamp_ns, l)
     }
 
     /// Writes an episode event.
