@@ -57,6 +57,11 @@ pub const TOOL_DIGITAL_IN2: u16 = 0x0A12;
 /// Largest 12-bit analog value.
 const ANALOG_MAX: u16 = 4095;
 
+/// Delayed writes and armed position triggers kept at most (an emulator policy: the length of
+/// the motion queue). A delayed write beyond it is refused (warning 11, cache full); an armed
+/// trigger beyond it drops the oldest.
+pub const PENDING_CAPACITY: usize = 1024;
+
 /// An output change.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Output {
@@ -188,6 +193,10 @@ impl Gpio {
 
     /// Arms a position trigger.
     pub fn arm(&mut self, t: Trigger, tag: Option<Tag>) {
+        if self.armed.len() >= PENDING_CAPACITY {
+            tracing::warn!("emulator: too many armed position triggers; the oldest is dropped");
+            self.armed.remove(0);
+        }
         self.armed.push((t, tag));
     }
 
@@ -420,6 +429,9 @@ fn answer(
                     value: if on == 1 { b } else { 0 },
                 }
             };
+            if ctl.gpio.timers.len() >= PENDING_CAPACITY {
+                return Err(Refusal::QueueFull);
+            }
             let t = arm.snapshot().time + delay;
             ctl.gpio.timers.push((t, o));
         }
