@@ -42,3 +42,66 @@ fn compensation_holds_an_exactly_built_leader_and_the_check_says_when_it_does_no
     assert!(max_drift(&v, 1) > 1.0, "{v}");
     assert!(max_drift(&v, 1) < max_drift(&v, 0), "{v}");
 }
+
+/// One `leader bus rendering` log line's `key=value` fields.
+fn fields(line: &str) -> std::collections::HashMap<String, String> {
+    line.split_whitespace()
+        .filter_map(|kv| kv.split_once('='))
+        .map(|(k, v)| (k.to_string(), v.trim_matches('"').to_string()))
+        .collect()
+}
+
+#[test]
+fn the_leader_buses_get_the_contact_torque_during_the_press_and_only_compensation_in_free_motion() {
+    let dir = std::env::temp_dir().join(format!("unibidex-leader-press-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let cfg = dir.join("leader.toml");
+    std::fs::write(
+        &cfg,
+        "[leader_haptics.left]\ngravity = true\n[leader_haptics.right]\ngravity = true\n",
+    )
+    .expect("config");
+    let out = Command::new(env!("CARGO_BIN_EXE_unibidex"))
+        .args([
+            "--log",
+            "info",
+            "sim",
+            "--scripted",
+            "press",
+            "--input",
+            "leader:EMULATED",
+        ])
+        .arg("--json")
+        .arg("--config")
+        .arg(&cfg)
+        .env("UNIBIDEX_NO_RT", "1")
+        .output()
+        .expect("runs");
+    let _ = std::fs::remove_dir_all(&dir);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    let summary: serde_json::Value =
+        serde_json::from_str(String::from_utf8_lossy(&out.stdout).trim()).expect("summary");
+    for arm in ["left", "right"] {
+        // The press happened on the followers, through the leader buses' input.
+        assert!(
+            summary["contact_events"][arm].as_u64().unwrap_or(0) >= 2,
+            "{summary}"
+        );
+        let line = err
+            .lines()
+            .find(|l| l.contains("leader bus rendering") && l.contains(&format!("arm=\"{arm}\"")))
+            .unwrap_or_else(|| panic!("no rendering line for {arm}: {err}"));
+        let f = fields(line);
+        let num = |k: &str| -> f64 { f[k].parse().unwrap_or_else(|_| panic!("{k} in {line}")) };
+        // Free motion: the reader thread rendered no contact torque at all, only the leader's
+        // gravity compensation (and damping).
+        assert!(num("free_ticks") > 1000.0, "{line}");
+        assert_eq!(num("free_contact_max_nm"), 0.0, "{line}");
+        assert!(num("gravity_max_nm") > 0.1, "{line}");
+        // In contact: the contact torque the cue asked for, exactly.
+        assert!(num("contact_ticks") > 100.0, "{line}");
+        assert!(num("contact_max_nm") > 0.1, "{line}");
+        assert_eq!(num("contact_error_max_nm"), 0.0, "{line}");
+    }
+}

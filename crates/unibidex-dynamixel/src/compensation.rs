@@ -149,6 +149,9 @@ pub struct Rendered {
     pub total: [f64; 7],
     /// The goal currents, current units (IDs 1..8; the gripper's is 0).
     pub currents: [i16; 8],
+    /// Which contact command this rendering used: the version of the arm's haptic slot (0: none
+    /// yet; set by the reader thread).
+    pub cue: u64,
 }
 
 /// The torque rendering of one leader arm; allocation-free after construction.
@@ -355,7 +358,10 @@ mod tests {
             assert!((r.damping[j] + 0.005).abs() < 1e-12);
             let want = g[j] - 0.005 + contact[j];
             assert!((r.total[j] - want).abs() < 1e-12, "joint {j}");
-            assert_eq!(r.currents[j], XL330_M288.torque_to_current_units(want, 1400));
+            assert_eq!(
+                r.currents[j],
+                XL330_M288.torque_to_current_units(want, 1400)
+            );
         }
         assert_eq!(r.currents[7], 0);
         // A huge contact torque is bounded by the current limit.

@@ -19,22 +19,25 @@ use unibidex_hal::HapticOutput;
 /// bookkeeping in [`LeaderHaptics::render`]).
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
 pub struct RenderStats {
-    /// Ticks without contact (the cue's `contact` off this tick and the two before, so the reader
-    /// thread has caught up).
+    /// Ticks on which the reader thread's newest rendering used a cue without contact.
     pub free_ticks: u64,
-    /// The largest contact torque the reader thread rendered on those ticks, N·m (0: only the
-    /// compensation).
+    /// The largest contact torque rendered on those ticks, N·m (0: only the compensation).
     pub free_contact_max_nm: f64,
-    /// Ticks in contact.
+    /// Ticks on which it used a cue in contact.
     pub contact_ticks: u64,
     /// The largest contact torque rendered in contact, N·m.
     pub contact_max_nm: f64,
-    /// The largest difference between the contact torque rendered and the scaled cue of this
-    /// tick or one of the two before (the reader thread renders the newest it has seen), N·m.
+    /// The largest difference between the contact torque rendered and the scaled cue it used,
+    /// N·m (matched by the command's version, so it is exact whatever the threads' timing).
     pub contact_error_max_nm: f64,
+    /// Ticks whose newest rendering used a cue older than the last [`RING`] (not compared).
+    pub stale_ticks: u64,
     /// The largest gravity torque rendered, N·m.
     pub gravity_max_nm: f64,
 }
+
+/// Commands remembered to match the reader thread's renderings with.
+pub const RING: usize = 16;
 
 /// Torque output to two leader arms.
 #[derive(Debug)]
@@ -42,8 +45,8 @@ pub struct LeaderHaptics {
     arms: Bimanual<Arc<ArmShared>>,
     mode: HapticMode,
     contact_gain: Bimanual<f64>,
-    /// The scaled contact torques of the last three ticks (newest first) and their contact flags.
-    recent: Bimanual<[([f64; 7], bool); 3]>,
+    /// The last [`RING`] commands: version, scaled contact torque, contact flag.
+    recent: Bimanual<[(u64, [f64; 7], bool); RING]>,
     stats: Bimanual<RenderStats>,
 }
 
@@ -63,7 +66,7 @@ impl LeaderHaptics {
             arms,
             mode,
             contact_gain,
-            recent: Bimanual::default(),
+            recent: Bimanual::splat([(0, [0.0; 7], false); RING]),
             stats: Bimanual::default(),
         }
     }
@@ -73,33 +76,32 @@ impl LeaderHaptics {
         self.stats
     }
 
-    fn account(&mut self, arm: Arm, tau: &[f64; 7], contact: bool) {
+    /// Remembers the command just published (version `v`) and compares the reader thread's
+    /// newest rendering with the command it used.
+    fn account(&mut self, arm: Arm, v: u64, tau: &[f64; 7], contact: bool) {
         let g = self.contact_gain[arm];
         let mut scaled = [0.0; 7];
         for j in 0..7 {
             scaled[j] = g * tau[j];
         }
-        let rec = &mut self.recent[arm];
-        rec[2] = rec[1];
-        rec[1] = rec[0];
-        rec[0] = (scaled, contact);
+        self.recent[arm][(v % RING as u64) as usize] = (v, scaled, contact);
         let Some(r) = self.arms[arm].rendered() else {
             return;
         };
         let st = &mut self.stats[arm];
         let amax = |v: &[f64; 7]| v.iter().fold(0.0f64, |m, x| m.max(x.abs()));
         st.gravity_max_nm = st.gravity_max_nm.max(amax(&r.gravity));
-        if rec.iter().all(|(_, c)| !c) {
-            st.free_ticks += 1;
-            st.free_contact_max_nm = st.free_contact_max_nm.max(amax(&r.contact));
-        } else if contact {
+        let (cv, used, in_contact) = self.recent[arm][(r.cue % RING as u64) as usize];
+        if cv != r.cue || r.cue == 0 {
+            st.stale_ticks += 1;
+        } else if in_contact {
             st.contact_ticks += 1;
             st.contact_max_nm = st.contact_max_nm.max(amax(&r.contact));
-            let err = rec
-                .iter()
-                .map(|(t, _)| (0..7).fold(0.0f64, |m, j| m.max((r.contact[j] - t[j]).abs())))
-                .fold(f64::INFINITY, f64::min);
+            let err = (0..7).fold(0.0f64, |m, j| m.max((r.contact[j] - used[j]).abs()));
             st.contact_error_max_nm = st.contact_error_max_nm.max(err);
+        } else {
+            st.free_ticks += 1;
+            st.free_contact_max_nm = st.free_contact_max_nm.max(amax(&r.contact));
         }
     }
 
@@ -120,8 +122,9 @@ impl HapticOutput for LeaderHaptics {
             for (j, t) in tau.iter_mut().enumerate() {
                 *t = cue[arm].leader_torque[j];
             }
-            self.account(arm, &tau, cue[arm].contact);
             self.arms[arm].command_torques(self.mode, &tau);
+            let v = self.arms[arm].command_version();
+            self.account(arm, v, &tau, cue[arm].contact);
         }
     }
 
@@ -146,6 +149,7 @@ impl Drop for LeaderHaptics {
                 contact_ticks = s.contact_ticks,
                 contact_max_nm = s.contact_max_nm,
                 contact_error_max_nm = s.contact_error_max_nm,
+                stale_ticks = s.stale_ticks,
                 gravity_max_nm = s.gravity_max_nm,
                 "leader bus rendering"
             );

@@ -30,8 +30,8 @@ use unibidex_model::{Data, Model, Xarm7Options, forward_kinematics};
 const READING_WORDS: usize = 27;
 /// Words in a haptic command: mode, contact torques[7] (f64 bits, robot convention, N·m).
 const HAPTIC_WORDS: usize = 8;
-/// Words in a rendered record: currents[8], total[7], gravity[7], contact[7].
-const RENDERED_WORDS: usize = 29;
+/// Words in a rendered record: currents[8], total[7], gravity[7], contact[7], cue version.
+const RENDERED_WORDS: usize = 30;
 
 /// One arm's latest reading.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -159,6 +159,11 @@ impl ArmShared {
         self.haptic.write(&w);
     }
 
+    /// The version of the last [`ArmShared::command_torques`] (the number of commands so far).
+    pub fn command_version(&self) -> u64 {
+        self.haptic.version()
+    }
+
     /// What the reader thread last wrote to the servos (none before its first write).
     pub fn rendered(&self) -> Option<Rendered> {
         let (w, v) = loop {
@@ -178,6 +183,7 @@ impl ArmShared {
             r.gravity[j] = f64::from_bits(w[15 + j]);
             r.contact[j] = f64::from_bits(w[22 + j]);
         }
+        r.cue = w[29];
         Some(r)
     }
 
@@ -191,6 +197,7 @@ impl ArmShared {
             w[15 + j] = r.gravity[j].to_bits();
             w[22 + j] = r.contact[j].to_bits();
         }
+        w[29] = r.cue;
         self.rendered.write(&w);
     }
 
@@ -379,7 +386,8 @@ fn worker<T: Transport>(
         // Goal currents after every good read while the servos render: the compensation follows
         // the arm at the bus rate, whatever the control loop does.
         if mode != HapticMode::Off && read_ok {
-            let r = comp.currents(&reading.q, &reading.dq, &contact);
+            let mut r = comp.currents(&reading.q, &reading.dq, &contact);
+            r.cue = haptic_version;
             for k in 0..8 {
                 let c = r.currents[k].to_le_bytes();
                 currents[2 * k] = c[0];
@@ -573,9 +581,21 @@ impl LeaderInput {
     }
 
     /// As [`LeaderInput::emulated`], with the emulated operators' motions (started once both
-    /// arms are calibrated, a replay at its first frame) instead of the scripted one.
-    pub fn emulated_following(seed: u64, motions: Bimanual<Motion>) -> Result<Self, DxlError> {
-        let me = Self::emulated(seed)?;
+    /// arms are calibrated, a replay at its first frame) instead of the scripted one; `exact` as
+    /// in an assembly without errors (the mapped joints are the motion's).
+    pub fn emulated_following(
+        seed: u64,
+        motions: Bimanual<Motion>,
+        exact: bool,
+    ) -> Result<Self, DxlError> {
+        let me = Self::emulated_built(
+            seed,
+            LeaderOptions {
+                min_period: Some(Duration::from_millis(1)),
+                ..LeaderOptions::default()
+            },
+            exact,
+        )?;
         let t0 = unibidex_core::monotonic_now();
         if let Some(h) = me.emulator_handles() {
             for arm in Arm::BOTH {
@@ -596,10 +616,22 @@ impl LeaderInput {
 
     /// As [`LeaderInput::emulated`], with reader options.
     pub fn emulated_with(seed: u64, opts: LeaderOptions) -> Result<Self, DxlError> {
+        Self::emulated_built(seed, opts, false)
+    }
+
+    /// `exact`: the arms are assembled without the emulator's assembly errors (up to 2° per
+    /// servo, which the calibration cannot see), so the mapped joints are the operator's.
+    fn emulated_built(seed: u64, opts: LeaderOptions, exact: bool) -> Result<Self, DxlError> {
         let mut handles = Vec::new();
         let mut buses = Vec::new();
         for (k, arm) in Arm::BOTH.iter().enumerate() {
-            let build = ArmBuild::gello_xarm7(seed.wrapping_add(k as u64));
+            let mut build = ArmBuild::gello_xarm7(seed.wrapping_add(k as u64));
+            if exact {
+                for m in &mut build.mountings {
+                    let q = std::f64::consts::FRAC_PI_2;
+                    m.offset = (m.offset / q).round() * q;
+                }
+            }
             let emu = BusEmulator::gello(&build, 4_000_000, 0, Motion::Script { seed });
             let t = EmulatedTransport::new(emu, true, &format!("emulated-{}", arm.name()));
             let h = t.handle();

@@ -383,6 +383,83 @@ pub fn press_input(cfg: &FileConfig, modality: Modality, seed: u64) -> anyhow::R
     Ok(super::common::scripted_input(op))
 }
 
+/// Still time at each end of the press script on emulated leader arms, s: the session starts a
+/// moment after the emulated operators do.
+const LEADER_PRESS_PAD_S: f64 = 2.0;
+
+/// The press script on emulated GELLO arms (`sim --scripted press --input leader:EMULATED`): each
+/// emulated operator moves its leader along the press script's leader joints (sampled at 250 Hz,
+/// replayed, with [`LEADER_PRESS_PAD_S`] held at each end; the arms assembled without errors),
+/// and the session reads the leaders
+/// through their buses and renders the haptic cue on them with the config's
+/// `[leader_haptics.ARM]` tables (the `leader bus rendering` log line at the end says what the
+/// buses were given in free motion and in contact).
+pub fn press_leader_input(cfg: &FileConfig, seed: u64) -> anyhow::Result<OpenInput> {
+    use unibidex_core::{Nanos, Sample};
+    use unibidex_dynamixel::emulator::Motion;
+    use unibidex_hal::InputDevice;
+    let approach = approach_height(cfg, seed)?;
+    let mut sc = super::common::scripted_config(cfg, Modality::Lf, seed, 1);
+    sc.noise_m = 0.0;
+    let mut op = ScriptedOperator::press(sc, cfg.follower_model(), cfg.home(), approach)?;
+    let d = op.duration();
+    let step = 1.0 / 250.0;
+    let mut frames: Bimanual<Vec<(f64, [f64; 7], f64)>> = Bimanual::default();
+    let mut s = Sample::default();
+    let mut last: Bimanual<Option<([f64; 7], f64)>> = Bimanual::default();
+    let n = (d / step).floor() as usize;
+    for k in 0..=n {
+        let t = k as f64 * step;
+        op.poll(Nanos::from_secs_f64(t), &mut s);
+        for arm in Arm::BOTH {
+            let a = &s.arms[arm];
+            let Some(q) = a.joints else { continue };
+            let mut qa = [0.0; 7];
+            qa.copy_from_slice(q.as_slice());
+            if frames[arm].is_empty() {
+                frames[arm].push((0.0, qa, a.gripper));
+            }
+            frames[arm].push((LEADER_PRESS_PAD_S + t, qa, a.gripper));
+            last[arm] = Some((qa, a.gripper));
+        }
+    }
+    for arm in Arm::BOTH {
+        let Some((q, g)) = last[arm] else {
+            anyhow::bail!(
+                "the press script gave no leader joints for the {} arm",
+                arm.name()
+            );
+        };
+        frames[arm].push((2.0 * LEADER_PRESS_PAD_S + d, q, g));
+    }
+    let motions = frames.map(|f| Motion::Replay { frames: f });
+    // Built without assembly errors: the press goes 0.5–2 mm past the surface, and a servo 2° off
+    // its quarter turn moves the tool by more than that.
+    let mut leader = unibidex_dynamixel::LeaderInput::emulated_following(seed, motions, true)
+        .context("starting the emulated leader arms")?;
+    for arm in Arm::BOTH {
+        leader
+            .set_compensation(arm, &cfg.leader_haptics.arms()[arm])
+            .with_context(|| format!("[leader_haptics.{}]", arm.name()))?;
+    }
+    tracing::info!(
+        approach_m = approach,
+        "press script on emulated leader arms"
+    );
+    let haptics = leader.haptics(unibidex_dynamixel::HapticMode::Current);
+    Ok(OpenInput {
+        device: Box::new(super::common::GatedLeader::new(
+            leader,
+            cfg.engage_threshold_rad,
+        )),
+        haptics: Box::new(haptics),
+        keep: vec![],
+        duration_s: Some(d + LEADER_PRESS_PAD_S),
+        live: true,
+        schedule: vec![],
+    })
+}
+
 fn check(a: CheckArgs) -> anyhow::Result<()> {
     let cfg = FileConfig::load(a.config.as_deref())?;
     let seed = cfg.seed(a.seed);

@@ -148,8 +148,15 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
         super::haptics::Script::Press if args.input == InputSpec::Scripted => {
             super::haptics::press_input(&cfg, modality, seed)?
         }
+        super::haptics::Script::Press
+            if matches!(&args.input, InputSpec::Leader(s) if s == "EMULATED") =>
+        {
+            super::haptics::press_leader_input(&cfg, seed)?
+        }
         super::haptics::Script::Press => {
-            anyhow::bail!("--scripted press is a scripted input: drop --input")
+            anyhow::bail!(
+                "--scripted press is a scripted input: drop --input (or use --input leader:EMULATED)"
+            )
         }
         super::haptics::Script::Default => open_input(&args.input, &cfg, modality, seed)?,
     };
