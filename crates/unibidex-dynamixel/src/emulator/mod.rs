@@ -35,8 +35,8 @@ pub mod pty;
 pub mod servo;
 pub mod transport;
 
-pub use gravity::LeaderGravity;
 pub use engine::{ArmBuild, BusEmulator, EmulatorHandle, Faults, Reply};
+pub use gravity::LeaderGravity;
 pub use motion::{ArmFrame, Motion};
 pub use pty::PtyPort;
 pub use servo::{EmulatedServo, Mounting, Shaft};
