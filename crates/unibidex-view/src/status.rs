@@ -16,7 +16,10 @@
 //! Tick lateness is measured here from the ticks' stamps the way the session's loop measures
 //! it: against deadlines one period apart, re-based after an overrun (a tick later than one
 //! period) and after a tick started early on a sample's arrival (`[loop] phase = "on-sample"`),
-//! which is not counted.
+//! which is not counted. The grid starts at the first tick's stamp and moves back to any tick
+//! that comes before it (counted as on time), so it settles on the loop's own schedule; a stamp
+//! is taken just after the loop's wake-up, so values read a little (under a microsecond on an
+//! idle machine) above the loop's own.
 
 use serde::Serialize;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -65,6 +68,8 @@ pub struct StatusObserver {
     dropped: Arc<AtomicU64>,
     realtime: bool,
     period_ns: u64,
+    /// The loop runs a tick early on a sample's arrival (`[loop] phase = "on-sample"`).
+    on_sample: bool,
     /// The deadline grid: the stamp and count of the tick it starts at.
     anchor: Option<(u64, u64)>,
     count: u64,
@@ -85,9 +90,11 @@ impl StatusObserver {
         };
         let deadline = a.saturating_add((k - k0).saturating_mul(self.period_ns));
         if stamp_ns < deadline {
-            // Started early, on a sample's arrival: the schedule restarts from it.
+            // Before the grid: the grid started on a late tick (the loop's own schedule starts
+            // just before the first tick), or, in the on-sample phase, the tick started early on a
+            // sample's arrival (not counted, as the loop does). The grid restarts from it.
             self.anchor = Some((stamp_ns, k));
-            return (None, false);
+            return (if self.on_sample { None } else { Some(0) }, false);
         }
         let late = stamp_ns - deadline;
         let overrun = late > self.period_ns;
@@ -268,6 +275,8 @@ impl StatusBoard {
             dropped: self.dropped.clone(),
             realtime,
             period_ns: (period_s.max(1e-6) * 1e9) as u64,
+            on_sample: unibidex_runtime::rt::configured_phase()
+                == unibidex_runtime::rt::Phase::OnSample,
             anchor: None,
             count: 0,
         }
@@ -432,19 +441,21 @@ mod tests {
     }
 
     #[test]
-    fn an_early_tick_restarts_the_grid_uncounted() {
+    fn a_tick_before_the_grid_restarts_it() {
+        // The fixed phase (the default): the grid restarts at a tick before it, counted on time.
         let board = StatusBoard::default();
         let mut obs = board.observer(true, 0.004);
-        obs.on_cycle(&rec(0, 0));
-        obs.on_cycle(&rec(1, 4_010_000));
-        obs.on_cycle(&rec(2, 6_000_000)); // early, on a sample
-        obs.on_cycle(&rec(3, 10_000_500));
+        obs.on_cycle(&rec(0, 2_000_000)); // the first tick came late: the grid starts late
+        obs.on_cycle(&rec(1, 4_010_000)); // before the grid (6 ms): the grid moves back to it
+        obs.on_cycle(&rec(2, 8_030_000)); // 20 µs late on the new grid
+        obs.on_cycle(&rec(3, 12_010_500));
         let s = board.status(Vec::new(), 0);
-        assert_eq!(s.tick_lateness_ns.ticks, 3);
+        assert_eq!(s.tick_lateness_ns.ticks, 4);
         assert!(
-            s.tick_lateness_ns.max <= 10_100.0,
+            (s.tick_lateness_ns.max - 20_000.0).abs() <= 21.0,
             "{:?}",
             s.tick_lateness_ns
         );
+        assert_eq!(s.overruns, 0);
     }
 }
