@@ -5,10 +5,14 @@
 //! (the simulated cell, a pair of xArm drivers, emulators) and a [`HapticOutput`] (leader goal
 //! currents, VR vibration). The control loop only ever calls these non-blocking methods; drivers do
 //! their I/O on their own threads and meet the loop through latest-value slots.
+//!
+//! Besides the traits: the last-line command limiter ([`limiter`]) and the foot-pedal driver for
+//! episode control ([`pedal`]).
 
 use unibidex_core::{Bimanual, FollowerState, HapticCue, JointCommand, Modality, Nanos, Sample};
 
 pub mod limiter;
+pub mod pedal;
 
 pub use limiter::{
     CommandLimiter, FollowerLimits, Intervention, InterventionCounts, LimiterCounts, LimiterReport,

@@ -22,28 +22,7 @@ pub enum EpisodeCmd {
     Discard,
 }
 
-/// What an operator's button or pedal press asks of the episodes, before it is turned into an
-/// [`EpisodeCmd`] by [`ButtonControl`] (which knows whether an episode is running).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum EpisodeAction {
-    /// Start an episode, or stop and save the running one.
-    Toggle,
-    /// Throw the running episode away (nothing happens when none runs).
-    Discard,
-    /// Save the running episode, if any, and start the next one at once.
-    Next,
-}
-
-impl EpisodeAction {
-    /// The action's name as written in config files: `toggle`, `discard`, `next`.
-    pub fn name(self) -> &'static str {
-        match self {
-            EpisodeAction::Toggle => "toggle",
-            EpisodeAction::Discard => "discard",
-            EpisodeAction::Next => "next",
-        }
-    }
-}
+pub use unibidex_hal::pedal::EpisodeAction;
 
 /// The episode state machine of the operator inputs: maps the device's edge-triggered buttons
 /// and pedal presses ([`EpisodeAction`]) to episode commands, and follows the commands other

@@ -14,7 +14,6 @@ pub mod error;
 pub mod export;
 pub mod features;
 pub mod observer;
-pub mod pedal;
 pub mod provenance;
 pub mod quantile;
 pub mod rawlog;
@@ -34,10 +33,12 @@ pub use export::{
 };
 pub use features::FeatureSet;
 pub use observer::{FrameFeed, OnInterrupt, RecordObserver};
-pub use pedal::{PedalConfig, PedalInput};
 pub use provenance::{EpisodeSource, LogIdentity, SessionInfo};
 pub use recorder::{
     CameraStatus, CycleSink, Recorder, RecorderCamera, RecorderConfig, RecorderSink, RecorderStatus,
 };
 pub use replay::{McapInput, ReplayEvent};
 pub use storage::ByteBudget;
+/// The foot-pedal driver lives with the input devices (`unibidex_hal::pedal`).
+pub use unibidex_hal::pedal;
+pub use unibidex_hal::pedal::{PedalConfig, PedalInput};

@@ -5,8 +5,8 @@
 //! that sends key events. [`PedalInput::start`] opens it (or any readable file or FIFO of the
 //! same records, for tests and scripted input) and reads it on a thread of its own; the control
 //! thread takes the resulting [`EpisodeAction`]s with [`PedalInput::try_action`], which never
-//! blocks, and feeds them to the same [`ButtonControl`](crate::episode::ButtonControl) the VR
-//! buttons use.
+//! blocks, and feeds them to the same episode state machine (the record crate's
+//! `ButtonControl`) the VR buttons use.
 //!
 //! Default mapping (a 3-pedal switch sends `a`, `b`, `c` out of the box): left `KEY_A` =
 //! discard, middle `KEY_B` = start / stop and save, right `KEY_C` = save and start the next
@@ -23,7 +23,6 @@ pub mod keymap;
 pub use event::{EVENT_SIZE, EventParser, InputEvent};
 pub use keymap::{KeyCode, KeyMap, PressFilter};
 
-use crate::episode::EpisodeAction;
 use serde::Deserialize;
 use std::fs::File;
 use std::io::Read;
@@ -32,6 +31,29 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc::{Receiver, Sender, channel};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
+
+/// What an operator's button or pedal press asks of the episodes, before the recorder turns it into
+/// an episode command (it knows whether an episode is running).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum EpisodeAction {
+    /// Start an episode, or stop and save the running one.
+    Toggle,
+    /// Throw the running episode away (nothing happens when none runs).
+    Discard,
+    /// Save the running episode, if any, and start the next one at once.
+    Next,
+}
+
+impl EpisodeAction {
+    /// The action's name as written in config files: `toggle`, `discard`, `next`.
+    pub fn name(self) -> &'static str {
+        match self {
+            EpisodeAction::Toggle => "toggle",
+            EpisodeAction::Discard => "discard",
+            EpisodeAction::Next => "next",
+        }
+    }
+}
 
 /// The `[pedal]` table of the config file.
 #[derive(Debug, Clone, PartialEq, Eq, Deserialize)]

@@ -1,8 +1,8 @@
 //! Which key code does what, and the press filter (edge on press, autorepeat ignored, bounces
 //! debounced).
 
+use super::EpisodeAction;
 use super::event::{EV_KEY, InputEvent, KEY_PRESS};
-use crate::episode::EpisodeAction;
 use serde::Deserialize;
 
 /// A Linux key code (`KEY_A` = 30, …), written in config files as a number or a name.
