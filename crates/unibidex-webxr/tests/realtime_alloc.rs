@@ -71,7 +71,11 @@ fn poll_and_render_do_not_allocate() {
     haptics.render(&cue);
     let before = unibidex_testalloc::this_thread();
     let mut fresh = 0;
-    for k in 0..1000 {
+    // At least 1000 ticks, and on until enough samples came (the rate-limited haptics make a
+    // tick cheap, so 1000 of them can pass before a loaded machine delivers 50 frames).
+    let t1 = std::time::Instant::now();
+    let mut k = 0u64;
+    while k < 1000 || (fresh <= 50 && t1.elapsed() < Duration::from_secs(5)) {
         if input.poll(Nanos(k), &mut s) == Poll::Fresh {
             fresh += 1;
         }
@@ -79,6 +83,7 @@ fn poll_and_render_do_not_allocate() {
         cue.right.vibration_s = 0.1;
         haptics.render(&cue);
         std::thread::sleep(Duration::from_micros(500));
+        k += 1;
     }
     let during = unibidex_testalloc::this_thread() - before;
     assert_eq!(during, 0, "allocations on the control path");
