@@ -109,8 +109,11 @@ pub struct StageTimes {
     pub kinematics_ns: u32,
     /// Retargeting (device poses to tool targets).
     pub retarget_ns: u32,
-    /// The control law, the PD term and the safety layer of both arms.
+    /// The control law and the PD term of both arms.
     pub control_ns: u32,
+    /// The safety layer of both arms (joint position limits with braking, velocity and
+    /// acceleration limits, the tool speed limit, the inter-arm distance, the watchdog).
+    pub safety_ns: u32,
     /// Whether the step stages above were timed this tick.
     pub step_timed: bool,
 }

@@ -250,6 +250,7 @@ impl Pipeline {
         rec.stages.kinematics_ns = 0;
         rec.stages.retarget_ns = 0;
         rec.stages.control_ns = 0;
+        rec.stages.safety_ns = 0;
         if !(state.left.online && state.right.online) {
             // A follower is not reporting: hold both arms, forget the controller's history, and
             // re-anchor once both are back. The record of such a tick has no kinematics: its tool
@@ -328,11 +329,14 @@ impl Pipeline {
             capsules: &self.capsules[arm],
         };
         let kin = Bimanual::new(view(Arm::Left), view(Arm::Right));
+        self.control.set_timed(timed);
         let out = self.control.step(&kin, &pre.arms, &targets);
         let t_control = timed.then(std::time::Instant::now);
         rec.stages.kinematics_ns = span_ns(t_pre, t_kin);
         rec.stages.retarget_ns = span_ns(t_kin, t_retarget);
-        rec.stages.control_ns = span_ns(t_retarget, t_control);
+        // The law and PD apart from the safety layer, which the controller timed itself.
+        rec.stages.safety_ns = out.safety_ns;
+        rec.stages.control_ns = span_ns(t_retarget, t_control).saturating_sub(out.safety_ns);
         if out.resume {
             self.retarget.request_reanchor();
         }

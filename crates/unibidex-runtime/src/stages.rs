@@ -8,13 +8,14 @@ use serde::{Deserialize, Serialize};
 use unibidex_core::cycle::StageTimes;
 
 /// The stages, in the order of the chain.
-pub const STAGES: [&str; 8] = [
+pub const STAGES: [&str; 9] = [
     "device_to_server",
     "sample_age",
     "preprocess",
     "kinematics",
     "retarget",
     "control",
+    "safety",
     "step",
     "command_out",
 ];
@@ -33,8 +34,10 @@ pub struct StageHistograms {
     pub kinematics: Lateness,
     /// Retargeting.
     pub retarget: Lateness,
-    /// Control law, PD and safety layer.
+    /// Control law and PD.
     pub control: Lateness,
+    /// The safety layer.
+    pub safety: Lateness,
     /// The whole step (the stages above and the writing of the cycle record).
     pub step: Lateness,
     /// The tick's command handed to the follower to its bytes written to the socket or bus
@@ -64,6 +67,7 @@ impl StageHistograms {
                 self.kinematics.record_ns(u64::from(s.kinematics_ns));
                 self.retarget.record_ns(u64::from(s.retarget_ns));
                 self.control.record_ns(u64::from(s.control_ns));
+                self.safety.record_ns(u64::from(s.safety_ns));
             }
         }
         self.step.record_ns(step_ns);
@@ -89,7 +93,7 @@ impl StageHistograms {
         }
     }
 
-    fn each(&self) -> [&Lateness; 8] {
+    fn each(&self) -> [&Lateness; 9] {
         [
             &self.device_to_server,
             &self.sample_age,
@@ -97,12 +101,13 @@ impl StageHistograms {
             &self.kinematics,
             &self.retarget,
             &self.control,
+            &self.safety,
             &self.step,
             &self.command_out,
         ]
     }
 
-    fn each_mut(&mut self) -> [&mut Lateness; 8] {
+    fn each_mut(&mut self) -> [&mut Lateness; 9] {
         [
             &mut self.device_to_server,
             &mut self.sample_age,
@@ -110,6 +115,7 @@ impl StageHistograms {
             &mut self.kinematics,
             &mut self.retarget,
             &mut self.control,
+            &mut self.safety,
             &mut self.step,
             &mut self.command_out,
         ]
@@ -125,6 +131,7 @@ impl StageHistograms {
             kinematics: q(&self.kinematics),
             retarget: q(&self.retarget),
             control: q(&self.control),
+            safety: q(&self.safety),
             step: q(&self.step),
             command_out: q(&self.command_out),
             clock_offset_uncertainty: None,
@@ -175,8 +182,10 @@ pub struct StageLatency {
     pub kinematics: StageQuantiles,
     /// Retargeting.
     pub retarget: StageQuantiles,
-    /// Control law, PD and safety layer.
+    /// Control law and PD.
     pub control: StageQuantiles,
+    /// The safety layer.
+    pub safety: StageQuantiles,
     /// The whole step.
     pub step: StageQuantiles,
     /// The tick's command to its bytes written (followers that report it; else `count` 0).
@@ -188,7 +197,7 @@ pub struct StageLatency {
 
 impl StageLatency {
     /// `(name, quantiles)` of every stage, in the order of the chain.
-    pub fn stages(&self) -> [(&'static str, StageQuantiles); 8] {
+    pub fn stages(&self) -> [(&'static str, StageQuantiles); 9] {
         let v = [
             self.device_to_server,
             self.sample_age,
@@ -196,6 +205,7 @@ impl StageLatency {
             self.kinematics,
             self.retarget,
             self.control,
+            self.safety,
             self.step,
             self.command_out,
         ];
@@ -244,6 +254,7 @@ mod tests {
             kinematics_ns: 400,
             retarget_ns: 200,
             control_ns: 800,
+            safety_ns: 150,
             step_timed: true,
         };
         h.record_tick(&s, true, 1_600);
@@ -267,6 +278,8 @@ mod tests {
         assert_eq!(r.command_out.count, 1);
         assert!(r.device_to_server.p50.abs_diff(2_000_000) <= 2_000);
         assert!(r.control.p99.abs_diff(800) <= 1);
+        assert_eq!(r.safety.count, 2);
+        assert!(r.safety.p99.abs_diff(150) <= 1);
         assert_eq!(r.step.max, 1_600);
         let mut m = StageHistograms::new();
         m.add(&h);

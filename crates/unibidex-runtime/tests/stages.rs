@@ -127,6 +127,7 @@ fn a_session_measures_the_injected_delays_and_times_every_step_stage() {
         ("kinematics", l.kinematics),
         ("retarget", l.retarget),
         ("control", l.control),
+        ("safety", l.safety),
     ] {
         assert_eq!(q.count, timed, "{name}: {q:?}");
         assert!(q.p50 > 0 && q.p50 < 1_000_000, "{name}: {q:?}");
@@ -134,7 +135,7 @@ fn a_session_measures_the_injected_delays_and_times_every_step_stage() {
     }
     assert_eq!(l.step.count, ticks);
     // The stages are parts of the step (medians of different ticks, so only roughly).
-    let parts = l.preprocess.p50 + l.kinematics.p50 + l.retarget.p50 + l.control.p50;
+    let parts = l.preprocess.p50 + l.kinematics.p50 + l.retarget.p50 + l.control.p50 + l.safety.p50;
     assert!(parts <= 2 * l.step.p99, "{l:?}");
     // No follower here reports its command bytes.
     assert_eq!(l.command_out.count, 0);
@@ -151,6 +152,7 @@ fn recording_the_stages_allocates_nothing() {
         kinematics_ns: 400,
         retarget_ns: 80,
         control_ns: 700,
+        safety_ns: 120,
         step_timed: true,
     };
     let ((), n) = unibidex_testalloc::count(|| {

@@ -119,6 +119,9 @@ pub struct ControlOutput {
     pub last_trip: Option<TripReason>,
     /// Watchdog trips so far.
     pub watchdog_trips: u32,
+    /// The safety layer's time this step, ns, when the step was timed
+    /// ([`Controller::set_timed`]); 0 otherwise.
+    pub safety_ns: u32,
 }
 
 /// What the laws and the PD term remember of one arm (the safety layer keeps its own).
@@ -163,6 +166,8 @@ pub struct BimanualController {
     state: Bimanual<ArmState>,
     nearest: NearestTracker,
     safety: SafetyLayer,
+    /// Time the safety layer on the next steps ([`Controller::set_timed`]).
+    timed: bool,
     out: ControlOutput,
 }
 
@@ -222,6 +227,7 @@ impl BimanualController {
             state: Bimanual::default(),
             nearest: NearestTracker::default(),
             safety: SafetyLayer::new(safety, watchdog, dt, limits),
+            timed: false,
             out: ControlOutput::default(),
         }
     }
@@ -247,6 +253,12 @@ impl BimanualController {
         self.state = Bimanual::default();
         self.safety.reset();
         self.nearest.reset();
+    }
+
+    /// Whether the next steps time their safety layer (`ControlOutput::safety_ns`): the
+    /// pipeline sets it on the ticks whose stages it times.
+    pub fn set_timed(&mut self, timed: bool) {
+        self.timed = timed;
     }
 
     /// Why the watchdog last tripped.
@@ -294,7 +306,11 @@ impl BimanualController {
                 v[arm] = pd(&self.c, self.dt, self.inv_dt, st, &dq);
             }
         }
+        let t_safety = self.timed.then(std::time::Instant::now);
         let so = self.safety.apply(kin, &mut v, &steps);
+        self.out.safety_ns = t_safety.map_or(0, |t| {
+            u32::try_from(t.elapsed().as_nanos()).unwrap_or(u32::MAX)
+        });
         for arm in Arm::BOTH {
             let o = &mut self.out.arms[arm];
             o.joint_limit_hits = so.hits[arm].position;

@@ -105,7 +105,7 @@ pub fn cycle() -> Value {
             "watchdog_trips": int(), "inter_arm_distance_m": num(), "step_ns": int(),
             "stages": object(json!({
                 "device_to_server_ns": int(), "sample_age_ns": int(), "preprocess_ns": int(),
-                "kinematics_ns": int(), "retarget_ns": int(), "control_ns": int(),
+                "kinematics_ns": int(), "retarget_ns": int(), "control_ns": int(), "safety_ns": int(),
                 "step_timed": {"type": "boolean"},
             })),
             "left": arm.clone(), "right": arm,

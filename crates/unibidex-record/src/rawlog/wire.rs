@@ -636,6 +636,7 @@ mod tests {
                 kinematics_ns: 410,
                 retarget_ns: 70,
                 control_ns: 820,
+                safety_ns: 210,
                 step_timed: true,
             },
             ..CycleRecord::default()
