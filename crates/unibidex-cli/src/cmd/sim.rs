@@ -148,9 +148,7 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
         super::haptics::Script::Press if args.input == InputSpec::Scripted => {
             super::haptics::press_input(&cfg, modality, seed)?
         }
-        super::haptics::Script::Press
-            if matches!(&args.input, InputSpec::Leader(s) if s == "EMULATED") =>
-        {
+        super::haptics::Script::Press if matches!(&args.input, InputSpec::Leader(s) if s == "EMULATED") => {
             super::haptics::press_leader_input(&cfg, seed)?
         }
         super::haptics::Script::Press => {

@@ -107,8 +107,9 @@ pub fn run(args: TeleopArgs) -> anyhow::Result<()> {
     // The config's haptics identification, for the followers in use: `xarm/IP` entries for
     // xArms (`haptics identify --xarm`), the simulated cell's otherwise.
     let names = match (args.follower, args.left_ip, args.right_ip) {
-        (TeleopFollower::Xarm, Some(l), Some(r)) => unibidex_core::Bimanual::new(l, r)
-            .map(super::haptics_xarm::xarm_arm_name),
+        (TeleopFollower::Xarm, Some(l), Some(r)) => {
+            unibidex_core::Bimanual::new(l, r).map(super::haptics_xarm::xarm_arm_name)
+        }
         _ => unibidex_core::Bimanual::new(
             super::haptics::sim_arm_name(unibidex_core::Arm::Left),
             super::haptics::sim_arm_name(unibidex_core::Arm::Right),
