@@ -4,7 +4,8 @@
 //!
 //! 1. per arm, clamps each joint's velocity change to the acceleration limit, then the velocity
 //!    to the velocity limit, then to what still stops inside the joint's position limits (with the
-//!    configured margin) when braking at the acceleration limit ([`SafetyLayer::limit_joints`]);
+//!    configured margin) when braking at the acceleration limit, never changing the velocity
+//!    faster than that limit ([`SafetyLayer::limit_joints`]);
 //! 2. per arm, scales the whole command so that the tool stays within the Cartesian speed limit,
 //!    with the follower's own deviation from its last command predicted one tick ahead
 //!    ([`SafetyLayer::limit_tool_speed`]);
@@ -234,34 +235,55 @@ impl SafetyLayer {
             let vv = clamp(va, -vmax, vmax);
             vel_hits += u32::from(vv != va);
             // Position, with room to brake at the acceleration limit: the largest velocity toward
-            // each limit that still stops inside it is min(room / dt, sqrt(2 a room)), never
-            // asked to exceed vmax backwards. The square root is only taken when the braking
-            // bound is the one that binds (rarely).
+            // each limit that still stops inside it, braking by a·dt a tick (a velocity held for
+            // a tick at a time: v, v − a·dt, … covers v²/2a + v·dt/2), is
+            // min(room / dt, sqrt(h² + 2 a room) − h) with h = a·dt/2, never asked to exceed
+            // vmax backwards. The square root is only taken when the braking bound is the one
+            // that binds (rarely).
             let room_hi = b.hi[i] - q[i];
             let room_lo = q[i] - b.lo[i];
             let mut v_hi = room_hi * self.inv_dt;
             let mut v_lo = -room_lo * self.inv_dt;
+            let h = 0.5 * b.dv_max[i];
             if vv > 0.0 {
                 let r2 = b.two_a[i] * if room_hi > 0.0 { room_hi } else { 0.0 };
-                if vv * vv > r2 && v_hi > r2.sqrt() {
-                    v_hi = r2.sqrt();
+                if vv * (vv + 2.0 * h) > r2 {
+                    let vb = (h * h + r2).sqrt() - h;
+                    if v_hi > vb {
+                        v_hi = vb;
+                    }
                 }
             } else if vv < 0.0 {
                 let r2 = b.two_a[i] * if room_lo > 0.0 { room_lo } else { 0.0 };
-                if vv * vv > r2 && v_lo < -r2.sqrt() {
-                    v_lo = -r2.sqrt();
+                if vv * (vv - 2.0 * h) > r2 {
+                    let vb = (h * h + r2).sqrt() - h;
+                    if v_lo < -vb {
+                        v_lo = -vb;
+                    }
                 }
             }
             let v_hi = if v_hi < -vmax { -vmax } else { v_hi };
             let v_lo = if v_lo > vmax { vmax } else { v_lo };
-            v[i] = if vv > v_hi {
+            let vpos = if vv > v_hi {
                 v_hi
             } else if vv < v_lo {
                 v_lo
             } else {
                 vv
             };
-            pos_hits += u32::from(v[i] != vv);
+            pos_hits += u32::from(vpos != vv);
+            // The position bound never speeds a joint up or reverses it faster than the
+            // acceleration limit allows (slowing toward a stop is always allowed, as in the
+            // last-line limiter): a joint found past its margin (pushed there, or measured there)
+            // is brought back at the limit instead of reversed in one tick, which no follower can
+            // do and the limiter would refuse, holding the arm.
+            let dv = b.dv_max[i];
+            let (lo, hi) = if vp >= 0.0 {
+                (if vp - dv < 0.0 { vp - dv } else { 0.0 }, vp + dv)
+            } else {
+                (vp - dv, if vp + dv > 0.0 { vp + dv } else { 0.0 })
+            };
+            v[i] = clamp(vpos, lo, hi);
         }
         LimitHits {
             position: pos_hits,
@@ -527,6 +549,39 @@ mod tests {
             (q[0] - hi).abs() < 1e-6,
             "the joint stops at the margin: {q:?}"
         );
+    }
+
+    #[test]
+    fn a_joint_past_its_margin_comes_back_within_the_acceleration_limit() {
+        let cfg = SafetyConfig::default();
+        let a = cfg.acceleration_limit.min(50.0);
+        let mut s = layer(WatchdogConfig::default());
+        let hi = 2.0 - cfg.joint_margin_rad;
+        // Moving up at 0.3 rad/s, already 0.01 rad past the margin (pushed there).
+        let mut q = JointVec::repeat(hi + 0.01);
+        let mut v_prev = JointVec::repeat(0.3);
+        s.commit(Arm::Left, &q, &v_prev, false);
+        let mut peak = q[0];
+        for _ in 0..500 {
+            let mut v = JointVec::repeat(1.0);
+            s.limit_joints(Arm::Left, &mut v, &q);
+            for i in 0..7 {
+                // Slowing toward a stop is free; any other change is within a·dt.
+                let slowing = v[i] * v_prev[i] >= 0.0 && v[i].abs() <= v_prev[i].abs();
+                assert!(
+                    slowing || (v[i] - v_prev[i]).abs() <= a * DT * (1.0 + 1e-9),
+                    "a velocity step from {} to {} rad/s in one tick",
+                    v_prev[i],
+                    v[i]
+                );
+            }
+            s.commit(Arm::Left, &q, &v, false);
+            v_prev = v;
+            q += v * DT;
+            peak = peak.max(q[0]);
+        }
+        assert!(peak < 2.0, "the hard limit is never reached: {peak}");
+        assert!((q[0] - hi).abs() < 1e-3, "back at the margin: {q:?}");
     }
 
     #[test]
