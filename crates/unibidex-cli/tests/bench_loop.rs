@@ -91,7 +91,7 @@ fn loop_settings_pin_the_control_thread_or_are_refused() {
         let sched = v["loop"]["scheduling"].as_str().unwrap();
         assert!(sched.ends_with(", CPU 1"), "{sched}");
     }
-    // `auto` (the default) gives a real-time session the highest CPU where there are two or
+    // `auto` (the default) gives a real-time session the highest CPU where there are three or
     // more; `none` leaves the control thread unpinned.
     let sched_of = |toml: &str| {
         let out = run(toml);
@@ -105,7 +105,7 @@ fn loop_settings_pin_the_control_thread_or_are_refused() {
         v["loop"]["scheduling"].as_str().unwrap().to_string()
     };
     let auto = sched_of("[loop]\n");
-    if cpus >= 2 {
+    if cpus >= 3 {
         assert!(auto.contains(", CPU "), "{auto}");
     } else {
         assert!(!auto.contains("CPU"), "{auto}");

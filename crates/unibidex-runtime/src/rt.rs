@@ -86,7 +86,9 @@ impl Default for LoopSettings {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum CpuChoice {
     /// The highest-numbered CPU the process may use, for real-time sessions only, where the
-    /// process may use at least two (the default). Off-line sessions keep every CPU.
+    /// process may use at least three (the default), so that at least two are left for the
+    /// rest. On two CPUs the control thread is not pinned: three 640×480 cameras need about 0.9
+    /// of a core and do not keep up on one. Off-line sessions keep every CPU.
     #[default]
     Auto,
     /// No pinning: the control thread shares the CPUs with everything else.
@@ -261,7 +263,7 @@ pub fn apply_loop_settings(s: &LoopSettings, realtime: bool) -> Result<(), LoopS
             None => {
                 if realtime {
                     tracing::info!(
-                        "loop.cpu = auto: this process may use only CPUs {allowed:?}; the control thread shares them"
+                        "loop.cpu = auto: this process may use CPUs {allowed:?}, fewer than {AUTO_PIN_MIN_CPUS}: the control thread shares them (loop.cpu = N pins it anyway)"
                     );
                 }
                 return Ok(());
@@ -278,10 +280,14 @@ pub fn apply_loop_settings(s: &LoopSettings, realtime: bool) -> Result<(), LoopS
     Ok(())
 }
 
+/// The fewest CPUs on which `auto` pins the control thread: one for it, the others for cameras,
+/// encoders, servers and drivers.
+pub const AUTO_PIN_MIN_CPUS: usize = 3;
+
 /// The CPU `auto` picks: the highest-numbered of `allowed` (CPU 0 usually takes the most
-/// interrupts), for a real-time session with at least two CPUs; none otherwise.
+/// interrupts), for a real-time session with at least [`AUTO_PIN_MIN_CPUS`]; none otherwise.
 fn auto_cpu(allowed: &[usize], realtime: bool) -> Option<usize> {
-    if !realtime || allowed.len() < 2 {
+    if !realtime || allowed.len() < AUTO_PIN_MIN_CPUS {
         return None;
     }
     allowed.iter().copied().max()
@@ -376,14 +382,15 @@ mod tests {
     }
 
     #[test]
-    fn auto_takes_the_highest_cpu_of_a_real_time_session_with_two_or_more() {
-        assert_eq!(auto_cpu(&[0, 1], true), Some(1));
+    fn auto_takes_the_highest_cpu_of_a_real_time_session_with_three_or_more() {
+        assert_eq!(auto_cpu(&[0, 1, 2], true), Some(2));
         assert_eq!(auto_cpu(&[0, 2, 5], true), Some(5));
         assert_eq!(
-            auto_cpu(&[0, 1], false),
+            auto_cpu(&[0, 1, 2, 3], false),
             None,
             "off-line sessions keep every CPU"
         );
+        assert_eq!(auto_cpu(&[0, 1], true), None, "two CPUs are shared");
         assert_eq!(auto_cpu(&[3], true), None, "one CPU is left to everything");
         assert_eq!(auto_cpu(&[], true), None);
     }
