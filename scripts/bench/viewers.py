@@ -77,11 +77,14 @@ class Viewers:
             time.sleep(0.05)
         return None
 
-    def _reader(self):
-        s = self._wait_connect()
+    def _read(self, s, nbytes, pause):
+        """Reads `nbytes` at a time from `s` (pausing `pause` s before each read) until stopped
+        or closed, counting what arrives."""
         while s and not self.stop.is_set():
+            if pause:
+                time.sleep(pause)
             try:
-                n = len(s.recv(65536))
+                n = len(s.recv(nbytes))
             except socket.timeout:
                 continue
             except OSError:
@@ -93,23 +96,12 @@ class Viewers:
         if s:
             s.close()
 
+    def _reader(self):
+        self._read(self._wait_connect(), 65536, 0.0)
+
     def _slow(self):
         # A slow link: a small receive buffer, 2 kB read every 100 ms (about 20 kB/s).
-        s = self._wait_connect(rcvbuf=4096)
-        while s and not self.stop.is_set():
-            time.sleep(0.1)
-            try:
-                n = len(s.recv(2048))
-            except socket.timeout:
-                continue
-            except OSError:
-                break
-            if n == 0:
-                break
-            with self.lock:
-                self.bytes += n
-        if s:
-            s.close()
+        self._read(self._wait_connect(rcvbuf=4096), 2048, 0.1)
 
     def _churn(self):
         # Connect, take a few updates, drop the connection without a close frame, again.

@@ -79,20 +79,7 @@ fn loop_settings_pin_the_control_thread_or_are_refused() {
             .unwrap()
     };
     let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
-    if cpus >= 2 {
-        let out = run("[loop]\ncpu = 1\n");
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        let text = String::from_utf8_lossy(&out.stdout);
-        let v: serde_json::Value = serde_json::from_str(text.lines().last().unwrap()).unwrap();
-        let sched = v["loop"]["scheduling"].as_str().unwrap();
-        assert!(sched.ends_with(", CPU 1"), "{sched}");
-    }
-    // `auto` (the default) gives a real-time session the highest CPU where there are three or
-    // more; `none` leaves the control thread unpinned.
+    // What a session reports of its scheduling under `toml`.
     let sched_of = |toml: &str| {
         let out = run(toml);
         assert!(
@@ -104,6 +91,12 @@ fn loop_settings_pin_the_control_thread_or_are_refused() {
         let v: serde_json::Value = serde_json::from_str(text.lines().last().unwrap()).unwrap();
         v["loop"]["scheduling"].as_str().unwrap().to_string()
     };
+    if cpus >= 2 {
+        let sched = sched_of("[loop]\ncpu = 1\n");
+        assert!(sched.ends_with(", CPU 1"), "{sched}");
+    }
+    // `auto` (the default) gives a real-time session the highest CPU where there are three or
+    // more; `none` leaves the control thread unpinned.
     let auto = sched_of("[loop]\n");
     if cpus >= 3 {
         assert!(auto.contains(", CPU "), "{auto}");

@@ -182,12 +182,7 @@ fn identify(a: IdentifyArgs) -> anyhow::Result<()> {
                     a.duration,
                 )
                 .with_context(|| format!("identifying the {} arm", arm.name()))?;
-                tracing::info!(
-                    arm = arm.name(),
-                    samples = fit.friction.samples,
-                    "identified"
-                );
-                fits[arm] = Some(fit);
+                fits[arm] = Some(identified(arm, fit));
             }
             let ip = Bimanual::new(l, r);
             (
@@ -201,12 +196,7 @@ fn identify(a: IdentifyArgs) -> anyhow::Result<()> {
                     .context("building the simulated cell")?;
                 let fit = sweep_and_fit(&mut cell, arm, hcfg, &model, home[arm], a.duration)
                     .with_context(|| format!("identifying the {} arm", arm.name()))?;
-                tracing::info!(
-                    arm = arm.name(),
-                    samples = fit.friction.samples,
-                    "identified"
-                );
-                fits[arm] = Some(fit);
+                fits[arm] = Some(identified(arm, fit));
             }
             (
                 Bimanual::new(sim_arm_name(Arm::Left), sim_arm_name(Arm::Right)),
@@ -245,6 +235,16 @@ fn identify(a: IdentifyArgs) -> anyhow::Result<()> {
         println!("saved to {}", out.display());
     }
     Ok(())
+}
+
+/// Logs that `arm` was identified and returns its fit.
+fn identified(arm: Arm, fit: PayloadFit) -> PayloadFit {
+    tracing::info!(
+        arm = arm.name(),
+        samples = fit.friction.samples,
+        "identified"
+    );
+    fit
 }
 
 /// `secs` of free-space sweep of `arm` on `cell` (every joint both ways, from rest), with a
