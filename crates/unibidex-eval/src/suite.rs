@@ -23,11 +23,12 @@ pub const CELLS: [(Modality, ControllerKind); 4] = [
 /// Trials per cell of the default suite. A 40-trial pilot (seed 0) saw the leader-arm overall
 /// difference as 8 against 4 discordant trials (UniBiDex LF alone 20 %, Naive LF alone 10 %); at
 /// those rates the exact McNemar test has about 70 % power at α = 0.05 with 200 paired trials
-/// (80 % needs about 250), and 200 trials per cell run in under 10 minutes on 2 cores. The VR
+/// (80 % needs about 250); 200 trials per cell take about 11 minutes on 2 free cores (timed:
+/// 11 min 7 s; 180 fit in 10). The VR
 /// pilot showed no overall difference (4 against 4): no number of trials gives power for that.
 /// The default runs the UniBiDex cells with the per-task `Q_ref` sets only (four cells; the
 /// recording of the five sets adds about 3 s of CPU time); `--qref both` runs six cells, 1.5 times
-/// as long (about 13 minutes at 200 trials on 2 free cores).
+/// as long (about 17 minutes at 200 trials on 2 free cores).
 pub const DEFAULT_TRIALS: usize = 200;
 
 /// Settings of a suite run.

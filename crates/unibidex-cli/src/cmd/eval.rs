@@ -11,7 +11,7 @@ use unibidex_eval::{QrefVariant, Subtask, SuiteOptions, SuiteResult, run_suite_u
 pub struct EvalArgs {
     /// Seeded trials per (modality, controller) cell (per suite seed). The default, 200, gives
     /// the exact McNemar test about 70 % power for the leader-arm overall difference seen in a
-    /// 40-trial pilot, and runs in under 10 minutes on 2 cores.
+    /// 40-trial pilot; it takes about 11 minutes on 2 free cores (180 fits in 10).
     #[arg(long, default_value_t = unibidex_eval::suite::DEFAULT_TRIALS, value_parser = super::settings::int_in::<usize>(1, 100_000, ""))]
     pub trials: usize,
     /// A quick run for CI: 2 trials per cell (overrides `--trials`).
