@@ -345,6 +345,11 @@ fn joint_move(arm: &mut SimArm, ctl: &mut ControllerState, params: &[u8], home: 
             "joint move outside modes 0 and 6",
         ));
     }
+    if let Some(o) =
+        position::refuse_after_blend(ctl, if home { "move_gohome" } else { "joint move" })
+    {
+        return o;
+    }
     let cfg = *arm.config();
     for (i, &t) in target.iter().enumerate() {
         // An infinite entry keeps that joint where it is (the SDK's single-joint move).
@@ -381,7 +386,20 @@ fn extra_register(
     match r {
         REG_MOVE_JOINT => joint_move(arm, ctl, params, false),
         REG_MOVE_HOME => joint_move(arm, ctl, params, true),
-        REG_MOVE_JOINTB => joint_move(arm, ctl, params, false),
+        REG_MOVE_JOINTB => {
+            // MOVE_JOINTB carries the radius where MOVE_JOINT has the move time.
+            let radius = ParamReader::new(params).f32s::<10>().map_or(-1.0, |f| f[9]);
+            if radius > 0.0 {
+                tracing::warn!(
+                    radius,
+                    "emulator: blending radius on a joint move is not emulated; refused"
+                );
+                return Outcome::Refused(Refusal::UnsupportedValue(
+                    "blending radius on a joint move",
+                ));
+            }
+            joint_move(arm, ctl, params, false)
+        }
         r if position::handles(r) => position::request(arm, ctl, r, params),
         r if services::handles(r) => services::request(arm, ctl, r, params, w),
         r if gpio::handles(r) => gpio::request(arm, ctl, r, params, w),

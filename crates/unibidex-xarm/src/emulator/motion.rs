@@ -10,6 +10,7 @@
 //! is the `cmdnum` the controller reports. A stop (`set_state(4)`), an error or a mode change
 //! empties it; a pause (`set_state(3)`) freezes the move in progress until `set_state(0)`.
 
+use super::cartesian::Blendable;
 use super::feedback::{CODE_DISCARD, CODE_SUCCESS, Tag};
 use super::gpio::Action;
 #[cfg(test)]
@@ -34,49 +35,94 @@ pub struct JointMove {
     pub acc: f64,
 }
 
-/// A trapezoidal (or triangular) profile of path length `d` from 0 to `d`.
+/// A trapezoidal (or triangular) profile of path length `d` from 0 to `d`, from a start speed
+/// `v0` (0 from rest) to rest: it accelerates (or slows) at `a` to its top speed, cruises and
+/// slows to rest at `a`. A start speed too high to stop within `d` at `a` slows down at once,
+/// at the deceleration that stops it at `d`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct Profile {
     d: f64,
+    v0: f64,
+    /// Top speed.
     v: f64,
-    a: f64,
-    /// Acceleration time.
-    ta: f64,
+    /// Signed acceleration of the first phase (from `v0` to `v`), and its time.
+    a1: f64,
+    t1: f64,
+    /// Cruise time at `v`.
+    tc: f64,
+    /// Deceleration to rest, and its time.
+    a3: f64,
+    t3: f64,
     /// Total time.
     t: f64,
 }
 
 impl Profile {
-    /// The profile over `d` with top speed `v` and acceleration `a` (both > 0).
+    /// The profile over `d` from rest with top speed `v` and acceleration `a` (both > 0).
     pub(crate) fn new(d: f64, v: f64, a: f64) -> Self {
-        if d <= 0.0 {
-            return Self {
-                d: 0.0,
-                v,
-                a,
-                ta: 0.0,
-                t: 0.0,
-            };
+        Self::with_start(d, v, a, 0.0)
+    }
+
+    /// The profile over `d` from speed `v0` with top speed `v` and acceleration `a` (> 0).
+    pub(crate) fn with_start(d: f64, v: f64, a: f64, v0: f64) -> Self {
+        let v0 = if v0.is_finite() { v0.max(0.0) } else { 0.0 };
+        let zero = Self {
+            d: 0.0,
+            v0: 0.0,
+            v,
+            a1: 0.0,
+            t1: 0.0,
+            tc: 0.0,
+            a3: a,
+            t3: 0.0,
+            t: 0.0,
+        };
+        if !(d > 0.0 && v > 0.0 && a > 0.0) {
+            return zero;
         }
-        if d < v * v / a {
-            // Triangular: never reaches the commanded speed.
-            let ta = (d / a).sqrt();
+        let stop_only = |v0: f64| {
+            // Too fast to stop at `a`: slow down from the start, reaching rest at `d`.
+            let a3 = v0 * v0 / (2.0 * d);
+            let t3 = v0 / a3;
             Self {
                 d,
-                v: a * ta,
-                a,
-                ta,
-                t: 2.0 * ta,
+                v0,
+                v: v0,
+                a1: 0.0,
+                t1: 0.0,
+                tc: 0.0,
+                a3,
+                t3,
+                t: t3,
             }
+        };
+        if v0 * v0 >= 2.0 * a * d {
+            return stop_only(v0);
+        }
+        let (vp, a1) = if v0 > v {
+            // Slow to v (v²/2a < v0²/2a ≤ d: there is room).
+            (v, -a)
+        } else if (2.0 * v * v - v0 * v0) / (2.0 * a) <= d {
+            (v, a)
         } else {
-            let ta = v / a;
-            Self {
-                d,
-                v,
-                a,
-                ta,
-                t: 2.0 * ta + (d - v * ta) / v,
-            }
+            // Triangular: never reaches the commanded speed.
+            ((a * d + 0.5 * v0 * v0).sqrt(), a)
+        };
+        let t1 = (vp - v0).abs() / a;
+        let d1 = (vp * vp - v0 * v0).abs() / (2.0 * a);
+        let d3 = vp * vp / (2.0 * a);
+        let tc = ((d - d1 - d3) / vp).max(0.0);
+        let t3 = vp / a;
+        Self {
+            d,
+            v0,
+            v: vp,
+            a1,
+            t1,
+            tc,
+            a3: a,
+            t3,
+            t: t1 + tc + t3,
         }
     }
 
@@ -93,13 +139,27 @@ impl Profile {
         if t >= self.t {
             return self.d;
         }
-        if t < self.ta {
-            0.5 * self.a * t * t
-        } else if t <= self.t - self.ta {
-            0.5 * self.a * self.ta * self.ta + self.v * (t - self.ta)
+        if t < self.t1 {
+            self.v0 * t + 0.5 * self.a1 * t * t
+        } else if t <= self.t1 + self.tc {
+            self.v0 * self.t1 + 0.5 * self.a1 * self.t1 * self.t1 + self.v * (t - self.t1)
         } else {
             let r = self.t - t;
-            self.d - 0.5 * self.a * r * r
+            self.d - 0.5 * self.a3 * r * r
+        }
+    }
+
+    /// Path speed at time `t`.
+    fn speed_at(&self, t: f64) -> f64 {
+        if t < 0.0 || t >= self.t || self.t <= 0.0 {
+            return 0.0;
+        }
+        if t < self.t1 {
+            self.v0 + self.a1 * t
+        } else if t <= self.t1 + self.tc {
+            self.v
+        } else {
+            self.a3 * (self.t - t)
         }
     }
 }
@@ -172,6 +232,10 @@ pub struct PathMove {
     waypoints: Vec<[f64; 7]>,
     /// Profile of the path parameter scaled to its length (mm, or rad for a pure rotation).
     profile: Profile,
+    /// For a linear move with a blending radius: its geometry, for the move that may follow.
+    blend: Option<Box<Blendable>>,
+    /// Tasks of the moves blended into this path after its own (their requests' tags).
+    joined: Vec<Tag>,
 }
 
 impl PathMove {
@@ -188,6 +252,20 @@ impl PathMove {
         d: f64,
         v: f64,
         a: f64,
+        max_speed: &[f64; 7],
+        max_acc: &[f64; 7],
+    ) -> Self {
+        Self::with_start(waypoints, d, v, a, 0.0, max_speed, max_acc)
+    }
+
+    /// [`PathMove::new`] for a path entered at speed `v0` (per unit of `d`): the path a move
+    /// in progress continues along when the next move is blended into it.
+    pub fn with_start(
+        waypoints: Vec<[f64; 7]>,
+        d: f64,
+        v: f64,
+        a: f64,
+        v0: f64,
         max_speed: &[f64; 7],
         max_acc: &[f64; 7],
     ) -> Self {
@@ -227,8 +305,42 @@ impl PathMove {
         }
         Self {
             waypoints,
-            profile: Profile::new(d.max(0.0), v, a),
+            profile: Profile::with_start(d.max(0.0), v, a, v0),
+            blend: None,
+            joined: Vec::new(),
         }
+    }
+
+    /// The path with what a following move needs to blend into it.
+    pub fn with_blend(mut self, blend: Option<Blendable>) -> Self {
+        self.blend = blend.map(Box::new);
+        self
+    }
+
+    /// What a following move needs to blend into this path (a linear move with a radius).
+    pub fn blendable(&self) -> Option<&Blendable> {
+        self.blend.as_deref()
+    }
+
+    /// The speed and acceleration the path runs at (per unit of its length), lowered where a
+    /// joint would exceed its limits.
+    pub fn top_speed_acc(&self) -> (f64, f64) {
+        (self.profile.v, self.profile.a3)
+    }
+
+    /// Path speed (per unit of its length) `t` s after the path started.
+    pub fn speed_at(&self, t: f64) -> f64 {
+        self.profile.speed_at(t)
+    }
+
+    /// Distance along the path (its unit) `t` s after it started.
+    pub fn distance_at(&self, t: f64) -> f64 {
+        self.profile.at(t)
+    }
+
+    /// Joint angles `t` s after the path started.
+    pub fn point_at(&self, t: f64) -> [f64; 7] {
+        self.point(t)
     }
 
     /// The joint angles where the path ends.
@@ -295,6 +407,19 @@ impl Samples {
         }
         q
     }
+}
+
+/// Where a linear move blends into the path before it (see [`Planner::blend_point`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct BlendPoint {
+    /// The path's geometry and radius.
+    pub blend: Blendable,
+    /// Distance along the path's chain where the arm is now (or where the path starts), mm.
+    pub s_now: f64,
+    /// Joint angles there, rad.
+    pub q_now: [f64; 7],
+    /// Path speed there, mm/s.
+    pub v_now: f64,
 }
 
 /// One entry of the motion queue.
@@ -408,9 +533,18 @@ impl Planner {
         if let Some(t) = self.active_tag.take() {
             self.events.push((t, t.finish_bit(), CODE_DISCARD));
         }
-        for (_, tag) in self.queue.drain(..) {
-            if let Some(t) = tag {
-                self.events.push((t, t.finish_bit(), CODE_DISCARD));
+        if let Some(Running::Path { mv, .. }) = &self.active {
+            for t in &mv.joined {
+                self.events.push((*t, t.finish_bit(), CODE_DISCARD));
+            }
+        }
+        for (item, tag) in self.queue.drain(..) {
+            let joined = match &item {
+                Queued::Path(mv) => mv.joined.as_slice(),
+                _ => &[],
+            };
+            for t in tag.iter().chain(joined) {
+                self.events.push((*t, t.finish_bit(), CODE_DISCARD));
             }
         }
         self.active = None;
@@ -489,7 +623,12 @@ impl Planner {
             };
             self.active = match item {
                 Queued::Joint(mv) => Some(Running::Joint(Active::start(arm, &mv))),
-                Queued::Path(mv) => Some(Running::Path { mv, elapsed: 0.0 }),
+                Queued::Path(mv) => {
+                    for t in mv.joined.clone() {
+                        self.started(Some(t));
+                    }
+                    Some(Running::Path { mv, elapsed: 0.0 })
+                }
                 Queued::Dwell(t) => Some(Running::Dwell {
                     left: t,
                     q: arm.snapshot().q,
@@ -527,10 +666,65 @@ impl Planner {
         };
         let _ = arm.track_planned(point);
         if finished {
-            self.active = None;
+            let joined = match self.active.take() {
+                Some(Running::Path { mv, .. }) => mv.joined,
+                _ => Vec::new(),
+            };
             let tag = self.active_tag.take();
             self.finished(tag);
+            for t in joined {
+                self.finished(Some(t));
+            }
         }
+    }
+
+    /// Where the next linear move may blend in: the last move queued, or the one in progress
+    /// when nothing waits behind it, if it is a linear move with a blending radius that has
+    /// not yet ended.
+    pub fn blend_point(&self) -> Option<BlendPoint> {
+        let (mv, elapsed) = match (self.queue.back(), &self.active) {
+            (Some((Queued::Path(mv), _)), _) => (mv, 0.0),
+            (Some(_), _) => return None,
+            (None, Some(Running::Path { mv, elapsed })) => (mv, *elapsed),
+            (None, _) => return None,
+        };
+        let blend = mv.blendable()?;
+        if elapsed >= mv.duration() && mv.duration() > 0.0 {
+            return None;
+        }
+        Some(BlendPoint {
+            blend: blend.clone(),
+            s_now: blend.s0 + mv.distance_at(elapsed),
+            q_now: mv.point_at(elapsed),
+            v_now: mv.speed_at(elapsed),
+        })
+    }
+
+    /// Replaces the path of [`Planner::blend_point`] (queued or in progress) by `mv`, the same
+    /// path from where the arm is now with the next move blended in; the request being handled
+    /// joins its task. `false` when there is no such path.
+    pub fn replace_blended(&mut self, mut mv: PathMove) -> bool {
+        let tag = self.pending_tag.take();
+        let running = self.queue.is_empty();
+        let old = match (self.queue.back_mut(), self.active.as_mut()) {
+            (Some((Queued::Path(old), _)), _) => old,
+            (None, Some(Running::Path { mv: old, elapsed })) => {
+                *elapsed = 0.0;
+                old
+            }
+            _ => {
+                self.pending_tag = tag;
+                return false;
+            }
+        };
+        mv.joined = std::mem::take(&mut old.joined);
+        mv.joined.extend(tag);
+        self.tail = mv.end().or(self.tail);
+        *old = mv;
+        if running {
+            self.started(tag);
+        }
+        true
     }
 }
 
@@ -599,7 +793,7 @@ mod tests {
     #[test]
     fn profile_is_trapezoidal_or_triangular() {
         let p = Profile::new(1.0, 0.5, 1.0);
-        assert!((p.ta - 0.5).abs() < 1e-12);
+        assert!((p.t1 - 0.5).abs() < 1e-12);
         assert!((p.t - 2.5).abs() < 1e-12);
         assert!((p.at(p.t) - 1.0).abs() < 1e-12);
         assert!((p.at(1.25) - 0.5).abs() < 1e-12);

@@ -25,12 +25,17 @@
 //! error 23; a step too large for one period: error 24); a target without a solution raises
 //! error 21.
 //!
-//! A blending radius (≥ 0) is accepted but not emulated: the arm stops at each corner, so the
-//! path reaches the same points with sharp corners (logged once per move at debug level).
-//! Check-only moves (`only_check_type` > 0), `motion_type` ≠ 0 and a circle in the tool frame
+//! A linear move with a blending radius R > 0 (registers 21, 22, 83) followed by another linear
+//! move queued before it ends blends the corner ([`cartesian::blend`]): the path leaves the line
+//! up to R mm before the corner (less where the lines are shorter, or the arm is already closer)
+//! along a parabola tangent to both lines and joins the next line without stopping; the last
+//! move, or one whose successor comes too late, stops at its target. A joint move or a circle
+//! queued behind a line waiting to be blended is refused (code 10): the emulator does not blend
+//! a line into them. So is a radius on a line whose rotation, not its length, sets its pace,
+//! and a radius on a relative joint move. Check-only moves (`only_check_type` > 0), `motion_type` ≠ 0 and a circle in the tool frame
 //! are refused (code 10).
 
-use super::cartesian::{self, PathError};
+use super::cartesian::{self, Blendable, PathError};
 use super::controller::{ControllerState, Outcome, Refusal};
 use super::kinematics::pose_of;
 use super::motion::{JointMove, Queued};
@@ -208,6 +213,21 @@ fn fail(arm: &mut SimArm, ctl: &mut ControllerState, code: u8, why: &str) -> Out
     Outcome::Done
 }
 
+/// Refuses a move that cannot follow the last queued one: a linear move with a blending radius
+/// still waiting for its successor blends only into another linear move; the controller blends
+/// a line into a joint move or an arc, which the emulator does not reproduce (code 10).
+pub(super) fn refuse_after_blend(ctl: &ControllerState, what: &'static str) -> Option<Outcome> {
+    ctl.planner.blend_point()?;
+    tracing::warn!(
+        next = what,
+        "emulator: blending a linear move with a radius into this move is not emulated; refused"
+    );
+    Some(Outcome::Refused(Refusal::UnsupportedValue(
+        "blend of a linear move with a radius into a joint move or an arc",
+    )))
+}
+
+#[allow(clippy::too_many_arguments)]
 fn line_move(
     arm: &mut SimArm,
     ctl: &mut ControllerState,
@@ -216,11 +236,13 @@ fn line_move(
     axis_angle: bool,
     speed: f64,
     acc: f64,
+    radius: f64,
 ) -> Outcome {
     let (speed, acc) = match speed_acc(ctl, speed, acc) {
         Ok(v) => v,
         Err(o) => return o,
     };
+    let radius = if radius.is_finite() { radius } else { 0.0 };
     let start_q = ctl.planner.tail(&arm.snapshot().q);
     let start = ctl.kin.fk(&start_q);
     let to = target_of(&start, pose, frame, axis_angle);
@@ -233,8 +255,69 @@ fn line_move(
         );
     }
     let cfg = ctl.reduced.arm_config(arm.config());
+    if let Some(bp) = ctl.planner.blend_point() {
+        let b = &bp.blend;
+        match cartesian::blend(
+            &mut ctl.kin,
+            &cfg,
+            b,
+            bp.s_now,
+            &bp.q_now,
+            bp.v_now,
+            &to,
+            speed,
+            acc,
+        ) {
+            Ok(Some((mv, chain))) => {
+                let next = (radius > 0.0).then_some(Blendable {
+                    chain,
+                    s0: bp.s_now,
+                    radius,
+                    speed,
+                    acc,
+                });
+                tracing::debug!(
+                    radius = b.radius,
+                    at_mm = bp.s_now,
+                    "emulator: corner blended into the next line"
+                );
+                if ctl.planner.replace_blended(mv.with_blend(next)) {
+                    return Outcome::Done;
+                }
+            }
+            Ok(None) => tracing::debug!(
+                radius = b.radius,
+                "emulator: corner too sharp, or reached, to blend: the arm stops there"
+            ),
+            Err(PathError::Unreachable) => {
+                return fail(arm, ctl, ERR_KINEMATIC, "target out of reach");
+            }
+            Err(PathError::Singular) => {
+                return fail(arm, ctl, ERR_KINEMATIC, "the blend passes a singularity");
+            }
+        }
+    }
     match cartesian::line(&mut ctl.kin, &cfg, &start_q, &to, speed, acc) {
-        Ok(mv) => enqueue(arm, ctl, Queued::Path(mv), start_q),
+        Ok(mv) => {
+            let next = if radius > 0.0 {
+                match cartesian::blendable_line(&mut ctl.kin, &start_q, &to, speed, acc, radius) {
+                    Some(b) => Some(b),
+                    None => {
+                        tracing::warn!(
+                            radius,
+                            "emulator: blending radius on a line whose rotation sets its pace \
+                             is not emulated; refused"
+                        );
+                        return Outcome::Refused(Refusal::UnsupportedValue(
+                            "blending radius on a rotation-paced line",
+                        ));
+                    }
+                }
+            } else {
+                None
+            };
+            enqueue(arm, ctl, Queued::Path(mv.with_blend(next)), start_q)
+        }
         Err(PathError::Unreachable) => fail(arm, ctl, ERR_KINEMATIC, "target out of reach"),
         Err(PathError::Singular) => fail(arm, ctl, ERR_KINEMATIC, "the line passes a singularity"),
     }
@@ -275,14 +358,10 @@ pub(super) fn request(
             if let Err(o) = admit(arm, ctl, check, mt) {
                 return o;
             }
-            if n == 10 && p.f[9] >= 0.0 {
-                tracing::debug!(
-                    radius = p.f[9],
-                    "emulator: blending radius not emulated; the arm stops at the corner"
-                );
-            }
+            // A negative radius (the SDK's "none") is a line that stops at its target.
+            let radius = if n == 10 { p.f[9] } else { -1.0 };
             let frame = if coord == 1 { Frame::Tool } else { Frame::Base };
-            line_move(arm, ctl, &p.f[..6], frame, aa != 0, p.f[6], p.f[7])
+            line_move(arm, ctl, &p.f[..6], frame, aa != 0, p.f[6], p.f[7], radius)
         }
         REG_MOVE_LINE_AA => {
             let p = match parse(params, 9) {
@@ -297,7 +376,7 @@ pub(super) fn request(
                 (_, 1) => Frame::Relative,
                 _ => Frame::Base,
             };
-            line_move(arm, ctl, &p.f[..6], frame, true, p.f[6], p.f[7])
+            line_move(arm, ctl, &p.f[..6], frame, true, p.f[6], p.f[7], -1.0)
         }
         REG_MOVE_RELATIVE => {
             let p = match parse(params, 11) {
@@ -318,6 +397,7 @@ pub(super) fn request(
                     byte(&p, 1) != 0,
                     p.f[7],
                     p.f[8],
+                    p.f[10],
                 )
             }
         }
@@ -331,6 +411,9 @@ pub(super) fn request(
             }
             if byte(&p, 0) != 0 {
                 return Outcome::Refused(Refusal::UnsupportedValue("circle in the tool frame"));
+            }
+            if let Some(o) = refuse_after_blend(ctl, "move_circle") {
+                return o;
             }
             let (speed, acc) = match speed_acc(ctl, p.f[12], p.f[13]) {
                 Ok(v) => v,
@@ -471,6 +554,16 @@ fn relative_joint_move(arm: &mut SimArm, ctl: &mut ControllerState, f: &[f64]) -
     let (speed, acc) = (f[7], f[8]);
     if !(speed.is_finite() && speed > 0.0 && acc.is_finite() && acc > 0.0) {
         return Outcome::Refused(Refusal::BadParameters);
+    }
+    if f[10] > 0.0 {
+        tracing::warn!(
+            radius = f[10],
+            "emulator: blending radius on a joint move is not emulated; refused"
+        );
+        return Outcome::Refused(Refusal::UnsupportedValue("blending radius on a joint move"));
+    }
+    if let Some(o) = refuse_after_blend(ctl, "relative joint move") {
+        return o;
     }
     let start = ctl.planner.tail(&arm.snapshot().q);
     let mut target = start;
