@@ -101,11 +101,21 @@ def test_a_joint_move_behind_a_line_waiting_to_be_blended_is_refused(arm):
     assert dist(position(arm), c1) < 0.05
 
 
-def test_a_joint_move_with_a_radius_is_refused(arm):
+def test_a_move_behind_a_joint_move_with_a_radius_is_refused(arm):
     q = list(START_Q)
     q[0] += 0.2
-    assert arm.set_servo_angle(angle=q, speed=1.0, radius=10, is_radian=True, wait=False) == 10
-    # Without a radius (register 24 with radius 0, or 23) it runs.
-    assert arm.set_servo_angle(angle=q, speed=1.0, radius=0, is_radian=True, wait=True) == 0
+    assert arm.set_servo_angle(angle=q, speed=1.0, radius=10, is_radian=True, wait=False) == 0
+    # Joint-space blending is not emulated: the next move is refused while the first runs.
+    q2 = list(q)
+    q2[1] += 0.1
+    assert arm.set_servo_angle(angle=q2, speed=1.0, radius=10, is_radian=True, wait=False) == 10
+    p = position(arm)
+    assert arm.set_position(p[0] + 20, p[1], p[2], *p[3:], is_radian=True, wait=False) == 10
+    # The joint move, last in the queue, stops at its target.
+    time.sleep(0.5)
+    while arm.get_state()[1] == 1:
+        time.sleep(0.02)
     code, got = arm.get_servo_angle(is_radian=True)
     assert code == 0 and abs(got[0] - q[0]) < 1e-3
+    # Once it has ended, the next move runs.
+    assert arm.set_servo_angle(angle=q2, speed=1.0, radius=10, is_radian=True, wait=True) == 0

@@ -388,17 +388,15 @@ fn extra_register(
         REG_MOVE_HOME => joint_move(arm, ctl, params, true),
         REG_MOVE_JOINTB => {
             // MOVE_JOINTB carries the radius where MOVE_JOINT has the move time.
+            // A radius > 0 is accepted: with nothing behind it the move stops at its target as
+            // the controller's does; a move queued behind it before it ends is refused.
             let radius = ParamReader::new(params).f32s::<10>().map_or(-1.0, |f| f[9]);
-            if radius > 0.0 {
-                tracing::warn!(
-                    radius,
-                    "emulator: blending radius on a joint move is not emulated; refused"
-                );
-                return Outcome::Refused(Refusal::UnsupportedValue(
-                    "blending radius on a joint move",
-                ));
+            let before = ctl.planner.pushed();
+            let o = joint_move(arm, ctl, params, false);
+            if radius > 0.0 && ctl.planner.pushed() != before {
+                ctl.planner.mark_joint_radius();
             }
-            joint_move(arm, ctl, params, false)
+            o
         }
         r if position::handles(r) => position::request(arm, ctl, r, params),
         r if services::handles(r) => services::request(arm, ctl, r, params, w),

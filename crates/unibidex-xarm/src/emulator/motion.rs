@@ -465,6 +465,10 @@ pub struct Planner {
     events: Vec<(Tag, u8, u8)>,
     /// Actions that reached the front of the queue.
     actions: Vec<(Action, Option<Tag>)>,
+    /// The last item queued is a joint move with a blending radius.
+    joint_radius_tail: bool,
+    /// Items queued so far.
+    pushed: u64,
 }
 
 impl Planner {
@@ -520,7 +524,25 @@ impl Planner {
             Queued::Dwell(_) | Queued::Counter(_) | Queued::Action(_) => from,
         };
         self.queue.push_back((item, self.pending_tag.take()));
+        self.joint_radius_tail = false;
+        self.pushed = self.pushed.wrapping_add(1);
         true
+    }
+
+    /// Items queued so far (a count that tells whether a request queued one).
+    pub fn pushed(&self) -> u64 {
+        self.pushed
+    }
+
+    /// Marks the last item queued as a joint move with a blending radius.
+    pub fn mark_joint_radius(&mut self) {
+        self.joint_radius_tail = self.busy();
+    }
+
+    /// `true` while the last move queued is a joint move with a blending radius that has not
+    /// ended: the move that follows it would be blended into it.
+    pub fn joint_blend_pending(&self) -> bool {
+        self.joint_radius_tail && self.busy()
     }
 
     /// The counter's value.
@@ -549,6 +571,7 @@ impl Planner {
         }
         self.active = None;
         self.tail = None;
+        self.joint_radius_tail = false;
     }
 
     /// Task events since the last call: tag, feedback type bit, feedback code.

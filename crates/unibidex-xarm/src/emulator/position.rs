@@ -217,6 +217,9 @@ fn fail(arm: &mut SimArm, ctl: &mut ControllerState, code: u8, why: &str) -> Out
 /// still waiting for its successor blends only into another linear move; the controller blends
 /// a line into a joint move or an arc, which the emulator does not reproduce (code 10).
 pub(super) fn refuse_after_blend(ctl: &ControllerState, what: &'static str) -> Option<Outcome> {
+    if let Some(o) = refuse_after_joint_blend(ctl, what) {
+        return Some(o);
+    }
     ctl.planner.blend_point()?;
     tracing::warn!(
         next = what,
@@ -224,6 +227,26 @@ pub(super) fn refuse_after_blend(ctl: &ControllerState, what: &'static str) -> O
     );
     Some(Outcome::Refused(Refusal::UnsupportedValue(
         "blend of a linear move with a radius into a joint move or an arc",
+    )))
+}
+
+/// Refuses any move behind a joint move with a blending radius that has not ended: the
+/// controller would blend the two in joint space, which the emulator does not reproduce (code
+/// 10). The joint move itself, when nothing follows it, stops at its target as the controller's
+/// does.
+pub(super) fn refuse_after_joint_blend(
+    ctl: &ControllerState,
+    what: &'static str,
+) -> Option<Outcome> {
+    if !ctl.planner.joint_blend_pending() {
+        return None;
+    }
+    tracing::warn!(
+        next = what,
+        "emulator: blending a joint move with a radius into the next move is not emulated; refused"
+    );
+    Some(Outcome::Refused(Refusal::UnsupportedValue(
+        "blend of a joint move with a radius into the next move",
     )))
 }
 
@@ -243,6 +266,9 @@ fn line_move(
         Err(o) => return o,
     };
     let radius = if radius.is_finite() { radius } else { 0.0 };
+    if let Some(o) = refuse_after_joint_blend(ctl, "linear move") {
+        return o;
+    }
     let start_q = ctl.planner.tail(&arm.snapshot().q);
     let start = ctl.kin.fk(&start_q);
     let to = target_of(&start, pose, frame, axis_angle);
@@ -387,7 +413,12 @@ pub(super) fn request(
                 return o;
             }
             if byte(&p, 0) != 0 {
-                relative_joint_move(arm, ctl, &p.f)
+                let before = ctl.planner.pushed();
+                let o = relative_joint_move(arm, ctl, &p.f);
+                if p.f[10] > 0.0 && ctl.planner.pushed() != before {
+                    ctl.planner.mark_joint_radius();
+                }
+                o
             } else {
                 line_move(
                     arm,
