@@ -1,6 +1,8 @@
 """The official xarm-python-sdk against `unibidex xarm-emulator`: linear moves with a blending
 radius (`set_position(..., radius=R)`, queued with wait=False) round their corners without
-stopping, and a joint move behind a line that still waits to be blended is refused (code 10).
+stopping, and so do joint moves (`set_servo_angle(..., radius=R)`, the SDK's MoveArcJoint) in
+joint space; a move that would blend across spaces (a joint move behind a line that still waits
+to be blended, a line behind such a joint move) is refused (code 10).
 
 Uses the `xarm_emulator` fixture of conftest.py (needs root for port 502, otherwise skipped).
 """
@@ -18,6 +20,8 @@ START_Q = [0.0, -0.5, 0.0, 0.7, 0.0, 1.2, 0.0]
 RADIUS = 20.0
 SPEED = 200.0
 ACC = 2000.0
+JSPEED = 1.0
+JACC = 8.7
 
 
 @pytest.fixture()
@@ -101,21 +105,74 @@ def test_a_joint_move_behind_a_line_waiting_to_be_blended_is_refused(arm):
     assert dist(position(arm), c1) < 0.05
 
 
-def test_a_move_behind_a_joint_move_with_a_radius_is_refused(arm):
+def joint_dist(a, b):
+    return max(abs(x - y) for x, y in zip(a[:7], b[:7]))
+
+
+def test_joint_moves_with_a_radius_blend_their_corners_without_stopping(arm):
+    q1 = list(START_Q)
+    q1[0] += 0.5
+    q2 = list(q1)
+    q2[1] += 0.4
+    q3 = list(q2)
+    q3[0] -= 0.5
+    t0 = time.monotonic()
+    for q in (q1, q2):
+        code = arm.set_servo_angle(angle=q, speed=JSPEED, mvacc=JACC, radius=RADIUS, is_radian=True, wait=False)
+        assert code == 0
+    # The last move has no radius: it stops at its target.
+    assert arm.set_servo_angle(angle=q3, speed=JSPEED, mvacc=JACC, is_radian=True, wait=False) == 0
+    # The three moves joined into one blended path: one entry in the controller's queue.
+    assert arm.get_cmdnum() == (0, 1)
+    samples = []
+    while time.monotonic() - t0 < 6.0:
+        code, state = arm.get_state()
+        assert code == 0
+        code, q = arm.get_servo_angle(is_radian=True)
+        assert code == 0
+        samples.append((time.monotonic(), q[:7], state))
+        if state != 1:
+            break
+    assert samples[-1][2] != 1, "still moving after 6 s"
+    assert all(s == 1 for _, _, s in samples[:-1]), "the arm stood still between the moves"
+    assert joint_dist(samples[-1][1], q3) < 1e-3, samples[-1][1]
+    # 1.4 rad of joint travel at 1 rad/s less the shortcuts, with one start and one stop: about
+    # 1.3 s (three moves stopping at each corner take 1.75 s).
+    took = samples[-1][0] - t0
+    assert 0.9 < took < 1.6, took
+    # Past each corner, never through it (the blend leaves a segment where the TCP is 20 mm
+    # from the corner: a few hundredths of a radian here).
+    for c in (q1, q2):
+        nearest = min(joint_dist(q, c) for _, q, _ in samples)
+        assert 0.003 < nearest < 0.2, (c, nearest)
+    # Moving all the way: between leaving the start and arriving, every 60 ms window covers at
+    # least 0.03 rad (0.06 at speed; a stop at a corner covers under 0.01).
+    moving = [(t, q) for t, q, _ in samples if joint_dist(q, START_Q) > 0.1 and joint_dist(q, q3) > 0.1]
+    assert len(moving) > 20, len(moving)
+    j = 0
+    for t, q in moving:
+        while j < len(moving) and moving[j][0] < t + 0.06:
+            j += 1
+        if j == len(moving):
+            break
+        assert joint_dist(moving[j][1], q) > 0.03, (t - t0, q)
+
+
+def test_a_line_behind_a_joint_move_waiting_to_be_blended_is_refused(arm):
     q = list(START_Q)
     q[0] += 0.2
     assert arm.set_servo_angle(angle=q, speed=1.0, radius=10, is_radian=True, wait=False) == 0
-    # Joint-space blending is not emulated: the next move is refused while the first runs.
-    q2 = list(q)
-    q2[1] += 0.1
-    assert arm.set_servo_angle(angle=q2, speed=1.0, radius=10, is_radian=True, wait=False) == 10
+    # Blending a joint move into a linear move (across spaces) is not emulated: refused while
+    # the joint move runs.
     p = position(arm)
     assert arm.set_position(p[0] + 20, p[1], p[2], *p[3:], is_radian=True, wait=False) == 10
     # The joint move, last in the queue, stops at its target.
-    time.sleep(0.5)
+    time.sleep(0.3)
     while arm.get_state()[1] == 1:
         time.sleep(0.02)
     code, got = arm.get_servo_angle(is_radian=True)
     assert code == 0 and abs(got[0] - q[0]) < 1e-3
-    # Once it has ended, the next move runs.
-    assert arm.set_servo_angle(angle=q2, speed=1.0, radius=10, is_radian=True, wait=True) == 0
+    # Once it has ended, the line runs.
+    p = position(arm)
+    assert arm.set_position(p[0] + 20, p[1], p[2], *p[3:], is_radian=True, wait=True) == 0
+    assert abs(position(arm)[0] - (p[0] + 20)) < 0.05

@@ -3,7 +3,7 @@
 use super::feedback::{CODE_SUCCESS, Feedback, Tag};
 use super::gpio::{self, Action, Gpio};
 use super::kinematics::Kinematics;
-use super::motion::{JointMove, Planner, Queued};
+use super::motion::{self, JointBlendable, JointMove, Planner, Queued};
 use super::registers;
 use super::services::{MotionLimits, Reduced};
 use super::sim_arm::{
@@ -316,8 +316,15 @@ pub(super) fn parse_move(
     Ok((target, f64::from(speed), f64::from(acc), check))
 }
 
-/// `set_servo_angle` (register 23) and `move_gohome` (25) in mode 0.
-fn joint_move(arm: &mut SimArm, ctl: &mut ControllerState, params: &[u8], home: bool) -> Outcome {
+/// `set_servo_angle` (register 23, or 24 with a blending `radius` in mm) and `move_gohome` (25)
+/// in mode 0.
+fn joint_move(
+    arm: &mut SimArm,
+    ctl: &mut ControllerState,
+    params: &[u8],
+    home: bool,
+    radius: f64,
+) -> Outcome {
     let (target, speed, acc, check) = match parse_move(params, !home) {
         Ok(m) => m,
         Err(r) => return Outcome::Refused(r),
@@ -346,7 +353,7 @@ fn joint_move(arm: &mut SimArm, ctl: &mut ControllerState, params: &[u8], home: 
         ));
     }
     if let Some(o) =
-        position::refuse_after_blend(ctl, if home { "move_gohome" } else { "joint move" })
+        position::refuse_after_line_blend(ctl, if home { "move_gohome" } else { "joint move" })
     {
         return o;
     }
@@ -365,8 +372,72 @@ fn joint_move(arm: &mut SimArm, ctl: &mut ControllerState, params: &[u8], home: 
         return Outcome::Done;
     }
     let (speed, acc) = ctl.reduced.joint_speed_acc(speed, acc);
+    queue_joint_move(arm, ctl, JointMove { target, speed, acc }, radius)
+}
+
+/// Queues a joint move of mode 0 with a blending radius (mm; ≤ 0: none). Behind a joint move
+/// with a radius that has not ended, the corner is blended ([`motion::blend_joint`]) and the
+/// move joins that move's path; otherwise (or when the corner cannot be blended) it is queued
+/// on its own and starts from where the moves before it end.
+pub(super) fn queue_joint_move(
+    arm: &mut SimArm,
+    ctl: &mut ControllerState,
+    mv: JointMove,
+    radius: f64,
+) -> Outcome {
+    let radius = if radius.is_finite() { radius } else { -1.0 };
+    if let Some(bp) = ctl.planner.joint_blend_point()
+        && let Some(corner) = bp.blend.corner()
+    {
+        // An infinite entry keeps that joint where the move starts: at the corner.
+        let mut target = corner;
+        for (t, &m) in target.iter_mut().zip(&mv.target) {
+            if m.is_finite() {
+                *t = m;
+            }
+        }
+        let cfg = *arm.config();
+        match motion::blend_joint(
+            &mut ctl.kin,
+            &cfg,
+            &bp.blend,
+            bp.s_now,
+            &bp.q_now,
+            bp.v_now,
+            &target,
+            mv.speed,
+            mv.acc,
+        ) {
+            Some((path, chain)) => {
+                let next = (radius > 0.0).then_some(JointBlendable {
+                    chain,
+                    s0: bp.s_now,
+                    segment_start: corner,
+                    radius,
+                    speed: mv.speed,
+                    acc: mv.acc,
+                });
+                if ctl
+                    .planner
+                    .replace_joint_blended(path.with_joint_blend(next))
+                {
+                    tracing::debug!(
+                        radius = bp.blend.radius,
+                        at_rad = bp.s_now,
+                        "emulator: joint corner blended into the next joint move"
+                    );
+                    return Outcome::Done;
+                }
+            }
+            None => tracing::debug!(
+                radius = bp.blend.radius,
+                "emulator: joint corner too sharp, or reached, to blend: the arm stops there"
+            ),
+        }
+    }
+    let start = ctl.planner.tail(&arm.snapshot().q);
     let was_idle = !ctl.planner.busy();
-    if !ctl.planner.push(JointMove { target, speed, acc }) {
+    if !ctl.planner.push_joint(mv, radius, start) {
         return Outcome::Refused(Refusal::QueueFull);
     }
     if was_idle {
@@ -384,19 +455,16 @@ fn extra_register(
     w: &mut ParamWriter<'_>,
 ) -> Outcome {
     match r {
-        REG_MOVE_JOINT => joint_move(arm, ctl, params, false),
-        REG_MOVE_HOME => joint_move(arm, ctl, params, true),
+        REG_MOVE_JOINT => joint_move(arm, ctl, params, false, -1.0),
+        REG_MOVE_HOME => joint_move(arm, ctl, params, true, -1.0),
         REG_MOVE_JOINTB => {
-            // MOVE_JOINTB carries the radius where MOVE_JOINT has the move time.
-            // A radius > 0 is accepted: with nothing behind it the move stops at its target as
-            // the controller's does; a move queued behind it before it ends is refused.
-            let radius = ParamReader::new(params).f32s::<10>().map_or(-1.0, |f| f[9]);
-            let before = ctl.planner.pushed();
-            let o = joint_move(arm, ctl, params, false);
-            if radius > 0.0 && ctl.planner.pushed() != before {
-                ctl.planner.mark_joint_radius();
-            }
-            o
+            // MOVE_JOINTB carries the radius where MOVE_JOINT has the move time. A joint move
+            // queued behind one with a radius > 0 before it ends is blended into it; with
+            // nothing behind it, the move stops at its target.
+            let radius = ParamReader::new(params)
+                .f32s::<10>()
+                .map_or(-1.0, |f| f64::from(f[9]));
+            joint_move(arm, ctl, params, false, radius)
         }
         r if position::handles(r) => position::request(arm, ctl, r, params),
         r if services::handles(r) => services::request(arm, ctl, r, params, w),
@@ -912,5 +980,61 @@ mod tests {
         w.extend(fp32s(&[257.0]));
         assert_eq!(sdk_code(r.call(reg::TGPIO_W16B, &w).0), 0);
         assert_eq!(r.call(reg::TGPIO_R16B, &[9, 0x0A, 0x18]).1, [0, 0, 0, 1]);
+    }
+
+    #[test]
+    fn joint_moves_with_a_radius_blend_and_a_line_behind_them_is_refused() {
+        let mut r = Rig::new();
+        r.ready_in_mode(0);
+        let jointb = |q: [f32; 7], radius: f32| {
+            let mut p = fp32s(&q);
+            p.extend(fp32s(&[1.0, 8.7, radius]));
+            p
+        };
+        let q1 = [0.5, -0.5, 0.0, 0.7, 0.0, 1.2, 0.0];
+        let q2 = [0.5, -0.1, 0.0, 0.7, 0.0, 1.2, 0.0];
+        let q3 = [0.0, -0.1, 0.0, 0.9, 0.0, 1.2, 0.0];
+        assert_eq!(sdk_code(r.call(REG_MOVE_JOINTB, &jointb(q1, 20.0)).0), 0);
+        assert_eq!(sdk_code(r.call(REG_MOVE_JOINTB, &jointb(q2, 20.0)).0), 0);
+        // One blended path for the two.
+        assert_eq!(r.ctl.planner.cmdnum(), 1);
+        assert!(r.ctl.planner.joint_blend_pending());
+        // A line behind a joint move waiting to be blended: refused, nothing queued.
+        let mut line = fp32s(&[
+            300.0,
+            0.0,
+            200.0,
+            std::f32::consts::PI,
+            0.0,
+            0.0,
+            100.0,
+            1000.0,
+            0.0,
+            -1.0,
+        ]);
+        line.extend([0, 0, 0]);
+        assert_eq!(sdk_code(r.call(21, &line).0), 10);
+        assert_eq!(r.ctl.planner.cmdnum(), 1);
+        // A joint move without a radius joins the path and ends it at its target.
+        let mut p3 = fp32s(&q3);
+        p3.extend(fp32s(&[1.0, 8.7, 0.0]));
+        assert_eq!(sdk_code(r.call(REG_MOVE_JOINT, &p3).0), 0);
+        assert_eq!(r.ctl.planner.cmdnum(), 1);
+        assert!(!r.ctl.planner.joint_blend_pending());
+        run(&mut r, 15.0);
+        assert_eq!(r.ctl.planner.cmdnum(), 0);
+        let q = r.arm.snapshot().q;
+        for (a, b) in q.iter().zip(q3) {
+            assert!((a - f64::from(b)).abs() < 1e-9, "{q:?}");
+        }
+        // Again, stopped on the way: the queue empties.
+        assert_eq!(sdk_code(r.call(REG_MOVE_JOINTB, &jointb(q1, 20.0)).0), 0);
+        assert_eq!(sdk_code(r.call(REG_MOVE_JOINTB, &jointb(q2, 20.0)).0), 0);
+        run(&mut r, 0.3);
+        assert_eq!(r.ctl.planner.cmdnum(), 1);
+        r.call(reg::SET_STATE, &[4]);
+        run(&mut r, 0.01);
+        assert_eq!(r.ctl.planner.cmdnum(), 0);
+        assert!(!r.ctl.planner.joint_blend_pending());
     }
 }

@@ -31,9 +31,12 @@
 //! along a parabola tangent to both lines and joins the next line without stopping; the last
 //! move, or one whose successor comes too late, stops at its target. A joint move or a circle
 //! queued behind a line waiting to be blended is refused (code 10): the emulator does not blend
-//! a line into them. So is a radius on a line whose rotation, not its length, sets its pace,
-//! and a radius on a relative joint move. Check-only moves (`only_check_type` > 0), `motion_type` ≠ 0 and a circle in the tool frame
-//! are refused (code 10).
+//! a line into them. So is a radius on a line whose rotation, not its length, sets its pace.
+//! Joint moves with a radius (registers 24 and 83) blend in joint space into the joint move
+//! that follows them (see [`super::motion`]); a linear move or a circle queued behind a joint
+//! move waiting to be blended is refused (code 10), as the controller would blend across
+//! spaces. Check-only moves (`only_check_type` > 0), `motion_type` ≠ 0 and a circle in the tool
+//! frame are refused (code 10).
 
 use super::cartesian::{self, Blendable, PathError};
 use super::controller::{ControllerState, Outcome, Refusal};
@@ -213,13 +216,20 @@ fn fail(arm: &mut SimArm, ctl: &mut ControllerState, code: u8, why: &str) -> Out
     Outcome::Done
 }
 
-/// Refuses a move that cannot follow the last queued one: a linear move with a blending radius
-/// still waiting for its successor blends only into another linear move; the controller blends
-/// a line into a joint move or an arc, which the emulator does not reproduce (code 10).
+/// Refuses a move that cannot follow the last queued one (code 10): behind a joint move with a
+/// blending radius see [`refuse_after_joint_blend`], behind a line with one
+/// [`refuse_after_line_blend`].
 pub(super) fn refuse_after_blend(ctl: &ControllerState, what: &'static str) -> Option<Outcome> {
-    if let Some(o) = refuse_after_joint_blend(ctl, what) {
-        return Some(o);
-    }
+    refuse_after_joint_blend(ctl, what).or_else(|| refuse_after_line_blend(ctl, what))
+}
+
+/// Refuses a move that is not a linear move behind a linear move with a blending radius still
+/// waiting for its successor: the controller blends a line into a joint move or an arc, which
+/// the emulator does not reproduce (code 10).
+pub(super) fn refuse_after_line_blend(
+    ctl: &ControllerState,
+    what: &'static str,
+) -> Option<Outcome> {
     ctl.planner.blend_point()?;
     tracing::warn!(
         next = what,
@@ -230,10 +240,11 @@ pub(super) fn refuse_after_blend(ctl: &ControllerState, what: &'static str) -> O
     )))
 }
 
-/// Refuses any move behind a joint move with a blending radius that has not ended: the
-/// controller would blend the two in joint space, which the emulator does not reproduce (code
-/// 10). The joint move itself, when nothing follows it, stops at its target as the controller's
-/// does.
+/// Refuses a move other than a joint move (a linear move, a circle) behind a joint move with a
+/// blending radius that has not ended: the controller would blend the joint move into a
+/// Cartesian path, across spaces, which the emulator does not reproduce (code 10). A joint move
+/// behind it is blended ([`super::controller::queue_joint_move`]); the joint move itself, when
+/// nothing follows it, stops at its target as the controller's does.
 pub(super) fn refuse_after_joint_blend(
     ctl: &ControllerState,
     what: &'static str,
@@ -243,10 +254,11 @@ pub(super) fn refuse_after_joint_blend(
     }
     tracing::warn!(
         next = what,
-        "emulator: blending a joint move with a radius into the next move is not emulated; refused"
+        "emulator: blending a joint move with a radius into a linear move or an arc is not \
+         emulated; refused"
     );
     Some(Outcome::Refused(Refusal::UnsupportedValue(
-        "blend of a joint move with a radius into the next move",
+        "blend of a joint move with a radius into a linear move or an arc",
     )))
 }
 
@@ -413,12 +425,7 @@ pub(super) fn request(
                 return o;
             }
             if byte(&p, 0) != 0 {
-                let before = ctl.planner.pushed();
-                let o = relative_joint_move(arm, ctl, &p.f);
-                if p.f[10] > 0.0 && ctl.planner.pushed() != before {
-                    ctl.planner.mark_joint_radius();
-                }
-                o
+                relative_joint_move(arm, ctl, &p.f)
             } else {
                 line_move(
                     arm,
@@ -580,20 +587,14 @@ fn servo_cartesian(
 }
 
 /// `set_servo_angle(relative=True)`: register 83 with `is_joint_motion` = 1; the offsets are
-/// added to where the queued moves end.
+/// added to where the queued moves end, and a blending radius (the tenth float) blends it like
+/// register 24.
 fn relative_joint_move(arm: &mut SimArm, ctl: &mut ControllerState, f: &[f64]) -> Outcome {
     let (speed, acc) = (f[7], f[8]);
     if !(speed.is_finite() && speed > 0.0 && acc.is_finite() && acc > 0.0) {
         return Outcome::Refused(Refusal::BadParameters);
     }
-    if f[10] > 0.0 {
-        tracing::warn!(
-            radius = f[10],
-            "emulator: blending radius on a joint move is not emulated; refused"
-        );
-        return Outcome::Refused(Refusal::UnsupportedValue("blending radius on a joint move"));
-    }
-    if let Some(o) = refuse_after_blend(ctl, "relative joint move") {
+    if let Some(o) = refuse_after_line_blend(ctl, "relative joint move") {
         return o;
     }
     let start = ctl.planner.tail(&arm.snapshot().q);
@@ -619,12 +620,9 @@ fn relative_joint_move(arm: &mut SimArm, ctl: &mut ControllerState, f: &[f64]) -
         );
     }
     let (speed, acc) = ctl.reduced.joint_speed_acc(speed, acc);
-    enqueue(
-        arm,
-        ctl,
-        Queued::Joint(JointMove { target, speed, acc }),
-        start,
-    )
+    // Blended into the joint move before it when that one has a radius, and blends into the
+    // next with its own.
+    super::controller::queue_joint_move(arm, ctl, JointMove { target, speed, acc }, f[10])
 }
 
 #[cfg(test)]
