@@ -1,5 +1,9 @@
 //! Latency per stage in the `sim` summary: with scripted input the device → server stage is zero
-//! by definition, the step's stages are timed and non-zero, and the text summary prints them.
+//! by definition, the step's stages are timed and non-zero, and the text summary prints them. A
+//! follower that does not measure its output stages says so; the simulated cell's command out is
+//! the command's acceptance (small) and its follower stage one tick (the control period); the
+//! xArm driver's follower stage reads servo commands on the 30003 report and says why velocity
+//! commands are not measured there.
 
 use std::process::Command;
 
@@ -51,6 +55,9 @@ fn sim_reports_latency_per_stage() {
     assert_eq!(get("step", "count"), 750, "{l}");
     assert!(get("step", "p50") > get("control", "p50"), "{l}");
     assert_eq!(get("command_out", "count"), 0, "{l}");
+    assert_eq!(get("follower", "count"), 0, "{l}");
+    assert!(l["command_out_note"].is_string(), "{l}");
+    assert!(l["follower_note"].is_string(), "{l}");
     assert!(l["clock_offset_uncertainty"].is_null(), "{l}");
 
     let out = bin()
@@ -65,6 +72,45 @@ fn sim_reports_latency_per_stage() {
             "{stage}: {text}"
         );
     }
+    assert!(
+        text.lines()
+            .any(|l| l.starts_with("latency command_out") && l.contains("not measured")),
+        "{text}"
+    );
+}
+
+#[test]
+fn the_simulated_cell_measures_command_out_and_one_tick_of_follower() {
+    let out = bin()
+        .args(["sim", "--json", "--duration", "1"])
+        .output()
+        .expect("run unibidex");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    let v: serde_json::Value =
+        serde_json::from_str(text.lines().last().expect("output")).expect("json");
+    let l = &v["latency_ns"];
+    let get = |stage: &str, k: &str| {
+        l[stage][k]
+            .as_u64()
+            .unwrap_or_else(|| panic!("{stage}.{k}: {l}"))
+    };
+    // One command a tick: 250 of them, applied within microseconds.
+    assert_eq!(get("command_out", "count"), 250, "{l}");
+    assert!(get("command_out", "p50") < 100_000, "{l}");
+    // Reflected by the next tick's state: one 4 ms period, by definition.
+    assert_eq!(get("follower", "count"), 250, "{l}");
+    for k in ["p50", "max"] {
+        assert!(get("follower", k).abs_diff(4_000_000) <= 4_000, "{l}");
+    }
+    assert!(
+        l["command_out_note"].is_null() && l["follower_note"].is_null(),
+        "{l}"
+    );
 }
 
 struct Emulator(std::process::Child);
@@ -157,4 +203,90 @@ fn teleop_reports_command_out_from_the_xarm_driver() {
     let p50 = c["p50"].as_u64().expect("p50");
     assert!(p50 > 0 && p50 < 4_000_000, "{c}");
     println!("teleop latency_ns: {}", v["latency_ns"]);
+    // Velocity commands on the 30003 report, which carries no joint velocities: the follower
+    // stage says why it is empty.
+    let l = &v["latency_ns"];
+    assert_eq!(l["follower"]["count"], 0, "{l}");
+    let why = l["follower_note"].as_str().expect("a reason");
+    assert!(why.contains("30000"), "{why}");
+    // On the 30000 stream: measured, a report period (5 ms) and a physics step at most at p50.
+    let out = bin()
+        .args([
+            "teleop",
+            "--left-ip",
+            "127.0.0.31",
+            "--right-ip",
+            "127.0.0.32",
+            "--port",
+            &port.to_string(),
+            "--report-stream",
+            "realtime",
+            "--report-port",
+            &(port + 1).to_string(),
+            "--input",
+            "scripted",
+            "--duration",
+            "2",
+            "--json",
+        ])
+        .output()
+        .expect("run teleop");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    let v: serde_json::Value =
+        serde_json::from_str(text.lines().last().expect("output")).expect("json");
+    let f = &v["latency_ns"]["follower"];
+    println!("teleop on 30000, follower: {f}");
+    assert!(
+        f["count"].as_u64().expect("count") > 0,
+        "{}",
+        v["latency_ns"]
+    );
+    assert!(f["p50"].as_u64().expect("p50") < 10_000_000, "{f}");
+}
+
+#[test]
+fn the_raw_log_keeps_the_sessions_latency_with_the_output_stages() {
+    let dir = std::env::temp_dir().join(format!("unibidex-latency-log-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let out = bin()
+        .env("UNIBIDEX_NO_RT", "1")
+        .args([
+            "sim",
+            "--json",
+            "--duration",
+            "1",
+            "--cameras",
+            "none",
+            "--record",
+        ])
+        .arg(&dir)
+        .output()
+        .expect("run unibidex");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    let v: serde_json::Value =
+        serde_json::from_str(text.lines().last().expect("output")).expect("json");
+    let log = std::fs::read_dir(dir.join("raw"))
+        .expect("raw dir")
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .find(|p| p.extension().is_some_and(|x| x == "mcap"))
+        .expect("a raw log");
+    let bytes = std::fs::read(&log).expect("read the log");
+    let l = unibidex_record::provenance::read_latency(&bytes).expect("a latency record");
+    // The same figures as the summary's.
+    let summary: unibidex_runtime::stages::StageLatency =
+        serde_json::from_value(v["latency_ns"].clone()).expect("summary latency");
+    assert_eq!(l, summary);
+    assert_eq!(l.command_out.count, 250);
+    assert_eq!(l.follower.count, 250);
+    let _ = std::fs::remove_dir_all(&dir);
 }

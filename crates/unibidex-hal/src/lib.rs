@@ -12,11 +12,13 @@
 use unibidex_core::{Bimanual, FollowerState, HapticCue, JointCommand, Modality, Nanos, Sample};
 
 pub mod limiter;
+pub mod output;
 pub mod pedal;
 
 pub use limiter::{
     CommandLimiter, FollowerLimits, Intervention, InterventionCounts, LimiterCounts, LimiterReport,
 };
+pub use output::{OutputStages, SharedHistogram, StageSource};
 
 /// Errors a device can report to the control loop. `Copy` with static text so that reporting
 /// never allocates.
@@ -148,6 +150,12 @@ pub trait BimanualFollower: Send {
     fn interventions(&self) -> Option<LimiterReport> {
         None
     }
+
+    /// A handle on what these followers measure of their output (command out, follower), read
+    /// off the control thread, or `None` for a follower that measures neither.
+    fn output_stages(&self) -> Option<std::sync::Arc<dyn OutputStages>> {
+        None
+    }
 }
 
 /// A boxed follower is a follower (so that wrappers such as [`CommandLimiter`] take one).
@@ -182,6 +190,10 @@ impl<F: BimanualFollower + ?Sized> BimanualFollower for Box<F> {
 
     fn interventions(&self) -> Option<LimiterReport> {
         (**self).interventions()
+    }
+
+    fn output_stages(&self) -> Option<std::sync::Arc<dyn OutputStages>> {
+        (**self).output_stages()
     }
 }
 

@@ -427,4 +427,8 @@ impl<F: BimanualFollower> BimanualFollower for CommandLimiter<F> {
     fn contact_force(&self) -> Option<unibidex_core::Bimanual<[f64; 3]>> {
         self.inner.contact_force()
     }
+
+    fn output_stages(&self) -> Option<std::sync::Arc<dyn crate::OutputStages>> {
+        self.inner.output_stages()
+    }
 }

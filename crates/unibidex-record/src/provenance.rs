@@ -163,6 +163,25 @@ impl LogIdentity {
 /// log cut short is fine: the recorder writes the record at the start of the log. Every length
 /// is checked against the bytes that are there; nothing is allocated from a length field.
 pub fn read_session(bytes: &[u8]) -> Option<SessionInfo> {
+    SessionInfo::from_map(&read_metadata(bytes, SESSION_METADATA)?)
+}
+
+/// The metadata record named [`LATENCY_METADATA`]: the session's latency per stage as its
+/// summary gave it, the follower's output stages (command out, follower) included, written when
+/// the recording finishes.
+pub const LATENCY_METADATA: &str = "unibidex.latency";
+
+/// The session's latency per stage ([`LATENCY_METADATA`]; `None` in a log cut short before its
+/// end, or older than the record). The stages' reasons for being empty are in the record's
+/// JSON (`latency_ns`), not in the value returned.
+pub fn read_latency(bytes: &[u8]) -> Option<unibidex_runtime::stages::StageLatency> {
+    let m = read_metadata(bytes, LATENCY_METADATA)?;
+    serde_json::from_str(m.get("latency_ns")?).ok()
+}
+
+/// The key/value map of the first metadata record named `name`, walking the top-level records
+/// as [`read_session`] does.
+pub fn read_metadata(bytes: &[u8], name: &str) -> Option<BTreeMap<String, String>> {
     const METADATA: u8 = 0x0C;
     const FOOTER: u8 = 0x02;
     let mut rest = bytes.strip_prefix(mcap::MAGIC)?;
@@ -174,9 +193,9 @@ pub fn read_session(bytes: &[u8]) -> Option<SessionInfo> {
             FOOTER => return None,
             METADATA => {
                 if let Some(m) = parse_metadata(body)
-                    && m.0 == SESSION_METADATA
+                    && m.0 == name
                 {
-                    return SessionInfo::from_map(&m.1);
+                    return Some(m.1);
                 }
             }
             _ => {}

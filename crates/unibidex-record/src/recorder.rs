@@ -108,6 +108,8 @@ enum Msg {
     Cycle(CycleRecord),
     Episode(EpisodeCmd),
     Limiter(crate::rawlog::wire::WireLimiter),
+    /// The session's latency per stage, as JSON.
+    Latency(String),
     Shutdown,
 }
 
@@ -240,6 +242,7 @@ impl std::fmt::Debug for Msg {
             Msg::Cycle(r) => write!(f, "Cycle({})", r.tick),
             Msg::Episode(c) => write!(f, "Episode({c:?})"),
             Msg::Limiter(l) => write!(f, "Limiter({})", l.tick),
+            Msg::Latency(_) => write!(f, "Latency"),
             Msg::Shutdown => write!(f, "Shutdown"),
         }
     }
@@ -578,6 +581,20 @@ impl Recorder {
         s
     }
 
+    /// Hands over the session's latency per stage (the summary's `latency_ns`, the follower's
+    /// output stages included) for the raw log's [`crate::provenance::LATENCY_METADATA`] record;
+    /// call it after the session, before [`Recorder::finish`].
+    pub fn set_latency(&self, latency: &unibidex_runtime::stages::StageLatency) {
+        match serde_json::to_string(latency) {
+            Ok(json) => {
+                if self.sink.tx.send(Msg::Latency(json)).is_err() {
+                    tracing::debug!("the recorder's writer took no latency record");
+                }
+            }
+            Err(e) => tracing::warn!(error = %e, "the latency record could not be encoded"),
+        }
+    }
+
     /// Saves a running episode, closes the raw log and stops the writer thread. Returns the final
     /// counters, or the error that stopped recording.
     pub fn finish(mut self) -> Result<RecorderStatus> {
@@ -705,6 +722,10 @@ impl Worker {
                 Msg::Episode(cmd) => self.on_command(cmd),
                 Msg::Limiter(l) => match &mut self.log {
                     Some(log) => log.write_limiter(&l),
+                    None => Ok(()),
+                },
+                Msg::Latency(json) => match &mut self.log {
+                    Some(log) => log.write_latency(&json),
                     None => Ok(()),
                 },
                 Msg::Shutdown => break,

@@ -237,6 +237,10 @@ impl<F: BimanualFollower> BimanualFollower for CommandTap<F> {
     fn estop(&mut self) {
         self.inner.estop();
     }
+
+    fn output_stages(&self) -> Option<Arc<dyn unibidex_hal::OutputStages>> {
+        self.inner.output_stages()
+    }
 }
 
 /// One command received by a follower.

@@ -225,6 +225,11 @@ impl Session {
         summary.ended = ended.describe();
         report.tick_lateness_ns = lateness.quantiles();
         report.tick_lateness = lateness;
+        // The follower's own output stages (command out, follower), or why it has none.
+        match self.follower.output_stages() {
+            Some(o) => stages.add_output(o.as_ref()),
+            None => stages.note_unmeasured_output(),
+        }
         report.latency_ns = stages.report();
         report.latency_ns.clock_offset_uncertainty =
             self.input.clock_offset_uncertainty().map(|n| n.0);

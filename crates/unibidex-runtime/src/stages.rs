@@ -1,14 +1,18 @@
 //! Latency per stage: one HDR histogram per stage of the chain from the operator's device to the
-//! command bytes (device → server, sample age at the tick, the step's stages, command out),
-//! filled on the control thread from each tick's [`StageTimes`] without allocating (the
-//! histograms are allocated once, when the session starts).
+//! command bytes and back (device → server, sample age at the tick, the step's stages, command
+//! out, follower), filled on the control thread from each tick's [`StageTimes`] without
+//! allocating (the histograms are allocated once, when the session starts). The output stages
+//! (command out, follower) are the follower's own measurements, added off the control thread
+//! from its [`OutputStages`] handle ([`StageHistograms::add_output`]); a stage a follower does
+//! not measure carries the follower's reason.
 
 use crate::lateness::Lateness;
 use serde::{Deserialize, Serialize};
 use unibidex_core::cycle::StageTimes;
+use unibidex_hal::{OutputStages, StageSource};
 
 /// The stages, in the order of the chain.
-pub const STAGES: [&str; 9] = [
+pub const STAGES: [&str; 10] = [
     "device_to_server",
     "sample_age",
     "preprocess",
@@ -18,6 +22,7 @@ pub const STAGES: [&str; 9] = [
     "safety",
     "step",
     "command_out",
+    "follower",
 ];
 
 /// One histogram per stage, ns.
@@ -43,6 +48,13 @@ pub struct StageHistograms {
     /// The tick's command handed to the follower to its bytes written to the socket or bus
     /// (only followers that report it).
     pub command_out: Lateness,
+    /// The command's bytes written to the first state report that reflects it (only followers
+    /// that report it).
+    pub follower: Lateness,
+    /// Why `command_out` is empty, where the follower says.
+    pub command_out_note: Option<&'static str>,
+    /// Why `follower` is empty, where the follower says.
+    pub follower_note: Option<&'static str>,
 }
 
 impl StageHistograms {
@@ -86,14 +98,36 @@ impl StageHistograms {
         StageQuantiles::of(&self.command_out)
     }
 
+    /// Adds the output stages a follower measured (command out, follower), or their reasons
+    /// for measuring nothing. Allocates: not on the control thread.
+    pub fn add_output(&mut self, out: &dyn OutputStages) {
+        match out.command_out() {
+            StageSource::Measured(h) => self.command_out.add_hdr(&h),
+            StageSource::NotMeasured(why) => self.command_out_note = Some(why),
+        }
+        match out.follower() {
+            StageSource::Measured(h) => self.follower.add_hdr(&h),
+            StageSource::NotMeasured(why) => self.follower_note = Some(why),
+        }
+    }
+
+    /// The output stages' reasons for a session whose follower gives no [`OutputStages`].
+    pub fn note_unmeasured_output(&mut self) {
+        const WHY: &str = "this follower does not measure its output";
+        self.command_out_note.get_or_insert(WHY);
+        self.follower_note.get_or_insert(WHY);
+    }
+
     /// Adds every value of `other`.
     pub fn add(&mut self, other: &StageHistograms) {
         for (a, b) in self.each_mut().into_iter().zip(other.each()) {
             a.add(b);
         }
+        self.command_out_note = self.command_out_note.or(other.command_out_note);
+        self.follower_note = self.follower_note.or(other.follower_note);
     }
 
-    fn each(&self) -> [&Lateness; 9] {
+    fn each(&self) -> [&Lateness; 10] {
         [
             &self.device_to_server,
             &self.sample_age,
@@ -104,10 +138,11 @@ impl StageHistograms {
             &self.safety,
             &self.step,
             &self.command_out,
+            &self.follower,
         ]
     }
 
-    fn each_mut(&mut self) -> [&mut Lateness; 9] {
+    fn each_mut(&mut self) -> [&mut Lateness; 10] {
         [
             &mut self.device_to_server,
             &mut self.sample_age,
@@ -118,6 +153,7 @@ impl StageHistograms {
             &mut self.safety,
             &mut self.step,
             &mut self.command_out,
+            &mut self.follower,
         ]
     }
 
@@ -134,6 +170,11 @@ impl StageHistograms {
             safety: q(&self.safety),
             step: q(&self.step),
             command_out: q(&self.command_out),
+            follower: q(&self.follower),
+            command_out_note: self
+                .command_out_note
+                .filter(|_| self.command_out.is_empty()),
+            follower_note: self.follower_note.filter(|_| self.follower.is_empty()),
             clock_offset_uncertainty: None,
         }
     }
@@ -190,6 +231,15 @@ pub struct StageLatency {
     pub step: StageQuantiles,
     /// The tick's command to its bytes written (followers that report it; else `count` 0).
     pub command_out: StageQuantiles,
+    /// The command's bytes written to the first report that reflects it (followers that report
+    /// it; else `count` 0).
+    pub follower: StageQuantiles,
+    /// Why `command_out` is empty (the follower's reason; `None` when measured).
+    #[serde(skip_deserializing, skip_serializing_if = "Option::is_none")]
+    pub command_out_note: Option<&'static str>,
+    /// Why `follower` is empty (the follower's reason; `None` when measured).
+    #[serde(skip_deserializing, skip_serializing_if = "Option::is_none")]
+    pub follower_note: Option<&'static str>,
     /// The uncertainty of the device clock's offset, ns, that `device_to_server` carries (half
     /// the best round trip of the clock probes; `None` where no clock offset is involved).
     pub clock_offset_uncertainty: Option<u64>,
@@ -197,7 +247,7 @@ pub struct StageLatency {
 
 impl StageLatency {
     /// `(name, quantiles)` of every stage, in the order of the chain.
-    pub fn stages(&self) -> [(&'static str, StageQuantiles); 9] {
+    pub fn stages(&self) -> [(&'static str, StageQuantiles); 10] {
         let v = [
             self.device_to_server,
             self.sample_age,
@@ -208,8 +258,18 @@ impl StageLatency {
             self.safety,
             self.step,
             self.command_out,
+            self.follower,
         ];
         std::array::from_fn(|i| (STAGES[i], v[i]))
+    }
+
+    /// Why a stage is empty, where its source said (the output stages).
+    pub fn note(&self, stage: &str) -> Option<&'static str> {
+        match stage {
+            "command_out" => self.command_out_note,
+            "follower" => self.follower_note,
+            _ => None,
+        }
     }
 
     /// The text table of the summary: one line per stage that recorded something.
@@ -218,6 +278,9 @@ impl StageLatency {
         let mut out = Vec::new();
         for (name, q) in self.stages() {
             if q.count == 0 {
+                if let Some(why) = self.note(name) {
+                    out.push(format!("latency {name:<17} not measured: {why}"));
+                }
                 continue;
             }
             out.push(format!(
@@ -269,6 +332,7 @@ mod tests {
         // An untimed tick: the whole step only.
         h.record_tick(&StageTimes::default(), false, 1_500);
         h.record_command_out(30_000);
+        h.follower_note = Some("no report");
         let r = h.report();
         assert_eq!(r.device_to_server.count, 1);
         assert_eq!(r.sample_age.count, 1);
@@ -287,7 +351,56 @@ mod tests {
         assert_eq!(m.report().step.count, 8);
         let lines = r.lines();
         assert!(lines.iter().any(|l| l.contains("command_out")));
+        assert!(
+            lines
+                .iter()
+                .any(|l| l.contains("follower") && l.contains("no report"))
+        );
+        assert_eq!(r.note("follower"), Some("no report"));
         let json = serde_json::to_value(r).expect("json");
         assert_eq!(json["control"]["count"], 2);
+        assert_eq!(json["follower_note"], "no report");
+        assert!(json.get("command_out_note").is_none());
+    }
+
+    /// A follower that measured 10 ms of follower stage and no command out.
+    #[derive(Debug)]
+    struct Known;
+
+    impl OutputStages for Known {
+        fn command_out(&self) -> StageSource {
+            StageSource::NotMeasured("no bytes")
+        }
+        fn follower(&self) -> StageSource {
+            let mut h = hdrhistogram::Histogram::new_with_bounds(1, 60_000_000_000, 3).unwrap();
+            h.record(10_000_000).unwrap();
+            h.record(10_000_000).unwrap();
+            StageSource::Measured(h)
+        }
+    }
+
+    #[test]
+    fn a_followers_output_stages_join_the_summary_with_their_reasons() {
+        let mut h = StageHistograms::new();
+        h.add_output(&Known);
+        let r = h.report();
+        assert_eq!(r.follower.count, 2);
+        assert!(r.follower.p50.abs_diff(10_000_000) <= 10_000);
+        assert_eq!(r.command_out.count, 0);
+        assert_eq!(r.command_out_note, Some("no bytes"));
+        assert_eq!(r.follower_note, None);
+        let lines = r.lines();
+        assert!(
+            lines
+                .iter()
+                .any(|l| l.contains("command_out") && l.contains("not measured: no bytes")),
+            "{lines:?}"
+        );
+        let mut none = StageHistograms::new();
+        none.note_unmeasured_output();
+        assert!(none.report().follower_note.is_some());
+        // A reason read back from JSON is not kept; the quantiles are.
+        let back: StageLatency = serde_json::from_value(serde_json::to_value(r).unwrap()).unwrap();
+        assert_eq!(back.follower, r.follower);
     }
 }

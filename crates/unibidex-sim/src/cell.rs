@@ -113,6 +113,31 @@ pub struct SimCell {
     time: f64,
     contacts: ContactReport,
     counters: SimCounters,
+    output: std::sync::Arc<SimOutput>,
+    /// A command was accepted since the last [`BimanualFollower::advance`].
+    commanded: bool,
+}
+
+/// The simulated cell's output stages ([`unibidex_hal::OutputStages`]). **Command out** is the
+/// tick's command handed to the cell to the command applied to its simulated servos (taken
+/// as the reference of the next physics step: the `command` call itself, by definition small).
+/// **Follower** is one tick by definition: the physics steps that integrate a command run in the
+/// `advance` after it, so the state read at the next tick is the first that reflects it; each
+/// command records that advance's simulated time (the control period).
+#[derive(Debug, Default)]
+pub struct SimOutput {
+    command_out: unibidex_hal::SharedHistogram,
+    follower: unibidex_hal::SharedHistogram,
+}
+
+impl unibidex_hal::OutputStages for SimOutput {
+    fn command_out(&self) -> unibidex_hal::StageSource {
+        unibidex_hal::StageSource::Measured(self.command_out.copy())
+    }
+
+    fn follower(&self) -> unibidex_hal::StageSource {
+        unibidex_hal::StageSource::Measured(self.follower.copy())
+    }
 }
 
 fn check_config(cfg: &SimConfig) -> Result<(), SimError> {
@@ -214,6 +239,8 @@ impl SimCell {
             time: 0.0,
             contacts: ContactReport::default(),
             counters: SimCounters::default(),
+            output: std::sync::Arc::default(),
+            commanded: false,
         })
     }
 
@@ -690,6 +717,7 @@ impl BimanualFollower for SimCell {
     }
 
     fn command(&mut self, cmd: &Bimanual<JointCommand>) -> Result<(), DeviceError> {
+        let handed = unibidex_core::monotonic_now();
         let mut ok = true;
         for arm in Arm::BOTH {
             if !self.arms[arm].servo.accept(&cmd[arm]) {
@@ -697,6 +725,11 @@ impl BimanualFollower for SimCell {
                 self.counters.rejected_commands += 1;
             }
         }
+        let applied = unibidex_core::monotonic_now();
+        self.output
+            .command_out
+            .record_ns(applied.saturating_sub(handed).0);
+        self.commanded = true;
         if ok {
             Ok(())
         } else {
@@ -731,6 +764,9 @@ impl BimanualFollower for SimCell {
         for _ in 0..n {
             self.substep(h);
         }
+        if std::mem::take(&mut self.commanded) {
+            self.output.follower.record_ns((dt * 1e9).round() as u64);
+        }
         self.time += dt;
         self.counters.ticks += 1;
         self.scan_contacts();
@@ -750,6 +786,10 @@ impl BimanualFollower for SimCell {
             let q = a.q;
             a.servo.stop_at(&q);
         }
+    }
+
+    fn output_stages(&self) -> Option<std::sync::Arc<dyn unibidex_hal::OutputStages>> {
+        Some(self.output.clone())
     }
 
     /// Collider world poses in the order of [`SimCell::scene_model`]; never allocates.

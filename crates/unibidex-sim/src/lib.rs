@@ -77,7 +77,7 @@ pub mod spec;
 mod tags;
 
 pub use arm::arm_model;
-pub use cell::{ContactReport, SimCell, SimCounters, at};
+pub use cell::{ContactReport, SimCell, SimCounters, SimOutput, at};
 pub use config::{
     DEFAULT_HOME, GripperConfig, MountConfig, NoiseConfig, PhysicsConfig, ServoConfig, SimConfig,
     TableConfig,

@@ -11,7 +11,10 @@
 //! bounded queue (`try_send`: never blocks, never allocates; a full queue drops the sample and
 //! counts it). The histograms — the same [`StageHistograms`] accounting the session's summary
 //! uses — live on the view server's thread, which drains the queue and computes quantiles when
-//! asked, so no quantile is computed on the control thread.
+//! asked, so no quantile is computed on the control thread. The follower's output stages
+//! (command out, follower) are its own measurements, read from its
+//! [`unibidex_hal::OutputStages`] handle when the status is asked for
+//! ([`StatusBoard::set_output_stages`]), as the session's summary reads them at the end.
 //!
 //! Tick lateness is measured here from the ticks' stamps the way the session's loop measures
 //! it: against deadlines one period apart, re-based after an overrun (a tick later than one
@@ -155,6 +158,7 @@ pub struct StatusBoard {
     ended: AtomicBool,
     info: Mutex<SessionInfo>,
     limiter: Mutex<Option<LimiterCounts>>,
+    output: Mutex<Option<Arc<dyn unibidex_hal::OutputStages>>>,
 }
 
 /// What the session says about itself.
@@ -184,6 +188,7 @@ impl Default for StatusBoard {
             ended: AtomicBool::new(false),
             info: Mutex::new(SessionInfo::default()),
             limiter: Mutex::new(None),
+            output: Mutex::new(None),
         }
     }
 }
@@ -235,8 +240,8 @@ pub struct Status {
     /// Whether the session has ended.
     pub ended: bool,
     /// Latency per stage, ns (`count`, `p50`, `p99`, `p999`, `max`), accounted as the session's
-    /// summary does (`command_out` is added to the summary at the end, from the driver; live it
-    /// stays empty).
+    /// summary does (`command_out` and `follower` from the follower's own measurements so far,
+    /// or with the reason it gives for measuring nothing).
     pub latency_ns: StageLatency,
     /// Tick lateness, ns (`ticks`, `p50`, `p99`, `p999`, `max`; empty off-line).
     pub tick_lateness_ns: LatenessQuantiles,
@@ -292,6 +297,12 @@ impl StatusBoard {
         *self.limiter.lock().unwrap_or_else(|p| p.into_inner()) = Some(counts);
     }
 
+    /// The session follower's output stages (command out, follower), read when the status is
+    /// asked for (`None`: a follower that measures neither, said as such).
+    pub fn set_output_stages(&self, out: Option<Arc<dyn unibidex_hal::OutputStages>>) {
+        *self.output.lock().unwrap_or_else(|p| p.into_inner()) = out;
+    }
+
     /// Shows the session as recording (or not).
     pub fn set_recording(&self, on: bool) {
         self.recording.store(on, Ordering::Relaxed);
@@ -327,13 +338,31 @@ impl StatusBoard {
         self.drain();
         let t = self.totals.lock().unwrap_or_else(|p| p.into_inner());
         let last = t.last;
+        let output = self
+            .output
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .clone();
+        let latency_ns = match output {
+            Some(o) => {
+                let mut stages = t.stages.clone();
+                stages.add_output(o.as_ref());
+                stages.report()
+            }
+            None => {
+                let mut r = t.stages.report();
+                r.command_out_note = Some("this follower does not measure its output");
+                r.follower_note = r.command_out_note;
+                r
+            }
+        };
         Status {
             session: self.info.lock().unwrap_or_else(|p| p.into_inner()).clone(),
             ticks: t.ticks,
             tick: last.map(|s| s.tick),
             t_s: last.map(|s| s.stamp_ns as f64 * 1e-9),
             ended: self.ended.load(Ordering::Relaxed),
-            latency_ns: t.stages.report(),
+            latency_ns,
             tick_lateness_ns: t.lateness.quantiles(),
             overruns: t.overruns,
             limiter: self
@@ -425,6 +454,40 @@ mod tests {
             stamp += 4_000_000;
         }
         assert_eq!(board.status(Vec::new(), 0).latency_ns.step.count, 150);
+    }
+
+    /// A follower whose driver measured 3 ms of command out and nothing of the follower stage.
+    #[derive(Debug)]
+    struct Driver;
+
+    impl unibidex_hal::OutputStages for Driver {
+        fn command_out(&self) -> unibidex_hal::StageSource {
+            let h = unibidex_hal::SharedHistogram::new();
+            h.record_ns(3_000_000);
+            unibidex_hal::StageSource::Measured(h.copy())
+        }
+        fn follower(&self) -> unibidex_hal::StageSource {
+            unibidex_hal::StageSource::NotMeasured("no report")
+        }
+    }
+
+    #[test]
+    fn the_status_shows_the_followers_output_stages_live() {
+        let board = StatusBoard::default();
+        let mut obs = board.observer(false, 0.004);
+        obs.on_cycle(&rec(0, 0));
+        let s = board.status(Vec::new(), 0);
+        assert_eq!(s.latency_ns.command_out.count, 0);
+        assert!(s.latency_ns.command_out_note.is_some(), "said why");
+        board.set_output_stages(Some(std::sync::Arc::new(Driver)));
+        let s = board.status(Vec::new(), 0);
+        assert_eq!(s.latency_ns.command_out.count, 1);
+        assert!(s.latency_ns.command_out.p50.abs_diff(3_000_000) <= 3_000);
+        assert_eq!(s.latency_ns.follower_note, Some("no report"));
+        let json = serde_json::to_value(&s).expect("json");
+        assert_eq!(json["latency_ns"]["follower_note"], "no report");
+        // Asked again: the driver's values are not added twice.
+        assert_eq!(board.status(Vec::new(), 0).latency_ns.command_out.count, 1);
     }
 
     #[test]

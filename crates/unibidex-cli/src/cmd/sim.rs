@@ -216,6 +216,7 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
     };
     let mut status_obs = view.as_ref().map(|v| {
         let recording = args.rec.record.is_some();
+        v.set_output_stages(session.follower.output_stages());
         v.status_observer(
             &title,
             realtime,
@@ -277,6 +278,7 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
     drop(record_obs);
     let render = cameras.finish();
     if let Some(r) = recorder {
+        r.set_latency(&report.latency_ns);
         let st = r.finish().context("finishing the recording")?;
         eprintln!(
             "recorded {} episodes ({} frames) · {} records dropped · longest save {:.1} ms",

@@ -139,11 +139,14 @@ pub fn print(s: &Value) {
         "latency        {:<17} {:>10} {:>10} {:>10} {:>10}",
         "stage", "count", "p50 µs", "p99 µs", "max µs"
     );
-    // In the order of the chain; a stage that recorded nothing (e.g. `command_out`, which the
-    // summary adds from the driver at the end) is left out, as in the summary.
+    // In the order of the chain; a stage that recorded nothing is left out, as in the summary,
+    // or named with the follower's reason (`command_out`, `follower`).
     for name in unibidex_runtime::stages::STAGES {
         let q = &s["latency_ns"][name];
         let Some(count) = q["count"].as_u64().filter(|c| *c > 0) else {
+            if let Some(why) = s["latency_ns"][format!("{name}_note")].as_str() {
+                println!("               {name:<17} not measured: {why}");
+            }
             continue;
         };
         println!(

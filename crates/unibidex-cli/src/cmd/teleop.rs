@@ -32,6 +32,16 @@ pub enum XarmMode {
     Servo,
 }
 
+/// Which report stream the xArm driver reads.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum XarmReport {
+    /// Port 30003, 100 Hz: joint angles (the follower stage measures servo commands only).
+    Real,
+    /// Port 30000, 200 Hz: joint angles and velocities (the follower stage measures velocity
+    /// commands too).
+    Realtime,
+}
+
 /// Arguments of `unibidex teleop`.
 #[derive(Debug, Args)]
 pub struct TeleopArgs {
@@ -53,6 +63,9 @@ pub struct TeleopArgs {
     /// Command mode of the xArms.
     #[arg(long, value_enum, default_value = "velocity")]
     pub mode: XarmMode,
+    /// Report stream the xArm driver reads the joint states from (`--report-port` is its port).
+    #[arg(long, value_enum, default_value = "real")]
+    pub report_stream: XarmReport,
     /// Input: vr, leader:LEFT_PORT,RIGHT_PORT, leader:EMULATED, scripted or replay:FILE.
     #[arg(long, default_value = "vr")]
     pub input: InputSpec,
@@ -116,8 +129,6 @@ pub fn run(args: TeleopArgs) -> anyhow::Result<()> {
         ),
     };
     super::haptics::apply_stored(&cfg, &mut pipeline, &names)?;
-    // The xArm driver's command-out latency, read after the session.
-    let mut command_out = None;
     let follower: Box<dyn BimanualFollower> = match args.follower {
         TeleopFollower::Sim => build_follower(FollowerKind::Sim, &cfg, 0)?,
         TeleopFollower::Xarm => {
@@ -128,6 +139,10 @@ pub fn run(args: TeleopArgs) -> anyhow::Result<()> {
                 mode: match args.mode {
                     XarmMode::Velocity => CommandMode::JointVelocity,
                     XarmMode::Servo => CommandMode::ServoJoint,
+                },
+                report: match args.report_stream {
+                    XarmReport::Real => unibidex_xarm::codec::ReportKind::Real,
+                    XarmReport::Realtime => unibidex_xarm::codec::ReportKind::Realtime,
                 },
                 ..unibidex_xarm::XarmOptions::default()
             };
@@ -142,7 +157,6 @@ pub fn run(args: TeleopArgs) -> anyhow::Result<()> {
             if !pair.wait_online(std::time::Duration::from_secs(5)) {
                 anyhow::bail!("the xArms at {l} and {r} sent no state report within 5 s");
             }
-            command_out = Some(pair.command_out());
             Box::new(pair)
         }
     };
@@ -181,6 +195,7 @@ pub fn run(args: TeleopArgs) -> anyhow::Result<()> {
     };
     let mut status_obs = view.as_ref().map(|v| {
         let recording = args.rec.record.is_some();
+        v.set_output_stages(session.follower.output_stages());
         v.status_observer(
             &title,
             true,
@@ -225,7 +240,7 @@ pub fn run(args: TeleopArgs) -> anyhow::Result<()> {
     if let Some(s) = status_obs.as_mut() {
         observers.push(s);
     }
-    let (summary, mut report) = session.run(
+    let (summary, report) = session.run(
         SessionOptions {
             realtime: true,
             duration_s: args.duration.or(input.duration_s),
@@ -233,9 +248,6 @@ pub fn run(args: TeleopArgs) -> anyhow::Result<()> {
         &mut observers,
         &mut |_| {},
     )?;
-    if let Some(c) = &command_out {
-        report.latency_ns.command_out = report.stages.add_command_out(&c.histogram());
-    }
     if let Some(v) = view {
         v.finish();
     }
@@ -243,6 +255,7 @@ pub fn run(args: TeleopArgs) -> anyhow::Result<()> {
     drop(record_obs);
     let render = cameras.finish();
     if let Some(r) = recorder {
+        r.set_latency(&report.latency_ns);
         let st = r.finish().context("finishing the recording")?;
         eprintln!(
             "recorded {} episodes ({} frames) · {} records dropped",

@@ -56,6 +56,11 @@ impl View {
         status.observer(realtime, period_s)
     }
 
+    /// The follower's output stages (command out, follower) that `unibidex status` shows live.
+    pub fn set_output_stages(&self, out: Option<std::sync::Arc<dyn unibidex_hal::OutputStages>>) {
+        self.server.status().set_output_stages(out);
+    }
+
     /// The live cameras' store the view serves (see [`super::cameras::SessionCameras::show_in_view`]).
     pub fn cameras(&self) -> std::sync::Arc<unibidex_view::CameraBoard> {
         self.server.cameras()

@@ -218,6 +218,21 @@ impl RawLogWriter {
         self.flush()
     }
 
+    /// Writes the session's latency per stage (a [`LATENCY_METADATA`] metadata record whose
+    /// `latency_ns` is the summary's JSON) and flushes.
+    ///
+    /// [`LATENCY_METADATA`]: crate::provenance::LATENCY_METADATA
+    pub fn write_latency(&mut self, latency_json: &str) -> Result<()> {
+        let m = mcap::records::Metadata {
+            name: crate::provenance::LATENCY_METADATA.to_string(),
+            metadata: [("latency_ns".to_string(), latency_json.to_string())].into(),
+        };
+        self.w
+            .write_metadata(&m)
+            .map_err(|e| mcap_err(&self.path, e))?;
+        self.flush()
+    }
+
     /// Writes the cell's geometry (once, before its first poses).
     pub fn write_scene_model(&mut self, m: &unibidex_camera::render::SceneModel) -> Result<()> {
         self.put(self.ch.scene_model, 0, 0, &WireSceneModel::of(m))

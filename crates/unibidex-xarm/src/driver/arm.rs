@@ -78,6 +78,8 @@ pub(crate) struct ArmShared {
     pub rtt: LatencyHistogram,
     /// Commands handed over to their bytes written.
     pub command_out: super::command_out::CommandOut,
+    /// Commands written to the report that reflects them.
+    pub follower: super::follower::FollowerTrack,
     pub stalls: AtomicU64,
     pub commands_sent: AtomicU64,
     pub reports: AtomicU64,
@@ -108,6 +110,7 @@ impl ArmShared {
             shutdown: AtomicBool::new(false),
             rtt: LatencyHistogram::default(),
             command_out: super::command_out::CommandOut::new(),
+            follower: super::follower::FollowerTrack::new(),
             stalls: AtomicU64::new(0),
             commands_sent: AtomicU64::new(0),
             reports: AtomicU64::new(0),
@@ -116,8 +119,9 @@ impl ArmShared {
         }
     }
 
-    /// Called by the report thread for every decoded frame.
-    pub fn publish_report(&self, r: &Report, dq: &[f32; 7]) {
+    /// Called by the report thread for every decoded frame, read at `read`.
+    pub fn publish_report(&self, r: &Report, dq: &[f32; 7], read: Nanos) {
+        self.follower.report(&r.q, r.dq.as_ref(), read.0);
         let now = unibidex_core::monotonic_now();
         let mut w = [0u64; STATE_WORDS];
         w[0] = now.0;

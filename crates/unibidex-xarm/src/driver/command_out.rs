@@ -1,29 +1,27 @@
-//! Command out: from a command handed to the driver by the control loop to its bytes written
-//! to the command socket, in an HDR histogram (`hdrhistogram`, allocated once at connection,
-//! so recording on the command thread never allocates). The command thread is the only
-//! writer; readers take a copy after (or during) the session.
+//! Command out, from a command handed to the driver by the control loop to its bytes written
+//! to the command socket, and the follower stage, from those bytes to the first report that
+//! reflects the command ([`super::follower`]), each in an HDR histogram (`hdrhistogram`,
+//! allocated once at connection, so recording on the driver's threads never allocates). The
+//! command thread is the only writer of the first, the report thread of the second; readers take
+//! a copy after (or during) the session.
 
+use crate::codec::ReportKind;
 use hdrhistogram::Histogram;
-use std::sync::{Arc, Mutex};
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
 use unibidex_core::Nanos;
-
-/// The largest latency kept exactly, ns (larger values count as this).
-const HIGHEST_NS: u64 = 60_000_000_000;
+use unibidex_hal::{OutputStages, SharedHistogram, StageSource};
 
 /// One arm's command-out distribution.
-#[derive(Debug)]
+#[derive(Debug, Default)]
 pub(crate) struct CommandOut {
-    hist: Mutex<Histogram<u64>>,
+    hist: SharedHistogram,
 }
 
 impl CommandOut {
     /// An empty distribution (the one allocation).
     pub(crate) fn new() -> Self {
-        let hist = Histogram::new_with_bounds(1, HIGHEST_NS, 3)
-            .expect("constant bounds: 1 <= low, high >= 2 low, 3 significant digits");
-        Self {
-            hist: Mutex::new(hist),
-        }
+        Self::default()
     }
 
     /// Records a command handed over at `handed` whose bytes were written at `written`
@@ -32,24 +30,30 @@ impl CommandOut {
         if handed.0 == 0 || written < handed {
             return;
         }
-        let ns = written.saturating_sub(handed).0.min(HIGHEST_NS);
-        let mut h = match self.hist.lock() {
-            Ok(h) => h,
-            Err(p) => p.into_inner(),
-        };
-        h.saturating_record(ns);
+        self.hist.record_ns(written.saturating_sub(handed).0);
     }
 
     fn copy(&self) -> Histogram<u64> {
-        match self.hist.lock() {
-            Ok(h) => h.clone(),
-            Err(p) => p.into_inner().clone(),
-        }
+        self.hist.copy()
     }
 }
 
-/// A handle on both arms' command-out distributions of an [`crate::driver::XarmPair`] (taken
-/// before the pair goes into a session; reading it allocates, so not on the control thread).
+/// The follower stage's counts, both arms.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct FollowerCounts {
+    /// Commands a report reflected (the stage's values).
+    pub measured: u64,
+    /// Commands that waited for a report (written while the arm showed something else).
+    pub tracked: u64,
+    /// Commands the arm already showed when they were written (not measured).
+    pub already: u64,
+    /// Waiting commands no report showed: passed between two frames, or not within 1 s.
+    pub superseded: u64,
+}
+
+/// A handle on both arms' command-out and follower distributions of an
+/// [`crate::driver::XarmPair`] (taken before the pair goes into a session; reading it
+/// allocates, so not on the control thread).
 #[derive(Debug, Clone)]
 pub struct CommandOutStats {
     pub(crate) arms: [Arc<super::arm::ArmShared>; 2],
@@ -63,6 +67,49 @@ impl CommandOutStats {
         // Same bounds on both sides: `add` cannot fail.
         let _ = all.add(self.arms[1].command_out.copy());
         all
+    }
+
+    /// Both arms' follower-stage values in one histogram, ns: each motion command's bytes
+    /// written, to the first report read that reflects it ([`super::follower`]).
+    pub fn follower_histogram(&self) -> Histogram<u64> {
+        let mut all = self.arms[0].follower.hist.copy();
+        let _ = all.add(self.arms[1].follower.hist.copy());
+        all
+    }
+
+    /// Both arms' follower-stage counts.
+    pub fn follower_counts(&self) -> FollowerCounts {
+        let mut c = FollowerCounts::default();
+        for a in &self.arms {
+            let f = &a.follower;
+            c.measured += f.hist.len();
+            c.tracked += f.tracked.load(Ordering::Relaxed);
+            c.already += f.already.load(Ordering::Relaxed);
+            c.superseded += f.superseded.load(Ordering::Relaxed);
+        }
+        c
+    }
+}
+
+impl OutputStages for CommandOutStats {
+    fn command_out(&self) -> StageSource {
+        StageSource::Measured(self.histogram())
+    }
+
+    fn follower(&self) -> StageSource {
+        let h = self.follower_histogram();
+        if !h.is_empty() {
+            return StageSource::Measured(h);
+        }
+        let c = self.follower_counts();
+        let realtime = self.arms[0].opts.report == ReportKind::Realtime;
+        StageSource::NotMeasured(match (c.tracked, realtime) {
+            (0, false) => {
+                "no servo-joint command moved the arm; velocity commands show only in the 30000 report's joint velocities, not in this stream's"
+            }
+            (0, true) => "no command moved the arm",
+            _ => "no report showed a command within its tolerance",
+        })
     }
 }
 

@@ -4,10 +4,11 @@
 use super::XarmError;
 use super::arm::{ArmShared, command_handed, decode_command};
 use super::client::XarmClient;
+use super::follower::Target;
 use super::options::XarmEndpoint;
 use crate::codec::codes::{MODE_JOINT_VELOCITY, MODE_SERVO};
 use crate::codec::message::VersionInfo;
-use crate::codec::{Command, PROT_PRIVATE_V3, StatusByte, gripper};
+use crate::codec::{Command, PROT_PRIVATE_V3, ReportKind, StatusByte, gripper};
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 use unibidex_core::{CommandMode, FollowerState, JointCommand};
@@ -174,12 +175,13 @@ fn timed<T>(sh: &ArmShared, f: impl FnOnce() -> Result<T, XarmError>) -> Result<
     r
 }
 
+/// Sends `cmd`'s motion request; returns when its bytes were written (`None`: nothing sent).
 fn send_motion(
     sh: &ArmShared,
     c: &mut XarmClient,
     lp: &mut Loop,
     cmd: &JointCommand,
-) -> Result<(), XarmError> {
+) -> Result<Option<unibidex_core::Nanos>, XarmError> {
     let want = xarm_mode(cmd.mode).unwrap_or(lp.link.mode);
     if want != lp.link.mode {
         tracing::info!(
@@ -225,13 +227,32 @@ fn send_motion(
             && q.iter().any(|v| !v.is_finite())
         {
             tracing::warn!(arm = sh.name, "non-finite command dropped");
-            return Ok(());
+            return Ok(None);
         }
         let st = timed(sh, || c.send(&m))?;
+        let written = c.last_written();
         sh.commands_sent.fetch_add(1, Ordering::Relaxed);
+        track_follower(sh, &m, written);
         check_status(sh, c, st)?;
+        return Ok(Some(written));
     }
-    Ok(())
+    Ok(None)
+}
+
+/// Hands a motion command just written to the follower stage, with what the arm showed then.
+fn track_follower(sh: &ArmShared, m: &Command, written: unibidex_core::Nanos) {
+    let target = match m {
+        Command::ServoJ { q, .. } => Target::Position(*q),
+        Command::VcSetJointVelocity { dq, .. } => Target::Velocity(*dq),
+        _ => return,
+    };
+    let mut st = FollowerState::default();
+    sh.read_state(&mut st);
+    let q: [f32; 7] = std::array::from_fn(|i| st.q[i] as f32);
+    let dq: [f32; 7] = std::array::from_fn(|i| st.dq[i] as f32);
+    // Only the 30000 stream reports joint velocities (the others' are differences of angles).
+    let reported_dq = (sh.opts.report == ReportKind::Realtime).then_some(&dq);
+    sh.follower.sent(target, written.0, &q, reported_dq);
 }
 
 fn gripper_step(
@@ -323,10 +344,8 @@ fn tick(sh: &ArmShared, c: &mut XarmClient, lp: &mut Loop) -> Result<(), XarmErr
     {
         lp.last_seq = seq;
         let cmd = decode_command(&w);
-        let sent_before = sh.commands_sent.load(Ordering::Relaxed);
-        send_motion(sh, c, lp, &cmd)?;
-        if sh.commands_sent.load(Ordering::Relaxed) != sent_before {
-            sh.command_out.record(command_handed(&w), c.last_written());
+        if let Some(written) = send_motion(sh, c, lp, &cmd)? {
+            sh.command_out.record(command_handed(&w), written);
         }
         gripper_step(sh, c, lp, cmd.gripper)?;
         sent = true;

@@ -10,6 +10,7 @@ mod client;
 mod command_out;
 mod command_task;
 mod error;
+pub mod follower;
 mod options;
 mod pair;
 pub mod point_to_point;
@@ -19,7 +20,7 @@ mod stats;
 
 pub use arm::XarmArm;
 pub use client::{Reply, XarmClient};
-pub use command_out::CommandOutStats;
+pub use command_out::{CommandOutStats, FollowerCounts};
 pub use error::XarmError;
 pub use options::{DEFAULT_COMMAND_PRIORITY, XarmEndpoint, XarmOptions};
 pub use pair::XarmPair;

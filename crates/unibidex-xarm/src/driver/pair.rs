@@ -31,7 +31,8 @@ impl XarmPair {
     }
 
     /// A handle on both arms' command-out latency (the command handed over to its bytes on
-    /// the socket), to read after the pair went into a session.
+    /// the socket) and follower latency (those bytes to the report that reflects the command),
+    /// to read after the pair went into a session.
     pub fn command_out(&self) -> super::CommandOutStats {
         super::CommandOutStats {
             arms: [
@@ -93,5 +94,9 @@ impl BimanualFollower for XarmPair {
     fn estop(&mut self) {
         self.arms.left.estop();
         self.arms.right.estop();
+    }
+
+    fn output_stages(&self) -> Option<std::sync::Arc<dyn unibidex_hal::OutputStages>> {
+        Some(std::sync::Arc::new(self.command_out()))
     }
 }

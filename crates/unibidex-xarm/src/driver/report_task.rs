@@ -61,9 +61,13 @@ fn read_stream(sh: &ArmShared, mut s: TcpStream, kind: ReportKind) {
     let mut last_frame = Instant::now();
     let mut prev: Option<(Instant, [f32; 7])> = None;
     while !sh.shutdown.load(Ordering::Relaxed) {
+        let read;
         match s.read(&mut buf[have..]) {
             Ok(0) => return,
-            Ok(n) => have += n,
+            Ok(n) => {
+                read = unibidex_core::monotonic_now();
+                have += n;
+            }
             Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => {
                 if last_frame.elapsed() > silence {
                     tracing::warn!(arm = sh.name, "report stream silent");
@@ -100,7 +104,7 @@ fn read_stream(sh: &ArmShared, mut s: TcpStream, kind: ReportKind) {
                         (None, None) => [0.0; 7],
                     };
                     prev = Some((now, r.q));
-                    sh.publish_report(&r, &dq);
+                    sh.publish_report(&r, &dq, read);
                 }
                 Err(e) => {
                     sh.bad_reports.fetch_add(1, Ordering::Relaxed);

@@ -171,6 +171,8 @@ struct Counters {
     generation: AtomicU64,
     /// Extra delay before each reply, µs (simulated stall).
     reply_delay_us: AtomicU64,
+    /// Delay between a report frame's state and its bytes written, µs (a late report).
+    report_delay_us: AtomicU64,
     /// Numbers the command connections (for their task feedback).
     connections: AtomicU64,
 }
@@ -338,6 +340,16 @@ impl EmulatorHandle {
     /// Delays every reply by `d` (a simulated controller stall).
     pub fn set_reply_delay(&self, d: Duration) {
         self.shared.counters.reply_delay_us.store(
+            d.as_micros().min(u128::from(u64::MAX)) as u64,
+            Ordering::Relaxed,
+        );
+    }
+
+    /// Writes every report frame `d` after the state it carries was taken (a controller whose
+    /// reports arrive late; the follower stage's tests inject it). Below the stream's period
+    /// the frame rate is kept; beyond it, frames follow each other `d` apart.
+    pub fn set_report_delay(&self, d: Duration) {
+        self.shared.counters.report_delay_us.store(
             d.as_micros().min(u128::from(u64::MAX)) as u64,
             Ordering::Relaxed,
         );
@@ -618,6 +630,10 @@ fn serve_report(sh: &Shared, mut s: TcpStream, kind: ReportKind) {
         let Ok(n) = encode_report(kind, &report, &rich, &mut buf) else {
             return;
         };
+        let delay = sh.counters.report_delay_us.load(Ordering::Relaxed);
+        if delay > 0 {
+            std::thread::sleep(Duration::from_micros(delay));
+        }
         if s.write_all(&buf[..n]).is_err() {
             return;
         }
