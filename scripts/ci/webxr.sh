@@ -5,3 +5,6 @@ set -euo pipefail
 cd "$(dirname "$0")/../.."
 source scripts/ci/setup-browser.sh
 UNIBIDEX_BIN="$bin" timeout 600 node tests/webxr/e2e.mjs
+# The simulated cell inside the headset (`sim --input vr`, `eval --operator vr`; WebGL on
+# SwiftShader).
+UNIBIDEX_BIN="$bin" timeout 240 node tests/webxr/cell.mjs

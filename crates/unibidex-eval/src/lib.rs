@@ -35,12 +35,15 @@
 pub mod claims;
 pub mod haptics;
 pub mod ik;
+pub mod judge;
+pub mod live;
 pub mod operator;
 pub mod overshoot;
 pub mod qref;
 pub mod report;
 pub mod sensitivity;
 pub mod stats;
+pub mod study;
 pub mod suite;
 pub mod task;
 pub mod trial;
@@ -79,6 +82,17 @@ pub enum EvalError {
         what: String,
         /// The cause.
         source: std::io::Error,
+    },
+    /// The control session of a live run failed.
+    #[error("session: {0}")]
+    Runtime(#[from] unibidex_runtime::RuntimeError),
+    /// A results file could not be read.
+    #[error("{path}: {why}")]
+    Results {
+        /// The file.
+        path: String,
+        /// What is wrong with it.
+        why: String,
     },
     /// A worker thread panicked.
     #[error("a trial worker thread panicked")]

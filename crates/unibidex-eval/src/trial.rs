@@ -4,10 +4,8 @@
 use crate::EvalError;
 use crate::operator::{HumanOperator, OperatorParams, OperatorStats};
 use crate::overshoot::OvershootDetector;
-use crate::task::{Goal, Subtask, scene};
-use nalgebra::{UnitQuaternion, Vector3};
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
+use crate::task::Subtask;
+use nalgebra::Vector3;
 use serde::Serialize;
 use unibidex_core::{
     Arm, Bimanual, CycleRecord, FollowerState, JointCommand, JointVec, Modality, Nanos,
@@ -16,7 +14,7 @@ use unibidex_hal::{BimanualFollower, CommandLimiter, DeviceError, NoHaptics};
 use unibidex_model::{Model, Xarm7Options};
 use unibidex_pipeline::{CellGeometry, ControllerKind, Pipeline, PipelineConfig, QRefSet};
 use unibidex_runtime::{TickEnd, TickState};
-use unibidex_sim::{ObjectHandle, SimCell, SimConfig};
+use unibidex_sim::SimCell;
 
 /// A deliberately broken set-up, for the test that the success criterion can fail.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -220,52 +218,6 @@ impl BimanualFollower for Follower<'_> {
     }
 }
 
-fn yaw_of(r: &UnitQuaternion<f64>) -> f64 {
-    let x = r * Vector3::x();
-    x.y.atan2(x.x)
-}
-
-fn wrap_half_turn(a: f64) -> f64 {
-    let pi = std::f64::consts::PI;
-    let mut a = a % pi;
-    if a > pi / 2.0 {
-        a -= pi;
-    } else if a < -pi / 2.0 {
-        a += pi;
-    }
-    a
-}
-
-/// Checks one goal in the world: the item rests in its region, upright, released.
-fn goal_met(cell: &SimCell, h: ObjectHandle, g: &Goal) -> (bool, f64) {
-    let Some(p) = cell.object_pose(h) else {
-        return (false, f64::INFINITY);
-    };
-    let d = p.translation.vector - g.pos;
-    let exy = (d.x * d.x + d.y * d.y).sqrt();
-    let up = p.rotation * Vector3::z();
-    let upright = up.z > 0.94;
-    let still = cell.object_velocity(h).is_none_or(|v| v.norm() < 0.05);
-    let free = Arm::BOTH.iter().all(|&a| cell.held_object(a) != Some(h));
-    let yaw_ok = g
-        .yaw
-        .is_none_or(|(y, tol)| wrap_half_turn(yaw_of(&p.rotation) - y).abs() < tol);
-    tracing::debug!(
-        item = g.item,
-        exy,
-        dz = d.z,
-        upright,
-        still,
-        free,
-        yaw_ok,
-        "goal check"
-    );
-    (
-        exy < g.tol_xy && d.z.abs() < g.tol_z && upright && still && free && yaw_ok,
-        exy,
-    )
-}
-
 /// Counts one large-error event's overshoot, m.
 fn add_event(m: &mut TrialMetrics, o: f64) {
     m.overshoot_events += 1;
@@ -276,6 +228,26 @@ fn add_event(m: &mut TrialMetrics, o: f64) {
 /// The follower model the pipeline uses (flange tip).
 pub fn follower_model() -> Model {
     Model::xarm7(&Xarm7Options::default())
+}
+
+/// The pipeline the suite runs a controller with: the default settings, the follower model
+/// ([`follower_model`]), the default cell geometry and the `Q_ref` set `qref`.
+pub fn suite_pipeline(
+    controller: ControllerKind,
+    modality: Modality,
+    qref: &QRefSet,
+) -> Result<Pipeline, EvalError> {
+    let cfg = PipelineConfig {
+        controller,
+        ..PipelineConfig::default()
+    };
+    Ok(Pipeline::new(
+        &cfg,
+        follower_model(),
+        qref.clone(),
+        &CellGeometry::default(),
+        modality,
+    )?)
 }
 
 /// What a [`Probe`] sees after every control tick: the pipeline's cycle record, the simulated
@@ -342,42 +314,22 @@ pub fn run_subtask_with(
     qref: &QRefSet,
     probe: &mut Probe<'_>,
 ) -> Result<SubtaskOutcome, EvalError> {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let sc = scene(task, &mut rng);
-    let sim_cfg = SimConfig {
-        seed,
-        ..SimConfig::default()
-    };
-    let home = sim_cfg.home.map(JointVec::from);
-    let mut cell = SimCell::new(sim_cfg)?;
-    let start = match start {
-        Some(q) if q.iter().all(|(_, v)| v.iter().all(|x| x.is_finite())) => *q,
-        _ => home,
-    };
-    let mut start = start;
-    for arm in Arm::BOTH {
-        if start[arm] != home[arm] && cell.reset_joints(arm, &start[arm]).is_err() {
-            tracing::warn!(
-                ?arm,
-                "the previous subtask's end joints were refused: starting at home"
-            );
-            start[arm] = home[arm];
-            cell.reset_joints(arm, &home[arm])?;
-        }
-    }
-    for f in &sc.fixtures {
-        cell.add_object(f.clone())?;
-    }
-    let mut items = Vec::with_capacity(sc.items.len());
-    for it in &sc.items {
-        items.push(cell.add_object(it.clone())?);
-    }
     let cfg = PipelineConfig {
         controller,
         ..PipelineConfig::default()
     };
+    let dt = cfg.dt();
+    let staged = crate::judge::stage(task, seed, start, dt)?;
+    let mut judge = crate::judge::Judge::new(&staged);
+    let crate::judge::Staged {
+        mut cell,
+        scene: sc,
+        home,
+        start,
+        ..
+    } = staged;
     let geometry = CellGeometry::default();
-    let mut pipeline = Pipeline::new(&cfg, follower_model(), qref.clone(), &geometry, modality)?;
+    let mut pipeline = suite_pipeline(controller, modality, qref)?;
     let d2r = unibidex_pipeline::preprocess::Preprocessor::new(&cfg.preprocess, modality)
         .device_to_robot();
     let mut op = HumanOperator::new(
@@ -390,17 +342,6 @@ pub fn run_subtask_with(
         d2r,
         seed ^ 0x9e37_79b9_7f4a_7c15,
     )?;
-    let dt = cfg.dt();
-    // Let the items settle before the operator starts.
-    for _ in 0..(0.2 / dt).round() as usize {
-        if cell
-            .command(&Bimanual::splat(JointCommand::hold()))
-            .is_err()
-        {
-            return Err(EvalError::Scene("hold command refused"));
-        }
-        cell.advance(dt);
-    }
     let limit = task.time_limit_s() * opts.time_limit_scale.clamp(0.01, 100.0);
     let max_ticks = (limit / dt).round() as u64;
     let settle_ticks = (0.4 / dt).round() as u64;
@@ -432,14 +373,10 @@ pub fn run_subtask_with(
     let mut trace = Vec::new();
     let mut failure: Option<Failure> = None;
     let mut done_at: Option<u64> = None;
-    let limit_hits0 = follower.inner().cell.counters().position_limit_hits;
     let mut jerk_hist: Bimanual<[Vector3<f64>; 4]> = Bimanual::splat([Vector3::zeros(); 4]);
     let mut jerk_fill = 0usize;
     let jerk_every = 10u64;
     let mut prev_flange: Bimanual<Option<Vector3<f64>>> = Bimanual::default();
-    let mut held_for: Bimanual<u32> = Bimanual::default();
-    let mut lost_for: Bimanual<u32> = Bimanual::default();
-    let mut last_held: Bimanual<Option<ObjectHandle>> = Bimanual::default();
     let mut tick: u64 = 0;
     while tick < max_ticks {
         let now = Nanos((tick as f64 * dt * 1e9).round() as u64);
@@ -534,38 +471,8 @@ pub fn run_subtask_with(
         }
 
         // Safety, from the world and the stack's own counters.
-        let hits = cell.counters().position_limit_hits;
-        if failure.is_none() {
-            if hits.left > limit_hits0.left || hits.right > limit_hits0.right {
-                failure = Some(Failure::JointLimit);
-            } else if cell.arms_in_contact() {
-                failure = Some(Failure::InterArmContact);
-            } else if rec.watchdog_trips > 0 {
-                failure = Some(Failure::Watchdog);
-            }
-        }
-        for arm in Arm::BOTH {
-            let held = cell.held_object(arm);
-            if held.is_some() {
-                held_for[arm] = held_for[arm].saturating_add(1);
-                lost_for[arm] = 0;
-                last_held[arm] = held;
-            } else if op.gripper(arm) > 0.5 && held_for[arm] > 50 {
-                // Gripper still closed by the operator, item gone: debounce 0.2 s.
-                lost_for[arm] += 1;
-                if lost_for[arm] > 50 && failure.is_none() {
-                    failure = Some(Failure::DroppedItem);
-                }
-            } else if op.gripper(arm) <= 0.5 {
-                held_for[arm] = 0;
-                lost_for[arm] = 0;
-            }
-        }
-        for &h in &items {
-            if cell.object_pose(h).is_some_and(|p| p.translation.z < -0.05) && failure.is_none() {
-                failure = Some(Failure::DroppedItem);
-            }
-        }
+        let closed = Bimanual::new(op.gripper(Arm::Left) > 0.5, op.gripper(Arm::Right) > 0.5);
+        failure = judge.check(cell, rec, closed);
         if failure.is_some() {
             break;
         }
@@ -576,7 +483,6 @@ pub fn run_subtask_with(
             break;
         }
     }
-    let _ = last_held;
     let held = follower.counts().report();
     m.limiter_held = held.held();
     if m.limiter_held > 0 {
@@ -598,16 +504,7 @@ pub fn run_subtask_with(
     if !m.min_limit_margin_rad.is_finite() {
         m.min_limit_margin_rad = 0.0;
     }
-    let mut goal_errors = Vec::with_capacity(sc.goals.len());
-    let mut all_met = true;
-    for g in &sc.goals {
-        let (ok, e) = match items.get(g.item) {
-            Some(&h) => goal_met(follower.inner().cell, h, g),
-            None => (false, f64::INFINITY),
-        };
-        all_met &= ok;
-        goal_errors.push(e);
-    }
+    let (all_met, goal_errors) = judge.goals(follower.inner().cell);
     if failure.is_none() {
         if done_at.is_none() {
             failure = Some(Failure::Timeout);

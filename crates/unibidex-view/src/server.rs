@@ -110,6 +110,8 @@ pub struct ViewServer {
     status: Arc<StatusBoard>,
     stop: tokio::sync::watch::Sender<bool>,
     thread: Option<std::thread::JoinHandle<()>>,
+    /// The routes, to serve them from another server too ([`ViewServer::router`]).
+    router: Router,
 }
 
 fn page(content_type: &'static str, body: &'static str) -> Response {
@@ -549,6 +551,7 @@ impl ViewServer {
             .build()
             .map_err(ViewError::Runtime)?;
         let app = router(inner);
+        let routes = app.clone();
         let mut done = shutdown;
         let status_thread = status.clone();
         let thread = std::thread::Builder::new()
@@ -600,7 +603,15 @@ impl ViewServer {
             status: status_thread,
             stop,
             thread: Some(thread),
+            router: routes,
         })
+    }
+
+    /// The view's routes, for another server to serve under a prefix of its own (the WebXR
+    /// page server serves them under `/cell/`, so the headset's page reaches the cell on its
+    /// own HTTPS origin). They read the same state as this server's viewers.
+    pub fn router(&self) -> Router {
+        self.router.clone()
     }
 
     /// The address the server listens on.

@@ -27,6 +27,8 @@ const state = {
   desktop: null,
   skipped: 0,
   lastBuzz: { left: null, right: null },
+  cell: null,
+  cellAvailable: false,
 };
 let sessionKey = sessionStorage.getItem(SESSION_KEY);
 const frameBuf = new ArrayBuffer(FRAME_LEN);
@@ -233,7 +235,9 @@ function onXRFrame(t, frame) {
 
 async function pickMode() {
   if (!navigator.xr) return null;
-  for (const mode of ['immersive-ar', 'immersive-vr']) {
+  // With a simulated cell to show, an opaque world; else passthrough where the headset has it.
+  const modes = state.cellAvailable ? ['immersive-vr', 'immersive-ar'] : ['immersive-ar', 'immersive-vr'];
+  for (const mode of modes) {
     try {
       if (await navigator.xr.isSessionSupported(mode)) return mode;
     } catch (e) { /* not supported */ }
@@ -267,11 +271,13 @@ async function enterXR() {
   state.mode = session.environmentBlendMode && session.environmentBlendMode !== 'opaque'
     ? 'immersive-ar' : mode;
   state.hud = makeHud(gl);
+  state.cell = typeof makeCell === 'function' ? makeCell(gl) : null;
   state.hudDirty = true;
   send({ t: 'mode', mode: state.mode });
   session.addEventListener('end', () => {
     state.xr = null;
     state.hud = null;
+    if (state.cell) { cellStop(state.cell); state.cell = null; }
     state.mode = 'none';
     send({ t: 'mode', mode: 'none' });
     render();
@@ -368,6 +374,7 @@ function drawXR(frame, pose) {
   gl.clearColor(0.08, 0.09, 0.11, ar ? 0 : 1);
   gl.clear(gl.COLOR_BUFFER_BIT | gl.DEPTH_BUFFER_BIT);
   if (!pose) return;
+  if (state.cell) drawCell(state.cell, layer, pose);
   if (state.hudDirty) { updateHudTexture(h); state.hudDirty = false; }
   // Head-locked panel 1 m ahead, 0.3 m below eye level, 0.5 × 0.1875 m.
   const local = new Float32Array([0.25, 0, 0, 0, 0, 0.09375, 0, 0, 0, 0, 1, 0, 0, -0.3, -1, 1]);
@@ -546,4 +553,13 @@ async function init() {
 }
 
 window.unibidex = state;
+// A session with a simulated cell serves it under /cell/ (see cell.js), possibly only once its
+// first scene is staged: ask until it is there.
+function probeCell() {
+  fetch('/cell/scene.json', { method: 'HEAD', cache: 'no-store' })
+    .then((r) => { state.cellAvailable = r.ok; })
+    .catch(() => {})
+    .finally(() => { if (!state.cellAvailable) setTimeout(probeCell, 2000); });
+}
+probeCell();
 init();

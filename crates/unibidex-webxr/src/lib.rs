@@ -16,6 +16,7 @@
 
 pub mod admission;
 pub mod assets;
+pub mod cell;
 pub mod clock;
 pub mod config;
 pub mod control;

@@ -57,6 +57,8 @@ pub(crate) struct Inner {
     pub port: u16,
     /// Upgrade rate per address, open sockets, refusal logging.
     pub admission: Arc<crate::admission::Admission>,
+    /// The simulated cell's routes under `/cell/` ([`crate::cell`]).
+    pub cell: crate::cell::CellRoutes,
 }
 
 /// Per-connection bounds on what a page may send.
@@ -185,6 +187,17 @@ async fn index() -> Response {
         .into_response()
 }
 
+async fn cell_js() -> Response {
+    (
+        [
+            (header::CONTENT_TYPE, "text/javascript; charset=utf-8"),
+            (header::CACHE_CONTROL, "no-store"),
+        ],
+        assets::CELL_JS,
+    )
+        .into_response()
+}
+
 async fn app_js() -> Response {
     (
         [
@@ -306,7 +319,9 @@ fn page_router(inner: Arc<Inner>) -> Router {
     Router::new()
         .route("/", get(index))
         .route("/app.js", get(app_js))
+        .route("/cell.js", get(cell_js))
         .route("/ws", get(ws))
+        .route("/cell/{*rest}", axum::routing::any(crate::cell::forward))
         .layer(guard)
         .with_state(inner)
 }
@@ -436,6 +451,7 @@ impl VrServer {
             transport: cfg.transport,
             port: addr.port(),
             admission: Arc::default(),
+            cell: crate::cell::CellRoutes::empty(),
         });
         let io_priority = cfg.io_priority;
         let rt = tokio::runtime::Builder::new_multi_thread()
@@ -510,6 +526,19 @@ impl VrServer {
             thread: Some(thread),
         };
         Ok((server, VrInput::new(shared.clone()), VrHaptics::new(shared)))
+    }
+
+    /// Serves `routes` (the live view's: `scene.json`, `ws`, …) under `/cell/`, replacing
+    /// the ones before; `None` stops serving them. The page draws the simulated cell from them
+    /// inside its immersive session.
+    pub fn show_cell(&self, routes: Option<Router>) {
+        self.cell().show(routes);
+    }
+
+    /// A handle that serves or stops serving the cell's routes ([`VrServer::show_cell`]) from
+    /// anywhere, as long as the server runs.
+    pub fn cell(&self) -> crate::cell::CellHandle {
+        crate::cell::CellHandle(self.inner.clone())
     }
 
     /// The page server's address.

@@ -1,5 +1,8 @@
 //! `unibidex eval`: the evaluation suite (the paper's Table I in the simulated cell).
 
+pub mod live;
+pub mod person;
+
 use anyhow::Context;
 use clap::Args;
 use std::path::PathBuf;
@@ -63,6 +66,9 @@ pub struct EvalArgs {
     /// every point's summary); `--report DIR` writes `sensitivity.md` and `sensitivity.json`.
     #[arg(long, conflicts_with_all = ["seeds", "operator_speed", "calib_offset_scale"])]
     pub sensitivity: bool,
+    /// A person at the controls, and the user study's table.
+    #[command(flatten)]
+    pub live: live::LiveArgs,
 }
 
 fn parse_speed(s: &str) -> Result<f64, String> {
@@ -149,6 +155,9 @@ fn parse_subtask(s: &str) -> Result<Subtask, String> {
 
 /// Runs `unibidex eval`.
 pub fn run(args: EvalArgs) -> anyhow::Result<()> {
+    if live::run_if_asked(&args)? {
+        return Ok(());
+    }
     let trials = if args.quick { 2 } else { args.trials };
     anyhow::ensure!(trials > 0, "--trials must be at least 1");
     let mut opts = SuiteOptions {

@@ -200,12 +200,14 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
         None => Vec::new(),
     };
     let title = format!("sim · {} · {}", controller.name(), modality.name());
-    let mut view = super::view::start(
+    // With VR input the headset's page renders the simulated cell too.
+    let mut view = super::view::start_with_headset(
         &args.view,
         scene.as_deref(),
         &session.pipeline,
         &title,
         args.rec.record.is_some(),
+        super::view::vr_server_in(&input.keep),
     )?;
     let period = std::time::Duration::from_secs_f64(session.pipeline.config().dt());
     let offline_cams = !realtime && args.rec.record.is_some();

@@ -33,6 +33,8 @@ pub struct ViewArgs {
 /// A running view: the server and the observer the session feeds.
 pub struct View {
     server: ViewServer,
+    /// The WebXR server that also serves the view's routes to the headset, if any.
+    headset: Option<unibidex_webxr::cell::CellHandle>,
     /// The control-loop side: add it to the session's observers.
     pub observer: ViewObserver,
 }
@@ -66,8 +68,11 @@ impl View {
         self.server.cameras()
     }
 
-    /// Stops the server (closing every viewer).
+    /// Stops the server (closing every viewer), and stops serving the cell to a headset.
     pub fn finish(self) {
+        if let Some(cell) = &self.headset {
+            cell.show(None);
+        }
         let viewers = self.server.viewers();
         let contended = self.server.contended();
         tracing::info!(viewers, contended, "view: stopping");
@@ -84,6 +89,18 @@ pub fn start(
     pipeline: &Pipeline,
     title: &str,
     recording: bool,
+) -> anyhow::Result<Option<View>> {
+    start_quiet(args, scene, pipeline, title, recording, false)
+}
+
+/// [`start`], printing the addresses unless `quiet`.
+fn start_quiet(
+    args: &ViewArgs,
+    scene: Option<&SceneModel>,
+    pipeline: &Pipeline,
+    title: &str,
+    recording: bool,
+    quiet: bool,
 ) -> anyhow::Result<Option<View>> {
     if !args.view {
         return Ok(None);
@@ -123,8 +140,55 @@ pub fn start(
         .set_model(pipeline.model())
         .context("the live view's arm model")?;
     observer.set_qref(pairs.into_iter().map(|(_, q)| q).collect());
-    for url in server.urls() {
+    for url in server.urls().into_iter().filter(|_| !quiet) {
         eprintln!("view: {url} (live 3D view, read-only)");
     }
-    Ok(Some(View { server, observer }))
+    Ok(Some(View {
+        server,
+        observer,
+        headset: None,
+    }))
+}
+
+/// The WebXR server among what keeps a session's input alive (VR input), if any.
+pub fn vr_server_in(keep: &[Box<dyn std::any::Any>]) -> Option<&unibidex_webxr::VrServer> {
+    keep.iter().find_map(|k| k.downcast_ref())
+}
+
+/// [`start`], and with VR input (`vr`, the session's WebXR server) the same view served to
+/// the headset's page under `/cell/` on the page's own origin, so that its immersive session
+/// renders the simulated cell. Without `--view` the view then listens on the loopback
+/// interface only, on any free port, and prints nothing.
+pub fn start_with_headset(
+    args: &ViewArgs,
+    scene: Option<&SceneModel>,
+    pipeline: &Pipeline,
+    title: &str,
+    recording: bool,
+    vr: Option<&unibidex_webxr::VrServer>,
+) -> anyhow::Result<Option<View>> {
+    let (Some(vr), Some(_)) = (vr, scene) else {
+        return start(args, scene, pipeline, title, recording);
+    };
+    let local = ViewArgs {
+        view: true,
+        view_port: 0,
+        view_bind: Some(IpAddr::V4(Ipv4Addr::LOCALHOST)),
+    };
+    let quiet = !args.view;
+    let mut view = start_quiet(
+        if quiet { &local } else { args },
+        scene,
+        pipeline,
+        title,
+        recording,
+        quiet,
+    )?;
+    if let Some(v) = view.as_mut() {
+        let cell = vr.cell();
+        cell.show(Some(v.server.router()));
+        v.headset = Some(cell);
+        tracing::info!("the headset's page shows the simulated cell");
+    }
+    Ok(view)
 }
