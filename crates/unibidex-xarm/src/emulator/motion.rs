@@ -326,12 +326,15 @@ impl PathMove {
                     }
                 }
             }
+            // Both caps scale the commanded acceleration: the lower one holds (their product
+            // would slow a path whose speed and acceleration are both capped twice over).
+            let a0 = a;
             if k < 1.0 {
                 v *= k;
                 a *= k;
             }
             if ka < 1.0 {
-                a *= ka;
+                a = a.min(a0 * ka);
             }
         }
         Self {
