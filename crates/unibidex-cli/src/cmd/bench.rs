@@ -2,13 +2,12 @@
 //! bench loop`: the loop's tick lateness against the machine's floor ([`super::bench_loop`]);
 //! `unibidex bench latency`: the whole chain ([`super::bench_latency`]).
 
-use super::common::{FileConfig, build_pipeline, scripted_operator};
 use clap::{Args, Subcommand};
-use std::path::PathBuf;
 use unibidex_core::Modality;
 use unibidex_pipeline::ControllerKind;
 use unibidex_runtime::bench::{StepTiming, record_ticks, time_steps, timer_overhead_ns};
 use unibidex_runtime::kinematic::KinematicCell;
+use unibidex_station::{FileConfig, build_pipeline, scripted_operator};
 
 /// What `unibidex bench` measures besides the control step.
 #[derive(Debug, Subcommand)]
@@ -31,9 +30,9 @@ pub struct BenchArgs {
     /// Print `{"controllers": {name: {median_ns, p99_ns}}}`.
     #[arg(long)]
     pub json: bool,
-    /// Config file (as for `unibidex sim`).
-    #[arg(long)]
-    pub config: Option<PathBuf>,
+    /// Config file.
+    #[command(flatten)]
+    pub config: super::session_args::ConfigArg,
     /// Recorded ticks per controller.
     #[arg(long, default_value_t = 5000, value_parser = super::settings::int_in::<usize>(1, 10_000_000, "ticks"))]
     pub ticks: usize,
@@ -72,7 +71,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         Some(BenchCmd::Latency(a)) => return super::bench_latency::run(a),
         None => {}
     }
-    let cfg = FileConfig::load(args.config.as_deref())?;
+    let cfg = args.config.load()?;
     let mut out = serde_json::Map::new();
     let overhead = timer_overhead_ns();
     let selected = |k: ControllerKind| args.controller.is_empty() || args.controller.contains(&k);

@@ -15,7 +15,6 @@
 //! chain take turns of `--block` seconds, and so do the loop phases given with `--phase`, so that
 //! each meets the same load.
 
-use super::common::{FileConfig, build_pipeline};
 use anyhow::Context;
 use clap::{Args, ValueEnum};
 use std::net::{IpAddr, Ipv4Addr};
@@ -33,6 +32,7 @@ use unibidex_runtime::chain::{
 use unibidex_runtime::lateness::Lateness;
 use unibidex_runtime::rt::{Phase, apply_loop_settings, configured_phase, set_phase};
 use unibidex_runtime::{Session, SessionOptions};
+use unibidex_station::{FileConfig, build_pipeline};
 use unibidex_xarm::codec::ReportKind;
 use unibidex_xarm::emulator::{self, EmulatorConfig, EmulatorHandle};
 

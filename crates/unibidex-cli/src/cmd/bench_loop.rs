@@ -9,7 +9,7 @@
 //! the three default simulated cameras and their video encoders in a child process meanwhile (in
 //! the normal scheduling class), the heaviest thing the tool does next to a control loop.
 
-use super::common::{FileConfig, InputSpec, build_pipeline, open_input};
+use super::common::open_input;
 use super::sim::{FollowerKind, build_follower};
 use anyhow::Context;
 use clap::{Args, ValueEnum};
@@ -25,6 +25,7 @@ use unibidex_runtime::rt::{
     prepare_control_thread, raise_control_thread,
 };
 use unibidex_runtime::{Session, SessionOptions};
+use unibidex_station::{FileConfig, InputSpec, build_pipeline};
 
 /// What runs beside the two loops.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]

@@ -8,8 +8,9 @@
 //! arms have no button: the pedal and the terminal take their pairs. A pair is taken only while
 //! both arms are engaged (following the device), so every pair is a pose the person chose.
 
-use super::common::{FileConfig, InputSpec, build_pipeline, open_input};
+use super::common::open_input;
 use super::pair_keys::{PairCmd, PairKeys};
+use super::session_args::{ConfigArg, SeedArg};
 use super::sim::{FollowerKind, build_follower};
 use anyhow::Context;
 use clap::Args;
@@ -18,6 +19,7 @@ use unibidex_core::{CycleRecord, Modality};
 use unibidex_pipeline::ControllerKind;
 use unibidex_pipeline::control::qref_record::{QRefRecordError, QRefRecorder, write_qref};
 use unibidex_runtime::{CycleObserver, Session, SessionOptions};
+use unibidex_station::{InputSpec, build_pipeline};
 
 /// Arguments of `unibidex calibrate`.
 #[derive(Debug, Args)]
@@ -31,17 +33,17 @@ pub struct CalibrateArgs {
     /// Number of pairs to record (the paper uses 8–12).
     #[arg(long, default_value_t = 10, value_parser = super::settings::int_in::<usize>(1, 1000, ""))]
     pub pairs: usize,
-    /// Config file (as for `unibidex sim`).
-    #[arg(long)]
-    pub config: Option<PathBuf>,
+    /// Config file.
+    #[command(flatten)]
+    pub config: ConfigArg,
     /// A foot pedal (input device) that takes pairs with a live device: the start/stop and next
     /// pedals take one, the discard pedal takes back the last (default: the config's `[pedal]
     /// path`).
     #[arg(long)]
     pub pedal: Option<PathBuf>,
-    /// Random seed (default: the config's `sim.seed`, else 0).
-    #[arg(long)]
-    pub seed: Option<u64>,
+    /// Random seed.
+    #[command(flatten)]
+    pub seed: SeedArg,
 }
 
 struct Taker {
@@ -114,8 +116,8 @@ impl CycleObserver for Taker {
 /// Runs `unibidex calibrate`.
 pub fn run(args: CalibrateArgs) -> anyhow::Result<()> {
     anyhow::ensure!(args.pairs >= 1, "--pairs must be at least 1");
-    let mut cfg = FileConfig::load(args.config.as_deref())?;
-    let seed = cfg.seed(args.seed);
+    let mut cfg = args.config.load()?;
+    let seed = args.seed.of(&cfg);
     let mut input = open_input(&args.input, &cfg, Modality::Lf, seed)?;
     if matches!(&args.input, InputSpec::Leader(s) if s == "EMULATED") {
         // As in `sim`: the simulated followers start where the emulated leaders' script does.

@@ -2,10 +2,9 @@
 //! a seed) and renders one simulated camera at given instants, synchronously, into PPM files: an
 //! independent reference for what a recorded video should show at each row.
 
-use super::common::{FileConfig, InputSpec, build_pipeline, open_input};
-use super::sim::{
-    FollowerKind, ModalityArg, build_follower_with_scene, default_modality, parse_controller,
-};
+use super::common::open_input;
+use super::session_args::{ConfigArg, ControllerArg, DurationArg, ModalityFlag, SeedArg};
+use super::sim::{FollowerKind, build_follower_with_scene};
 use anyhow::{Context, bail};
 use clap::Args;
 use std::path::PathBuf;
@@ -13,8 +12,8 @@ use std::sync::Arc;
 use unibidex_camera::CameraConfig;
 use unibidex_camera::render::{Renderer, SceneModel, camera_view};
 use unibidex_core::{CycleRecord, SceneState};
-use unibidex_pipeline::ControllerKind;
 use unibidex_runtime::{CycleObserver, Session, SessionOptions};
+use unibidex_station::{InputSpec, build_pipeline};
 
 /// Arguments of `unibidex camera render`.
 #[derive(Debug, Args)]
@@ -31,20 +30,20 @@ pub struct RenderArgs {
     #[arg(long)]
     pub out: PathBuf,
     /// Control law, as for `unibidex sim`.
-    #[arg(long, value_parser = parse_controller)]
-    pub controller: Option<ControllerKind>,
+    #[command(flatten)]
+    pub controller: ControllerArg,
     /// Config file, as for `unibidex sim`.
-    #[arg(long)]
-    pub config: Option<PathBuf>,
+    #[command(flatten)]
+    pub config: ConfigArg,
     /// Modality of the scripted operator, as for `unibidex sim`.
-    #[arg(long, value_enum)]
-    pub modality: Option<ModalityArg>,
-    /// Random seed, as for `unibidex sim` (default: the config's `sim.seed`, else 0).
-    #[arg(long)]
-    pub seed: Option<u64>,
-    /// Session length, s, a finite number greater than 0 (default: the scripted input's).
-    #[arg(long, value_parser = super::common::parse_duration, allow_hyphen_values = true)]
-    pub duration: Option<f64>,
+    #[command(flatten)]
+    pub modality: ModalityFlag,
+    /// Random seed, as for `unibidex sim`.
+    #[command(flatten)]
+    pub seed: SeedArg,
+    /// Session length (default: the scripted input's).
+    #[command(flatten)]
+    pub duration: DurationArg,
 }
 
 struct RenderAt {
@@ -107,9 +106,9 @@ impl CycleObserver for RenderAt {
 
 /// Runs `unibidex camera render`.
 pub fn run(args: RenderArgs) -> anyhow::Result<()> {
-    let cfg = FileConfig::load(args.config.as_deref())?;
-    let controller = cfg.controller(args.controller);
-    let seed = cfg.seed(args.seed);
+    let cfg = args.config.load()?;
+    let controller = args.controller.of(&cfg);
+    let seed = args.seed.of(&cfg);
     let cam = cfg
         .camera_configs()?
         .into_iter()
@@ -118,7 +117,7 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
     if !cam.is_sim() {
         bail!("camera `{}` is not a simulated camera", cam.name);
     }
-    let modality = default_modality(controller, args.modality);
+    let modality = args.modality.of(controller);
     let input = open_input(&InputSpec::Scripted, &cfg, modality, seed)?;
     let pipeline = build_pipeline(&cfg, controller, input.device.modality())?;
     let (follower, scene) = build_follower_with_scene(FollowerKind::Sim, &cfg, seed)?;
@@ -128,7 +127,7 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
     let period_ns = (pipeline.config().dt() * 1e9).round() as u64;
     let mut at = args.at.clone();
     at.sort_unstable();
-    let duration = args.duration.or(input.duration_s);
+    let duration = args.duration.seconds.or(input.duration_s);
     let mut session = Session {
         pipeline,
         input: input.device,

@@ -329,7 +329,7 @@ impl SessionCameras {
     pub fn start_recorder(
         &mut self,
         dir: &std::path::Path,
-        cfg: &super::common::FileConfig,
+        cfg: &unibidex_station::FileConfig,
         session: unibidex_record::SessionInfo,
         keep_partial: bool,
     ) -> anyhow::Result<unibidex_record::Recorder> {

@@ -31,11 +31,11 @@ use unibidex_pipeline::haptics::friction::Friction;
 use unibidex_pipeline::haptics::identify::{PayloadFit, PayloadIdentifier, flange_jacobian};
 use unibidex_pipeline::haptics::store::{ArmIdentification, IdentificationFile};
 
-use super::common::{FileConfig, OpenInput};
 use unibidex_core::Modality;
 use unibidex_runtime::haptics_check::{CONTACT_N, EstimatorReport, FREE_N, HapticsCheck, SETTLE_S};
 use unibidex_runtime::scripted::ScriptedOperator;
 use unibidex_runtime::{CycleObserver, Session, SessionOptions};
+use unibidex_station::{FileConfig, OpenInput};
 
 /// Haptics subcommands.
 #[derive(Debug, Subcommand)]
@@ -164,7 +164,8 @@ fn identify(a: IdentifyArgs) -> anyhow::Result<()> {
             unibidex_runtime::stop::set_stop_description("the arms hold, nothing is written");
             unibidex_runtime::stop::install_signal_handlers()
                 .context("installing the stop signal handlers")?;
-            let pipeline = super::common::build_pipeline(&cfg, cfg.controller(None), Modality::Vr)?;
+            let pipeline =
+                unibidex_station::build_pipeline(&cfg, cfg.controller(None), Modality::Vr)?;
             let addrs = super::haptics_xarm::XarmAddrs {
                 left: l,
                 right: r,
@@ -376,11 +377,11 @@ const PAD_HALF_M: f64 = 0.005;
 pub fn press_input(cfg: &FileConfig, modality: Modality, seed: u64) -> anyhow::Result<OpenInput> {
     let approach = approach_height(cfg, seed)?;
     // Without tracking noise: a tenth of a millimetre past the surface is already tens of newtons.
-    let mut sc = super::common::scripted_config(cfg, modality, seed, 1);
+    let mut sc = unibidex_station::scripted_config(cfg, modality, seed, 1);
     sc.noise_m = 0.0;
     let op = ScriptedOperator::press(sc, cfg.follower_model(), cfg.home(), approach)?;
     tracing::info!(approach_m = approach, "press script");
-    Ok(super::common::scripted_input(op))
+    Ok(unibidex_station::scripted_input(op))
 }
 
 /// Still time at each end of the press script on emulated leader arms, s: the session starts a
@@ -399,7 +400,7 @@ pub fn press_leader_input(cfg: &FileConfig, seed: u64) -> anyhow::Result<OpenInp
     use unibidex_dynamixel::emulator::Motion;
     use unibidex_hal::InputDevice;
     let approach = approach_height(cfg, seed)?;
-    let mut sc = super::common::scripted_config(cfg, Modality::Lf, seed, 1);
+    let mut sc = unibidex_station::scripted_config(cfg, Modality::Lf, seed, 1);
     sc.noise_m = 0.0;
     let mut op = ScriptedOperator::press(sc, cfg.follower_model(), cfg.home(), approach)?;
     let d = op.duration();
@@ -448,7 +449,7 @@ pub fn press_leader_input(cfg: &FileConfig, seed: u64) -> anyhow::Result<OpenInp
     );
     let haptics = leader.haptics(unibidex_dynamixel::HapticMode::Current);
     Ok(OpenInput {
-        device: Box::new(super::common::GatedLeader::new(
+        device: Box::new(unibidex_runtime::gate::GatedLeader::new(
             leader,
             cfg.engage_threshold_rad,
         )),
@@ -470,11 +471,11 @@ fn check(a: CheckArgs) -> anyhow::Result<()> {
     let controller = cfg.controller(None);
     let input = match a.scripted {
         Script::Default => {
-            super::common::open_input(&super::common::InputSpec::Scripted, &cfg, modality, seed)?
+            super::common::open_input(&unibidex_station::InputSpec::Scripted, &cfg, modality, seed)?
         }
         Script::Press => press_input(&cfg, modality, seed)?,
     };
-    let mut pipeline = super::common::build_pipeline(&cfg, controller, modality)?;
+    let mut pipeline = unibidex_station::build_pipeline(&cfg, controller, modality)?;
     let names = Bimanual::new(sim_arm_name(Arm::Left), sim_arm_name(Arm::Right));
     let ids = match &cfg.haptics_identification {
         Some(path) => {

@@ -56,7 +56,7 @@ pub fn connect(
     addrs: &XarmAddrs,
     pipeline: &unibidex_pipeline::Pipeline,
 ) -> anyhow::Result<Box<dyn BimanualFollower>> {
-    super::settings::check_distinct(
+    unibidex_station::check_distinct(
         "xArm address",
         &addrs.left.to_string(),
         &addrs.right.to_string(),

@@ -356,7 +356,7 @@ fn calibrate(a: CalibrateArgs) -> anyhow::Result<()> {
 
 fn check_hold(a: &CheckArgs) -> anyhow::Result<()> {
     use super::leader_hold as hold;
-    let cfg = super::common::FileConfig::load(a.config.as_deref())?;
+    let cfg = unibidex_station::FileConfig::load(a.config.as_deref())?;
     cfg.validate()?;
     let arm: unibidex_core::Arm = a.arm.into();
     let table = cfg.leader_haptics.arms()[arm].clone();

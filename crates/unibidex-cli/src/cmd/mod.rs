@@ -10,8 +10,6 @@ pub mod camera;
 pub mod camera_render;
 pub mod cameras;
 pub mod common;
-#[cfg(test)]
-mod config_corpus;
 pub mod eval;
 pub mod haptics;
 pub mod haptics_xarm;
@@ -22,6 +20,7 @@ pub mod model;
 pub mod pair_keys;
 pub mod record;
 pub mod record_args;
+pub mod session_args;
 pub mod settings;
 pub mod sim;
 pub mod status;

@@ -6,7 +6,6 @@ use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
 use unibidex_core::CycleRecord;
 use unibidex_hal::NoHaptics;
-use unibidex_pipeline::ControllerKind;
 use unibidex_record::dataset::{DatasetOptions, DatasetWriter, summarize};
 use unibidex_record::{
     CycleSink, EpisodeCmd, ExportRules, McapInput, Recorder, RecorderConfig, RecorderSink,
@@ -14,10 +13,9 @@ use unibidex_record::{
 };
 use unibidex_runtime::{CycleObserver, Session, SessionOptions};
 
-use super::common::{FileConfig, build_pipeline};
-use super::sim::{
-    FollowerKind, build_follower_with_scene, parse_controller, print_summary, progress_bar,
-};
+use super::session_args::{ConfigArg, ControllerArg, JsonArg, SeedArg};
+use super::sim::{FollowerKind, build_follower_with_scene, print_summary, progress_bar};
+use unibidex_station::build_pipeline;
 
 /// Arguments of `unibidex replay`.
 #[derive(Debug, Args)]
@@ -25,18 +23,18 @@ pub struct ReplayArgs {
     /// The raw log (`…/raw/session-….mcap`) whose device samples are fed back.
     #[arg(value_name = "LOG.mcap")]
     pub raw_log: PathBuf,
-    /// Control law to replay through: unibidex, naive-vr or naive-lf.
-    #[arg(long, value_parser = parse_controller)]
-    pub controller: Option<ControllerKind>,
+    /// Control law to replay through.
+    #[command(flatten)]
+    pub controller: ControllerArg,
     /// The follower to drive.
     #[arg(long, value_enum, default_value = "sim")]
     pub follower: FollowerKind,
-    /// Config file (TOML), as for `unibidex sim`.
-    #[arg(long)]
-    pub config: Option<PathBuf>,
-    /// Random seed of the simulated cell (default: the config's `sim.seed`, else 0).
-    #[arg(long)]
-    pub seed: Option<u64>,
+    /// Config file.
+    #[command(flatten)]
+    pub config: ConfigArg,
+    /// Random seed of the simulated cell.
+    #[command(flatten)]
+    pub seed: SeedArg,
     /// Recording.
     #[command(flatten)]
     pub rec: super::record_args::RecordArgs,
@@ -46,9 +44,9 @@ pub struct ReplayArgs {
     /// Replay in real time (the recorded pace) instead of as fast as possible.
     #[arg(long)]
     pub realtime: bool,
-    /// Print the summary as one JSON object.
-    #[arg(long)]
-    pub json: bool,
+    /// The summary as JSON.
+    #[command(flatten)]
+    pub summary: JsonArg,
     /// The live 3D view.
     #[command(flatten)]
     pub view: super::view::ViewArgs,
@@ -180,11 +178,11 @@ pub fn run_replay(args: ReplayArgs) -> anyhow::Result<()> {
         tracing::warn!("the raw log was cut short; replaying up to the cut");
     }
     let events = input.episode_events().to_vec();
-    let cfg = FileConfig::load(args.config.as_deref())?;
+    let cfg = args.config.load()?;
     // Before any thread starts: a pinned control CPU is kept free of them.
     unibidex_runtime::rt::apply_loop_settings(&cfg.loop_settings, args.realtime)?;
-    let controller = cfg.controller(args.controller);
-    let seed = cfg.seed(args.seed);
+    let controller = args.controller.of(&cfg);
+    let seed = args.seed.of(&cfg);
     let modality = unibidex_hal::InputDevice::modality(&input);
     let pipeline = build_pipeline(&cfg, controller, modality)?;
     let (follower, scene) = build_follower_with_scene(args.follower, &cfg, seed)?;
@@ -243,7 +241,7 @@ pub fn run_replay(args: ReplayArgs) -> anyhow::Result<()> {
         Some(r) => Some(r.finish().context("finishing the recording")?),
         None => None,
     };
-    if args.json {
+    if args.summary.json {
         let mut v = serde_json::to_value(&summary)?;
         if let (Some(o), true) = (v.as_object_mut(), args.realtime) {
             o.insert("loop".into(), serde_json::to_value(report)?);

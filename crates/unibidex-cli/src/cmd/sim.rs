@@ -1,15 +1,18 @@
 //! `unibidex sim`: a bimanual session in the simulated cell (the main job).
 
-use super::common::{FileConfig, InputSpec, build_pipeline, open_input};
+use super::common::open_input;
+use super::session_args::{
+    ConfigArg, ControllerArg, DurationArg, JsonArg, ModalityFlag, SeedArg, TraceArg,
+};
 use anyhow::Context;
 use clap::{Args, ValueEnum};
-use std::path::PathBuf;
 use unibidex_core::Modality;
 use unibidex_hal::BimanualFollower;
 use unibidex_pipeline::ControllerKind;
 use unibidex_runtime::kinematic::KinematicCell;
 use unibidex_runtime::trace::TraceWriter;
 use unibidex_runtime::{CycleObserver, Session, SessionOptions, Summary};
+use unibidex_station::{FileConfig, InputSpec, build_pipeline};
 
 /// Which follower the session drives.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -32,13 +35,12 @@ pub enum ModalityArg {
 /// Arguments of `unibidex sim`.
 #[derive(Debug, Args)]
 pub struct SimArgs {
-    /// Control law: unibidex, naive-vr or naive-lf (default: the config's
-    /// `pipeline.controller`, else unibidex).
-    #[arg(long, value_parser = parse_controller)]
-    pub controller: Option<ControllerKind>,
-    /// Config file (TOML; tables [pipeline], [cell], [sim], [vr], [scripted], key qref).
-    #[arg(long)]
-    pub config: Option<PathBuf>,
+    /// Control law.
+    #[command(flatten)]
+    pub controller: ControllerArg,
+    /// Config file.
+    #[command(flatten)]
+    pub config: ConfigArg,
     /// Input: scripted, replay:FILE, vr, leader:EMULATED or leader:LEFT_PORT,RIGHT_PORT.
     #[arg(long, default_value = "scripted")]
     pub input: InputSpec,
@@ -46,25 +48,24 @@ pub struct SimArgs {
     /// the trace carries the simulator's contact force).
     #[arg(long, value_enum, default_value_t = super::haptics::Script::Default)]
     pub scripted: super::haptics::Script,
-    /// Modality of the scripted operator (default: lf for naive-lf, else vr).
-    #[arg(long, value_enum)]
-    pub modality: Option<ModalityArg>,
-    /// Session length, s, a finite number greater than 0 (default: the length of the scripted
-    /// or replayed input; live input runs until Ctrl-C).
-    #[arg(long, value_parser = super::common::parse_duration, allow_hyphen_values = true)]
-    pub duration: Option<f64>,
-    /// Random seed (sensor noise, operator noise) (default: the config's `sim.seed`, else 0).
-    #[arg(long)]
-    pub seed: Option<u64>,
+    /// Modality of the scripted operator.
+    #[command(flatten)]
+    pub modality: ModalityFlag,
+    /// Session length.
+    #[command(flatten)]
+    pub duration: DurationArg,
+    /// Random seed.
+    #[command(flatten)]
+    pub seed: SeedArg,
     /// Run in real time instead of as fast as possible (implied by live input).
     #[arg(long)]
     pub realtime: bool,
-    /// Print the summary as one JSON object.
-    #[arg(long)]
-    pub json: bool,
-    /// Write one JSON line per tick to this file.
-    #[arg(long)]
-    pub trace: Option<PathBuf>,
+    /// The summary as JSON.
+    #[command(flatten)]
+    pub summary: JsonArg,
+    /// The per-tick trace.
+    #[command(flatten)]
+    pub trace: TraceArg,
     /// The follower to drive.
     #[arg(long, value_enum, default_value = "sim")]
     pub follower: FollowerKind,
@@ -133,16 +134,16 @@ pub fn build_follower_with_scene(
 
 /// Runs `unibidex sim`.
 pub fn run(args: SimArgs) -> anyhow::Result<()> {
-    let cfg = FileConfig::load(args.config.as_deref())?;
+    let cfg = args.config.load()?;
     // Before any thread starts: a pinned control CPU is kept free of them.
     // A session with a live input runs in real time whatever `--realtime` says.
     let realtime_session =
         args.realtime || matches!(args.input, InputSpec::Vr | InputSpec::Leader(_));
     unibidex_runtime::rt::apply_loop_settings(&cfg.loop_settings, realtime_session)?;
-    let controller = cfg.controller(args.controller);
-    super::settings::check_input_combination(&args.input, controller, args.modality)?;
-    let seed = cfg.seed(args.seed);
-    let modality = default_modality(controller, args.modality);
+    let controller = args.controller.of(&cfg);
+    super::settings::check_input_combination(&args.input, controller, args.modality.value)?;
+    let seed = args.seed.of(&cfg);
+    let modality = args.modality.of(controller);
     let mut cfg = cfg;
     let mut input = match args.scripted {
         super::haptics::Script::Press if args.input == InputSpec::Scripted => {
@@ -173,14 +174,14 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
     let (follower, scene) = build_follower_with_scene(args.follower, &cfg, seed)?;
     let (follower, limiter) = super::limiter::wrap(follower, &pipeline)?;
     let realtime = args.realtime || input.live;
-    let duration = args.duration.or(input.duration_s);
+    let duration = args.duration.seconds.or(input.duration_s);
     let mut session = Session {
         pipeline,
         input: input.device,
         follower,
         haptics: input.haptics,
     };
-    let mut trace = match &args.trace {
+    let mut trace = match &args.trace.file {
         Some(p) => Some(
             TraceWriter::create(p, !realtime)
                 .with_context(|| format!("opening the trace file {}", p.display()))?
@@ -294,7 +295,7 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
             anyhow::bail!("recording stopped: {e}");
         }
     }
-    if args.json {
+    if args.summary.json {
         let mut v = serde_json::to_value(&summary)?;
         if let Some(o) = v.as_object_mut() {
             o.insert(

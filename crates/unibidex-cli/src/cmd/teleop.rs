@@ -1,18 +1,16 @@
 //! `unibidex teleop`: the full pipeline on real (or emulated) followers, in real time.
 
-use super::common::{FileConfig, InputSpec, build_pipeline, open_input};
-use super::sim::{
-    FollowerKind, ModalityArg, build_follower, default_modality, parse_controller, print_summary,
-};
+use super::common::open_input;
+use super::session_args::{ConfigArg, ControllerArg, DurationArg, JsonArg, ModalityFlag, TraceArg};
+use super::sim::{FollowerKind, build_follower, print_summary};
 use anyhow::Context;
 use clap::{Args, ValueEnum};
 use std::net::IpAddr;
-use std::path::PathBuf;
 use unibidex_core::CommandMode;
 use unibidex_hal::BimanualFollower;
-use unibidex_pipeline::ControllerKind;
 use unibidex_runtime::trace::TraceWriter;
 use unibidex_runtime::{CycleObserver, Session, SessionOptions};
+use unibidex_station::{InputSpec, build_pipeline};
 
 /// The followers to drive.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -70,25 +68,23 @@ pub struct TeleopArgs {
     #[arg(long, default_value = "vr")]
     pub input: InputSpec,
     /// Modality of a scripted operator.
-    #[arg(long, value_enum)]
-    pub modality: Option<ModalityArg>,
-    /// Control law: unibidex, naive-vr or naive-lf (default: the config's
-    /// `pipeline.controller`, else unibidex).
-    #[arg(long, value_parser = parse_controller)]
-    pub controller: Option<ControllerKind>,
-    /// Config file (as for `unibidex sim`).
-    #[arg(long)]
-    pub config: Option<PathBuf>,
-    /// Stop after this long, s, a finite number greater than 0 (default: until Ctrl-C, an
-    /// e-stop, or the end of a finite input).
-    #[arg(long, value_parser = super::common::parse_duration, allow_hyphen_values = true)]
-    pub duration: Option<f64>,
-    /// Print the summary as one JSON object.
-    #[arg(long)]
-    pub json: bool,
-    /// Write one JSON line per tick to this file.
-    #[arg(long)]
-    pub trace: Option<PathBuf>,
+    #[command(flatten)]
+    pub modality: ModalityFlag,
+    /// Control law.
+    #[command(flatten)]
+    pub controller: ControllerArg,
+    /// Config file.
+    #[command(flatten)]
+    pub config: ConfigArg,
+    /// Session length.
+    #[command(flatten)]
+    pub duration: DurationArg,
+    /// The summary as JSON.
+    #[command(flatten)]
+    pub summary: JsonArg,
+    /// The per-tick trace.
+    #[command(flatten)]
+    pub trace: TraceArg,
     /// Recording.
     #[command(flatten)]
     pub rec: super::record_args::RecordArgs,
@@ -102,18 +98,18 @@ pub struct TeleopArgs {
 
 /// Runs `unibidex teleop`.
 pub fn run(args: TeleopArgs) -> anyhow::Result<()> {
-    let cfg = FileConfig::load(args.config.as_deref())?;
+    let cfg = args.config.load()?;
     // Before any thread starts: a pinned control CPU is kept free of them.
     unibidex_runtime::rt::apply_loop_settings(&cfg.loop_settings, true)?;
-    let controller = cfg.controller(args.controller);
-    super::settings::check_input_combination(&args.input, controller, args.modality)?;
+    let controller = args.controller.of(&cfg);
+    super::settings::check_input_combination(&args.input, controller, args.modality.value)?;
     if args.follower == TeleopFollower::Xarm {
         let (Some(l), Some(r)) = (args.left_ip, args.right_ip) else {
             anyhow::bail!("--follower xarm needs --left-ip and --right-ip");
         };
-        super::settings::check_distinct("xArm address", &l.to_string(), &r.to_string())?;
+        unibidex_station::check_distinct("xArm address", &l.to_string(), &r.to_string())?;
     }
-    let modality = default_modality(controller, args.modality);
+    let modality = args.modality.of(controller);
     let input = open_input(&args.input, &cfg, modality, 0)?;
     let modality = input.device.modality();
     let mut pipeline = build_pipeline(&cfg, controller, modality)?;
@@ -168,7 +164,7 @@ pub fn run(args: TeleopArgs) -> anyhow::Result<()> {
         follower,
         haptics: input.haptics,
     };
-    let mut trace = match &args.trace {
+    let mut trace = match &args.trace.file {
         Some(p) => Some(TraceWriter::create(p, false)?.with_limiter(limiter.clone())),
         None => None,
     };
@@ -243,7 +239,7 @@ pub fn run(args: TeleopArgs) -> anyhow::Result<()> {
     let (summary, report) = session.run(
         SessionOptions {
             realtime: true,
-            duration_s: args.duration.or(input.duration_s),
+            duration_s: args.duration.seconds.or(input.duration_s),
         },
         &mut observers,
         &mut |_| {},
@@ -266,7 +262,7 @@ pub fn run(args: TeleopArgs) -> anyhow::Result<()> {
             anyhow::bail!("recording stopped: {e}");
         }
     }
-    if args.json {
+    if args.summary.json {
         let mut v = serde_json::to_value(&summary)?;
         if let Some(o) = v.as_object_mut() {
             o.insert(

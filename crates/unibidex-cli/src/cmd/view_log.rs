@@ -15,7 +15,6 @@
 //! The logged camera frames (`/camera/<name>`, JPEG) are kept at most 10 a second per camera
 //! (within a memory budget) and shown as thumbnails at the timeline's instant.
 
-use super::common::{FileConfig, build_pipeline};
 use anyhow::{Context, bail};
 use clap::{Args, ValueEnum};
 use std::net::{IpAddr, Ipv4Addr};
@@ -25,6 +24,7 @@ use unibidex_core::{CycleRecord, Modality, SceneState};
 use unibidex_hal::BimanualFollower;
 use unibidex_pipeline::ControllerKind;
 use unibidex_record::rawlog::{LogEvent, read_log};
+use unibidex_station::{FileConfig, build_pipeline};
 use unibidex_view::scene::MeshDesc;
 use unibidex_view::{RecordingBuilder, SceneDesc, ViewConfig, ViewServer};
 

@@ -1,10 +1,10 @@
-//! The fuzz corpus of the config decoder (`fuzz/corpus/config/`) through the CLI's own
+//! The fuzz corpus of the config decoder (`fuzz/corpus/config/`) through the station's
 //! `FileConfig::load`: whatever the file holds, loading it returns a value or an error, never a
 //! panic. (The fuzz target itself reads the library-side tables; this covers the whole file as
-//! the binary reads it, `[sim]`, `[scripted]` and `[video]` included.)
+//! every front end reads it, `[sim]`, `[scripted]` and `[video]` included.)
 
-use super::common::FileConfig;
 use std::path::PathBuf;
+use unibidex_station::FileConfig;
 
 #[test]
 fn every_config_corpus_file_loads_or_is_refused() {
