@@ -189,7 +189,7 @@ fn a_scripted_vr_client_completes_a_subtask_and_its_row_is_filed() {
     )
     .expect("config");
     let results = dir.join("results.jsonl");
-    let mut child = Command::new(env!("CARGO_BIN_EXE_unibidex"))
+    let child = Command::new(env!("CARGO_BIN_EXE_unibidex"))
         .args([
             "eval",
             "--operator",

@@ -147,10 +147,12 @@ fn cell((modality, controller, subtask): (&str, &str, &str), rows: &[&StudyRow])
     }
 }
 
+/// Rows by subtask, in the routine's order.
+type BySubtask<'a> = BTreeMap<(usize, &'a str), Vec<&'a StudyRow>>;
+
 /// Tabulates the rows over participants.
 pub fn tabulate(rows: &[StudyRow]) -> StudyTable {
-    let mut groups: BTreeMap<(&str, &str), BTreeMap<(usize, &str), Vec<&StudyRow>>> =
-        BTreeMap::new();
+    let mut groups: BTreeMap<(&str, &str), BySubtask<'_>> = BTreeMap::new();
     for r in rows {
         groups
             .entry((r.modality.as_str(), r.controller.as_str()))
