@@ -136,26 +136,31 @@ def test_joint_moves_with_a_radius_blend_their_corners_without_stopping(arm):
     assert samples[-1][2] != 1, "still moving after 6 s"
     assert all(s == 1 for _, _, s in samples[:-1]), "the arm stood still between the moves"
     assert joint_dist(samples[-1][1], q3) < 1e-3, samples[-1][1]
-    # 1.4 rad of joint travel at 1 rad/s less the shortcuts, with one start and one stop: about
-    # 1.3 s (three moves stopping at each corner take 1.75 s).
+    # One path at one speed: the commanded 1 rad/s, or lower where a blend's curvature would
+    # exceed a joint's acceleration limit (here about 0.4 rad/s), started and stopped once.
     took = samples[-1][0] - t0
-    assert 0.9 < took < 1.6, took
+    assert 0.9 < took < 5.0, took
     # Past each corner, never through it (the blend leaves a segment where the TCP is 20 mm
     # from the corner: a few hundredths of a radian here).
     for c in (q1, q2):
         nearest = min(joint_dist(q, c) for _, q, _ in samples)
         assert 0.003 < nearest < 0.2, (c, nearest)
     # Moving all the way: between leaving the start and arriving, every 60 ms window covers at
-    # least 0.03 rad (0.06 at speed; a stop at a corner covers under 0.01).
+    # least half of what the path's mean speed covers (a stop at a corner, at 8.7 rad/s², covers
+    # under 0.008 rad in its 60 ms).
     moving = [(t, q) for t, q, _ in samples if joint_dist(q, START_Q) > 0.1 and joint_dist(q, q3) > 0.1]
     assert len(moving) > 20, len(moving)
+    travel = sum(joint_dist(b, a) for (_, a), (_, b) in zip(moving, moving[1:]))
+    mean = travel / (moving[-1][0] - moving[0][0])
+    assert mean > 0.2, mean
     j = 0
     for t, q in moving:
         while j < len(moving) and moving[j][0] < t + 0.06:
             j += 1
         if j == len(moving):
             break
-        assert joint_dist(moving[j][1], q) > 0.03, (t - t0, q)
+        covered = joint_dist(moving[j][1], q)
+        assert covered > 0.5 * mean * (moving[j][0] - t), (t - t0, q, covered, mean)
 
 
 def test_a_line_behind_a_joint_move_waiting_to_be_blended_is_refused(arm):

@@ -1542,12 +1542,9 @@ mod tests {
         // Joint accelerations within the limits, by second differences every 10 ms.
         let h = 5;
         for w in history.windows(2 * h + 1) {
-            for i in 0..7 {
+            for (i, &amax) in cfg.max_acc.iter().enumerate() {
                 let acc = (w[0][i] - 2.0 * w[h][i] + w[2 * h][i]) / (h as f64 * dt).powi(2);
-                assert!(
-                    acc.abs() <= cfg.max_acc[i] * 1.05,
-                    "joint {i}: {acc} rad/s²"
-                );
+                assert!(acc.abs() <= amax * 1.05, "joint {i}: {acc} rad/s²");
             }
         }
         assert!(left_at.is_some(), "the path never left the segments");
