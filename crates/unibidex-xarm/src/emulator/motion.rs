@@ -24,7 +24,10 @@
 //! has, and slowed where a joint would exceed its speed or acceleration limit. The moves keep
 //! their tasks (the later ones join the path's, as a linear blend's do) and leave the `cmdnum`
 //! where it was. A chain of joint moves with a radius blends every corner; the last move, or one
-//! with radius 0 (or register 23), stops at its target.
+//! with radius 0 (or register 23), stops at its target. One profile runs the whole joined path:
+//! where a blend's curvature needs a lower speed to keep the joint accelerations within their
+//! limits, the whole path runs at that speed, so a chain of tight blends can take longer than the
+//! same moves stopping at each corner (slowing only through the blend is not emulated).
 //!
 //! Emulator policy for the radius, which the controller gives in mm: the blend leaves the first
 //! segment where the TCP (by forward kinematics, with the TCP offset) is R mm in a straight line
