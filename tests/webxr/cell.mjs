@@ -87,7 +87,8 @@ async function enter(browser, url) {
     try { await page.goto(url); return true; } catch (e) { return false; }
   }, 60000, 300);
   await page.waitForSelector('body[data-state="paired"]', { timeout: 15000 });
-  await until('the cell offered', () => page.evaluate(() => window.unibidex.cellAvailable));
+  // An evaluation offers the cell once its first subtask is staged (after the task's Q_ref set).
+  await until('the cell offered', () => page.evaluate(() => window.unibidex.cellAvailable), 90000, 200);
   await page.click('#enter');
   await until('immersive session', () => page.evaluate(() => !!window.unibidex.xr));
   return { context, page };
@@ -146,7 +147,7 @@ async function testEval(browser) {
       `${st.mode}, ${st.bodies} bodies`);
     const p = await probe(page);
     check('eval --operator vr: the arms are in view', p.armPixels > 0.005 * p.pixels, `${p.armPixels} pixels`);
-    await until('eval exit', () => ev.child.exitCode !== null, 60000, 200);
+    await until('eval exit', () => ev.child.exitCode !== null, 90000, 200);
     check('eval --operator vr exits cleanly', ev.child.exitCode === 0, ev.out.slice(-400));
     const rows = existsSync(results)
       ? readFileSync(results, 'utf8').trim().split('\n').filter(Boolean).map((l) => JSON.parse(l)) : [];

@@ -309,7 +309,9 @@ async function testSim(browser) {
   sim.stdout.on('data', (d) => { out += d.toString(); });
   sim.stderr.on('data', (d) => { out += d.toString(); });
   try {
-    const url = `http://localhost:${port}/?token=${token}`;
+    // The cell is not drawn here: SwiftShader draws it at a few frames a second, too slow for the
+    // timing of these checks (tests/webxr/cell.mjs tests it).
+    const url = `http://localhost:${port}/?token=${token}&cell=0`;
     const a = await newXrPage(browser);
     await until('sim server', async () => {
       try { await a.page.goto(url); return true; } catch (e) { return false; }
@@ -406,7 +408,9 @@ async function testContact(browser) {
   sim.stderr.on('data', (d) => { out += d.toString(); });
   const X = 0.25, Y = 1.1, Z = -0.35;
   try {
-    const url = `http://localhost:${port}/?token=${token}`;
+    // The cell is not drawn here: SwiftShader draws it at a few frames a second, too slow for the
+    // timing of these checks (tests/webxr/cell.mjs tests it).
+    const url = `http://localhost:${port}/?token=${token}&cell=0`;
     const a = await newXrPage(browser);
     await until('sim server', async () => {
       try { await a.page.goto(url); return true; } catch (e) { return false; }

@@ -554,8 +554,10 @@ async function init() {
 
 window.unibidex = state;
 // A session with a simulated cell serves it under /cell/ (see cell.js), possibly only once its
-// first scene is staged: ask until it is there.
+// first scene is staged: ask until it is there. `cell=0` in the page's URL never draws it (and
+// keeps passthrough where the headset has it).
 function probeCell() {
+  if (params.get('cell') === '0') return;
   fetch('/cell/scene.json', { method: 'HEAD', cache: 'no-store' })
     .then((r) => { state.cellAvailable = r.ok; })
     .catch(() => {})
