@@ -271,7 +271,7 @@ async function enterXR() {
   state.mode = session.environmentBlendMode && session.environmentBlendMode !== 'opaque'
     ? 'immersive-ar' : mode;
   state.hud = makeHud(gl);
-  state.cell = typeof makeCell === 'function' ? makeCell(gl) : null;
+  state.cell = params.get('cell') !== '0' && typeof makeCell === 'function' ? makeCell(gl) : null;
   state.hudDirty = true;
   send({ t: 'mode', mode: state.mode });
   session.addEventListener('end', () => {
