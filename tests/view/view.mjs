@@ -13,33 +13,13 @@
 import { spawn } from 'node:child_process';
 import { createRequire } from 'node:module';
 import path from 'node:path';
-import { fileURLToPath } from 'node:url';
+import { BIN, CHROMIUM, SWIFTSHADER_FLAGS as FLAGS, Checks, sleep, until as untilMs, root } from '../webxr/harness.mjs';
 
-const here = path.dirname(fileURLToPath(import.meta.url));
-const root = path.resolve(here, '..', '..');
 const require = createRequire(path.join(root, 'tests', 'webxr', 'package.json'));
 const { chromium } = require('playwright-core');
-const BIN = path.resolve(root, process.env.UNIBIDEX_BIN || 'target/debug/unibidex');
-const CHROMIUM = process.env.CHROMIUM || '/usr/bin/chromium';
-const FLAGS = ['--headless', '--no-sandbox', '--use-angle=swiftshader', '--enable-unsafe-swiftshader',
-  '--ignore-gpu-blocklist', '--disable-background-networking', '--disable-component-update',
-  '--disable-sync', '--no-first-run'];
-
-let failed = 0;
-function check(name, ok, detail = '') {
-  if (!ok) failed++;
-  console.log(`${ok ? 'ok  ' : 'FAIL'} ${name}${detail ? ' — ' + detail : ''}`);
-}
-const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
-async function until(what, fn, timeoutMs = 15000, everyMs = 100) {
-  const t0 = Date.now();
-  while (Date.now() - t0 < timeoutMs) {
-    const v = await fn();
-    if (v) return v;
-    await sleep(everyMs);
-  }
-  throw new Error(`timed out waiting for ${what}`);
-}
+const checks = new Checks();
+const check = (name, ok, detail) => checks.check(name, ok, detail);
+const until = (what, fn, timeoutMs = 15000, everyMs = 100) => untilMs(what, fn, timeoutMs, everyMs);
 
 const t0 = Date.now();
 const browser = await chromium.launch({ executablePath: CHROMIUM, args: FLAGS });
@@ -237,5 +217,5 @@ try {
 } finally {
   await browser.close();
 }
-console.log(`view test: ${failed ? 'FAILED' : 'passed'} in ${((Date.now() - t0) / 1000).toFixed(1)} s`);
-process.exit(failed ? 1 : 0);
+console.log(`view test: ${checks.failed ? 'FAILED' : 'passed'} in ${((Date.now() - t0) / 1000).toFixed(1)} s`);
+process.exit(checks.failed ? 1 : 0);

@@ -9,50 +9,16 @@
 //                                   CHROMIUM, default /usr/bin/chromium)
 import { spawn } from 'node:child_process';
 import { readFileSync, writeFileSync, existsSync, mkdtempSync, rmSync } from 'node:fs';
-import net from 'node:net';
 import { createRequire } from 'node:module';
 import { tmpdir } from 'node:os';
 import path from 'node:path';
-import { fileURLToPath } from 'node:url';
 import { chromium } from 'playwright-core';
+import { BIN, CHROMIUM, SWIFTSHADER_FLAGS as FLAGS, Checks, sleep, until, freePort } from './harness.mjs';
 
-const here = path.dirname(fileURLToPath(import.meta.url));
-const root = path.resolve(here, '..', '..');
-const BIN = path.resolve(root, process.env.UNIBIDEX_BIN || 'target/debug/unibidex');
-const CHROMIUM = process.env.CHROMIUM || '/usr/bin/chromium';
 const require = createRequire(import.meta.url);
 const IWER_JS = readFileSync(require.resolve('iwer/build/iwer.min.js'), 'utf8');
-const FLAGS = ['--headless', '--no-sandbox', '--use-angle=swiftshader', '--enable-unsafe-swiftshader',
-  '--ignore-gpu-blocklist', '--disable-background-networking', '--disable-component-update',
-  '--disable-sync', '--no-first-run'];
-
-let failed = 0;
-function check(name, ok, detail = '') {
-  if (!ok) failed++;
-  console.log(`${ok ? 'ok  ' : 'FAIL'} ${name}${detail ? ' — ' + detail : ''}`);
-}
-const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
-
-async function until(what, fn, timeoutMs = 10000, everyMs = 100) {
-  const t0 = Date.now();
-  while (Date.now() - t0 < timeoutMs) {
-    const v = await fn();
-    if (v) return v;
-    await sleep(everyMs);
-  }
-  throw new Error(`timed out waiting for ${what}`);
-}
-
-function freePort() {
-  return new Promise((resolve, reject) => {
-    const srv = net.createServer();
-    srv.once('error', reject);
-    srv.listen(0, '127.0.0.1', () => {
-      const { port } = srv.address();
-      srv.close(() => resolve(port));
-    });
-  });
-}
+const checks = new Checks();
+const check = (name, ok, detail) => checks.check(name, ok, detail);
 
 async function vrConfig(dir) {
   const port = await freePort();
@@ -169,8 +135,8 @@ try {
 } finally {
   await browser.close();
 }
-if (failed) {
-  console.log(`${failed} check(s) failed`);
+if (checks.failed) {
+  console.log(`${checks.failed} check(s) failed`);
   process.exit(1);
 }
 console.log('all cell checks passed');

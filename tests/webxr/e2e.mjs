@@ -7,12 +7,12 @@
 //                                  CHROMIUM, default /usr/bin/chromium)
 import { spawn, execFile } from 'node:child_process';
 import { readFileSync, writeFileSync, existsSync, mkdtempSync, rmSync } from 'node:fs';
-import net from 'node:net';
 import { createRequire } from 'node:module';
 import { tmpdir } from 'node:os';
 import path from 'node:path';
 import { fileURLToPath } from 'node:url';
 import { chromium } from 'playwright-core';
+import { sleep, until as untilMs, freePort } from './harness.mjs';
 
 const here = path.dirname(fileURLToPath(import.meta.url));
 const root = path.resolve(here, '..', '..');
@@ -31,18 +31,7 @@ function check(name, ok, detail = '') {
   results.push(`${ok ? 'ok  ' : 'FAIL'} ${name}${detail ? ' — ' + detail : ''}`);
   console.log(`${ok ? 'ok  ' : 'FAIL'} ${name}${detail ? ' — ' + detail : ''}`);
 }
-const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
-
-async function until(what, fn, timeoutMs = 8000, everyMs = 50) {
-  const t0 = Date.now();
-  let last;
-  while (Date.now() - t0 < timeoutMs) {
-    last = await fn();
-    if (last) return last;
-    await sleep(everyMs);
-  }
-  throw new Error(`timed out waiting for ${what}`);
-}
+const until = (what, fn, timeoutMs = 8000, everyMs = 50) => untilMs(what, fn, timeoutMs, everyMs);
 
 function run(args) {
   return new Promise((resolve) => {
@@ -279,17 +268,6 @@ async function simAvailable() {
   const r = await run(['sim', '--help']);
   return r.code === 0 && /--input/.test(r.stdout) && /--trace/.test(r.stdout) && /--realtime/.test(r.stdout) &&
     /--config/.test(r.stdout);
-}
-
-function freePort() {
-  return new Promise((resolve, reject) => {
-    const srv = net.createServer();
-    srv.once('error', reject);
-    srv.listen(0, '127.0.0.1', () => {
-      const { port } = srv.address();
-      srv.close(() => resolve(port));
-    });
-  });
 }
 
 async function testSim(browser) {
