@@ -28,7 +28,7 @@ const browser = await chromium.launch({ executablePath: CHROMIUM, args: FLAGS })
  *  labels of each arm's wrist point. */
 async function viewCase(name, extra, bodies, wrists, cameras = []) {
   console.log(`-- ${name}`);
-  const sim = spawn(BIN, ['sim', '--realtime', '--json', '--duration', '60', '--view',
+  const sim = spawn(BIN, ['sim', '--realtime', '--json', '--duration', '120', '--view',
     '--view-bind', '127.0.0.1', '--view-port', '0', ...extra], { stdio: ['pipe', 'pipe', 'pipe'] });
   let stdout = '';
   let stderr = '';
@@ -63,6 +63,24 @@ async function viewCase(name, extra, bodies, wrists, cameras = []) {
       `${info.bodies.length} cell bodies; found ${info.found.join(', ')}`);
     await page.evaluate(() => window.unibidexView.setView('operator'));
     await sleep(500);
+    // The cameras' thumbnails while the scripted arms are away from where they end: early in
+    // the session and just after each arm's move below (the script ends after about 28 s, at
+    // its start pose; on a slow runner the camera checks further down may come after that).
+    const snaps = [];
+    const snapCams = async () => {
+      if (!cameras.length) return;
+      const got = await page.evaluate((names) => names.map((n) => ({
+        px: window.unibidexView.cameraPixels(n, 40, 30),
+        seq: window.unibidexView.cameras[n] ? window.unibidexView.cameras[n].seq : null,
+      })), cameras);
+      const snap = {};
+      cameras.forEach((n, i) => { if (got[i].px && got[i].seq != null) snap[n] = got[i]; });
+      snaps.push(snap);
+    };
+    await until('a first frame of every camera', async () => {
+      await snapCams();
+      return cameras.every((n) => snaps[snaps.length - 1][n]);
+    }, 30000).catch(() => null);
 
     // Not blank: many colours, and most pixels differ from the background.
     const stats = await page.evaluate(() => {
@@ -110,6 +128,7 @@ async function viewCase(name, extra, bodies, wrists, cameras = []) {
       }, 20000);
       const b = await read(x, y, S);
       const qb = await read(quiet[0], quiet[1], S);
+      await snapCams();
       const f = changed(a, b);
       const fq = changed(qa, qb);
       check(`the pixels where the ${label.split(' ')[0]} arm is drawn change when it moves`, f > 0.05,
@@ -124,7 +143,9 @@ async function viewCase(name, extra, bodies, wrists, cameras = []) {
       const shown = await page.evaluate(() => document.querySelectorAll('#cams figure').length);
       check('no camera, no thumbnail', shown === 0, `${shown} shown`);
     } else {
-      const camPixels = (n) => page.evaluate((n) => window.unibidexView.cameraPixels(n), n);
+      // null while a new frame's image is still loading: ask again.
+      const camPixels = (n) => until(`the ${n} thumbnail's pixels`,
+        () => page.evaluate((n) => window.unibidexView.cameraPixels(n), n), 5000, 50);
       const camInfo = () => page.evaluate(() => JSON.parse(JSON.stringify(window.unibidexView.cameras)));
       const first = await until('every camera thumbnail', async () => {
         const c = await camInfo();
@@ -160,9 +181,12 @@ async function viewCase(name, extra, bodies, wrists, cameras = []) {
         for (const n of cameras) {
           const px = await camPixels(n);
           const f = changed(before[n].px, px);
+          const small = await page.evaluate((n) => window.unibidexView.cameraPixels(n, 40, 30), n);
+          const fEarly = small ? Math.max(0, ...snaps.map((sn) => (sn[n] ? changed(sn[n].px, small) : 0))) : 0;
           const rate = (later[n].updates - atT1[n].updates) / secs;
-          check(`the ${n} thumbnail changes as the arms move`, later[n].seq > before[n].seq && f > 0.002,
-            `frame ${before[n].seq} → ${later[n].seq}, ${(100 * f).toFixed(1)} % of its pixels changed in ${secs.toFixed(1)} s`);
+          check(`the ${n} thumbnail changes as the arms move`, later[n].seq > before[n].seq && Math.max(f, fEarly) > 0.002,
+            `frame ${before[n].seq} → ${later[n].seq}, ${(100 * f).toFixed(1)} % of its pixels changed in ${secs.toFixed(1)} s, ` +
+            `${(100 * fEarly).toFixed(1)} % against the frames taken while the arms moved (${snaps.map((sn) => (sn[n] ? sn[n].seq : '-')).join(', ')})`);
           check(`the ${n} thumbnail updates at most 10 times a second`, rate > 0.3 && rate <= 11, `${rate.toFixed(1)} new frames/s`);
         }
       }
