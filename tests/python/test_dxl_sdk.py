@@ -161,12 +161,18 @@ def test_sdk_ping_read_sync_read_match_rust_driver(emulator_at):
 def test_sdk_writes_are_seen_by_the_servos(emulator):
     port, ph = sdk_port(emulator.path)
     try:
-        # A 4-byte value containing FF FF FD (the Python SDK sends it unstuffed; the servo and the
-        # SDK's own receive path still agree on the value).
-        res, err = ph.write4ByteTxRx(port, 2, 112, 0x00FDFFFF)
+        # A 4-byte value whose bytes are FF FF FD FF (-131 073, within Homing Offset's ±1 044 479;
+        # the Python SDK sends it unstuffed; the servo and the SDK's own receive path still agree
+        # on the value). Homing Offset is EEPROM: torque is off here.
+        res, err = ph.write4ByteTxRx(port, 2, 20, 0xFFFDFFFF)
         assert res == COMM_SUCCESS and err == 0
-        v, res, err = ph.read4ByteTxRx(port, 2, 112)
-        assert res == COMM_SUCCESS and v == 0x00FDFFFF
+        v, res, err = ph.read4ByteTxRx(port, 2, 20)
+        assert res == COMM_SUCCESS and v == 0xFFFDFFFF
+        res, err = ph.write4ByteTxRx(port, 2, 20, 0)
+        assert res == COMM_SUCCESS and err == 0
+        # Profile Velocity's range is 0..32 767: a value past it is a Data Range Error.
+        res, err = ph.write4ByteTxRx(port, 2, 112, 0x00FDFFFF)
+        assert res == COMM_SUCCESS and err & 0x7F == 4
 
         # Current mode, then goal currents with one Sync Write (FACTR's haptic path).
         for i in IDS:

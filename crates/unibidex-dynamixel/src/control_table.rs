@@ -148,6 +148,8 @@ impl OperatingMode {
 /// Largest Profile Velocity (address 112) of the X series, and of Profile Acceleration (108)
 /// in the velocity-based profile (e-Manual range 0–32 767).
 pub const PROFILE_MAX: u32 = 32_767;
+/// The e-Manual's range of Homing Offset (20): ±1 044 479 pulses (about ±255 turns).
+pub const HOMING_OFFSET_MAX: i32 = 1_044_479;
 /// Largest Profile Acceleration in the time-based profile (Drive Mode bit 2), ms (e-Manual
 /// range 0–32 737).
 pub const PROFILE_ACCELERATION_MAX_TIME_BASED: u32 = 32_737;

@@ -58,13 +58,13 @@ fn ping_read_write_and_errors() {
         b.write(2, ct::GOAL_CURRENT, &2000i16.to_le_bytes())
             .is_err()
     );
-    // A value that needs stuffing survives the round trip.
-    b.write_i32(4, ct::HOMING_OFFSET, 0x00FD_FFFF)
+    // A value that needs stuffing (bytes FF FF FD FF) survives the round trip.
+    b.write_i32(4, ct::HOMING_OFFSET, -131_073)
         .expect("stuffed write");
-    assert_eq!(
-        b.read_i32(4, ct::HOMING_OFFSET).expect("reads"),
-        0x00FD_FFFF
-    );
+    assert_eq!(b.read_i32(4, ct::HOMING_OFFSET).expect("reads"), -131_073);
+    // Homing Offset's range is ±1 044 479.
+    assert!(b.write_i32(4, ct::HOMING_OFFSET, 0x00FD_FFFF).is_err());
+    b.write_i32(4, ct::HOMING_OFFSET, 0).expect("zero offset");
     b.reboot(5).expect("reboots");
 }
 

@@ -726,6 +726,10 @@ impl EmulatedServo {
                 ct::OPERATING_MODE => ct::OperatingMode::from_u8(v[0]).is_some(),
                 ct::TORQUE_ENABLE => v[0] <= 1,
                 ct::STATUS_RETURN_LEVEL => v[0] <= 2,
+                ct::HOMING_OFFSET => {
+                    i32::from_le_bytes([v[0], v[1], v[2], v[3]]).unsigned_abs()
+                        <= ct::HOMING_OFFSET_MAX.unsigned_abs()
+                }
                 ct::CURRENT_LIMIT => u16::from_le_bytes([v[0], v[1]]) <= self.model.current_limit,
                 // The e-Manual's ranges of the profile fields (values are u32: a "negative"
                 // write is out of range too).
