@@ -3,7 +3,7 @@
 //! follower that does not measure its output stages says so; the simulated cell's command out is
 //! the command's acceptance (small) and its follower stage one tick (the control period); the
 //! xArm driver's follower stage reads servo commands on the 30003 report and says why velocity
-//! commands are not measured there.
+//! commands are not measured there; emulated leader arms time their goal-current writes.
 
 use std::process::Command;
 
@@ -111,6 +111,57 @@ fn the_simulated_cell_measures_command_out_and_one_tick_of_follower() {
         l["command_out_note"].is_null() && l["follower_note"].is_null(),
         "{l}"
     );
+}
+
+#[test]
+fn leader_haptics_measure_the_goal_currents_hand_off_to_the_bus() {
+    let out = bin()
+        .args([
+            "sim",
+            "--json",
+            "--duration",
+            "2",
+            "--input",
+            "leader:EMULATED",
+        ])
+        .output()
+        .expect("run unibidex");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    let v: serde_json::Value =
+        serde_json::from_str(text.lines().last().expect("output")).expect("json");
+    let l = &v["latency_ns"];
+    let get = |k: &str| {
+        l["haptic_out"][k]
+            .as_u64()
+            .unwrap_or_else(|| panic!("haptic_out.{k}: {l}"))
+    };
+    // One command a tick and arm (2 s at 250 Hz), each written after the reader's next bus
+    // read (the emulated readers run a cycle at most every millisecond).
+    assert!(get("count") > 2 * 400, "{l}");
+    assert!(get("p50") > 0 && get("p50") < 10_000_000, "{l}");
+    assert!(l["haptic_out_note"].is_null(), "{l}");
+
+    // Scripted input renders no leader haptics: the stage is empty and says nothing.
+    let out = bin()
+        .args([
+            "sim",
+            "--json",
+            "--duration",
+            "1",
+            "--follower",
+            "kinematic",
+        ])
+        .output()
+        .expect("run unibidex");
+    let text = String::from_utf8_lossy(&out.stdout);
+    let v: serde_json::Value =
+        serde_json::from_str(text.lines().last().expect("output")).expect("json");
+    assert_eq!(v["latency_ns"]["haptic_out"]["count"], 0, "{v}");
 }
 
 struct Emulator(std::process::Child);

@@ -115,6 +115,29 @@ impl LeaderHaptics {
     }
 }
 
+/// The leader arms' command-out stage: a tick's contact torque handed to the reader threads, to
+/// the end of the first goal-current Sync Write that carries it (both arms in one distribution).
+#[derive(Debug)]
+pub struct LeaderHapticStage {
+    arms: Bimanual<Arc<ArmShared>>,
+}
+
+impl unibidex_hal::HapticStage for LeaderHapticStage {
+    fn haptic_out(&self) -> unibidex_hal::StageSource {
+        let mut h = self.arms.left.haptic_out().copy();
+        if h.add(self.arms.right.haptic_out().copy()).is_err() {
+            tracing::debug!("the leader arms' haptic-out histograms have different bounds");
+        }
+        if h.is_empty() {
+            unibidex_hal::StageSource::NotMeasured(
+                "no goal currents written yet (torque off, or no bus read succeeded)",
+            )
+        } else {
+            unibidex_hal::StageSource::Measured(h)
+        }
+    }
+}
+
 impl HapticOutput for LeaderHaptics {
     fn render(&mut self, cue: &Bimanual<HapticCue>) {
         for arm in Arm::BOTH {
@@ -132,6 +155,12 @@ impl HapticOutput for LeaderHaptics {
         for arm in Arm::BOTH {
             self.arms[arm].command_torques(HapticMode::Off, &[0.0; 7]);
         }
+    }
+
+    fn stage(&self) -> Option<Arc<dyn unibidex_hal::HapticStage>> {
+        Some(Arc::new(LeaderHapticStage {
+            arms: self.arms.clone(),
+        }))
     }
 }
 

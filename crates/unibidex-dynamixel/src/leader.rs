@@ -22,14 +22,15 @@ use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 use unibidex_core::{Arm, Bimanual, JointVec, Modality, Nanos, Sample};
-use unibidex_hal::{DecodeCounts, InputDevice, Poll, SampleTiming};
+use unibidex_hal::{DecodeCounts, InputDevice, Poll, SampleTiming, SharedHistogram};
 use unibidex_model::{Data, Model, Xarm7Options, forward_kinematics};
 
 /// Words in a published arm reading: stamp, healthy, q[7], dq[7], gripper, reads, errors,
 /// current[7], started.
 const READING_WORDS: usize = 27;
-/// Words in a haptic command: mode, contact torques[7] (f64 bits, robot convention, N·m).
-const HAPTIC_WORDS: usize = 8;
+/// Words in a haptic command: mode, contact torques[7] (f64 bits, robot convention, N·m), the
+/// command's hand-off time (monotonic ns).
+const HAPTIC_WORDS: usize = 9;
 /// Words in a rendered record: currents[8], total[7], gravity[7], contact[7], cue version.
 const RENDERED_WORDS: usize = 30;
 
@@ -119,6 +120,9 @@ pub struct ArmShared {
     alive: AtomicBool,
     cycles: AtomicU64,
     last_error: Mutex<Option<String>>,
+    /// A haptic command's hand-off ([`ArmShared::command_torques`]) to the end of the first
+    /// goal-current Sync Write that carries it, ns (recorded by the reader thread).
+    haptic_out: SharedHistogram,
     /// Joint servo model (for current conversion).
     pub joint_model: ServoModel,
     /// Calibration signs (robot joint direction → servo direction).
@@ -156,7 +160,14 @@ impl ArmShared {
         for (k, t) in torques.iter().enumerate() {
             w[1 + k] = t.to_bits();
         }
+        w[8] = unibidex_core::monotonic_now().0;
         self.haptic.write(&w);
+    }
+
+    /// Each haptic command's hand-off to the end of the first goal-current Sync Write that
+    /// carries it, ns (the leader's command-out stage).
+    pub fn haptic_out(&self) -> &SharedHistogram {
+        &self.haptic_out
     }
 
     /// The version of the last [`ArmShared::command_torques`] (the number of commands so far).
@@ -291,6 +302,8 @@ fn worker<T: Transport>(
     let mut reading = ArmReading::default();
     let mut fails = 0u32;
     let mut haptic_version = 0u64;
+    // The hand-off time of a command not yet written to the bus.
+    let mut pending_since: Option<u64> = None;
     let mut mode = HapticMode::Off;
     let mut currents = [0u8; 16];
     let mut raw = [0.0; 7];
@@ -382,6 +395,7 @@ fn worker<T: Transport>(
             for j in 0..7 {
                 contact[j] = f64::from_bits(w[1 + j]);
             }
+            pending_since = (w[8] != 0).then_some(w[8]);
         }
         // Goal currents after every good read while the servos render: the compensation follows
         // the arm at the bus rate, whatever the control loop does.
@@ -394,9 +408,18 @@ fn worker<T: Transport>(
                 currents[2 * k + 1] = c[1];
             }
             match bus.sync_write(ct::GOAL_CURRENT, 2, &ALL_IDS, &currents) {
-                Ok(()) => shared.publish_rendered(&r),
+                Ok(()) => {
+                    if let Some(since) = pending_since.take() {
+                        let now = unibidex_core::monotonic_now().0;
+                        shared.haptic_out.record_ns(now.saturating_sub(since));
+                    }
+                    shared.publish_rendered(&r);
+                }
                 Err(e) => tracing::debug!(error = %e, "goal current sync write failed"),
             }
+        } else if mode == HapticMode::Off {
+            // Nothing is written while torque is off: no command is waiting for the bus.
+            pending_since = None;
         }
         shared.cycles.fetch_add(1, Ordering::Relaxed);
         if let Some(p) = opts.min_period {
@@ -519,6 +542,7 @@ impl LeaderInput {
             alive: AtomicBool::new(true),
             cycles: AtomicU64::new(0),
             last_error: Mutex::new(None),
+            haptic_out: SharedHistogram::new(),
             joint_model,
             signs: cal.signs,
             current_limit,

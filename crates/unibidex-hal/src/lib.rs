@@ -18,7 +18,7 @@ pub mod pedal;
 pub use limiter::{
     CommandLimiter, FollowerLimits, Intervention, InterventionCounts, LimiterCounts, LimiterReport,
 };
-pub use output::{OutputStages, SharedHistogram, StageSource};
+pub use output::{HapticStage, OutputStages, SharedHistogram, StageSource};
 
 /// Errors a device can report to the control loop. `Copy` with static text so that reporting
 /// never allocates.
@@ -204,6 +204,11 @@ pub trait HapticOutput: Send {
 
     /// Stops all haptic output.
     fn silence(&mut self);
+
+    /// The output's own stage (the cue to its bytes on the device), where it measures one.
+    fn stage(&self) -> Option<std::sync::Arc<dyn HapticStage>> {
+        None
+    }
 }
 
 /// A haptic output that does nothing.

@@ -74,6 +74,14 @@ pub enum StageSource {
     NotMeasured(&'static str),
 }
 
+/// A haptic output's own stage, read off the control thread (reading allocates): a tick's cue
+/// handed to the output, to its bytes written to the device (the leader arms' goal currents on
+/// their buses).
+pub trait HapticStage: Send + Sync + std::fmt::Debug {
+    /// The tick's cue handed over, to its bytes written.
+    fn haptic_out(&self) -> StageSource;
+}
+
 /// A follower's output stages, read off the control thread (reading allocates).
 pub trait OutputStages: Send + Sync + std::fmt::Debug {
     /// The tick's command handed to the follower, to its bytes written (or applied).

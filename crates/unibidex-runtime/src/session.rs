@@ -230,6 +230,10 @@ impl Session {
             Some(o) => stages.add_output(o.as_ref()),
             None => stages.note_unmeasured_output(),
         }
+        // The haptic output's own stage (the leader arms' goal currents), where it has one.
+        if let Some(h) = self.haptics.stage() {
+            stages.add_haptic(h.as_ref());
+        }
         report.latency_ns = stages.report();
         report.latency_ns.clock_offset_uncertainty =
             self.input.clock_offset_uncertainty().map(|n| n.0);

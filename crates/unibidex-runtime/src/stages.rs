@@ -4,15 +4,17 @@
 //! allocating (the histograms are allocated once, when the session starts). The output stages
 //! (command out, follower) are the follower's own measurements, added off the control thread
 //! from its [`OutputStages`] handle ([`StageHistograms::add_output`]); a stage a follower does
-//! not measure carries the follower's reason.
+//! not measure carries the follower's reason. The haptic output's own stage (a tick's cue to its
+//! bytes on the device: the leader arms' goal currents) comes from its [`HapticStage`] handle
+//! ([`StageHistograms::add_haptic`]).
 
 use crate::lateness::Lateness;
 use serde::{Deserialize, Serialize};
 use unibidex_core::cycle::StageTimes;
-use unibidex_hal::{OutputStages, StageSource};
+use unibidex_hal::{HapticStage, OutputStages, StageSource};
 
 /// The stages, in the order of the chain.
-pub const STAGES: [&str; 10] = [
+pub const STAGES: [&str; 11] = [
     "device_to_server",
     "sample_age",
     "preprocess",
@@ -23,6 +25,7 @@ pub const STAGES: [&str; 10] = [
     "step",
     "command_out",
     "follower",
+    "haptic_out",
 ];
 
 /// One histogram per stage, ns.
@@ -51,10 +54,15 @@ pub struct StageHistograms {
     /// The command's bytes written to the first state report that reflects it (only followers
     /// that report it).
     pub follower: Lateness,
+    /// The tick's haptic cue handed to the haptic output, to its bytes written to the device
+    /// (only outputs that report it: the leader arms' goal currents).
+    pub haptic_out: Lateness,
     /// Why `command_out` is empty, where the follower says.
     pub command_out_note: Option<&'static str>,
     /// Why `follower` is empty, where the follower says.
     pub follower_note: Option<&'static str>,
+    /// Why `haptic_out` is empty, where the haptic output says.
+    pub haptic_out_note: Option<&'static str>,
 }
 
 impl StageHistograms {
@@ -111,6 +119,15 @@ impl StageHistograms {
         }
     }
 
+    /// Adds the stage a haptic output measured (its cue to its bytes on the device), or its
+    /// reason for measuring nothing. Allocates: not on the control thread.
+    pub fn add_haptic(&mut self, out: &dyn HapticStage) {
+        match out.haptic_out() {
+            StageSource::Measured(h) => self.haptic_out.add_hdr(&h),
+            StageSource::NotMeasured(why) => self.haptic_out_note = Some(why),
+        }
+    }
+
     /// The output stages' reasons for a session whose follower gives no [`OutputStages`].
     pub fn note_unmeasured_output(&mut self) {
         const WHY: &str = "this follower does not measure its output";
@@ -125,9 +142,10 @@ impl StageHistograms {
         }
         self.command_out_note = self.command_out_note.or(other.command_out_note);
         self.follower_note = self.follower_note.or(other.follower_note);
+        self.haptic_out_note = self.haptic_out_note.or(other.haptic_out_note);
     }
 
-    fn each(&self) -> [&Lateness; 10] {
+    fn each(&self) -> [&Lateness; 11] {
         [
             &self.device_to_server,
             &self.sample_age,
@@ -139,10 +157,11 @@ impl StageHistograms {
             &self.step,
             &self.command_out,
             &self.follower,
+            &self.haptic_out,
         ]
     }
 
-    fn each_mut(&mut self) -> [&mut Lateness; 10] {
+    fn each_mut(&mut self) -> [&mut Lateness; 11] {
         [
             &mut self.device_to_server,
             &mut self.sample_age,
@@ -154,6 +173,7 @@ impl StageHistograms {
             &mut self.step,
             &mut self.command_out,
             &mut self.follower,
+            &mut self.haptic_out,
         ]
     }
 
@@ -171,10 +191,12 @@ impl StageHistograms {
             step: q(&self.step),
             command_out: q(&self.command_out),
             follower: q(&self.follower),
+            haptic_out: q(&self.haptic_out),
             command_out_note: self
                 .command_out_note
                 .filter(|_| self.command_out.is_empty()),
             follower_note: self.follower_note.filter(|_| self.follower.is_empty()),
+            haptic_out_note: self.haptic_out_note.filter(|_| self.haptic_out.is_empty()),
             clock_offset_uncertainty: None,
         }
     }
@@ -234,12 +256,19 @@ pub struct StageLatency {
     /// The command's bytes written to the first report that reflects it (followers that report
     /// it; else `count` 0).
     pub follower: StageQuantiles,
+    /// The tick's haptic cue to its bytes written to the device (the leader arms' goal-current
+    /// Sync Writes; else `count` 0).
+    pub haptic_out: StageQuantiles,
     /// Why `command_out` is empty (the follower's reason; `None` when measured).
     #[serde(skip_deserializing, skip_serializing_if = "Option::is_none")]
     pub command_out_note: Option<&'static str>,
     /// Why `follower` is empty (the follower's reason; `None` when measured).
     #[serde(skip_deserializing, skip_serializing_if = "Option::is_none")]
     pub follower_note: Option<&'static str>,
+    /// Why `haptic_out` is empty (the haptic output's reason; `None` when measured or when the
+    /// session's haptic output measures nothing).
+    #[serde(skip_deserializing, skip_serializing_if = "Option::is_none")]
+    pub haptic_out_note: Option<&'static str>,
     /// The uncertainty of the device clock's offset, ns, that `device_to_server` carries (half
     /// the best round trip of the clock probes; `None` where no clock offset is involved).
     pub clock_offset_uncertainty: Option<u64>,
@@ -247,7 +276,7 @@ pub struct StageLatency {
 
 impl StageLatency {
     /// `(name, quantiles)` of every stage, in the order of the chain.
-    pub fn stages(&self) -> [(&'static str, StageQuantiles); 10] {
+    pub fn stages(&self) -> [(&'static str, StageQuantiles); 11] {
         let v = [
             self.device_to_server,
             self.sample_age,
@@ -259,6 +288,7 @@ impl StageLatency {
             self.step,
             self.command_out,
             self.follower,
+            self.haptic_out,
         ];
         std::array::from_fn(|i| (STAGES[i], v[i]))
     }
@@ -268,6 +298,7 @@ impl StageLatency {
         match stage {
             "command_out" => self.command_out_note,
             "follower" => self.follower_note,
+            "haptic_out" => self.haptic_out_note,
             _ => None,
         }
     }

@@ -159,6 +159,7 @@ pub struct StatusBoard {
     info: Mutex<SessionInfo>,
     limiter: Mutex<Option<LimiterCounts>>,
     output: Mutex<Option<Arc<dyn unibidex_hal::OutputStages>>>,
+    haptic: Mutex<Option<Arc<dyn unibidex_hal::HapticStage>>>,
 }
 
 /// What the session says about itself.
@@ -189,6 +190,7 @@ impl Default for StatusBoard {
             info: Mutex::new(SessionInfo::default()),
             limiter: Mutex::new(None),
             output: Mutex::new(None),
+            haptic: Mutex::new(None),
         }
     }
 }
@@ -303,6 +305,12 @@ impl StatusBoard {
         *self.output.lock().unwrap_or_else(|p| p.into_inner()) = out;
     }
 
+    /// The session haptic output's own stage (its cue to the device's bytes), read when the
+    /// status is asked for (`None`: an output that measures none).
+    pub fn set_haptic_stage(&self, stage: Option<Arc<dyn unibidex_hal::HapticStage>>) {
+        *self.haptic.lock().unwrap_or_else(|p| p.into_inner()) = stage;
+    }
+
     /// Shows the session as recording (or not).
     pub fn set_recording(&self, on: bool) {
         self.recording.store(on, Ordering::Relaxed);
@@ -343,19 +351,20 @@ impl StatusBoard {
             .lock()
             .unwrap_or_else(|p| p.into_inner())
             .clone();
-        let latency_ns = match output {
-            Some(o) => {
-                let mut stages = t.stages.clone();
-                stages.add_output(o.as_ref());
-                stages.report()
-            }
-            None => {
-                let mut r = t.stages.report();
-                r.command_out_note = Some("this follower does not measure its output");
-                r.follower_note = r.command_out_note;
-                r
-            }
-        };
+        let haptic = self
+            .haptic
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .clone();
+        let mut stages = t.stages.clone();
+        match output {
+            Some(o) => stages.add_output(o.as_ref()),
+            None => stages.note_unmeasured_output(),
+        }
+        if let Some(h) = haptic {
+            stages.add_haptic(h.as_ref());
+        }
+        let latency_ns = stages.report();
         Status {
             session: self.info.lock().unwrap_or_else(|p| p.into_inner()).clone(),
             ticks: t.ticks,

@@ -192,6 +192,7 @@ pub fn run(args: TeleopArgs) -> anyhow::Result<()> {
     let mut status_obs = view.as_ref().map(|v| {
         let recording = args.rec.record.is_some();
         v.set_output_stages(session.follower.output_stages());
+        v.set_haptic_stage(session.haptics.stage());
         v.status_observer(
             &title,
             true,

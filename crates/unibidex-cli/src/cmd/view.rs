@@ -63,6 +63,12 @@ impl View {
         self.server.status().set_output_stages(out);
     }
 
+    /// The haptic output's own stage (the leader arms' goal currents) that `unibidex status`
+    /// shows live.
+    pub fn set_haptic_stage(&self, stage: Option<std::sync::Arc<dyn unibidex_hal::HapticStage>>) {
+        self.server.status().set_haptic_stage(stage);
+    }
+
     /// The live cameras' store the view serves (see [`super::cameras::SessionCameras::show_in_view`]).
     pub fn cameras(&self) -> std::sync::Arc<unibidex_view::CameraBoard> {
         self.server.cameras()
