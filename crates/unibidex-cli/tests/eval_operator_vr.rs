@@ -1,7 +1,8 @@
 //! `unibidex eval --operator vr` with a scripted WebSocket VR client: the suite's simulated
 //! person plays the headset's page (pose frames over `/ws`, paired by the token), seeing the
 //! simulated arms through the cell's state stream the page renders (`/cell/ws`), and completes
-//! a subtask; its row lands in the results file.
+//! a subtask; its row lands in the results file. The controller's discard button (B) skips the
+//! subtask in progress.
 
 use futures_util::{SinkExt, StreamExt};
 use std::process::{Command, Stdio};
@@ -69,8 +70,9 @@ fn hand(s: &Sample, arm: Arm) -> HandFrame {
 }
 
 /// Plays the page until the process ends or `deadline`: pose frames at 90 Hz from the person,
-/// who sees the arms in the cell's state stream.
-async fn play(port: u16, token: &str, deadline: Instant) {
+/// who sees the arms in the cell's state stream; with `press_b_at`, the right controller's B
+/// button is held for 0.2 s from that time on.
+async fn play(port: u16, token: &str, deadline: Instant, press_b_at: Option<Duration>) {
     let connect = async {
         loop {
             if let Ok(c) =
@@ -154,11 +156,18 @@ async fn play(port: u16, token: &str, deadline: Instant) {
         }
         op.poll(t, &mut s);
         seq = seq.wrapping_add(1);
+        let mut right = hand(&s, Arm::Right);
+        if let Some(at) = press_b_at {
+            let e = start.elapsed();
+            if e >= at && e < at + Duration::from_millis(200) {
+                right.buttons |= 1 << 5;
+            }
+        }
         let f = PoseFrame {
             seq,
             t_ms: t0.elapsed().as_secs_f64() * 1e3,
             desktop: false,
-            hands: Bimanual::new(hand(&s, Arm::Left), hand(&s, Arm::Right)),
+            hands: Bimanual::new(hand(&s, Arm::Left), right),
         };
         if tx
             .send(Message::binary(encode_frame(&f).to_vec()))
@@ -172,9 +181,10 @@ async fn play(port: u16, token: &str, deadline: Instant) {
     }
 }
 
-#[test]
-fn a_scripted_vr_client_completes_a_subtask_and_its_row_is_filed() {
-    let dir = std::env::temp_dir().join(format!("unibidex-eval-vr-{}", std::process::id()));
+/// Runs `eval --operator vr` on [`TASK`] with the scripted client and returns the filed rows
+/// and the stderr.
+fn run_with_client(name: &str, press_b_at: Option<Duration>) -> (Vec<serde_json::Value>, String) {
+    let dir = std::env::temp_dir().join(format!("unibidex-eval-vr-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).expect("temp dir");
     let port = free_port();
@@ -183,7 +193,8 @@ fn a_scripted_vr_client_completes_a_subtask_and_its_row_is_filed() {
     std::fs::write(
         &cfg,
         format!(
-            "[vr]\ntransport = \"http\"\nport = {port}\ntoken = \"{token}\"\nconfig_dir = \"{}\"\n",
+            "[vr]\ntransport = \"http\"\nport = {port}\ncontrol_port = {}\ntoken = \"{token}\"\nconfig_dir = \"{}\"\n",
+            free_port(),
             dir.display()
         ),
     )
@@ -215,20 +226,37 @@ fn a_scripted_vr_client_completes_a_subtask_and_its_row_is_filed() {
         .build()
         .expect("runtime");
     let deadline = Instant::now() + Duration::from_secs(120);
-    let client = std::thread::spawn(move || rt.block_on(play(port, token, deadline)));
+    let client = std::thread::spawn(move || rt.block_on(play(port, token, deadline, press_b_at)));
     let out = child.wait_with_output().expect("eval output");
     let _ = client.join();
-    let stderr = String::from_utf8_lossy(&out.stderr);
+    let stderr = String::from_utf8_lossy(&out.stderr).to_string();
     assert!(out.status.success(), "{stderr}");
     let rows: Vec<serde_json::Value> = std::fs::read_to_string(&results)
         .expect("the results file")
         .lines()
         .map(|l| serde_json::from_str(l).expect("a row"))
         .collect();
+    let _ = std::fs::remove_dir_all(&dir);
+    (rows, stderr)
+}
+
+#[test]
+fn a_scripted_vr_client_completes_a_subtask_and_its_row_is_filed() {
+    let (rows, stderr) = run_with_client("done", None);
     assert_eq!(rows.len(), 1, "{rows:?}");
     assert_eq!(rows[0]["modality"], "vr");
     assert_eq!(rows[0]["operator"], "vr");
     assert_eq!(rows[0]["subtask"], TASK.name());
     assert_eq!(rows[0]["success"], true, "{}\n{stderr}", rows[0]);
-    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn the_controllers_b_button_skips_the_subtask() {
+    let (rows, stderr) = run_with_client("skip", Some(Duration::from_millis(1500)));
+    assert_eq!(rows.len(), 1, "{rows:?}\n{stderr}");
+    assert_eq!(rows[0]["ended"], "skipped", "{}\n{stderr}", rows[0]);
+    assert_eq!(rows[0]["success"], false, "{}", rows[0]);
+    // Skipped about when B was pressed (the subtask's time limit is far longer).
+    let t = rows[0]["time_s"].as_f64().expect("time_s");
+    assert!(t < 10.0, "skipped after {t} s");
 }

@@ -298,7 +298,10 @@ impl Referee {
         {
             return Some((LiveEnd::Success, since));
         }
-        if self.skip.swap(false, Ordering::Relaxed) {
+        // Skipped from the terminal, or with the input's discard button (B on the right VR
+        // controller by default; nothing is recorded in an evaluation run).
+        let pressed = rec.input_fresh && rec.sample.buttons.discard;
+        if self.skip.swap(false, Ordering::Relaxed) || pressed {
             return Some((LiveEnd::Skipped, self.ticks));
         }
         if self.ticks >= self.limit_ticks {

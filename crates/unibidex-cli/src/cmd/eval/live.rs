@@ -243,7 +243,7 @@ fn run_routine(args: &EvalArgs, spec: &InputSpec) -> anyhow::Result<()> {
             crate::cmd::view::vr_server_in(&keep),
         )?;
         eprintln!(
-            "subtask {}/{}: {} ({:.0} s; `s` + Enter skips it)",
+            "subtask {}/{}: {} ({:.0} s; `s` + Enter, or the discard button (B on the right controller), skips it)",
             n + 1,
             subtasks.len(),
             task.title(),
