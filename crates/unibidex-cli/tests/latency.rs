@@ -13,31 +13,9 @@ fn bin() -> Command {
 
 #[test]
 fn sim_reports_latency_per_stage() {
-    let out = bin()
-        .args([
-            "sim",
-            "--json",
-            "--duration",
-            "3",
-            "--follower",
-            "kinematic",
-        ])
-        .output()
-        .expect("run unibidex");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let text = String::from_utf8_lossy(&out.stdout);
-    let line = text.lines().last().expect("output");
-    let v: serde_json::Value = serde_json::from_str(line).expect("json");
+    let v = sim_summary(&["--duration", "3", "--follower", "kinematic"]);
     let l = &v["latency_ns"];
-    let get = |stage: &str, k: &str| {
-        l[stage][k]
-            .as_u64()
-            .unwrap_or_else(|| panic!("{stage}.{k}: {l}"))
-    };
+    let get = |name: &str, k: &str| stage(l, name, k);
     // Scripted input: every fresh sample, zero device → server.
     assert!(get("device_to_server", "count") > 100, "{l}");
     assert_eq!(get("device_to_server", "max"), 0, "{l}");
@@ -81,24 +59,9 @@ fn sim_reports_latency_per_stage() {
 
 #[test]
 fn the_simulated_cell_measures_command_out_and_one_tick_of_follower() {
-    let out = bin()
-        .args(["sim", "--json", "--duration", "1"])
-        .output()
-        .expect("run unibidex");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let text = String::from_utf8_lossy(&out.stdout);
-    let v: serde_json::Value =
-        serde_json::from_str(text.lines().last().expect("output")).expect("json");
+    let v = sim_summary(&["--duration", "1"]);
     let l = &v["latency_ns"];
-    let get = |stage: &str, k: &str| {
-        l[stage][k]
-            .as_u64()
-            .unwrap_or_else(|| panic!("{stage}.{k}: {l}"))
-    };
+    let get = |name: &str, k: &str| stage(l, name, k);
     // One command a tick: 250 of them, applied within microseconds.
     assert_eq!(get("command_out", "count"), 250, "{l}");
     assert!(get("command_out", "p50") < 100_000, "{l}");
@@ -113,17 +76,13 @@ fn the_simulated_cell_measures_command_out_and_one_tick_of_follower() {
     );
 }
 
-#[test]
-fn leader_haptics_measure_the_goal_currents_hand_off_to_the_bus() {
+/// The JSON summary of a successful `unibidex sim --json ARGS`.
+fn sim_summary<S: AsRef<std::ffi::OsStr>>(args: &[S]) -> serde_json::Value {
     let out = bin()
-        .args([
-            "sim",
-            "--json",
-            "--duration",
-            "2",
-            "--input",
-            "leader:EMULATED",
-        ])
+        .env("UNIBIDEX_NO_RT", "1")
+        .arg("sim")
+        .arg("--json")
+        .args(args)
         .output()
         .expect("run unibidex");
     assert!(
@@ -132,36 +91,30 @@ fn leader_haptics_measure_the_goal_currents_hand_off_to_the_bus() {
         String::from_utf8_lossy(&out.stderr)
     );
     let text = String::from_utf8_lossy(&out.stdout);
-    let v: serde_json::Value =
-        serde_json::from_str(text.lines().last().expect("output")).expect("json");
+    serde_json::from_str(text.lines().last().expect("output")).expect("json")
+}
+
+/// A stage's quantile from a summary's `latency_ns`.
+fn stage(l: &serde_json::Value, stage: &str, k: &str) -> u64 {
+    l[stage][k]
+        .as_u64()
+        .unwrap_or_else(|| panic!("{stage}.{k}: {l}"))
+}
+
+#[test]
+fn leader_haptics_measure_the_goal_currents_hand_off_to_the_bus() {
+    let v = sim_summary(&["--duration", "2", "--input", "leader:EMULATED"]);
     let l = &v["latency_ns"];
-    let get = |k: &str| {
-        l["haptic_out"][k]
-            .as_u64()
-            .unwrap_or_else(|| panic!("haptic_out.{k}: {l}"))
-    };
     // One command a tick and arm (2 s at 250 Hz), each written after the reader's next bus
     // read (the emulated readers run a cycle at most every millisecond).
-    assert!(get("count") > 2 * 400, "{l}");
-    assert!(get("p50") > 0 && get("p50") < 10_000_000, "{l}");
+    assert!(stage(l, "haptic_out", "count") > 2 * 400, "{l}");
+    let p50 = stage(l, "haptic_out", "p50");
+    assert!(p50 > 0 && p50 < 10_000_000, "{l}");
     assert!(l["haptic_out_note"].is_null(), "{l}");
 
     // Scripted input renders no leader haptics: the stage is empty and says nothing.
-    let out = bin()
-        .args([
-            "sim",
-            "--json",
-            "--duration",
-            "1",
-            "--follower",
-            "kinematic",
-        ])
-        .output()
-        .expect("run unibidex");
-    let text = String::from_utf8_lossy(&out.stdout);
-    let v: serde_json::Value =
-        serde_json::from_str(text.lines().last().expect("output")).expect("json");
-    assert_eq!(v["latency_ns"]["haptic_out"]["count"], 0, "{v}");
+    let v = sim_summary(&["--duration", "1", "--follower", "kinematic"]);
+    assert_eq!(stage(&v["latency_ns"], "haptic_out", "count"), 0, "{v}");
 }
 
 struct Emulator(std::process::Child);
@@ -304,28 +257,14 @@ fn teleop_reports_command_out_from_the_xarm_driver() {
 fn the_raw_log_keeps_the_sessions_latency_with_the_output_stages() {
     let dir = std::env::temp_dir().join(format!("unibidex-latency-log-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
-    let out = bin()
-        .env("UNIBIDEX_NO_RT", "1")
-        .args([
-            "sim",
-            "--json",
-            "--duration",
-            "1",
-            "--cameras",
-            "none",
-            "--record",
-        ])
-        .arg(&dir)
-        .output()
-        .expect("run unibidex");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let text = String::from_utf8_lossy(&out.stdout);
-    let v: serde_json::Value =
-        serde_json::from_str(text.lines().last().expect("output")).expect("json");
+    let v = sim_summary(&[
+        "--duration".as_ref(),
+        "1".as_ref(),
+        "--cameras".as_ref(),
+        "none".as_ref(),
+        "--record".as_ref(),
+        dir.as_os_str(),
+    ]);
     let log = std::fs::read_dir(dir.join("raw"))
         .expect("raw dir")
         .filter_map(|e| e.ok().map(|e| e.path()))
