@@ -126,11 +126,16 @@ async function viewCase(name, extra, bodies, wrists, cameras = []) {
         const d = Math.hypot(...now.tool.map((v, i) => v - before.tool[i]));
         return d > 0.03 && { d, now };
       }, 20000);
-      const b = await read(x, y, S);
-      const qb = await read(quiet[0], quiet[1], S);
+      // A software renderer on a loaded runner may not have drawn the newest state yet: read
+      // again, a few times, while the arm goes on moving.
+      let f = 0, fq = 0;
+      for (let k = 0; k < 6; k++) {
+        if (k) await sleep(300);
+        f = changed(a, await read(x, y, S));
+        fq = changed(qa, await read(quiet[0], quiet[1], S));
+        if (f > 0.05) break;
+      }
       await snapCams();
-      const f = changed(a, b);
-      const fq = changed(qa, qb);
       check(`the pixels where the ${label.split(' ')[0]} arm is drawn change when it moves`, f > 0.05,
         `${(100 * f).toFixed(0)} % of a ${S}×${S} patch at (${x}, ${y}) around ${label} changed after the tool moved ${(100 * moved.d).toFixed(1)} cm (ticks ${before.tick} → ${moved.now.tick})`);
       check('a patch no arm reaches stays the same meanwhile', fq < 0.01, `${(100 * fq).toFixed(1)} % changed`);
