@@ -124,10 +124,10 @@ pub struct LeaderHapticStage {
 
 impl unibidex_hal::HapticStage for LeaderHapticStage {
     fn haptic_out(&self) -> unibidex_hal::StageSource {
-        let mut h = self.arms.left.haptic_out().copy();
-        if h.add(self.arms.right.haptic_out().copy()).is_err() {
-            tracing::debug!("the leader arms' haptic-out histograms have different bounds");
-        }
+        let h = unibidex_hal::SharedHistogram::merged(&[
+            self.arms.left.haptic_out(),
+            self.arms.right.haptic_out(),
+        ]);
         if h.is_empty() {
             unibidex_hal::StageSource::NotMeasured(
                 "no goal currents written yet (torque off, or no bus read succeeded)",

@@ -63,6 +63,21 @@ impl SharedHistogram {
     pub fn copy(&self) -> Histogram<u64> {
         self.lock().clone()
     }
+
+    /// The values of several distributions in one (say both arms'; allocates: not on the control
+    /// thread).
+    pub fn merged(parts: &[&SharedHistogram]) -> Histogram<u64> {
+        let mut parts = parts.iter();
+        let Some(first) = parts.next() else {
+            return SharedHistogram::new().copy();
+        };
+        let mut all = first.copy();
+        for p in parts {
+            // Every SharedHistogram has the same bounds: adding cannot fail.
+            let _ = all.add(&*p.lock());
+        }
+        all
+    }
 }
 
 /// One output stage as a follower reports it.

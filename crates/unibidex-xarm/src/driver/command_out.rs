@@ -32,10 +32,6 @@ impl CommandOut {
         }
         self.hist.record_ns(written.saturating_sub(handed).0);
     }
-
-    fn copy(&self) -> Histogram<u64> {
-        self.hist.copy()
-    }
 }
 
 /// The follower stage's counts, both arms.
@@ -63,18 +59,16 @@ impl CommandOutStats {
     /// Both arms' values in one histogram, ns: each command handed to the driver, to its bytes
     /// written to the socket.
     pub fn histogram(&self) -> Histogram<u64> {
-        let mut all = self.arms[0].command_out.copy();
-        // Same bounds on both sides: `add` cannot fail.
-        let _ = all.add(self.arms[1].command_out.copy());
-        all
+        SharedHistogram::merged(&[
+            &self.arms[0].command_out.hist,
+            &self.arms[1].command_out.hist,
+        ])
     }
 
     /// Both arms' follower-stage values in one histogram, ns: each motion command's bytes
     /// written, to the first report read that reflects it ([`super::follower`]).
     pub fn follower_histogram(&self) -> Histogram<u64> {
-        let mut all = self.arms[0].follower.hist.copy();
-        let _ = all.add(self.arms[1].follower.hist.copy());
-        all
+        SharedHistogram::merged(&[&self.arms[0].follower.hist, &self.arms[1].follower.hist])
     }
 
     /// Both arms' follower-stage counts.
@@ -123,7 +117,7 @@ mod tests {
         c.record(Nanos(1_000), Nanos(51_000));
         c.record(Nanos(0), Nanos(51_000));
         c.record(Nanos(9_000), Nanos(1_000));
-        let h = c.copy();
+        let h = c.hist.copy();
         assert_eq!(h.len(), 1);
         assert!(h.value_at_quantile(0.5).abs_diff(50_000) <= 50);
     }
