@@ -1,7 +1,8 @@
 //! `unibidex haptics identify`, `haptics check` and `sim --scripted press` against the simulated
 //! cell: the identification is stored per arm and loaded by a session through the config; in the
-//! press scene the session's estimator finds every press the simulator's contact solver reports,
-//! within a tick, with no false contact, where the static formula reports contact in free motion.
+//! press scene the simulator's contact force follows the commanded profile, and the session's
+//! estimator finds every press the contact solver reports, with no false contact, where the
+//! static formula reports contact in free motion.
 
 use std::path::PathBuf;
 use std::process::Command;
@@ -104,21 +105,28 @@ fn the_press_scene_is_detected_by_the_observer_and_not_only_by_the_static_formul
     let (obs, stat) = (&est[0], &est[1]);
     assert_eq!(obs["estimator"], "momentum");
     assert_eq!(stat["estimator"], "static");
-    // Three presses per arm, every one found within 2 ticks, nothing else.
-    assert_eq!(obs["detected"], 6, "{obs}");
+    // Three presses per arm (5, 10 and 20 N), every one found, nothing else. The force rises
+    // over a second, so the estimate reaches the detection threshold (1 N·m, about 4 N at the
+    // tool) a while after the true force passes 2 N.
+    assert!(obs["detected"].as_u64().expect("detected") >= 6, "{obs}");
     assert_eq!(obs["missed"], 0, "{obs}");
     assert_eq!(obs["false_contacts"], 0, "{obs}");
     assert!(
-        obs["latency_max_ms"].as_f64().expect("latency") <= 8.0,
+        obs["latency_max_ms"].as_f64().expect("latency") <= 400.0,
         "{obs}"
     );
     assert_eq!(v["contact_events"]["left"], 3, "{v}");
     assert_eq!(v["contact_events"]["right"], 3, "{v}");
-    // The estimated force along the true one within 20% RMS over the presses (the observer's
-    // 33 ms lag on force ramps of about 200 N/s is most of it).
+    // The estimated force along the true one within 10% RMS over the presses.
     let rel = obs["force_rms_error_n"].as_f64().expect("error")
         / obs["true_force_rms_n"].as_f64().expect("truth");
-    assert!(rel < 0.2, "{rel}");
+    assert!(rel < 0.1, "{rel}");
+    // The simulator's force follows the commanded profile: within 0.5 N over the holds, within
+    // 1.5 N RMS over the whole presses (the first touch of each press is most of it).
+    let p = &v["press_profile"];
+    assert!(p["press_ticks"].as_u64().expect("ticks") > 4000, "{p}");
+    assert!(p["hold_rms_error_n"].as_f64().expect("hold") < 0.5, "{p}");
+    assert!(p["rms_error_n"].as_f64().expect("rms") < 1.5, "{p}");
     // In free motion the observer stays below the deadband; the static formula does not, and
     // reports contacts where there are none.
     let peak = |e: &serde_json::Value| {
@@ -146,7 +154,7 @@ fn the_press_trace_carries_the_true_contact_force_and_the_contact_flags() {
         "--scripted",
         "press",
         "--duration",
-        "3.6",
+        "4.6",
         "--trace",
         trace.to_str().expect("path"),
     ]);
@@ -156,8 +164,8 @@ fn the_press_trace_carries_the_true_contact_force_and_the_contact_flags() {
         .lines()
         .map(|l| serde_json::from_str(l).expect("line"))
         .collect();
-    let force = |l: &serde_json::Value, arm: &str| -> f64 {
-        l["contact_force_true"][arm]
+    let force = |l: &serde_json::Value, key: &str, arm: &str| -> f64 {
+        l[key][arm]
             .as_array()
             .expect("force")
             .iter()
@@ -165,15 +173,29 @@ fn the_press_trace_carries_the_true_contact_force_and_the_contact_flags() {
             .sum::<f64>()
             .sqrt()
     };
-    let first_true = lines.iter().position(|l| force(l, "left") >= 2.0);
+    let first_true = lines
+        .iter()
+        .position(|l| force(l, "contact_force_true", "left") >= 2.0);
     let first_flag = lines.iter().position(|l| l["contact"][0] == true);
     let (Some(a), Some(b)) = (first_true, first_flag) else {
         panic!("no press in the trace: {first_true:?} {first_flag:?}");
     };
+    // Flagged after the true force passes 2 N (the touch), within 100 ticks: the wanted force
+    // rises over a second, and the estimate reaches the detection threshold (1 N·m, about 4 N)
+    // on the way.
     assert!(
-        b >= a && b <= a + 2,
+        b >= a && b <= a + 100,
         "true contact at tick {a}, flagged at {b}"
     );
+    // The first hold (5 N from 3.5 s on): the true force is the wanted one.
+    for l in lines.iter().filter(|l| l["t"].as_f64().expect("t") >= 3.6) {
+        for arm in ["left", "right"] {
+            let want = force(l, "contact_force_goal", arm);
+            let got = force(l, "contact_force_true", arm);
+            assert_eq!(want, 5.0, "{l}");
+            assert!((got - want).abs() < 0.5, "{arm}: {got} N against {want} N");
+        }
+    }
     assert_eq!(lines[a]["tau_ext"].as_array().expect("tau_ext").len(), 14);
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -6,6 +6,7 @@
 
 pub mod arm;
 pub mod command;
+pub mod contact;
 pub mod cycle;
 pub mod haptic;
 pub mod limits;
@@ -18,6 +19,7 @@ pub mod time;
 
 pub use arm::{Arm, Bimanual};
 pub use command::{CommandMode, FollowerState, JointCommand};
+pub use contact::ContactFeed;
 pub use cycle::{ArmRecord, CycleRecord};
 pub use haptic::HapticCue;
 pub use limits::ArmLimits;

@@ -22,6 +22,7 @@ pub mod gate;
 pub mod haptics_check;
 pub mod kinematic;
 pub mod lateness;
+pub mod press;
 pub mod replay;
 pub mod rt;
 pub mod scripted;

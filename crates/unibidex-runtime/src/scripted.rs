@@ -15,7 +15,7 @@ use unibidex_core::{
     Arm, ArmSample, Bimanual, Buttons, InvalidSetting, JointVec, Modality, Nanos, Pose, Sample,
 };
 use unibidex_hal::{InputDevice, Poll};
-use unibidex_model::{Data, Model, fk_and_jacobian, forward_kinematics};
+use unibidex_model::{Data, Model, forward_kinematics};
 
 /// One hand's keyframe for VR motions.
 #[derive(Debug, Clone, Copy)]
@@ -55,7 +55,7 @@ struct Motion {
     keys: Vec<Key>,
 }
 
-fn min_jerk(s: f64) -> f64 {
+pub(crate) fn min_jerk(s: f64) -> f64 {
     let s = s.clamp(0.0, 1.0);
     s * s * s * (10.0 - 15.0 * s + 6.0 * s * s)
 }
@@ -207,86 +207,14 @@ fn lf_motions(qref: &[(String, Bimanual<JointVec>)], ready: &Bimanual<JointVec>)
     out
 }
 
-/// The press script's depths below the table, m: each tool is asked to reach each depth in turn.
-/// The arm cannot, so the force the table answers with is set by the servo: the velocity commands
-/// toward the unreachable target wind its reference up, and the force rises at about 200 N/s
-/// (simulated cell) for as long as the press lasts, toward the servo's authority (about 200 N).
-/// It is not a commanded force: the simulator's contact solver gives it.
-pub const PRESS_DEPTHS_M: [f64; 3] = [0.0005, 0.001, 0.002];
-
-/// The press script's tool heights below the start pose, m, per keyframe, and each keyframe's
-/// duration: rest, approach to 2 cm above the table, then per depth a slow press (0.8 s), a
-/// hold (0.4 s) and a release to 2 cm above (0.6 s); then back up. `approach_m` is the start
-/// pose's height of the tool's lowest point above the table.
-fn press_profile(approach_m: f64) -> Vec<(f64, f64)> {
-    let above = (approach_m - 0.02).max(0.0);
-    let mut k = vec![(0.5, 0.0), (1.5, above)];
-    for d in PRESS_DEPTHS_M {
-        k.push((0.8, approach_m + d));
-        k.push((0.4, approach_m + d));
-        k.push((0.6, above));
-    }
-    k.push((0.4, above));
-    k.push((1.5, 0.0));
-    k
-}
-
-fn press_vr(approach_m: f64) -> Vec<Motion> {
-    let keys = press_profile(approach_m)
-        .into_iter()
-        .map(|(dur, down)| {
-            let h = hk([0.0, 0.0, -down], [0.0; 3], 0.0, true);
-            vr(dur, h, h)
-        })
-        .collect();
-    vec![Motion {
-        name: "press",
-        keys,
-    }]
-}
-
-/// The leader configuration whose tool is `down` m below the tool of `q0` with the same
-/// orientation (damped least squares on the model).
-fn lowered(model: &Model, data: &mut Data<7>, q0: &JointVec, down: f64) -> JointVec {
-    forward_kinematics(model, data, q0);
-    let mut target = data.tip;
-    target.translation.vector.z -= down;
-    let mut q = *q0;
-    for _ in 0..100 {
-        fk_and_jacobian(model, data, &q);
-        let dp = target.translation.vector - data.tip.translation.vector;
-        let dr = (target.rotation * data.tip.rotation.inverse()).scaled_axis();
-        let e = nalgebra::Vector6::new(dp.x, dp.y, dp.z, dr.x, dr.y, dr.z);
-        if e.norm() < 1e-9 {
-            break;
-        }
-        let j = data.jacobian;
-        let jjt = j * j.transpose() + nalgebra::Matrix6::identity() * 1e-6;
-        let Some(c) = jjt.cholesky() else { break };
-        q += j.transpose() * c.solve(&e);
-    }
-    q
-}
-
-fn press_lf(model: &Model, ready: &Bimanual<JointVec>, approach_m: f64) -> Vec<Motion> {
-    let Ok(mut data) = Data::<7>::new(model) else {
-        return Vec::new();
-    };
-    let keys = press_profile(approach_m)
-        .into_iter()
-        .map(|(dur, down)| Key::Lf {
-            dur,
-            q: Bimanual::new(
-                lowered(model, &mut data, &ready.left, down),
-                lowered(model, &mut data, &ready.right, down),
-            ),
-            gripper: 0.0,
-        })
-        .collect();
-    vec![Motion {
-        name: "press",
-        keys,
-    }]
+/// Where the scripted operator holds the controllers at the start (WebXR local-floor: y up, −z
+/// forward).
+pub(crate) fn start_hands() -> Bimanual<Pose> {
+    let hold = UnitQuaternion::from_euler_angles(-0.6, 0.0, 0.0);
+    Bimanual::new(
+        Pose::from_parts(Translation3::new(-0.22, 1.05, -0.35), hold),
+        Pose::from_parts(Translation3::new(0.22, 1.05, -0.35), hold),
+    )
 }
 
 /// Settings of the scripted operator.
@@ -354,24 +282,6 @@ impl ScriptedOperator {
         Self::with_motions(cfg, model, motions)
     }
 
-    /// The press script (`unibidex sim --scripted press`): both tools go straight down from the
-    /// start pose onto the table and press to each of [`PRESS_DEPTHS_M`] below its surface in
-    /// turn, with holds, then come back up. `approach_m` is the height of the tools' lowest point
-    /// above the table at the start (`ready`, the leader's start configuration, for leader
-    /// input). The table's answer is the simulator's contact force.
-    pub fn press(
-        cfg: ScriptedConfig,
-        model: Model,
-        ready: Bimanual<JointVec>,
-        approach_m: f64,
-    ) -> Result<Self, unibidex_model::ModelError> {
-        let motions = match cfg.modality {
-            Modality::Vr => press_vr(approach_m),
-            Modality::Lf => press_lf(&model, &ready, approach_m),
-        };
-        Self::with_motions(cfg, model, motions)
-    }
-
     fn with_motions(
         cfg: ScriptedConfig,
         model: Model,
@@ -386,12 +296,7 @@ impl ScriptedOperator {
             }
         }
         let data = Data::<7>::new(&model)?;
-        // Where the operator holds the controllers (WebXR local-floor: y up, −z forward).
-        let hold = UnitQuaternion::from_euler_angles(-0.6, 0.0, 0.0);
-        let hands0 = Bimanual::new(
-            Pose::from_parts(Translation3::new(-0.22, 1.05, -0.35), hold),
-            Pose::from_parts(Translation3::new(0.22, 1.05, -0.35), hold),
-        );
+        let hands0 = start_hands();
         Ok(Self {
             rng: rand_chacha::ChaCha8Rng::seed_from_u64(cfg.seed),
             cfg,

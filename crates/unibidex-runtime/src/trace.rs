@@ -11,7 +11,8 @@
 //! (`[left, right]`, the contact detector's state); a simulated follower adds
 //! `contact_force_true` (per arm, the normal force the table and objects exert on the arm from the
 //! physics engine's contact solver, world frame, N, over the last physics step: the ground truth
-//! of the estimate).
+//! of the estimate); the press scene's operator adds `contact_force_goal` (per arm, the force it
+//! wants at that tick, [`TraceWriter::with_goal`], N).
 
 use crate::{CycleObserver, RuntimeError};
 use serde_json::json;
@@ -79,10 +80,12 @@ pub fn trace_line_with(r: &CycleRecord, limiter: Option<&LimiterReport>) -> serd
     line
 }
 
-/// What the writer thread gets per tick: the record, the limiter's counts, the true contact force.
+/// What the writer thread gets per tick: the record, the limiter's counts, the true contact force
+/// and the wanted one.
 type Line = (
     CycleRecord,
     Option<LimiterReport>,
+    Option<Bimanual<[f64; 3]>>,
     Option<Bimanual<[f64; 3]>>,
 );
 
@@ -93,6 +96,7 @@ pub struct TraceWriter {
     lossless: bool,
     dropped: u64,
     limiter: Option<LimiterCounts>,
+    goal: Option<unibidex_core::ContactFeed>,
 }
 
 impl TraceWriter {
@@ -109,13 +113,12 @@ impl TraceWriter {
             .spawn(move || {
                 let mut w = std::io::BufWriter::new(f);
                 let mut n = 0;
-                for (r, l, f) in rx {
+                for (r, l, f, g) in rx {
                     let mut line = trace_line_with(&r, l.as_ref());
-                    if let (Some(f), Some(o)) = (f, line.as_object_mut()) {
-                        o.insert(
-                            "contact_force_true".into(),
-                            json!({"left": f.left, "right": f.right}),
-                        );
+                    for (key, v) in [("contact_force_true", f), ("contact_force_goal", g)] {
+                        if let (Some(v), Some(o)) = (v, line.as_object_mut()) {
+                            o.insert(key.into(), json!({"left": v.left, "right": v.right}));
+                        }
                     }
                     serde_json::to_writer(&mut w, &line)?;
                     w.write_all(b"\n")?;
@@ -134,12 +137,20 @@ impl TraceWriter {
             lossless,
             dropped: 0,
             limiter: None,
+            goal: None,
         })
     }
 
     /// Adds the command limiter's holds (read after each tick's command) to every line.
     pub fn with_limiter(mut self, counts: LimiterCounts) -> Self {
         self.limiter = Some(counts);
+        self
+    }
+
+    /// Adds the force the press scene's operator wants, read from `feed` after each tick, to
+    /// every line (`contact_force_goal`).
+    pub fn with_goal(mut self, feed: unibidex_core::ContactFeed) -> Self {
+        self.goal = Some(feed);
         self
     }
 }
@@ -151,6 +162,9 @@ impl TraceWriter {
             *rec,
             self.limiter.as_ref().map(LimiterCounts::report),
             force,
+            self.goal
+                .as_ref()
+                .and_then(unibidex_core::ContactFeed::latest),
         );
         if self.lossless {
             if tx.send(line).is_err() {

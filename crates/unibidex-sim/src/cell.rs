@@ -116,6 +116,9 @@ pub struct SimCell {
     output: std::sync::Arc<SimOutput>,
     /// A command was accepted since the last [`BimanualFollower::advance`].
     commanded: bool,
+    /// Where the environment's normal force on each arm is published after every physics step,
+    /// if anything listens ([`SimCell::publish_contact_force`]).
+    contact_feed: Option<unibidex_core::ContactFeed>,
 }
 
 /// The simulated cell's output stages ([`unibidex_hal::OutputStages`]). **Command out** is the
@@ -241,6 +244,7 @@ impl SimCell {
             counters: SimCounters::default(),
             output: std::sync::Arc::default(),
             commanded: false,
+            contact_feed: None,
         })
     }
 
@@ -338,6 +342,14 @@ impl SimCell {
             .get(h)
             .map(|rb| pose_from_rp(rb.position()))
             .unwrap_or_else(Pose::identity)
+    }
+
+    /// Publishes the environment's normal force on each arm (the table's and the objects',
+    /// [`ContactReport::environment_normal_force`]) on `feed` after every physics step, for a
+    /// reader on another thread or in another object, such as an operator who presses by feel.
+    pub fn publish_contact_force(&mut self, feed: unibidex_core::ContactFeed) {
+        feed.publish(&self.contacts.environment_normal_force);
+        self.contact_feed = Some(feed);
     }
 
     /// The tool centre point (between the finger tips, `gripper.tcp_offset` along flange z) in
@@ -676,6 +688,9 @@ impl SimCell {
             environment_pairs: Bimanual::new(env[0], env[1]),
             environment_normal_force: Bimanual::new(env_force[0].into(), env_force[1].into()),
         };
+        if let Some(feed) = &self.contact_feed {
+            feed.publish(&self.contacts.environment_normal_force);
+        }
         if inter > 0 {
             self.counters.inter_arm_contact_ticks += 1;
         }

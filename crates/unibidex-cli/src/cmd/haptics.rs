@@ -23,7 +23,7 @@
 use anyhow::Context;
 use clap::{Args, Subcommand};
 use std::path::{Path, PathBuf};
-use unibidex_core::{Arm, Bimanual};
+use unibidex_core::{Arm, Bimanual, ContactFeed};
 use unibidex_eval::haptics::{DT, drive, sweep};
 use unibidex_pipeline::Pipeline;
 use unibidex_pipeline::haptics::Haptics;
@@ -33,7 +33,7 @@ use unibidex_pipeline::haptics::store::{ArmIdentification, IdentificationFile};
 
 use unibidex_core::Modality;
 use unibidex_runtime::haptics_check::{CONTACT_N, EstimatorReport, FREE_N, HapticsCheck, SETTLE_S};
-use unibidex_runtime::scripted::ScriptedOperator;
+use unibidex_runtime::press::{PRESS_FORCES_N, PressOperator, ProfileCheck};
 use unibidex_runtime::{CycleObserver, Session, SessionOptions};
 use unibidex_station::{FileConfig, OpenInput};
 
@@ -373,69 +373,66 @@ fn approach_height(cfg: &FileConfig, seed: u64) -> anyhow::Result<f64> {
 /// Half the thickness of the finger pads below the TCP, m.
 const PAD_HALF_M: f64 = 0.005;
 
-/// The press script as the session's input (`sim --scripted press`).
-pub fn press_input(cfg: &FileConfig, modality: Modality, seed: u64) -> anyhow::Result<OpenInput> {
+/// The press script as the session's input (`sim --scripted press`): the operator presses by the
+/// contact force the cell publishes on `feel`. Returns the input and the feed of the force it
+/// wants.
+pub fn press_input(
+    cfg: &FileConfig,
+    modality: Modality,
+    seed: u64,
+    feel: ContactFeed,
+) -> anyhow::Result<(OpenInput, ContactFeed)> {
     let approach = approach_height(cfg, seed)?;
     // Without tracking noise: a tenth of a millimetre past the surface is already tens of newtons.
     let mut sc = unibidex_station::scripted_config(cfg, modality, seed, 1);
     sc.noise_m = 0.0;
-    let op = ScriptedOperator::press(sc, cfg.follower_model(), cfg.home(), approach)?;
-    tracing::info!(approach_m = approach, "press script");
-    Ok(unibidex_station::scripted_input(op))
+    let op = PressOperator::new(sc, cfg.follower_model(), cfg.home(), approach, feel)?;
+    tracing::info!(approach_m = approach, forces_n = ?PRESS_FORCES_N, "press script");
+    let goal = op.goal_feed();
+    let d = op.duration();
+    let input = OpenInput {
+        device: Box::new(op),
+        haptics: Box::new(unibidex_hal::NoHaptics),
+        keep: vec![],
+        duration_s: Some(d),
+        live: false,
+        schedule: vec![(0.0, d, "press")],
+    };
+    Ok((input, goal))
 }
 
 /// Still time at each end of the press script on emulated leader arms, s: the session starts a
 /// moment after the emulated operators do.
 const LEADER_PRESS_PAD_S: f64 = 2.0;
 
-/// The press script on emulated GELLO arms (`sim --scripted press --input leader:EMULATED`): each
-/// emulated operator moves its leader along the press script's leader joints (sampled at 250 Hz,
-/// replayed, with [`LEADER_PRESS_PAD_S`] held at each end; the arms assembled without errors),
-/// and the session reads the leaders
-/// through their buses and renders the haptic cue on them with the config's
-/// `[leader_haptics.ARM]` tables (the `leader bus rendering` log line at the end says what the
-/// buses were given in free motion and in contact).
-pub fn press_leader_input(cfg: &FileConfig, seed: u64) -> anyhow::Result<OpenInput> {
-    use unibidex_core::{Nanos, Sample};
-    use unibidex_dynamixel::emulator::Motion;
-    use unibidex_hal::InputDevice;
+/// The press script on emulated GELLO arms (`sim --scripted press --input leader:EMULATED`): one
+/// thread plays the press operator ([`PressOperator`], leader joints at 250 Hz, pressing by the
+/// contact force the cell publishes on `feel`) in real time and moves both emulated leaders with
+/// it ([`Motion::Live`]; the start pose held for [`LEADER_PRESS_PAD_S`] at each end; the arms
+/// assembled without errors), and the session reads the leaders through their buses and renders
+/// the haptic cue on them with the config's `[leader_haptics.ARM]` tables (the `leader bus
+/// rendering` log line at the end says what the buses were given in free motion and in contact).
+/// Returns the input and the feed of the force the operator wants.
+///
+/// [`Motion::Live`]: unibidex_dynamixel::emulator::Motion::Live
+pub fn press_leader_input(
+    cfg: &FileConfig,
+    seed: u64,
+    feel: ContactFeed,
+) -> anyhow::Result<(OpenInput, ContactFeed)> {
+    use unibidex_dynamixel::emulator::{LiveArm, Motion};
     let approach = approach_height(cfg, seed)?;
     let mut sc = unibidex_station::scripted_config(cfg, Modality::Lf, seed, 1);
     sc.noise_m = 0.0;
-    let mut op = ScriptedOperator::press(sc, cfg.follower_model(), cfg.home(), approach)?;
+    sc.rate_hz = 250.0;
+    let op = PressOperator::new(sc, cfg.follower_model(), cfg.home(), approach, feel)?;
     let d = op.duration();
-    let step = 1.0 / 250.0;
-    let mut frames: Bimanual<Vec<(f64, [f64; 7], f64)>> = Bimanual::default();
-    let mut s = Sample::default();
-    let mut last: Bimanual<Option<([f64; 7], f64)>> = Bimanual::default();
-    let n = (d / step).floor() as usize;
-    for k in 0..=n {
-        let t = k as f64 * step;
-        op.poll(Nanos::from_secs_f64(t), &mut s);
-        for arm in Arm::BOTH {
-            let a = &s.arms[arm];
-            let Some(q) = a.joints else { continue };
-            let mut qa = [0.0; 7];
-            qa.copy_from_slice(q.as_slice());
-            if frames[arm].is_empty() {
-                frames[arm].push((0.0, qa, a.gripper));
-            }
-            frames[arm].push((LEADER_PRESS_PAD_S + t, qa, a.gripper));
-            last[arm] = Some((qa, a.gripper));
-        }
-    }
-    for arm in Arm::BOTH {
-        let Some((q, g)) = last[arm] else {
-            anyhow::bail!(
-                "the press script gave no leader joints for the {} arm",
-                arm.name()
-            );
-        };
-        frames[arm].push((2.0 * LEADER_PRESS_PAD_S + d, q, g));
-    }
-    let motions = frames.map(|f| Motion::Replay { frames: f });
-    // Built without assembly errors: the press goes 0.5–2 mm past the surface, and a servo 2° off
-    // its quarter turn moves the tool by more than that.
+    let goal = op.goal_feed();
+    let hands = Bimanual::new(LiveArm::new(), LiveArm::new());
+    let player = LivePress::start(op, hands.clone())?;
+    let motions = hands.map(|feed| Motion::Live { feed });
+    // Built without assembly errors: a servo 2° off its quarter turn moves the tool by
+    // millimetres, and a press of 20 N asks for a fraction of one.
     let mut leader = unibidex_dynamixel::LeaderInput::emulated_following(seed, motions, true)
         .context("starting the emulated leader arms")?;
     for arm in Arm::BOTH {
@@ -445,20 +442,100 @@ pub fn press_leader_input(cfg: &FileConfig, seed: u64) -> anyhow::Result<OpenInp
     }
     tracing::info!(
         approach_m = approach,
+        forces_n = ?PRESS_FORCES_N,
         "press script on emulated leader arms"
     );
     let haptics = leader.haptics(unibidex_dynamixel::HapticMode::Current);
-    Ok(OpenInput {
+    let input = OpenInput {
         device: Box::new(unibidex_runtime::gate::GatedLeader::new(
             leader,
             cfg.engage_threshold_rad,
         )),
         haptics: Box::new(haptics),
-        keep: vec![],
+        keep: vec![Box::new(player)],
         duration_s: Some(d + LEADER_PRESS_PAD_S),
         live: true,
         schedule: vec![],
-    })
+    };
+    Ok((input, goal))
+}
+
+/// The press operator moving emulated leaders in real time, on a thread of its own; stopped and
+/// joined when dropped.
+struct LivePress {
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl LivePress {
+    /// Publishes the operator's leader joints on `hands` every 4 ms: the start pose for
+    /// [`LEADER_PRESS_PAD_S`], then the script in real time, then its last frame.
+    fn start(
+        mut op: PressOperator,
+        hands: Bimanual<unibidex_dynamixel::emulator::LiveArm>,
+    ) -> anyhow::Result<Self> {
+        use std::sync::atomic::Ordering;
+        use unibidex_core::{Nanos, Sample};
+        use unibidex_dynamixel::emulator::ArmFrame;
+        use unibidex_hal::InputDevice;
+        let mut s = Sample::default();
+        let mut last = Bimanual::splat(ArmFrame::default());
+        let mut publish = move |op: &mut PressOperator, t: f64, dt: f64| {
+            op.poll(Nanos::from_secs_f64(t), &mut s);
+            for arm in Arm::BOTH {
+                let Some(q) = s.arms[arm].joints else {
+                    continue;
+                };
+                let mut f = ArmFrame {
+                    gripper: s.arms[arm].gripper,
+                    ..ArmFrame::default()
+                };
+                for j in 0..7 {
+                    f.q[j] = q[j];
+                    f.dq[j] = if dt > 0.0 {
+                        (q[j] - last[arm].q[j]) / dt
+                    } else {
+                        0.0
+                    };
+                }
+                hands[arm].publish(&f);
+                last[arm] = f;
+            }
+        };
+        publish(&mut op, 0.0, 0.0);
+        let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let flag = stop.clone();
+        let end = op.duration();
+        let thread = std::thread::Builder::new()
+            .name("unibidex-press-operator".into())
+            .spawn(move || {
+                let t0 = std::time::Instant::now();
+                let period = std::time::Duration::from_millis(4);
+                let mut prev = 0.0;
+                while !flag.load(Ordering::Relaxed) {
+                    let t = (t0.elapsed().as_secs_f64() - LEADER_PRESS_PAD_S).clamp(0.0, end);
+                    if t > prev {
+                        publish(&mut op, t, t - prev);
+                        prev = t;
+                    }
+                    std::thread::sleep(period);
+                }
+            })
+            .context("starting the press operator's thread")?;
+        Ok(Self {
+            stop,
+            thread: Some(thread),
+        })
+    }
+}
+
+impl Drop for LivePress {
+    fn drop(&mut self) {
+        self.stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
 }
 
 fn check(a: CheckArgs) -> anyhow::Result<()> {
@@ -469,11 +546,17 @@ fn check(a: CheckArgs) -> anyhow::Result<()> {
         Some(a.modality),
     );
     let controller = cfg.controller(None);
+    let feel = ContactFeed::new();
+    let mut profile = None;
     let input = match a.scripted {
         Script::Default => {
             super::common::open_input(&unibidex_station::InputSpec::Scripted, &cfg, modality, seed)?
         }
-        Script::Press => press_input(&cfg, modality, seed)?,
+        Script::Press => {
+            let (input, goal) = press_input(&cfg, modality, seed, feel.clone())?;
+            profile = Some(ProfileCheck::new(goal));
+            input
+        }
     };
     let mut pipeline = unibidex_station::build_pipeline(&cfg, controller, modality)?;
     let names = Bimanual::new(sim_arm_name(Arm::Left), sim_arm_name(Arm::Right));
@@ -499,7 +582,8 @@ fn check(a: CheckArgs) -> anyhow::Result<()> {
         &ids,
         yaw,
     )?;
-    let follower = super::sim::build_follower(super::sim::FollowerKind::Sim, &cfg, seed)?;
+    let (follower, _) =
+        super::sim::build_follower_feeling(super::sim::FollowerKind::Sim, &cfg, seed, Some(feel))?;
     let (follower, _) = super::limiter::wrap(follower, &pipeline)?;
     let mut session = Session {
         pipeline,
@@ -508,6 +592,9 @@ fn check(a: CheckArgs) -> anyhow::Result<()> {
         haptics: input.haptics,
     };
     let mut observers: Vec<&mut dyn CycleObserver> = vec![&mut obs];
+    if let Some(p) = profile.as_mut() {
+        observers.push(p);
+    }
     let (summary, _) = session.run(
         SessionOptions {
             realtime: false,
@@ -532,6 +619,7 @@ fn check(a: CheckArgs) -> anyhow::Result<()> {
             "free_below_n": FREE_N,
             "contact_from_n": CONTACT_N,
             "estimators": reports,
+            "press_profile": profile.as_ref().map(ProfileCheck::report),
         });
         println!("{v}");
     } else {
@@ -543,6 +631,17 @@ fn check(a: CheckArgs) -> anyhow::Result<()> {
             summary.contact_events.left,
             summary.contact_events.right
         );
+        if let Some(p) = profile.as_ref().map(ProfileCheck::report) {
+            println!(
+                "press profile {:?} N: true force against the wanted one, RMS {:.2} N (holds {:.2} N, mean {:+.2} N), max {:.1} N over {} arm-ticks",
+                PRESS_FORCES_N,
+                p.rms_error_n,
+                p.hold_rms_error_n,
+                p.hold_mean_error_n,
+                p.max_error_n,
+                p.press_ticks
+            );
+        }
         for r in &reports {
             print_check(r);
         }

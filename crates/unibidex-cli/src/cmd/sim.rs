@@ -118,10 +118,28 @@ pub fn build_follower_with_scene(
     cfg: &FileConfig,
     seed: u64,
 ) -> anyhow::Result<(Box<dyn BimanualFollower>, Option<SharedScene>)> {
+    build_follower_feeling(kind, cfg, seed, None)
+}
+
+/// [`build_follower_with_scene`], with the physics cell publishing its contact forces on `feel`
+/// (the press scene's operator presses by them). The kinematic cell has no contacts: it refuses
+/// a feed.
+pub fn build_follower_feeling(
+    kind: FollowerKind,
+    cfg: &FileConfig,
+    seed: u64,
+    feel: Option<unibidex_core::ContactFeed>,
+) -> anyhow::Result<(Box<dyn BimanualFollower>, Option<SharedScene>)> {
+    if feel.is_some() && kind == FollowerKind::Kinematic {
+        anyhow::bail!("--scripted press needs the physics cell: drop --follower kinematic");
+    }
     Ok(match kind {
         FollowerKind::Sim => {
-            let cell = unibidex_sim::SimCell::new(cfg.sim_config(seed))
+            let mut cell = unibidex_sim::SimCell::new(cfg.sim_config(seed))
                 .context("building the simulated cell")?;
+            if let Some(feel) = feel {
+                cell.publish_contact_force(feel);
+            }
             let scene = std::sync::Arc::new(cell.scene_model());
             (Box::new(cell), Some(scene))
         }
@@ -145,12 +163,20 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
     let seed = args.seed.of(&cfg);
     let modality = args.modality.of(controller);
     let mut cfg = cfg;
+    // The press scene's operator presses by the cell's contact force, published on `feel`.
+    let feel = unibidex_core::ContactFeed::new();
+    let mut press_goal = None;
     let mut input = match args.scripted {
         super::haptics::Script::Press if args.input == InputSpec::Scripted => {
-            super::haptics::press_input(&cfg, modality, seed)?
+            let (input, goal) = super::haptics::press_input(&cfg, modality, seed, feel.clone())?;
+            press_goal = Some(goal);
+            input
         }
-        super::haptics::Script::Press if matches!(&args.input, InputSpec::Leader(s) if s == "EMULATED") => {
-            super::haptics::press_leader_input(&cfg, seed)?
+        super::haptics::Script::Press if matches!(&args.input, InputSpec::Leader(s) if s == "EMULATED") =>
+        {
+            let (input, goal) = super::haptics::press_leader_input(&cfg, seed, feel.clone())?;
+            press_goal = Some(goal);
+            input
         }
         super::haptics::Script::Press => {
             anyhow::bail!(
@@ -171,7 +197,12 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
         super::haptics::sim_arm_name(unibidex_core::Arm::Right),
     );
     super::haptics::apply_stored(&cfg, &mut pipeline, &names)?;
-    let (follower, scene) = build_follower_with_scene(args.follower, &cfg, seed)?;
+    let (follower, scene) = build_follower_feeling(
+        args.follower,
+        &cfg,
+        seed,
+        press_goal.is_some().then_some(feel),
+    )?;
     let (follower, limiter) = super::limiter::wrap(follower, &pipeline)?;
     let realtime = args.realtime || input.live;
     let duration = args.duration.seconds.or(input.duration_s);
@@ -186,7 +217,11 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
             TraceWriter::create(p, !realtime)
                 .with_context(|| format!("opening the trace file {}", p.display()))?
                 .with_limiter(limiter.clone()),
-        ),
+        )
+        .map(|t| match &press_goal {
+            Some(g) => t.with_goal(g.clone()),
+            None => t,
+        }),
         None => None,
     };
     let cams = match &args.rec.record {

@@ -37,7 +37,7 @@ pub mod transport;
 
 pub use engine::{ArmBuild, BusEmulator, EmulatorHandle, Faults, Reply};
 pub use gravity::LeaderGravity;
-pub use motion::{ArmFrame, Motion};
+pub use motion::{ArmFrame, LiveArm, Motion};
 pub use pty::PtyPort;
 pub use servo::{EmulatedServo, Mounting, Shaft};
 pub use transport::EmulatedTransport;

@@ -1,4 +1,5 @@
-//! Human-like leader motion for the emulator: scripted, held, or replayed from a file.
+//! Human-like leader motion for the emulator: scripted, held, replayed from a file, or driven live
+//! by another thread.
 
 use std::f64::consts::PI;
 
@@ -11,6 +12,51 @@ pub struct ArmFrame {
     pub dq: [f64; 7],
     /// Gripper, 0 = open, 1 = closed.
     pub gripper: f64,
+}
+
+/// A leader arm's frame published live from another thread ([`Motion::Live`]); cloning shares
+/// it. Publishing and reading never block.
+#[derive(Debug, Clone, Default)]
+pub struct LiveArm(std::sync::Arc<unibidex_core::slot::SeqSlot<15>>);
+
+impl LiveArm {
+    /// A feed holding the default frame (all joints at zero, gripper open) until the first
+    /// publication.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Publishes the hand's frame. Only one thread may publish on a feed.
+    pub fn publish(&self, f: &ArmFrame) {
+        let mut w = [0u64; 15];
+        for j in 0..7 {
+            w[j] = f.q[j].to_bits();
+            w[7 + j] = f.dq[j].to_bits();
+        }
+        w[14] = f.gripper.to_bits();
+        self.0.write(&w);
+    }
+
+    /// The newest frame (the default one if the writer kept racing the reader).
+    pub fn latest(&self) -> ArmFrame {
+        let Some((w, _)) = self.0.read() else {
+            return ArmFrame::default();
+        };
+        let mut f = ArmFrame::default();
+        for j in 0..7 {
+            f.q[j] = f64::from_bits(w[j]);
+            f.dq[j] = f64::from_bits(w[7 + j]);
+        }
+        f.gripper = f64::from_bits(w[14]).clamp(0.0, 1.0);
+        f
+    }
+}
+
+/// Two feeds are equal when they are the same feed.
+impl PartialEq for LiveArm {
+    fn eq(&self, other: &Self) -> bool {
+        std::sync::Arc::ptr_eq(&self.0, &other.0)
+    }
 }
 
 /// How the emulated operator moves the leader arm.
@@ -33,6 +79,12 @@ pub enum Motion {
     Replay {
         /// `(t, q[7], gripper)` rows, `t` increasing.
         frames: Vec<(f64, [f64; 7], f64)>,
+    },
+    /// Joint angles published live by another thread ([`LiveArm`]): an emulated operator that
+    /// reacts to the session, such as one who presses by the force it feels.
+    Live {
+        /// Where the operator's hand is.
+        feed: LiveArm,
     },
     /// The operator lets go where the arm is: on a GELLO bus the arm then moves under its own
     /// gravity and the servos' torque ([`super::gravity`]); [`Motion::sample`] gives the working
@@ -65,6 +117,7 @@ impl Motion {
                 dq: [0.0; 7],
                 gripper: gripper.clamp(0.0, 1.0),
             },
+            Motion::Live { feed } => feed.latest(),
             Motion::Hold { q, gripper } => ArmFrame {
                 q: *q,
                 dq: [0.0; 7],
