@@ -3,7 +3,8 @@
 //! follower that does not measure its output stages says so; the simulated cell's command out is
 //! the command's acceptance (small) and its follower stage one tick (the control period); the
 //! xArm driver's follower stage reads servo commands on the 30003 report and says why velocity
-//! commands are not measured there; emulated leader arms time their goal-current writes.
+//! commands are not measured there; emulated leader arms time their goal-current writes; glass
+//! to wire is counted on every tick that used a new sample, from its origin.
 
 use std::process::Command;
 
@@ -37,6 +38,21 @@ fn sim_reports_latency_per_stage() {
     assert!(l["command_out_note"].is_string(), "{l}");
     assert!(l["follower_note"].is_string(), "{l}");
     assert!(l["clock_offset_uncertainty"].is_null(), "{l}");
+    // Glass to wire, on each tick that used a new sample: its age at the tick, plus the step
+    // and the hand-off to a follower without a wire of its own.
+    assert_eq!(
+        get("glass_to_wire", "count"),
+        get("sample_age", "count"),
+        "{l}"
+    );
+    assert!(
+        get("glass_to_wire", "p50") > get("sample_age", "p50"),
+        "{l}"
+    );
+    assert!(
+        get("glass_to_wire", "max") <= get("sample_age", "max") + get("step", "max") + 1_000_000,
+        "{l}"
+    );
 
     let out = bin()
         .args(["sim", "--duration", "1", "--follower", "kinematic"])
@@ -111,6 +127,17 @@ fn leader_haptics_measure_the_goal_currents_hand_off_to_the_bus() {
     let p50 = stage(l, "haptic_out", "p50");
     assert!(p50 > 0 && p50 < 10_000_000, "{l}");
     assert!(l["haptic_out_note"].is_null(), "{l}");
+    // Glass to wire on the leader buses: the bus read's start to the command's hand-off, so at
+    // least the read itself (device → server) for every new sample.
+    assert_eq!(
+        stage(l, "glass_to_wire", "count"),
+        stage(l, "device_to_server", "count"),
+        "{l}"
+    );
+    assert!(
+        stage(l, "glass_to_wire", "p50") > stage(l, "device_to_server", "p50"),
+        "{l}"
+    );
 
     // Scripted input renders no leader haptics: the stage is empty and says nothing.
     let v = sim_summary(&["--duration", "1", "--follower", "kinematic"]);
@@ -207,6 +234,23 @@ fn teleop_reports_command_out_from_the_xarm_driver() {
     let p50 = c["p50"].as_u64().expect("p50");
     assert!(p50 > 0 && p50 < 4_000_000, "{c}");
     println!("teleop latency_ns: {}", v["latency_ns"]);
+    // Glass to wire at the driver's socket write: one value per arm for each command made from
+    // a new sample that was written (a superseded command's sample reaches the wire with the
+    // next one's), at least the sample's age at its tick.
+    let g = &v["latency_ns"]["glass_to_wire"];
+    let fresh = v["latency_ns"]["sample_age"]["count"]
+        .as_u64()
+        .expect("count");
+    let ng = g["count"].as_u64().expect("count");
+    assert!(
+        ng > 0 && ng <= 2 * fresh,
+        "{ng} values for {fresh} samples: {v}"
+    );
+    assert!(
+        g["p50"].as_u64().expect("p50")
+            >= v["latency_ns"]["sample_age"]["p50"].as_u64().expect("p50"),
+        "{v}"
+    );
     // Velocity commands on the 30003 report, which carries no joint velocities: the follower
     // stage says why it is empty.
     let l = &v["latency_ns"];

@@ -116,6 +116,11 @@ pub struct StageTimes {
     pub safety_ns: u32,
     /// Whether the step stages above were timed this tick.
     pub step_timed: bool,
+    /// Glass to wire, on a tick that used a new sample and whose follower has no wire of its
+    /// own (`unibidex_hal::BimanualFollower::wire_origin` false, e.g. the simulated cell): the
+    /// sample's origin to the tick's command handed to the follower. 0 otherwise (a follower
+    /// with a wire, such as the xArm driver, measures it at its socket write instead).
+    pub glass_to_wire_ns: u64,
 }
 
 /// The pipeline times its stages on one tick in this many.

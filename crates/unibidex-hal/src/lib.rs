@@ -121,6 +121,16 @@ pub trait BimanualFollower: Send {
     /// Sends one command per arm (latest-value semantics). Never blocks.
     fn command(&mut self, cmd: &Bimanual<JointCommand>) -> Result<(), DeviceError>;
 
+    /// The next [`command`](Self::command) was produced from an input sample that originated at
+    /// `origin` (the session's clock), or `None` when this tick used no new sample. A follower
+    /// with a wire of its own measures glass to wire, from `origin` to that command's bytes on
+    /// the wire, and returns `true` (reporting it through [`OutputStages::glass_to_wire`]);
+    /// the default returns `false`, and the control loop counts the command's hand-off as its
+    /// wire. Allocation-free; called on every tick before `command`.
+    fn wire_origin(&mut self, _origin: Option<Nanos>) -> bool {
+        false
+    }
+
     /// Advances simulated time by `dt` seconds. Hardware ignores it (time passes by itself).
     fn advance(&mut self, _dt: f64) {}
 
@@ -166,6 +176,10 @@ impl<F: BimanualFollower + ?Sized> BimanualFollower for Box<F> {
 
     fn command(&mut self, cmd: &Bimanual<JointCommand>) -> Result<(), DeviceError> {
         (**self).command(cmd)
+    }
+
+    fn wire_origin(&mut self, origin: Option<Nanos>) -> bool {
+        (**self).wire_origin(origin)
     }
 
     fn advance(&mut self, dt: f64) {

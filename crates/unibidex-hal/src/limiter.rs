@@ -431,4 +431,9 @@ impl<F: BimanualFollower> BimanualFollower for CommandLimiter<F> {
     fn output_stages(&self) -> Option<std::sync::Arc<dyn crate::OutputStages>> {
         self.inner.output_stages()
     }
+
+    /// The command that follows reaches the wrapped follower's wire, held or not.
+    fn wire_origin(&mut self, origin: Option<unibidex_core::Nanos>) -> bool {
+        self.inner.wire_origin(origin)
+    }
 }

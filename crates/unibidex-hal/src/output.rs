@@ -103,6 +103,12 @@ pub trait OutputStages: Send + Sync + std::fmt::Debug {
     fn command_out(&self) -> StageSource;
     /// The command's bytes written, to the first state report that reflects it.
     fn follower(&self) -> StageSource;
+    /// Glass to wire, measured at the follower's own wire: an input sample's origin to the bytes
+    /// of the command produced from it ([`crate::BimanualFollower::wire_origin`]), or `None`
+    /// for a follower that leaves it to the control loop (the default).
+    fn glass_to_wire(&self) -> Option<StageSource> {
+        None
+    }
 }
 
 #[cfg(test)]

@@ -14,7 +14,7 @@ use unibidex_core::cycle::StageTimes;
 use unibidex_hal::{HapticStage, OutputStages, StageSource};
 
 /// The stages, in the order of the chain.
-pub const STAGES: [&str; 11] = [
+pub const STAGES: [&str; 12] = [
     "device_to_server",
     "sample_age",
     "preprocess",
@@ -26,6 +26,7 @@ pub const STAGES: [&str; 11] = [
     "command_out",
     "follower",
     "haptic_out",
+    "glass_to_wire",
 ];
 
 /// One histogram per stage, ns.
@@ -57,6 +58,10 @@ pub struct StageHistograms {
     /// The tick's haptic cue handed to the haptic output, to its bytes written to the device
     /// (only outputs that report it: the leader arms' goal currents).
     pub haptic_out: Lateness,
+    /// An input sample's origin to the bytes of the command produced from it (fresh samples
+    /// only): measured at the follower's wire where it has one (the xArm driver's socket write),
+    /// else to the command's hand-off at the end of the tick.
+    pub glass_to_wire: Lateness,
     /// Why `command_out` is empty, where the follower says.
     pub command_out_note: Option<&'static str>,
     /// Why `follower` is empty, where the follower says.
@@ -79,6 +84,10 @@ impl StageHistograms {
         if fresh {
             self.device_to_server.record_ns(s.device_to_server_ns);
             self.sample_age.record_ns(s.sample_age_ns);
+            // 0: the follower measures glass to wire at its own wire.
+            if s.glass_to_wire_ns != 0 {
+                self.glass_to_wire.record_ns(s.glass_to_wire_ns);
+            }
         }
         if s.step_timed {
             self.preprocess.record_ns(u64::from(s.preprocess_ns));
@@ -117,6 +126,9 @@ impl StageHistograms {
             StageSource::Measured(h) => self.follower.add_hdr(&h),
             StageSource::NotMeasured(why) => self.follower_note = Some(why),
         }
+        if let Some(StageSource::Measured(h)) = out.glass_to_wire() {
+            self.glass_to_wire.add_hdr(&h);
+        }
     }
 
     /// Adds the stage a haptic output measured (its cue to its bytes on the device), or its
@@ -145,7 +157,7 @@ impl StageHistograms {
         self.haptic_out_note = self.haptic_out_note.or(other.haptic_out_note);
     }
 
-    fn each(&self) -> [&Lateness; 11] {
+    fn each(&self) -> [&Lateness; 12] {
         [
             &self.device_to_server,
             &self.sample_age,
@@ -158,10 +170,11 @@ impl StageHistograms {
             &self.command_out,
             &self.follower,
             &self.haptic_out,
+            &self.glass_to_wire,
         ]
     }
 
-    fn each_mut(&mut self) -> [&mut Lateness; 11] {
+    fn each_mut(&mut self) -> [&mut Lateness; 12] {
         [
             &mut self.device_to_server,
             &mut self.sample_age,
@@ -174,6 +187,7 @@ impl StageHistograms {
             &mut self.command_out,
             &mut self.follower,
             &mut self.haptic_out,
+            &mut self.glass_to_wire,
         ]
     }
 
@@ -192,6 +206,7 @@ impl StageHistograms {
             command_out: q(&self.command_out),
             follower: q(&self.follower),
             haptic_out: q(&self.haptic_out),
+            glass_to_wire: q(&self.glass_to_wire),
             command_out_note: self
                 .command_out_note
                 .filter(|_| self.command_out.is_empty()),
@@ -259,6 +274,9 @@ pub struct StageLatency {
     /// The tick's haptic cue to its bytes written to the device (the leader arms' goal-current
     /// Sync Writes; else `count` 0).
     pub haptic_out: StageQuantiles,
+    /// An input sample's origin to its command's bytes (the follower's wire where it has one,
+    /// else the command's hand-off).
+    pub glass_to_wire: StageQuantiles,
     /// Why `command_out` is empty (the follower's reason; `None` when measured).
     #[serde(skip_deserializing, skip_serializing_if = "Option::is_none")]
     pub command_out_note: Option<&'static str>,
@@ -276,7 +294,7 @@ pub struct StageLatency {
 
 impl StageLatency {
     /// `(name, quantiles)` of every stage, in the order of the chain.
-    pub fn stages(&self) -> [(&'static str, StageQuantiles); 11] {
+    pub fn stages(&self) -> [(&'static str, StageQuantiles); 12] {
         let v = [
             self.device_to_server,
             self.sample_age,
@@ -289,6 +307,7 @@ impl StageLatency {
             self.command_out,
             self.follower,
             self.haptic_out,
+            self.glass_to_wire,
         ];
         std::array::from_fn(|i| (STAGES[i], v[i]))
     }
@@ -350,6 +369,7 @@ mod tests {
             control_ns: 800,
             safety_ns: 150,
             step_timed: true,
+            glass_to_wire_ns: 3_002_000,
         };
         h.record_tick(&s, true, 1_600);
         h.record_tick(&s, false, 1_600);
@@ -371,6 +391,9 @@ mod tests {
         assert_eq!(r.preprocess.count, 3);
         assert_eq!(r.step.count, 4);
         assert_eq!(r.command_out.count, 1);
+        // Glass to wire on the fresh tick only.
+        assert_eq!(r.glass_to_wire.count, 1);
+        assert!(r.glass_to_wire.p50.abs_diff(3_002_000) <= 3_000);
         assert!(r.device_to_server.p50.abs_diff(2_000_000) <= 2_000);
         assert!(r.control.p99.abs_diff(800) <= 1);
         assert_eq!(r.safety.count, 2);

@@ -68,6 +68,8 @@ pub struct TickState {
     pub record: CycleRecord,
     /// When the sample in use reached this process.
     arrival: Nanos,
+    /// When the sample in use originated (its device's clock, on the session's).
+    origin: Nanos,
     /// The stamp and sequence number of the last new sample.
     last_sample: (Nanos, u64),
     /// Whether the end of the input ends the loop ([`TickEnd::EndOfInput`]).
@@ -84,6 +86,7 @@ impl TickState {
             state: Bimanual::default(),
             record: CycleRecord::default(),
             arrival: Nanos(0),
+            origin: Nanos(0),
             last_sample: (Nanos(u64::MAX), u64::MAX),
             stop_at_end_of_input,
         }
@@ -123,6 +126,7 @@ pub fn tick(
         });
         rec.stages.device_to_server_ns = t.arrival.saturating_sub(t.origin).0;
         st.arrival = t.arrival;
+        st.origin = t.origin;
     }
     rec.stages.sample_age_ns = now.saturating_sub(st.arrival).0;
     let t0 = Instant::now();
@@ -134,9 +138,18 @@ pub fn tick(
         out.end = TickEnd::Estop;
         return out;
     }
+    // Glass to wire: a follower with a wire of its own measures it there; for the others the
+    // command's hand-off is the wire (the sample's origin to the tick's start, plus the step and
+    // the hand-off; the follower read and input poll before the step are not in it).
+    let own_wire = follower.wire_origin(out.new_sample.then_some(st.origin));
     if follower.command(&cmd).is_err() {
         out.command_failed = true;
     }
+    rec.stages.glass_to_wire_ns = if out.new_sample && !own_wire {
+        now.saturating_sub(st.origin).0 + t0.elapsed().as_nanos() as u64
+    } else {
+        0
+    };
     let cues: Bimanual<HapticCue> = pipeline.haptics_step(rec);
     haptics.render(&cues);
     for o in observers.iter_mut() {

@@ -154,6 +154,7 @@ fn recording_the_stages_allocates_nothing() {
         control_ns: 700,
         safety_ns: 120,
         step_timed: true,
+        glass_to_wire_ns: 4_200_000,
     };
     let ((), n) = unibidex_testalloc::count(|| {
         for k in 0..100_000u64 {

@@ -242,7 +242,8 @@ pub struct Status {
     /// Whether the session has ended.
     pub ended: bool,
     /// Latency per stage, ns (`count`, `p50`, `p99`, `p999`, `max`), accounted as the session's
-    /// summary does (`command_out` and `follower` from the follower's own measurements so far,
+    /// summary does (`command_out`, `follower` and `glass_to_wire` from the follower's own
+    /// measurements so far where it has them,
     /// or with the reason it gives for measuring nothing).
     pub latency_ns: StageLatency,
     /// Tick lateness, ns (`ticks`, `p50`, `p99`, `p999`, `max`; empty off-line).

@@ -1,7 +1,9 @@
 //! Command out, the command handed to the driver to its bytes on the socket, against two
 //! emulated controllers: small while the command thread is free; with the controllers made to
 //! answer a known 20 ms late, a command handed over 5 ms after another waits for that one's
-//! reply, and its command-out latency reads the remaining 15 ms.
+//! reply, and its command-out latency reads the remaining 15 ms. Glass to wire, a sample's
+//! origin to its command's bytes: a command made from a sample 7 ms old reads 7 ms plus its
+//! command out, and a command from no new sample is not counted.
 
 use std::net::{IpAddr, Ipv4Addr};
 use std::time::Duration;
@@ -100,6 +102,61 @@ fn command_out_reads_the_wait_for_a_late_reply() {
         late.max()
     );
     assert!(late.max() < 60 * MS, "max {} ns", late.max());
+    pair.hold();
+}
+
+#[test]
+fn glass_to_wire_reads_the_samples_age_plus_the_command_out() {
+    use unibidex_hal::{OutputStages, StageSource};
+    let (left, right) = (emu(25), emu(26));
+    let opts = XarmOptions {
+        poll_interval: Duration::from_secs(30),
+        command_priority: None,
+        ..XarmOptions::default()
+    };
+    let mut pair = XarmPair::connect(endpoint(&left), endpoint(&right), &opts).expect("connect");
+    assert!(pair.wait_online(Duration::from_secs(2)));
+    let stats = pair.command_out();
+    let rounds = 20;
+    for k in 0..rounds {
+        // A sample that originated 7 ms ago, then a tick with no new sample.
+        let origin = unibidex_core::Nanos(unibidex_core::monotonic_now().0 - 7 * MS);
+        assert!(
+            pair.wire_origin(Some(origin)),
+            "the driver measures at its socket"
+        );
+        pair.command(&velocity(0.001 * k as f64)).expect("command");
+        std::thread::sleep(Duration::from_millis(10));
+        assert!(pair.wire_origin(None));
+        pair.command(&velocity(-0.001 * k as f64)).expect("command");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let out = stats.histogram();
+    let Some(StageSource::Measured(glass)) = stats.glass_to_wire() else {
+        panic!("the xArm pair reports glass to wire");
+    };
+    println!(
+        "glass to wire: p50 {:.3} ms, max {:.3} ms ({} values); command out p50 {:.1} µs ({} values)",
+        glass.value_at_quantile(0.5) as f64 / 1e6,
+        glass.max() as f64 / 1e6,
+        glass.len(),
+        out.value_at_quantile(0.5) as f64 / 1e3,
+        out.len()
+    );
+    // One value per arm for each command made from a new sample, none for the others.
+    assert_eq!(glass.len(), 2 * rounds, "{} values", glass.len());
+    assert!(
+        out.len() >= 4 * rounds - 4,
+        "{} command-out values",
+        out.len()
+    );
+    // 7 ms, plus the command out (well under 2 ms on a free command thread).
+    assert!(glass.min() >= 7 * MS, "min {} ns", glass.min());
+    assert!(
+        glass.value_at_quantile(0.5) < 9 * MS,
+        "p50 {} ns",
+        glass.value_at_quantile(0.5)
+    );
     pair.hold();
 }
 

@@ -106,7 +106,7 @@ pub fn cycle() -> Value {
             "stages": object(json!({
                 "device_to_server_ns": int(), "sample_age_ns": int(), "preprocess_ns": int(),
                 "kinematics_ns": int(), "retarget_ns": int(), "control_ns": int(), "safety_ns": int(),
-                "step_timed": {"type": "boolean"},
+                "step_timed": {"type": "boolean"}, "glass_to_wire_ns": int(),
             })),
             "left": arm.clone(), "right": arm,
         })),

@@ -638,6 +638,7 @@ mod tests {
                 control_ns: 820,
                 safety_ns: 210,
                 step_timed: true,
+                glass_to_wire_ns: 4_350_000,
             },
             ..CycleRecord::default()
         };

@@ -14,11 +14,11 @@ use std::time::{Duration, Instant};
 use unibidex_core::{CommandMode, FollowerState, JointCommand, JointVec, Nanos};
 
 /// Words of an encoded [`JointCommand`] and the time it was handed to the driver.
-pub(crate) const CMD_WORDS: usize = 17;
+pub(crate) const CMD_WORDS: usize = 18;
 /// Words of an encoded report state: stamp, q, dq, tau.
 pub(crate) const STATE_WORDS: usize = 22;
 
-pub(crate) fn encode_command(c: &JointCommand, handed: Nanos) -> [u64; CMD_WORDS] {
+pub(crate) fn encode_command(c: &JointCommand, handed: Nanos, origin: Nanos) -> [u64; CMD_WORDS] {
     let mut w = [0u64; CMD_WORDS];
     w[0] = match c.mode {
         CommandMode::JointVelocity => 0,
@@ -31,12 +31,18 @@ pub(crate) fn encode_command(c: &JointCommand, handed: Nanos) -> [u64; CMD_WORDS
     }
     w[15] = c.gripper.to_bits();
     w[16] = handed.0;
+    w[17] = origin.0;
     w
 }
 
 /// When an encoded command was handed to the driver.
 pub(crate) fn command_handed(w: &[u64; CMD_WORDS]) -> Nanos {
     Nanos(w[16])
+}
+
+/// The origin of the input sample a command was produced from (0: none, or not a new sample).
+pub(crate) fn command_origin(w: &[u64; CMD_WORDS]) -> Nanos {
+    Nanos(w[17])
 }
 
 pub(crate) fn decode_command(w: &[u64; CMD_WORDS]) -> JointCommand {
@@ -285,7 +291,16 @@ impl XarmArm {
     /// [`XarmArm::command`] handed over at `handed` ([`unibidex_core::monotonic_now`]): the
     /// start of the command-out latency, measured to the command's bytes on the socket.
     pub fn command_at(&self, cmd: &JointCommand, handed: Nanos) {
-        self.shared.command.write(&encode_command(cmd, handed));
+        self.command_from(cmd, handed, Nanos(0));
+    }
+
+    /// [`XarmArm::command_at`] for a command produced from an input sample that originated at
+    /// `origin` (the same clock): glass to wire is measured from it to the command's bytes on
+    /// the socket (0: not measured).
+    pub fn command_from(&self, cmd: &JointCommand, handed: Nanos, origin: Nanos) {
+        self.shared
+            .command
+            .write(&encode_command(cmd, handed, origin));
         self.command_thread.unpark();
     }
 

@@ -16,6 +16,8 @@ use unibidex_hal::{OutputStages, SharedHistogram, StageSource};
 #[derive(Debug, Default)]
 pub(crate) struct CommandOut {
     hist: SharedHistogram,
+    /// Glass to wire: an input sample's origin to the bytes of the command made from it.
+    glass: SharedHistogram,
 }
 
 impl CommandOut {
@@ -31,6 +33,16 @@ impl CommandOut {
             return;
         }
         self.hist.record_ns(written.saturating_sub(handed).0);
+    }
+
+    /// Records glass to wire for a command produced from a sample that originated at `origin`
+    /// and whose bytes were written at `written` (allocation-free; an unset origin records
+    /// nothing).
+    pub(crate) fn record_glass(&self, origin: Nanos, written: Nanos) {
+        if origin.0 == 0 || written < origin {
+            return;
+        }
+        self.glass.record_ns(written.saturating_sub(origin).0);
     }
 }
 
@@ -65,6 +77,15 @@ impl CommandOutStats {
         ])
     }
 
+    /// Both arms' glass-to-wire values in one histogram, ns: an input sample's origin to the
+    /// bytes of the command produced from it, written to the socket.
+    pub fn glass_to_wire_histogram(&self) -> Histogram<u64> {
+        SharedHistogram::merged(&[
+            &self.arms[0].command_out.glass,
+            &self.arms[1].command_out.glass,
+        ])
+    }
+
     /// Both arms' follower-stage values in one histogram, ns: each motion command's bytes
     /// written, to the first report read that reflects it ([`super::follower`]).
     pub fn follower_histogram(&self) -> Histogram<u64> {
@@ -88,6 +109,10 @@ impl CommandOutStats {
 impl OutputStages for CommandOutStats {
     fn command_out(&self) -> StageSource {
         StageSource::Measured(self.histogram())
+    }
+
+    fn glass_to_wire(&self) -> Option<StageSource> {
+        Some(StageSource::Measured(self.glass_to_wire_histogram()))
     }
 
     fn follower(&self) -> StageSource {
@@ -120,5 +145,10 @@ mod tests {
         let h = c.hist.copy();
         assert_eq!(h.len(), 1);
         assert!(h.value_at_quantile(0.5).abs_diff(50_000) <= 50);
+        c.record_glass(Nanos(0), Nanos(51_000));
+        c.record_glass(Nanos(2_000), Nanos(4_002_000));
+        let g = c.glass.copy();
+        assert_eq!(g.len(), 1);
+        assert!(g.value_at_quantile(0.5).abs_diff(4_000_000) <= 4_000);
     }
 }

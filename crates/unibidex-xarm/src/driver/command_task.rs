@@ -2,7 +2,7 @@
 //! watches the status byte, and reconnects with backoff.
 
 use super::XarmError;
-use super::arm::{ArmShared, command_handed, decode_command};
+use super::arm::{ArmShared, command_handed, command_origin, decode_command};
 use super::client::XarmClient;
 use super::follower::Target;
 use super::options::XarmEndpoint;
@@ -346,6 +346,7 @@ fn tick(sh: &ArmShared, c: &mut XarmClient, lp: &mut Loop) -> Result<(), XarmErr
         let cmd = decode_command(&w);
         if let Some(written) = send_motion(sh, c, lp, &cmd)? {
             sh.command_out.record(command_handed(&w), written);
+            sh.command_out.record_glass(command_origin(&w), written);
         }
         gripper_step(sh, c, lp, cmd.gripper)?;
         sent = true;

@@ -9,6 +9,8 @@ use unibidex_hal::{BimanualFollower, DeviceError};
 pub struct XarmPair {
     /// The two arm connections.
     pub arms: Bimanual<XarmArm>,
+    /// The origin of the input sample the next command is produced from (0: none).
+    origin: unibidex_core::Nanos,
 }
 
 impl XarmPair {
@@ -22,6 +24,7 @@ impl XarmPair {
         let right = XarmArm::connect("right", right.into(), opts)?;
         Ok(XarmPair {
             arms: Bimanual::new(left, right),
+            origin: unibidex_core::Nanos(0),
         })
     }
 
@@ -78,12 +81,19 @@ impl BimanualFollower for XarmPair {
     fn command(&mut self, cmd: &Bimanual<JointCommand>) -> Result<(), DeviceError> {
         // One clock read for both arms: the start of their command-out latency.
         let handed = unibidex_core::monotonic_now();
-        self.arms.left.command_at(&cmd.left, handed);
-        self.arms.right.command_at(&cmd.right, handed);
+        let origin = std::mem::take(&mut self.origin);
+        self.arms.left.command_from(&cmd.left, handed, origin);
+        self.arms.right.command_from(&cmd.right, handed, origin);
         if self.arms.left.faulted() || self.arms.right.faulted() {
             return Err(DeviceError::Rejected("xArm faulted: clear the fault first"));
         }
         Ok(())
+    }
+
+    /// Glass to wire is measured at the socket write (both arms in one distribution).
+    fn wire_origin(&mut self, origin: Option<unibidex_core::Nanos>) -> bool {
+        self.origin = origin.unwrap_or_default();
+        true
     }
 
     fn hold(&mut self) {
