@@ -17,7 +17,7 @@
 //! The wanted force is published on a second feed ([`PressOperator::goal_feed`]), which the
 //! trace carries as `contact_force_goal` next to the simulator's `contact_force_true`.
 
-use crate::scripted::{ScriptedConfig, min_jerk, start_hands};
+use crate::scripted::{SampleGrid, ScriptedConfig, min_jerk, start_hands};
 use nalgebra::{Translation3, Vector3};
 use unibidex_core::{
     Arm, ArmSample, Bimanual, Buttons, ContactFeed, JointVec, Modality, Nanos, Pose, Sample,
@@ -160,7 +160,7 @@ pub struct PressOperator {
     hands: Bimanual<Hand>,
     segment: Option<usize>,
     last_t: f64,
-    next_sample: f64,
+    grid: SampleGrid,
     seq: u64,
     last: Sample,
 }
@@ -234,7 +234,7 @@ impl PressOperator {
             hands: Bimanual::splat(start),
             segment: None,
             last_t: 0.0,
-            next_sample: 0.0,
+            grid: SampleGrid::default(),
             seq: 0,
             last: Sample::default(),
         })
@@ -359,14 +359,11 @@ impl InputDevice for PressOperator {
             *out = self.last;
             return Poll::Ended;
         }
-        if t + 1e-12 < self.next_sample {
+        // The newest device sample at or before `now`, on the device's own clock grid.
+        let Some(ts) = self.grid.due(t, self.cfg.rate_hz) else {
             *out = self.last;
             return Poll::Stale;
-        }
-        // The newest device sample at or before `now`, on the device's own clock grid.
-        let period = 1.0 / self.cfg.rate_hz;
-        let ts = (t / period).floor() * period;
-        self.next_sample = ts + period;
+        };
         self.seq += 1;
         self.last = self.sample_at(ts);
         *out = self.last;

@@ -207,6 +207,26 @@ fn lf_motions(qref: &[(String, Bimanual<JointVec>)], ready: &Bimanual<JointVec>)
     out
 }
 
+/// A scripted device's sample clock: samples fall on its own grid of `1 / rate_hz` s.
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct SampleGrid {
+    next: f64,
+}
+
+impl SampleGrid {
+    /// The time of the newest grid sample at or before `t` when it is one not yet given, else
+    /// `None` (the device has nothing new).
+    pub(crate) fn due(&mut self, t: f64, rate_hz: f64) -> Option<f64> {
+        if t + 1e-12 < self.next {
+            return None;
+        }
+        let period = 1.0 / rate_hz;
+        let ts = (t / period).floor() * period;
+        self.next = ts + period;
+        Some(ts)
+    }
+}
+
 /// Where the scripted operator holds the controllers at the start (WebXR local-floor: y up, −z
 /// forward).
 pub(crate) fn start_hands() -> Bimanual<Pose> {
@@ -260,7 +280,7 @@ pub struct ScriptedOperator {
     model: Model,
     data: Data<7>,
     hands0: Bimanual<Pose>,
-    next_sample: f64,
+    grid: SampleGrid,
     seq: u64,
     rng: rand_chacha::ChaCha8Rng,
     last: Sample,
@@ -306,7 +326,7 @@ impl ScriptedOperator {
             model,
             data,
             hands0,
-            next_sample: 0.0,
+            grid: SampleGrid::default(),
             seq: 0,
             last: Sample::default(),
         })
@@ -439,14 +459,11 @@ impl InputDevice for ScriptedOperator {
             *out = self.last;
             return Poll::Ended;
         }
-        if t + 1e-12 < self.next_sample {
+        // The newest device sample at or before `now`, on the device's own clock grid.
+        let Some(ts) = self.grid.due(t, self.cfg.rate_hz) else {
             *out = self.last;
             return Poll::Stale;
-        }
-        // The newest device sample at or before `now`, on the device's own clock grid.
-        let period = 1.0 / self.cfg.rate_hz;
-        let ts = (t / period).floor() * period;
-        self.next_sample = ts + period;
+        };
         self.seq += 1;
         self.last = self.sample_at(ts);
         *out = self.last;

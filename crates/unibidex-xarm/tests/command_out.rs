@@ -40,9 +40,8 @@ fn velocity(dq0: f64) -> Bimanual<JointCommand> {
 
 const MS: u64 = 1_000_000;
 
-#[test]
-fn command_out_reads_the_wait_for_a_late_reply() {
-    let (left, right) = (emu(21), emu(22));
+/// A pair on `left` and `right` whose sockets carry only the commands, online.
+fn commands_only_pair(left: &EmulatorHandle, right: &EmulatorHandle) -> XarmPair {
     let opts = XarmOptions {
         // No error polls in between: only the commands use the socket.
         poll_interval: Duration::from_secs(30),
@@ -53,8 +52,15 @@ fn command_out_reads_the_wait_for_a_late_reply() {
         command_priority: None,
         ..XarmOptions::default()
     };
-    let mut pair = XarmPair::connect(endpoint(&left), endpoint(&right), &opts).expect("connect");
+    let pair = XarmPair::connect(endpoint(left), endpoint(right), &opts).expect("connect");
     assert!(pair.wait_online(Duration::from_secs(2)));
+    pair
+}
+
+#[test]
+fn command_out_reads_the_wait_for_a_late_reply() {
+    let (left, right) = (emu(21), emu(22));
+    let mut pair = commands_only_pair(&left, &right);
     let stats = pair.command_out();
     // A free command thread: one command every 10 ms.
     for k in 0..40 {
@@ -109,13 +115,7 @@ fn command_out_reads_the_wait_for_a_late_reply() {
 fn glass_to_wire_reads_the_samples_age_plus_the_command_out() {
     use unibidex_hal::{OutputStages, StageSource};
     let (left, right) = (emu(25), emu(26));
-    let opts = XarmOptions {
-        poll_interval: Duration::from_secs(30),
-        command_priority: None,
-        ..XarmOptions::default()
-    };
-    let mut pair = XarmPair::connect(endpoint(&left), endpoint(&right), &opts).expect("connect");
-    assert!(pair.wait_online(Duration::from_secs(2)));
+    let mut pair = commands_only_pair(&left, &right);
     let stats = pair.command_out();
     let rounds = 20;
     for k in 0..rounds {
