@@ -19,7 +19,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use serde::Serialize;
 use unibidex_core::{
-    Arm, ArmSample, Bimanual, Buttons, FollowerState, JointVec, Modality, Nanos, Pose, Sample,
+    Arm, ArmSample, Bimanual, FollowerState, JointVec, Modality, Nanos, Pose, Sample,
 };
 use unibidex_hal::{InputDevice, Poll};
 use unibidex_model::{Data, Model, Xarm7Options, Xarm7Tip, forward_kinematics};
@@ -650,8 +650,7 @@ impl HumanOperator {
         let mut s = Sample {
             stamp: Nanos::from_secs_f64(t),
             seq: self.seq,
-            arms: Bimanual::default(),
-            buttons: Buttons::default(),
+            ..Sample::default()
         };
         for arm in Arm::BOTH {
             let (p, r, q) = self.hands[arm].mv.at(t);

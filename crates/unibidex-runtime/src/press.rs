@@ -20,7 +20,7 @@
 use crate::scripted::{SampleGrid, ScriptedConfig, min_jerk, start_hands};
 use nalgebra::{Translation3, Vector3};
 use unibidex_core::{
-    Arm, ArmSample, Bimanual, Buttons, ContactFeed, JointVec, Modality, Nanos, Pose, Sample,
+    Arm, ArmSample, Bimanual, ContactFeed, JointVec, Modality, Nanos, Pose, Sample,
 };
 use unibidex_hal::{InputDevice, Poll};
 use unibidex_model::{Data, Model, fk_and_jacobian, forward_kinematics};
@@ -251,12 +251,13 @@ impl PressOperator {
         self.goal.clone()
     }
 
-    /// The force on `arm` the operator feels, N (the size of the cell's contact force).
-    fn felt(&self, arm: Arm) -> f64 {
+    /// The force on each arm the operator feels, N (the size of the cell's contact force; 0
+    /// before the cell has published one).
+    fn felt(&self) -> Bimanual<f64> {
         self.feel
             .latest()
-            .map(|f| Vector3::from(f[arm]).norm())
-            .unwrap_or(0.0)
+            .map(|f| f.map(|v| Vector3::from(v).norm()))
+            .unwrap_or_default()
     }
 
     /// Advances the hands to time `t` and returns the wanted force.
@@ -285,8 +286,9 @@ impl PressOperator {
             }
             Segment::Force { peak } => {
                 let want = profile(peak, tau);
+                let felt = self.felt();
                 for arm in Arm::BOTH {
-                    let f = self.felt(arm);
+                    let f = felt[arm];
                     let e = want - f;
                     let hand = &mut self.hands[arm];
                     if f > TOUCH_N {
@@ -313,8 +315,7 @@ impl PressOperator {
         let mut s = Sample {
             stamp: Nanos::from_secs_f64(t),
             seq: self.seq,
-            arms: Bimanual::default(),
-            buttons: Buttons::default(),
+            ..Sample::default()
         };
         for arm in Arm::BOTH {
             let down = self.approach_m + self.hands[arm].h;

@@ -12,7 +12,7 @@ use rand::SeedableRng;
 use rand_distr::{Distribution, Normal};
 use unibidex_core::setting::{Range, check};
 use unibidex_core::{
-    Arm, ArmSample, Bimanual, Buttons, InvalidSetting, JointVec, Modality, Nanos, Pose, Sample,
+    Arm, ArmSample, Bimanual, InvalidSetting, JointVec, Modality, Nanos, Pose, Sample,
 };
 use unibidex_hal::{InputDevice, Poll};
 use unibidex_model::{Data, Model, forward_kinematics};
@@ -369,8 +369,7 @@ impl ScriptedOperator {
         let mut s = Sample {
             stamp: Nanos::from_secs_f64(t),
             seq: self.seq,
-            arms: Bimanual::default(),
-            buttons: Buttons::default(),
+            ..Sample::default()
         };
         let Some((i, _)) = self.motion_at(t) else {
             return s;
